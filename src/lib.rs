@@ -1,0 +1,13 @@
+//! Wet dual-clutch transmission powertrain as FMI 2.0 co-simulation FMUs.
+//!
+//! Layers (dependencies point down only):
+//! - [`fmi2`]: the generic FMI 2.0 co-simulation C ABI (knows "a model with value
+//!   references and a do_step", nothing about gearboxes);
+//! - [`solver`]: integrators and event location, generic over a state vector;
+//! - [`plant`]: the powertrain physics;
+//! - [`models`]: the one place that binds the FMI layer to the models.
+
+pub mod fmi2;
+pub mod models;
+pub mod plant;
+pub mod solver;

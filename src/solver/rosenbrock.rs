@@ -1,0 +1,258 @@
+//! One step of the Rosenbrock-W method ROS34PW2 plus the Jacobian / iteration
+//! matrix bookkeeping (W-method reuse).
+
+use nalgebra::DMatrix;
+
+use super::linalg::{DenseLu, Singular};
+use super::tableau::{Tableau, STAGES};
+use super::{OdeSystem, SolverError, Stats};
+
+/// Relative step-size difference below which the factorisation is reused.
+pub(crate) const LU_REUSE_RTOL: f64 = 1e-6;
+
+/// Why a trial step could not be completed.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub(crate) enum StepFail {
+    /// A stage RHS value or the result was NaN/inf.
+    NonFinite,
+    /// `I/(h gamma) - W` could not be factored.
+    Singular,
+}
+
+impl From<Singular> for StepFail {
+    fn from(_: Singular) -> Self {
+        StepFail::Singular
+    }
+}
+
+/// Work space and Jacobian cache of the Rosenbrock method.
+#[derive(Clone, Debug)]
+pub(crate) struct RosWork {
+    tab: Tableau,
+    n: usize,
+    /// W = df/dx (approximation), column-major.
+    jac: DMatrix<f64>,
+    /// Row-major buffer handed to `OdeSystem::jacobian`.
+    jac_rm: Vec<f64>,
+    /// df/dt (finite difference; zero for autonomous systems).
+    dfdt: Vec<f64>,
+    lu: DenseLu,
+    /// `h` of the current factorisation (NaN: none).
+    lu_h: f64,
+    /// Stage increments U_1..U_s, `STAGES * n`.
+    u: Vec<f64>,
+    y: Vec<f64>,
+    f: Vec<f64>,
+    /// Is `jac` usable at all?
+    pub jac_valid: bool,
+    /// Accepted steps since `jac` was evaluated.
+    pub jac_age: u32,
+    /// Was `jac` evaluated at the start of the current step?
+    pub jac_fresh: bool,
+}
+
+impl RosWork {
+    pub(crate) fn new(n: usize) -> Self {
+        RosWork {
+            tab: Tableau::ros34pw2(),
+            n,
+            jac: DMatrix::zeros(n, n),
+            jac_rm: vec![0.0; n * n],
+            dfdt: vec![0.0; n],
+            lu: DenseLu::new(n),
+            lu_h: f64::NAN,
+            u: vec![0.0; STAGES * n],
+            y: vec![0.0; n],
+            f: vec![0.0; n],
+            jac_valid: false,
+            jac_age: 0,
+            jac_fresh: false,
+        }
+    }
+
+    pub(crate) fn dim(&self) -> usize {
+        self.n
+    }
+
+    /// Drop the Jacobian and the factorisation (restart).
+    pub(crate) fn invalidate(&mut self) {
+        self.jac_valid = false;
+        self.jac_fresh = false;
+        self.jac_age = 0;
+        self.lu_h = f64::NAN;
+    }
+
+    /// Evaluate W = df/dx at (t, x0) — analytically if the system offers it,
+    /// else by forward differences with the perturbation
+    /// `sqrt(eps) * max(|x_j|, typ_j)` — and df/dt by a forward difference.
+    #[allow(clippy::too_many_arguments)]
+    pub(crate) fn compute_jacobian<S: OdeSystem + ?Sized>(
+        &mut self,
+        sys: &mut S,
+        t: f64,
+        x0: &[f64],
+        f0: &[f64],
+        typ: &[f64],
+        stats: &mut Stats,
+    ) -> Result<(), SolverError> {
+        let n = self.n;
+        let sqrt_eps = f64::EPSILON.sqrt();
+        stats.jac_evals += 1;
+        if sys.jacobian(t, x0, &mut self.jac_rm) {
+            for i in 0..n {
+                for j in 0..n {
+                    self.jac[(i, j)] = self.jac_rm[i * n + j];
+                }
+            }
+        } else {
+            self.y.copy_from_slice(x0);
+            for j in 0..n {
+                let xj = x0[j];
+                let d0 = sqrt_eps * xj.abs().max(typ[j]);
+                let mut xp = xj + d0;
+                if xp == xj {
+                    // perturbation below the resolution of x_j
+                    xp = xj + (xj.abs() * f64::EPSILON * 16.0).max(f64::MIN_POSITIVE * 1e10);
+                }
+                let d = xp - xj;
+                self.y[j] = xp;
+                sys.rhs(t, &self.y, &mut self.f);
+                stats.rhs_evals += 1;
+                self.y[j] = xj;
+                let inv = 1.0 / d;
+                let col = self.jac.column_mut(j);
+                for (c, (fi, f0i)) in col.into_iter().zip(self.f.iter().zip(f0)) {
+                    *c = (fi - f0i) * inv;
+                }
+            }
+        }
+        if sys.is_autonomous() {
+            self.dfdt.fill(0.0);
+        } else {
+            let dt0 = sqrt_eps * t.abs().max(1.0);
+            let dt = (t + dt0) - t;
+            sys.rhs(t + dt, x0, &mut self.f);
+            stats.rhs_evals += 1;
+            let inv = 1.0 / dt;
+            for ((d, fi), f0i) in self.dfdt.iter_mut().zip(&self.f).zip(f0) {
+                *d = (fi - f0i) * inv;
+            }
+        }
+        if self
+            .jac
+            .iter()
+            .chain(self.dfdt.iter())
+            .any(|v| !v.is_finite())
+        {
+            self.jac_valid = false;
+            return Err(SolverError::NonFinite { t });
+        }
+        self.jac_valid = true;
+        self.jac_fresh = true;
+        self.jac_age = 0;
+        self.lu_h = f64::NAN;
+        Ok(())
+    }
+
+    /// Factor `I/(h gamma) - W` unless it is already factored for this `h`
+    /// up to a relative [`LU_REUSE_RTOL`]: using `I/(h' gamma) - W` in a step
+    /// of size `h` is the same W-method with
+    /// `W' = W + (1/(h' gamma) - 1/(h gamma)) I`, so the order is unaffected.
+    /// This avoids re-factoring for steps that differ from `h` only by the
+    /// rounding of `t` (fixed-step grid, landing on `t_end`).
+    fn ensure_lu(&mut self, h: f64, stats: &mut Stats) -> Result<(), Singular> {
+        if (h - self.lu_h).abs() <= LU_REUSE_RTOL * self.lu_h {
+            return Ok(());
+        }
+        self.lu_h = f64::NAN;
+        let n = self.n;
+        let diag = 1.0 / (h * self.tab.gamma);
+        self.lu.a.copy_from(&self.jac);
+        {
+            let a = self.lu.a.as_mut_slice();
+            for v in a.iter_mut() {
+                *v = -*v;
+            }
+            for i in 0..n {
+                a[i + i * n] += diag;
+            }
+        }
+        stats.lu_factorizations += 1;
+        self.lu.factor()?;
+        self.lu_h = h;
+        Ok(())
+    }
+
+    /// One step of size `h` from `(t, x0)` with `f0 = f(t, x0)`; writes the
+    /// order-3 solution to `out` and the embedded error estimate to `err`.
+    /// The Jacobian must be valid.
+    #[allow(clippy::too_many_arguments)]
+    pub(crate) fn step<S: OdeSystem + ?Sized>(
+        &mut self,
+        sys: &mut S,
+        t: f64,
+        h: f64,
+        x0: &[f64],
+        f0: &[f64],
+        out: &mut [f64],
+        err: &mut [f64],
+        stats: &mut Stats,
+    ) -> Result<(), StepFail> {
+        debug_assert_eq!(self.lu.dim(), self.n);
+        self.ensure_lu(h, stats)?;
+        let n = self.n;
+        let inv_h = 1.0 / h;
+        for i in 0..STAGES {
+            let (done, rest) = self.u.split_at_mut(i * n);
+            if i == 0 {
+                self.f.copy_from_slice(f0);
+            } else {
+                self.y.copy_from_slice(x0);
+                for j in 0..i {
+                    let a = self.tab.a[i][j];
+                    if a != 0.0 {
+                        let uj = &done[j * n..(j + 1) * n];
+                        for (yk, uk) in self.y.iter_mut().zip(uj) {
+                            *yk += a * uk;
+                        }
+                    }
+                }
+                sys.rhs(t + self.tab.alpha_sum[i] * h, &self.y, &mut self.f);
+                stats.rhs_evals += 1;
+                if self.f.iter().any(|v| !v.is_finite()) {
+                    return Err(StepFail::NonFinite);
+                }
+            }
+            for j in 0..i {
+                let c = self.tab.c[i][j] * inv_h;
+                let uj = &done[j * n..(j + 1) * n];
+                for (fk, uk) in self.f.iter_mut().zip(uj) {
+                    *fk += c * uk;
+                }
+            }
+            let gh = self.tab.gamma_sum[i] * h;
+            if gh != 0.0 {
+                for (fk, dk) in self.f.iter_mut().zip(&self.dfdt) {
+                    *fk += gh * dk;
+                }
+            }
+            self.lu.solve(&mut self.f);
+            rest[..n].copy_from_slice(&self.f);
+        }
+        out.copy_from_slice(x0);
+        err.fill(0.0);
+        for i in 0..STAGES {
+            let m = self.tab.m[i];
+            let e = self.tab.e[i];
+            let ui = &self.u[i * n..(i + 1) * n];
+            for k in 0..n {
+                out[k] += m * ui[k];
+                err[k] += e * ui[k];
+            }
+        }
+        if out.iter().any(|v| !v.is_finite()) {
+            return Err(StepFail::NonFinite);
+        }
+        Ok(())
+    }
+}

@@ -1,0 +1,129 @@
+"""The main job: simulate the packed DctPlant.fmu for the reference scenarios and write
+CSV logs and PNG plots under out/.
+
+Scenarios so far (the gearbox is in neutral until the mechanics land):
+  1. engine run-up: free engine in neutral, throttle blips from idle;
+  2. neutral coast-down from 100 km/h, compared with the closed form of plant-model §10 #9.
+"""
+
+from __future__ import annotations
+
+import csv
+import math
+import sys
+from pathlib import Path
+
+import matplotlib
+
+matplotlib.use("Agg")
+import matplotlib.pyplot as plt  # noqa: E402
+import numpy as np  # noqa: E402
+
+sys.path.insert(0, str(Path(__file__).resolve().parent))
+from dctsim import DEG, KMH, Sim  # noqa: E402
+
+OUT = Path(__file__).resolve().parent.parent / "out"
+
+
+def write_csv(path: Path, res: dict) -> None:
+    names = list(res)
+    with path.open("w", newline="") as f:
+        w = csv.writer(f)
+        w.writerow(names)
+        for row in zip(*(res[n] for n in names)):
+            w.writerow([repr(float(x)) for x in row])
+
+
+def engine_runup() -> dict:
+    names = ("eng_throttle", "eng_speed_rpm", "eng_p_man", "eng_torque_brake",
+             "eng_torque_ind", "eng_torque_fricpump", "eng_mdot_air_th", "eng_mdot_air_cyl",
+             "eng_lambda", "eng_m_fuel_film", "hyd_p_line", "hyd_T_pump", "eng_running")
+    schedule = [(0.0, 1.5), (1.0, 6.0), (2.5, 1.5), (4.5, 12.0), (5.3, 1.5)]  # s, deg
+
+    def throttle(sim):
+        cmd = [deg for (ts, deg) in schedule if ts <= sim.t + 1e-12][-1]
+        sim.set(eng_throttle_cmd=cmd * DEG)
+
+    with Sim(start_values={"eng_spark_mode": 1, "eng_spark_reserve": 10.0}) as sim:
+        return sim.run(8.0, record=names, control=throttle)
+
+
+def coast_down() -> dict:
+    names = ("veh_v", "veh_x", "veh_a", "veh_kappa", "veh_F_x", "veh_F_aero", "veh_F_roll",
+             "dct_w_wheel", "dct_T_halfshaft", "E_aero", "E_roll", "E_mech_stored")
+    v0 = 100 * KMH
+    with Sim(start_values={"init_mode": 1, "init_gear": 0, "init_speed": v0}) as sim:
+        return sim.run(60.0, record=names)
+
+
+def coast_closed_form(t: np.ndarray, v0: float) -> np.ndarray:
+    m_eff = 1500.0 + (2.4 + 2.6 + 0.15) / 0.31**2
+    f0, c_a = 0.011 * 1500.0 * 9.81, 0.5 * 1.2 * 0.32 * 2.22
+    k = math.sqrt(f0 / c_a)
+    return k * np.tan(math.atan(v0 / k) - t * math.sqrt(f0 * c_a) / m_eff)
+
+
+def plot_runup(res: dict, path: Path) -> None:
+    t = res["time"]
+    fig, ax = plt.subplots(4, 1, figsize=(9, 10), sharex=True)
+    ax[0].plot(t, res["eng_throttle"] / DEG)
+    ax[0].set_ylabel("throttle [deg]")
+    ax[1].plot(t, res["eng_speed_rpm"])
+    ax[1].set_ylabel("engine speed [rpm]")
+    ax[2].plot(t, res["eng_p_man"] / 1e5)
+    ax[2].set_ylabel("manifold pressure [bar]")
+    ax[3].plot(t, res["eng_torque_brake"], label="brake T_e")
+    ax[3].plot(t, res["eng_torque_ind"], label="indicated")
+    ax[3].plot(t, res["eng_torque_fricpump"], label="friction + pumping")
+    ax[3].set_ylabel("torque [N.m]")
+    ax[3].legend()
+    ax[-1].set_xlabel("time [s]")
+    fig.suptitle("DctPlant: engine run-up in neutral")
+    fig.tight_layout()
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+
+
+def plot_coast(res: dict, path: Path) -> None:
+    t = res["time"]
+    fig, ax = plt.subplots(3, 1, figsize=(9, 8), sharex=True)
+    ax[0].plot(t, res["veh_v"] / KMH, label="DctPlant")
+    ax[0].plot(t, coast_closed_form(t, 100 * KMH) / KMH, "--", label="closed form (§10 #9)")
+    ax[0].set_ylabel("speed [km/h]")
+    ax[0].legend()
+    ax[1].plot(t, res["veh_F_aero"], label="aero")
+    ax[1].plot(t, res["veh_F_roll"], label="rolling")
+    ax[1].plot(t, -res["veh_F_x"], label="-tyre force")
+    ax[1].set_ylabel("force [N]")
+    ax[1].legend()
+    ax[2].plot(t, res["E_mech_stored"] / 1e3, label="stored")
+    ax[2].plot(t, (res["E_aero"] + res["E_roll"]) / 1e3, label="aero + rolling losses")
+    ax[2].set_ylabel("energy [kJ]")
+    ax[2].legend()
+    ax[-1].set_xlabel("time [s]")
+    fig.suptitle("DctPlant: coast-down in neutral from 100 km/h")
+    fig.tight_layout()
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+
+
+def main() -> int:
+    OUT.mkdir(exist_ok=True)
+    runup = engine_runup()
+    write_csv(OUT / "engine_runup.csv", runup)
+    plot_runup(runup, OUT / "engine_runup.png")
+    coast = coast_down()
+    write_csv(OUT / "coast_down.csv", coast)
+    plot_coast(coast, OUT / "coast_down.png")
+    v_ref = coast_closed_form(coast["time"], 100 * KMH)
+    err = np.abs(coast["veh_v"] - v_ref).max() / (100 * KMH)
+    print(f"engine run-up: peak {runup['eng_speed_rpm'].max():.0f} rpm, "
+          f"idle {runup['eng_speed_rpm'][-1]:.0f} rpm")
+    print(f"coast-down: v(60 s) = {coast['veh_v'][-1] / KMH:.2f} km/h, "
+          f"max deviation from closed form {100 * err:.3f} percent of v0")
+    print(f"results written to {OUT}")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
