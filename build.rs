@@ -89,7 +89,11 @@ fn main() {
                 *id != g.model_identifier,
                 "two models with modelIdentifier {id}"
             );
-            assert!(*guid != g.guid, "models {id} and {} share a GUID", g.model_identifier);
+            assert!(
+                *guid != g.guid,
+                "models {id} and {} share a GUID",
+                g.model_identifier
+            );
         }
         seen.push((g.model_identifier.clone(), g.guid.clone()));
         let rs = out_dir.join(format!("{}_vars.rs", g.model_identifier));

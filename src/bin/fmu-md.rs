@@ -26,7 +26,8 @@ fn main() -> ExitCode {
             )
         })
     };
-    let out: Result<String, String> = match args.iter().map(String::as_str).collect::<Vec<_>>()[..] {
+    let out: Result<String, String> = match args.iter().map(String::as_str).collect::<Vec<_>>()[..]
+    {
         ["--list"] => Ok(models::MODELS
             .iter()
             .map(|m| format!("{}\n", m.model_identifier))
@@ -39,7 +40,11 @@ fn main() -> ExitCode {
     match out {
         Ok(text) => {
             let mut stdout = std::io::stdout().lock();
-            if stdout.write_all(text.as_bytes()).and_then(|()| stdout.flush()).is_err() {
+            if stdout
+                .write_all(text.as_bytes())
+                .and_then(|()| stdout.flush())
+                .is_err()
+            {
                 return ExitCode::FAILURE;
             }
             ExitCode::SUCCESS

@@ -62,8 +62,7 @@ pub const LOG_CATEGORIES: &[(&str, &str)] = &[
 
 /// UUID namespace of the GUIDs (the RFC 4122 URL namespace).
 const UUID_NAMESPACE_URL: [u8; 16] = [
-    0x6b, 0xa7, 0xb8, 0x11, 0x9d, 0xad, 0x11, 0xd1, 0x80, 0xb4, 0x00, 0xc0, 0x4f, 0xd4, 0x30,
-    0xc8,
+    0x6b, 0xa7, 0xb8, 0x11, 0x9d, 0xad, 0x11, 0xd1, 0x80, 0xb4, 0x00, 0xc0, 0x4f, 0xd4, 0x30, 0xc8,
 ];
 
 // ------------------------------------------------------------------------------------
@@ -73,7 +72,13 @@ const UUID_NAMESPACE_URL: [u8; 16] = [
 /// SHA-1 digest of `data`.
 #[allow(clippy::indexing_slicing)] // fixed-size arrays with loop-bounded indices
 pub fn sha1(data: &[u8]) -> [u8; 20] {
-    let mut h: [u32; 5] = [0x6745_2301, 0xEFCD_AB89, 0x98BA_DCFE, 0x1032_5476, 0xC3D2_E1F0];
+    let mut h: [u32; 5] = [
+        0x6745_2301,
+        0xEFCD_AB89,
+        0x98BA_DCFE,
+        0x1032_5476,
+        0xC3D2_E1F0,
+    ];
     let mut msg = data.to_vec();
     let bit_len = (data.len() as u64).wrapping_mul(8);
     msg.push(0x80);
@@ -407,7 +412,9 @@ pub fn parse_units(units_json: &str) -> Result<Vec<Unit>, String> {
     for u in list {
         let name = json_str(u, "name").map_err(|e| format!("units.json: {e}"))?;
         if name.is_empty() || !names.insert(name.clone()) {
-            return Err(format!("units.json: empty or duplicate unit name \"{name}\""));
+            return Err(format!(
+                "units.json: empty or duplicate unit name \"{name}\""
+            ));
         }
         let base_v = u
             .get("base")
@@ -447,7 +454,9 @@ pub fn parse_units(units_json: &str) -> Result<Vec<Unit>, String> {
                 let dn = json_str(du, "name")
                     .map_err(|e| format!("units.json: unit \"{name}\" display unit: {e}"))?;
                 if !du_names.insert(dn.clone()) {
-                    return Err(format!("units.json: unit \"{name}\": duplicate display unit {dn}"));
+                    return Err(format!(
+                        "units.json: unit \"{name}\": duplicate display unit {dn}"
+                    ));
                 }
                 let f = du.get("factor").and_then(num_f64).unwrap_or(1.0);
                 let o = du.get("offset").and_then(num_f64).unwrap_or(0.0);
@@ -464,7 +473,8 @@ pub fn parse_units(units_json: &str) -> Result<Vec<Unit>, String> {
         let simple_type = match u.get("type") {
             None => None,
             Some(t) => Some((
-                json_str(t, "name").map_err(|e| format!("units.json: unit \"{name}\" type: {e}"))?,
+                json_str(t, "name")
+                    .map_err(|e| format!("units.json: unit \"{name}\" type: {e}"))?,
                 json_str(t, "quantity")
                     .map_err(|e| format!("units.json: unit \"{name}\" type: {e}"))?,
             )),
@@ -571,12 +581,7 @@ fn val_f64(v: Val) -> f64 {
 
 /// Checks the (causality, variability, initial) combination (MD-10) and returns the
 /// effective `initial`.
-fn effective_initial(
-    ty: Ty,
-    c: Caus,
-    v: Vari,
-    init: Option<Init>,
-) -> Result<Option<Init>, String> {
+fn effective_initial(ty: Ty, c: Caus, v: Vari, init: Option<Init>) -> Result<Option<Init>, String> {
     use Caus::*;
     use Init::*;
     use Vari::*;
@@ -587,7 +592,9 @@ fn effective_initial(
     match c {
         Independent => {
             if v != Continuous || init.is_some() || ty != Ty::Real {
-                return Err("the independent variable must be Real, continuous, without initial".into());
+                return Err(
+                    "the independent variable must be Real, continuous, without initial".into(),
+                );
             }
             Ok(None)
         }
@@ -646,11 +653,16 @@ pub fn parse_rows(vars_text: &str, extra: &str, units: &[Unit]) -> Result<Vec<Ro
         }
         let cols: Vec<&str> = t.splitn(12, '|').map(str::trim).collect();
         let [vr, name, ty, caus, vari, init, unit, du, start, min, max, desc] = cols[..] else {
-            return Err(at(format!("expected 12 '|'-separated columns, found {}", cols.len())));
+            return Err(at(format!(
+                "expected 12 '|'-separated columns, found {}",
+                cols.len()
+            )));
         };
-        let vr: u32 = vr
-            .parse()
-            .map_err(|_| at(format!("value reference \"{vr}\" is not an unsigned 32-bit integer")))?;
+        let vr: u32 = vr.parse().map_err(|_| {
+            at(format!(
+                "value reference \"{vr}\" is not an unsigned 32-bit integer"
+            ))
+        })?;
         if !is_identifier(name) {
             return Err(at(format!(
                 "name \"{name}\" does not match [A-Za-z][A-Za-z0-9_]* (flat naming, MD-02)"
@@ -696,8 +708,7 @@ pub fn parse_rows(vars_text: &str, extra: &str, units: &[Unit]) -> Result<Vec<Ro
         }
         if let Some(s) = start {
             let s = val_f64(s);
-            if min_v.is_some_and(|lo| s < val_f64(lo)) || max_v.is_some_and(|hi| s > val_f64(hi))
-            {
+            if min_v.is_some_and(|lo| s < val_f64(lo)) || max_v.is_some_and(|hi| s > val_f64(hi)) {
                 return Err(at(format!("{name}: start outside [min, max]")));
             }
         }
@@ -705,10 +716,11 @@ pub fn parse_rows(vars_text: &str, extra: &str, units: &[Unit]) -> Result<Vec<Ro
             if ty != Ty::Real {
                 return Err(at(format!("{name}: only Real variables carry a unit")));
             }
-            let u = units
-                .iter()
-                .find(|u| u.name == unit)
-                .ok_or_else(|| at(format!("{name}: unit \"{unit}\" is not defined in units.json")))?;
+            let u = units.iter().find(|u| u.name == unit).ok_or_else(|| {
+                at(format!(
+                    "{name}: unit \"{unit}\" is not defined in units.json"
+                ))
+            })?;
             if !du.is_empty() && !u.display_units.iter().any(|d| d.name == du) {
                 return Err(at(format!(
                     "{name}: displayUnit \"{du}\" is not a display unit of \"{unit}\""
@@ -721,7 +733,9 @@ pub fn parse_rows(vars_text: &str, extra: &str, units: &[Unit]) -> Result<Vec<Ro
             return Err(at(format!("{name}: description is required (MD-10)")));
         }
         if causality == Caus::Independent && !rows.is_empty() {
-            return Err(at(format!("{name}: the independent variable must be the first row")));
+            return Err(at(format!(
+                "{name}: the independent variable must be the first row"
+            )));
         }
         let slot = match ty {
             Ty::Real => 0,
@@ -752,9 +766,16 @@ pub fn parse_rows(vars_text: &str, extra: &str, units: &[Unit]) -> Result<Vec<Ro
     }
     match rows.first() {
         Some(r) if r.causality == Caus::Independent && r.name == "time" => {}
-        _ => return Err("the first variable must be the independent variable `time` (MD-09)".into()),
+        _ => {
+            return Err("the first variable must be the independent variable `time` (MD-09)".into())
+        }
     }
-    if rows.iter().filter(|r| r.causality == Caus::Independent).count() != 1 {
+    if rows
+        .iter()
+        .filter(|r| r.causality == Caus::Independent)
+        .count()
+        != 1
+    {
         return Err("exactly one independent variable is required".into());
     }
     for u in units {
@@ -1032,11 +1053,11 @@ pub fn render_xml(
 }
 
 const RUST_KEYWORDS: &[&str] = &[
-    "as", "async", "await", "break", "const", "continue", "crate", "dyn", "else", "enum",
-    "extern", "false", "fn", "for", "gen", "if", "impl", "in", "let", "loop", "match", "mod",
-    "move", "mut", "pub", "ref", "return", "self", "Self", "static", "struct", "super", "trait",
-    "true", "type", "unsafe", "use", "where", "while", "abstract", "become", "box", "do",
-    "final", "macro", "override", "priv", "try", "typeof", "unsized", "virtual", "yield",
+    "as", "async", "await", "break", "const", "continue", "crate", "dyn", "else", "enum", "extern",
+    "false", "fn", "for", "gen", "if", "impl", "in", "let", "loop", "match", "mod", "move", "mut",
+    "pub", "ref", "return", "self", "Self", "static", "struct", "super", "trait", "true", "type",
+    "unsafe", "use", "where", "while", "abstract", "become", "box", "do", "final", "macro",
+    "override", "priv", "try", "typeof", "unsized", "virtual", "yield",
 ];
 
 fn rust_ident(name: &str) -> String {
@@ -1089,6 +1110,10 @@ pub fn render_rust(h: &Header, rows: &[Row], guid: &str, xml: &str) -> String {
         rust_f64(h.step_size)
     );
     let _ = writeln!(s, "pub const MODEL_DESCRIPTION_XML: &str = {xml:?};\n");
+    let _ = writeln!(
+        s,
+        "#[allow(clippy::approx_constant, clippy::excessive_precision, clippy::unreadable_literal)]"
+    );
     let _ = writeln!(s, "pub static VARIABLES: [v::VarDef; N_VARIABLES] = [");
     for r in rows {
         let ty = match r.ty {
@@ -1153,14 +1178,25 @@ pub fn render_rust(h: &Header, rows: &[Row], guid: &str, xml: &str) -> String {
                 Ty::Boolean => "boolean",
             }
         );
-        let _ = writeln!(s, "#[allow(non_upper_case_globals, dead_code)]\npub mod {m} {{");
+        let _ = writeln!(
+            s,
+            "#[allow(non_upper_case_globals, dead_code)]\npub mod {m} {{"
+        );
         for r in rows.iter().filter(|r| r.ty == t) {
-            let _ = writeln!(s, "    pub const {}: usize = {};", rust_ident(&r.name), r.index);
+            let _ = writeln!(
+                s,
+                "    pub const {}: usize = {};",
+                rust_ident(&r.name),
+                r.index
+            );
         }
         let _ = writeln!(s, "}}\n");
     }
     let _ = writeln!(s, "/// Value references of all variables.");
-    let _ = writeln!(s, "#[allow(non_upper_case_globals, dead_code)]\npub mod vr {{");
+    let _ = writeln!(
+        s,
+        "#[allow(non_upper_case_globals, dead_code)]\npub mod vr {{"
+    );
     for r in rows {
         let _ = writeln!(s, "    pub const {}: u32 = {};", rust_ident(&r.name), r.vr);
     }
@@ -1227,7 +1263,12 @@ pub fn format_utc(epoch: i64) -> String {
 }
 
 #[cfg(test)]
-#[allow(clippy::unwrap_used, clippy::expect_used, clippy::indexing_slicing, clippy::panic)]
+#[allow(
+    clippy::unwrap_used,
+    clippy::expect_used,
+    clippy::indexing_slicing,
+    clippy::panic
+)]
 mod tests {
     use super::*;
 
@@ -1238,7 +1279,10 @@ mod tests {
     #[test]
     fn sha1_known_vectors() {
         assert_eq!(hex(&sha1(b"")), "da39a3ee5e6b4b0d3255bfef95601890afd80709");
-        assert_eq!(hex(&sha1(b"abc")), "a9993e364706816aba3e25717850c26c9cd0d89d");
+        assert_eq!(
+            hex(&sha1(b"abc")),
+            "a9993e364706816aba3e25717850c26c9cd0d89d"
+        );
         assert_eq!(
             hex(&sha1(
                 b"abcdbcdecdefdefgefghfghighijhijkijkljklmklmnlmnomnopnopq"
@@ -1344,17 +1388,25 @@ mod tests {
     fn generates_expected_structure() {
         let g = gen(VARS, "").unwrap();
         assert!(g.guid.starts_with('{') && g.guid.ends_with('}') && g.guid.len() == 38);
-        assert!(g.xml.starts_with("<?xml version=\"1.0\" encoding=\"UTF-8\"?>"));
+        assert!(g
+            .xml
+            .starts_with("<?xml version=\"1.0\" encoding=\"UTF-8\"?>"));
         assert!(g.xml.contains("<Unknown index=\"3\" dependencies=\"\"/>"));
         assert!(g.xml.contains("<Unknown index=\"4\" dependencies=\"\"/>"));
         assert!(g.xml.contains("    <InitialUnknowns>\n      <Unknown index=\"3\"/>\n      <Unknown index=\"4\"/>\n    </InitialUnknowns>"));
-        assert!(g.xml.contains("declaredType=\"AngularVelocity\" unit=\"rad/s\" displayUnit=\"rpm\""));
-        assert!(g.xml.contains("<DisplayUnit name=\"degC\" offset=\"-273.15\"/>"));
+        assert!(g
+            .xml
+            .contains("declaredType=\"AngularVelocity\" unit=\"rad/s\" displayUnit=\"rpm\""));
+        assert!(g
+            .xml
+            .contains("<DisplayUnit name=\"degC\" offset=\"-273.15\"/>"));
         assert!(g.rust.contains("pub const u: usize = 1;"));
         assert!(g.rust.contains("pub const p: usize = 1;"));
         assert!(g.rust.contains("pub const f: usize = 0;"));
         // time has no start, no initial
-        assert!(g.xml.contains("causality=\"independent\" variability=\"continuous\">\n      <Real unit=\"s\"/>"));
+        assert!(g.xml.contains(
+            "causality=\"independent\" variability=\"continuous\">\n      <Real unit=\"s\"/>"
+        ));
         for (name, _) in LOG_CATEGORIES {
             assert!(g.xml.contains(&format!("<Category name=\"{name}\"")));
         }
@@ -1383,34 +1435,83 @@ mod tests {
             VARS.replace("| 0 | -1 | 1 |", "| 0 | -1 | 2 |"),
             VARS.replace("5 | f", "6 | f"),
             VARS.replace("an output", "an Output"),
-            VARS.replace("| p    | Integer | parameter | fixed", "| p | Integer | parameter | tunable"),
+            VARS.replace(
+                "| p    | Integer | parameter | fixed",
+                "| p | Integer | parameter | tunable",
+            ),
         ];
         let mut seen = BTreeSet::new();
         seen.insert(a.guid.clone());
         for v in &variants {
             let g = gen(v, "").unwrap();
-            assert!(seen.insert(g.guid.clone()), "GUID did not change for a variant");
+            assert!(
+                seen.insert(g.guid.clone()),
+                "GUID did not change for a variant"
+            );
         }
-        let extra = gen(VARS, "99 | dbg | Integer | parameter | tunable | exact | | | 0 | | | test").unwrap();
+        let extra = gen(
+            VARS,
+            "99 | dbg | Integer | parameter | tunable | exact | | | 0 | | | test",
+        )
+        .unwrap();
         assert!(seen.insert(extra.guid));
     }
 
     #[test]
     fn table_errors_are_reported() {
         let cases: &[(&str, &str)] = &[
-            ("1 | u | Real | input | continuous | | rad/s | | | | | no start", "start value is required"),
-            ("1 | y | Real | output | continuous | | | | 1 | | | start on calculated", "no start value allowed"),
-            ("1 | 9x | Real | input | continuous | | | | 0 | | | bad name", "does not match"),
-            ("1 | u2 | Real | input | continuous | | furlong | | 0 | | | bad unit", "not defined"),
-            ("1 | u2 | Real | input | continuous | | rad/s | kmh | 0 | | | bad du", "not a display unit"),
-            ("1 | u2 | Real | input | continuous | | | | 5 | 0 | 1 | start out of range", "start outside"),
-            ("1 | u2 | Integer | input | continuous | | | | 0 | | | int cont", "only Real"),
-            ("1 | u2 | Real | parameter | continuous | exact | | | 0 | | | p cont", "illegal combination"),
-            ("1 | u2 | Real | input | continuous | exact | | | 0 | | | in init", "illegal combination"),
-            ("1 | u2 | Real | input | continuous | | | | 0 | 1 | 0 | min max", "min > max"),
-            ("1 | u2 | Boolean | input | discrete | | | | maybe | | | bool", "not a Boolean"),
-            ("1 | u2 | String | input | discrete | | | | x | | | str", "not supported"),
-            ("1 | u2 | Real | input | continuous | | | | 0 | | | ", "description is required"),
+            (
+                "1 | u | Real | input | continuous | | rad/s | | | | | no start",
+                "start value is required",
+            ),
+            (
+                "1 | y | Real | output | continuous | | | | 1 | | | start on calculated",
+                "no start value allowed",
+            ),
+            (
+                "1 | 9x | Real | input | continuous | | | | 0 | | | bad name",
+                "does not match",
+            ),
+            (
+                "1 | u2 | Real | input | continuous | | furlong | | 0 | | | bad unit",
+                "not defined",
+            ),
+            (
+                "1 | u2 | Real | input | continuous | | rad/s | kmh | 0 | | | bad du",
+                "not a display unit",
+            ),
+            (
+                "1 | u2 | Real | input | continuous | | | | 5 | 0 | 1 | start out of range",
+                "start outside",
+            ),
+            (
+                "1 | u2 | Integer | input | continuous | | | | 0 | | | int cont",
+                "only Real",
+            ),
+            (
+                "1 | u2 | Real | parameter | continuous | exact | | | 0 | | | p cont",
+                "illegal combination",
+            ),
+            (
+                "1 | u2 | Real | input | continuous | exact | | | 0 | | | in init",
+                "illegal combination",
+            ),
+            (
+                "1 | u2 | Real | input | continuous | | | | 0 | 1 | 0 | min max",
+                "min > max",
+            ),
+            (
+                "1 | u2 | Boolean | input | discrete | | | | maybe | | | bool",
+                "not a Boolean",
+            ),
+            (
+                "1 | u2 | String | input | discrete | | | | x | | | str",
+                "not supported",
+            ),
+            (
+                "1 | u2 | Real | input | continuous | | | | 0 | | | ",
+                "description is required",
+            ),
             ("1 | u2 | Real | input", "12"),
         ];
         let head = "0 | time | Real | independent | continuous | | s | | | | | Time\n";
@@ -1419,12 +1520,18 @@ mod tests {
             assert!(e.contains(needle), "{row}: {e}");
         }
         let dup = format!("{head}1 | a | Real | input | continuous | | | | 0 | | | a\n1 | b | Real | input | continuous | | | | 0 | | | b\n");
-        assert!(gen(&dup, "").unwrap_err().contains("duplicate value reference"));
-        let dupn = format!("{head}1 | a | Real | input | continuous | | | | 0 | | | a\n2 | a | Real | input | continuous | | | | 0 | | | b\n");
-        assert!(gen(&dupn, "").unwrap_err().contains("duplicate variable name"));
-        assert!(gen("1 | a | Real | input | continuous | | | | 0 | | | a\n", "")
+        assert!(gen(&dup, "")
             .unwrap_err()
-            .contains("first variable"));
+            .contains("duplicate value reference"));
+        let dupn = format!("{head}1 | a | Real | input | continuous | | | | 0 | | | a\n2 | a | Real | input | continuous | | | | 0 | | | b\n");
+        assert!(gen(&dupn, "")
+            .unwrap_err()
+            .contains("duplicate variable name"));
+        assert!(
+            gen("1 | a | Real | input | continuous | | | | 0 | | | a\n", "")
+                .unwrap_err()
+                .contains("first variable")
+        );
     }
 
     #[test]

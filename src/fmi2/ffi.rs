@@ -127,7 +127,9 @@ unsafe fn read_cstr<'a>(p: *const c_char) -> Result<&'a str, String> {
         n += 1;
     }
     if n == MAX_CSTR {
-        return Err(format!("string longer than {MAX_CSTR} bytes or not NUL-terminated"));
+        return Err(format!(
+            "string longer than {MAX_CSTR} bytes or not NUL-terminated"
+        ));
     }
     // SAFETY: n bytes before the NUL are readable.
     let bytes = unsafe { std::slice::from_raw_parts(p.cast::<u8>(), n) };
@@ -315,9 +317,7 @@ pub unsafe fn instantiate_from(
             .iter()
             .copied()
             .find(|m| m.guid == guid)
-            .ok_or_else(|| {
-                format!("fmuGUID mismatch: received {guid}, expected {expected}")
-            })?;
+            .ok_or_else(|| format!("fmuGUID mismatch: received {guid}, expected {expected}"))?;
         // INST-06, RES-01/02: this layer only decodes; the model decides what it needs.
         let resource_dir: Option<PathBuf> = if fmuResourceLocation.is_null() {
             None
@@ -449,7 +449,9 @@ pub unsafe extern "C" fn fmi2SetupExperiment(
                 (stopTimeDefined != 0).then_some(stopTime),
             )
         },
-        |_| format!("fmi2SetupExperiment(toleranceDefined={toleranceDefined}, tolerance={tolerance}, startTime={startTime}, stopTimeDefined={stopTimeDefined}, stopTime={stopTime})"),
+        |_| {
+            format!("fmi2SetupExperiment(toleranceDefined={toleranceDefined}, tolerance={tolerance}, startTime={startTime}, stopTimeDefined={stopTimeDefined}, stopTime={stopTime})")
+        },
     )
 }
 
@@ -816,7 +818,8 @@ pub unsafe extern "C" fn fmi2SerializeFMUstate(
                 )));
             }
             // SAFETY: host buffer of at least `size` >= bytes.len() bytes.
-            let out = unsafe { out_slice(serializedState.cast::<u8>(), bytes.len(), "serializedState") }?;
+            let out =
+                unsafe { out_slice(serializedState.cast::<u8>(), bytes.len(), "serializedState") }?;
             out.copy_from_slice(&bytes);
             Ok(Status::Ok)
         },
@@ -939,7 +942,9 @@ pub unsafe extern "C" fn fmi2DoStep(
         c,
         Func::DoStep,
         |inst| inst.do_step(currentCommunicationPoint, communicationStepSize),
-        |_| format!("fmi2DoStep(currentCommunicationPoint={currentCommunicationPoint}, communicationStepSize={communicationStepSize}, noSetFMUStatePriorToCurrentPoint={noSetFMUStatePriorToCurrentPoint})"),
+        |_| {
+            format!("fmi2DoStep(currentCommunicationPoint={currentCommunicationPoint}, communicationStepSize={communicationStepSize}, noSetFMUStatePriorToCurrentPoint={noSetFMUStatePriorToCurrentPoint})")
+        },
     );
     // STEP-10: stepFinished once, right before returning, with the returned status.
     if let Some(p) = registry::instance(c) {

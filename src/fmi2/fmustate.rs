@@ -222,10 +222,7 @@ fn count(r: &mut StateReader<'_>, expected: usize, what: &str) -> Result<usize, 
     Ok(n)
 }
 
-fn parse_payload(
-    info: &ModelInfo,
-    r: &mut StateReader<'_>,
-) -> Result<(Sim, Vec<u8>), String> {
+fn parse_payload(info: &ModelInfo, r: &mut StateReader<'_>) -> Result<(Sim, Vec<u8>), String> {
     let mode_code = r.u8()?;
     let mode = State::from_u8(mode_code)
         .ok_or_else(|| format!("serialized state: invalid mode {mode_code}"))?;
@@ -261,7 +258,9 @@ fn parse_payload(
     }
     let nw = r.u32()? as usize;
     if nw > MAX_TRACKED_WARNINGS {
-        return Err(format!("serialized state: {nw} warning entries (at most {MAX_TRACKED_WARNINGS})"));
+        return Err(format!(
+            "serialized state: {nw} warning entries (at most {MAX_TRACKED_WARNINGS})"
+        ));
     }
     let mut warn_counts = BTreeMap::new();
     for _ in 0..nw {
@@ -291,11 +290,7 @@ fn parse_payload(
     }
     let sim = Sim {
         mode,
-        store: VarStore {
-            real,
-            int,
-            boolean,
-        },
+        store: VarStore { real, int, boolean },
         time,
         start_time,
         stop_time: (flags & 4 != 0).then_some(stop),
@@ -377,7 +372,9 @@ impl Instance {
         self.model.save_state(&mut backup);
         let mut r = StateReader::new(&st.model);
         if let Err(e) = self.model.load_state(&mut r) {
-            return Err(Fail::Error(format!("the model rejected the FMU state: {e}")));
+            return Err(Fail::Error(format!(
+                "the model rejected the FMU state: {e}"
+            )));
         }
         if r.remaining() != 0 {
             let left = r.remaining();
@@ -496,7 +493,10 @@ mod tests {
     fn every_truncation_is_rejected() {
         let bytes = sample_state().serialize();
         for n in 0..bytes.len() {
-            assert!(FmuState::deserialize(probe_info(), &bytes[..n]).is_err(), "len {n}");
+            assert!(
+                FmuState::deserialize(probe_info(), &bytes[..n]).is_err(),
+                "len {n}"
+            );
         }
         let mut longer = bytes.clone();
         longer.push(0);

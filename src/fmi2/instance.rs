@@ -273,7 +273,11 @@ impl Instance {
             match body(self) {
                 Ok(s) => s,
                 Err(Fail::Error(msg)) => {
-                    self.emit(Status::Error, func.name(), &format!("{msg} (state {state})"));
+                    self.emit(
+                        Status::Error,
+                        func.name(),
+                        &format!("{msg} (state {state})"),
+                    );
                     self.sim.mode = State::Error;
                     Status::Error
                 }
@@ -330,10 +334,7 @@ impl Instance {
     /// Sets the instance time and the store slot of the independent variable.
     pub fn set_time(&mut self, t: f64) {
         self.sim.time = t;
-        if let Some(slot) = self
-            .time_index
-            .and_then(|i| self.sim.store.real.get_mut(i))
-        {
+        if let Some(slot) = self.time_index.and_then(|i| self.sim.store.real.get_mut(i)) {
             *slot = t;
         }
     }
@@ -343,7 +344,10 @@ impl Instance {
         for vr in vrs {
             let (_, v) = self.resolve(*vr, K::TY)?;
             if K::get(self, v).is_none() {
-                return Err(Fail::Error(format!("internal: no store slot for {}", v.name)));
+                return Err(Fail::Error(format!(
+                    "internal: no store slot for {}",
+                    v.name
+                )));
             }
         }
         for (vr, o) in vrs.iter().zip(out.iter_mut()) {
@@ -380,7 +384,10 @@ impl Instance {
                 Ok(_) => {}
             }
             if K::slot_missing(&self.sim.store, v) {
-                return Err(Fail::Error(format!("internal: no store slot for {}", v.name)));
+                return Err(Fail::Error(format!(
+                    "internal: no store slot for {}",
+                    v.name
+                )));
             }
         }
         let mut warn = String::new();
@@ -429,9 +436,7 @@ impl Instance {
     ) -> CallResult {
         if let Some(t) = tolerance {
             if !(t.is_finite() && t > 0.0) {
-                return Err(Fail::Error(format!(
-                    "tolerance {t} must be finite and > 0"
-                )));
+                return Err(Fail::Error(format!("tolerance {t} must be finite and > 0")));
             }
         }
         if !start.is_finite() {
@@ -572,8 +577,7 @@ impl Instance {
             }
             Ok(StepEnd::Terminate { t_reached }) => {
                 let tol = time_tolerance(t_end);
-                if !(t_reached.is_finite() && t_reached >= tc - tol && t_reached <= t_end + tol)
-                {
+                if !(t_reached.is_finite() && t_reached >= tc - tol && t_reached <= t_end + tol) {
                     self.set_time(tc);
                     return Err(Fail::Error(format!(
                         "model requested termination at t = {t_reached}, outside the step [{tc}, {t_end}]"

@@ -232,7 +232,11 @@ mod tests {
         ] {
             assert!(off.is_enabled(c));
         }
-        for c in [Category::Events, Category::StatusDiscard, Category::FmiCalls] {
+        for c in [
+            Category::Events,
+            Category::StatusDiscard,
+            Category::FmiCalls,
+        ] {
             assert!(!off.is_enabled(c));
         }
         let on = LogConfig::new(true);

@@ -299,9 +299,9 @@ pub fn settable(v: &VarDef, s: State) -> Result<(), String> {
         {
             Ok(())
         }
-        State::StepComplete if v.causality == Causality::Parameter => Err(
-            "fixed parameters are settable only before fmi2ExitInitializationMode".into(),
-        ),
+        State::StepComplete if v.causality == Causality::Parameter => {
+            Err("fixed parameters are settable only before fmi2ExitInitializationMode".into())
+        }
         _ => Err(format!(
             "a {:?} variable with variability {:?} and initial {:?} is not settable in state {s}",
             v.causality, v.variability, v.initial
@@ -320,9 +320,18 @@ mod tests {
     const TABLE: &[(Func, [bool; 6])] = &[
         (Func::SetDebugLogging, [true, true, true, true, true, true]),
         (Func::FreeInstance, [true, true, true, true, true, true]),
-        (Func::SetupExperiment, [true, false, false, false, false, false]),
-        (Func::EnterInitializationMode, [true, false, false, false, false, false]),
-        (Func::ExitInitializationMode, [false, true, false, false, false, false]),
+        (
+            Func::SetupExperiment,
+            [true, false, false, false, false, false],
+        ),
+        (
+            Func::EnterInitializationMode,
+            [true, false, false, false, false, false],
+        ),
+        (
+            Func::ExitInitializationMode,
+            [false, true, false, false, false, false],
+        ),
         (Func::Terminate, [false, false, true, true, false, false]),
         (Func::Reset, [true, true, true, true, true, true]),
         (Func::GetReal, [false, true, true, true, true, true]),
@@ -336,19 +345,46 @@ mod tests {
         (Func::GetFMUstate, [true, true, true, true, true, true]),
         (Func::SetFMUstate, [true, true, true, true, true, true]),
         (Func::FreeFMUstate, [true, true, true, true, true, true]),
-        (Func::SerializedFMUstateSize, [true, true, true, true, true, true]),
-        (Func::SerializeFMUstate, [true, true, true, true, true, true]),
-        (Func::DeSerializeFMUstate, [true, true, true, true, true, true]),
-        (Func::GetDirectionalDerivative, [false, true, true, true, true, true]),
-        (Func::SetRealInputDerivatives, [true, true, true, false, false, false]),
-        (Func::GetRealOutputDerivatives, [false, false, true, true, true, true]),
+        (
+            Func::SerializedFMUstateSize,
+            [true, true, true, true, true, true],
+        ),
+        (
+            Func::SerializeFMUstate,
+            [true, true, true, true, true, true],
+        ),
+        (
+            Func::DeSerializeFMUstate,
+            [true, true, true, true, true, true],
+        ),
+        (
+            Func::GetDirectionalDerivative,
+            [false, true, true, true, true, true],
+        ),
+        (
+            Func::SetRealInputDerivatives,
+            [true, true, true, false, false, false],
+        ),
+        (
+            Func::GetRealOutputDerivatives,
+            [false, false, true, true, true, true],
+        ),
         (Func::DoStep, [false, false, true, false, false, false]),
         (Func::CancelStep, [false, false, false, false, false, false]),
         (Func::GetStatus, [false, false, true, true, true, false]),
         (Func::GetRealStatus, [false, false, true, true, true, false]),
-        (Func::GetIntegerStatus, [false, false, true, true, true, false]),
-        (Func::GetBooleanStatus, [false, false, true, true, true, false]),
-        (Func::GetStringStatus, [false, false, true, true, true, false]),
+        (
+            Func::GetIntegerStatus,
+            [false, false, true, true, true, false],
+        ),
+        (
+            Func::GetBooleanStatus,
+            [false, false, true, true, true, false],
+        ),
+        (
+            Func::GetStringStatus,
+            [false, false, true, true, true, false],
+        ),
     ];
 
     #[test]

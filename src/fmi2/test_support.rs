@@ -9,14 +9,15 @@
 )]
 
 use super::model::{
-    InstantiateContext, Model, ModelError, ModelInfo, ModelLog, StateReader, StateWriter,
-    StepEnd, VarStore,
+    InstantiateContext, Model, ModelError, ModelInfo, ModelLog, StateReader, StateWriter, StepEnd,
+    VarStore,
 };
 use super::types::*;
 use super::vars::{Causality, Initial, Start, VarDef, VarType, Variability};
 use std::ffi::{c_char, c_void, CStr};
 use std::sync::Mutex;
 
+#[allow(clippy::too_many_arguments)]
 const fn var(
     name: &'static str,
     vr: u32,
@@ -61,6 +62,7 @@ use Initial as I;
 use VarType as T;
 use Variability as V;
 
+#[rustfmt::skip]
 pub static PROBE_VARS: [VarDef; 9] = [
     var("time", vr::TIME, T::Real, 0, C::Independent, V::Continuous, I::None, Start::None, None, None),
     var("u", vr::U, T::Real, 1, C::Input, V::Continuous, I::None, Start::Real(0.0), Some(-1.0), Some(1.0)),
@@ -91,7 +93,9 @@ impl Model for Probe {
         log: &mut ModelLog,
     ) -> Result<(), ModelError> {
         if v.int[1] == 3 {
-            return Err(ModelError("initialization failure requested (mode = 3)".into()));
+            return Err(ModelError(
+                "initialization failure requested (mode = 3)".into(),
+            ));
         }
         if v.int[1] == 4 {
             log.warn("init warning requested (mode = 4)");
@@ -272,17 +276,16 @@ unsafe extern "C" fn capture_step_finished(env: fmi2ComponentEnvironment, status
     cap.finished.lock().unwrap().push(status);
 }
 
-type PlainLogger = unsafe extern "C" fn(
-    fmi2ComponentEnvironment,
-    fmi2String,
-    Status,
-    fmi2String,
-    fmi2String,
-);
+type PlainLogger =
+    unsafe extern "C" fn(fmi2ComponentEnvironment, fmi2String, Status, fmi2String, fmi2String);
 
 /// Callbacks that record into `cap`. The non-variadic Rust function is passed as the
 /// variadic logger type, as C hosts (and ctypes) do; the FMU never passes variadic args.
-pub fn callbacks(cap: &Capture, with_logger: bool, with_step_finished: bool) -> fmi2CallbackFunctions {
+pub fn callbacks(
+    cap: &Capture,
+    with_logger: bool,
+    with_step_finished: bool,
+) -> fmi2CallbackFunctions {
     let logger: fmi2CallbackLogger =
         unsafe { std::mem::transmute::<PlainLogger, fmi2CallbackLogger>(capture_logger) };
     fmi2CallbackFunctions {

@@ -9,7 +9,9 @@
 
 use super::ffi::*;
 use super::registry;
-use super::test_support::{callbacks, vr, Capture, Line, FAILING_GUID, PROBE2_GUID, PROBE_GUID, TEST_MODELS};
+use super::test_support::{
+    callbacks, vr, Capture, Line, FAILING_GUID, PROBE2_GUID, PROBE_GUID, TEST_MODELS,
+};
 use super::types::*;
 use std::ffi::{c_void, CString};
 use std::ptr::{null, null_mut};
@@ -71,7 +73,14 @@ impl H {
     fn init(&self, stop: Option<f64>) {
         unsafe {
             assert_eq!(
-                fmi2SetupExperiment(self.c, 0, 0.0, 0.0, i32::from(stop.is_some()), stop.unwrap_or(0.0)),
+                fmi2SetupExperiment(
+                    self.c,
+                    0,
+                    0.0,
+                    0.0,
+                    i32::from(stop.is_some()),
+                    stop.unwrap_or(0.0)
+                ),
                 Status::Ok
             );
             assert_eq!(fmi2EnterInitializationMode(self.c), Status::Ok);
@@ -145,8 +154,16 @@ fn one_error(lines: &[Line], needles: &[&str]) {
 #[test]
 fn static_strings() {
     unsafe {
-        assert_eq!(std::ffi::CStr::from_ptr(fmi2GetTypesPlatform()).to_str().unwrap(), "default");
-        assert_eq!(std::ffi::CStr::from_ptr(fmi2GetVersion()).to_str().unwrap(), "2.0");
+        assert_eq!(
+            std::ffi::CStr::from_ptr(fmi2GetTypesPlatform())
+                .to_str()
+                .unwrap(),
+            "default"
+        );
+        assert_eq!(
+            std::ffi::CStr::from_ptr(fmi2GetVersion()).to_str().unwrap(),
+            "2.0"
+        );
     }
 }
 
@@ -178,24 +195,32 @@ fn logger_gets_instance_name_and_escaped_text() {
     assert_eq!(h.step(0.0, 0.1), Status::Warning);
     let lines = h.lines();
     assert!(lines.iter().all(|l| l.instance == "probe %s #1"));
-    let w: Vec<_> = lines.iter().filter(|l| l.status == Status::Warning).collect();
+    let w: Vec<_> = lines
+        .iter()
+        .filter(|l| l.status == Status::Warning)
+        .collect();
     assert_eq!(w.len(), 1);
     assert_eq!(w[0].category, "logStatusWarning");
     assert!(w[0].message.starts_with("fmi2DoStep: "));
     assert!(w[0].message.contains("100%% ##1"), "{}", w[0].message);
     // logFmiCalls lines for every call
-    assert!(lines
-        .iter()
-        .any(|l| l.category == "logFmiCalls" && l.message.starts_with("fmi2DoStep(currentCommunicationPoint=0")));
-    assert!(lines
-        .iter()
-        .any(|l| l.category == "logFmiCalls" && l.message.starts_with("fmi2SetReal(nvr=1, vr=[1], value=[0.5]) -> fmi2OK")));
+    assert!(lines.iter().any(|l| l.category == "logFmiCalls"
+        && l.message
+            .starts_with("fmi2DoStep(currentCommunicationPoint=0")));
+    assert!(lines.iter().any(|l| l.category == "logFmiCalls"
+        && l.message
+            .starts_with("fmi2SetReal(nvr=1, vr=[1], value=[0.5]) -> fmi2OK")));
     // Identical warning again: rate-limited (status OK, no line); counted at Terminate.
     assert_eq!(h.step(0.1, 0.1), Status::Ok);
     assert!(h.lines().iter().all(|l| l.status != Status::Warning));
     unsafe { assert_eq!(fmi2Terminate(h.c), Status::Ok) };
     let lines = h.lines();
-    assert!(lines.iter().any(|l| l.category == "logEvents" && l.message.contains("2 times")), "{lines:#?}");
+    assert!(
+        lines
+            .iter()
+            .any(|l| l.category == "logEvents" && l.message.contains("2 times")),
+        "{lines:#?}"
+    );
 }
 
 #[test]
@@ -206,7 +231,9 @@ fn model_events_are_logged_when_enabled() {
     h.lines();
     assert_eq!(h.step(0.0, 0.1), Status::Ok);
     let lines = h.lines();
-    assert!(lines.iter().any(|l| l.category == "logEvents" && l.message == "fmi2DoStep: u is minus one half"));
+    assert!(lines
+        .iter()
+        .any(|l| l.category == "logEvents" && l.message == "fmi2DoStep: u is minus one half"));
     let q = H::new(false);
     q.init(None);
     q.set_r(vr::U, -0.5);
@@ -242,14 +269,20 @@ fn set_is_atomic_and_validates_vrs_and_types() {
     let before = h.all();
     let vrs = [vr::U, 999];
     let vals = [0.3, 1.0];
-    assert_eq!(unsafe { fmi2SetReal(h.c, vrs.as_ptr(), 2, vals.as_ptr()) }, Status::Error);
+    assert_eq!(
+        unsafe { fmi2SetReal(h.c, vrs.as_ptr(), 2, vals.as_ptr()) },
+        Status::Error
+    );
     one_error(&h.lines(), &["fmi2SetReal", "unknown value reference 999"]);
     unsafe { fmi2Reset(h.c) };
     h.init(None);
     assert_eq!(h.all(), before);
     // Wrong type
     let mut x = 0;
-    assert_eq!(unsafe { fmi2GetInteger(h.c, &vr::Y, 1, &mut x) }, Status::Error);
+    assert_eq!(
+        unsafe { fmi2GetInteger(h.c, &vr::Y, 1, &mut x) },
+        Status::Error
+    );
     one_error(&h.lines(), &["value reference 4", "y", "Real", "Integer"]);
 }
 
@@ -362,7 +395,13 @@ fn do_step_time_rules() {
     assert_eq!(h.step(1e-10, 0.1), Status::Ok);
     assert_eq!(h.r(vr::TIME), 1e-10 + 0.1);
     assert_eq!(h.step(0.30000000000000004, 0.1), Status::Error);
-    one_error(&h.lines(), &["0.30000000000000004", "does not match instance time 0.1000000001"]);
+    one_error(
+        &h.lines(),
+        &[
+            "0.30000000000000004",
+            "does not match instance time 0.1000000001",
+        ],
+    );
     unsafe { fmi2Reset(h.c) };
     h.init(Some(1.0));
     for bad in [0.0, -1.0, f64::NAN, f64::INFINITY] {
@@ -413,8 +452,14 @@ fn model_requested_termination_is_discard() {
     let mut b = 0;
     let mut t = 0.0;
     unsafe {
-        assert_eq!(fmi2GetBooleanStatus(h.c, fmi2Terminated, &mut b), Status::Ok);
-        assert_eq!(fmi2GetRealStatus(h.c, fmi2LastSuccessfulTime, &mut t), Status::Ok);
+        assert_eq!(
+            fmi2GetBooleanStatus(h.c, fmi2Terminated, &mut b),
+            Status::Ok
+        );
+        assert_eq!(
+            fmi2GetRealStatus(h.c, fmi2LastSuccessfulTime, &mut t),
+            Status::Ok
+        );
     }
     assert_eq!(b, 1);
     assert_eq!(t, 0.1);
@@ -439,7 +484,10 @@ fn model_error_is_error() {
     h.init(None);
     h.set_r(vr::K, 14.0);
     assert_eq!(h.step(0.0, 0.1), Status::Error);
-    one_error(&h.lines(), &["fmi2DoStep", "step failure requested", "StepComplete"]);
+    one_error(
+        &h.lines(),
+        &["fmi2DoStep", "step failure requested", "StepComplete"],
+    );
     assert_eq!(h.step(0.0, 0.1), Status::Error);
 }
 
@@ -479,7 +527,10 @@ fn setup_experiment_validation() {
     unsafe {
         assert_eq!(fmi2SetupExperiment(h.c, 0, 0.0, 1.0, 1, 0.5), Status::Error);
         fmi2Reset(h.c);
-        assert_eq!(fmi2SetupExperiment(h.c, 0, 0.0, f64::NAN, 0, 0.0), Status::Error);
+        assert_eq!(
+            fmi2SetupExperiment(h.c, 0, 0.0, f64::NAN, 0, 0.0),
+            Status::Error
+        );
         fmi2Reset(h.c);
         assert_eq!(fmi2SetupExperiment(h.c, 1, 0.0, 0.0, 0, 0.0), Status::Error);
         fmi2Reset(h.c);
@@ -571,7 +622,8 @@ fn instantiate_rules() {
     // INST-04: NULL functions
     let g = CString::new(PROBE_GUID).unwrap();
     let n = CString::new("a").unwrap();
-    let c = unsafe { instantiate_from(TEST_MODELS, n.as_ptr(), 1, g.as_ptr(), null(), null(), 0, 0) };
+    let c =
+        unsafe { instantiate_from(TEST_MODELS, n.as_ptr(), 1, g.as_ptr(), null(), null(), 0, 0) };
     assert!(c.is_null());
     // NULL logger: instance created, never logs.
     let c = instantiate(&cap, Some("a"), 1, Some(PROBE_GUID), None, true, false);
@@ -581,7 +633,16 @@ fn instantiate_rules() {
         fmi2FreeInstance(c);
     }
     // Model creation failure
-    assert!(instantiate(&cap, Some("a"), 1, Some(FAILING_GUID), Some("file:///r"), false, true).is_null());
+    assert!(instantiate(
+        &cap,
+        Some("a"),
+        1,
+        Some(FAILING_GUID),
+        Some("file:///r"),
+        false,
+        true
+    )
+    .is_null());
     let l = cap.take();
     assert!(l[0].message.contains("resources missing"), "{l:?}");
     // Bad resource URIs are tolerated (model needs none).
@@ -605,10 +666,16 @@ fn set_debug_logging() {
     }
     h.step(0.0, 0.1);
     assert!(h.lines().iter().any(|l| l.category == "logFmiCalls"));
-    let names = [CString::new("logFmiCalls").unwrap(), CString::new("bogus").unwrap()];
+    let names = [
+        CString::new("logFmiCalls").unwrap(),
+        CString::new("bogus").unwrap(),
+    ];
     let ptrs: Vec<fmi2String> = names.iter().map(|c| c.as_ptr()).collect();
     unsafe {
-        assert_eq!(fmi2SetDebugLogging(h.c, 0, 2, ptrs.as_ptr()), Status::Warning);
+        assert_eq!(
+            fmi2SetDebugLogging(h.c, 0, 2, ptrs.as_ptr()),
+            Status::Warning
+        );
     }
     let l = h.lines();
     let w: Vec<_> = l.iter().filter(|l| l.status == Status::Warning).collect();
@@ -642,17 +709,40 @@ fn status_functions() {
     let mut b = 7;
     let mut s: fmi2String = null();
     unsafe {
-        assert_eq!(fmi2GetStatus(h.c, fmi2DoStepStatus, &mut st), Status::Discard);
-        assert_eq!(fmi2GetStringStatus(h.c, fmi2PendingStatus, &mut s), Status::Discard);
-        assert_eq!(fmi2GetIntegerStatus(h.c, fmi2DoStepStatus, &mut i), Status::Discard);
-        assert_eq!(fmi2GetRealStatus(h.c, fmi2Terminated, &mut r), Status::Discard);
-        assert_eq!(fmi2GetBooleanStatus(h.c, fmi2Terminated, &mut b), Status::Ok);
+        assert_eq!(
+            fmi2GetStatus(h.c, fmi2DoStepStatus, &mut st),
+            Status::Discard
+        );
+        assert_eq!(
+            fmi2GetStringStatus(h.c, fmi2PendingStatus, &mut s),
+            Status::Discard
+        );
+        assert_eq!(
+            fmi2GetIntegerStatus(h.c, fmi2DoStepStatus, &mut i),
+            Status::Discard
+        );
+        assert_eq!(
+            fmi2GetRealStatus(h.c, fmi2Terminated, &mut r),
+            Status::Discard
+        );
+        assert_eq!(
+            fmi2GetBooleanStatus(h.c, fmi2Terminated, &mut b),
+            Status::Ok
+        );
         assert_eq!(b, 0);
-        assert_eq!(fmi2GetRealStatus(h.c, fmi2LastSuccessfulTime, &mut r), Status::Ok);
+        assert_eq!(
+            fmi2GetRealStatus(h.c, fmi2LastSuccessfulTime, &mut r),
+            Status::Ok
+        );
     }
     assert!(s.is_null());
     let l = h.lines();
-    assert_eq!(l.iter().filter(|l| l.category == "logStatusDiscard").count(), 4);
+    assert_eq!(
+        l.iter()
+            .filter(|l| l.category == "logStatusDiscard")
+            .count(),
+        4
+    );
     // Still StepComplete (STAT-05).
     assert_eq!(h.step(0.0, 0.1), Status::Ok);
     unsafe {
@@ -661,10 +751,16 @@ fn status_functions() {
     }
     h.init(None);
     unsafe {
-        assert_eq!(fmi2GetRealStatus(h.c, fmi2LastSuccessfulTime, null_mut()), Status::Error);
+        assert_eq!(
+            fmi2GetRealStatus(h.c, fmi2LastSuccessfulTime, null_mut()),
+            Status::Error
+        );
         fmi2Reset(h.c);
         // (g): not in Instantiated
-        assert_eq!(fmi2GetBooleanStatus(h.c, fmi2Terminated, &mut b), Status::Error);
+        assert_eq!(
+            fmi2GetBooleanStatus(h.c, fmi2Terminated, &mut b),
+            Status::Error
+        );
     }
 }
 
@@ -680,11 +776,21 @@ fn capability_stubs_and_cancel_step() {
     }
     one_error(&h.lines(), &["providesDirectionalDerivative"]);
     unsafe { fmi2Reset(h.c) };
-    unsafe { assert_eq!(fmi2SetRealInputDerivatives(h.c, null(), 0, null(), null()), Status::Error) };
+    unsafe {
+        assert_eq!(
+            fmi2SetRealInputDerivatives(h.c, null(), 0, null(), null()),
+            Status::Error
+        )
+    };
     one_error(&h.lines(), &["canInterpolateInputs"]);
     unsafe { fmi2Reset(h.c) };
     h.init(None);
-    unsafe { assert_eq!(fmi2GetRealOutputDerivatives(h.c, null(), 0, null(), null_mut()), Status::Error) };
+    unsafe {
+        assert_eq!(
+            fmi2GetRealOutputDerivatives(h.c, null(), 0, null(), null_mut()),
+            Status::Error
+        )
+    };
     one_error(&h.lines(), &["maxOutputDerivativeOrder"]);
     unsafe { fmi2Reset(h.c) };
     h.init(None);
@@ -759,11 +865,17 @@ fn fmu_state_restores_mode_and_time_in_fresh_instance() {
     unsafe { assert_eq!(fmi2SerializedFMUstateSize(h.c, s, &mut n), Status::Ok) };
     let mut buf = vec![0u8; n + 10];
     unsafe {
-        assert_eq!(fmi2SerializeFMUstate(h.c, s, buf.as_mut_ptr().cast(), n - 1), Status::Error);
+        assert_eq!(
+            fmi2SerializeFMUstate(h.c, s, buf.as_mut_ptr().cast(), n - 1),
+            Status::Error
+        );
         fmi2Reset(h.c);
         assert_eq!(fmi2SerializeFMUstate(h.c, s, null_mut(), n), Status::Error);
         fmi2Reset(h.c);
-        assert_eq!(fmi2SerializeFMUstate(h.c, s, buf.as_mut_ptr().cast(), n + 10), Status::Ok);
+        assert_eq!(
+            fmi2SerializeFMUstate(h.c, s, buf.as_mut_ptr().cast(), n + 10),
+            Status::Ok
+        );
     }
     assert!(buf[n..].iter().all(|b| *b == 0), "writes exactly n bytes");
     buf.truncate(n);
@@ -771,7 +883,10 @@ fn fmu_state_restores_mode_and_time_in_fresh_instance() {
     let g = H::new(false);
     let mut t: fmi2FMUstate = null_mut();
     unsafe {
-        assert_eq!(fmi2DeSerializeFMUstate(g.c, buf.as_ptr().cast(), n, &mut t), Status::Ok);
+        assert_eq!(
+            fmi2DeSerializeFMUstate(g.c, buf.as_ptr().cast(), n, &mut t),
+            Status::Ok
+        );
         assert_eq!(fmi2SetFMUstate(g.c, t), Status::Ok);
     }
     let h2 = H::new(false);
@@ -781,30 +896,48 @@ fn fmu_state_restores_mode_and_time_in_fresh_instance() {
     // Reuse a live state on deserialize; corrupted buffer leaves *s unchanged.
     let t0 = t;
     unsafe {
-        assert_eq!(fmi2DeSerializeFMUstate(g.c, buf.as_ptr().cast(), n, &mut t), Status::Ok);
+        assert_eq!(
+            fmi2DeSerializeFMUstate(g.c, buf.as_ptr().cast(), n, &mut t),
+            Status::Ok
+        );
     }
     assert_eq!(t, t0);
     let mut bad = buf.clone();
     bad[n / 2] ^= 0x10;
     let mut u: fmi2FMUstate = null_mut();
     unsafe {
-        assert_eq!(fmi2DeSerializeFMUstate(g.c, bad.as_ptr().cast(), n, &mut u), Status::Error);
+        assert_eq!(
+            fmi2DeSerializeFMUstate(g.c, bad.as_ptr().cast(), n, &mut u),
+            Status::Error
+        );
     }
     assert!(u.is_null());
     one_error(&g.lines(), &["checksum mismatch"]);
     unsafe {
         fmi2Reset(g.c);
-        assert_eq!(fmi2DeSerializeFMUstate(g.c, buf.as_ptr().cast(), n - 3, &mut u), Status::Error);
+        assert_eq!(
+            fmi2DeSerializeFMUstate(g.c, buf.as_ptr().cast(), n - 3, &mut u),
+            Status::Error
+        );
         fmi2Reset(g.c);
-        assert_eq!(fmi2DeSerializeFMUstate(g.c, buf.as_ptr().cast(), 0, &mut u), Status::Error);
+        assert_eq!(
+            fmi2DeSerializeFMUstate(g.c, buf.as_ptr().cast(), 0, &mut u),
+            Status::Error
+        );
         fmi2Reset(g.c);
-        assert_eq!(fmi2DeSerializeFMUstate(g.c, null(), n, &mut u), Status::Error);
+        assert_eq!(
+            fmi2DeSerializeFMUstate(g.c, null(), n, &mut u),
+            Status::Error
+        );
     }
     assert!(u.is_null());
     // Another model's instance rejects the bytes (GUID).
     let other = H::with_guid(PROBE2_GUID, false);
     unsafe {
-        assert_eq!(fmi2DeSerializeFMUstate(other.c, buf.as_ptr().cast(), n, &mut u), Status::Error);
+        assert_eq!(
+            fmi2DeSerializeFMUstate(other.c, buf.as_ptr().cast(), n, &mut u),
+            Status::Error
+        );
     }
     one_error(&other.lines(), &["belongs to GUID", PROBE_GUID]);
 }
@@ -840,7 +973,10 @@ fn state_cycles_do_not_leak_registry_entries() {
             buf.resize(n, 0);
             fmi2SerializeFMUstate(h.c, s, buf.as_mut_ptr().cast(), n);
             let mut t: fmi2FMUstate = null_mut();
-            assert_eq!(fmi2DeSerializeFMUstate(h.c, buf.as_ptr().cast(), n, &mut t), Status::Ok);
+            assert_eq!(
+                fmi2DeSerializeFMUstate(h.c, buf.as_ptr().cast(), n, &mut t),
+                Status::Ok
+            );
             assert_eq!(fmi2FreeFMUstate(h.c, &mut t), Status::Ok);
             assert_eq!(fmi2FreeFMUstate(h.c, &mut s), Status::Ok);
         }

@@ -18,7 +18,10 @@ pub fn file_uri_to_path(uri: &str) -> Result<PathBuf, String> {
     let path_part = if let Some(after) = rest.strip_prefix("//") {
         // Authority present: empty or "localhost".
         let (host, path) = match after.find('/') {
-            Some(pos) => (after.get(..pos).unwrap_or(""), after.get(pos..).unwrap_or("")),
+            Some(pos) => (
+                after.get(..pos).unwrap_or(""),
+                after.get(pos..).unwrap_or(""),
+            ),
             None => (after, ""),
         };
         if !(host.is_empty() || host.eq_ignore_ascii_case("localhost")) {
@@ -37,8 +40,8 @@ pub fn file_uri_to_path(uri: &str) -> Result<PathBuf, String> {
             "resource location {uri:?} is not an absolute file: URI"
         ));
     };
-    let mut bytes = percent_decode(path_part)
-        .map_err(|e| format!("resource location {uri:?}: {e}"))?;
+    let mut bytes =
+        percent_decode(path_part).map_err(|e| format!("resource location {uri:?}: {e}"))?;
     while bytes.len() > 1 && bytes.last() == Some(&b'/') {
         bytes.pop();
     }

@@ -420,3 +420,6 @@ impl Model for Plant {
         Ok(())
     }
 }
+
+#[cfg(test)]
+mod tests;
