@@ -11,50 +11,14 @@ from __future__ import annotations
 
 import os
 import shutil
-import zipfile
-from dataclasses import dataclass, field
 from pathlib import Path
 
 import pytest
 
-from fmi2capi import Fmi2Library, Instance
-from mdinfo import ModelDescription
-from support import DIST, REPO, run_fmu_pack
+from support import DIST, REPO, Fmu, load_fmu, run_fmu_pack
 
 PLANT = "DctPlant"
 CONTROLLER = "DctController"
-
-
-@dataclass
-class Fmu:
-    """One packed FMU: its file, extracted tree, model description and loaded library."""
-    path: Path
-    dir: Path
-    md: ModelDescription
-    so: Path
-    lib: Fmi2Library
-    instances: list = field(default_factory=list)
-
-    @property
-    def guid(self) -> str:
-        return self.md.guid
-
-    @property
-    def resource_uri(self) -> str:
-        return (self.dir / "resources").as_uri()
-
-    def new(self, name="inst", guid=None, **kw) -> Instance:
-        """Instantiate (freed automatically at the end of the test that asked for it)."""
-        kw.setdefault("resource_uri", self.resource_uri)
-        inst = Instance(self.lib, self.guid if guid is None else guid, name=name, **kw)
-        self.instances.append(inst)
-        return inst
-
-    def free_all(self):
-        for inst in self.instances:
-            if inst.c and not inst.freed:
-                inst.free()
-        self.instances.clear()
 
 
 def _require(path: Path) -> Path:
@@ -63,20 +27,6 @@ def _require(path: Path) -> Path:
                     f"./fmu-pack (tools/run-tests does this before running pytest)",
                     pytrace=False)
     return path
-
-
-def _extract(fmu: Path, into: Path) -> Path:
-    with zipfile.ZipFile(fmu) as z:
-        z.extractall(into)
-    return into
-
-
-def load_fmu(path: Path, into: Path, mode=None) -> Fmu:
-    d = _extract(path, into)
-    md = ModelDescription((d / "modelDescription.xml").read_bytes())
-    so = d / "binaries" / "linux64" / f"{md.model_identifier}.so"
-    lib = Fmi2Library(so) if mode is None else Fmi2Library(so, mode=mode)
-    return Fmu(path=path, dir=d, md=md, so=so, lib=lib)
 
 
 @pytest.fixture(scope="session")

@@ -11,10 +11,15 @@ import sys
 import tempfile
 import time
 import traceback
+import zipfile
+from dataclasses import dataclass, field
 from pathlib import Path
 
 import numpy as np
 import pytest
+
+from fmi2capi import Fmi2Library, Instance
+from mdinfo import ModelDescription
 
 REPO = Path(__file__).resolve().parents[1]
 TESTS = Path(__file__).resolve().parent
@@ -148,3 +153,52 @@ def run_fmu_pack(out_dir: Path, *extra, timeout=3600) -> subprocess.CompletedPro
         pytest.fail(f"{' '.join(cmd)} failed ({p.returncode}):\n{p.stdout[-4000:]}\n"
                     f"{p.stderr[-4000:]}", pytrace=False)
     return p
+
+
+# ---- a packed FMU, extracted and loaded --------------------------------------------------
+@dataclass
+class Fmu:
+    """One packed FMU: its file, extracted tree, model description and loaded library."""
+    path: Path
+    dir: Path
+    md: ModelDescription
+    so: Path
+    lib: Fmi2Library
+    instances: list = field(default_factory=list)
+
+    @property
+    def guid(self) -> str:
+        return self.md.guid
+
+    @property
+    def resource_uri(self) -> str:
+        return (self.dir / "resources").as_uri()
+
+    def new(self, name="inst", guid=None, **kw) -> Instance:
+        """Instantiate (freed automatically at the end of the test that asked for it)."""
+        kw.setdefault("resource_uri", self.resource_uri)
+        inst = Instance(self.lib, self.guid if guid is None else guid, name=name, **kw)
+        self.instances.append(inst)
+        return inst
+
+    def free_all(self):
+        for inst in self.instances:
+            if inst.c and not inst.freed:
+                inst.free()
+        self.instances.clear()
+
+
+def _extract(fmu: Path, into: Path) -> Path:
+    with zipfile.ZipFile(fmu) as z:
+        z.extractall(into)
+    return into
+
+
+def load_fmu(path: Path, into: Path, mode=None) -> Fmu:
+    d = _extract(path, into)
+    md = ModelDescription((d / "modelDescription.xml").read_bytes())
+    so = d / "binaries" / "linux64" / f"{md.model_identifier}.so"
+    lib = Fmi2Library(so) if mode is None else Fmi2Library(so, mode=mode)
+    return Fmu(path=path, dir=d, md=md, so=so, lib=lib)
+
+

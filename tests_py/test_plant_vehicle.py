@@ -95,8 +95,9 @@ def test_rest_on_grade_with_brake_check23():
                                     "veh_T_brake_front"))
     assert np.abs(res["veh_v"]).max() < 1e-4
     assert res["veh_F_grade"][-1] == pytest.approx(1500 * 9.81 * math.sin(grade), rel=1e-9)
-    # the brakes hold the grade force (rear on the body, front through the tyre)
-    held = res["veh_F_brake_rear"][-1] + res["veh_T_brake_front"][-1] / 0.31
+    # the brakes hold the grade force (rear on the body, front through the tyre); both are
+    # positive when opposing forward motion, so holding against an uphill grade is negative
+    held = -(res["veh_F_brake_rear"][-1] + res["veh_T_brake_front"][-1] / 0.31)
     assert held == pytest.approx(res["veh_F_grade"][-1], rel=1e-3)
 
 

@@ -522,4 +522,8 @@ impl OdeSystem for PlantSystem<'_> {
     fn events(&mut self, _t: f64, x: &[f64], g: &mut [f64]) {
         self.switching(x, g);
     }
+
+    fn is_autonomous(&self) -> bool {
+        true
+    }
 }

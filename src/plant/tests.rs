@@ -69,3 +69,102 @@ fn neutral_coast_down_follows_closed_form() {
     eprintln!("coast: {v_sim} vs {v_ref}, steps {}, events {}", v.int[i::sol_steps], v.int[i::sol_events]);
     assert!((v_sim / v_ref - 1.0).abs() < 5e-3);
 }
+
+fn coast_store(extra_ints: &[(usize, i32)]) -> VarStore {
+    let mut ints = vec![(i::profile, 1), (i::init_mode, 1), (i::init_gear, 0)];
+    ints.extend_from_slice(extra_ints);
+    store_with(&ints, &[(r::init_speed, 100.0 / 3.6)], &[])
+}
+
+#[test]
+fn rigid_vehicle_and_rk4_reproduce_the_coast_down() {
+    let cd = vehicle::CoastDown::neutral(&vehicle::VehicleParams::default(), 0.15);
+    let v0 = 100.0 / 3.6;
+    for ints in [
+        vec![(i::vehicle_level, 0)],
+        vec![(i::solver, 1)],
+        vec![(i::solver, 1), (i::vehicle_level, 0)],
+    ] {
+        let mut v = coast_store(&ints);
+        let mut p = start(&mut v);
+        run(&mut p, &mut v, 0.0, 20.0, 1e-3);
+        let rel = v.real[r::veh_v] / cd.speed(v0, 20.0) - 1.0;
+        assert!(rel.abs() < 1e-4, "{ints:?}: relative error {rel:e}");
+    }
+}
+
+#[test]
+fn coast_down_energy_balance_closes() {
+    let mut v = coast_store(&[]);
+    let mut p = start(&mut v);
+    let e0 = v.real[r::E_mech_stored];
+    run(&mut p, &mut v, 0.0, 30.0, 1e-3);
+    let losses: f64 = [
+        r::E_aero, r::E_roll, r::E_tyre_slip, r::E_hs_damp, r::E_brake, r::E_grade, r::E_mesh_spin,
+    ]
+    .iter()
+    .map(|k| v.real[*k])
+    .sum();
+    let supplied = v.real[r::E_eng_out] - v.real[r::E_pump];
+    let residual = supplied - (v.real[r::E_mech_stored] - e0) - losses;
+    assert!(losses > 1e5);
+    assert!(residual.abs() < 1e-4 * losses, "residual {residual} J of {losses} J");
+}
+
+#[test]
+fn brakes_hold_the_car_on_a_grade() {
+    let grade = 0.1f64.atan();
+    let mut v = store_with(
+        &[(i::profile, 1)],
+        &[(r::veh_grade, grade), (r::veh_brake_torque_cmd, 2000.0)],
+        &[],
+    );
+    let mut p = start(&mut v);
+    run(&mut p, &mut v, 0.0, 20.0, 1e-3);
+    assert!(v.real[r::veh_v].abs() < 1e-6, "v = {}", v.real[r::veh_v]);
+    let f_grade = 1500.0 * 9.81 * grade.sin();
+    // brake force and torque are positive when opposing forward motion (m v' = ... - F_b,r):
+    // holding against an uphill grade they point backwards, i.e. are negative
+    let held = -(v.real[r::veh_F_brake_rear] + v.real[r::veh_T_brake_front] / 0.31);
+    assert!((held / f_grade - 1.0).abs() < 1e-3, "held {held} of {f_grade}");
+    // released: the car rolls back
+    v.real[r::veh_brake_torque_cmd] = 0.0;
+    run(&mut p, &mut v, 20.0, 1.0, 1e-3);
+    assert!(v.real[r::veh_v] < -0.5);
+}
+
+#[test]
+fn state_save_and_restore_continue_bit_identically() {
+    let mut v = coast_store(&[]);
+    v.real[r::eng_throttle_cmd] = 0.2;
+    let mut p = start(&mut v);
+    run(&mut p, &mut v, 0.0, 0.5, 1e-3);
+    let mut w = StateWriter::default();
+    p.save_state(&mut w);
+    let saved_vars = v.clone();
+    run(&mut p, &mut v, 0.5, 0.5, 1e-3);
+    let first = v.clone();
+    // into a fresh plant (the integrator is rebuilt lazily from the store)
+    let mut q = Plant { run: None };
+    let mut v2 = saved_vars;
+    q.load_state(&mut StateReader::new(&w.buf)).expect("load");
+    run(&mut q, &mut v2, 0.5, 0.5, 1e-3);
+    assert_eq!(first, v2);
+}
+
+#[test]
+fn engine_stops_and_never_reverses_without_combustion() {
+    // fuel cut at idle: the engine runs down, stalls and stays at rest (no reverse)
+    let mut v = store_with(&[(i::profile, 1)], &[], &[(b::eng_fuel_cut, true)]);
+    let mut p = start(&mut v);
+    run(&mut p, &mut v, 0.0, 5.0, 1e-3);
+    assert!(!v.boolean[b::eng_running]);
+    let w = v.real[r::eng_speed];
+    // at rest up to round-off of the exponential Baumgarte decay, never reversing
+    assert!((-1e-12..1e-3).contains(&w), "w_e = {w}");
+    // switching the fuel back on does not restart it (no starter model)
+    v.boolean[b::eng_fuel_cut] = false;
+    run(&mut p, &mut v, 5.0, 1.0, 1e-3);
+    assert!(!v.boolean[b::eng_running]);
+    assert!(v.real[r::eng_speed] < 1e-3);
+}

@@ -5,7 +5,7 @@
 //! Symbols and units: v [m/s] vehicle speed (forward positive), κ [-] transient longitudinal
 //! slip, x_v [m] distance, ω_w [rad/s] driven-wheel speed (a state of §4), θ [rad] road grade
 //! (uphill positive), forces N, torques N·m, masses kg, inertias kg·m².
-//! * Axle loads (quasi-static, a_x from the previous accepted step):
+//! * Axle loads (quasi-static; `plant::system` passes a_x through a 20 ms lag):
 //!   `F_z,f = [m·g·(l_r·cos θ − h_cg·sin θ) − m·a_x·h_cg]/L`, `F_z,r = m·g·cos θ − F_z,f`.
 //! * Slip relaxation `σ_κ·κ̇ = (ω_w·r_w − v) − |v|·κ`.
 //! * Tyre `F_x = μ·D·F_z,f·sin(C·atan(B·κ − E·(B·κ − atan(B·κ)))) + c_low·(ω_w·r_w − v)·max(0, 1 − |v|/v_low)`.
@@ -13,9 +13,9 @@
 //!   `F_aero = ½·ρ·C_d·A_f·(v − v_wind)·|v − v_wind|` (v_wind = wind velocity along the direction
 //!   of travel, i.e. positive = tail wind, as the §5.2 formula implies),
 //!   `F_rr = C_rr·m·g·cos θ·tanh(v/v_rr)`.
-//! * Brakes: `T_b,f = β_b·T_b,cmd` (on ω_w, applied by the integrator's Karnopp logic with
-//!   [`karnopp_brake`]), `F_b,r = (1 − β_b)·T_b,cmd/r_w` on v — the rear brake acts on the body
-//!   equation only, so [`evaluate`] applies its Karnopp hold itself (band v_K,b).
+//! * Brakes: capacities `T_b,f = β_b·T_b,cmd` on ω_w and `F_b,r = (1 − β_b)·T_b,cmd/r_w` on v;
+//!   each is a Karnopp element (bands ω_K,b, v_K,b) composed in `plant::system` with the
+//!   latched-mode element of `plant::karnopp`.
 //! * Rigid model (§5.3): `J_v,eq·ω̇_w = T_axle − r_w·(F_0 + c_a·r_w²·ω_w² + m·g·sin θ) − T_b`,
 //!   `J_v,eq = m·r_w² + J_w + J_nd`, `F_0 = C_rr·m·g`, `c_a = ½·ρ·C_d·A_f` (made odd in ω_w:
 //!   `F_0·tanh(r_w·ω_w/v_rr)` and `ω_w·|ω_w|`).
@@ -328,166 +328,6 @@ pub fn brake_split(p: &VehicleParams, t_b_cmd: f64) -> BrakeSplit {
     }
 }
 
-/// Karnopp brake element (§4.5 pattern). Returns the applied brake reaction, to be
-/// **subtracted** in the equation of motion of the braked body (`J·ω̇ = … − applied`).
-/// * `|rel_speed| <= band`: the value that holds the body, `demand_to_hold` (= the sum of all
-///   other torques/forces on the body), clamped to `±capacity`;
-/// * otherwise `capacity·sgn(rel_speed)`.
-///
-/// `capacity` is taken as `|capacity|`.
-#[must_use]
-pub fn karnopp_brake(demand_to_hold: f64, capacity: f64, rel_speed: f64, band: f64) -> f64 {
-    let cap = capacity.abs();
-    if rel_speed.abs() <= band {
-        clamp(demand_to_hold, -cap, cap)
-    } else if rel_speed > 0.0 {
-        cap
-    } else {
-        -cap
-    }
-}
-
-/// Vehicle states (spec §5.1).
-#[derive(Debug, Clone, Copy, PartialEq, Default)]
-pub struct VehicleState {
-    /// Vehicle speed v [m/s].
-    pub v: f64,
-    /// Transient longitudinal slip κ [-].
-    pub kappa: f64,
-    /// Travelled distance x_v [m].
-    pub x: f64,
-}
-
-/// Vehicle inputs for one evaluation.
-#[derive(Debug, Clone, Copy, PartialEq)]
-pub struct VehicleInputs {
-    /// Driven-wheel speed ω_w [rad/s] (state of §4).
-    pub w_w: f64,
-    /// Road grade θ [rad] (uphill positive).
-    pub grade: f64,
-    /// Total brake request T_b,cmd [N·m] (clamped to [0, T_b,max]).
-    pub brake_torque_cmd: f64,
-    /// Road friction scale μ_road on D [-].
-    pub mu_scale: f64,
-    /// Wind speed along the travel direction [m/s].
-    pub v_wind: f64,
-    /// Air density ρ_air [kg/m³] (`VehicleParams::rho_air` or [`air_density`]).
-    pub rho_air: f64,
-    /// Longitudinal acceleration of the previous accepted step (load transfer) [m/s²].
-    pub a_x_prev: f64,
-}
-
-/// Time derivatives of [`VehicleState`].
-#[derive(Debug, Clone, Copy, PartialEq, Default)]
-pub struct VehicleDerivatives {
-    /// dv/dt [m/s²].
-    pub dv: f64,
-    /// dκ/dt [1/s].
-    pub d_kappa: f64,
-    /// dx_v/dt = v [m/s].
-    pub dx: f64,
-}
-
-/// Algebraic outputs of the vehicle at one evaluation.
-#[derive(Debug, Clone, Copy, PartialEq, Default)]
-pub struct VehicleOutputs {
-    /// Tyre force on the driven axle F_x [N] (acts as −r_w·F_x on ω_w, +F_x on v).
-    pub f_x: f64,
-    /// Magic-Formula part of F_x [N].
-    pub f_x_magic: f64,
-    /// Low-speed damper part of F_x [N].
-    pub f_x_damper: f64,
-    /// Front axle load F_z,f [N].
-    pub f_z_front: f64,
-    /// Rear axle load F_z,r [N].
-    pub f_z_rear: f64,
-    /// Aerodynamic drag [N].
-    pub f_aero: f64,
-    /// Rolling resistance [N].
-    pub f_roll: f64,
-    /// Grade force m·g·sin θ [N].
-    pub f_grade: f64,
-    /// Front brake torque capacity β_b·T_b,cmd [N·m] (for the integrator's Karnopp on ω_w).
-    pub front_brake_capacity: f64,
-    /// Rear brake force capacity [N].
-    pub rear_brake_capacity: f64,
-    /// Rear brake force applied on the body (Karnopp) [N].
-    pub rear_brake_force: f64,
-    /// Rear brake holding (|v| inside v_K,b and not saturated).
-    pub rear_brake_holding: bool,
-    /// Reaction torque of the tyre on the driven wheels r_w·F_x [N·m].
-    pub wheel_reaction_torque: f64,
-    /// Slip velocity ω_w·r_w − v [m/s].
-    pub slip_velocity: f64,
-    /// Effective body mass m_v [kg].
-    pub body_mass: f64,
-    /// Power dissipated by tyre slip F_x·(ω_w·r_w − v) [W].
-    pub power_tyre_slip: f64,
-    /// Aerodynamic power F_aero·v [W] (includes wind work).
-    pub power_aero: f64,
-    /// Rolling-resistance power F_rr·v [W].
-    pub power_roll: f64,
-    /// Grade power m·g·sin θ·v [W].
-    pub power_grade: f64,
-    /// Rear-brake power F_b,r·v [W].
-    pub power_rear_brake: f64,
-}
-
-/// Right-hand side and outputs of the §5.2 vehicle body and tyre (pure, allocation-free).
-/// The rear brake's Karnopp hold is applied here; the front brake acts on ω_w and is left to
-/// the integrator (`front_brake_capacity`, [`karnopp_brake`] with band `w_k_b`).
-#[must_use]
-pub fn evaluate(
-    p: &VehicleParams,
-    s: &VehicleState,
-    u: &VehicleInputs,
-) -> (VehicleDerivatives, VehicleOutputs) {
-    let loads = axle_loads(p, u.grade, u.a_x_prev);
-    let f_x_magic = magic_formula_force(&p.magic_formula(), u.mu_scale, loads.front, s.kappa);
-    let f_x_damper = low_speed_damper_force(p, u.w_w, s.v);
-    let f_x = f_x_magic + f_x_damper;
-    let f_aero = aero_drag(p, u.rho_air, s.v, u.v_wind);
-    let f_roll = rolling_resistance(p, u.grade, s.v);
-    let f_grade = grade_force(p, u.grade);
-    let brakes = brake_split(p, u.brake_torque_cmd);
-    let demand = f_x - f_aero - f_roll - f_grade;
-    let f_b_r = karnopp_brake(demand, brakes.rear_force, s.v, p.v_k_b);
-    let holding =
-        s.v.abs() <= p.v_k_b && demand.abs() <= brakes.rear_force && brakes.rear_force > 0.0;
-    let m_v = effective_body_mass(p);
-    let dv = (demand - f_b_r) / m_v;
-    let slip_v = slip_velocity(p, u.w_w, s.v);
-    (
-        VehicleDerivatives {
-            dv,
-            d_kappa: slip_rate(p, u.w_w, s.v, s.kappa),
-            dx: s.v,
-        },
-        VehicleOutputs {
-            f_x,
-            f_x_magic,
-            f_x_damper,
-            f_z_front: loads.front,
-            f_z_rear: loads.rear,
-            f_aero,
-            f_roll,
-            f_grade,
-            front_brake_capacity: brakes.front_torque,
-            rear_brake_capacity: brakes.rear_force,
-            rear_brake_force: f_b_r,
-            rear_brake_holding: holding,
-            wheel_reaction_torque: p.r_w * f_x,
-            slip_velocity: slip_v,
-            body_mass: m_v,
-            power_tyre_slip: f_x * slip_v,
-            power_aero: f_aero * s.v,
-            power_roll: f_roll * s.v,
-            power_grade: f_grade * s.v,
-            power_rear_brake: f_b_r * s.v,
-        },
-    )
-}
-
 /// §5.3 rigid equivalent inertia at the wheel J_v,eq = m·r_w² + J_w + J_nd [kg·m²].
 #[must_use]
 pub fn rigid_equivalent_inertia(p: &VehicleParams) -> f64 {
@@ -633,18 +473,6 @@ mod tests {
         (a - b).abs() / b.abs()
     }
 
-    fn inputs(w_w: f64) -> VehicleInputs {
-        VehicleInputs {
-            w_w,
-            grade: 0.0,
-            brake_torque_cmd: 0.0,
-            mu_scale: 1.0,
-            v_wind: 0.0,
-            rho_air: 1.2,
-            a_x_prev: 0.0,
-        }
-    }
-
     #[test]
     fn derived_values_section_5_4() {
         let p = VehicleParams::default();
@@ -696,19 +524,13 @@ mod tests {
         assert!(r.converged);
         let kappa = r.x;
         assert!((kappa - 0.0029).abs() < 0.00005, "kappa = {kappa}");
-        // Steady state of the full evaluation: ω_w·r_w = v·(1 + κ) → κ̇ = 0, v̇ = 0.
+        // Steady state: ω_w·r_w = v·(1 + κ) → κ̇ = 0, and the tyre force carries the road load.
         let w_w = v * (1.0 + kappa) / p.r_w;
-        let s = VehicleState { v, kappa, x: 0.0 };
-        let (d, o) = evaluate(&p, &s, &inputs(w_w));
-        assert!(d.d_kappa.abs() < 1e-12);
-        assert!(d.dv.abs() < 1e-9);
-        assert!(rel(o.f_x, 490.8) < 1e-3);
-        assert!(
-            rel(o.wheel_reaction_torque, 152.1) < 1e-3,
-            "{}",
-            o.wheel_reaction_torque
-        );
-        assert_eq!(o.f_x_damper, 0.0);
+        assert!(slip_rate(&p, w_w, v, kappa).abs() < 1e-12);
+        let f_x = tyre_force(&p, 1.0, fz, kappa, w_w, v);
+        assert!(rel(f_x, 490.8) < 1e-3);
+        assert!(rel(f_x * p.r_w, 152.1) < 1e-3, "{}", f_x * p.r_w);
+        assert_eq!(low_speed_damper_force(&p, w_w, v), 0.0);
         // Engine speed in 6th (R_6 = 0.756·3.136, §4.1): 212.4·(1 + κ) ≈ 213.0 rad/s ≈ 2034 rpm.
         let r6 = 0.756 * 3.136;
         let w_e = r6 * w_w;
@@ -779,47 +601,6 @@ mod tests {
         assert!((b.rear_force - 700.0 / 0.31).abs() < 1e-9);
         assert_eq!(brake_split(&p, 1e6).front_torque, 0.65 * 4000.0);
         assert_eq!(brake_split(&p, -5.0).rear_force, 0.0);
-        // Inside the band: hold (clamped to capacity).
-        assert_eq!(karnopp_brake(300.0, 1000.0, 0.01, 0.02), 300.0);
-        assert_eq!(karnopp_brake(-3000.0, 1000.0, -0.01, 0.02), -1000.0);
-        // Outside: capacity against the motion.
-        assert_eq!(karnopp_brake(300.0, 1000.0, 0.5, 0.02), 1000.0);
-        assert_eq!(karnopp_brake(300.0, 1000.0, -0.5, 0.02), -1000.0);
-        assert_eq!(karnopp_brake(300.0, 0.0, 0.0, 0.02), 0.0);
-        assert_eq!(karnopp_brake(300.0, -1000.0, 0.0, 0.0), 300.0);
-    }
-
-    #[test]
-    fn holds_on_grade_with_brake_check_23() {
-        // 10 % grade, 2000 N·m brake: the rear share (2258 N) alone holds m·g·sin θ (1464 N).
-        let p = VehicleParams::default();
-        let grade = 0.1f64.atan();
-        let mut u = inputs(0.0);
-        u.grade = grade;
-        u.brake_torque_cmd = 2000.0;
-        let s = VehicleState::default();
-        let (d, o) = evaluate(&p, &s, &u);
-        assert_eq!(d.dv, 0.0);
-        assert!(o.rear_brake_holding);
-        assert!((o.rear_brake_force + grade_force(&p, grade)).abs() < 1e-9);
-        // Without brake the car rolls back.
-        u.brake_torque_cmd = 0.0;
-        let (d, o) = evaluate(&p, &s, &u);
-        assert!(d.dv < 0.0);
-        assert!(!o.rear_brake_holding);
-        // Moving forward with the brake on: full capacity against the motion.
-        u.brake_torque_cmd = 1000.0;
-        let s = VehicleState {
-            v: 5.0,
-            kappa: 0.0,
-            x: 0.0,
-        };
-        let (d, o) = evaluate(&p, &s, &u);
-        assert!((o.rear_brake_force - 350.0 / 0.31).abs() < 1e-9);
-        assert!(d.dv < 0.0);
-        assert_eq!(d.dx, 5.0);
-        // Power bookkeeping signs.
-        assert!(o.power_rear_brake > 0.0 && o.power_roll > 0.0 && o.power_grade > 0.0);
     }
 
     #[test]
@@ -882,23 +663,16 @@ mod tests {
     }
 
     #[test]
-    fn evaluate_is_finite_for_extreme_finite_inputs() {
+    fn force_laws_are_finite_for_extreme_finite_inputs() {
         let p = VehicleParams::default();
         for v in [-100.0, -0.01, 0.0, 0.01, 50.0, 1e4] {
             for w in [-1e3, 0.0, 100.0, 1e5] {
                 for kappa in [-1e3, -1.0, 0.0, 0.5, 1e3] {
-                    let s = VehicleState { v, kappa, x: 0.0 };
-                    let u = VehicleInputs {
-                        w_w: w,
-                        grade: 0.3,
-                        brake_torque_cmd: 1e9,
-                        mu_scale: 1.2,
-                        v_wind: -30.0,
-                        rho_air: 1.3,
-                        a_x_prev: -50.0,
-                    };
-                    let (d, o) = evaluate(&p, &s, &u);
-                    assert!(d.dv.is_finite() && d.d_kappa.is_finite() && o.f_x.is_finite());
+                    let fz = axle_loads(&p, 0.3, -50.0).front;
+                    let f = tyre_force(&p, 1.2, fz, kappa, w, v);
+                    let k = slip_rate(&p, w, v, kappa);
+                    let a = aero_drag(&p, 1.3, v, -30.0) + rolling_resistance(&p, 0.3, v);
+                    assert!(f.is_finite() && k.is_finite() && a.is_finite());
                 }
             }
         }

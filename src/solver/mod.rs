@@ -705,7 +705,9 @@ impl Integrator {
                 } else if h_next >= h_step && h_next <= KEEP_BAND * h_step {
                     h_next = h_step;
                 }
-                h = h_next.min(s.h_max);
+                // never propose less than h_min: a rejection at h_min fails
+                let h_floor = s.h_min.max(16.0 * f64::EPSILON * t_new.abs());
+                h = h_next.max(h_floor).min(s.h_max);
                 self.state.h_est = h;
                 last_rejected = false;
                 self.ros.jac_age = self.ros.jac_age.saturating_add(1);

@@ -896,7 +896,10 @@ fn step_size_too_small_is_reported() {
     let (mut t, mut x) = (0.0, [1.0]);
     let r = it.advance(&mut p, &mut t, &mut x, 2.0);
     println!("blow-up: {r:?} at t = {t}");
-    assert!(r.is_err());
+    let Err(SolverError::StepSizeTooSmall { h, .. }) = r else {
+        panic!("{r:?}")
+    };
+    assert!((1e-11..1e-10).contains(&h));
     assert!((t - 1.0).abs() < 1e-3);
 }
 
@@ -913,41 +916,28 @@ fn dimension_change_reallocates() {
     assert!((x2[0] - 1f64.cos()).abs() < 1e-7);
 }
 
+/// Reproduces the Van der Pol reference: ROS34PW2 at rtol = atol = 1e-12,
+/// with W fresh every step and with W reused, must agree with `VDP_T2`.
 #[test]
-#[ignore]
-fn explore() {
-    for rtol in [1e-6, 1e-8, 1e-10, 1e-12] {
-        for age in [1u32, 5, 10, 1000] {
-            let mut s = settings(Method::Rosenbrock, rtol, rtol);
-            s.max_jac_age = age;
-            s.max_steps = u64::MAX;
-            let mut it = Integrator::new(s, 2).unwrap();
-            let mut p = sys(2, vdp_f);
-            p.autonomous = true;
-            let (mut t, mut x) = (0.0, [2.0, -0.66]);
-            run_to(&mut it, &mut p, &mut t, &mut x, 2.0);
-            println!(
-                "VdP rtol {rtol:e} age {age}: {:.16e} {:.16e} {:?}",
-                x[0],
-                x[1],
-                it.stats()
-            );
-        }
-    }
-    for rtol in [1e-5, 1e-6, 1e-7, 1e-8, 1e-9, 1e-10] {
-        for age in [1u32, 10] {
-            let mut s = settings(Method::Rosenbrock, rtol, rtol * 1e-2);
-            s.max_jac_age = age;
-            let mut it = Integrator::new(s, 2).unwrap();
-            let mut p = sys(2, cycle_f);
-            let (mut t, mut x) = (0.0, [0.5, 0.0]);
-            run_to(&mut it, &mut p, &mut t, &mut x, 10.0);
-            let e = cycle_exact(10.0);
-            println!(
-                "cycle rtol {rtol:e} age {age}: err {:.3e} steps {}",
-                (x[0] - e[0]).hypot(x[1] - e[1]),
-                it.stats().accepted_steps
-            );
-        }
+#[cfg_attr(debug_assertions, ignore)]
+fn vdp_reference_by_tight_rosenbrock() {
+    for age in [1u32, 10] {
+        let mut s = settings(Method::Rosenbrock, 1e-12, 1e-12);
+        s.max_jac_age = age;
+        s.max_steps = u64::MAX;
+        let mut it = Integrator::new(s, 2).unwrap();
+        let mut p = sys(2, vdp_f);
+        p.autonomous = true;
+        let (mut t, mut x) = (0.0, [2.0, -0.66]);
+        run_to(&mut it, &mut p, &mut t, &mut x, 2.0);
+        let d = [(x[0] - VDP_T2[0]).abs(), (x[1] - VDP_T2[1]).abs()];
+        println!(
+            "VdP rtol 1e-12, W age {age}: {:.15} {:.15} dev {} {:?}",
+            x[0],
+            x[1],
+            fe(&d, 1),
+            it.stats()
+        );
+        assert!(d[0] < 1e-11 && d[1] < 1e-11);
     }
 }
