@@ -60,16 +60,24 @@ def forked(timeout: float = 300.0):
                     sys.stderr.flush()
                 os._exit(code)
             deadline = time.monotonic() + timeout
-            while True:
-                wpid, status = os.waitpid(pid, os.WNOHANG)
-                if wpid:
-                    break
-                if time.monotonic() > deadline:
+            try:
+                while True:
+                    wpid, status = os.waitpid(pid, os.WNOHANG)
+                    if wpid:
+                        break
+                    if time.monotonic() > deadline:
+                        pytest.fail(f"test body did not finish within {timeout} s (hang)")
+                    time.sleep(0.002)
+            except BaseException:
+                # our own timeout, pytest-timeout or Ctrl-C: never leave the child behind
+                try:
                     os.kill(pid, signal.SIGKILL)
                     os.waitpid(pid, 0)
+                except ChildProcessError:
+                    pass
+                if os.path.exists(report):
                     os.unlink(report)
-                    pytest.fail(f"test body did not finish within {timeout} s (hang)")
-                time.sleep(0.002)
+                raise
             text = Path(report).read_text() if os.path.exists(report) else ""
             os.unlink(report)
             if os.WIFSIGNALED(status):

@@ -526,4 +526,8 @@ impl OdeSystem for PlantSystem<'_> {
     fn is_autonomous(&self) -> bool {
         true
     }
+
+    fn is_quadrature(&self, j: usize) -> bool {
+        j == sx::X_V || (sx::E_FUEL..=sx::E_GRADE).contains(&j)
+    }
 }

@@ -112,6 +112,12 @@ pub trait OdeSystem {
     fn is_autonomous(&self) -> bool {
         false
     }
+    /// `true` if state `j` appears in no right-hand side (a pure integral such as an
+    /// energy or a distance): its Jacobian column is exactly zero and is not
+    /// differenced, which saves one RHS call per such state and Jacobian.
+    fn is_quadrature(&self, _j: usize) -> bool {
+        false
+    }
 }
 
 /// Integration method.

@@ -107,6 +107,10 @@ impl RosWork {
         } else {
             self.y.copy_from_slice(x0);
             for j in 0..n {
+                if sys.is_quadrature(j) {
+                    self.jac.column_mut(j).fill(0.0);
+                    continue;
+                }
                 let xj = x0[j];
                 let d0 = sqrt_eps * xj.abs().max(typ[j]);
                 let mut xp = xj + d0;

@@ -941,3 +941,41 @@ fn vdp_reference_by_tight_rosenbrock() {
         assert!(d[0] < 1e-11 && d[1] < 1e-11);
     }
 }
+
+/// Robertson kinetics plus a quadrature state q' = y1 that feeds back nowhere.
+struct WithQuadrature {
+    hint: bool,
+}
+
+impl OdeSystem for WithQuadrature {
+    fn dim(&self) -> usize {
+        4
+    }
+    fn rhs(&mut self, t: f64, x: &[f64], d: &mut [f64]) {
+        robertson_f(t, &x[..3], &mut d[..3]);
+        d[3] = x[0];
+    }
+    fn is_autonomous(&self) -> bool {
+        true
+    }
+    fn is_quadrature(&self, j: usize) -> bool {
+        self.hint && j == 3
+    }
+}
+
+#[test]
+fn quadrature_hint_saves_rhs_calls_and_changes_nothing() {
+    let run = |hint: bool| {
+        let mut it = Integrator::new(settings(Method::Rosenbrock, 1e-6, 1e-10), 4).unwrap();
+        let mut s = WithQuadrature { hint };
+        let (mut t, mut x) = (0.0, [1.0, 0.0, 0.0, 0.0]);
+        run_to(&mut it, &mut s, &mut t, &mut x, 40.0);
+        (x, *it.stats())
+    };
+    let (x_plain, st_plain) = run(false);
+    let (x_hint, st_hint) = run(true);
+    // the differenced column is exactly zero, so the hint changes no bit of the result
+    assert_eq!(x_plain, x_hint);
+    assert_eq!(st_plain.accepted_steps, st_hint.accepted_steps);
+    assert_eq!(st_plain.rhs_evals - st_hint.rhs_evals, st_plain.jac_evals);
+}
