@@ -28,29 +28,42 @@ def prescribed(rpm, **extra):
     return {**VERIFY, "mech_prescribe_speeds": True, "tst_w_e": rpm * RPM, **extra}
 
 
+def steady_after(sim, throttle, settle=1.5):
+    sim.set(eng_throttle_cmd=throttle)
+    sim.run(settle)
+    return sim.get("eng_p_man")
+
+
 @pytest.mark.parametrize("rpm,mdot_ref,torque_ref", WOT_TABLE)
 def test_wot_map_check3(rpm, mdot_ref, torque_ref):
-    """#3: at a prescribed speed, with the throttle trimmed so that the manifold sits at
-    the table's 0.97 bar, the steady brake torque is within 1 % of §3.7."""
+    """#3: at a prescribed speed, with the throttle set (by a bracketing secant search in
+    the master) so that the manifold sits at the table's 0.97 bar, the steady brake torque
+    is within 1 % of §3.7. (The fully open 56 mm throttle loses only 0.2-1.5 kPa, so the
+    table's 0.97 bar is a part-open plate: see the issue note.)"""
     p_target = 0.97e5
     with Sim(start_values=prescribed(rpm, eng_spark_mode=1, eng_spark_reserve=0.0,
-                                     eng_throttle_cmd=1.2)) as sim:
-        state = {"integral": 1.2}
-
-        def trim(s):  # PI throttle on the manifold pressure (the master's loop)
-            err = (p_target - s.get("eng_p_man")) / 1e5
-            state["integral"] = min(1.449, max(0.0, state["integral"] + 2.0 * err * s.h))
-            s.set(eng_throttle_cmd=min(1.449, max(0.0, state["integral"] + 0.5 * err)))
-
-        sim.run(3.0, control=trim)
+                                     eng_throttle_cmd=0.2)) as sim:
+        lo, hi = 0.05, 1.449  # plate angle bracket [rad]
+        f_lo, f_hi = steady_after(sim, lo) - p_target, steady_after(sim, hi) - p_target
+        assert f_lo < 0 < f_hi, "0.97 bar must be reachable at this speed"
+        for _ in range(30):
+            mid = lo - f_lo * (hi - lo) / (f_hi - f_lo)  # regula falsi, Illinois variant
+            f_mid = steady_after(sim, mid) - p_target
+            if abs(f_mid) < 5.0:
+                break
+            if (f_mid < 0) == (f_lo < 0):
+                lo, f_lo, f_hi = mid, f_mid, f_hi / 2
+            else:
+                hi, f_hi, f_lo = mid, f_mid, f_lo / 2
         res = sim.run(0.5, record=("eng_p_man", "eng_torque_brake", "eng_mdot_air_cyl",
-                                   "eng_lambda", "eng_spark_eff"), control=trim)
-    p_m = res["eng_p_man"][-100:].mean()
-    assert abs(p_m - p_target) < 50.0, f"throttle trim did not settle: p_m = {p_m} Pa"
+                                   "eng_lambda", "eng_spark_eff"))
+    p_m = res["eng_p_man"].mean()
+    assert abs(p_m - p_target) < 20.0, f"throttle search did not settle: p_m = {p_m} Pa"
+    assert np.ptp(res["eng_torque_brake"]) < 0.01, "not steady"
     assert abs(res["eng_lambda"][-1] - 1.0) < 1e-3
     assert res["eng_spark_eff"][-1] == pytest.approx(1.0, abs=1e-12)
-    torque = res["eng_torque_brake"][-100:].mean()
-    mdot = res["eng_mdot_air_cyl"][-100:].mean() * 1e3
+    torque = res["eng_torque_brake"].mean()
+    mdot = res["eng_mdot_air_cyl"].mean() * 1e3
     assert torque == pytest.approx(torque_ref, rel=0.01), f"T_e {torque:.2f} vs {torque_ref}"
     assert mdot == pytest.approx(mdot_ref, rel=0.01), f"mdot_cyl {mdot:.2f} vs {mdot_ref}"
 
