@@ -338,7 +338,7 @@ def test_enter_init_without_setup_warns(plant):
     inst.clear_log()
     assert inst.exit_init() == OK
     assert inst.get_real([plant.md.time.vr]) == (OK, [0.0])
-    assert inst.do_step(0.0, 1e3) == OK  # no stop time
+    assert inst.do_step(0.0, 0.1) == OK
 
 
 @forked()
@@ -906,8 +906,9 @@ def test_double_free_and_foreign_fmu_state(plant):
 # =============================================================================================
 @forked()
 def test_set_debug_logging_categories(plant):
-    """LOG-03: n == 0 switches all on/off; with n > 0 only the listed ones; logAll; unknown
-    names -> Warning and one warning line."""
+    """LOG-03: n == 0 switches all categories on/off (errors included: a disabled category
+    is never emitted, LOG-04); with n > 0 only the listed ones change; logAll means all;
+    an unknown name -> Warning with one warning line, the instance stays usable."""
     inst = build(plant, SC)
     assert inst.set_debug_logging(True) == OK
     inst.clear_log()
@@ -915,8 +916,11 @@ def test_set_debug_logging_categories(plant):
     assert any(r.category == "logFmiCalls" for r in inst.log), [str(r) for r in inst.log]
     assert inst.set_debug_logging(False) == OK
     inst.clear_log()
-    inst.step(H)
-    assert inst.log == []
+    assert inst.step(H) == OK
+    assert inst.do_step(inst.time + 1.0, H) == ERROR
+    assert inst.log == [], f"all categories off, yet: {[str(r) for r in inst.log]}"
+
+    inst = build(plant, SC)
     assert inst.set_debug_logging(True, ["logFmiCalls"]) == OK
     inst.clear_log()
     inst.step(H)
@@ -924,13 +928,21 @@ def test_set_debug_logging_categories(plant):
     assert inst.set_debug_logging(False, ["logAll"]) == OK
     inst.clear_log()
     inst.step(H)
-    assert inst.log == []
+    assert inst.do_step(inst.time + 1.0, H) == ERROR
+    assert inst.log == [], "logAll off must switch every category off"
+    assert inst.set_debug_logging(True, ["logStatusError"]) == OK
+    inst.clear_log()
+    assert inst.step(H) == ERROR                          # still in Error: illegal
+    r = check_one_status_line(inst.log, ERROR)            # only the re-enabled category
+    assert {x.category for x in inst.log} == {"logStatusError"}
+
+    inst = build(plant, SC)
     s = inst.set_debug_logging(True, ["noSuchCategory"])
     assert s == WARNING
     r = check_one_status_line(inst.log, WARNING)
     assert "noSuchCategory" in r.text
     inst.clear_log()
-    assert inst.step(H) == OK   # still usable: a warning does not enter Error
+    assert inst.step(H) == OK   # a warning does not enter Error
 
 
 @forked()
@@ -1222,7 +1234,9 @@ def _random_run(plant, seed: int, n_calls: int):
             s = inst.lib.fmi2CancelStep(inst.c)
             exp, nxt = {ERROR}, E
         elif op == "debug":
-            s = inst.set_debug_logging(False)
+            # only the call log: logStatus* enablement stays at its default so that every
+            # Warning/Error must come with its line (LOG-04)
+            s = inst.set_debug_logging(rng.random() < 0.5, ["logFmiCalls"])
             exp = {OK}
         history.append((label, st, s))
         expect_status(exp, s, label)

@@ -23,8 +23,10 @@ from fmi2capi import FMI2_CS_FUNCTIONS, FMI2_ME_ONLY_FUNCTIONS
 # PKG-01 / PKG-04: the exact entry list of each FMU, in archive order (= sorted order, PKG-07).
 # Keep in sync with ./fmu-pack when content is added on purpose.
 EXPECTED_ENTRIES = {
-    "DctPlant": None,        # filled from the first real pack, see test_entry_list_exact
-    "DctController": None,
+    "DctPlant": ["binaries/linux64/DctPlant.so", "documentation/index.html",
+                 "documentation/licenses/license.txt", "modelDescription.xml"],
+    "DctController": ["binaries/linux64/DctController.so", "documentation/index.html",
+                      "documentation/licenses/license.txt", "modelDescription.xml"],
 }
 REQUIRED_ENTRIES = ["modelDescription.xml", "documentation/index.html",
                     "documentation/licenses/license.txt"]
@@ -74,9 +76,8 @@ def test_entry_list_exact(zf, fmu_file):
             dom = n.split("/")[1]
             assert not dom.startswith(("org.fmi-standard", "org.modelica")) or \
                 dom == "org.fmi-standard.fmi-ls-ref", f"reserved extra/ prefix: {n}"
-    exp = EXPECTED_ENTRIES.get(_mid(fmu_file))
-    if exp is not None:
-        assert names == exp
+    assert _mid(fmu_file) in EXPECTED_ENTRIES, "add the new FMU's entry list to EXPECTED_ENTRIES"
+    assert names == EXPECTED_ENTRIES[_mid(fmu_file)]
 
 
 def test_fmpy_supported_platforms(fmu_file):

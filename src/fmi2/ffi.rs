@@ -8,14 +8,13 @@
 use super::instance::{BooleanKind, CallResult, Fail, Instance, IntegerKind, Kind, RealKind};
 use super::logging::{Category, LogConfig, Logger};
 use super::model::ModelInfo;
+use super::panic_guard::contain;
 use super::registry;
 use super::state_machine::{Func, State};
 use super::types::*;
 use super::uri;
-use std::any::Any;
 use std::ffi::{c_char, CString};
 use std::fmt::Display;
-use std::panic::{catch_unwind, AssertUnwindSafe};
 use std::path::PathBuf;
 use std::ptr::null_mut;
 
@@ -23,16 +22,6 @@ use std::ptr::null_mut;
 const MAX_CSTR: usize = 1 << 16;
 
 // ------------------------------------------------------------------------------ helpers
-
-fn panic_message(p: &(dyn Any + Send)) -> String {
-    if let Some(s) = p.downcast_ref::<&str>() {
-        (*s).to_owned()
-    } else if let Some(s) = p.downcast_ref::<String>() {
-        s.clone()
-    } else {
-        "non-string panic payload".to_owned()
-    }
-}
 
 /// Runs `body` on the live instance `c` via [`Instance::dispatch`]. An unknown pointer
 /// gives `fmi2Error` without dereferencing it (no log possible); a panic makes the instance
@@ -46,22 +35,21 @@ fn with_instance(
     let Some(p) = registry::instance(c) else {
         return Status::Error;
     };
-    let r = catch_unwind(AssertUnwindSafe(|| {
+    let r = contain(|| {
         // SAFETY: registered pointers are live instances; the standard does not allow
         // concurrent calls on one instance (THR-03).
         let inst = unsafe { &mut *p };
         inst.dispatch(func, body, describe)
-    }));
+    });
     match r {
         Ok(s) => s,
-        Err(payload) => {
-            let msg = panic_message(&*payload);
-            let _ = catch_unwind(AssertUnwindSafe(|| {
+        Err(msg) => {
+            let _ = contain(|| {
                 // SAFETY: as above; the instance is memory-safe after a panic, only its
                 // logical state is suspect, hence Fatal.
                 let inst = unsafe { &mut *p };
                 inst.enter_fatal(func.name(), &msg);
-            }));
+            });
             Status::Fatal
         }
     }
@@ -290,7 +278,7 @@ pub unsafe fn instantiate_from(
         instance_name: CString::new(name_for_log).unwrap_or_default(),
     };
     let fname = "fmi2Instantiate";
-    let r = catch_unwind(AssertUnwindSafe(|| -> Result<fmi2Component, String> {
+    let r = contain(|| -> Result<fmi2Component, String> {
         // INST-01
         // SAFETY: host string or NULL.
         let name = match unsafe { read_cstr(instanceName) } {
@@ -372,16 +360,15 @@ pub unsafe fn instantiate_from(
             ),
         );
         Ok(p.cast())
-    }));
+    });
     match r {
         Ok(Ok(p)) => p,
         Ok(Err(msg)) => {
             logger.emit(&cfg, Status::Error, Category::StatusError, fname, &msg);
             null_mut()
         }
-        Err(payload) => {
-            let msg = panic_message(&*payload);
-            let _ = catch_unwind(AssertUnwindSafe(|| {
+        Err(msg) => {
+            let _ = contain(|| {
                 logger.emit(
                     &cfg,
                     Status::Fatal,
@@ -389,7 +376,7 @@ pub unsafe fn instantiate_from(
                     fname,
                     &format!("internal error (Rust panic: {msg}); no instance was created"),
                 );
-            }));
+            });
             null_mut()
         }
     }
@@ -400,7 +387,7 @@ pub unsafe fn instantiate_from(
 /// ignored without dereferencing).
 #[no_mangle]
 pub unsafe extern "C" fn fmi2FreeInstance(c: fmi2Component) {
-    let _ = catch_unwind(AssertUnwindSafe(|| {
+    let _ = contain(|| {
         let Some(p) = registry::instance(c) else {
             return;
         };
@@ -425,7 +412,7 @@ pub unsafe extern "C" fn fmi2FreeInstance(c: fmi2Component) {
             // SAFETY: unregistered just now; we own the box.
             drop(unsafe { Box::from_raw(p) });
         }
-    }));
+    });
 }
 
 /// # Safety

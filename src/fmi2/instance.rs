@@ -475,6 +475,8 @@ impl Instance {
             );
             status = Status::Warning;
         }
+        self.model
+            .setup_experiment(self.sim.tolerance, self.sim.start_time, self.sim.stop_time);
         self.sim.mode = State::InitializationMode;
         Ok(status)
     }

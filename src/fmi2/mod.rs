@@ -11,6 +11,7 @@
 //! - [`fmustate`]: FMU state capture and (de)serialization, CRC-32;
 //! - [`uri`]: resource-location parsing;
 //! - [`registry`]: live instance / state pointers;
+//! - [`panic_guard`]: panic containment with a chaining, once-installed hook;
 //! - [`ffi`]: the 34 exported functions, thin wrappers;
 //! - [`model`], [`vars`]: the contract with the models.
 //!
@@ -31,6 +32,7 @@ pub mod fmustate;
 pub mod instance;
 pub mod logging;
 pub mod model;
+pub mod panic_guard;
 pub mod registry;
 pub mod state_machine;
 pub mod types;

@@ -47,7 +47,10 @@ pub struct InstantiateContext<'a> {
 pub struct ModelLog {
     /// `logEvents` lines (shown only when debug logging is on).
     pub events: Vec<String>,
-    /// Warnings: the call returns `fmi2Warning` if any is present.
+    /// Warnings: the call returns `fmi2Warning` if any is present. Rate limiting (LOG-09):
+    /// a text identical to one already reported in this run is only counted (the call
+    /// then returns `fmi2OK` for it) and summarised at `fmi2Terminate`; put changing
+    /// numbers at the end of a message only if each occurrence really matters.
     pub warnings: Vec<String>,
 }
 
@@ -186,6 +189,19 @@ impl<'a> StateReader<'a> {
 /// A model behind one FMU instance. All methods must be deterministic: the same
 /// store content and the same internal state give bit-identical results.
 pub trait Model: Send {
+    /// `fmi2EnterInitializationMode`: the experiment settings of the run (tolerance and
+    /// stop time as given to `fmi2SetupExperiment`, `None` when undefined; start time 0 and
+    /// no stop time when the master skipped the setup). Optional; the default ignores them.
+    /// Called at every `fmi2EnterInitializationMode` (so again after `fmi2Reset`); a model
+    /// that uses these values must include them in `save_state`.
+    fn setup_experiment(
+        &mut self,
+        _tolerance: Option<f64>,
+        _start_time: f64,
+        _stop_time: Option<f64>,
+    ) {
+    }
+
     /// `fmi2ExitInitializationMode`: build the initial state from parameters and
     /// inputs at `t0` and write every output (and calculated parameter) into `vars`.
     fn initialize(

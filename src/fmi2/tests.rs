@@ -558,6 +558,11 @@ fn panic_becomes_fatal_and_instance_stays_freeable() {
     assert_eq!(l[0].status, Status::Fatal);
     assert_eq!(l[0].category, "logStatusFatal");
     assert!(l[0].message.contains("probe panic requested (k = 13)"));
+    assert!(
+        l[0].message.contains("test_support.rs:"),
+        "{}",
+        l[0].message
+    );
     // SM-02: everything returns Fatal without further lines.
     let mut x = 0.0;
     unsafe {

@@ -5,6 +5,7 @@
 //! this module runs that ODE through the integration layer over each communication
 //! step and maps it to the variable store.
 
+pub mod constraints;
 pub mod engine;
 pub mod fluid;
 pub mod hydraulic_laws;
