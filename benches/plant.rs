@@ -67,7 +67,10 @@ fn main() {
         },
     ];
     println!("DctPlant native cost at a 1 ms communication step (Model trait, release build)");
-    println!("{:<58} {:>14} {:>12} {:>10} {:>9}", "case", "ms per sim s", "real-time x", "steps", "rejected");
+    println!(
+        "{:<58} {:>14} {:>12} {:>10} {:>9}",
+        "case", "ms per sim s", "real-time x", "steps", "rejected"
+    );
     for case in &cases {
         let (cost, steps, rej) = seconds_per_simulated_second(case, 10.0);
         println!(

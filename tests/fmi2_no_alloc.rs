@@ -39,7 +39,6 @@ fn allocs() -> u64 {
 }
 
 #[test]
-#[ignore = "DctPlant allocates 208 bytes per step in plant::refresh_outputs (src/plant/mod.rs); the FMI layer itself allocates nothing (verified with the placeholder model). Remove this once fixed."]
 fn do_step_get_set_do_not_allocate() {
     let cb = fmi2CallbackFunctions {
         logger: None,

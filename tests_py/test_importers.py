@@ -211,3 +211,29 @@ def test_fmpy_two_slaves_side_by_side(plant_session, tmp_path):
     for s in slaves:
         s.terminate()
         s.freeInstance()
+
+
+_CWD_RUN = r"""
+import sys, numpy as np
+from harness import run_ctypes
+from test_importers import scenario, STOP, STEP
+from mdinfo import ModelDescription
+fmu_dir, out = sys.argv[1:3]
+md = ModelDescription(open(fmu_dir + "/modelDescription.xml", "rb").read())
+np.save(out, run_ctypes(fmu_dir, scenario(md), stop=STOP, step=STEP), allow_pickle=False)
+"""
+
+
+def test_independent_of_cwd_and_environment(plant_session, runs, tmp_path):
+    """RES-03: the FMU depends neither on the working directory nor on environment variables:
+    a run from cwd=/ with an almost empty environment equals the normal one bit for bit."""
+    import os
+    import subprocess
+    import sys
+    from support import TESTS
+    env = {"PATH": "/usr/bin:/bin", "PYTHONPATH": str(TESTS), "LANG": "C", "LC_ALL": "C"}
+    out = tmp_path / "cwd.npy"
+    p = subprocess.run([sys.executable, "-c", _CWD_RUN, str(plant_session.dir), str(out)],
+                       cwd="/", env=env, capture_output=True, text=True, timeout=300)
+    assert p.returncode == 0, p.stdout + p.stderr
+    assert_bit_identical(runs[2], np.load(out), "run from / with a stripped environment")

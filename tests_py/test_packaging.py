@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import hashlib
 import re
+import shutil
 import struct
 import subprocess
 import zipfile
@@ -204,6 +205,24 @@ def test_glibc_baseline_documented(so_path, fmu_file, tools_available):
         f"documentation states {sorted(stated)} but the binary needs at most GLIBC_{top}"
 
 
+def test_documentation_content(fmu_file):
+    """CPL-06 / PKG-04 / STATE-08: documentation/index.html lists every variable, the
+    recommended communication step, the state-serialization format version and the glibc
+    baseline; the license file is not empty."""
+    from mdinfo import ModelDescription
+    md = ModelDescription.from_fmu(fmu_file)
+    with zipfile.ZipFile(fmu_file) as z:
+        doc = z.read("documentation/index.html").decode("utf-8")
+        lic = z.read("documentation/licenses/license.txt").decode("utf-8")
+    missing = [v.name for v in md.variables if v.name not in doc]
+    assert not missing, f"variables not documented: {missing[:20]}"
+    assert re.search(r"format version", doc, re.I), "state format version not documented"
+    assert re.search(r"glibc", doc, re.I)
+    assert md.default_experiment["stepSize"] in doc or \
+        str(float(md.default_experiment["stepSize"])) in doc, "recommended step not documented"
+    assert len(lic) > 200 and "MIT" in lic
+
+
 def test_library_file_is_elf_x86_64(so_path):
     """PKG-01: the binary under linux64 is an x86-64 ELF shared object."""
     head = so_path.read_bytes()[:20]
@@ -213,10 +232,17 @@ def test_library_file_is_elf_x86_64(so_path):
 
 
 # ---- PKG-07 ---------------------------------------------------------------------------------
-@pytest.mark.slow
+@pytest.mark.build
+@pytest.mark.timeout(3600)
 def test_reproducible_pack(plant_fmu_path, tmp_path):
-    """PKG-07: packing again (same commit) gives a byte-identical .fmu."""
-    run_fmu_pack(tmp_path / "again")
+    """PKG-07: a second, clean build of the same sources in another directory (fresh
+    --target-dir, so nothing is reused from target/) packs a byte-identical .fmu: build paths
+    are remapped, timestamps fixed, entries sorted, the GUID deterministic."""
+    target = tmp_path / "clean-target"
+    try:
+        run_fmu_pack(tmp_path / "again", "--target-dir", str(target))
+    finally:
+        shutil.rmtree(target, ignore_errors=True)
     again = tmp_path / "again" / plant_fmu_path.name
     assert again.is_file()
     h1 = hashlib.sha256(plant_fmu_path.read_bytes()).hexdigest()
@@ -225,5 +251,5 @@ def test_reproducible_pack(plant_fmu_path, tmp_path):
         with zipfile.ZipFile(plant_fmu_path) as a, zipfile.ZipFile(again) as b:
             diff = [i.filename for i in a.infolist()
                     if i.filename not in b.namelist() or a.read(i) != b.read(i.filename)]
-        pytest.fail(f"second pack differs (sha256 {h1[:12]} vs {h2[:12]}); entries differing: "
-                    f"{diff} (if dist/ was packed from other sources, re-run ./fmu-pack)")
+        pytest.fail(f"clean rebuild differs (sha256 {h1[:12]} vs {h2[:12]}); entries differing: "
+                    f"{diff} (if the sources changed after dist/ was packed, re-run ./fmu-pack)")

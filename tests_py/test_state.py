@@ -262,6 +262,33 @@ def test_deserialize_rejects_foreign_guid(plant):
     assert out.value == st.value, "*s changed by a failed deserialization"
 
 
+@forked()
+def test_header_fields_checked_beyond_the_checksum(plant):
+    """STATE-08 / STATE-09: magic, format version, GUID and payload length are validated in
+    their own right: any change to a header byte (STATE-08 order: magic, version, GUID,
+    payload length; here every byte up to 8 bytes past the GUID) with the CRC-32 recomputed
+    is still refused."""
+    inst = build(plant, SC)
+    s, st = inst.get_state()
+    _, data = inst.serialize(st)
+    g = plant.guid.encode()
+    g0 = data.find(g)
+    assert g0 > 0, "GUID not found in the serialized state"
+    accepted = []
+    for i in range(0, g0 + len(g) + 8):
+        for delta_ in (1, 0x80):
+            b = bytearray(data[:-4])
+            b[i] = (b[i] + delta_) & 0xFF
+            forged = bytes(b) + struct.pack("<I", zlib.crc32(bytes(b)))
+            inst.clear_log()
+            s, out = inst.deserialize(forged)
+            if s != ERROR:
+                accepted.append((i, delta_, s))
+            else:
+                assert len(status_lines(inst.log)) == 1
+    assert not accepted, f"header changes accepted with a valid checksum: {accepted[:10]}"
+
+
 def _variants(data: bytes, rng: random.Random):
     n = len(data)
     cuts = sorted(set(list(range(0, min(n, 96))) + [n - 1, n - 2, n - 4, n - 5, n // 2] +

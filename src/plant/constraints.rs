@@ -22,6 +22,9 @@
 //! `u⁺ = u⁻ − M⁻¹G⁺ᵀ(G⁺M⁻¹G⁺ᵀ)⁻¹G⁺u⁻`, with dissipated energy
 //! `ΔE = ½u⁻ᵀMu⁻ − ½u⁺ᵀMu⁺ ≥ 0`.
 
+// Small dense linear algebra reads best with explicit indices.
+#![allow(clippy::needless_range_loop)]
+
 /// Number of bodies in the constraint set.
 pub const NB: usize = 4;
 /// Largest number of rows (two clutches, two dogs, one rest hold).
@@ -106,9 +109,16 @@ pub struct Solution {
 
 /// Solves `A λ = b` for `n ≤ MAX_ROWS` by Gaussian elimination with partial pivoting;
 /// rows whose pivot is negligible (dependent constraints) get λ = 0.
-fn solve_small(a: &mut [[f64; MAX_ROWS]; MAX_ROWS], b: &mut [f64; MAX_ROWS], n: usize) -> [f64; MAX_ROWS] {
+fn solve_small(
+    a: &mut [[f64; MAX_ROWS]; MAX_ROWS],
+    b: &mut [f64; MAX_ROWS],
+    n: usize,
+) -> [f64; MAX_ROWS] {
     let mut active = [true; MAX_ROWS];
-    let scale = (0..n).map(|k| a[k][k].abs()).fold(0.0, f64::max).max(f64::MIN_POSITIVE);
+    let scale = (0..n)
+        .map(|k| a[k][k].abs())
+        .fold(0.0, f64::max)
+        .max(f64::MIN_POSITIVE);
     let mut perm = [0usize; MAX_ROWS];
     for (k, p) in perm.iter_mut().enumerate() {
         *p = k;
@@ -206,7 +216,13 @@ pub fn select(
         let worst = idx
             .iter()
             .enumerate()
-            .map(|(pos, k)| (*k, candidates[*k].overload(sol.lambda[pos]), sol.lambda[pos]))
+            .map(|(pos, k)| {
+                (
+                    *k,
+                    candidates[*k].overload(sol.lambda[pos]),
+                    sol.lambda[pos],
+                )
+            })
             .filter(|(_, ratio, _)| *ratio > 1.0)
             .max_by(|a, b| a.1.total_cmp(&b.1));
         let Some((k, _, lambda)) = worst else {
@@ -287,7 +303,13 @@ mod tests {
         let jd = 0.15 + 2.6 + 1525.0 * 0.31 * 0.31;
         let m = [je, 0.010, 0.008, jd];
         let f = [150.0, 0.0, 0.0, -tl * R1];
-        let sol = solve(&m, &f, &[0.0; NB], &[Row::clutch(S1, 1e4), Row::dog(S1, R1)], 0.0);
+        let sol = solve(
+            &m,
+            &f,
+            &[0.0; NB],
+            &[Row::clutch(S1, 1e4), Row::dog(S1, R1)],
+            0.0,
+        );
         assert!((-sol.lambda[0] / tc - 1.0).abs() < 1e-12);
     }
 
@@ -295,7 +317,13 @@ mod tests {
     fn baumgarte_term_pulls_residual_slip_to_zero() {
         let m = [0.2, 0.01, 0.008, 100.0];
         let u = [100.05, 100.0, 0.0, 100.0 / R1];
-        let sol = solve(&m, &[0.0; NB], &u, &[Row::clutch(S1, 1e4), Row::dog(S1, R1)], 100.0);
+        let sol = solve(
+            &m,
+            &[0.0; NB],
+            &u,
+            &[Row::clutch(S1, 1e4), Row::dog(S1, R1)],
+            100.0,
+        );
         // d/dt (ω_e − ω_1) = −β (ω_e − ω_1)
         assert!(((sol.accel[E] - sol.accel[S1]) + 100.0 * 0.05).abs() < 1e-9);
     }

@@ -30,7 +30,14 @@ pub enum Mode {
 /// * `capacity` – static = kinetic capacity magnitude (≥ 0),
 /// * `inertia`, `tau` – body inertia and Baumgarte time constant.
 #[must_use]
-pub fn friction_torque(mode: Mode, w: f64, t_other: f64, capacity: f64, inertia: f64, tau: f64) -> f64 {
+pub fn friction_torque(
+    mode: Mode,
+    w: f64,
+    t_other: f64,
+    capacity: f64,
+    inertia: f64,
+    tau: f64,
+) -> f64 {
     let cap = capacity.max(0.0);
     match mode {
         Mode::Stuck => (t_other + inertia * w / tau).clamp(-cap, cap),
@@ -62,7 +69,14 @@ pub fn mode_for(w: f64, band: f64, t_other: f64, capacity: f64, inertia: f64, ta
 /// Two switching functions whose sign changes mark a possible mode change:
 /// `|w| - band` (band entry/exit) and `capacity - |hold|` (break-away / re-stick).
 #[must_use]
-pub fn stick_event_functions(w: f64, band: f64, t_other: f64, capacity: f64, inertia: f64, tau: f64) -> [f64; 2] {
+pub fn stick_event_functions(
+    w: f64,
+    band: f64,
+    t_other: f64,
+    capacity: f64,
+    inertia: f64,
+    tau: f64,
+) -> [f64; 2] {
     let hold = t_other + inertia * w / tau;
     [w.abs() - band, capacity.max(0.0) - hold.abs()]
 }
@@ -91,9 +105,18 @@ mod tests {
 
     #[test]
     fn slipping_element_opposes_motion_with_capacity() {
-        assert_eq!(friction_torque(Mode::Slip, 3.0, -50.0, 80.0, 1.0, 0.01), 80.0);
-        assert_eq!(friction_torque(Mode::Slip, -3.0, 50.0, 80.0, 1.0, 0.01), -80.0);
-        assert_eq!(friction_torque(Mode::Slip, 0.0, 50.0, 80.0, 1.0, 0.01), 50.0);
+        assert_eq!(
+            friction_torque(Mode::Slip, 3.0, -50.0, 80.0, 1.0, 0.01),
+            80.0
+        );
+        assert_eq!(
+            friction_torque(Mode::Slip, -3.0, 50.0, 80.0, 1.0, 0.01),
+            -80.0
+        );
+        assert_eq!(
+            friction_torque(Mode::Slip, 0.0, 50.0, 80.0, 1.0, 0.01),
+            50.0
+        );
     }
 
     #[test]

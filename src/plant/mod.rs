@@ -107,7 +107,11 @@ fn initial_state(p: &PlantParams, u: &PlantInputs) -> Result<(Vec<f64>, Modes), 
         ));
     }
     let mut x = vec![0.0; sx::N];
-    let w_e = if p.prescribe_speeds { u.tst_w_e } else { p.init_w_idle };
+    let w_e = if p.prescribe_speeds {
+        u.tst_w_e
+    } else {
+        p.init_w_idle
+    };
     let alpha = plant_support::clamp(u.throttle_cmd, 0.0, p.engine.alpha_max());
     x[sx::THROTTLE] = alpha;
     x[sx::W_E] = w_e;
@@ -268,7 +272,7 @@ fn refresh_outputs(v: &mut VarStore, p: &PlantParams, u: &PlantInputs, run: &Run
         u,
         modes: run.modes,
     };
-    let mut dx = vec![0.0; sx::N];
+    let mut dx = [0.0; sx::N];
     let e = sys.evaluate(&run.x, &mut dx);
     write_outputs(v, p, &run.x, &e, run);
 }
@@ -343,7 +347,9 @@ impl Model for Plant {
                     let before = sys.modes;
                     sys.modes = sys.modes_for(&run.x);
                     if sys.modes.running != before.running && !sys.modes.running {
-                        log.event(format!("t = {tt}: engine stalled (speed below eng_w_stall)"));
+                        log.event(format!(
+                            "t = {tt}: engine stalled (speed below eng_w_stall)"
+                        ));
                     }
                     if events > MAX_EVENTS_PER_STEP {
                         run.status = 2;
@@ -378,7 +384,11 @@ impl Model for Plant {
                 w.bool(true);
                 w.f64s(&run.x);
                 w.bool(run.modes.running);
-                for m in [run.modes.engine_stop, run.modes.front_brake, run.modes.rear_brake] {
+                for m in [
+                    run.modes.engine_stop,
+                    run.modes.front_brake,
+                    run.modes.rear_brake,
+                ] {
                     w.bool(m == Mode::Stuck);
                 }
                 w.i32(run.status);

@@ -70,7 +70,11 @@ pub struct PlantParams {
     pub h_fixed: f64,
 }
 
-fn enum_value(name: &str, value: i32, allowed: std::ops::RangeInclusive<i32>) -> Result<i32, String> {
+fn enum_value(
+    name: &str,
+    value: i32,
+    allowed: std::ops::RangeInclusive<i32>,
+) -> Result<i32, String> {
     if allowed.contains(&value) {
         Ok(value)
     } else {
@@ -199,7 +203,7 @@ impl PlantParams {
         };
         fluid.validate().map_err(|e| e.to_string())?;
 
-        if !(re(r::veh_l_f) < re(r::veh_L)) {
+        if re(r::veh_l_f) >= re(r::veh_L) {
             return Err(format!(
                 "veh_l_f = {} must be shorter than the wheelbase veh_L = {}",
                 re(r::veh_l_f),

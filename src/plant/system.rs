@@ -72,9 +72,7 @@ pub fn absolute_tolerances() -> Vec<f64> {
     atol[sx::I_N217] = 1e-5;
     atol[sx::P_PIL] = 10.0;
     atol[sx::DP_PIL] = 1e4;
-    for k in sx::E_FUEL..=sx::E_GRADE {
-        atol[k] = 1e-2;
-    }
+    atol[sx::E_FUEL..=sx::E_GRADE].fill(1e-2);
     atol
 }
 
@@ -300,7 +298,11 @@ impl PlantSystem<'_> {
                 TAU_BAUMGARTE,
             );
             let acc = (t_other - t_b) / j_tot;
-            let share = if cap > 0.0 { brakes.front_torque / cap } else { 1.0 };
+            let share = if cap > 0.0 {
+                brakes.front_torque / cap
+            } else {
+                1.0
+            };
             t_bf = t_b * share;
             f_br = t_b * (1.0 - share) / vp.r_w;
             dw_d = acc;
@@ -356,8 +358,7 @@ impl PlantSystem<'_> {
         // ---- sump temperature (§4.6): spin losses and all pump work end up as heat ----
         let p_spin = t_spin_d * w_d;
         let p_pump = t_pump * w_e;
-        dx[sx::T_OIL] =
-            (p_spin + p_pump - p.sump.g_hx * (t_oil - u.t_coolant)) / p.sump.c_oil;
+        dx[sx::T_OIL] = (p_spin + p_pump - p.sump.g_hx * (t_oil - u.t_coolant)) / p.sump.c_oil;
 
         // ---- energy bookkeeping (§9.2) ----
         let slip_v = w_w * vp.r_w - v;

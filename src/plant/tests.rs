@@ -5,7 +5,11 @@ use super::*;
 use crate::fmi2::instance::fresh_store;
 use crate::models::plant_vars::VARIABLES;
 
-pub(crate) fn store_with(ints: &[(usize, i32)], reals: &[(usize, f64)], bools: &[(usize, bool)]) -> VarStore {
+pub(crate) fn store_with(
+    ints: &[(usize, i32)],
+    reals: &[(usize, f64)],
+    bools: &[(usize, bool)],
+) -> VarStore {
     let mut v = fresh_store(&VARIABLES);
     for (k, x) in ints {
         v.int[*k] = *x;
@@ -41,7 +45,11 @@ pub(crate) fn run(plant: &mut Plant, v: &mut VarStore, t0: f64, dur: f64, h: f64
 fn idle_settles_near_750_rpm() {
     let mut v = store_with(
         &[(i::profile, 1), (i::eng_spark_mode, 1)],
-        &[(r::eng_spark_reserve, 10.0), (r::eng_throttle_cmd, 1.5f64.to_radians()), (r::eng_T_acc, 3.0)],
+        &[
+            (r::eng_spark_reserve, 10.0),
+            (r::eng_throttle_cmd, 1.5f64.to_radians()),
+            (r::eng_T_acc, 3.0),
+        ],
         &[],
     );
     let mut p = start(&mut v);
@@ -49,7 +57,10 @@ fn idle_settles_near_750_rpm() {
     let rpm = v.real[r::eng_speed_rpm];
     let pm = v.real[r::eng_p_man];
     let tp = v.real[r::hyd_T_pump];
-    eprintln!("idle: {rpm} rpm, p_m {pm} Pa, T_pump {tp}, steps {}", v.int[i::sol_steps]);
+    eprintln!(
+        "idle: {rpm} rpm, p_m {pm} Pa, T_pump {tp}, steps {}",
+        v.int[i::sol_steps]
+    );
     assert!((rpm - 750.0).abs() < 0.1 * 750.0);
 }
 
@@ -66,7 +77,11 @@ fn neutral_coast_down_follows_closed_form() {
     let cd = vehicle::CoastDown::neutral(&vehicle::VehicleParams::default(), 0.15);
     let v_ref = cd.speed(v0, 10.0);
     let v_sim = v.real[r::veh_v];
-    eprintln!("coast: {v_sim} vs {v_ref}, steps {}, events {}", v.int[i::sol_steps], v.int[i::sol_events]);
+    eprintln!(
+        "coast: {v_sim} vs {v_ref}, steps {}, events {}",
+        v.int[i::sol_steps],
+        v.int[i::sol_events]
+    );
     assert!((v_sim / v_ref - 1.0).abs() < 5e-3);
 }
 
@@ -100,7 +115,13 @@ fn coast_down_energy_balance_closes() {
     let e0 = v.real[r::E_mech_stored];
     run(&mut p, &mut v, 0.0, 30.0, 1e-3);
     let losses: f64 = [
-        r::E_aero, r::E_roll, r::E_tyre_slip, r::E_hs_damp, r::E_brake, r::E_grade, r::E_mesh_spin,
+        r::E_aero,
+        r::E_roll,
+        r::E_tyre_slip,
+        r::E_hs_damp,
+        r::E_brake,
+        r::E_grade,
+        r::E_mesh_spin,
     ]
     .iter()
     .map(|k| v.real[*k])
@@ -108,7 +129,10 @@ fn coast_down_energy_balance_closes() {
     let supplied = v.real[r::E_eng_out] - v.real[r::E_pump];
     let residual = supplied - (v.real[r::E_mech_stored] - e0) - losses;
     assert!(losses > 1e5);
-    assert!(residual.abs() < 1e-4 * losses, "residual {residual} J of {losses} J");
+    assert!(
+        residual.abs() < 1e-4 * losses,
+        "residual {residual} J of {losses} J"
+    );
 }
 
 #[test]
@@ -126,7 +150,10 @@ fn brakes_hold_the_car_on_a_grade() {
     // brake force and torque are positive when opposing forward motion (m v' = ... - F_b,r):
     // holding against an uphill grade they point backwards, i.e. are negative
     let held = -(v.real[r::veh_F_brake_rear] + v.real[r::veh_T_brake_front] / 0.31);
-    assert!((held / f_grade - 1.0).abs() < 1e-3, "held {held} of {f_grade}");
+    assert!(
+        (held / f_grade - 1.0).abs() < 1e-3,
+        "held {held} of {f_grade}"
+    );
     // released: the car rolls back
     v.real[r::veh_brake_torque_cmd] = 0.0;
     run(&mut p, &mut v, 20.0, 1.0, 1e-3);
