@@ -15,7 +15,7 @@ from pathlib import Path
 
 import pytest
 
-from support import DIST, REPO, Fmu, load_fmu, run_fmu_pack
+from support import DIST, Fmu, load_fmu, run_fmu_pack
 
 PLANT = "DctPlant"
 CONTROLLER = "DctController"

@@ -11,14 +11,12 @@ only reachable through the ABI-03 panic trigger (test_panic_trigger.py).
 
 from __future__ import annotations
 
-import ctypes
-import math
-from ctypes import byref, c_size_t, c_void_p
+from ctypes import byref, c_size_t
 from dataclasses import dataclass
 
 from fmi2capi import (
-    DISCARD, ERROR, OK, WARNING, Instance, fmi2DoStepStatus, fmi2LastSuccessfulTime,
-    fmi2PendingStatus, fmi2Real, fmi2Terminated, fmi2ValueReference, fmi2Integer, vr_array,
+    DISCARD, ERROR, OK, Instance, fmi2DoStepStatus, fmi2Integer, fmi2LastSuccessfulTime,
+    fmi2PendingStatus, fmi2Real, fmi2Terminated, vr_array,
 )
 from mdinfo import ModelDescription, Var
 

@@ -152,11 +152,13 @@ def f64(x: float) -> bytes:
     return struct.pack("<d", x)
 
 
-def run_fmu_pack(out_dir: Path, *extra, timeout=3600) -> subprocess.CompletedProcess:
+def run_fmu_pack(out_dir: Path, *extra, timeout=3600, env=None) -> subprocess.CompletedProcess:
     """./fmu-pack [extra] --out-dir OUT (the pack script's own CLI)."""
     out_dir.mkdir(parents=True, exist_ok=True)
     cmd = [str(FMU_PACK), *extra, "--out-dir", str(out_dir)]
-    p = subprocess.run(cmd, cwd=REPO, capture_output=True, text=True, timeout=timeout)
+    e = dict(os.environ)
+    e.update(env or {})
+    p = subprocess.run(cmd, cwd=REPO, capture_output=True, text=True, timeout=timeout, env=e)
     if p.returncode != 0:
         pytest.fail(f"{' '.join(cmd)} failed ({p.returncode}):\n{p.stdout[-4000:]}\n"
                     f"{p.stderr[-4000:]}", pytrace=False)

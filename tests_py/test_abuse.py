@@ -16,16 +16,15 @@ from __future__ import annotations
 import ctypes
 import math
 import random
-import threading
 from ctypes import byref, c_char_p, c_int, c_size_t, c_void_p
 
 import pytest
 
 from fmi2capi import (
     DISCARD, ERROR, OK, WARNING, Callbacks, Instance, check_one_status_line, fmi2Boolean,
-    fmi2Byte, fmi2CallbackFunctions, fmi2CoSimulation, fmi2DoStepStatus, fmi2FMUstate,
-    fmi2Integer, fmi2LastSuccessfulTime, fmi2ModelExchange, fmi2PendingStatus, fmi2Real,
-    fmi2Status, fmi2String, fmi2Terminated, fmi2ValueReference, status_lines, vr_array,
+    fmi2Byte, fmi2CallbackFunctions, fmi2CoSimulation, fmi2DoStepStatus, fmi2Integer,
+    fmi2LastSuccessfulTime, fmi2ModelExchange, fmi2PendingStatus, fmi2Real, fmi2Status,
+    fmi2String, fmi2Terminated, status_lines, vr_array,
 )
 from mdinfo import ModelDescription, in_range_value
 from smmodel import (
@@ -972,7 +971,6 @@ def test_printf_and_hash_characters_are_doubled(plant):
 def test_printf_text_through_fmpy_logger(plant, tmp_path):
     """LOG-05 with fmpy's printf-style logger proxy: the literal text arrives, no crash."""
     from fmpy.fmi2 import FMU2Slave
-    from fmpy.simulation import instantiate_fmu  # noqa: F401 - proves the import path
     from fmpy.fmi2 import fmi2CallbackFunctions as FCB, fmi2CallbackLoggerTYPE
     from fmpy.logging import addLoggerProxy
     got = []

@@ -10,8 +10,6 @@ plain ctypes master on the same scenario (helpers in harness.py).
 from __future__ import annotations
 
 import re
-import shutil
-import zipfile
 
 import numpy as np
 import pytest
@@ -227,7 +225,6 @@ np.save(out, run_ctypes(fmu_dir, scenario(md), stop=STOP, step=STEP), allow_pick
 def test_independent_of_cwd_and_environment(plant_session, runs, tmp_path):
     """RES-03: the FMU depends neither on the working directory nor on environment variables:
     a run from cwd=/ with an almost empty environment equals the normal one bit for bit."""
-    import os
     import subprocess
     import sys
     from support import TESTS

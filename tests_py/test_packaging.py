@@ -238,9 +238,16 @@ def test_reproducible_pack(plant_fmu_path, tmp_path):
     """PKG-07: a second, clean build of the same sources in another directory (fresh
     --target-dir, so nothing is reused from target/) packs a byte-identical .fmu: build paths
     are remapped, timestamps fixed, entries sorted, the GUID deterministic."""
+    import calendar
+    import time as _time
+    from mdinfo import ModelDescription
+    # same SOURCE_DATE_EPOCH as the pack of dist/ (a commit in between would change it)
+    stamp = ModelDescription.from_fmu(plant_fmu_path).root.get("generationDateAndTime")
+    epoch = calendar.timegm(_time.strptime(stamp, "%Y-%m-%dT%H:%M:%SZ"))
     target = tmp_path / "clean-target"
     try:
-        run_fmu_pack(tmp_path / "again", "--target-dir", str(target))
+        run_fmu_pack(tmp_path / "again", "--target-dir", str(target),
+                     env={"SOURCE_DATE_EPOCH": str(epoch)})
     finally:
         shutil.rmtree(target, ignore_errors=True)
     again = tmp_path / "again" / plant_fmu_path.name

@@ -9,7 +9,6 @@ trigger (checked in test_model_description.py::test_every_variable_gettable_with
 
 from __future__ import annotations
 
-import ctypes
 from ctypes import byref, c_size_t, c_void_p
 
 import pytest

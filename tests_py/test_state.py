@@ -8,8 +8,6 @@ t_k = k*h is exact in binary and every master computes the same communication po
 
 from __future__ import annotations
 
-import ctypes
-import json
 import random
 import struct
 import zlib

@@ -29,6 +29,9 @@ use system::{sx, Eval, Modes, PlantInputs, PlantSystem};
 /// Events located within one communication step beyond which the step fails
 /// (a chattering mode switch would otherwise never end).
 const MAX_EVENTS_PER_STEP: u32 = 10_000;
+/// A communication step longer than this is integrated in chunks of this length, so
+/// that the integrator's per-call step limit never caps the communication step.
+const MAX_ADVANCE_INTERVAL: f64 = 10.0;
 
 /// The integrating part of an initialised plant.
 struct Running {
@@ -92,6 +95,8 @@ fn integrator_settings(p: &PlantParams) -> Settings {
         h_max: p.h_max,
         h_min: 1e-12,
         event_tol: 1e-9,
+        // a chunk of MAX_ADVANCE_INTERVAL at the smallest allowed h_max / h_fixed (1e-7 s)
+        max_steps: 100_000_000,
         ..Settings::default()
     }
 }
@@ -332,6 +337,7 @@ impl Model for Plant {
         };
         let t_end = t + h;
         let mut tt = t;
+        let mut t_chunk = t_end.min(t + MAX_ADVANCE_INTERVAL);
         let mut sys = PlantSystem {
             p: &p,
             u: &u,
@@ -340,8 +346,12 @@ impl Model for Plant {
         sys.modes = sys.modes_for(&run.x);
         let mut events = 0u32;
         loop {
-            match integrator.advance(&mut sys, &mut tt, &mut run.x, t_end) {
-                Ok(Advance::Reached) => break,
+            match integrator.advance(&mut sys, &mut tt, &mut run.x, t_chunk) {
+                Ok(Advance::Reached) if t_chunk >= t_end => break,
+                Ok(Advance::Reached) => {
+                    t_chunk = t_end.min(tt + MAX_ADVANCE_INTERVAL);
+                    sys.modes = sys.modes_for(&run.x);
+                }
                 Ok(Advance::Event(info)) => {
                     events += 1;
                     let before = sys.modes;

@@ -195,3 +195,16 @@ fn engine_stops_and_never_reverses_without_combustion() {
     assert!(!v.boolean[b::eng_running]);
     assert!(v.real[r::eng_speed] < 1e-3);
 }
+
+#[test]
+fn one_long_communication_step_is_integrated_in_chunks() {
+    // 11 s in one doStep at a 10 us fixed RK4 step: 1.1e6 internal steps, more than the
+    // integrator takes in one call; the result is the coast-down closed form
+    let mut v = coast_store(&[(i::solver, 1)]);
+    v.real[r::solver_h_fixed] = 1e-5;
+    let mut p = start(&mut v);
+    run(&mut p, &mut v, 0.0, 11.0, 11.0);
+    let cd = vehicle::CoastDown::neutral(&vehicle::VehicleParams::default(), 0.15);
+    let rel = v.real[r::veh_v] / cd.speed(100.0 / 3.6, 11.0) - 1.0;
+    assert!(rel.abs() < 1e-4, "relative error {rel:e}");
+}
