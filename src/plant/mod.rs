@@ -5,14 +5,20 @@
 //! this module runs that ODE through the integration layer over each communication
 //! step and maps it to the variable store.
 
+pub mod asperity;
+pub mod clutch;
+pub mod clutch_actuator_reduced;
 pub mod constraints;
 pub mod engine;
 pub mod fluid;
+pub mod fork;
+pub mod gears;
 pub mod hydraulic_laws;
 pub mod karnopp;
 pub mod line_pressure;
 pub mod params;
 pub mod plant_support;
+pub mod synchronizer;
 pub mod system;
 pub mod vehicle;
 
