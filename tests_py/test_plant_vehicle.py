@@ -46,7 +46,8 @@ def coast_down():
         res = sim.run(66.0, record=("veh_v", "veh_x", "dct_w_wheel", "veh_kappa",
                                     "E_aero", "E_roll", "E_tyre_slip", "E_hs_damp",
                                     "E_mech_stored", "E_brake", "E_grade", "E_mesh_spin",
-                                    "E_eng_out", "E_pump", "eng_speed_rpm"))
+                                    "E_eng_out", "E_pump", "E_clutch1", "E_clutch2",
+                                    "E_sync", "eng_speed_rpm"))
     return v0, res
 
 
@@ -70,7 +71,8 @@ def test_coast_down_energy_balance(coast_down):
     equals the change of stored mechanical energy plus all losses, residual < 0.1 %."""
     _, res = coast_down
     losses = sum(res[k][-1] for k in ("E_aero", "E_roll", "E_tyre_slip", "E_hs_damp",
-                                      "E_brake", "E_grade", "E_mesh_spin"))
+                                      "E_brake", "E_grade", "E_mesh_spin", "E_clutch1",
+                                      "E_clutch2", "E_sync"))
     d_stored = res["E_mech_stored"][-1] - res["E_mech_stored"][0]
     supplied = res["E_eng_out"][-1] - res["E_pump"][-1]
     residual = supplied - d_stored - losses

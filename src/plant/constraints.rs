@@ -99,6 +99,47 @@ impl Row {
     }
 }
 
+/// A fixed-capacity list of rows (no heap allocation on the right-hand-side path).
+#[derive(Debug, Clone, Copy)]
+pub struct RowSet {
+    rows: [Row; MAX_ROWS],
+    n: usize,
+}
+
+impl Default for RowSet {
+    fn default() -> Self {
+        RowSet {
+            rows: [Row {
+                g: [0.0; NB],
+                limit: Limit::Unlimited,
+            }; MAX_ROWS],
+            n: 0,
+        }
+    }
+}
+
+impl RowSet {
+    /// Appends a row and returns its position (rows beyond MAX_ROWS are dropped).
+    pub fn push(&mut self, row: Row) -> Option<usize> {
+        let slot = self.rows.get_mut(self.n)?;
+        *slot = row;
+        self.n += 1;
+        Some(self.n - 1)
+    }
+    pub fn len(&self) -> usize {
+        self.n
+    }
+    pub fn is_empty(&self) -> bool {
+        self.n == 0
+    }
+    pub fn as_slice(&self) -> &[Row] {
+        &self.rows[..self.n]
+    }
+    pub fn get_mut(&mut self, k: usize) -> Option<&mut Row> {
+        self.rows[..self.n].get_mut(k)
+    }
+}
+
 /// Accelerations and reactions of one constraint solve.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct Solution {
@@ -210,10 +251,14 @@ pub fn select(
     let mut release_sign = [0.0; MAX_ROWS];
     let mut f_eff = *f;
     for _ in 0..n {
-        let idx: Vec<usize> = (0..n).filter(|k| locked[*k]).collect();
-        let rows: Vec<Row> = idx.iter().map(|k| candidates[*k]).collect();
-        let sol = solve(m, &f_eff, u, &rows, beta);
-        let worst = idx
+        let mut rows = RowSet::default();
+        let mut idx = [0usize; MAX_ROWS];
+        for k in (0..n).filter(|k| locked[*k]) {
+            idx[rows.len()] = k;
+            rows.push(candidates[k]);
+        }
+        let sol = solve(m, &f_eff, u, rows.as_slice(), beta);
+        let worst = idx[..rows.len()]
             .iter()
             .enumerate()
             .map(|(pos, k)| {

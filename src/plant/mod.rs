@@ -27,10 +27,13 @@ use crate::fmi2::model::{
 };
 use crate::models::plant_vars::{b, i, r};
 use crate::solver::{Advance, Integrator, IntegratorState, Method, Settings};
+use asperity::AsperityTables;
+use clutch::ClutchLevel;
+use clutch_actuator_reduced::{self as actuator, ReducedInputs, ReducedPhase};
 use karnopp::Mode;
 use line_pressure::LinePressureInputs;
 use params::{PlantParams, SolverChoice};
-use system::{sx, Eval, Modes, PlantInputs, PlantSystem};
+use system::{sx, ClutchMode, Eval, Modes, PlantInputs, PlantSystem};
 
 /// Events located within one communication step beyond which the step fails
 /// (a chattering mode switch would otherwise never end).
@@ -50,6 +53,8 @@ struct Running {
     integrator_state: IntegratorState,
     /// Integrator status output: 0 ok, 2 failed.
     status: i32,
+    /// Clutch torques at the last communication point (mesh losses, §4.3).
+    t_clutch_prev: [f64; 2],
 }
 
 impl Running {
@@ -62,16 +67,34 @@ impl Running {
 
 pub struct Plant {
     run: Option<Running>,
+    /// Greenwood–Williamson tables, built once per instance (plant-model §8).
+    tables: AsperityTables,
+}
+
+impl Plant {
+    fn new() -> Self {
+        Plant {
+            run: None,
+            tables: AsperityTables::new(),
+        }
+    }
 }
 
 /// Creates a plant instance (registered in `crate::models`).
 pub fn create(_ctx: &InstantiateContext) -> Result<Box<dyn Model>, String> {
-    Ok(Box::new(Plant { run: None }))
+    Ok(Box::new(Plant::new()))
 }
 
-fn read_inputs(v: &VarStore) -> PlantInputs {
+fn read_inputs(v: &VarStore, t_clutch_prev: [f64; 2]) -> PlantInputs {
     let re = |k: usize| v.real.get(k).copied().unwrap_or(0.0);
+    let bo = |k: usize| v.boolean.get(k).copied().unwrap_or(false);
     PlantInputs {
+        i_clutch: [re(r::hyd_i_N215), re(r::hyd_i_N216)],
+        p_clutch_cmd: [re(r::hyd_p_c1_cmd), re(r::hyd_p_c2_cmd)],
+        safety_open: [bo(b::hyd_safety1_open), bo(b::hyd_safety2_open)],
+        i_n218: re(r::hyd_i_N218),
+        tst_w_s: [re(r::tst_w_1), re(r::tst_w_2)],
+        t_clutch_prev,
         throttle_cmd: re(r::eng_throttle_cmd),
         spark_adv_deg: re(r::eng_spark_adv),
         lambda_cmd: re(r::eng_lambda_cmd),
@@ -107,33 +130,108 @@ fn integrator_settings(p: &PlantParams) -> Settings {
     }
 }
 
-/// Initial continuous state for `init_mode` 0 (standstill idle) and 1 (moving, gearbox
-/// in neutral) of plant-model §8.
-fn initial_state(p: &PlantParams, u: &PlantInputs) -> Result<(Vec<f64>, Modes), String> {
-    if p.init_mode == 1 && p.init_gear != 0 {
-        return Err(format!(
-            "init_mode = 1 with init_gear = {} needs the DCT mechanics, which this plant \
-             version does not have yet; use init_gear = 0 (neutral)",
-            p.init_gear
-        ));
+/// Steady tyre slip carrying `force` on the driven axle (bisection on the Magic Formula).
+fn steady_slip(p: &PlantParams, force: f64, f_z: f64, mu: f64) -> f64 {
+    let mf = p.vehicle.magic_formula();
+    let r = plant_support::solve_bracketed(
+        |k| vehicle::magic_formula_force(&mf, mu, f_z, k) - force,
+        -0.1,
+        0.1,
+        1e-14,
+        200,
+    );
+    if r.converged {
+        r.x
+    } else {
+        0.0
     }
+}
+
+/// Initial continuous state and modes for `init_mode` 0 (standstill idle, neutral) and
+/// 1 (moving at `init_speed` in `init_gear`, `init_preselect` on the other shaft) of
+/// plant-model §8.
+fn initial_state(
+    p: &PlantParams,
+    u: &PlantInputs,
+    tables: &AsperityTables,
+) -> Result<(Vec<f64>, Modes), String> {
     let mut x = vec![0.0; sx::N];
-    let w_e = if p.prescribe_speeds {
+    let mut modes = Modes::INITIAL;
+    let gear = if p.init_mode == 1 { p.init_gear } else { None };
+    let preselect = if p.init_mode == 1 {
+        p.init_preselect
+    } else {
+        None
+    };
+    for g in [gear, preselect].into_iter().flatten() {
+        modes.dogs[system_shaft(g)] = Some(g);
+    }
+    let vp = &p.vehicle;
+    let gears = &p.gearbox.gears;
+    let alpha = plant_support::clamp(u.throttle_cmd, 0.0, p.engine.alpha_max());
+    x[sx::THROTTLE] = alpha;
+    x[sx::T_OIL] = p.init_t_oil;
+    for c in 0..2 {
+        x[sx::TS[c]] = p.init_t_oil;
+        x[sx::TPK[c]] = p.init_t_oil;
+    }
+
+    // vehicle and driveline
+    let mut w_e = if p.prescribe_speeds {
         u.tst_w_e
     } else {
         p.init_w_idle
     };
-    let alpha = plant_support::clamp(u.throttle_cmd, 0.0, p.engine.alpha_max());
-    x[sx::THROTTLE] = alpha;
+    if p.init_mode == 1 {
+        let v0 = p.init_speed;
+        let road = vehicle::aero_drag(vp, vp.rho_air, v0, u.wind_speed)
+            + vehicle::rolling_resistance(vp, u.grade, v0)
+            + vehicle::grade_force(vp, u.grade);
+        let f_z = vehicle::axle_loads(vp, u.grade, 0.0).front;
+        // in gear the tyre carries the road load; in neutral only the wheel inertia's drag
+        let f_x = if gear.is_some() { road } else { 0.0 };
+        let kappa = if p.rigid_vehicle {
+            0.0
+        } else {
+            steady_slip(p, f_x, f_z, u.mu_scale)
+        };
+        let w_w = v0 * (1.0 + kappa) / vp.r_w;
+        x[sx::V] = v0;
+        x[sx::KAPPA] = kappa;
+        x[sx::W_W] = w_w;
+        x[sx::W_D] = w_w;
+        let t_spin_d = if p.verification {
+            0.0
+        } else {
+            p.driveline.c_d0 * w_w.tanh() + p.driveline.c_d1 * w_w
+        };
+        if !p.rigid_vehicle {
+            x[sx::THETA_HS] = vp.r_w * f_x / p.driveline.k_hs;
+            if gear.is_none() {
+                x[sx::THETA_HS] = -t_spin_d / p.driveline.k_hs;
+            }
+        }
+        for g in [gear, preselect].into_iter().flatten() {
+            x[sx::W_S[system_shaft(g)]] = gears.overall_ratio(g) * w_w;
+        }
+        // the engine turns with the gear's shaft when its clutch is commanded closed
+        // (cruise in gear); otherwise it idles against the open clutch (launch from rest)
+        if let Some(g) = gear {
+            let c = system_shaft(g);
+            if clutch_command(p, u, c) > p.clutches[c].kiss_pressure() {
+                w_e = gears.overall_ratio(g) * w_w;
+            }
+        }
+    }
     x[sx::W_E] = w_e;
     x[sx::P_MAN] = engine::steady_manifold_pressure(&p.engine, alpha, w_e, u.p_amb, u.t_amb);
-    x[sx::T_OIL] = p.init_t_oil;
 
     // N217 current and pilot at their static equilibria; the pilot is limited by p_L
     let i_n217 = plant_support::clamp(u.i_n217, 0.0, p.line.pilot.i_max);
     x[sx::I_N217] = i_n217;
     let mut p_pil = line_pressure::pilot_pressure_setpoint(&p.line.pilot, i_n217);
     let rho = fluid::density(&p.fluid, p.init_t_oil);
+    let mut p_line = 0.0;
     for _ in 0..3 {
         let line = line_pressure::solve_line_pressure(
             &p.line,
@@ -144,44 +242,88 @@ fn initial_state(p: &PlantParams, u: &PlantInputs) -> Result<(Vec<f64>, Modes), 
                 rho,
             },
         );
+        p_line = line.p_line;
         p_pil = p_pil.min(line.p_line.max(0.0));
     }
     x[sx::P_PIL] = p_pil;
 
-    if p.init_mode == 1 {
-        let v0 = p.init_speed;
-        let w = v0 / p.vehicle.r_w;
-        x[sx::V] = v0;
-        x[sx::W_W] = w;
-        x[sx::W_D] = w;
-        if !p.rigid_vehicle {
-            let t_spin = if p.verification {
-                0.0
-            } else {
-                p.driveline.c_d0 * w.tanh() + p.driveline.c_d1 * w
-            };
-            x[sx::THETA_HS] = -t_spin / p.driveline.k_hs;
-        }
+    // clutches: the clutch of the engaged gear at its film equilibrium for the start
+    // pressure (stuck if it holds), the other released; pressure states at rest
+    for c in 0..2 {
+        let cp = &p.clutches[c];
+        let p_cmd = clutch_command(p, u, c);
+        let p_c0 = p_cmd.min(p_line.max(0.0));
+        let engaged = gear.is_some_and(|g| system_shaft(g) == c);
+        let x_p = if engaged && p_c0 > cp.kiss_pressure() {
+            match p.clutch_level {
+                ClutchLevel::Film => {
+                    clutch::initial_state_at_equilibrium(
+                        cp,
+                        tables,
+                        &p.fluid,
+                        p_c0,
+                        w_e,
+                        p.init_t_oil,
+                    )
+                    .x_p
+                }
+                ClutchLevel::Simplified => cp.x_kiss,
+            }
+        } else {
+            0.0
+        };
+        x[sx::XP[c]] = x_p;
+        let ain = ReducedInputs {
+            p_cmd,
+            p_l: p_line,
+            t_oil: p.init_t_oil,
+        };
+        let st = actuator::initial_state(&p.valves.actuator, cp, &p.fluid, x_p, p_c0, &ain);
+        x[sx::PC[c]] = st.p_c;
+        x[sx::VC[c]] = st.v_c;
+        modes.actuator[c] = st.phase;
     }
 
-    let mut modes = Modes::INITIAL;
     modes.running = p.prescribe_speeds || w_e >= p.engine.w_stall;
     // fuel film and lagged torque at their equilibria for the start conditions, and the
-    // acceleration lag at the start acceleration (two passes: each settles the next)
-    let mut dx = vec![0.0; sx::N];
+    // acceleration lag at the start acceleration (passes settle each other)
+    let mut dx = [0.0; sx::N];
+    let mut sys = PlantSystem {
+        p,
+        u,
+        tables,
+        modes,
+    };
     for _ in 0..3 {
-        let sys = PlantSystem { p, u, modes };
+        sys.transition(&mut x);
         let e = sys.evaluate(&x, &mut dx);
         x[sx::FUEL_FILM] = p.engine.x_wall * e.eng.mdot_fi * e.eng.tau_f;
         x[sx::T_IG_LAG] = e.eng.t_ig_target;
         x[sx::A_X_LAG] = e.dv;
     }
-    let sys = PlantSystem { p, u, modes };
-    let modes = sys.modes_for(&x);
+    sys.transition(&mut x);
     if x.iter().any(|v| !v.is_finite()) {
         return Err("the initial state is not finite for these parameters".into());
     }
-    Ok((x, modes))
+    Ok((x, sys.modes))
+}
+
+/// Pressure command of clutch `c` from the inputs (plant-model §6.2 reduced option).
+pub(crate) fn clutch_command(p: &PlantParams, u: &PlantInputs, c: usize) -> f64 {
+    if !u.safety_open[c] {
+        0.0
+    } else if p.valves.pressure_commands {
+        u.p_clutch_cmd[c]
+    } else {
+        p.valves.pressure_for_current(u.i_clutch[c])
+    }
+}
+
+fn system_shaft(g: gears::Gear) -> usize {
+    match g.layout().input_shaft {
+        gears::InputShaft::One => 0,
+        gears::InputShaft::Two => 1,
+    }
 }
 
 fn write_outputs(v: &mut VarStore, p: &PlantParams, x: &[f64], e: &Eval, run: &Running) {
@@ -210,6 +352,73 @@ fn write_outputs(v: &mut VarStore, p: &PlantParams, x: &[f64], e: &Eval, run: &R
     set(r::eng_m_fuel_film, x[sx::FUEL_FILM]);
     set(r::eng_spark_used, e.spark_used);
 
+    set(r::dct_w_in1, x[sx::W_S[0]]);
+    set(r::dct_w_in2, x[sx::W_S[1]]);
+    set(r::dct_dw_in1, e.dw_s[0]);
+    set(r::dct_dw_in2, e.dw_s[1]);
+    set(r::dct_T_out, e.t_out);
+    set(r::hyd_p_c1, e.p_c[0]);
+    set(r::hyd_p_c2, e.p_c[1]);
+    set(r::hyd_Q_cool, e.q_cool);
+    set(r::hyd_Q_dump, e.q_dump);
+    set(r::E_clutch1, x[sx::E_CLUTCH[0]]);
+    set(r::E_clutch2, x[sx::E_CLUTCH[1]]);
+    set(r::E_sync, x[sx::E_SYNC]);
+    let clutch_vars = [
+        [
+            r::clu1_T,
+            r::clu1_T_visc,
+            r::clu1_T_cont,
+            r::clu1_T_max,
+            r::clu1_slip,
+            r::clu1_h,
+            r::clu1_F_a,
+            r::clu1_x_p,
+            r::clu1_P,
+            r::clu1_E,
+            r::clu1_T_surf,
+            r::clu1_T_pack,
+            r::clu1_mu_a,
+        ],
+        [
+            r::clu2_T,
+            r::clu2_T_visc,
+            r::clu2_T_cont,
+            r::clu2_T_max,
+            r::clu2_slip,
+            r::clu2_h,
+            r::clu2_F_a,
+            r::clu2_x_p,
+            r::clu2_P,
+            r::clu2_E,
+            r::clu2_T_surf,
+            r::clu2_T_pack,
+            r::clu2_mu_a,
+        ],
+    ];
+    for c in 0..2 {
+        let co = &e.clutch[c];
+        // the contact part carries what the constraint adds when stuck
+        let t_cont = e.t_clutch[c] - co.t_v;
+        let values = [
+            e.t_clutch[c],
+            co.t_v,
+            t_cont,
+            co.t_c_max,
+            co.slip,
+            co.h,
+            co.f_a,
+            x[sx::XP[c]],
+            e.clutch_power[c],
+            x[sx::E_CLUTCH[c]],
+            x[sx::TS[c]],
+            x[sx::TPK[c]],
+            co.mu_a,
+        ];
+        for (k, value) in clutch_vars[c].iter().zip(values) {
+            set(*k, value);
+        }
+    }
     set(r::dct_w_diff, x[sx::W_D]);
     set(r::dct_w_wheel, x[sx::W_W]);
     set(r::dct_dw_diff, e.dw_d);
@@ -246,7 +455,10 @@ fn write_outputs(v: &mut VarStore, p: &PlantParams, x: &[f64], e: &Eval, run: &R
     set(r::E_grade, x[sx::E_GRADE]);
     let d = &p.driveline;
     let m_v = vehicle::effective_body_mass(&p.vehicle);
+    let js = &p.gearbox.j_s;
     let stored = 0.5 * d.j_e * e.w_e * e.w_e
+        + 0.5 * js[0] * x[sx::W_S[0]] * x[sx::W_S[0]]
+        + 0.5 * js[1] * x[sx::W_S[1]] * x[sx::W_S[1]]
         + 0.5 * d.j_d * x[sx::W_D] * x[sx::W_D]
         + 0.5 * d.k_hs * x[sx::THETA_HS] * x[sx::THETA_HS]
         + 0.5 * d.j_w * x[sx::W_W] * x[sx::W_W]
@@ -261,8 +473,14 @@ fn write_outputs(v: &mut VarStore, p: &PlantParams, x: &[f64], e: &Eval, run: &R
             *slot = value;
         }
     };
-    set_i(i::dct_gear_1, 0);
-    set_i(i::dct_gear_2, 0);
+    set_i(
+        i::dct_gear_1,
+        run.modes.dogs[0].map_or(0, gears::Gear::number),
+    );
+    set_i(
+        i::dct_gear_2,
+        run.modes.dogs[1].map_or(0, gears::Gear::number),
+    );
     set_i(i::sol_steps, clamp_i32(stats.accepted_steps));
     set_i(i::sol_rejected, clamp_i32(stats.rejected_steps));
     set_i(i::sol_events, clamp_i32(stats.events));
@@ -274,17 +492,27 @@ fn write_outputs(v: &mut VarStore, p: &PlantParams, x: &[f64], e: &Eval, run: &R
         }
     };
     set_b(b::eng_running, run.modes.running);
+    set_b(b::clu1_stuck, run.modes.clutch[0].stuck);
+    set_b(b::clu2_stuck, run.modes.clutch[1].stuck);
     set_b(b::dct_tieup_fault, false);
 }
 
-fn refresh_outputs(v: &mut VarStore, p: &PlantParams, u: &PlantInputs, run: &Running) {
+fn refresh_outputs(
+    v: &mut VarStore,
+    p: &PlantParams,
+    u: &PlantInputs,
+    tables: &AsperityTables,
+    run: &mut Running,
+) {
     let sys = PlantSystem {
         p,
         u,
+        tables,
         modes: run.modes,
     };
     let mut dx = [0.0; sx::N];
     let e = sys.evaluate(&run.x, &mut dx);
+    run.t_clutch_prev = e.t_clutch;
     write_outputs(v, p, &run.x, &e, run);
 }
 
@@ -296,8 +524,8 @@ impl Model for Plant {
         _log: &mut ModelLog,
     ) -> Result<(), ModelError> {
         let p = PlantParams::from_store(vars).map_err(ModelError)?;
-        let u = read_inputs(vars);
-        let (x, modes) = initial_state(&p, &u).map_err(ModelError)?;
+        let u = read_inputs(vars, [0.0; 2]);
+        let (x, modes) = initial_state(&p, &u, &self.tables).map_err(ModelError)?;
         let integrator = Integrator::new(integrator_settings(&p), sx::N)
             .map_err(|e| ModelError(format!("solver settings: {e}")))?;
         let run = Running {
@@ -306,8 +534,10 @@ impl Model for Plant {
             integrator: Some(integrator),
             integrator_state: IntegratorState::default(),
             status: 0,
+            t_clutch_prev: [0.0; 2],
         };
-        refresh_outputs(vars, &p, &u, &run);
+        let mut run = run;
+        refresh_outputs(vars, &p, &u, &self.tables, &mut run);
         self.run = Some(run);
         Ok(())
     }
@@ -328,9 +558,11 @@ impl Model for Plant {
             .as_mut()
             .ok_or_else(|| ModelError("doStep before initialisation".into()))?;
         let p = PlantParams::from_store(vars).map_err(ModelError)?;
-        let u = read_inputs(vars);
+        let u = read_inputs(vars, run.t_clutch_prev);
         if p.prescribe_speeds {
             run.x[sx::W_E] = u.tst_w_e;
+            run.x[sx::W_S[0]] = u.tst_w_s[0];
+            run.x[sx::W_S[1]] = u.tst_w_s[1];
         }
         if run.integrator.is_none() {
             let mut it = Integrator::new(integrator_settings(&p), sx::N)
@@ -344,24 +576,26 @@ impl Model for Plant {
         let t_end = t + h;
         let mut tt = t;
         let mut t_chunk = t_end.min(t + MAX_ADVANCE_INTERVAL);
+        let tables = &self.tables;
         let mut sys = PlantSystem {
             p: &p,
             u: &u,
+            tables,
             modes: run.modes,
         };
-        sys.modes = sys.modes_for(&run.x);
+        sys.transition(&mut run.x);
         let mut events = 0u32;
         loop {
             match integrator.advance(&mut sys, &mut tt, &mut run.x, t_chunk) {
                 Ok(Advance::Reached) if t_chunk >= t_end => break,
                 Ok(Advance::Reached) => {
                     t_chunk = t_end.min(tt + MAX_ADVANCE_INTERVAL);
-                    sys.modes = sys.modes_for(&run.x);
+                    sys.transition(&mut run.x);
                 }
                 Ok(Advance::Event(info)) => {
                     events += 1;
                     let before = sys.modes;
-                    sys.modes = sys.modes_for(&run.x);
+                    sys.transition(&mut run.x);
                     if sys.modes.running != before.running && !sys.modes.running {
                         log.event(format!(
                             "t = {tt}: engine stalled (speed below eng_w_stall)"
@@ -385,7 +619,7 @@ impl Model for Plant {
             }
         }
         run.modes = sys.modes;
-        refresh_outputs(vars, &p, &u, run);
+        refresh_outputs(vars, &p, &u, tables, run);
         Ok(StepEnd::Continue)
     }
 
@@ -399,15 +633,19 @@ impl Model for Plant {
             Some(run) => {
                 w.bool(true);
                 w.f64s(&run.x);
-                w.bool(run.modes.running);
-                for m in [
-                    run.modes.engine_stop,
-                    run.modes.front_brake,
-                    run.modes.rear_brake,
-                ] {
-                    w.bool(m == Mode::Stuck);
+                let m = &run.modes;
+                w.bool(m.running);
+                for k in [m.engine_stop, m.front_brake, m.rear_brake] {
+                    w.bool(k == Mode::Stuck);
+                }
+                for c in 0..2 {
+                    w.bool(m.clutch[c].stuck);
+                    w.i32(i32::from(m.clutch[c].break_sign));
+                    w.bool(m.actuator[c] == ReducedPhase::Closed);
+                    w.i32(m.dogs[c].map_or(0, gears::Gear::number));
                 }
                 w.i32(run.status);
+                w.f64s(&run.t_clutch_prev);
                 let mut integ = Vec::with_capacity(IntegratorState::SAVED_LEN);
                 run.integrator_state().save(&mut integ);
                 w.f64s(&integ);
@@ -421,28 +659,49 @@ impl Model for Plant {
             return Ok(());
         }
         let x = rd.f64s_exact(sx::N)?;
-        let running = rd.bool()?;
-        let mut stuck = [Mode::Slip; 3];
-        for m in &mut stuck {
-            if rd.bool()? {
-                *m = Mode::Stuck;
+        let mut modes = Modes::INITIAL;
+        modes.running = rd.bool()?;
+        let stuck = |b: bool| if b { Mode::Stuck } else { Mode::Slip };
+        modes.engine_stop = stuck(rd.bool()?);
+        modes.front_brake = stuck(rd.bool()?);
+        modes.rear_brake = stuck(rd.bool()?);
+        for c in 0..2 {
+            let is_stuck = rd.bool()?;
+            let sign = rd.i32()?;
+            let break_sign = i8::try_from(sign.clamp(-1, 1)).unwrap_or(0);
+            if sign != i32::from(break_sign) {
+                return Err(format!("invalid clutch break-away sign {sign} in state"));
             }
+            modes.clutch[c] = ClutchMode {
+                stuck: is_stuck,
+                break_sign,
+            };
+            modes.actuator[c] = if rd.bool()? {
+                ReducedPhase::Closed
+            } else {
+                ReducedPhase::Fill
+            };
+            let g = rd.i32()?;
+            modes.dogs[c] = match g {
+                0 => None,
+                n => Some(
+                    gears::Gear::from_number(n)
+                        .ok_or_else(|| format!("invalid gear {n} in state"))?,
+                ),
+            };
         }
         let status = rd.i32()?;
+        let t_prev = rd.f64s_exact(2)?;
         let integ = rd.f64s_exact(IntegratorState::SAVED_LEN)?;
         let state = IntegratorState::load(&integ).map_err(|e| e.to_string())?;
         // The integrator is rebuilt from the (restored) fixed parameters at the next step.
         self.run = Some(Running {
             x,
-            modes: Modes {
-                running,
-                engine_stop: stuck[0],
-                front_brake: stuck[1],
-                rear_brake: stuck[2],
-            },
+            modes,
             integrator: None,
             integrator_state: state,
             status,
+            t_clutch_prev: [t_prev[0], t_prev[1]],
         });
         Ok(())
     }

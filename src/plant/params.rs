@@ -2,8 +2,11 @@
 //! §5.4, §6.1, §4.6 fluid, §9.3 switches). Fixed parameters only change before
 //! initialisation; tunable ones are re-read at every communication step.
 
+use super::clutch::{ClutchLevel, ClutchParams, FrictionSet, StribeckParams};
+use super::clutch_actuator_reduced::ReducedActuatorParams;
 use super::engine::{EngineParams, FuelMode};
 use super::fluid::FluidParams;
+use super::gears::{Gear, GearTable};
 use super::line_pressure::LinePressureParams;
 use super::vehicle::{RoadSurface, VehicleParams};
 use crate::fmi2::model::VarStore;
@@ -24,6 +27,45 @@ pub struct DrivelineParams {
     /// Differential spin loss c_d0 tanh(w_d/1) + c_d1 w_d (zero in the verification profile).
     pub c_d0: f64,
     pub c_d1: f64,
+}
+
+/// Gearbox rotation (§4.1, §4.2).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct GearboxParams {
+    pub gears: GearTable,
+    /// Input shaft inertias J_1, J_2 [kg·m²].
+    pub j_s: [f64; 2],
+    /// Mesh efficiency (1 in the verification profile).
+    pub eta_mesh: f64,
+    /// Input-shaft spin loss c_s0 tanh(w_s/1) + c_s1 w_s (0 in the verification profile).
+    pub c_s0: f64,
+    pub c_s1: f64,
+    /// Baumgarte time constant of locks and holds [s].
+    pub tau_b: f64,
+}
+
+/// Reduced clutch actuation and the static clutch-valve characteristic (§6.2).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct ClutchValveParams {
+    pub actuator: ReducedActuatorParams,
+    /// Solenoid force gain K_F [N/A], offset i_0 [A], spring preload F_s0 [N],
+    /// feedback area A_fb [m²]: p_c = (K_F (i − i_0) − F_s0)/A_fb, limited to p_L.
+    pub k_f: f64,
+    pub i_0: f64,
+    pub f_s0: f64,
+    pub a_fb: f64,
+    /// Pressures from the commands (1) or from the currents (0).
+    pub pressure_commands: bool,
+    /// N218 cooling: largest flow [m³/s] and lag [s].
+    pub q_cool_max: f64,
+    pub tau_cool: f64,
+}
+
+impl ClutchValveParams {
+    /// Static characteristic of N215/N216 (plant-model §6.2 [D]: 12.5 bar/A above 0.15 A).
+    pub fn pressure_for_current(&self, i: f64) -> f64 {
+        ((self.k_f * (i - self.i_0) - self.f_s0) / self.a_fb).max(0.0)
+    }
 }
 
 /// Sump thermal node (§4.6).
@@ -47,6 +89,10 @@ pub struct PlantParams {
     pub engine: EngineParams,
     pub vehicle: VehicleParams,
     pub driveline: DrivelineParams,
+    pub gearbox: GearboxParams,
+    pub clutches: [ClutchParams; 2],
+    pub clutch_level: ClutchLevel,
+    pub valves: ClutchValveParams,
     pub line: LinePressureParams,
     pub fluid: FluidParams,
     pub sump: SumpParams,
@@ -59,8 +105,8 @@ pub struct PlantParams {
     pub spark_reserve_deg: f64,
     pub prescribe_speeds: bool,
     pub init_mode: i32,
-    pub init_gear: i32,
-    pub init_preselect: i32,
+    pub init_gear: Option<Gear>,
+    pub init_preselect: Option<Gear>,
     pub init_speed: f64,
     pub init_t_oil: f64,
     pub init_w_idle: f64,
@@ -212,6 +258,86 @@ impl PlantParams {
         }
 
         let profile = enum_value("profile", int(i::profile), 0..=1)?;
+        let gears = GearTable {
+            i_k: [
+                re(r::dct_i_1),
+                re(r::dct_i_2),
+                re(r::dct_i_3),
+                re(r::dct_i_4),
+                re(r::dct_i_5),
+                re(r::dct_i_6),
+                re(r::dct_i_R),
+            ],
+            i_f_a: re(r::dct_i_fA),
+            i_f_b: re(r::dct_i_fB),
+            ..GearTable::default()
+        };
+        gears.validate().map_err(|e| e.to_string())?;
+        let gearbox = GearboxParams {
+            gears,
+            j_s: [re(r::dct_J_1), re(r::dct_J_2)],
+            eta_mesh: if profile == 1 {
+                1.0
+            } else {
+                re(r::dct_eta_mesh)
+            },
+            c_s0: re(r::dct_c_s0),
+            c_s1: re(r::dct_c_s1),
+            tau_b: re(r::dct_tau_B),
+        };
+        let set_index = int(i::clutch_friction_set);
+        let set = FrictionSet::from_index(set_index)
+            .ok_or_else(|| format!("clutch_friction_set = {set_index} is not 0, 1 or 2"))?;
+        let re_dyn = |k: usize| re(k);
+        let int_dyn = |k: usize| int(k);
+        let clutches = [
+            clutch_params_1(&re_dyn, &int_dyn).with_friction(set, &custom_stribeck_1(&re_dyn)),
+            clutch_params_2(&re_dyn, &int_dyn).with_friction(set, &custom_stribeck_2(&re_dyn)),
+        ];
+        for (c, cp) in clutches.iter().enumerate() {
+            cp.validate()
+                .map_err(|e| format!("clutch K{}: {e}", c + 1))?;
+        }
+        let clutch_level = ClutchLevel::from_index(int(i::clutch_level))
+            .ok_or_else(|| format!("clutch_level = {} is not 0 or 1", int(i::clutch_level)))?;
+        enum_value("hyd_level", int(i::hyd_level), 0..=0)?;
+        let actuator = ReducedActuatorParams {
+            a_max: re(r::hyd_A_max),
+            w_c: re(r::hyd_w_c),
+            zeta_c: re(r::hyd_zeta_c),
+            ..ReducedActuatorParams::default()
+        };
+        actuator.validate().map_err(|e| e.to_string())?;
+        let valves = ClutchValveParams {
+            actuator,
+            k_f: re(r::hyd_K_F),
+            i_0: re(r::hyd_i0_N215),
+            f_s0: re(r::hyd_F_s0),
+            a_fb: re(r::hyd_A_fb),
+            pressure_commands: enum_value("clutch_cmd_mode", int(i::clutch_cmd_mode), 0..=1)? == 1,
+            q_cool_max: re(r::hyd_Q_cool_max),
+            tau_cool: re(r::hyd_tau_cool),
+        };
+        let gear_param = |name: &str, k: i32| -> Result<Option<Gear>, String> {
+            if k == 0 {
+                Ok(None)
+            } else {
+                Gear::from_number(k)
+                    .map(Some)
+                    .ok_or_else(|| format!("{name} = {k} is not a gear (0, 1..6, -1)"))
+            }
+        };
+        let init_gear = gear_param("init_gear", int(i::init_gear))?;
+        let init_preselect = gear_param("init_preselect", int(i::init_preselect))?;
+        if let (Some(g), Some(p)) = (init_gear, init_preselect) {
+            if g.layout().input_shaft == p.layout().input_shaft {
+                return Err(format!(
+                    "init_preselect = {} is on the same input shaft as init_gear = {}",
+                    p.number(),
+                    g.number()
+                ));
+            }
+        }
         let vehicle_level = enum_value("vehicle_level", int(i::vehicle_level), 0..=1)?;
         let fuel_mode = FuelMode::from_index(int(i::eng_fuel_mode))
             .ok_or_else(|| format!("eng_fuel_mode = {} is not 0 or 1", int(i::eng_fuel_mode)))?;
@@ -225,6 +351,10 @@ impl PlantParams {
             engine,
             vehicle,
             driveline,
+            gearbox,
+            clutches,
+            clutch_level,
+            valves,
             line,
             fluid,
             sump: SumpParams {
@@ -238,8 +368,8 @@ impl PlantParams {
             spark_reserve_deg: re(r::eng_spark_reserve),
             prescribe_speeds: boolean(b::mech_prescribe_speeds),
             init_mode: enum_value("init_mode", int(i::init_mode), 0..=1)?,
-            init_gear: int(i::init_gear),
-            init_preselect: int(i::init_preselect),
+            init_gear,
+            init_preselect,
             init_speed: re(r::init_speed),
             init_t_oil: re(r::init_T_oil),
             init_w_idle: re(r::init_w_idle),
@@ -248,5 +378,107 @@ impl PlantParams {
             h_max: re(r::solver_h_max),
             h_fixed: re(r::solver_h_fixed),
         })
+    }
+}
+
+fn clutch_params_1(re: &dyn Fn(usize) -> f64, int: &dyn Fn(usize) -> i32) -> ClutchParams {
+    ClutchParams {
+        r_i: re(r::clu1_r_i),
+        r_o: re(r::clu1_r_o),
+        a_p: re(r::clu1_A_p),
+        r_pi: re(r::clu1_r_pi),
+        r_po: re(r::clu1_r_po),
+        r_0: re(r::clu1_r_0),
+        k_bal: re(r::clu1_k_bal),
+        f_rs0: re(r::clu1_F_rs0),
+        k_rs: re(r::clu1_k_rs),
+        x_kiss: re(r::clu1_x_kiss),
+        h_kiss: re(r::clu1_h_kiss),
+        b_p: re(r::clu1_b_p),
+        f_seal: re(r::clu1_F_seal),
+        v_c0: re(r::clu1_V_c0),
+        sigma: re(r::clu1_sigma),
+        e_prime: re(r::clu1_E_prime),
+        eta_s: re(r::clu1_eta_s),
+        beta_s: re(r::clu1_beta_s),
+        phi_perm: re(r::clu1_Phi),
+        d_l: re(r::clu1_d_l),
+        k_g: re(r::clu1_k_g),
+        f_g: re(r::clu1_f_g),
+        delta_sh: re(r::clu1_delta_sh),
+        phi_f: re(r::clu1_phi_f),
+        w_ae: re(r::clu1_w_ae),
+        n_ae: re(r::clu1_n_ae),
+        c_s: re(r::clu1_C_s),
+        r_s: re(r::clu1_R_s),
+        c_pk: re(r::clu1_C_pk),
+        g_0: re(r::clu1_G_0),
+        g_q: re(r::clu1_g_q),
+        dv_c: re(r::clu1_dV_c),
+        n_s: u32::try_from(int(i::clu1_N_s)).unwrap_or(0),
+        ..ClutchParams::k1()
+    }
+}
+
+fn custom_stribeck_1(re: &dyn Fn(usize) -> f64) -> StribeckParams {
+    StribeckParams {
+        mu_s: re(r::clu1_mu_s),
+        mu_k: re(r::clu1_mu_k),
+        w_st: re(r::clu1_w_st),
+        delta_st: re(r::clu1_delta_st),
+        c_v: re(r::clu1_c_v),
+        k_t: re(r::clu1_k_T),
+        t_ref: re(r::clu1_T_ref),
+    }
+}
+
+fn clutch_params_2(re: &dyn Fn(usize) -> f64, int: &dyn Fn(usize) -> i32) -> ClutchParams {
+    ClutchParams {
+        r_i: re(r::clu2_r_i),
+        r_o: re(r::clu2_r_o),
+        a_p: re(r::clu2_A_p),
+        r_pi: re(r::clu2_r_pi),
+        r_po: re(r::clu2_r_po),
+        r_0: re(r::clu2_r_0),
+        k_bal: re(r::clu2_k_bal),
+        f_rs0: re(r::clu2_F_rs0),
+        k_rs: re(r::clu2_k_rs),
+        x_kiss: re(r::clu2_x_kiss),
+        h_kiss: re(r::clu2_h_kiss),
+        b_p: re(r::clu2_b_p),
+        f_seal: re(r::clu2_F_seal),
+        v_c0: re(r::clu2_V_c0),
+        sigma: re(r::clu2_sigma),
+        e_prime: re(r::clu2_E_prime),
+        eta_s: re(r::clu2_eta_s),
+        beta_s: re(r::clu2_beta_s),
+        phi_perm: re(r::clu2_Phi),
+        d_l: re(r::clu2_d_l),
+        k_g: re(r::clu2_k_g),
+        f_g: re(r::clu2_f_g),
+        delta_sh: re(r::clu2_delta_sh),
+        phi_f: re(r::clu2_phi_f),
+        w_ae: re(r::clu2_w_ae),
+        n_ae: re(r::clu2_n_ae),
+        c_s: re(r::clu2_C_s),
+        r_s: re(r::clu2_R_s),
+        c_pk: re(r::clu2_C_pk),
+        g_0: re(r::clu2_G_0),
+        g_q: re(r::clu2_g_q),
+        dv_c: re(r::clu2_dV_c),
+        n_s: u32::try_from(int(i::clu2_N_s)).unwrap_or(0),
+        ..ClutchParams::k2()
+    }
+}
+
+fn custom_stribeck_2(re: &dyn Fn(usize) -> f64) -> StribeckParams {
+    StribeckParams {
+        mu_s: re(r::clu2_mu_s),
+        mu_k: re(r::clu2_mu_k),
+        w_st: re(r::clu2_w_st),
+        delta_st: re(r::clu2_delta_st),
+        c_v: re(r::clu2_c_v),
+        k_t: re(r::clu2_k_T),
+        t_ref: re(r::clu2_T_ref),
     }
 }

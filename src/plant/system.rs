@@ -1,22 +1,41 @@
 //! The plant's ODE system: state layout, latched discrete modes, the right-hand side,
 //! the switching functions and the outputs — composed from the component modules.
 //!
-//! Bodies (plant-model §4.3 with the gearbox in neutral, §5.2): engine + clutch drum
-//! (ω_e), differential carrier (ω_d), half-shaft twist θ_hs, driven wheels (ω_w),
-//! vehicle body (v, κ, x). Engine states of §3, the reduced line-pressure model of §6.1
-//! (N217 current and pilot, quasi-static regulator), the sump temperature of §4.6, and
-//! the energy integrals of §9.2 as quadrature states.
+//! Bodies (plant-model §4.3, §5.2): engine + clutch drum (ω_e), input shafts (ω_1, ω_2),
+//! differential carrier (ω_d) — coupled by the lock constraints of [`constraints`]
+//! (stuck clutches, engaged dogs, the engine's no-reverse hold) — then the half-shaft
+//! twist θ_hs, driven wheels (ω_w) and vehicle body (v, κ, x). Engine states of §3; the
+//! two wet clutches of §4.6 (piston travel, surface and pack temperatures) behind the
+//! reduced clutch actuation of §6.2 (pressure state with its rate, fill phase); the
+//! reduced line-pressure model of §6.1 (N217 current and pilot, quasi-static regulator)
+//! with the N218 cooling flow; the sump temperature of §4.6; and the energy integrals of
+//! §9.2 as quadrature states.
 //!
-//! Karnopp elements (§4.5 pattern) with latched modes: the front brake on ω_w, the rear
-//! brake on v, and the engine's no-reverse limit on ω_e (static limit = friction and
-//! pumping torque at zero speed plus the accessory torque). Modes only change at located
-//! events, so the right-hand side is smooth inside every integrator step.
+//! Karnopp elements (§4.5) with latched modes: both clutches and the engine's no-reverse
+//! limit through the constraint solver's selection, the front brake on ω_w and the rear
+//! brake on v (in the rigid vehicle both brakes act as one hold on the lumped carrier).
+//! Modes only change at located events, so the right-hand side is smooth inside every
+//! integrator step.
+//!
+//! Gear engagement is a discrete state per input shaft (the dog rows); the shift forks
+//! and synchronizers that change it are not yet wired in (see the mechanics issue).
 
+// Per-clutch and per-shaft quantities are parallel arrays indexed by c = 0, 1.
+#![allow(clippy::needless_range_loop)]
+
+use super::asperity::AsperityTables;
+use super::clutch::{
+    self, ClutchInputs, ClutchLevel, ClutchOutputs, ClutchState, PistonStop, TorqueSource,
+};
+use super::clutch_actuator_reduced::{self as actuator, ReducedInputs, ReducedPhase, ReducedState};
+use super::constraints::{self, Row, RowSet, NB};
 use super::engine::{self, EngineInputs, EngineOutputs, EngineState};
 use super::fluid;
+use super::gears::{Gear, InputShaft};
 use super::karnopp::{self, Mode};
 use super::line_pressure::{self, LinePressureInputs, PilotState};
 use super::params::PlantParams;
+use super::plant_support;
 use super::vehicle;
 use crate::solver::OdeSystem;
 
@@ -50,7 +69,18 @@ pub mod sx {
     pub const E_AERO: usize = 23;
     pub const E_ROLL: usize = 24;
     pub const E_GRADE: usize = 25;
-    pub const N: usize = 26;
+    /// Input shaft speeds ω_1, ω_2.
+    pub const W_S: [usize; 2] = [26, 27];
+    /// Per clutch c: piston travel, surface and pack temperature, apply pressure and its rate.
+    pub const XP: [usize; 2] = [28, 33];
+    pub const TS: [usize; 2] = [29, 34];
+    pub const TPK: [usize; 2] = [30, 35];
+    pub const PC: [usize; 2] = [31, 36];
+    pub const VC: [usize; 2] = [32, 37];
+    pub const Q_COOL: usize = 38;
+    pub const E_CLUTCH: [usize; 2] = [39, 40];
+    pub const E_SYNC: usize = 41;
+    pub const N: usize = 42;
 }
 
 /// Absolute tolerances per state class (plant-model §8).
@@ -73,15 +103,26 @@ pub fn absolute_tolerances() -> Vec<f64> {
     atol[sx::P_PIL] = 10.0;
     atol[sx::DP_PIL] = 1e4;
     atol[sx::E_FUEL..=sx::E_GRADE].fill(1e-2);
+    for c in 0..2 {
+        atol[sx::W_S[c]] = 1e-4;
+        atol[sx::XP[c]] = 1e-9;
+        atol[sx::TS[c]] = 1e-3;
+        atol[sx::TPK[c]] = 1e-3;
+        atol[sx::PC[c]] = 10.0;
+        atol[sx::VC[c]] = 1e4;
+        atol[sx::E_CLUTCH[c]] = 1e-2;
+    }
+    atol[sx::Q_COOL] = 1e-8;
+    atol[sx::E_SYNC] = 1e-2;
     atol
 }
 
 /// Karnopp band of the engine's no-reverse limit [rad/s].
 pub const ENGINE_STOP_BAND: f64 = 0.1;
-/// Baumgarte time constant of the Karnopp holds (plant-model §4.5, τ_B) [s].
-pub const TAU_BAUMGARTE: f64 = 0.01;
 /// Time constant of the load-transfer acceleration lag [s].
 pub const TAU_AX: f64 = 0.02;
+/// Inertia that stands for a prescribed speed (test harness) [kg·m²].
+const PRESCRIBED_INERTIA: f64 = 1e12;
 
 /// Inputs held constant over a communication step (zero-order hold).
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -92,6 +133,11 @@ pub struct PlantInputs {
     pub fuel_cmd: f64,
     pub fuel_cut: bool,
     pub i_n217: f64,
+    /// Clutch valve currents N215, N216 and pressure commands of K1, K2.
+    pub i_clutch: [f64; 2],
+    pub p_clutch_cmd: [f64; 2],
+    pub safety_open: [bool; 2],
+    pub i_n218: f64,
     pub grade: f64,
     pub brake_torque_cmd: f64,
     pub mu_scale: f64,
@@ -100,6 +146,17 @@ pub struct PlantInputs {
     pub t_amb: f64,
     pub t_coolant: f64,
     pub tst_w_e: f64,
+    pub tst_w_s: [f64; 2],
+    /// Clutch torques at the previous communication point (mesh losses, §4.3).
+    pub t_clutch_prev: [f64; 2],
+}
+
+/// Latched state of one clutch's Karnopp element.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct ClutchMode {
+    pub stuck: bool,
+    /// Torque sign of a clutch that broke away inside its band (−1, 0, +1).
+    pub break_sign: i8,
 }
 
 /// Discrete modes, latched between events.
@@ -110,6 +167,10 @@ pub struct Modes {
     pub engine_stop: Mode,
     pub front_brake: Mode,
     pub rear_brake: Mode,
+    pub clutch: [ClutchMode; 2],
+    pub actuator: [ReducedPhase; 2],
+    /// Gear whose dog is engaged on input shaft 1 and 2.
+    pub dogs: [Option<Gear>; 2],
 }
 
 impl Modes {
@@ -118,6 +179,12 @@ impl Modes {
         engine_stop: Mode::Slip,
         front_brake: Mode::Slip,
         rear_brake: Mode::Slip,
+        clutch: [ClutchMode {
+            stuck: false,
+            break_sign: 0,
+        }; 2],
+        actuator: [ReducedPhase::Fill; 2],
+        dogs: [None, None],
     };
 }
 
@@ -128,14 +195,22 @@ pub struct Eval {
     pub spark_used: f64,
     pub w_e: f64,
     pub dw_e: f64,
+    pub dw_s: [f64; 2],
     pub t_e: f64,
     pub t_pump: f64,
     pub p_line: f64,
     pub q_pump: f64,
+    pub q_dump: f64,
+    pub q_cool: f64,
+    pub p_c: [f64; 2],
+    pub clutch: [ClutchOutputs; 2],
+    pub t_clutch: [f64; 2],
+    pub clutch_power: [f64; 2],
     pub dw_d: f64,
     pub dw_w: f64,
     pub dv: f64,
     pub t_hs: f64,
+    pub t_out: f64,
     pub t_spin_d: f64,
     pub f_x: f64,
     pub f_z_front: f64,
@@ -144,46 +219,108 @@ pub struct Eval {
     pub f_grade: f64,
     pub t_brake_front: f64,
     pub f_brake_rear: f64,
-    /// Driving torque on the engine body other than friction (for the no-reverse limit).
-    pub eng_t_active: f64,
-    /// Static limit of the engine's no-reverse hold.
-    pub eng_t_static: f64,
     pub wheel_t_other: f64,
     pub body_f_other: f64,
     pub front_capacity: f64,
     pub rear_capacity: f64,
-    pub rigid_inertia: f64,
-    pub rigid_t_other: f64,
+    /// Reactions of the rows in force (for the break-away switching functions).
+    pub lambda_clutch: [f64; 2],
+    pub lambda_engine: f64,
+    pub lambda_brake: f64,
+    /// Static limit of the engine's no-reverse hold.
+    pub eng_t_static: f64,
+    /// Actuator phase switching functions.
+    pub actuator_switching: [f64; 2],
 }
 
 /// The plant ODE for one communication step: parameters, held inputs, latched modes.
 pub struct PlantSystem<'a> {
     pub p: &'a PlantParams,
     pub u: &'a PlantInputs,
+    pub tables: &'a AsperityTables,
     pub modes: Modes,
 }
 
 /// Number of switching functions.
-pub const N_EVENTS: usize = 9;
+pub const N_EVENTS: usize = 18;
+
+/// The inputs of the constraint solve before the Karnopp elements are resolved.
+struct MechanicsBase {
+    m: [f64; NB],
+    f: [f64; NB],
+    u: [f64; NB],
+    /// Kinetic torque of each clutch if it slips (T_v + T_a, or the capacity with the
+    /// break-away sign inside the band).
+    t_kinetic: [f64; 2],
+    cap: [f64; 2],
+    /// Rigid vehicle: brake capacity on the lumped carrier.
+    brake_cap: f64,
+}
+
+fn shaft_index(g: Gear) -> usize {
+    match g.layout().input_shaft {
+        InputShaft::One => 0,
+        InputShaft::Two => 1,
+    }
+}
 
 impl PlantSystem<'_> {
-    /// Engine speed in effect (prescribed by the test harness or the state).
-    fn engine_speed(&self, x: &[f64]) -> f64 {
-        if self.p.prescribe_speeds {
-            self.u.tst_w_e
-        } else {
-            x[sx::W_E]
-        }
+    fn level(&self) -> ClutchLevel {
+        self.p.clutch_level
     }
 
     /// Evaluates the whole plant at state `x`; writes the derivatives into `dx`.
     pub fn evaluate(&self, x: &[f64], dx: &mut [f64]) -> Eval {
+        let (e, _) = self.evaluate_with(x, dx, self.modes);
+        e
+    }
+
+    fn clutch_rows(
+        &self,
+        modes: &Modes,
+        base: &MechanicsBase,
+        rows: &mut RowSet,
+    ) -> [Option<usize>; 4] {
+        // slots: clutch 1, clutch 2, engine hold, rigid brake hold
+        let mut slot = [None; 4];
+        for c in 0..2 {
+            if modes.clutch[c].stuck {
+                slot[c] = rows.push(Row::clutch(constraints::S1 + c, base.cap[c]));
+            }
+        }
+        for g in modes.dogs.iter().flatten() {
+            rows.push(Row::dog(
+                constraints::S1 + shaft_index(*g),
+                self.p.gearbox.gears.overall_ratio(*g),
+            ));
+        }
+        if modes.engine_stop == Mode::Stuck {
+            slot[2] = rows.push(Row::ratchet(constraints::E, 0.0));
+        }
+        if self.p.rigid_vehicle && modes.front_brake == Mode::Stuck {
+            let mut g = [0.0; NB];
+            g[constraints::D] = 1.0;
+            slot[3] = rows.push(Row {
+                g,
+                limit: constraints::Limit::Symmetric(base.brake_cap),
+            });
+        }
+        slot
+    }
+
+    /// The full evaluation for given modes; also returns the mechanics base for the
+    /// Karnopp selection.
+    fn evaluate_with(&self, x: &[f64], dx: &mut [f64], modes: Modes) -> (Eval, MechanicsBase) {
         let p = self.p;
         let u = self.u;
         let mut e = Eval::default();
 
         // ---- engine (§3) ----
-        let w_e = self.engine_speed(x);
+        let w_e = if p.prescribe_speeds {
+            u.tst_w_e
+        } else {
+            x[sx::W_E]
+        };
         let eng_state = EngineState {
             throttle_angle: x[sx::THROTTLE],
             p_man: x[sx::P_MAN],
@@ -205,7 +342,7 @@ impl PlantSystem<'_> {
                 fuel_cmd: u.fuel_cmd,
                 fuel_mode: p.fuel_mode,
                 fuel_cut: u.fuel_cut,
-                running: self.modes.running,
+                running: modes.running,
                 w_e,
                 p_amb: u.p_amb,
                 t_amb: u.t_amb,
@@ -216,7 +353,8 @@ impl PlantSystem<'_> {
         dx[sx::FUEL_FILM] = ed.d_m_fuel_film;
         dx[sx::T_IG_LAG] = ed.d_t_ig_lag;
 
-        // ---- pump and line pressure (§6.1, reduced) ----
+        // ---- pump, line pressure, N217 pilot, N218 cooling (§6.1, reduced) ----
+        // The reduced model neglects the clutch fill flows in the line balance.
         let t_oil = x[sx::T_OIL];
         let rho = fluid::density(&p.fluid, t_oil);
         let line = line_pressure::solve_line_pressure(
@@ -242,27 +380,102 @@ impl PlantSystem<'_> {
         dx[sx::P_PIL] = pd.d_p_pil;
         dx[sx::DP_PIL] = pd.dd_p_pil;
         let t_pump = line.pump_torque;
+        let q_cool = x[sx::Q_COOL].max(0.0);
+        let q_cool_cmd =
+            p.valves.q_cool_max * plant_support::clamp((u.i_n218 - 0.1) / 0.8, 0.0, 1.0);
+        dx[sx::Q_COOL] = (q_cool_cmd.min(line.q_dump.max(0.0)) - x[sx::Q_COOL]) / p.valves.tau_cool;
 
-        // ---- engine body with the no-reverse limit (§3.4, §4.5) ----
-        let j_e = p.driveline.j_e;
-        let t_friction_smooth = eo.t_fp + eo.t_acc;
-        let t_active = eo.t_ind - t_pump;
-        let t_static = engine::friction_breakaway_torque(&p.engine, x[sx::P_MAN]);
-        let (dw_e, t_e) = if p.prescribe_speeds {
-            (0.0, eo.t_e)
-        } else if self.modes.engine_stop == Mode::Stuck {
-            // held at rest: the friction supplies what keeps the crank still
-            let t_hold = t_active + j_e * w_e / TAU_BAUMGARTE;
-            let dw = (t_active - t_hold) / j_e;
-            (dw, eo.t_ind - t_hold)
-        } else {
-            ((eo.t_ind - t_friction_smooth - t_pump) / j_e, eo.t_e)
-        };
-        dx[sx::W_E] = dw_e;
+        // ---- clutch actuation and clutches (§6.2 reduced, §4.6) ----
+        let w_s = [
+            if p.prescribe_speeds {
+                u.tst_w_s[0]
+            } else {
+                x[sx::W_S[0]]
+            },
+            if p.prescribe_speeds {
+                u.tst_w_s[1]
+            } else {
+                x[sx::W_S[1]]
+            },
+        ];
+        let mut clutch_out = [ClutchOutputs::default(); 2];
+        let mut t_kinetic = [0.0; 2];
+        let mut cap = [0.0; 2];
+        for c in 0..2 {
+            let cp = &p.clutches[c];
+            let p_cmd = super::clutch_command(p, u, c);
+            let act_in = ReducedInputs {
+                p_cmd,
+                p_l: line.p_line,
+                t_oil,
+            };
+            let act_state = ReducedState {
+                p_c: x[sx::PC[c]],
+                v_c: x[sx::VC[c]],
+                phase: modes.actuator[c],
+            };
+            let (ad, ao) = actuator::evaluate(
+                &p.valves.actuator,
+                cp,
+                &p.fluid,
+                self.level(),
+                x[sx::XP[c]],
+                &act_state,
+                &act_in,
+            );
+            let cs = ClutchState {
+                x_p: x[sx::XP[c]],
+                t_s: x[sx::TS[c]],
+                t_pk: x[sx::TPK[c]],
+            };
+            let cin = ClutchInputs {
+                p_c: ao.p_c,
+                w_e,
+                w_s: w_s[c],
+                t_oil,
+                q_cool: 0.5 * q_cool,
+                torque: TorqueSource::Kinetic,
+                stop: PistonStop::Auto,
+            };
+            let (cd, co) =
+                clutch::evaluate_level(self.level(), cp, self.tables, &p.fluid, &cs, &cin);
+            dx[sx::XP[c]] = ad.d_x_p.unwrap_or(cd.d_x_p);
+            dx[sx::PC[c]] = ad.d_p_c;
+            dx[sx::VC[c]] = ad.d_v_c;
+            e.p_c[c] = ao.p_c;
+            e.actuator_switching[c] = ao.switching;
+            cap[c] = co.t_c_max;
+            let in_band = co.slip.abs() < cp.dv_c;
+            t_kinetic[c] = if in_band && modes.clutch[c].break_sign != 0 {
+                f64::from(modes.clutch[c].break_sign) * co.t_c_max + co.t_v
+            } else {
+                co.t_kinetic
+            };
+            clutch_out[c] = co;
+        }
 
-        // ---- driveline and vehicle (§4.3 in neutral, §5.2) ----
-        let vp = &p.vehicle;
+        // ---- rotating bodies and lock constraints (§4.3) ----
+        let gb = &p.gearbox;
         let dp = &p.driveline;
+        let vp = &p.vehicle;
+        let spin = |w: f64, c0: f64, c1: f64| {
+            if p.verification {
+                0.0
+            } else {
+                c0 * w.tanh() + c1 * w
+            }
+        };
+        let t_spin_s = [
+            spin(w_s[0], gb.c_s0, gb.c_s1),
+            spin(w_s[1], gb.c_s0, gb.c_s1),
+        ];
+        let t_mesh_s: [f64; 2] = std::array::from_fn(|s| {
+            if modes.dogs[s].is_some() {
+                (1.0 - gb.eta_mesh) * u.t_clutch_prev[s].abs() * w_s[s].tanh()
+            } else {
+                0.0
+            }
+        });
         let (w_d, theta, w_w, v, kappa) = (
             x[sx::W_D],
             x[sx::THETA_HS],
@@ -270,36 +483,144 @@ impl PlantSystem<'_> {
             x[sx::V],
             x[sx::KAPPA],
         );
-        let t_spin_d = if p.verification {
-            0.0
-        } else {
-            dp.c_d0 * w_d.tanh() + dp.c_d1 * w_d
-        };
+        let t_spin_d = spin(w_d, dp.c_d0, dp.c_d1);
         let f_aero = vehicle::aero_drag(vp, vp.rho_air, v, u.wind_speed);
         let f_roll = vehicle::rolling_resistance(vp, u.grade, v);
         let f_grade = vehicle::grade_force(vp, u.grade);
         let brakes = vehicle::brake_split(vp, u.brake_torque_cmd);
         let m_v = vehicle::effective_body_mass(vp);
         let loads = vehicle::axle_loads(vp, u.grade, x[sx::A_X_LAG]);
+        let t_hs_compliant = dp.k_hs * theta + dp.c_hs * (w_d - w_w);
+        let j_rigid = dp.j_d + dp.j_w + m_v * vp.r_w * vp.r_w;
 
+        let mut base = MechanicsBase {
+            m: [
+                if p.prescribe_speeds {
+                    PRESCRIBED_INERTIA
+                } else {
+                    dp.j_e
+                },
+                if p.prescribe_speeds {
+                    PRESCRIBED_INERTIA
+                } else {
+                    gb.j_s[0]
+                },
+                if p.prescribe_speeds {
+                    PRESCRIBED_INERTIA
+                } else {
+                    gb.j_s[1]
+                },
+                if p.rigid_vehicle { j_rigid } else { dp.j_d },
+            ],
+            f: [
+                eo.t_e - t_pump,
+                -t_spin_s[0] - t_mesh_s[0],
+                -t_spin_s[1] - t_mesh_s[1],
+                if p.rigid_vehicle {
+                    -t_spin_d - vp.r_w * (f_aero + f_roll + f_grade)
+                } else {
+                    -t_hs_compliant - t_spin_d
+                },
+            ],
+            u: [w_e, w_s[0], w_s[1], w_d],
+            t_kinetic,
+            cap,
+            brake_cap: brakes.front_torque + vp.r_w * brakes.rear_force,
+        };
+        if p.prescribe_speeds {
+            base.f[constraints::E] = 0.0;
+            base.f[constraints::S1] = 0.0;
+            base.f[constraints::S2] = 0.0;
+        }
+        let mut f = base.f;
+        let mut t_clutch = [0.0; 2];
+        for c in 0..2 {
+            if !modes.clutch[c].stuck {
+                t_clutch[c] = t_kinetic[c];
+                if !p.prescribe_speeds {
+                    f[constraints::E] -= t_kinetic[c];
+                    f[constraints::S1 + c] += t_kinetic[c];
+                }
+            }
+        }
+        if p.rigid_vehicle && modes.front_brake != Mode::Stuck {
+            // slipping brake on the lumped carrier
+            let t_b = karnopp::friction_torque(Mode::Slip, w_d, 0.0, base.brake_cap, 1.0, 1.0);
+            f[constraints::D] -= t_b;
+            e.lambda_brake = -t_b;
+        }
+        let mut rows = RowSet::default();
+        let slot = self.clutch_rows(&modes, &base, &mut rows);
+        let sol = constraints::solve(&base.m, &f, &base.u, rows.as_slice(), 1.0 / gb.tau_b);
+        let lam = |k: Option<usize>| k.and_then(|k| sol.lambda.get(k).copied()).unwrap_or(0.0);
+        for c in 0..2 {
+            if modes.clutch[c].stuck {
+                t_clutch[c] = -lam(slot[c]);
+                e.lambda_clutch[c] = lam(slot[c]);
+            }
+        }
+        e.lambda_engine = lam(slot[2]);
+        if p.rigid_vehicle && modes.front_brake == Mode::Stuck {
+            e.lambda_brake = lam(slot[3]);
+        }
+        // dog torques into the carrier and the constraint power of their residuals
+        let mut t_out = 0.0;
+        let mut p_dog_residual = 0.0;
+        for (k, row) in rows.as_slice().iter().enumerate() {
+            if matches!(row.limit, constraints::Limit::Unlimited) {
+                let l = sol.lambda.get(k).copied().unwrap_or(0.0);
+                t_out += -row.g[constraints::D] * l;
+                let gu: f64 = (0..NB).map(|j| row.g[j] * base.u[j]).sum();
+                p_dog_residual -= l * gu;
+            }
+        }
+        let dw_e = if p.prescribe_speeds {
+            0.0
+        } else {
+            sol.accel[constraints::E]
+        };
+        let dw_s = if p.prescribe_speeds {
+            [0.0, 0.0]
+        } else {
+            [sol.accel[constraints::S1], sol.accel[constraints::S2]]
+        };
+        dx[sx::W_E] = dw_e;
+        dx[sx::W_S[0]] = dw_s[0];
+        dx[sx::W_S[1]] = dw_s[1];
+        let dw_d_mech = sol.accel[constraints::D];
+        // the engine's brake torque includes its no-reverse hold (engine friction)
+        let t_e = eo.t_e + e.lambda_engine;
+
+        // clutch thermal nodes with the transmitted torque
+        let mut heat_to_oil = 0.0;
+        for c in 0..2 {
+            let cp = &p.clutches[c];
+            let slip = clutch_out[c].slip;
+            let th = clutch::thermal_rates(
+                cp,
+                x[sx::TS[c]],
+                x[sx::TPK[c]],
+                t_oil,
+                0.5 * q_cool,
+                t_clutch[c],
+                slip,
+            );
+            dx[sx::TS[c]] = th.d_t_s;
+            dx[sx::TPK[c]] = th.d_t_pk;
+            heat_to_oil += th.heat_to_oil;
+            e.clutch_power[c] = th.power;
+            dx[sx::E_CLUTCH[c]] = t_clutch[c] * slip;
+        }
+
+        // ---- half-shafts, wheels, body (§4.3, §5.2) ----
         let (dw_d, dtheta, dw_w, dv, dkappa);
         let (t_hs, f_x, t_bf, f_br);
         if p.rigid_vehicle {
-            // one rigid body on ω_w: differential, wheels and vehicle (§5.3)
-            let j_tot = dp.j_d + dp.j_w + m_v * vp.r_w * vp.r_w;
-            let t_other = -t_spin_d - vp.r_w * (f_aero + f_roll + f_grade);
-            let cap = brakes.front_torque + vp.r_w * brakes.rear_force;
-            let t_b = karnopp::friction_torque(
-                self.modes.front_brake,
-                w_w,
-                t_other,
-                cap,
-                j_tot,
-                TAU_BAUMGARTE,
-            );
-            let acc = (t_other - t_b) / j_tot;
-            let share = if cap > 0.0 {
-                brakes.front_torque / cap
+            let acc = dw_d_mech;
+            let cap_all = base.brake_cap;
+            let t_b = -e.lambda_brake;
+            let share = if cap_all > 0.0 {
+                brakes.front_torque / cap_all
             } else {
                 1.0
             };
@@ -310,34 +631,32 @@ impl PlantSystem<'_> {
             dtheta = 0.0;
             dv = vp.r_w * acc;
             dkappa = 0.0;
-            // torque through the (rigid) half-shafts: differential balance in neutral
-            t_hs = -(dp.j_d * acc + t_spin_d);
+            // torque through the (rigid) half-shafts: carrier balance
+            t_hs = t_out - (dp.j_d * acc + t_spin_d);
             f_x = m_v * dv + f_aero + f_roll + f_grade + f_br;
-            e.rigid_inertia = j_tot;
-            e.rigid_t_other = t_other;
-            e.front_capacity = cap;
+            e.front_capacity = cap_all;
         } else {
-            t_hs = dp.k_hs * theta + dp.c_hs * (w_d - w_w);
+            t_hs = t_hs_compliant;
             f_x = vehicle::tyre_force(vp, u.mu_scale, loads.front, kappa, w_w, v);
             let wheel_other = t_hs - vp.r_w * f_x;
             t_bf = karnopp::friction_torque(
-                self.modes.front_brake,
+                modes.front_brake,
                 w_w,
                 wheel_other,
                 brakes.front_torque,
                 dp.j_w,
-                TAU_BAUMGARTE,
+                gb.tau_b,
             );
             let body_other = f_x - f_aero - f_roll - f_grade;
             f_br = karnopp::friction_torque(
-                self.modes.rear_brake,
+                modes.rear_brake,
                 v,
                 body_other,
                 brakes.rear_force,
                 m_v,
-                TAU_BAUMGARTE,
+                gb.tau_b,
             );
-            dw_d = (-t_hs - t_spin_d) / dp.j_d;
+            dw_d = dw_d_mech;
             dtheta = w_d - w_w;
             dw_w = (wheel_other - t_bf) / dp.j_w;
             dv = (body_other - f_br) / m_v;
@@ -355,10 +674,14 @@ impl PlantSystem<'_> {
         dx[sx::X_V] = v;
         dx[sx::A_X_LAG] = (dv - x[sx::A_X_LAG]) / TAU_AX;
 
-        // ---- sump temperature (§4.6): spin losses and all pump work end up as heat ----
-        let p_spin = t_spin_d * w_d;
+        // ---- sump temperature (§4.6): spin and mesh losses, all pump work, clutch heat ----
+        let p_spin = t_spin_d * w_d
+            + (0..2)
+                .map(|s| (t_spin_s[s] + t_mesh_s[s]) * w_s[s])
+                .sum::<f64>();
         let p_pump = t_pump * w_e;
-        dx[sx::T_OIL] = (p_spin + p_pump - p.sump.g_hx * (t_oil - u.t_coolant)) / p.sump.c_oil;
+        dx[sx::T_OIL] =
+            (p_spin + p_pump + heat_to_oil - p.sump.g_hx * (t_oil - u.t_coolant)) / p.sump.c_oil;
 
         // ---- energy bookkeeping (§9.2) ----
         let slip_v = w_w * vp.r_w - v;
@@ -372,23 +695,34 @@ impl PlantSystem<'_> {
             dp.c_hs * (w_d - w_w) * (w_d - w_w)
         };
         dx[sx::E_TYRE_SLIP] = if p.rigid_vehicle { 0.0 } else { f_x * slip_v };
-        dx[sx::E_BRAKE] = t_bf * w_w + f_br * v;
+        dx[sx::E_BRAKE] = if p.rigid_vehicle {
+            -e.lambda_brake * w_d
+        } else {
+            t_bf * w_w + f_br * v
+        };
         dx[sx::E_AERO] = f_aero * v;
         dx[sx::E_ROLL] = f_roll * v;
         dx[sx::E_GRADE] = f_grade * v;
+        dx[sx::E_SYNC] = p_dog_residual;
 
         e.eng = eo;
         e.spark_used = spark;
         e.w_e = w_e;
         e.dw_e = dw_e;
+        e.dw_s = dw_s;
         e.t_e = t_e;
         e.t_pump = t_pump;
         e.p_line = line.p_line;
         e.q_pump = line.q_pump;
+        e.q_dump = line.q_dump;
+        e.q_cool = q_cool;
+        e.clutch = clutch_out;
+        e.t_clutch = t_clutch;
         e.dw_d = dw_d;
         e.dw_w = dw_w;
         e.dv = dv;
         e.t_hs = t_hs;
+        e.t_out = t_out;
         e.t_spin_d = t_spin_d;
         e.f_x = f_x;
         e.f_z_front = loads.front;
@@ -397,70 +731,165 @@ impl PlantSystem<'_> {
         e.f_grade = f_grade;
         e.t_brake_front = t_bf;
         e.f_brake_rear = f_br;
-        e.eng_t_active = t_active;
-        e.eng_t_static = t_static;
-        e
+        e.eng_t_static = engine::friction_breakaway_torque(&p.engine, x[sx::P_MAN]);
+        (e, base)
     }
 
-    /// The modes the state calls for (evaluated at the start of every integration
-    /// interval and after every located event).
-    pub fn modes_for(&self, x: &[f64]) -> Modes {
-        let mut scratch = [0.0; sx::N];
-        let e = self.evaluate(x, &mut scratch);
+    /// Applies the discrete transitions the state calls for (at the start of every
+    /// integration interval and after every located event): actuator phases (with their
+    /// handover, which may move x_p and reset the pressure state), stall, and the
+    /// Karnopp selection of the clutches, the engine hold and the brakes.
+    pub fn transition(&mut self, x: &mut [f64]) {
         let p = self.p;
-        let w_e = e.w_e;
-        let running = self.modes.running && (p.prescribe_speeds || w_e >= p.engine.w_stall);
-        let engine_stop = if !p.prescribe_speeds
-            && w_e < ENGINE_STOP_BAND
-            && e.eng_t_active + p.driveline.j_e * w_e / TAU_BAUMGARTE <= e.eng_t_static
-        {
+        let mut scratch = [0.0; sx::N];
+        // actuator phases
+        let (e0, _) = self.evaluate_with(x, &mut scratch, self.modes);
+        for c in 0..2 {
+            let cp = &p.clutches[c];
+            let p_cmd = super::clutch_command(p, self.u, c);
+            let ain = ReducedInputs {
+                p_cmd,
+                p_l: e0.p_line,
+                t_oil: x[sx::T_OIL],
+            };
+            let st = ReducedState {
+                p_c: x[sx::PC[c]],
+                v_c: x[sx::VC[c]],
+                phase: self.modes.actuator[c],
+            };
+            let new_phase = actuator::phase_for(
+                &p.valves.actuator,
+                cp,
+                &p.fluid,
+                self.level(),
+                x[sx::XP[c]],
+                &st,
+                &ain,
+            );
+            if new_phase != self.modes.actuator[c] {
+                let h = actuator::handover(
+                    &p.valves.actuator,
+                    cp,
+                    &p.fluid,
+                    new_phase,
+                    x[sx::XP[c]],
+                    &ain,
+                );
+                x[sx::XP[c]] = h.x_p;
+                x[sx::PC[c]] = h.state.p_c;
+                x[sx::VC[c]] = h.state.v_c;
+                self.modes.actuator[c] = new_phase;
+            }
+        }
+        let w_e = if p.prescribe_speeds {
+            self.u.tst_w_e
+        } else {
+            x[sx::W_E]
+        };
+        self.modes.running = self.modes.running && (p.prescribe_speeds || w_e >= p.engine.w_stall);
+
+        // Karnopp selection: candidates are every element inside its band
+        let mut cand = self.modes;
+        for c in 0..2 {
+            let slip = w_e - x[sx::W_S[c]];
+            cand.clutch[c] = ClutchMode {
+                stuck: !p.prescribe_speeds && slip.abs() < p.clutches[c].dv_c,
+                break_sign: 0,
+            };
+        }
+        cand.engine_stop = if !p.prescribe_speeds && w_e < ENGINE_STOP_BAND {
             Mode::Stuck
         } else {
             Mode::Slip
         };
-        let (front_brake, rear_brake) = if p.rigid_vehicle {
-            (
-                karnopp::mode_for(
-                    x[sx::W_W],
-                    p.vehicle.w_k_b,
-                    e.rigid_t_other,
-                    e.front_capacity,
-                    e.rigid_inertia,
-                    TAU_BAUMGARTE,
-                ),
-                Mode::Slip,
-            )
+        if p.rigid_vehicle {
+            cand.front_brake = if x[sx::W_D].abs() < p.vehicle.w_k_b {
+                Mode::Stuck
+            } else {
+                Mode::Slip
+            };
+        }
+        let (e, base) = self.evaluate_with(x, &mut scratch, cand);
+        let mut f = base.f;
+        for c in 0..2 {
+            if !cand.clutch[c].stuck && !p.prescribe_speeds {
+                f[constraints::E] -= base.t_kinetic[c];
+                f[constraints::S1 + c] += base.t_kinetic[c];
+            }
+        }
+        if p.rigid_vehicle && cand.front_brake != Mode::Stuck {
+            f[constraints::D] -=
+                karnopp::friction_torque(Mode::Slip, x[sx::W_D], 0.0, base.brake_cap, 1.0, 1.0);
+        }
+        let mut rows = RowSet::default();
+        let slot = self.clutch_rows(&cand, &base, &mut rows);
+        // the engine hold's static limit (the ratchet row was built with 0 above)
+        if let Some(k) = slot[2] {
+            if let Some(r) = rows.get_mut(k) {
+                r.limit = constraints::Limit::Ratchet(e.eng_t_static);
+            }
+        }
+        let sel = constraints::select(&base.m, &f, &base.u, rows.as_slice(), 1.0 / p.gearbox.tau_b);
+        let locked =
+            |k: Option<usize>| k.is_some_and(|k| sel.locked.get(k).copied().unwrap_or(false));
+        for c in 0..2 {
+            if cand.clutch[c].stuck {
+                let stuck = locked(slot[c]);
+                let sign = slot[c]
+                    .and_then(|k| sel.release_sign.get(k).copied())
+                    .unwrap_or(0.0);
+                // released: the clutch torque is −λ, so its sign is −sign(λ)
+                let break_sign = if stuck || sign == 0.0 {
+                    0
+                } else if sign > 0.0 {
+                    -1
+                } else {
+                    1
+                };
+                self.modes.clutch[c] = ClutchMode { stuck, break_sign };
+            } else {
+                self.modes.clutch[c] = ClutchMode {
+                    stuck: false,
+                    break_sign: 0,
+                };
+            }
+        }
+        self.modes.engine_stop = if locked(slot[2]) {
+            Mode::Stuck
         } else {
-            (
-                karnopp::mode_for(
-                    x[sx::W_W],
-                    p.vehicle.w_k_b,
-                    e.wheel_t_other,
-                    e.front_capacity,
-                    p.driveline.j_w,
-                    TAU_BAUMGARTE,
-                ),
-                karnopp::mode_for(
-                    x[sx::V],
-                    p.vehicle.v_k_b,
-                    e.body_f_other,
-                    e.rear_capacity,
-                    vehicle::effective_body_mass(&p.vehicle),
-                    TAU_BAUMGARTE,
-                ),
-            )
+            Mode::Slip
         };
-        Modes {
-            running,
-            engine_stop,
-            front_brake,
-            rear_brake,
+        if p.rigid_vehicle {
+            self.modes.front_brake = if locked(slot[3]) {
+                Mode::Stuck
+            } else {
+                Mode::Slip
+            };
+            self.modes.rear_brake = Mode::Slip;
+        } else {
+            let (ew, _) = self.evaluate_with(x, &mut scratch, self.modes);
+            self.modes.front_brake = karnopp::mode_for(
+                x[sx::W_W],
+                p.vehicle.w_k_b,
+                ew.wheel_t_other,
+                ew.front_capacity,
+                p.driveline.j_w,
+                p.gearbox.tau_b,
+            );
+            self.modes.rear_brake = karnopp::mode_for(
+                x[sx::V],
+                p.vehicle.v_k_b,
+                ew.body_f_other,
+                ew.rear_capacity,
+                vehicle::effective_body_mass(&p.vehicle),
+                p.gearbox.tau_b,
+            );
         }
     }
 
     fn switching(&self, x: &[f64], g: &mut [f64]) {
         let mut scratch = [0.0; sx::N];
-        let e = self.evaluate(x, &mut scratch);
+        let (e, _) = self.evaluate_with(x, &mut scratch, self.modes);
         let p = self.p;
         g.fill(1.0);
         if self.modes.running && !p.prescribe_speeds {
@@ -468,31 +897,34 @@ impl PlantSystem<'_> {
         }
         if !p.prescribe_speeds {
             g[1] = e.w_e - ENGINE_STOP_BAND;
-            g[2] = e.eng_t_static - (e.eng_t_active + p.driveline.j_e * e.w_e / TAU_BAUMGARTE);
+            if self.modes.engine_stop == Mode::Stuck {
+                // ratchet: holds while λ ≥ −T_static
+                g[2] = e.lambda_engine + e.eng_t_static;
+            }
         }
-        let (w_other, inertia) = if p.rigid_vehicle {
-            (e.rigid_t_other, e.rigid_inertia)
+        if p.rigid_vehicle {
+            g[3] = x[sx::W_D].abs() - p.vehicle.w_k_b;
+            if self.modes.front_brake == Mode::Stuck {
+                g[4] = e.front_capacity - e.lambda_brake.abs();
+            }
         } else {
-            (e.wheel_t_other, p.driveline.j_w)
-        };
-        let [a, b] = karnopp::stick_event_functions(
-            x[sx::W_W],
-            p.vehicle.w_k_b,
-            w_other,
-            e.front_capacity,
-            inertia,
-            TAU_BAUMGARTE,
-        );
-        g[3] = a;
-        g[4] = b;
-        if !p.rigid_vehicle {
+            let [a, b] = karnopp::stick_event_functions(
+                x[sx::W_W],
+                p.vehicle.w_k_b,
+                e.wheel_t_other,
+                e.front_capacity,
+                p.driveline.j_w,
+                p.gearbox.tau_b,
+            );
+            g[3] = a;
+            g[4] = b;
             let [a, b] = karnopp::stick_event_functions(
                 x[sx::V],
                 p.vehicle.v_k_b,
                 e.body_f_other,
                 e.rear_capacity,
                 vehicle::effective_body_mass(&p.vehicle),
-                TAU_BAUMGARTE,
+                p.gearbox.tau_b,
             );
             g[5] = a;
             g[6] = b;
@@ -501,9 +933,17 @@ impl PlantSystem<'_> {
         if self.modes.running {
             g[7] = p.engine.lambda_max - e.eng.lambda;
         }
-        // regulator leaves / reaches regulation: kinks only, no event needed; slot kept
-        // for the dump edge reaching its stop (derivative discontinuity of p_L)
-        g[8] = 1.0;
+        for c in 0..2 {
+            let k = 8 + 5 * c;
+            let co = &e.clutch[c];
+            g[k] = co.switching.slip_band;
+            if self.modes.clutch[c].stuck {
+                g[k + 1] = co.t_c_max - e.lambda_clutch[c].abs();
+            }
+            g[k + 2] = e.actuator_switching[c];
+            g[k + 3] = co.switching.lower_stop;
+            g[k + 4] = co.switching.upper_stop;
+        }
     }
 }
 
@@ -529,6 +969,9 @@ impl OdeSystem for PlantSystem<'_> {
     }
 
     fn is_quadrature(&self, j: usize) -> bool {
-        j == sx::X_V || (sx::E_FUEL..=sx::E_GRADE).contains(&j)
+        j == sx::X_V
+            || (sx::E_FUEL..=sx::E_GRADE).contains(&j)
+            || sx::E_CLUTCH.contains(&j)
+            || j == sx::E_SYNC
     }
 }

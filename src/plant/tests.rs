@@ -24,7 +24,7 @@ pub(crate) fn store_with(
 }
 
 pub(crate) fn start(v: &mut VarStore) -> Plant {
-    let mut plant = Plant { run: None };
+    let mut plant = Plant::new();
     let mut log = ModelLog::default();
     plant.initialize(v, 0.0, &mut log).expect("initialize");
     plant
@@ -122,6 +122,9 @@ fn coast_down_energy_balance_closes() {
         r::E_brake,
         r::E_grade,
         r::E_mesh_spin,
+        r::E_clutch1,
+        r::E_clutch2,
+        r::E_sync,
     ]
     .iter()
     .map(|k| v.real[*k])
@@ -172,7 +175,7 @@ fn state_save_and_restore_continue_bit_identically() {
     run(&mut p, &mut v, 0.5, 0.5, 1e-3);
     let first = v.clone();
     // into a fresh plant (the integrator is rebuilt lazily from the store)
-    let mut q = Plant { run: None };
+    let mut q = Plant::new();
     let mut v2 = saved_vars;
     q.load_state(&mut StateReader::new(&w.buf)).expect("load");
     run(&mut q, &mut v2, 0.5, 0.5, 1e-3);
@@ -207,4 +210,164 @@ fn one_long_communication_step_is_integrated_in_chunks() {
     let cd = vehicle::CoastDown::neutral(&vehicle::VehicleParams::default(), 0.15);
     let rel = v.real[r::veh_v] / cd.speed(100.0 / 3.6, 11.0) - 1.0;
     assert!(rel.abs() < 1e-4, "relative error {rel:e}");
+}
+
+/// Launch in 1st from rest, rigid vehicle (§10 #13): K1 ramped 0 -> 6 bar in 0.3 s.
+fn launch_store(extra_reals: &[(usize, f64)]) -> VarStore {
+    let mut reals = vec![(r::init_speed, 0.0), (r::eng_throttle_cmd, 0.35)];
+    reals.extend_from_slice(extra_reals);
+    store_with(
+        &[
+            (i::profile, 1),
+            (i::init_mode, 1),
+            (i::init_gear, 1),
+            (i::vehicle_level, 0),
+            (i::clutch_cmd_mode, 1),
+            (i::eng_spark_mode, 1),
+        ],
+        &reals,
+        &[],
+    )
+}
+
+fn ramp_k1(
+    plant: &mut Plant,
+    v: &mut VarStore,
+    p_max: f64,
+    t_ramp: f64,
+    dur: f64,
+) -> Vec<[f64; 9]> {
+    let h = 1e-3;
+    let mut log = ModelLog::default();
+    let mut hist = Vec::new();
+    for k in 0..(dur / h).round() as usize {
+        let t = k as f64 * h;
+        v.real[r::hyd_p_c1_cmd] = p_max * (t / t_ramp).min(1.0);
+        plant.do_step(v, t, h, &mut log).expect("step");
+        hist.push([
+            t + h,
+            v.real[r::clu1_slip],
+            f64::from(u8::from(v.boolean[b::clu1_stuck])),
+            v.real[r::clu1_T],
+            v.real[r::eng_torque_brake] - v.real[r::hyd_T_pump],
+            v.real[r::veh_F_roll] + v.real[r::veh_F_aero] + v.real[r::veh_F_grade],
+            v.real[r::clu1_T_max],
+            v.real[r::eng_speed],
+            v.real[r::clu2_T],
+        ]);
+    }
+    hist
+}
+
+#[test]
+fn launch_locks_up_with_the_closed_form_stuck_torque_check13() {
+    let mut v = launch_store(&[]);
+    let mut p = start(&mut v);
+    let hist = ramp_k1(&mut p, &mut v, 6e5, 0.3, 2.5);
+    let lock = hist
+        .iter()
+        .position(|h| h[2] == 1.0)
+        .expect("K1 never locked");
+    // slip decreases monotonically into the band once the clutch torque exceeds the
+    // engine's drive torque (before that the engine runs up against the slipping clutch)
+    let grip = hist
+        .iter()
+        .position(|h| h[3] > h[4])
+        .expect("clutch never overtook the engine");
+    for w in hist[grip..lock].windows(2) {
+        assert!(w[1][1] <= w[0][1] + 1e-9, "slip rose at t = {}", w[1][0]);
+    }
+    // stays stuck afterwards, with T_c = (J_v (T_e - T_pump - T_c2) + J_e T_L)/(J_e + J_v):
+    // the spec's closed form plus the drag torque K2 takes from the engine to spin the free
+    // shaft 2 along (J_2 w' = 0.9 N.m here, i.e. 1 percent of T_c)
+    assert!(hist[lock..].iter().all(|h| h[2] == 1.0), "K1 broke loose");
+    let r1 = 3.462 * 4.058;
+    let j_v = 0.010 + (0.15 + 2.6 + (1500.0 + 2.4 / 0.31f64.powi(2)) * 0.31 * 0.31) / (r1 * r1);
+    let j_e = 0.2;
+    let last = hist.last().expect("history");
+    let t_l = 0.31 * last[5] / r1;
+    let tc_ref = (j_v * (last[4] - last[8]) + j_e * t_l) / (j_e + j_v);
+    assert!(
+        (last[3] / tc_ref - 1.0).abs() < 5e-3,
+        "T_c {} vs {}",
+        last[3],
+        tc_ref
+    );
+    assert!(last[7] > 60.0, "engine stalled");
+}
+
+#[test]
+fn stuck_clutch_breaks_away_at_its_static_capacity_check14() {
+    let mut v = launch_store(&[]);
+    let mut p = start(&mut v);
+    ramp_k1(&mut p, &mut v, 6e5, 0.3, 1.5);
+    assert!(v.boolean[b::clu1_stuck]);
+    // ramp the pressure down slowly until the clutch slips
+    let h = 1e-3;
+    let mut log = ModelLog::default();
+    let mut prev = (v.real[r::clu1_T], v.real[r::clu1_T_max]);
+    let mut released = None;
+    for k in 0..3000 {
+        let t = 1.5 + k as f64 * h;
+        v.real[r::hyd_p_c1_cmd] = (6e5 - 3e5 * (k as f64 * h)).max(0.0);
+        p.do_step(&mut v, t, h, &mut log).expect("step");
+        if !v.boolean[b::clu1_stuck] {
+            released = Some(prev);
+            break;
+        }
+        prev = (v.real[r::clu1_T], v.real[r::clu1_T_max]);
+    }
+    let (t_c, t_max) = released.expect("never broke away");
+    // at the last stuck point the transmitted torque had reached the capacity
+    assert!(
+        (t_c.abs() / t_max - 1.0).abs() < 0.01,
+        "T_c {t_c} vs capacity {t_max}"
+    );
+}
+
+#[test]
+fn adiabatic_clutch_heat_equals_the_slip_energy_check15() {
+    let mut v = launch_store(&[(r::clu1_G_0, 0.0), (r::clu1_g_q, 0.0)]);
+    let t0 = v.real[r::init_T_oil];
+    let mut p = start(&mut v);
+    ramp_k1(&mut p, &mut v, 6e5, 0.3, 3.0);
+    // settle: surface and pack equalise
+    run(&mut p, &mut v, 3.0, 2.0, 1e-3);
+    let heat = 100.0 * (v.real[r::clu1_T_surf] - t0) + 1000.0 * (v.real[r::clu1_T_pack] - t0);
+    let e = v.real[r::E_clutch1];
+    assert!(e > 1e3, "launch energy {e} J");
+    assert!(
+        (heat / e - 1.0).abs() < 1e-3,
+        "heat {heat} J vs slip energy {e} J"
+    );
+}
+
+#[test]
+fn launch_energy_balance_closes_check22() {
+    let mut v = launch_store(&[]);
+    let mut p = start(&mut v);
+    let e0 = v.real[r::E_mech_stored];
+    ramp_k1(&mut p, &mut v, 6e5, 0.3, 3.0);
+    let losses: f64 = [
+        r::E_aero,
+        r::E_roll,
+        r::E_tyre_slip,
+        r::E_hs_damp,
+        r::E_brake,
+        r::E_grade,
+        r::E_mesh_spin,
+        r::E_clutch1,
+        r::E_clutch2,
+        r::E_sync,
+    ]
+    .iter()
+    .map(|k| v.real[*k])
+    .sum();
+    let supplied = v.real[r::E_eng_out] - v.real[r::E_pump];
+    let residual = supplied - (v.real[r::E_mech_stored] - e0) - losses;
+    assert!(supplied > 1e4);
+    assert!(
+        residual.abs() < 1e-3 * supplied,
+        "residual {residual} J of {supplied} J"
+    );
 }
