@@ -95,6 +95,19 @@ fn read_inputs(v: &VarStore, t_clutch_prev: [f64; 2]) -> PlantInputs {
         i_n218: re(r::hyd_i_N218),
         tst_w_s: [re(r::tst_w_1), re(r::tst_w_2)],
         t_clutch_prev,
+        valves: fork::ValveCommands {
+            n88: bo(b::hyd_u_N88),
+            n89: bo(b::hyd_u_N89),
+            n90: bo(b::hyd_u_N90),
+            n91: bo(b::hyd_u_N91),
+            n92: bo(b::hyd_u_N92),
+        },
+        fork_force_cmd: [
+            re(r::syn_F_cmd_SF13),
+            re(r::syn_F_cmd_SF24),
+            re(r::syn_F_cmd_SF5N),
+            re(r::syn_F_cmd_SF6R),
+        ],
         throttle_cmd: re(r::eng_throttle_cmd),
         spark_adv_deg: re(r::eng_spark_adv),
         lambda_cmd: re(r::eng_lambda_cmd),
@@ -163,13 +176,25 @@ fn initial_state(
     } else {
         None
     };
+    // forks of the engaged gears at full engagement (s4) on their side
+    let mut x_fork = [0.0; 4];
     for g in [gear, preselect].into_iter().flatten() {
-        modes.dogs[system_shaft(g)] = Some(g);
+        let lay = g.layout();
+        let k = lay.fork.index();
+        x_fork[k] = lay.side.sign() * p.sync.s4;
+        modes.forks[k] = fork::ForkMode::from_position(
+            &p.sync,
+            &p.gearbox.gears.fork_gears(lay.fork),
+            x_fork[k],
+        );
     }
     let vp = &p.vehicle;
     let gears = &p.gearbox.gears;
     let alpha = plant_support::clamp(u.throttle_cmd, 0.0, p.engine.alpha_max());
     x[sx::THROTTLE] = alpha;
+    for k in 0..4 {
+        x[sx::X_F[k]] = x_fork[k];
+    }
     x[sx::T_OIL] = p.init_t_oil;
     for c in 0..2 {
         x[sx::TS[c]] = p.init_t_oil;
@@ -308,6 +333,26 @@ fn initial_state(
     Ok((x, sys.modes))
 }
 
+/// Every synchronizer phase, in the order of its code in the saved FMU state.
+const PHASES: [synchronizer::Phase; 8] = [
+    synchronizer::Phase::Neutral,
+    synchronizer::Phase::Synchronising,
+    synchronizer::Phase::Indexing,
+    synchronizer::Phase::FreeFlight,
+    synchronizer::Phase::DogContact,
+    synchronizer::Phase::DogClash,
+    synchronizer::Phase::Engaged,
+    synchronizer::Phase::EngagedStuck,
+];
+
+fn phase_code(phase: synchronizer::Phase) -> i32 {
+    PHASES
+        .iter()
+        .position(|p| *p == phase)
+        .and_then(|k| i32::try_from(k).ok())
+        .unwrap_or(0)
+}
+
 /// Pressure command of clutch `c` from the inputs (plant-model §6.2 reduced option).
 pub(crate) fn clutch_command(p: &PlantParams, u: &PlantInputs, c: usize) -> f64 {
     if !u.safety_open[c] {
@@ -419,6 +464,25 @@ fn write_outputs(v: &mut VarStore, p: &PlantParams, x: &[f64], e: &Eval, run: &R
             set(*k, value);
         }
     }
+    let syn_vars = [
+        (r::syn_dw_g1, r::syn_T_g1),
+        (r::syn_dw_g2, r::syn_T_g2),
+        (r::syn_dw_g3, r::syn_T_g3),
+        (r::syn_dw_g4, r::syn_T_g4),
+        (r::syn_dw_g5, r::syn_T_g5),
+        (r::syn_dw_g6, r::syn_T_g6),
+        (r::syn_dw_gR, r::syn_T_gR),
+    ];
+    for (k, (dw, t)) in syn_vars.into_iter().enumerate() {
+        set(dw, e.syn_dw[k]);
+        set(t, e.syn_t[k]);
+    }
+    for (k, var) in [r::act_x_SF13, r::act_x_SF24, r::act_x_SF5N, r::act_x_SF6R]
+        .into_iter()
+        .enumerate()
+    {
+        set(var, x[sx::X_F[k]]);
+    }
     set(r::dct_w_diff, x[sx::W_D]);
     set(r::dct_w_wheel, x[sx::W_W]);
     set(r::dct_dw_diff, e.dw_d);
@@ -473,14 +537,26 @@ fn write_outputs(v: &mut VarStore, p: &PlantParams, x: &[f64], e: &Eval, run: &R
             *slot = value;
         }
     };
+    let engaged = run.modes.engaged(&p.gearbox.gears);
     set_i(
         i::dct_gear_1,
-        run.modes.dogs[0].map_or(0, gears::Gear::number),
+        engaged.per_shaft[0].map_or(0, gears::Gear::number),
     );
     set_i(
         i::dct_gear_2,
-        run.modes.dogs[1].map_or(0, gears::Gear::number),
+        engaged.per_shaft[1].map_or(0, gears::Gear::number),
     );
+    for (k, var) in [
+        i::syn_phase_SF13,
+        i::syn_phase_SF24,
+        i::syn_phase_SF5N,
+        i::syn_phase_SF6R,
+    ]
+    .into_iter()
+    .enumerate()
+    {
+        set_i(var, run.modes.forks[k].signed_phase());
+    }
     set_i(i::sol_steps, clamp_i32(stats.accepted_steps));
     set_i(i::sol_rejected, clamp_i32(stats.rejected_steps));
     set_i(i::sol_events, clamp_i32(stats.events));
@@ -494,7 +570,11 @@ fn write_outputs(v: &mut VarStore, p: &PlantParams, x: &[f64], e: &Eval, run: &R
     set_b(b::eng_running, run.modes.running);
     set_b(b::clu1_stuck, run.modes.clutch[0].stuck);
     set_b(b::clu2_stuck, run.modes.clutch[1].stuck);
-    set_b(b::dct_tieup_fault, false);
+    set_b(b::dct_tieup_fault, engaged.tie_up[0] || engaged.tie_up[1]);
+    set_b(
+        b::syn_clash,
+        run.modes.forks.iter().any(fork::ForkMode::clash_flag),
+    );
 }
 
 fn refresh_outputs(
@@ -642,7 +722,12 @@ impl Model for Plant {
                     w.bool(m.clutch[c].stuck);
                     w.i32(i32::from(m.clutch[c].break_sign));
                     w.bool(m.actuator[c] == ReducedPhase::Closed);
-                    w.i32(m.dogs[c].map_or(0, gears::Gear::number));
+                }
+                for f in &m.forks {
+                    w.bool(f.side == gears::Side::Minus);
+                    w.i32(phase_code(f.phase));
+                    w.bool(f.end_stop);
+                    w.bool(f.clash);
                 }
                 w.i32(run.status);
                 w.f64s(&run.t_clutch_prev);
@@ -681,13 +766,23 @@ impl Model for Plant {
             } else {
                 ReducedPhase::Fill
             };
-            let g = rd.i32()?;
-            modes.dogs[c] = match g {
-                0 => None,
-                n => Some(
-                    gears::Gear::from_number(n)
-                        .ok_or_else(|| format!("invalid gear {n} in state"))?,
-                ),
+        }
+        for f in &mut modes.forks {
+            let side = if rd.bool()? {
+                gears::Side::Minus
+            } else {
+                gears::Side::Plus
+            };
+            let code = rd.i32()?;
+            let phase = usize::try_from(code)
+                .ok()
+                .and_then(|k| PHASES.get(k).copied())
+                .ok_or_else(|| format!("invalid synchronizer phase code {code} in state"))?;
+            *f = fork::ForkMode {
+                side,
+                phase,
+                end_stop: rd.bool()?,
+                clash: rd.bool()?,
             };
         }
         let status = rd.i32()?;

@@ -6,8 +6,10 @@ use super::clutch::{ClutchLevel, ClutchParams, FrictionSet, StribeckParams};
 use super::clutch_actuator_reduced::ReducedActuatorParams;
 use super::engine::{EngineParams, FuelMode};
 use super::fluid::FluidParams;
+use super::fork::{ForkParams, SynCmdMode, ValveRouting};
 use super::gears::{Gear, GearTable};
 use super::line_pressure::LinePressureParams;
+use super::synchronizer::SyncParams;
 use super::vehicle::{RoadSurface, VehicleParams};
 use crate::fmi2::model::VarStore;
 use crate::models::plant_vars::{b, i, r};
@@ -93,6 +95,10 @@ pub struct PlantParams {
     pub clutches: [ClutchParams; 2],
     pub clutch_level: ClutchLevel,
     pub valves: ClutchValveParams,
+    pub sync: SyncParams,
+    pub fork: ForkParams,
+    pub routing: ValveRouting,
+    pub syn_cmd_mode: SynCmdMode,
     pub line: LinePressureParams,
     pub fluid: FluidParams,
     pub sump: SumpParams,
@@ -318,6 +324,40 @@ impl PlantParams {
             q_cool_max: re(r::hyd_Q_cool_max),
             tau_cool: re(r::hyd_tau_cool),
         };
+        enum_value("syn_level", int(i::syn_level), 0..=0)?;
+        let syn_cmd_mode = SynCmdMode::from_index(int(i::syn_cmd_mode))
+            .ok_or_else(|| format!("syn_cmd_mode = {} is not 0 or 1", int(i::syn_cmd_mode)))?;
+        let sync = SyncParams {
+            alpha_c: re(r::syn_alpha_c),
+            mu_c: re(r::syn_mu_c),
+            phi_ch: re(r::syn_phi_ch),
+            mu_ch: re(r::syn_mu_ch),
+            dw_ok: re(r::syn_dw_ok),
+            dw_dog: re(r::syn_dw_dog),
+            dw_eps: re(r::syn_dw_eps),
+            s1: re(r::syn_s1),
+            s2: re(r::syn_s2),
+            s3: re(r::syn_s3),
+            s4: re(r::syn_s4),
+            f_idx: re(r::syn_F_idx),
+            r_dog: re(r::syn_R_dog),
+            mu_dog: re(r::syn_mu_dog),
+            eps_s: re(r::syn_eps_s),
+            ..SyncParams::default()
+        };
+        sync.validate().map_err(|e| e.to_string())?;
+        let fork = ForkParams {
+            m_f: re(r::act_m_f),
+            b_f: re(r::act_b_f),
+            f_c: re(r::act_F_C),
+            v_eps: re(r::act_v_eps),
+            f_d: re(r::act_F_d),
+            x_stop: re(r::act_x_stop),
+            f_max: re(r::act_F_max),
+            tau_f: re(r::act_tau_F),
+            a_g: re(r::act_A_g),
+        };
+        fork.validate_with(&sync).map_err(|e| e.to_string())?;
         let gear_param = |name: &str, k: i32| -> Result<Option<Gear>, String> {
             if k == 0 {
                 Ok(None)
@@ -355,6 +395,10 @@ impl PlantParams {
             clutches,
             clutch_level,
             valves,
+            sync,
+            fork,
+            routing: ValveRouting::default(),
+            syn_cmd_mode,
             line,
             fluid,
             sump: SumpParams {

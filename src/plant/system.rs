@@ -31,11 +31,13 @@ use super::clutch_actuator_reduced::{self as actuator, ReducedInputs, ReducedPha
 use super::constraints::{self, Row, RowSet, NB};
 use super::engine::{self, EngineInputs, EngineOutputs, EngineState};
 use super::fluid;
-use super::gears::{Gear, InputShaft};
+use super::fork::{self, EngagedGears, ForkMode, ForkState, ForkSyncInputs, ValveCommands};
+use super::gears::{Fork, Gear, InputShaft};
 use super::karnopp::{self, Mode};
 use super::line_pressure::{self, LinePressureInputs, PilotState};
 use super::params::PlantParams;
 use super::plant_support;
+use super::synchronizer;
 use super::vehicle;
 use crate::solver::OdeSystem;
 
@@ -80,7 +82,11 @@ pub mod sx {
     pub const Q_COOL: usize = 38;
     pub const E_CLUTCH: [usize; 2] = [39, 40];
     pub const E_SYNC: usize = 41;
-    pub const N: usize = 42;
+    /// Per shift fork (SF13, SF24, SF5N, SF6R): position, velocity, lagged actuator force.
+    pub const X_F: [usize; 4] = [42, 43, 44, 45];
+    pub const V_F: [usize; 4] = [46, 47, 48, 49];
+    pub const F_F: [usize; 4] = [50, 51, 52, 53];
+    pub const N: usize = 54;
 }
 
 /// Absolute tolerances per state class (plant-model §8).
@@ -111,6 +117,11 @@ pub fn absolute_tolerances() -> Vec<f64> {
         atol[sx::PC[c]] = 10.0;
         atol[sx::VC[c]] = 1e4;
         atol[sx::E_CLUTCH[c]] = 1e-2;
+    }
+    for k in 0..4 {
+        atol[sx::X_F[k]] = 1e-8;
+        atol[sx::V_F[k]] = 1e-6;
+        atol[sx::F_F[k]] = 1e-3;
     }
     atol[sx::Q_COOL] = 1e-8;
     atol[sx::E_SYNC] = 1e-2;
@@ -149,6 +160,9 @@ pub struct PlantInputs {
     pub tst_w_s: [f64; 2],
     /// Clutch torques at the previous communication point (mesh losses, §4.3).
     pub t_clutch_prev: [f64; 2],
+    /// Gear-actuator valves N88–N92 and the direct fork force commands.
+    pub valves: ValveCommands,
+    pub fork_force_cmd: [f64; 4],
 }
 
 /// Latched state of one clutch's Karnopp element.
@@ -169,8 +183,8 @@ pub struct Modes {
     pub rear_brake: Mode,
     pub clutch: [ClutchMode; 2],
     pub actuator: [ReducedPhase; 2],
-    /// Gear whose dog is engaged on input shaft 1 and 2.
-    pub dogs: [Option<Gear>; 2],
+    /// Synchronizer phase machine and end-stop state of each fork (Fork::index order).
+    pub forks: [ForkMode; 4],
 }
 
 impl Modes {
@@ -184,8 +198,13 @@ impl Modes {
             break_sign: 0,
         }; 2],
         actuator: [ReducedPhase::Fill; 2],
-        dogs: [None, None],
+        forks: [ForkMode::NEUTRAL; 4],
     };
+
+    /// The dogs locked by the forks (a gear per fork; two on one shaft is a tie-up).
+    pub fn engaged(&self, gears: &super::gears::GearTable) -> EngagedGears {
+        fork::engaged_gears(gears, &self.forks)
+    }
 }
 
 /// Everything computed at one evaluation (derivatives and outputs).
@@ -231,6 +250,13 @@ pub struct Eval {
     pub eng_t_static: f64,
     /// Actuator phase switching functions.
     pub actuator_switching: [f64; 2],
+    /// Synchronizer slip and idler torque of gears 1..6, R (Gear::index order).
+    pub syn_dw: [f64; 7],
+    pub syn_t: [f64; 7],
+    /// Fork switching functions and the inputs they were computed from.
+    pub fork_switching: [[f64; fork::N_FORK_SWITCHING]; 4],
+    pub fork_inputs: [ForkSyncInputs; 4],
+    pub engaged: EngagedGears,
 }
 
 /// The plant ODE for one communication step: parameters, held inputs, latched modes.
@@ -242,7 +268,14 @@ pub struct PlantSystem<'a> {
 }
 
 /// Number of switching functions.
-pub const N_EVENTS: usize = 18;
+pub const N_EVENTS: usize = 18 + 4 * fork::N_FORK_SWITCHING;
+
+/// Positions of the rows in a [`RowSet`]: clutch 1, clutch 2, engine hold, rigid brake
+/// hold (`slot`), and the dog of each fork (`dog`).
+struct RowSlots {
+    slot: [Option<usize>; 4],
+    dog: [Option<usize>; 4],
+}
 
 /// The inputs of the constraint solve before the Karnopp elements are resolved.
 struct MechanicsBase {
@@ -275,24 +308,27 @@ impl PlantSystem<'_> {
         e
     }
 
-    fn clutch_rows(
-        &self,
-        modes: &Modes,
-        base: &MechanicsBase,
-        rows: &mut RowSet,
-    ) -> [Option<usize>; 4] {
-        // slots: clutch 1, clutch 2, engine hold, rigid brake hold
+    fn clutch_rows(&self, modes: &Modes, base: &MechanicsBase, rows: &mut RowSet) -> RowSlots {
+        // slots: clutch 1, clutch 2, engine hold, rigid brake hold; dogs per fork
         let mut slot = [None; 4];
+        let mut dog = [None; 4];
         for c in 0..2 {
             if modes.clutch[c].stuck {
                 slot[c] = rows.push(Row::clutch(constraints::S1 + c, base.cap[c]));
             }
         }
-        for g in modes.dogs.iter().flatten() {
-            rows.push(Row::dog(
-                constraints::S1 + shaft_index(*g),
-                self.p.gearbox.gears.overall_ratio(*g),
-            ));
+        for (k, g) in modes
+            .engaged(&self.p.gearbox.gears)
+            .per_fork
+            .iter()
+            .enumerate()
+        {
+            if let Some(g) = g {
+                dog[k] = rows.push(Row::dog(
+                    constraints::S1 + shaft_index(*g),
+                    self.p.gearbox.gears.overall_ratio(*g),
+                ));
+            }
         }
         if modes.engine_stop == Mode::Stuck {
             slot[2] = rows.push(Row::ratchet(constraints::E, 0.0));
@@ -305,7 +341,7 @@ impl PlantSystem<'_> {
                 limit: constraints::Limit::Symmetric(base.brake_cap),
             });
         }
-        slot
+        RowSlots { slot, dog }
     }
 
     /// The full evaluation for given modes; also returns the mechanics base for the
@@ -469,8 +505,9 @@ impl PlantSystem<'_> {
             spin(w_s[0], gb.c_s0, gb.c_s1),
             spin(w_s[1], gb.c_s0, gb.c_s1),
         ];
+        let engaged = modes.engaged(&gb.gears);
         let t_mesh_s: [f64; 2] = std::array::from_fn(|s| {
-            if modes.dogs[s].is_some() {
+            if engaged.per_shaft[s].is_some() {
                 (1.0 - gb.eta_mesh) * u.t_clutch_prev[s].abs() * w_s[s].tanh()
             } else {
                 0.0
@@ -543,6 +580,40 @@ impl PlantSystem<'_> {
                 }
             }
         }
+        // ---- synchronizers and forks (§4.4, §6.3 reduced actuation) ----
+        let syn_dw: [f64; 7] =
+            std::array::from_fn(|k| synchronizer::gear_slip(&gb.gears, Gear::ALL[k], w_s, w_d));
+        let f_cmd_raw = fork::force_commands(
+            &p.fork,
+            &p.routing,
+            p.syn_cmd_mode,
+            &u.valves,
+            line.p_line,
+            u.fork_force_cmd,
+        );
+        let mut fork_in = [ForkSyncInputs::default(); 4];
+        let mut syn_t = [0.0; 7];
+        let mut p_cone = 0.0;
+        for (k, fk) in Fork::ALL.into_iter().enumerate() {
+            let fg = gb.gears.fork_gears(fk);
+            let dw_of =
+                |side: Option<super::gears::GearCone>| side.map_or(0.0, |c| syn_dw[c.gear.index()]);
+            fork_in[k] = ForkSyncInputs {
+                x: x[sx::X_F[k]],
+                v: x[sx::V_F[k]],
+                f_act: x[sx::F_F[k]],
+                dw: [dw_of(fg.plus), dw_of(fg.minus)],
+                t_dog: 0.0,
+            };
+            let rc = fork::fork_reaction(&p.sync, &p.fork, &fg, &modes.forks[k], &fork_in[k]);
+            if let Some(g) = rc.cone_gear {
+                let loads = synchronizer::syn_loads(&gb.gears, g, rc.t_syn);
+                f[constraints::S1 + shaft_index(g)] += loads.t_shaft;
+                f[constraints::D] += loads.t_diff;
+                syn_t[g.index()] = rc.t_syn;
+                p_cone += synchronizer::cone_power(rc.t_syn, syn_dw[g.index()]);
+            }
+        }
         if p.rigid_vehicle && modes.front_brake != Mode::Stuck {
             // slipping brake on the lumped carrier
             let t_b = karnopp::friction_torque(Mode::Slip, w_d, 0.0, base.brake_cap, 1.0, 1.0);
@@ -550,7 +621,8 @@ impl PlantSystem<'_> {
             e.lambda_brake = -t_b;
         }
         let mut rows = RowSet::default();
-        let slot = self.clutch_rows(&modes, &base, &mut rows);
+        let slots = self.clutch_rows(&modes, &base, &mut rows);
+        let slot = slots.slot;
         let sol = constraints::solve(&base.m, &f, &base.u, rows.as_slice(), 1.0 / gb.tau_b);
         let lam = |k: Option<usize>| k.and_then(|k| sol.lambda.get(k).copied()).unwrap_or(0.0);
         for c in 0..2 {
@@ -563,17 +635,55 @@ impl PlantSystem<'_> {
         if p.rigid_vehicle && modes.front_brake == Mode::Stuck {
             e.lambda_brake = lam(slot[3]);
         }
-        // dog torques into the carrier and the constraint power of their residuals
-        let mut t_out = 0.0;
+        // dog torques (T_syn = −i_k λ) and the constraint power of their residuals
         let mut p_dog_residual = 0.0;
-        for (k, row) in rows.as_slice().iter().enumerate() {
-            if matches!(row.limit, constraints::Limit::Unlimited) {
-                let l = sol.lambda.get(k).copied().unwrap_or(0.0);
-                t_out += -row.g[constraints::D] * l;
+        for (k, g) in engaged.per_fork.iter().enumerate() {
+            let (Some(g), Some(kr)) = (g, slots.dog[k]) else {
+                continue;
+            };
+            let l = lam(Some(kr));
+            syn_t[g.index()] = -gb.gears.ratio(*g) * l;
+            if let Some(row) = rows.as_slice().get(kr) {
                 let gu: f64 = (0..NB).map(|j| row.g[j] * base.u[j]).sum();
                 p_dog_residual -= l * gu;
             }
         }
+        let t_out: f64 = Gear::ALL
+            .iter()
+            .map(|g| gb.gears.final_drive(*g) * syn_t[g.index()])
+            .sum();
+        // fork dynamics with the dog torques (dog friction resists pulling out)
+        for (k, fk) in Fork::ALL.into_iter().enumerate() {
+            let fg = gb.gears.fork_gears(fk);
+            if let Some(g) = modes.forks[k].locked_gear(&fg) {
+                fork_in[k].t_dog = syn_t[g.index()];
+            }
+            let rc = fork::fork_reaction(&p.sync, &p.fork, &fg, &modes.forks[k], &fork_in[k]);
+            let shaft_of_fork = match fk {
+                Fork::SF13 | Fork::SF5N => 0,
+                Fork::SF24 | Fork::SF6R => 1,
+            };
+            let f_cmd = if u.safety_open[shaft_of_fork] {
+                f_cmd_raw[k]
+            } else {
+                0.0
+            };
+            let st = ForkState {
+                x: x[sx::X_F[k]],
+                v: x[sx::V_F[k]],
+                f_lag: x[sx::F_F[k]],
+            };
+            let d = fork::fork_derivatives(&p.fork, &st, f_cmd, &rc);
+            dx[sx::X_F[k]] = d.dx;
+            dx[sx::V_F[k]] = d.dv;
+            dx[sx::F_F[k]] = d.df_lag;
+            e.fork_switching[k] =
+                fork::fork_switching(&p.sync, &p.fork, &fg, &modes.forks[k], &fork_in[k]);
+        }
+        e.fork_inputs = fork_in;
+        e.syn_dw = syn_dw;
+        e.syn_t = syn_t;
+        e.engaged = engaged;
         let dw_e = if p.prescribe_speeds {
             0.0
         } else {
@@ -703,7 +813,7 @@ impl PlantSystem<'_> {
         dx[sx::E_AERO] = f_aero * v;
         dx[sx::E_ROLL] = f_roll * v;
         dx[sx::E_GRADE] = f_grade * v;
-        dx[sx::E_SYNC] = p_dog_residual;
+        dx[sx::E_SYNC] = p_dog_residual + p_cone;
 
         e.eng = eo;
         e.spark_used = spark;
@@ -742,6 +852,31 @@ impl PlantSystem<'_> {
     pub fn transition(&mut self, x: &mut [f64]) {
         let p = self.p;
         let mut scratch = [0.0; sx::N];
+        // shift forks: phase machine and end stops, then the plastic impact of new dogs
+        for _ in 0..4 {
+            let (e0, _) = self.evaluate_with(x, &mut scratch, self.modes);
+            let mut locked_new = false;
+            for (k, fk) in Fork::ALL.into_iter().enumerate() {
+                let fg = p.gearbox.gears.fork_gears(fk);
+                let tr = fork::fork_transition(
+                    &p.sync,
+                    &p.fork,
+                    &fg,
+                    &self.modes.forks[k],
+                    &e0.fork_inputs[k],
+                );
+                if let Some(r) = tr.reset {
+                    x[sx::X_F[k]] = r.x;
+                    x[sx::V_F[k]] = r.v;
+                }
+                self.modes.forks[k] = tr.mode;
+                locked_new |= tr.dog_lock.is_some();
+            }
+            if !locked_new {
+                break;
+            }
+            self.project_onto_locks(x);
+        }
         // actuator phases
         let (e0, _) = self.evaluate_with(x, &mut scratch, self.modes);
         for c in 0..2 {
@@ -822,7 +957,7 @@ impl PlantSystem<'_> {
                 karnopp::friction_torque(Mode::Slip, x[sx::W_D], 0.0, base.brake_cap, 1.0, 1.0);
         }
         let mut rows = RowSet::default();
-        let slot = self.clutch_rows(&cand, &base, &mut rows);
+        let slot = self.clutch_rows(&cand, &base, &mut rows).slot;
         // the engine hold's static limit (the ratchet row was built with 0 above)
         if let Some(k) = slot[2] {
             if let Some(r) = rows.get_mut(k) {
@@ -887,6 +1022,27 @@ impl PlantSystem<'_> {
         }
     }
 
+    /// Plastic impact onto the current lock set (§4.3): velocities of the constrained
+    /// bodies projected conserving momentum, the lost energy booked to E_sync.
+    fn project_onto_locks(&mut self, x: &mut [f64]) {
+        let mut scratch = [0.0; sx::N];
+        let (_, base) = self.evaluate_with(x, &mut scratch, self.modes);
+        let mut rows = RowSet::default();
+        let _ = self.clutch_rows(&self.modes, &base, &mut rows);
+        let (u_plus, de) = constraints::project(&base.m, &base.u, rows.as_slice());
+        if !self.p.prescribe_speeds {
+            x[sx::W_E] = u_plus[constraints::E];
+            x[sx::W_S[0]] = u_plus[constraints::S1];
+            x[sx::W_S[1]] = u_plus[constraints::S2];
+        }
+        x[sx::W_D] = u_plus[constraints::D];
+        if self.p.rigid_vehicle {
+            x[sx::W_W] = u_plus[constraints::D];
+            x[sx::V] = self.p.vehicle.r_w * u_plus[constraints::D];
+        }
+        x[sx::E_SYNC] += de.max(0.0);
+    }
+
     fn switching(&self, x: &[f64], g: &mut [f64]) {
         let mut scratch = [0.0; sx::N];
         let (e, _) = self.evaluate_with(x, &mut scratch, self.modes);
@@ -943,6 +1099,10 @@ impl PlantSystem<'_> {
             g[k + 2] = e.actuator_switching[c];
             g[k + 3] = co.switching.lower_stop;
             g[k + 4] = co.switching.upper_stop;
+        }
+        for k in 0..4 {
+            let base = 18 + fork::N_FORK_SWITCHING * k;
+            g[base..base + fork::N_FORK_SWITCHING].copy_from_slice(&e.fork_switching[k]);
         }
     }
 }

@@ -371,3 +371,155 @@ fn launch_energy_balance_closes_check22() {
         "residual {residual} J of {supplied} J"
     );
 }
+
+#[test]
+fn gear_engages_at_standstill_and_stays_in_the_detent_check19() {
+    // vehicle and shaft 1 at rest (clutches open, shaft 1 dragged only by K1), N88 on
+    // with the multiplexer in A: SF13 to 1st through P0..P4 (reduced actuation, 450 N)
+    let mut v = store_with(&[(i::profile, 1)], &[], &[(b::hyd_u_N88, true)]);
+    let mut p = start(&mut v);
+    let h = 1e-3;
+    let mut log = ModelLog::default();
+    let mut phases = vec![];
+    let mut t_engaged = None;
+    for k in 0..300 {
+        p.do_step(&mut v, k as f64 * h, h, &mut log).expect("step");
+        let ph = v.int[i::syn_phase_SF13];
+        if phases.last() != Some(&ph) {
+            phases.push(ph);
+        }
+        if ph == 4 && t_engaged.is_none() {
+            t_engaged = Some((k + 1) as f64 * h);
+        }
+    }
+    let t4 = t_engaged.expect("1st never engaged");
+    assert_eq!(v.int[i::dct_gear_1], 1);
+    assert!(phases.windows(2).all(|w| w[1] >= w[0]), "phases {phases:?}");
+    // reduced actuation: a 450 N force through a 20 ms lag (the 30-90 ms window of
+    // the spec is the full hydraulic path); the closed form of the fork ODE gives ~15 ms
+    assert!((0.008..0.030).contains(&t4), "engaged after {t4} s");
+    assert!(v.real[r::act_x_SF13] > 7.8e-3);
+    // valve off: the detent keeps the gear in
+    v.boolean[b::hyd_u_N88] = false;
+    run(&mut p, &mut v, 0.3, 0.5, h);
+    assert_eq!(v.int[i::dct_gear_1], 1);
+    assert_eq!(v.int[i::syn_phase_SF13], 4);
+}
+
+#[test]
+fn preselection_synchronises_shaft_2_check20() {
+    // driving in 1st with K1 closed at 3000 rpm; N90 on: SF24 pushes 2nd's synchronizer.
+    // A fast actuator (tau_F 0.1 ms) gives the spec's constant axial force (450 N minus
+    // the detent at s1 = 407.6 N).
+    let w0 = 3000.0 * std::f64::consts::PI / 30.0;
+    let r1 = 3.462 * 4.058;
+    let mut v = store_with(
+        &[
+            (i::profile, 1),
+            (i::init_mode, 1),
+            (i::init_gear, 1),
+            (i::clutch_cmd_mode, 1),
+        ],
+        &[
+            (r::init_speed, w0 / r1 * 0.31),
+            (r::hyd_p_c1_cmd, 1.5e6),
+            (r::eng_throttle_cmd, 0.2),
+            (r::act_tau_F, 1e-4),
+        ],
+        &[],
+    );
+    let mut p = start(&mut v);
+    run(&mut p, &mut v, 0.0, 0.5, 1e-3); // shaft 2 dragged near engine speed by K2
+    v.boolean[b::hyd_u_N90] = true;
+    let h = 1e-4;
+    let mut log = ModelLog::default();
+    let mut torque_prev = 0.0;
+    let (mut t_p1, mut t_p2, mut dw_p1, mut dw_p2) = (None, None, 0.0, 0.0);
+    let (mut w2_p1, mut w2_p2, mut momentum) = (0.0, 0.0, 0.0);
+    for k in 0..3000 {
+        let t = 0.5 + k as f64 * h;
+        p.do_step(&mut v, t, h, &mut log).expect("step");
+        let ph = v.int[i::syn_phase_SF24];
+        if ph == 1 {
+            if t_p1.is_none() {
+                t_p1 = Some(t + h);
+                dw_p1 = v.real[r::syn_dw_g2];
+                w2_p1 = v.real[r::dct_w_in2];
+            } else {
+                // trapezoid-free: torques are those at the step end, held over the next step
+                momentum += torque_prev * h;
+            }
+            // the fork is held at s1 while the speeds differ
+            assert!(
+                (v.real[r::act_x_SF24] - 3.0e-3).abs() < 1e-6,
+                "not held at s1"
+            );
+        }
+        if ph >= 2 && t_p1.is_some() && t_p2.is_none() {
+            t_p2 = Some(t + h);
+            dw_p2 = v.real[r::syn_dw_g2];
+            w2_p2 = v.real[r::dct_w_in2];
+            momentum += torque_prev * h;
+        }
+        torque_prev = v.real[r::clu2_T] - v.real[r::syn_T_g2] / 2.05;
+    }
+    let (t1, t2) = (
+        t_p1.expect("never blocked"),
+        t_p2.expect("never synchronised"),
+    );
+    assert_eq!(v.int[i::dct_gear_2], 2, "2nd not preselected");
+    assert!(dw_p2.abs() <= 0.5 + 1e-6, "released at slip {dw_p2}");
+    // momentum balance of shaft 2 over the synchronisation (profile 1, no spin losses):
+    // J_2 (w_2(t2) - w_2(t1)) = integral of (T_c2 - T_syn,2 / i_2) dt
+    let j_eq = 0.008 * 2.05 * 2.05;
+    let d_dw = (dw_p1 - dw_p2).abs();
+    let dw2 = w2_p2 - w2_p1;
+    assert!(
+        (0.008 * dw2 / momentum - 1.0).abs() < 0.01,
+        "J dw {} vs {momentum}",
+        0.008 * dw2
+    );
+    // t_sync = J_2 i_2^2 |dw| / (T_cone/F F_ax); K2 drag may shift it by up to 20 percent
+    let t_cone_per_f = 3.0 * 0.10 * 0.045 / 6.5f64.to_radians().sin();
+    let t_ref = j_eq * d_dw / (t_cone_per_f * 407.6);
+    let t_sync = t2 - t1;
+    assert!(
+        (t_sync / t_ref - 1.0).abs() < 0.2,
+        "t_sync {t_sync} vs {t_ref}"
+    );
+    assert!(v.real[r::E_sync] > 0.0);
+}
+
+#[test]
+fn two_dogs_on_one_shaft_are_a_tie_up_that_stops_the_driveline_check25() {
+    // at rest both forks of shaft 1 engage at once (1st and 5th: no slip to block them);
+    // then K1 closes with the throttle open: the locked shaft holds the car
+    let mut v = store_with(
+        &[
+            (i::profile, 1),
+            (i::syn_cmd_mode, 1),
+            (i::clutch_cmd_mode, 1),
+        ],
+        &[(r::syn_F_cmd_SF13, 450.0), (r::syn_F_cmd_SF5N, 450.0)],
+        &[],
+    );
+    let mut p = start(&mut v);
+    run(&mut p, &mut v, 0.0, 0.3, 1e-3);
+    assert!(v.boolean[b::dct_tieup_fault]);
+    assert_eq!((v.int[i::syn_phase_SF13], v.int[i::syn_phase_SF5N]), (4, 4));
+    v.real[r::hyd_p_c1_cmd] = 1.0e6;
+    v.real[r::eng_throttle_cmd] = 0.3;
+    run(&mut p, &mut v, 0.3, 3.0, 1e-3);
+    assert!(v.real.iter().all(|x| x.is_finite()));
+    assert!(v.boolean[b::dct_tieup_fault]);
+    assert!(
+        v.real[r::dct_w_diff].abs() < 1e-6,
+        "w_d {}",
+        v.real[r::dct_w_diff]
+    );
+    // the car only rocks on the half-shaft compliance against the locked carrier
+    assert!(v.real[r::veh_v].abs() < 1e-4);
+    assert!(v.real[r::dct_w_in1].abs() < 1e-6);
+    // the engine either stalled against the locked clutch or slips it
+    assert!(!v.boolean[b::eng_running] || !v.boolean[b::clu1_stuck]);
+}
