@@ -1,0 +1,61 @@
+"""Scripted plant scenarios (no controller): pressure ramps and valve timings from a
+table, as a test rig or a third-party controller would drive DctPlant through its
+interface. Used by the main job and by the tests of plant-model §10 (#22, #24, the
+convergence study).
+"""
+
+from __future__ import annotations
+
+from dctsim import Sim
+
+BAR = 1e5
+
+
+def piecewise_linear(points, t):
+    """Value at t of the polyline through (t_k, v_k) (held beyond both ends)."""
+    if t <= points[0][0]:
+        return points[0][1]
+    for (t0, v0), (t1, v1) in zip(points, points[1:]):
+        if t <= t1:
+            return v0 + (v1 - v0) * (t - t0) / (t1 - t0) if t1 > t0 else v1
+    return points[-1][1]
+
+
+# Launch in 1st, preselect 2nd, clutch-to-clutch 1->2 upshift, preselect 3rd, 2->3,
+# then tip-out, coast and braking to a stop.
+#   p_c1, p_c2: clutch pressure commands [Pa] against time [s] (clutch_cmd_mode = 1)
+#   throttle [rad], brake [N.m], valves: (t_on, t_off, name)
+LAUNCH_SHIFTS = {
+    "duration": 14.0,
+    "throttle": [(0.0, 0.026), (0.2, 0.20), (7.4, 0.20), (7.5, 0.026)],
+    "brake": [(0.0, 0.0), (9.0, 0.0), (9.5, 2500.0)],
+    "p_c1": [(0.0, 0.0), (0.1, 1.6 * BAR), (1.0, 5.0 * BAR), (1.4, 10.0 * BAR),
+             (2.8, 10.0 * BAR), (2.9, 2.0 * BAR), (3.05, 0.0),
+             (5.3, 0.0), (5.45, 1.6 * BAR), (5.55, 4.0 * BAR), (5.85, 5.0 * BAR),
+             (6.2, 10.0 * BAR), (9.3, 10.0 * BAR), (9.5, 0.0)],
+    "p_c2": [(0.0, 0.0), (2.8, 0.0), (2.85, 1.2 * BAR), (3.0, 4.5 * BAR),
+             (3.3, 5.5 * BAR), (3.6, 10.0 * BAR),
+             (5.4, 10.0 * BAR), (5.5, 2.5 * BAR), (5.6, 0.0)],
+    "valves": [(1.5, 1.8, "hyd_u_N90"),   # SF24 -> 2nd (preselect on shaft 2)
+               (4.0, 4.3, "hyd_u_N89")],  # SF13 -> 3rd (out of 1st, preselect 3rd)
+}
+
+START = {"init_mode": 1, "init_gear": 1, "init_speed": 0.0, "clutch_cmd_mode": 1}
+
+
+def drive(scenario=LAUNCH_SHIFTS, start_values=None, record=(), step=1e-3, until=None):
+    """Runs `scenario` on a fresh DctPlant instance; returns {name: array}."""
+    sv = {**START, **(start_values or {})}
+    duration = scenario["duration"] if until is None else until
+
+    def control(sim):
+        t = sim.t
+        sim.set(eng_throttle_cmd=piecewise_linear(scenario["throttle"], t),
+                veh_brake_torque_cmd=piecewise_linear(scenario["brake"], t),
+                hyd_p_c1_cmd=piecewise_linear(scenario["p_c1"], t),
+                hyd_p_c2_cmd=piecewise_linear(scenario["p_c2"], t))
+        for (t_on, t_off, name) in scenario["valves"]:
+            sim.set(**{name: t_on <= t + 1e-12 < t_off})
+
+    with Sim(start_values=sv, step=step) as sim:
+        return sim.run(duration, record=record, control=control)
