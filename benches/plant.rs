@@ -10,6 +10,7 @@ use dct::models::plant_vars::{i, r, VARIABLES};
 
 struct Case {
     name: &'static str,
+    launch: bool,
     ints: &'static [(usize, i32)],
     reals: &'static [(usize, f64)],
 }
@@ -38,8 +39,15 @@ fn seconds_per_simulated_second(case: &Case, sim_seconds: f64) -> (f64, i32, i32
     let n = (sim_seconds / h).round() as usize;
     let t0 = Instant::now();
     for k in 0..n {
-        // a throttle blip keeps the engine transient during the run
-        v.real[r::eng_throttle_cmd] = if (k / 1000) % 2 == 0 { 0.026 } else { 0.12 };
+        let t = k as f64 * h;
+        if case.launch {
+            // launch in 1st: K1 ramped in, then held; throttle at 11 degrees
+            v.real[r::eng_throttle_cmd] = 0.2;
+            v.real[r::hyd_p_c1_cmd] = 1.0e6 * (t / 1.5).min(1.0);
+        } else {
+            // a throttle blip keeps the engine transient during the run
+            v.real[r::eng_throttle_cmd] = if (k / 1000) % 2 == 0 { 0.026 } else { 0.12 };
+        }
         model
             .do_step(&mut v, k as f64 * h, h, &mut log)
             .expect("step");
@@ -51,17 +59,41 @@ fn seconds_per_simulated_second(case: &Case, sim_seconds: f64) -> (f64, i32, i32
 fn main() {
     let cases = [
         Case {
+            name: "launch in 1st, clutch_level 1 (film), implicit",
+            launch: true,
+            ints: &[
+                (i::init_mode, 1),
+                (i::init_gear, 1),
+                (i::clutch_cmd_mode, 1),
+            ],
+            reals: &[],
+        },
+        Case {
+            name: "launch in 1st, clutch_level 0 (simplified), implicit",
+            launch: true,
+            ints: &[
+                (i::init_mode, 1),
+                (i::init_gear, 1),
+                (i::clutch_cmd_mode, 1),
+                (i::clutch_level, 0),
+            ],
+            reals: &[],
+        },
+        Case {
             name: "idle, throttle blips, implicit (solver 0)",
+            launch: false,
             ints: &[],
             reals: &[],
         },
         Case {
             name: "coast from 100 km/h + blips, implicit",
+            launch: false,
             ints: &[(i::init_mode, 1), (i::init_gear, 0)],
             reals: &[(r::init_speed, 27.777_777_777_777_78)],
         },
         Case {
             name: "coast from 100 km/h + blips, RK4 h = 0.1 ms (solver 1)",
+            launch: false,
             ints: &[(i::init_mode, 1), (i::init_gear, 0), (i::solver, 1)],
             reals: &[(r::init_speed, 27.777_777_777_777_78)],
         },

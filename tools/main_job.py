@@ -1,9 +1,12 @@
 """The main job: simulate the packed DctPlant.fmu for the reference scenarios and write
 CSV logs and PNG plots under out/.
 
-Scenarios so far (the gearbox is in neutral until the mechanics land):
+Scenarios (no controller yet: scripted inputs, as a test rig would drive the plant):
   1. engine run-up: free engine in neutral, throttle blips from idle;
-  2. neutral coast-down from 100 km/h, compared with the closed form of plant-model §10 #9.
+  2. neutral coast-down from 100 km/h, compared with the closed form of plant-model §10 #9;
+  3. launch in 1st and clutch-to-clutch 1->2 upshift from scripted pressure ramps
+     (tools/scenarios.py), with speeds, clutch torques split into viscous and contact
+     parts, slips, pressures and temperatures.
 """
 
 from __future__ import annotations
@@ -21,6 +24,7 @@ import numpy as np  # noqa: E402
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 from dctsim import DEG, KMH, Sim  # noqa: E402
+from scenarios import drive  # noqa: E402
 
 OUT = Path(__file__).resolve().parent.parent / "out"
 
@@ -107,6 +111,54 @@ def plot_coast(res: dict, path: Path) -> None:
     plt.close(fig)
 
 
+LAUNCH_NAMES = ("eng_speed", "dct_w_in1", "dct_w_in2", "dct_w_diff", "veh_v", "eng_throttle",
+                "hyd_p_c1", "hyd_p_c2", "clu1_T", "clu1_T_visc", "clu1_T_cont", "clu2_T",
+                "clu2_T_visc", "clu2_T_cont", "clu1_slip", "clu2_slip", "clu1_stuck",
+                "clu2_stuck", "clu1_T_surf", "clu1_T_pack", "clu2_T_surf", "clu2_T_pack",
+                "oil_T", "dct_T_halfshaft", "dct_gear_1", "dct_gear_2", "syn_phase_SF24",
+                "E_clutch1", "E_clutch2")
+
+
+def launch_and_upshift() -> dict:
+    return drive(record=LAUNCH_NAMES, until=4.5)
+
+
+def plot_launch(res: dict, path: Path) -> None:
+    t = res["time"]
+    rpm = 30 / math.pi
+    fig, ax = plt.subplots(5, 1, figsize=(9, 14), sharex=True)
+    ax[0].plot(t, res["eng_speed"] * rpm, label="engine")
+    ax[0].plot(t, res["dct_w_in1"] * rpm, label="input shaft 1")
+    ax[0].plot(t, res["dct_w_in2"] * rpm, label="input shaft 2")
+    ax[0].set_ylabel("speed [rpm]")
+    ax[0].legend()
+    ax[1].plot(t, res["hyd_p_c1"] / 1e5, label="K1")
+    ax[1].plot(t, res["hyd_p_c2"] / 1e5, label="K2")
+    ax[1].set_ylabel("clutch pressure [bar]")
+    ax[1].legend()
+    for c, style in ((1, "-"), (2, "--")):
+        ax[2].plot(t, res[f"clu{c}_T"], style, label=f"K{c} total")
+        ax[2].plot(t, res[f"clu{c}_T_cont"], style, label=f"K{c} contact")
+        ax[2].plot(t, res[f"clu{c}_T_visc"], style, label=f"K{c} viscous")
+    ax[2].set_ylabel("clutch torque [N.m]")
+    ax[2].legend(ncol=2, fontsize="small")
+    ax[3].plot(t, res["clu1_slip"], label="K1 slip")
+    ax[3].plot(t, res["clu2_slip"], label="K2 slip")
+    ax[3].set_ylabel("slip [rad/s]")
+    ax[3].legend()
+    for c in (1, 2):
+        ax[4].plot(t, res[f"clu{c}_T_surf"] - 273.15, label=f"K{c} surface")
+        ax[4].plot(t, res[f"clu{c}_T_pack"] - 273.15, label=f"K{c} pack")
+    ax[4].plot(t, res["oil_T"] - 273.15, label="sump oil")
+    ax[4].set_ylabel("temperature [degC]")
+    ax[4].legend(ncol=2, fontsize="small")
+    ax[-1].set_xlabel("time [s]")
+    fig.suptitle("DctPlant: launch in 1st and 1-2 upshift from scripted pressure ramps")
+    fig.tight_layout()
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+
+
 def main() -> int:
     OUT.mkdir(exist_ok=True)
     runup = engine_runup()
@@ -115,12 +167,20 @@ def main() -> int:
     coast = coast_down()
     write_csv(OUT / "coast_down.csv", coast)
     plot_coast(coast, OUT / "coast_down.png")
+    launch = launch_and_upshift()
+    write_csv(OUT / "launch_upshift.csv", launch)
+    plot_launch(launch, OUT / "launch_upshift.png")
     v_ref = coast_closed_form(coast["time"], 100 * KMH)
     err = np.abs(coast["veh_v"] - v_ref).max() / (100 * KMH)
     print(f"engine run-up: peak {runup['eng_speed_rpm'].max():.0f} rpm, "
           f"idle {runup['eng_speed_rpm'][-1]:.0f} rpm")
     print(f"coast-down: v(60 s) = {coast['veh_v'][-1] / KMH:.2f} km/h, "
           f"max deviation from closed form {100 * err:.3f} percent of v0")
+    k = len(launch["time"]) - 1
+    print(f"launch and 1-2 upshift: {launch['veh_v'][k] / KMH:.1f} km/h at "
+          f"{launch['time'][k]:.1f} s in gear {int(launch['dct_gear_2'][k])}, clutch energy "
+          f"K1 {launch['E_clutch1'][k] / 1e3:.1f} kJ, K2 {launch['E_clutch2'][k] / 1e3:.1f} kJ, "
+          f"peak half-shaft torque {launch['dct_T_halfshaft'].max():.0f} N.m")
     print(f"results written to {OUT}")
     return 0
 
