@@ -236,3 +236,138 @@ def test_shift_converges_with_solver_tolerance():
     (t_a, e_a), (t_b, e_b) = out
     assert abs(t_b / t_a - 1) < 0.005, (t_a, t_b)
     assert abs(e_b / e_a - 1) < 0.005, (e_a, e_b)
+
+
+def launch_sim(extra=None):
+    return Sim(start_values={**IN_GEAR, "init_gear": 1, "init_speed": 0.0, "vehicle_level": 0,
+                             "eng_spark_mode": 1, "eng_throttle_cmd": 0.35, **(extra or {})})
+
+
+def test_break_away_at_static_capacity_check14():
+    """#14: from the stuck launch state ramp p_c down slowly: the clutch starts to slip
+    when |T_c| reaches N_s mu_s r_eff F_a (the capacity output), within 1 %."""
+    with launch_sim() as sim:
+        sim.run(1.5, control=lambda s: s.set(hyd_p_c1_cmd=6 * BAR * min(s.t / 0.3, 1)))
+        assert sim.get("clu1_stuck")
+        res = sim.run(2.0, control=lambda s: s.set(hyd_p_c1_cmd=max(0.0, 6 * BAR - 3 * BAR * (s.t - 1.5))),
+                      record=("clu1_stuck", "clu1_T", "clu1_T_max"))
+    k = np.argmax(res["clu1_stuck"] < 1) - 1  # last stuck sample
+    assert k >= 0
+    margin = res["clu1_T_max"][k] - abs(res["clu1_T"][k])
+    assert 0 <= margin <= 0.01 * res["clu1_T_max"][k]
+
+
+def test_adiabatic_clutch_heat_check15():
+    """#15: with G_0 = g_q = 0 the clutch nodes keep all slip energy:
+    C_s dT_s + C_pk dT_pk = E_clutch to 0.1 % after the launch has settled."""
+    with launch_sim({"clu1_G_0": 0.0, "clu1_g_q": 0.0}) as sim:
+        t0 = sim.get("clu1_T_surf")
+        sim.run(5.0, control=lambda s: s.set(hyd_p_c1_cmd=6 * BAR * min(s.t / 0.3, 1)))
+        heat = 100 * (sim.get("clu1_T_surf") - t0) + 1000 * (sim.get("clu1_T_pack") - t0)
+        energy = sim.get("E_clutch1")
+    assert energy > 1e3
+    assert heat == pytest.approx(energy, rel=1e-3)
+
+
+def test_gear_engagement_at_standstill_check19():
+    """#19 (reduced actuation): at rest, N88 on with the multiplexer in A: SF13 goes to
+    1st through P0..P4 (no time in P1, the speeds match) and stays in after N88 off.
+    The 30-90 ms window of the spec is the full hydraulic path (syn_level 1, next issue);
+    the 450 N force with the 20 ms lag gives about 15 ms here."""
+    with Sim(start_values={"profile": 1, "hyd_u_N88": True}) as sim:
+        res = sim.run(0.2, record=("syn_phase_SF13", "act_x_SF13", "dct_gear_1"))
+        phases = [int(p) for p in res["syn_phase_SF13"]]
+        seen = [p for k, p in enumerate(phases) if k == 0 or p != phases[k - 1]]
+        assert seen == sorted(seen) and seen[-1] == 4
+        assert phases.count(1) == 0
+        t4 = res["time"][phases.index(4)]
+        assert 0.008 <= t4 <= 0.030
+        sim.set(hyd_u_N88=False)
+        res = sim.run(0.5, record=("syn_phase_SF13", "dct_gear_1", "act_x_SF13"))
+    assert res["dct_gear_1"][-1] == 1 and res["syn_phase_SF13"][-1] == 4
+    # engaged: between s4 - eps_s and the end stop (no detent force beyond s4)
+    assert 7.8e-3 <= res["act_x_SF13"][-1] <= 8.5e-3 + 1e-12
+
+
+def test_tie_up_check25():
+    """#25: two dogs on shaft 1 (1st and 5th, engaged at rest) set dct_tieup_fault and
+    hold the driveline even with K1 closed and the throttle open, without NaN."""
+    with Sim(start_values={"profile": 1, "syn_cmd_mode": 1, "clutch_cmd_mode": 1,
+                           "syn_F_cmd_SF13": 450.0, "syn_F_cmd_SF5N": 450.0}) as sim:
+        sim.run(0.3)
+        assert sim.get("dct_tieup_fault")
+        sim.set(hyd_p_c1_cmd=10 * BAR, eng_throttle_cmd=0.3)
+        res = sim.run(2.0, record=("dct_w_diff", "veh_v", "dct_w_in1", "dct_tieup_fault"))
+    assert all(np.isfinite(res[k]).all() for k in res)
+    assert res["dct_tieup_fault"].all()
+    assert np.abs(res["dct_w_diff"]).max() < 1e-6
+    # the car only rocks on the half-shaft compliance against the locked carrier
+    assert np.abs(res["veh_v"]).max() < 2e-3 and abs(res["veh_v"][-1]) < 1e-4
+
+
+def test_simplified_clutch_level_0_launches_too():
+    """clutch_level 0 (no film state) through the same launch: locks up, and the stuck
+    torque obeys the same closed form as the film model (#13)."""
+    with launch_sim({"clutch_level": 0}) as sim:
+        res = sim.run(2.5, control=lambda s: s.set(hyd_p_c1_cmd=6 * BAR * min(s.t / 0.3, 1)),
+                      record=("clu1_stuck", "clu1_T", "clu2_T", "eng_torque_brake",
+                              "hyd_T_pump", "veh_F_roll", "veh_F_aero", "clu1_h"))
+    assert res["clu1_stuck"][-1]
+    r1 = RATIOS[1]
+    j_v = 0.010 + (0.15 + 2.6 + (1500 + 2.4 / 0.31**2) * 0.31**2) / r1**2
+    t_l = 0.31 * (res["veh_F_roll"][-1] + res["veh_F_aero"][-1]) / r1
+    drive_t = res["eng_torque_brake"][-1] - res["hyd_T_pump"][-1] - res["clu2_T"][-1]
+    assert res["clu1_T"][-1] == pytest.approx((j_v * drive_t + 0.2 * t_l) / (0.2 + j_v), rel=0.005)
+    assert np.ptp(res["clu1_h"]) == 0.0  # no film dynamics
+
+
+def test_aged_friction_set_has_a_negative_slope():
+    """The aged fluid set (clutch_friction_set 1) gives a falling mu(slip) at small slip,
+    the healthy set a rising one (the shudder criterion of [S15])."""
+    def mu(fset, slip):
+        r = dyno(1, 150.0, 150.0 - slip, 5 * BAR, seconds=0.05, clutch_friction_set=fset)
+        return r["clu1_mu_a"][-1]
+    assert mu(0, 20.0) > mu(0, 2.0)
+    assert mu(1, 20.0) < mu(1, 2.0)
+
+
+def test_shift_state_restore_and_step_independence_check28():
+    """#28: get/set FMU state during the 1->2 shift reproduces the run bit for bit (both
+    solvers); 1 ms and 0.5 ms communication steps give the same shift within tolerance."""
+    from scenarios import LAUNCH_SHIFTS, START, piecewise_linear
+
+    names = ("eng_speed", "dct_T_halfshaft", "clu1_T", "clu2_T", "E_clutch2")
+
+    def control(sim):
+        t = sim.t
+        sim.set(eng_throttle_cmd=piecewise_linear(LAUNCH_SHIFTS["throttle"], t),
+                hyd_p_c1_cmd=piecewise_linear(LAUNCH_SHIFTS["p_c1"], t),
+                hyd_p_c2_cmd=piecewise_linear(LAUNCH_SHIFTS["p_c2"], t))
+        for (t_on, t_off, name) in LAUNCH_SHIFTS["valves"]:
+            sim.set(**{name: t_on <= t + 1e-12 < t_off})
+
+    for solver in (0, 1):
+        with Sim(start_values={**START, "solver": solver, "solver_h_fixed": 5e-5}) as sim:
+            sim.run(2.9, control=control)
+            state = sim.fmu.getFMUState()
+            t_saved, n_saved, base_saved = sim.t, sim._n, sim._t_base
+            first = sim.run(0.4, control=control, record=names)
+            sim.fmu.setFMUState(state)
+            sim.t, sim._n, sim._t_base = t_saved, n_saved, base_saved
+            second = sim.run(0.4, control=control, record=names)
+            sim.fmu.freeFMUState(state)
+        for k in names:
+            assert np.array_equal(first[k], second[k]), (solver, k)
+
+    runs = {}
+    for h in (1e-3, 5e-4):
+        with Sim(start_values=START, step=h) as sim:
+            r = sim.run(3.6, control=control, record=names)
+            keep = np.isclose((r["time"] * 1000) % 1, 0) | np.isclose((r["time"] * 1000) % 1, 1)
+            runs[h] = {k: v[keep] for k, v in r.items()}
+    a, b = runs[1e-3], runs[5e-4]
+    n = min(len(a["time"]), len(b["time"]))
+    assert np.allclose(a["time"][:n], b["time"][:n])
+    for k in ("eng_speed", "E_clutch2"):
+        scale = np.abs(a[k][:n]).max()
+        assert np.abs(a[k][:n] - b[k][:n]).max() < 2e-3 * scale, k
