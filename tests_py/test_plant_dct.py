@@ -371,3 +371,30 @@ def test_shift_state_restore_and_step_independence_check28():
     for k in ("eng_speed", "E_clutch2"):
         scale = np.abs(a[k][:n]).max()
         assert np.abs(a[k][:n] - b[k][:n]).max() < 2e-3 * scale, k
+
+
+def test_synchronisation_time_check20():
+    """#20: in 1st at 3000 rpm with shaft 2 dragged near engine speed, N90 on: the SF24
+    fork is held at s1 while the speeds differ; t_sync = J_2 i_2^2 |dw| / (T_cone/F F_ax)
+    with F_ax = 450 N minus the detent at s1 (a fast actuator, tau_F 0.1 ms), within the
+    spec's 20 % for K2 drag; the cone dissipates energy."""
+    w0 = 3000 * RPM
+    with Sim(start_values={**IN_GEAR, "init_gear": 1, "init_speed": w0 / RATIOS[1] * 0.31,
+                           "hyd_p_c1_cmd": 15 * BAR, "eng_throttle_cmd": 0.2,
+                           "act_tau_F": 1e-4}, step=1e-4) as sim:
+        sim.run(0.5)
+        sim.set(hyd_u_N90=True)
+        res = sim.run(0.3, record=("syn_phase_SF24", "act_x_SF24", "syn_dw_g2", "dct_gear_2",
+                                   "E_sync"))
+    ph = res["syn_phase_SF24"]
+    held = ph == 1
+    assert held.any()
+    assert np.allclose(res["act_x_SF24"][held], 3.0e-3, atol=1e-6)
+    k1 = np.argmax(held)
+    k2 = k1 + np.argmax(ph[k1:] >= 2)
+    t_sync = res["time"][k2] - res["time"][k1]
+    d_dw = abs(res["syn_dw_g2"][k1] - res["syn_dw_g2"][k2])
+    t_cone_per_f = 3 * 0.10 * 0.045 / math.sin(math.radians(6.5))
+    t_ref = 0.008 * 2.05**2 * d_dw / (t_cone_per_f * 407.6)
+    assert t_sync == pytest.approx(t_ref, rel=0.2)
+    assert res["dct_gear_2"][-1] == 2 and res["E_sync"][-1] > res["E_sync"][0]
