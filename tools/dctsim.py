@@ -13,7 +13,14 @@ from pathlib import Path
 
 import numpy as np
 from fmpy import extract, read_model_description
-from fmpy.fmi2 import FMU2Slave
+from fmpy.fmi2 import (
+    FMU2Slave,
+    fmi2CallbackAllocateMemoryTYPE,
+    fmi2CallbackFreeMemoryTYPE,
+    fmi2CallbackFunctions,
+    fmi2CallbackLoggerTYPE,
+)
+from fmpy.fmi1 import calloc, free
 
 DIST = Path(__file__).resolve().parent.parent / "dist"  # repo/dist
 PLANT_FMU = DIST / "DctPlant.fmu"
@@ -37,7 +44,17 @@ class Sim:
             modelIdentifier=self.md.coSimulation.modelIdentifier,
             instanceName=name,
         )
-        self.fmu.instantiate()
+        # Our own callbacks: fmpy's default logger goes through a process-global proxy that
+        # simulate_fmu(logger=...) re-points at a temporary Python callable, which later
+        # default users then call after it was freed (a crash). DctPlant passes fully
+        # formatted messages (no variadic arguments), so a plain ctypes logger is exact.
+        self.log = []
+        self._logger = fmi2CallbackLoggerTYPE(self._log_message)
+        self._callbacks = fmi2CallbackFunctions()
+        self._callbacks.logger = self._logger
+        self._callbacks.allocateMemory = fmi2CallbackAllocateMemoryTYPE(calloc)
+        self._callbacks.freeMemory = fmi2CallbackFreeMemoryTYPE(free)
+        self.fmu.instantiate(callbacks=self._callbacks)
         self.h = step
         self.t = 0.0
         self._t_base = 0.0  # time of the last non-default step
@@ -46,6 +63,9 @@ class Sim:
         self.fmu.setupExperiment(startTime=0.0)
         self.fmu.enterInitializationMode()
         self.fmu.exitInitializationMode()
+
+    def _log_message(self, env, instance, status, category, message):
+        self.log.append((status, (category or b"").decode(), (message or b"").decode()))
 
     # -- variable access -------------------------------------------------------
     def _split(self, names):

@@ -17,7 +17,10 @@ def piecewise_linear(points, t):
         return points[0][1]
     for (t0, v0), (t1, v1) in zip(points, points[1:]):
         if t <= t1:
-            return v0 + (v1 - v0) * (t - t0) / (t1 - t0) if t1 > t0 else v1
+            if t1 <= t0:
+                return v1
+            a = min(1.0, max(0.0, (t - t0) / (t1 - t0)))
+            return v0 * (1.0 - a) + v1 * a  # exact at both ends (no -1e-10 below a 0)
     return points[-1][1]
 
 
