@@ -224,18 +224,23 @@ def test_stall_check26():
     assert np.abs(res["veh_v"]).max() < 1e-3
 
 
-def test_shift_converges_with_solver_tolerance():
-    """Halving the solver tolerance changes the 1->2 shift's peak half-shaft torque and
-    clutch energy by less than 0.5 %."""
+def test_shift_converges_with_the_solver_step():
+    """Halving the solver's largest step (the adaptive ROS34PW2 runs at h_max = 1 ms here,
+    so a tighter rtol alone would change nothing) changes the 1->2 shift's peak half-shaft
+    torque and clutch energy by less than 0.5 %; the fixed-step RK4 agrees too."""
     out = []
-    for rtol in (1e-4, 5e-5):
-        r = drive(start_values={"solver_rtol": rtol}, until=4.0,
-                  record=("dct_T_halfshaft", "E_clutch1", "E_clutch2"))
+    for sv in ({}, {"solver_h_max": 5e-4}, {"solver_h_max": 5e-4, "solver_rtol": 5e-5},
+               {"solver": 1, "solver_h_fixed": 5e-5}):
+        r = drive(start_values=sv, until=4.0,
+                  record=("dct_T_halfshaft", "E_clutch1", "E_clutch2", "sol_steps"))
         w = r["time"] >= 2.7
-        out.append((r["dct_T_halfshaft"][w].max(), r["E_clutch1"][-1] + r["E_clutch2"][-1]))
-    (t_a, e_a), (t_b, e_b) = out
-    assert abs(t_b / t_a - 1) < 0.005, (t_a, t_b)
-    assert abs(e_b / e_a - 1) < 0.005, (e_a, e_b)
+        out.append((r["dct_T_halfshaft"][w].max(), r["E_clutch1"][-1] + r["E_clutch2"][-1],
+                    r["sol_steps"][-1]))
+    (t_a, e_a, n_a) = out[0]
+    assert out[1][2] > 1.9 * n_a, "the halved step was not taken"
+    for t_b, e_b, _ in out[1:]:
+        assert abs(t_b / t_a - 1) < 0.005, (t_a, t_b)
+        assert abs(e_b / e_a - 1) < 0.005, (e_a, e_b)
 
 
 def launch_sim(extra=None):
