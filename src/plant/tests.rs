@@ -85,6 +85,32 @@ fn neutral_coast_down_follows_closed_form() {
     assert!((v_sim / v_ref - 1.0).abs() < 5e-3);
 }
 
+/// §10 #22: engine work minus pump work, the sum of all losses, and the residual
+/// `supplied − ΔE_stored − losses` since the stored energy was `e0`.
+fn energy_balance(v: &VarStore, e0: f64) -> (f64, f64, f64) {
+    let losses: f64 = [
+        r::E_aero,
+        r::E_roll,
+        r::E_tyre_slip,
+        r::E_hs_damp,
+        r::E_brake,
+        r::E_grade,
+        r::E_mesh_spin,
+        r::E_clutch1,
+        r::E_clutch2,
+        r::E_sync,
+    ]
+    .iter()
+    .map(|k| v.real[*k])
+    .sum();
+    let supplied = v.real[r::E_eng_out] - v.real[r::E_pump];
+    (
+        supplied,
+        losses,
+        supplied - (v.real[r::E_mech_stored] - e0) - losses,
+    )
+}
+
 fn coast_store(extra_ints: &[(usize, i32)]) -> VarStore {
     let mut ints = vec![(i::profile, 1), (i::init_mode, 1), (i::init_gear, 0)];
     ints.extend_from_slice(extra_ints);
@@ -114,23 +140,7 @@ fn coast_down_energy_balance_closes() {
     let mut p = start(&mut v);
     let e0 = v.real[r::E_mech_stored];
     run(&mut p, &mut v, 0.0, 30.0, 1e-3);
-    let losses: f64 = [
-        r::E_aero,
-        r::E_roll,
-        r::E_tyre_slip,
-        r::E_hs_damp,
-        r::E_brake,
-        r::E_grade,
-        r::E_mesh_spin,
-        r::E_clutch1,
-        r::E_clutch2,
-        r::E_sync,
-    ]
-    .iter()
-    .map(|k| v.real[*k])
-    .sum();
-    let supplied = v.real[r::E_eng_out] - v.real[r::E_pump];
-    let residual = supplied - (v.real[r::E_mech_stored] - e0) - losses;
+    let (_, losses, residual) = energy_balance(&v, e0);
     assert!(losses > 1e5);
     assert!(
         residual.abs() < 1e-4 * losses,
@@ -348,23 +358,7 @@ fn launch_energy_balance_closes_check22() {
     let mut p = start(&mut v);
     let e0 = v.real[r::E_mech_stored];
     ramp_k1(&mut p, &mut v, 6e5, 0.3, 3.0);
-    let losses: f64 = [
-        r::E_aero,
-        r::E_roll,
-        r::E_tyre_slip,
-        r::E_hs_damp,
-        r::E_brake,
-        r::E_grade,
-        r::E_mesh_spin,
-        r::E_clutch1,
-        r::E_clutch2,
-        r::E_sync,
-    ]
-    .iter()
-    .map(|k| v.real[*k])
-    .sum();
-    let supplied = v.real[r::E_eng_out] - v.real[r::E_pump];
-    let residual = supplied - (v.real[r::E_mech_stored] - e0) - losses;
+    let (supplied, _, residual) = energy_balance(&v, e0);
     assert!(supplied > 1e4);
     assert!(
         residual.abs() < 1e-3 * supplied,
