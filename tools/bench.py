@@ -7,12 +7,18 @@ Usage: .venv/bin/python tools/bench.py [--seconds S]   (after ./fmu-pack)
 
 from __future__ import annotations
 
-import argparse
-import re
-import subprocess
-import sys
-import time
-from pathlib import Path
+import os
+
+# numpy's OpenBLAS otherwise parks a spinning worker thread on the second core, which
+# competes with the FMU for the CPU on a two-core machine (seen in perf: 11 percent)
+os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
+
+import argparse  # noqa: E402
+import re  # noqa: E402
+import subprocess  # noqa: E402
+import sys  # noqa: E402
+import time  # noqa: E402
+from pathlib import Path  # noqa: E402
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 from dctsim import PLANT_FMU, Sim  # noqa: E402
