@@ -403,3 +403,21 @@ def test_synchronisation_time_check20():
     t_ref = 0.008 * 2.05**2 * d_dw / (t_cone_per_f * 407.6)
     assert t_sync == pytest.approx(t_ref, rel=0.2)
     assert res["dct_gear_2"][-1] == 2 and res["E_sync"][-1] > res["E_sync"][0]
+
+
+def test_friction_is_tunable_during_a_run():
+    """The thesis varies the simulated friction during runs (plant-model §9): switching
+    clutch_friction_set, or a custom mu_k, mid-run changes mu_a from the next step on."""
+    sv = {"profile": 1, "mech_prescribe_speeds": True, "clutch_cmd_mode": 1,
+          "tst_w_e": 150.0, "tst_w_1": 100.0, "tst_w_2": 150.0, "hyd_p_c1_cmd": 5 * BAR}
+    with Sim(start_values=sv) as sim:
+        sim.run(0.1)
+        mu_healthy = sim.get("clu1_mu_a")
+        sim.set(clutch_friction_set=2, clu1_mu_k=0.150)
+        sim.step()
+        mu_custom = sim.get("clu1_mu_a")
+        sim.set(clutch_friction_set=0)
+        sim.step()
+        assert sim.get("clu1_mu_a") == pytest.approx(mu_healthy, rel=1e-3)
+    # mu_a(50 rad/s) - mu_k is the same exponential/viscous remainder for both sets
+    assert mu_custom - mu_healthy == pytest.approx(0.150 - 0.125, rel=0.02)
