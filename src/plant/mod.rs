@@ -237,12 +237,12 @@ fn initial_state(
             }
         }
         for g in [gear, preselect].into_iter().flatten() {
-            x[sx::W_S[system_shaft(g)]] = gears.overall_ratio(g) * w_w;
+            x[sx::W_S[g.layout().input_shaft.index()]] = gears.overall_ratio(g) * w_w;
         }
         // the engine turns with the gear's shaft when its clutch is commanded closed
         // (cruise in gear); otherwise it idles against the open clutch (launch from rest)
         if let Some(g) = gear {
-            let c = system_shaft(g);
+            let c = g.layout().input_shaft.index();
             if clutch_command(p, u, c) > p.clutches[c].kiss_pressure() {
                 w_e = gears.overall_ratio(g) * w_w;
             }
@@ -278,7 +278,7 @@ fn initial_state(
         let cp = &p.clutches[c];
         let p_cmd = clutch_command(p, u, c);
         let p_c0 = p_cmd.min(p_line.max(0.0));
-        let engaged = gear.is_some_and(|g| system_shaft(g) == c);
+        let engaged = gear.is_some_and(|g| g.layout().input_shaft.index() == c);
         let x_p = if engaged && p_c0 > cp.kiss_pressure() {
             match p.clutch_level {
                 ClutchLevel::Film => {
@@ -361,13 +361,6 @@ pub(crate) fn clutch_command(p: &PlantParams, u: &PlantInputs, c: usize) -> f64 
         u.p_clutch_cmd[c]
     } else {
         p.valves.pressure_for_current(u.i_clutch[c])
-    }
-}
-
-fn system_shaft(g: gears::Gear) -> usize {
-    match g.layout().input_shaft {
-        gears::InputShaft::One => 0,
-        gears::InputShaft::Two => 1,
     }
 }
 

@@ -32,7 +32,7 @@ use super::constraints::{self, Row, RowSet, NB};
 use super::engine::{self, EngineInputs, EngineOutputs, EngineState};
 use super::fluid;
 use super::fork::{self, EngagedGears, ForkMode, ForkState, ForkSyncInputs, ValveCommands};
-use super::gears::{Fork, Gear, InputShaft};
+use super::gears::{Fork, Gear};
 use super::karnopp::{self, Mode};
 use super::line_pressure::{self, LinePressureInputs, PilotState};
 use super::params::PlantParams;
@@ -290,13 +290,6 @@ struct MechanicsBase {
     brake_cap: f64,
 }
 
-fn shaft_index(g: Gear) -> usize {
-    match g.layout().input_shaft {
-        InputShaft::One => 0,
-        InputShaft::Two => 1,
-    }
-}
-
 impl PlantSystem<'_> {
     fn level(&self) -> ClutchLevel {
         self.p.clutch_level
@@ -325,7 +318,7 @@ impl PlantSystem<'_> {
         {
             if let Some(g) = g {
                 dog[k] = rows.push(Row::dog(
-                    constraints::S1 + shaft_index(*g),
+                    constraints::S1 + g.layout().input_shaft.index(),
                     self.p.gearbox.gears.overall_ratio(*g),
                 ));
             }
@@ -608,7 +601,7 @@ impl PlantSystem<'_> {
             let rc = fork::fork_reaction(&p.sync, &p.fork, &fg, &modes.forks[k], &fork_in[k]);
             if let Some(g) = rc.cone_gear {
                 let loads = synchronizer::syn_loads(&gb.gears, g, rc.t_syn);
-                f[constraints::S1 + shaft_index(g)] += loads.t_shaft;
+                f[constraints::S1 + g.layout().input_shaft.index()] += loads.t_shaft;
                 f[constraints::D] += loads.t_diff;
                 syn_t[g.index()] = rc.t_syn;
                 p_cone += synchronizer::cone_power(rc.t_syn, syn_dw[g.index()]);
