@@ -171,6 +171,16 @@ impl<'a> StateReader<'a> {
         }
         (0..expected).map(|_| self.f64()).collect()
     }
+    /// Reads a length-prefixed f64 vector whose length must be one of `allowed`.
+    pub fn f64s_one_of(&mut self, allowed: &[usize]) -> Result<Vec<f64>, String> {
+        let n = self.u64()?;
+        let len = allowed
+            .iter()
+            .copied()
+            .find(|a| *a as u64 == n)
+            .ok_or_else(|| format!("state vector length {n}, expected one of {allowed:?}"))?;
+        (0..len).map(|_| self.f64()).collect()
+    }
     pub fn remaining(&self) -> usize {
         self.data.len().saturating_sub(self.pos)
     }

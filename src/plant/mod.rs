@@ -49,8 +49,9 @@ struct Running {
     /// Built from the fixed parameters at initialisation, or lazily at the first step
     /// after an FMU state was restored into a fresh instance.
     integrator: Option<Integrator>,
-    /// Persistent integrator state while `integrator` is not built yet.
+    /// Persistent integrator state and kept Jacobian while `integrator` is not built yet.
     integrator_state: IntegratorState,
+    jacobian: Vec<f64>,
     /// Integrator status output: 0 ok, 2 failed.
     status: i32,
     /// Clutch torques at the last communication point (mesh losses, §4.3).
@@ -62,6 +63,17 @@ impl Running {
         self.integrator
             .as_ref()
             .map_or(self.integrator_state, |it| *it.state())
+    }
+
+    fn jacobian(&self) -> Vec<f64> {
+        match &self.integrator {
+            Some(it) => {
+                let mut out = Vec::new();
+                it.save_jacobian(&mut out);
+                out
+            }
+            None => self.jacobian.clone(),
+        }
     }
 }
 
@@ -139,6 +151,12 @@ fn integrator_settings(p: &PlantParams) -> Settings {
         event_tol: 1e-9,
         // a chunk of MAX_ADVANCE_INTERVAL at the smallest allowed h_max / h_fixed (1e-7 s)
         max_steps: 100_000_000,
+        // the W-method keeps its Jacobian across communication steps; it is dropped at
+        // every mode change or state jump (`PlantSystem::transition`) and saved with the
+        // FMU state. Refreshed every 3 steps: at 10 the 1-2 shift's peak half-shaft
+        // torque was 1 percent off its converged value, at 3 it is within 0.05 percent.
+        keep_jacobian: true,
+        max_jac_age: 3,
         ..Settings::default()
     }
 }
@@ -606,6 +624,7 @@ impl Model for Plant {
             modes,
             integrator: Some(integrator),
             integrator_state: IntegratorState::default(),
+            jacobian: Vec::new(),
             status: 0,
             t_clutch_prev: [0.0; 2],
         };
@@ -641,6 +660,10 @@ impl Model for Plant {
             let mut it = Integrator::new(integrator_settings(&p), sx::N)
                 .map_err(|e| ModelError(format!("solver settings: {e}")))?;
             it.set_state(run.integrator_state);
+            if !run.jacobian.is_empty() {
+                it.restore_jacobian(&run.jacobian)
+                    .map_err(|e| ModelError(format!("restored solver Jacobian: {e}")))?;
+            }
             run.integrator = Some(it);
         }
         let Some(integrator) = run.integrator.as_mut() else {
@@ -656,19 +679,25 @@ impl Model for Plant {
             tables,
             modes: run.modes,
         };
-        sys.transition(&mut run.x);
+        if sys.transition(&mut run.x) {
+            integrator.invalidate_jacobian();
+        }
         let mut events = 0u32;
         loop {
             match integrator.advance(&mut sys, &mut tt, &mut run.x, t_chunk) {
                 Ok(Advance::Reached) if t_chunk >= t_end => break,
                 Ok(Advance::Reached) => {
                     t_chunk = t_end.min(tt + MAX_ADVANCE_INTERVAL);
-                    sys.transition(&mut run.x);
+                    if sys.transition(&mut run.x) {
+                        integrator.invalidate_jacobian();
+                    }
                 }
                 Ok(Advance::Event(info)) => {
                     events += 1;
                     let before = sys.modes;
-                    sys.transition(&mut run.x);
+                    if sys.transition(&mut run.x) {
+                        integrator.invalidate_jacobian();
+                    }
                     if sys.modes.running != before.running && !sys.modes.running {
                         log.event(format!(
                             "t = {tt}: engine stalled (speed below eng_w_stall)"
@@ -727,6 +756,7 @@ impl Model for Plant {
                 let mut integ = Vec::with_capacity(IntegratorState::SAVED_LEN);
                 run.integrator_state().save(&mut integ);
                 w.f64s(&integ);
+                w.f64s(&run.jacobian());
             }
         }
     }
@@ -782,12 +812,15 @@ impl Model for Plant {
         let t_prev = rd.f64s_exact(2)?;
         let integ = rd.f64s_exact(IntegratorState::SAVED_LEN)?;
         let state = IntegratorState::load(&integ).map_err(|e| e.to_string())?;
+        // RK4 keeps no Jacobian (4 bookkeeping values), ROS34PW2 an N x N one
+        let jacobian = rd.f64s_one_of(&[4, 4 + sx::N * sx::N + sx::N])?;
         // The integrator is rebuilt from the (restored) fixed parameters at the next step.
         self.run = Some(Running {
             x,
             modes,
             integrator: None,
             integrator_state: state,
+            jacobian,
             status,
             t_clutch_prev: [t_prev[0], t_prev[1]],
         });

@@ -841,8 +841,18 @@ impl PlantSystem<'_> {
     /// Applies the discrete transitions the state calls for (at the start of every
     /// integration interval and after every located event): actuator phases (with their
     /// handover, which may move x_p and reset the pressure state), stall, and the
-    /// Karnopp selection of the clutches, the engine hold and the brakes.
-    pub fn transition(&mut self, x: &mut [f64]) {
+    /// Karnopp selection of the clutches, the engine hold and the brakes. Returns whether
+    /// any mode or state changed (the right-hand side then jumped: the caller drops the
+    /// solver's kept Jacobian).
+    pub fn transition(&mut self, x: &mut [f64]) -> bool {
+        let modes_before = self.modes;
+        let mut x_before = [0.0; sx::N];
+        x_before.copy_from_slice(&x[..sx::N]);
+        self.transition_inner(x);
+        self.modes != modes_before || x[..sx::N] != x_before[..]
+    }
+
+    fn transition_inner(&mut self, x: &mut [f64]) {
         let p = self.p;
         let mut scratch = [0.0; sx::N];
         // shift forks: phase machine and end stops, then the plastic impact of new dogs

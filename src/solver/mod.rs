@@ -159,6 +159,13 @@ pub struct Settings {
     pub max_jac_age: u32,
     /// Maximum number of step attempts per `advance` call.
     pub max_steps: u64,
+    /// Keep the Rosenbrock Jacobian across `advance` calls (a W-method tolerates an
+    /// aged Jacobian; it is still refreshed after `max_jac_age` steps and on
+    /// rejections). The caller then invalidates it where the right-hand side changes
+    /// discontinuously ([`Integrator::invalidate_jacobian`]) and saves it with
+    /// [`Integrator::save_jacobian`] for bit-identical restores. `false`: every call
+    /// restarts from a fresh Jacobian.
+    pub keep_jacobian: bool,
 }
 
 impl Default for Settings {
@@ -176,6 +183,7 @@ impl Default for Settings {
             fac_max: 5.0,
             max_jac_age: 10,
             max_steps: 1_000_000,
+            keep_jacobian: false,
         }
     }
 }
@@ -440,6 +448,23 @@ impl Integrator {
         self.state = state;
     }
 
+    /// Drops the kept Jacobian (with `keep_jacobian`: after a discontinuous change of
+    /// the right-hand side, e.g. a mode switch or a state jump).
+    pub fn invalidate_jacobian(&mut self) {
+        self.ros.invalidate();
+    }
+
+    /// Appends the Jacobian cache (see `Settings::keep_jacobian`); its length is fixed
+    /// by the dimension.
+    pub fn save_jacobian(&self, out: &mut Vec<f64>) {
+        self.ros.save(out);
+    }
+
+    /// Restores the Jacobian cache written by [`Integrator::save_jacobian`].
+    pub fn restore_jacobian(&mut self, data: &[f64]) -> Result<(), SolverError> {
+        self.ros.restore(data)
+    }
+
     /// Append the persistent state to `out`.
     pub fn save(&self, out: &mut Vec<f64>) {
         self.state.save(out);
@@ -544,8 +569,10 @@ impl Integrator {
         t: &mut f64,
         t_end: f64,
     ) -> Result<Advance, SolverError> {
-        // restart: drop the Jacobian / factorisation
-        self.ros.invalidate();
+        // restart: drop the Jacobian / factorisation (unless the caller keeps it)
+        if !self.settings.keep_jacobian {
+            self.ros.invalidate();
+        }
         if self.ne > 0 {
             let v = &mut self.v;
             sys.events(*t, &v.x0, &mut v.g0);

@@ -74,6 +74,62 @@ impl RosWork {
         self.n
     }
 
+    /// Number of `f64` written by [`RosWork::save`].
+    pub(crate) fn saved_len(&self) -> usize {
+        4 + self.n * self.n + self.n
+    }
+
+    /// Appends the Jacobian cache (validity, age, freshness, the `h` of the
+    /// factorisation, W column-major, df/dt): with it a restored integrator continues
+    /// bit-identically when the Jacobian is kept across `advance` calls.
+    pub(crate) fn save(&self, out: &mut Vec<f64>) {
+        out.push(f64::from(u8::from(self.jac_valid)));
+        out.push(f64::from(self.jac_age));
+        out.push(f64::from(u8::from(self.jac_fresh)));
+        out.push(self.lu_h);
+        out.extend_from_slice(self.jac.as_slice());
+        out.extend_from_slice(&self.dfdt);
+    }
+
+    /// Restores what [`RosWork::save`] wrote and re-factors at the saved `h` (the
+    /// factorisation is a pure function of W and h, so it comes out bit-identical).
+    pub(crate) fn restore(&mut self, data: &[f64]) -> Result<(), SolverError> {
+        let n = self.n;
+        if data.len() != self.saved_len() {
+            return Err(SolverError::InvalidState);
+        }
+        let flag = |v: f64| -> Result<bool, SolverError> {
+            match v {
+                0.0 => Ok(false),
+                1.0 => Ok(true),
+                _ => Err(SolverError::InvalidState),
+            }
+        };
+        let valid = flag(data[0])?;
+        let age = data[1];
+        if !(age >= 0.0 && age <= f64::from(u32::MAX) && age.fract() == 0.0) {
+            return Err(SolverError::InvalidState);
+        }
+        let fresh = flag(data[2])?;
+        let lu_h = data[3];
+        let body = &data[4..];
+        if body.iter().any(|v| !v.is_finite()) || !(lu_h.is_nan() || lu_h > 0.0) {
+            return Err(SolverError::InvalidState);
+        }
+        self.jac.as_mut_slice().copy_from_slice(&body[..n * n]);
+        self.dfdt.copy_from_slice(&body[n * n..]);
+        self.jac_valid = valid;
+        self.jac_age = age as u32;
+        self.jac_fresh = fresh;
+        self.lu_h = f64::NAN;
+        if valid && lu_h > 0.0 {
+            let mut scratch = Stats::default();
+            self.ensure_lu(lu_h, &mut scratch)
+                .map_err(|_| SolverError::InvalidState)?;
+        }
+        Ok(())
+    }
+
     /// Drop the Jacobian and the factorisation (restart).
     pub(crate) fn invalidate(&mut self) {
         self.jac_valid = false;

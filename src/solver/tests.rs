@@ -979,3 +979,54 @@ fn quadrature_hint_saves_rhs_calls_and_changes_nothing() {
     assert_eq!(st_plain.accepted_steps, st_hint.accepted_steps);
     assert_eq!(st_plain.rhs_evals - st_hint.rhs_evals, st_plain.jac_evals);
 }
+
+#[test]
+fn kept_jacobian_saves_work_and_restores_bit_identically() {
+    // Van der Pol (mu = 10) in 1 ms chunks, as a co-simulation step loop drives it
+    let f = |_t: f64, y: &[f64], d: &mut [f64]| {
+        d[0] = y[1];
+        d[1] = 10.0 * (1.0 - y[0] * y[0]) * y[1] - y[0];
+    };
+    let chunked = |keep: bool, t_end: f64, from: Option<(f64, [f64; 2], Integrator)>| {
+        let mut st = settings(Method::Rosenbrock, 1e-6, 1e-9);
+        st.keep_jacobian = keep;
+        st.h_max = 1e-3;
+        let (mut t, mut x, mut it) =
+            from.unwrap_or((0.0, [2.0, 0.0], Integrator::new(st, 2).unwrap()));
+        let mut s = sys(2, f);
+        while t < t_end - 1e-12 {
+            let target = (t + 1e-3).min(t_end);
+            run_to(&mut it, &mut s, &mut t, &mut x, target);
+        }
+        (t, x, it)
+    };
+    let (_, x_fresh, it_fresh) = chunked(false, 2.0, None);
+    let (_, x_kept, it_kept) = chunked(true, 2.0, None);
+    // same accuracy, far fewer Jacobians
+    assert!(
+        (x_kept[0] - x_fresh[0]).abs() < 1e-5,
+        "{x_kept:?} vs {x_fresh:?}"
+    );
+    assert!(it_kept.stats().jac_evals * 5 < it_fresh.stats().jac_evals);
+    // save at t = 1 (state + Jacobian), continue; restore into a fresh integrator
+    let (t1, x1, it1) = chunked(true, 1.0, None);
+    let mut saved = Vec::new();
+    it1.save(&mut saved);
+    let mut jac = Vec::new();
+    it1.save_jacobian(&mut jac);
+    let (_, x_a, _) = chunked(true, 2.0, Some((t1, x1, it1)));
+    let mut st = settings(Method::Rosenbrock, 1e-6, 1e-9);
+    st.keep_jacobian = true;
+    st.h_max = 1e-3;
+    let mut fresh = Integrator::new(st, 2).unwrap();
+    fresh.restore(&saved).unwrap();
+    fresh.restore_jacobian(&jac).unwrap();
+    let (_, x_b, _) = chunked(true, 2.0, Some((t1, x1, fresh)));
+    assert_eq!(x_a, x_b);
+    // a corrupted cache is refused
+    let mut bad = jac.clone();
+    bad[0] = 0.5;
+    let mut other = Integrator::new(settings(Method::Rosenbrock, 1e-6, 1e-9), 2).unwrap();
+    assert!(other.restore_jacobian(&bad).is_err());
+    assert!(other.restore_jacobian(&jac[..jac.len() - 1]).is_err());
+}
