@@ -27,8 +27,9 @@
 //! [`OdeSystem::jacobian`], else forward differences, column-wise, perturbation
 //! `sqrt(eps) * max(|x_j|, atol_j/rtol)`; `df/dt` by one forward difference
 //! unless [`OdeSystem::is_autonomous`]) is re-evaluated: at the start of every
-//! [`Integrator::advance`] call (restart), after `max_jac_age` accepted steps,
-//! and after a rejected step that used an old W. To avoid re-factoring on
+//! [`Integrator::advance`] call (restart) unless `Settings::keep_jacobian`, after
+//! `max_jac_age` accepted steps, after a rejected step that used an old W, and
+//! whenever the caller calls [`Integrator::invalidate_jacobian`]. To avoid re-factoring on
 //! every small step-size change, a proposed growth by less than 20 % keeps `h`.
 //!
 //! # Step-size control
@@ -70,10 +71,12 @@
 //! # Determinism and persistence
 //!
 //! No threads, no hashing, no randomness, no allocation after the work
-//! buffers are sized (construction or a change of dimension). Every `advance`
-//! call restarts the method (drops W), so its result depends only on `(t, x,
-//! t_end)`, the settings and [`IntegratorState`] (step-size estimate +
-//! statistics), which can be saved and restored for FMU state handling.
+//! buffers are sized (construction or a change of dimension). By default every
+//! `advance` call restarts the method (drops W), so its result depends only on
+//! `(t, x, t_end)`, the settings and [`IntegratorState`] (step-size estimate +
+//! statistics), which can be saved and restored for FMU state handling. With
+//! `Settings::keep_jacobian` the kept W is part of that state too
+//! ([`Integrator::save_jacobian`], [`Integrator::restore_jacobian`]).
 
 mod events;
 mod linalg;
@@ -519,7 +522,8 @@ impl Integrator {
     /// Integrate from `*t` to exactly `t_end`, or to the first event.
     ///
     /// On success `*t`/`x` hold the final (or event) time and state; on error
-    /// they hold the last accepted state. Every call restarts the method.
+    /// they hold the last accepted state. Every call restarts the method (keeping W
+    /// only with `Settings::keep_jacobian`).
     ///
     /// After [`Advance::Event`] the caller switches its discrete mode, may
     /// change `x`, and calls `advance` again. Event functions are compared
