@@ -24,7 +24,7 @@ from fmi2capi import (
     DISCARD, ERROR, OK, WARNING, Callbacks, Instance, check_one_status_line, fmi2Boolean,
     fmi2Byte, fmi2CallbackFunctions, fmi2CoSimulation, fmi2DoStepStatus, fmi2Integer,
     fmi2LastSuccessfulTime, fmi2ModelExchange, fmi2PendingStatus, fmi2Real, fmi2Status,
-    fmi2String, fmi2Terminated, status_lines, vr_array,
+    component_calls, fmi2String, fmi2Terminated, status_lines, vr_array,
 )
 from mdinfo import ModelDescription, in_range_value
 from smmodel import (
@@ -804,50 +804,7 @@ def test_null_pointer_arguments(plant, case):
         assert inst.step(H) == OK
 
 
-def _component_calls(lib, c):
-    """Every function taking a component, called with handle `c` and otherwise valid args."""
-    vr = vr_array([0])
-    st = c_void_p()
-    return {
-        "fmi2SetDebugLogging": lambda: lib.fmi2SetDebugLogging(c, 0, 0, None),
-        "fmi2SetupExperiment": lambda: lib.fmi2SetupExperiment(c, 0, 0.0, 0.0, 0, 0.0),
-        "fmi2EnterInitializationMode": lambda: lib.fmi2EnterInitializationMode(c),
-        "fmi2ExitInitializationMode": lambda: lib.fmi2ExitInitializationMode(c),
-        "fmi2Terminate": lambda: lib.fmi2Terminate(c),
-        "fmi2Reset": lambda: lib.fmi2Reset(c),
-        "fmi2GetReal": lambda: lib.fmi2GetReal(c, vr, 1, (fmi2Real * 1)()),
-        "fmi2GetInteger": lambda: lib.fmi2GetInteger(c, vr, 1, (fmi2Integer * 1)()),
-        "fmi2GetBoolean": lambda: lib.fmi2GetBoolean(c, vr, 1, (fmi2Boolean * 1)()),
-        "fmi2GetString": lambda: lib.fmi2GetString(c, vr, 1, (fmi2String * 1)()),
-        "fmi2SetReal": lambda: lib.fmi2SetReal(c, vr, 1, (fmi2Real * 1)()),
-        "fmi2SetInteger": lambda: lib.fmi2SetInteger(c, vr, 1, (fmi2Integer * 1)()),
-        "fmi2SetBoolean": lambda: lib.fmi2SetBoolean(c, vr, 1, (fmi2Boolean * 1)()),
-        "fmi2SetString": lambda: lib.fmi2SetString(c, vr, 1, (fmi2String * 1)(b"x")),
-        "fmi2GetFMUstate": lambda: lib.fmi2GetFMUstate(c, byref(st)),
-        "fmi2SetFMUstate": lambda: lib.fmi2SetFMUstate(c, None),
-        "fmi2FreeFMUstate": lambda: lib.fmi2FreeFMUstate(c, byref(c_void_p())),
-        "fmi2SerializedFMUstateSize": lambda: lib.fmi2SerializedFMUstateSize(
-            c, None, byref(c_size_t())),
-        "fmi2SerializeFMUstate": lambda: lib.fmi2SerializeFMUstate(c, None, (fmi2Byte * 8)(), 8),
-        "fmi2DeSerializeFMUstate": lambda: lib.fmi2DeSerializeFMUstate(
-            c, (fmi2Byte * 8)(), 8, byref(c_void_p())),
-        "fmi2GetDirectionalDerivative": lambda: lib.fmi2GetDirectionalDerivative(
-            c, vr, 1, vr, 1, (fmi2Real * 1)(), (fmi2Real * 1)()),
-        "fmi2SetRealInputDerivatives": lambda: lib.fmi2SetRealInputDerivatives(
-            c, vr, 1, (fmi2Integer * 1)(1), (fmi2Real * 1)()),
-        "fmi2GetRealOutputDerivatives": lambda: lib.fmi2GetRealOutputDerivatives(
-            c, vr, 1, (fmi2Integer * 1)(1), (fmi2Real * 1)()),
-        "fmi2DoStep": lambda: lib.fmi2DoStep(c, 0.0, 1e-3, 1),
-        "fmi2CancelStep": lambda: lib.fmi2CancelStep(c),
-        "fmi2GetStatus": lambda: lib.fmi2GetStatus(c, 0, byref(fmi2Status())),
-        "fmi2GetRealStatus": lambda: lib.fmi2GetRealStatus(c, 2, byref(fmi2Real())),
-        "fmi2GetIntegerStatus": lambda: lib.fmi2GetIntegerStatus(c, 0, byref(fmi2Integer())),
-        "fmi2GetBooleanStatus": lambda: lib.fmi2GetBooleanStatus(c, 3, byref(fmi2Boolean())),
-        "fmi2GetStringStatus": lambda: lib.fmi2GetStringStatus(c, 1, byref(fmi2String())),
-    }
-
-
-COMPONENT_FUNCTIONS = sorted(_component_calls(None, None))
+COMPONENT_FUNCTIONS = sorted(component_calls(None, None))
 assert len(COMPONENT_FUNCTIONS) == 30  # 34 minus GetTypesPlatform, GetVersion, Instantiate, FreeInstance
 
 
@@ -868,7 +825,7 @@ def test_invalid_component_handles(plant, handle):
     else:
         keep = ctypes.create_string_buffer(1 << 16)
         c = ctypes.addressof(keep) + 4096
-    calls = _component_calls(plant.lib, c)
+    calls = component_calls(plant.lib, c)
     bad = {}
     for name in COMPONENT_FUNCTIONS:
         s = calls[name]()

@@ -9,14 +9,9 @@ trigger (checked in test_model_description.py::test_every_variable_gettable_with
 
 from __future__ import annotations
 
-from ctypes import byref, c_size_t, c_void_p
-
 import pytest
 
-from fmi2capi import (
-    FATAL, OK, Instance, fmi2Boolean, fmi2Byte, fmi2Integer, fmi2Real, fmi2Status, fmi2String,
-    vr_array,
-)
+from fmi2capi import FATAL, OK, Instance, component_calls
 from smmodel import H, SC, build
 from support import forked
 
@@ -43,49 +38,6 @@ def test_trigger_variable_declared(panic_plant, plant_md):
     assert panic_plant.guid != plant_md.guid, "different model descriptions need different GUIDs"
 
 
-def _all_calls_after_fatal(lib, c):
-    vr = vr_array([0])
-    return {
-        "fmi2SetDebugLogging": lambda: lib.fmi2SetDebugLogging(c, 0, 0, None),
-        "fmi2SetupExperiment": lambda: lib.fmi2SetupExperiment(c, 0, 0.0, 0.0, 0, 0.0),
-        "fmi2EnterInitializationMode": lambda: lib.fmi2EnterInitializationMode(c),
-        "fmi2ExitInitializationMode": lambda: lib.fmi2ExitInitializationMode(c),
-        "fmi2Terminate": lambda: lib.fmi2Terminate(c),
-        "fmi2Reset": lambda: lib.fmi2Reset(c),
-        "fmi2GetReal": lambda: lib.fmi2GetReal(c, vr, 1, (fmi2Real * 1)()),
-        "fmi2GetInteger": lambda: lib.fmi2GetInteger(c, vr_array([TRIGGER_VR]), 1,
-                                                     (fmi2Integer * 1)()),
-        "fmi2GetBoolean": lambda: lib.fmi2GetBoolean(c, vr, 1, (fmi2Boolean * 1)()),
-        "fmi2GetString": lambda: lib.fmi2GetString(c, vr, 1, (fmi2String * 1)()),
-        "fmi2SetReal": lambda: lib.fmi2SetReal(c, vr, 1, (fmi2Real * 1)()),
-        "fmi2SetInteger": lambda: lib.fmi2SetInteger(c, vr_array([TRIGGER_VR]), 1,
-                                                     (fmi2Integer * 1)(0)),
-        "fmi2SetBoolean": lambda: lib.fmi2SetBoolean(c, vr, 1, (fmi2Boolean * 1)()),
-        "fmi2SetString": lambda: lib.fmi2SetString(c, vr, 1, (fmi2String * 1)(b"x")),
-        "fmi2GetFMUstate": lambda: lib.fmi2GetFMUstate(c, byref(c_void_p())),
-        "fmi2SetFMUstate": lambda: lib.fmi2SetFMUstate(c, None),
-        "fmi2FreeFMUstate": lambda: lib.fmi2FreeFMUstate(c, byref(c_void_p())),
-        "fmi2SerializedFMUstateSize": lambda: lib.fmi2SerializedFMUstateSize(
-            c, None, byref(c_size_t())),
-        "fmi2SerializeFMUstate": lambda: lib.fmi2SerializeFMUstate(c, None, (fmi2Byte * 8)(), 8),
-        "fmi2DeSerializeFMUstate": lambda: lib.fmi2DeSerializeFMUstate(
-            c, (fmi2Byte * 8)(), 8, byref(c_void_p())),
-        "fmi2GetDirectionalDerivative": lambda: lib.fmi2GetDirectionalDerivative(
-            c, vr, 1, vr, 1, (fmi2Real * 1)(), (fmi2Real * 1)()),
-        "fmi2SetRealInputDerivatives": lambda: lib.fmi2SetRealInputDerivatives(
-            c, vr, 1, (fmi2Integer * 1)(1), (fmi2Real * 1)()),
-        "fmi2GetRealOutputDerivatives": lambda: lib.fmi2GetRealOutputDerivatives(
-            c, vr, 1, (fmi2Integer * 1)(1), (fmi2Real * 1)()),
-        "fmi2DoStep": lambda: lib.fmi2DoStep(c, 0.0, 1e-3, 1),
-        "fmi2CancelStep": lambda: lib.fmi2CancelStep(c),
-        "fmi2GetStatus": lambda: lib.fmi2GetStatus(c, 0, byref(fmi2Status())),
-        "fmi2GetRealStatus": lambda: lib.fmi2GetRealStatus(c, 2, byref(fmi2Real())),
-        "fmi2GetIntegerStatus": lambda: lib.fmi2GetIntegerStatus(c, 0, byref(fmi2Integer())),
-        "fmi2GetBooleanStatus": lambda: lib.fmi2GetBooleanStatus(c, 3, byref(fmi2Boolean())),
-        "fmi2GetStringStatus": lambda: lib.fmi2GetStringStatus(c, 1, byref(fmi2String())),
-    }
-
-
 @forked(timeout=600)
 def test_panic_becomes_fatal_and_host_survives(panic_plant):
     """ABI-03 / SM-02: the panicking DoStep returns fmi2Fatal (4) with one logStatusFatal line;
@@ -105,7 +57,7 @@ def test_panic_becomes_fatal_and_host_survives(panic_plant):
     assert len(fatal) == 1 and fatal[0].category == "logStatusFatal", [str(r) for r in inst.log]
     assert len([r for r in inst.log if (r.category or "").startswith("logStatus")]) == 1
     inst.clear_log()
-    calls = _all_calls_after_fatal(f.lib, inst.c)
+    calls = component_calls(f.lib, inst.c, int_vr=TRIGGER_VR)
     wrong = {name: s for name, call in calls.items() if (s := call()) != FATAL}
     assert not wrong, f"in Fatal these did not return fmi2Fatal: {wrong}"
     assert len(calls) == 30
