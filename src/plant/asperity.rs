@@ -249,6 +249,7 @@ impl AsperityTables {
 #[cfg(test)]
 mod tests {
     use super::*;
+    use crate::plant::plant_support::test_util::rel;
 
     /// Γ(1/4) and Γ(3/4) (independent constants for the series check).
     const GAMMA_1_4: f64 = 3.625_609_908_221_908;
@@ -294,10 +295,6 @@ mod tests {
 
     fn series_f1(big_h: f64) -> f64 {
         series_f1_err(big_h).0
-    }
-
-    fn rel(a: f64, b: f64) -> f64 {
-        (a - b).abs() / b.abs()
     }
 
     #[test]

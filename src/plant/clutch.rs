@@ -1254,15 +1254,12 @@ pub fn initial_state_at_equilibrium(
 mod tests {
     use super::super::asperity::gw_integral;
     use super::*;
+    use crate::plant::plant_support::test_util::{rel, rk4};
 
     const C: f64 = 273.15;
     const BAR: f64 = 1e5;
     const T80: f64 = 80.0 + C;
     const T40: f64 = 40.0 + C;
-
-    fn rel(a: f64, b: f64) -> f64 {
-        (a - b).abs() / b.abs()
-    }
 
     fn tables() -> AsperityTables {
         AsperityTables::new()
@@ -1278,27 +1275,6 @@ mod tests {
             torque: TorqueSource::Kinetic,
             stop: PistonStop::Auto,
         }
-    }
-
-    fn axpy<const N: usize>(x: &[f64; N], k: &[f64; N], a: f64) -> [f64; N] {
-        let mut out = *x;
-        for (o, ki) in out.iter_mut().zip(k.iter()) {
-            *o += a * ki;
-        }
-        out
-    }
-
-    /// Classical RK4 step of an autonomous system.
-    fn rk4<const N: usize, F: Fn(&[f64; N]) -> [f64; N]>(f: &F, x: &[f64; N], dt: f64) -> [f64; N] {
-        let k1 = f(x);
-        let k2 = f(&axpy(x, &k1, 0.5 * dt));
-        let k3 = f(&axpy(x, &k2, 0.5 * dt));
-        let k4 = f(&axpy(x, &k3, dt));
-        let mut out = *x;
-        for (i, o) in out.iter_mut().enumerate() {
-            *o += dt / 6.0 * (k1[i] + 2.0 * k2[i] + 2.0 * k3[i] + k4[i]);
-        }
-        out
     }
 
     #[test]

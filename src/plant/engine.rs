@@ -884,15 +884,12 @@ fn settle(
 #[cfg(test)]
 mod tests {
     use super::*;
+    use crate::plant::plant_support::test_util::rel;
 
     const BAR: f64 = 1e5;
 
     fn rpm(n: f64) -> f64 {
         n * 2.0 * PI / 60.0
-    }
-
-    fn rel(a: f64, b: f64) -> f64 {
-        (a - b).abs() / b.abs()
     }
 
     fn inputs(w_e: f64) -> EngineInputs {

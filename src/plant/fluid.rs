@@ -136,12 +136,9 @@ pub fn properties(p: &FluidParams, t: f64) -> FluidProperties {
 #[cfg(test)]
 mod tests {
     use super::*;
+    use crate::plant::plant_support::test_util::rel;
 
     const C: f64 = 273.15;
-
-    fn rel(a: f64, b: f64) -> f64 {
-        (a - b).abs() / b.abs()
-    }
 
     #[test]
     fn walther_fit_points() {

@@ -38,7 +38,7 @@
 
 use super::gears::{Fork, ForkGears, Gear, GearCone, GearTable, Side};
 use super::plant_support::{
-    clamp, is_positive, require_non_negative, require_positive, smooth_sign, ParamError,
+    clamp, is_positive, require_non_negative, require_positive, saturate, smooth_sign, ParamError,
 };
 use super::synchronizer::{
     approach_gap, side_reaction, side_step, side_switching, Phase, SideKinematics, SyncParams,
@@ -115,16 +115,6 @@ impl ForkParams {
     }
 }
 
-/// Saturates to ±f64::MAX (NaN → 0).
-#[inline]
-fn sat(x: f64) -> f64 {
-    if x.is_nan() {
-        0.0
-    } else {
-        clamp(x, -f64::MAX, f64::MAX)
-    }
-}
-
 /// +1 for x ≥ 0, −1 otherwise.
 #[inline]
 fn sign_of(x: f64) -> f64 {
@@ -167,14 +157,18 @@ pub fn detent_force(fp: &ForkParams, s4: f64, x: f64) -> f64 {
 /// `F_free = F_act + F_det(x) − b_f·ẋ − F_C·tanh(ẋ/v_ε)` [N].
 #[must_use]
 pub fn free_force(fp: &ForkParams, s4: f64, x: f64, v: f64, f_act: f64) -> f64 {
-    let v = sat(v);
-    sat(sat(f_act) + detent_force(fp, s4, x) - sat(fp.b_f * v) - fp.f_c * smooth_sign(v, fp.v_eps))
+    let v = saturate(v);
+    saturate(
+        saturate(f_act) + detent_force(fp, s4, x)
+            - saturate(fp.b_f * v)
+            - fp.f_c * smooth_sign(v, fp.v_eps),
+    )
 }
 
 /// Hydraulic actuator force `A_g·(p_A − p_B)` [N] (`syn_level = 1`).
 #[must_use]
 pub fn chamber_force(fp: &ForkParams, p_a: f64, p_b: f64) -> f64 {
-    sat(fp.a_g * (sat(p_a) - sat(p_b)))
+    saturate(fp.a_g * (saturate(p_a) - saturate(p_b)))
 }
 
 /// Discrete state of one fork.
@@ -305,8 +299,8 @@ fn side_view(
         s: sg * x,
         v: sg * v,
         f: sg * f_free,
-        dw: sat(u.dw[side.index()]),
-        t_dog: sat(u.t_dog),
+        dw: saturate(u.dw[side.index()]),
+        t_dog: saturate(u.t_dog),
     };
     (side, gears.on(side), k)
 }
@@ -328,7 +322,7 @@ pub fn fork_switching(
     mode: &ForkMode,
     u: &ForkSyncInputs,
 ) -> [f64; N_FORK_SWITCHING] {
-    let (x, v) = (sat(u.x), sat(u.v));
+    let (x, v) = (saturate(u.x), saturate(u.v));
     let f_free = free_force(fp, sp.s4, x, v, u.f_act);
     let mut g = [1.0; N_FORK_SWITCHING];
     if mode.phase == Phase::Neutral {
@@ -349,7 +343,7 @@ pub fn fork_switching(
     } else {
         approach_gap(e * x, fp.x_stop, e * f_free)
     };
-    g.map(sat)
+    g.map(saturate)
 }
 
 /// Position/velocity to write into the fork state [m, m/s].
@@ -400,7 +394,7 @@ pub fn fork_transition(
 ) -> ForkTransition {
     let start = *mode;
     let mut m = *mode;
-    let (mut x, mut v) = (sat(u.x), sat(u.v));
+    let (mut x, mut v) = (saturate(u.x), saturate(u.v));
     let mut out = ForkTransition {
         mode: m,
         reset: None,
@@ -428,7 +422,7 @@ pub fn fork_transition(
             m.clash = (m.clash || st.clash) && st.phase != Phase::Neutral;
             out.visited |= m.phase.bit();
             if let Some(r) = st.reset {
-                out.impact_energy = sat(out.impact_energy + 0.5 * fp.m_f * v * v);
+                out.impact_energy = saturate(out.impact_energy + 0.5 * fp.m_f * v * v);
                 x = side.sign() * r.s;
                 v = side.sign() * r.v;
                 reset = true;
@@ -445,7 +439,7 @@ pub fn fork_transition(
                 continue;
             }
         } else if xe >= fp.x_stop && (ve > 0.0 || (ve == 0.0 && fe > 0.0)) {
-            out.impact_energy = sat(out.impact_energy + 0.5 * fp.m_f * v * v);
+            out.impact_energy = saturate(out.impact_energy + 0.5 * fp.m_f * v * v);
             x = e * fp.x_stop;
             v = 0.0;
             reset = true;
@@ -498,7 +492,7 @@ pub fn fork_reaction(
     mode: &ForkMode,
     u: &ForkSyncInputs,
 ) -> ForkReaction {
-    let (x, v) = (sat(u.x), sat(u.v));
+    let (x, v) = (saturate(u.x), saturate(u.v));
     let f_free = free_force(fp, sp.s4, x, v, u.f_act);
     let (side, gc, k) = side_view(mode, gears, x, v, f_free, u);
     let sr = side_reaction(sp, gc.as_ref().map(|c| &c.cone), mode.phase, &k);
@@ -543,8 +537,8 @@ pub fn fork_derivatives(
         };
     }
     ForkDerivatives {
-        dx: sat(state.v),
-        dv: sat((r.f_free - r.f_syn - r.f_stop) / fp.m_f),
+        dx: saturate(state.v),
+        dv: saturate((r.f_free - r.f_syn - r.f_stop) / fp.m_f),
         df_lag,
     }
 }
@@ -634,7 +628,7 @@ pub fn valve_force_commands(
     valves: &ValveCommands,
     p_line: f64,
 ) -> [f64; 4] {
-    let magnitude = clamp(sat(fp.a_g * sat(p_line)), 0.0, fp.f_max);
+    let magnitude = clamp(saturate(fp.a_g * saturate(p_line)), 0.0, fp.f_max);
     let mux = usize::from(valves.n92);
     let mut f = [0.0; 4];
     for (on, row) in [valves.n88, valves.n89, valves.n90, valves.n91]
@@ -669,7 +663,7 @@ pub fn force_commands(
 /// Lag of the reduced actuator `Ḟ_f = (clamp(F_cmd, ±F_max) − F_f)/τ_F` [N/s].
 #[must_use]
 pub fn force_lag_rate(fp: &ForkParams, f_lag: f64, f_cmd: f64) -> f64 {
-    sat((clamp_force(fp, f_cmd) - sat(f_lag)) / fp.tau_f)
+    saturate((clamp_force(fp, f_cmd) - saturate(f_lag)) / fp.tau_f)
 }
 
 // ---------------------------------------------------------------------------------------

@@ -243,6 +243,52 @@ pub fn solve_bracketed<F: FnMut(f64) -> f64>(
     }
 }
 
+/// Saturates to ±f64::MAX (NaN → 0): keeps every output finite.
+#[inline]
+#[must_use]
+pub fn saturate(x: f64) -> f64 {
+    if x.is_nan() {
+        0.0
+    } else {
+        clamp(x, -f64::MAX, f64::MAX)
+    }
+}
+
+/// Helpers shared by the component unit tests: a relative error and a classical RK4
+/// step of an autonomous system (a reference integrator independent of `solver`).
+#[cfg(test)]
+pub(crate) mod test_util {
+    /// |a − b| / |b|.
+    pub(crate) fn rel(a: f64, b: f64) -> f64 {
+        (a - b).abs() / b.abs()
+    }
+
+    fn axpy<const N: usize>(x: &[f64; N], k: &[f64; N], a: f64) -> [f64; N] {
+        let mut out = *x;
+        for (o, ki) in out.iter_mut().zip(k.iter()) {
+            *o += a * ki;
+        }
+        out
+    }
+
+    /// Classical RK4 step of an autonomous system.
+    pub(crate) fn rk4<const N: usize, F: Fn(&[f64; N]) -> [f64; N]>(
+        f: &F,
+        x: &[f64; N],
+        dt: f64,
+    ) -> [f64; N] {
+        let k1 = f(x);
+        let k2 = f(&axpy(x, &k1, 0.5 * dt));
+        let k3 = f(&axpy(x, &k2, 0.5 * dt));
+        let k4 = f(&axpy(x, &k3, dt));
+        let mut out = *x;
+        for (i, o) in out.iter_mut().enumerate() {
+            *o += dt / 6.0 * (k1[i] + 2.0 * k2[i] + 2.0 * k3[i] + k4[i]);
+        }
+        out
+    }
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -254,6 +300,14 @@ mod tests {
         assert_eq!(clamp(0.5, 0.0, 1.0), 0.5);
         // Inverted bounds: no panic, result is `hi`.
         assert_eq!(clamp(0.5, 1.0, 0.0), 0.0);
+    }
+
+    #[test]
+    fn saturate_keeps_values_finite() {
+        assert_eq!(saturate(f64::NAN), 0.0);
+        assert_eq!(saturate(f64::INFINITY), f64::MAX);
+        assert_eq!(saturate(f64::NEG_INFINITY), -f64::MAX);
+        assert_eq!(saturate(-3.5), -3.5);
     }
 
     #[test]

@@ -68,8 +68,8 @@
 
 use super::gears::{ConeGeometry, Gear, GearTable, InputShaft};
 use super::plant_support::{
-    clamp, is_positive, require_in_range, require_non_negative, require_positive, smooth_sign,
-    ParamError,
+    clamp, is_positive, require_in_range, require_non_negative, require_positive, saturate,
+    smooth_sign, ParamError,
 };
 use std::f64::consts::FRAC_PI_2;
 
@@ -180,16 +180,6 @@ impl SyncParams {
     }
 }
 
-/// Saturates to ±f64::MAX (NaN → 0): keeps every output finite.
-#[inline]
-fn sat(x: f64) -> f64 {
-    if x.is_nan() {
-        0.0
-    } else {
-        clamp(x, -f64::MAX, f64::MAX)
-    }
-}
-
 // ---------------------------------------------------------------------------------------
 // Torque laws
 // ---------------------------------------------------------------------------------------
@@ -201,7 +191,7 @@ pub fn cone_torque_per_force(p: &SyncParams, cone: &ConeGeometry) -> f64 {
     if !is_positive(s) {
         return 0.0;
     }
-    sat(cone.n_c * p.mu_c * cone.r_c / s)
+    saturate(cone.n_c * p.mu_c * cone.r_c / s)
 }
 
 /// Index (chamfer) torque per unit axial force `R_ch·(1 − μ_ch tan φ)/(μ_ch + tan φ)`
@@ -213,25 +203,25 @@ pub fn index_torque_per_force(p: &SyncParams, cone: &ConeGeometry) -> f64 {
     if !is_positive(den) {
         return 0.0;
     }
-    sat(p.r_ch_factor * cone.r_c * (1.0 - p.mu_ch * t) / den)
+    saturate(p.r_ch_factor * cone.r_c * (1.0 - p.mu_ch * t) / den)
 }
 
 /// Cone torque `T_cone = n_c·μ_c·F_ax·R_c/sin α_c` [N·m] (F_ax clamped ≥ 0).
 #[must_use]
 pub fn cone_torque(p: &SyncParams, cone: &ConeGeometry, f_ax: f64) -> f64 {
-    sat(cone_torque_per_force(p, cone) * sat(f_ax).max(0.0))
+    saturate(cone_torque_per_force(p, cone) * saturate(f_ax).max(0.0))
 }
 
 /// Synchronizer torque on the idler `T_syn = T_cone·tanh(Δω/Δω_ε)` [N·m].
 #[must_use]
 pub fn syn_torque(p: &SyncParams, cone: &ConeGeometry, f_ax: f64, dw: f64) -> f64 {
-    sat(cone_torque(p, cone, f_ax) * smooth_sign(sat(dw), p.dw_eps))
+    saturate(cone_torque(p, cone, f_ax) * smooth_sign(saturate(dw), p.dw_eps))
 }
 
 /// Index torque `T_idx = F_ax·R_ch·(1 − μ_ch tan φ)/(μ_ch + tan φ)` [N·m] (F_ax ≥ 0).
 #[must_use]
 pub fn index_torque(p: &SyncParams, cone: &ConeGeometry, f_ax: f64) -> f64 {
-    sat(index_torque_per_force(p, cone) * sat(f_ax).max(0.0))
+    saturate(index_torque_per_force(p, cone) * saturate(f_ax).max(0.0))
 }
 
 /// `T_cone/T_idx` (independent of F_ax); f64::MAX for a self-locking chamfer.
@@ -239,7 +229,7 @@ pub fn index_torque(p: &SyncParams, cone: &ConeGeometry, f_ax: f64) -> f64 {
 pub fn blocking_ratio(p: &SyncParams, cone: &ConeGeometry) -> f64 {
     let idx = index_torque_per_force(p, cone);
     if is_positive(idx) {
-        sat(cone_torque_per_force(p, cone) / idx)
+        saturate(cone_torque_per_force(p, cone) / idx)
     } else {
         f64::MAX
     }
@@ -263,7 +253,7 @@ pub fn dog_release_force(p: &SyncParams, t_dog: f64) -> f64 {
     if !is_positive(p.r_dog) {
         return 0.0;
     }
-    sat(p.mu_dog * sat(t_dog).abs() / p.r_dog)
+    saturate(p.mu_dog * saturate(t_dog).abs() / p.r_dog)
 }
 
 // ---------------------------------------------------------------------------------------
@@ -276,7 +266,7 @@ pub fn synchronizer_slip(i_k: f64, i_f: f64, w_s: f64, w_d: f64) -> f64 {
     if i_k == 0.0 || !i_k.is_finite() {
         return 0.0;
     }
-    sat(sat(w_s) / i_k - sat(i_f * w_d))
+    saturate(saturate(w_s) / i_k - saturate(i_f * w_d))
 }
 
 /// Slip of `gear` from the input-shaft speeds `[ω_1, ω_2]` and the carrier speed ω_d.
@@ -302,18 +292,22 @@ pub struct SynLoads {
 #[must_use]
 pub fn syn_loads(table: &GearTable, gear: Gear, t_syn: f64) -> SynLoads {
     let i_k = table.ratio(gear);
-    let t_shaft = if i_k == 0.0 { 0.0 } else { -sat(t_syn) / i_k };
+    let t_shaft = if i_k == 0.0 {
+        0.0
+    } else {
+        -saturate(t_syn) / i_k
+    };
     SynLoads {
         shaft: gear.layout().input_shaft,
-        t_shaft: sat(t_shaft),
-        t_diff: sat(table.final_drive(gear) * t_syn),
+        t_shaft: saturate(t_shaft),
+        t_diff: saturate(table.final_drive(gear) * t_syn),
     }
 }
 
 /// Power dissipated in the cone `T_syn·Δω` [W] (≥ 0 for the cone law).
 #[must_use]
 pub fn cone_power(t_syn: f64, dw: f64) -> f64 {
-    sat(sat(t_syn) * sat(dw))
+    saturate(saturate(t_syn) * saturate(dw))
 }
 
 // ---------------------------------------------------------------------------------------
@@ -579,13 +573,13 @@ pub const SWITCH_GAP_PER_FORCE: f64 = 1e-9;
 /// and pushed in.
 #[must_use]
 pub fn approach_gap(s: f64, b: f64, f: f64) -> f64 {
-    sat(b - sat(s) + SWITCH_GAP_PER_FORCE * sat(-f).max(0.0))
+    saturate(b - saturate(s) + SWITCH_GAP_PER_FORCE * saturate(-f).max(0.0))
 }
 
 /// Leave function `(s − b) + w·max(0, f)`: positive above b, ≤ 0 once at b and pulled out.
 #[must_use]
 pub fn leave_gap(s: f64, b: f64, f: f64) -> f64 {
-    sat(sat(s) - b + SWITCH_GAP_PER_FORCE * sat(f).max(0.0))
+    saturate(saturate(s) - b + SWITCH_GAP_PER_FORCE * saturate(f).max(0.0))
 }
 
 /// Switching functions of a side in `phase` (unused slots 1.0). Each is positive while the
@@ -625,8 +619,8 @@ pub fn side_switching(
     if cone.is_none() {
         return g;
     }
-    let dw = sat(k.dw).abs();
-    let (s, f) = (sat(k.s), sat(k.f));
+    let dw = saturate(k.dw).abs();
+    let (s, f) = (saturate(k.s), saturate(k.f));
     match phase {
         Phase::Neutral => g[0] = approach_gap(s, p.s1, f),
         Phase::Synchronising => {
@@ -651,12 +645,12 @@ pub fn side_switching(
         }
         Phase::Engaged => {
             g[0] = leave_gap(s, p.s3, f);
-            g[1] = sat(k.v).abs() - p.v_stick;
+            g[1] = saturate(k.v).abs() - p.v_stick;
             g[2] = dog_release_force(p, k.t_dog) - f.abs();
         }
         Phase::EngagedStuck => g[0] = dog_release_force(p, k.t_dog) - f.abs(),
     }
-    g.map(sat)
+    g.map(saturate)
 }
 
 /// Synchronizer reaction on one side at one evaluation.
@@ -687,7 +681,7 @@ pub fn side_reaction(
     let Some(cone) = cone else {
         return r;
     };
-    let f = sat(k.f);
+    let f = saturate(k.f);
     r.held = phase.is_held();
     r.dog_locked = phase.dog_locked();
     match phase {
@@ -698,7 +692,7 @@ pub fn side_reaction(
             r.t_syn = syn_torque(p, cone, r.f_ax, k.dw);
         }
         Phase::Indexing => {
-            r.f_res = p.f_idx * smooth_sign(sat(k.v).max(0.0), p.v_eps);
+            r.f_res = p.f_idx * smooth_sign(saturate(k.v).max(0.0), p.v_eps);
         }
         Phase::DogClash | Phase::EngagedStuck => r.f_res = f,
         Phase::Engaged => {
@@ -712,7 +706,7 @@ pub fn side_reaction(
             };
         }
     }
-    r.f_res = sat(r.f_res);
+    r.f_res = saturate(r.f_res);
     r
 }
 

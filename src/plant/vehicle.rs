@@ -466,12 +466,9 @@ impl CoastDown {
 mod tests {
     use super::*;
     use crate::plant::plant_support::solve_bracketed;
+    use crate::plant::plant_support::test_util::rel;
 
     const KMH: f64 = 1.0 / 3.6;
-
-    fn rel(a: f64, b: f64) -> f64 {
-        (a - b).abs() / b.abs()
-    }
 
     #[test]
     fn derived_values_section_5_4() {
