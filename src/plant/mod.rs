@@ -14,6 +14,7 @@ pub mod fluid;
 pub mod fork;
 pub mod gears;
 pub mod hydraulic_laws;
+pub mod hydraulics;
 pub mod karnopp;
 pub mod line_pressure;
 pub mod params;
