@@ -17,7 +17,9 @@ from scenarios import BAR, LAUNCH_SHIFTS, drive  # noqa: E402
 RATIOS = {1: 3.462 * 4.058, 2: 2.050 * 4.058, 3: 1.300 * 4.058, 4: 0.902 * 4.058,
           5: 0.914 * 3.136, 6: 0.756 * 3.136, -1: -3.987 * 3.136}
 SHAFT = {1: 1, 3: 1, 5: 1, -1: 1, 2: 2, 4: 2, 6: 2}
-IN_GEAR = {"profile": 1, "init_mode": 1, "clutch_cmd_mode": 1}
+# the mechanics checks bypass the hydraulics (pressure commands, reduced actuation)
+REDUCED = {"hyd_level": 0, "syn_level": 0}
+IN_GEAR = {"profile": 1, "init_mode": 1, "clutch_cmd_mode": 1, **REDUCED}
 
 
 @pytest.mark.parametrize("gear,preselect", [(1, 2), (2, 3), (3, 4), (4, 5), (5, 6), (6, 5),
@@ -75,7 +77,7 @@ def test_cruise_100_kmh_in_6th_check2():
 
 def dyno(clutch, w_e, w_s, p_c, t_oil=353.15, seconds=0.3, **extra):
     other = 2 if clutch == 1 else 1
-    sv = {"profile": 1, "mech_prescribe_speeds": True, "clutch_cmd_mode": 1,
+    sv = {"profile": 1, "mech_prescribe_speeds": True, "clutch_cmd_mode": 1, **REDUCED,
           "tst_w_e": w_e, f"tst_w_{clutch}": w_s, f"tst_w_{other}": w_e,
           f"hyd_p_c{clutch}_cmd": p_c, "init_T_oil": t_oil, **extra}
     names = tuple(f"clu{clutch}_{q}" for q in ("T", "T_visc", "T_cont", "F_a", "x_p", "mu_a",
@@ -279,7 +281,7 @@ def test_gear_engagement_at_standstill_check19():
     1st through P0..P4 (no time in P1, the speeds match) and stays in after N88 off.
     The 30-90 ms window of the spec is the full hydraulic path (syn_level 1, next issue);
     the 450 N force with the 20 ms lag gives about 15 ms here."""
-    with Sim(start_values={"profile": 1, "hyd_u_N88": True}) as sim:
+    with Sim(start_values={"profile": 1, "hyd_u_N88": True, **REDUCED}) as sim:
         res = sim.run(0.2, record=("syn_phase_SF13", "act_x_SF13", "dct_gear_1"))
         phases = [int(p) for p in res["syn_phase_SF13"]]
         seen = [p for k, p in enumerate(phases) if k == 0 or p != phases[k - 1]]
@@ -297,7 +299,7 @@ def test_gear_engagement_at_standstill_check19():
 def test_tie_up_check25():
     """#25: two dogs on shaft 1 (1st and 5th, engaged at rest) set dct_tieup_fault and
     hold the driveline even with K1 closed and the throttle open, without NaN."""
-    with Sim(start_values={"profile": 1, "syn_cmd_mode": 1, "clutch_cmd_mode": 1,
+    with Sim(start_values={"profile": 1, "syn_cmd_mode": 1, "clutch_cmd_mode": 1, **REDUCED,
                            "syn_F_cmd_SF13": 450.0, "syn_F_cmd_SF5N": 450.0}) as sim:
         sim.run(0.3)
         assert sim.get("dct_tieup_fault")
@@ -408,7 +410,7 @@ def test_synchronisation_time_check20():
 def test_friction_is_tunable_during_a_run():
     """The thesis varies the simulated friction during runs (plant-model §9): switching
     clutch_friction_set, or a custom mu_k, mid-run changes mu_a from the next step on."""
-    sv = {"profile": 1, "mech_prescribe_speeds": True, "clutch_cmd_mode": 1,
+    sv = {"profile": 1, "mech_prescribe_speeds": True, "clutch_cmd_mode": 1, **REDUCED,
           "tst_w_e": 150.0, "tst_w_1": 100.0, "tst_w_2": 150.0, "hyd_p_c1_cmd": 5 * BAR}
     with Sim(start_values=sv) as sim:
         sim.run(0.1)

@@ -43,7 +43,9 @@ LAUNCH_SHIFTS = {
                (4.0, 4.3, "hyd_u_N89")],  # SF13 -> 3rd (out of 1st, preselect 3rd)
 }
 
-START = {"init_mode": 1, "init_gear": 1, "init_speed": 0.0, "clutch_cmd_mode": 1}
+# pressure commands and the reduced actuation (the mechanics issue's scripted drive)
+START = {"init_mode": 1, "init_gear": 1, "init_speed": 0.0, "clutch_cmd_mode": 1,
+         "hyd_level": 0, "syn_level": 0}
 
 
 def drive(scenario=LAUNCH_SHIFTS, start_values=None, record=(), step=1e-3, until=None):

@@ -136,6 +136,16 @@ impl Fork {
             Fork::SF6R => 3,
         }
     }
+
+    /// Index of the input shaft carrying this fork's gears (§4.1: SF13 and SF5N on input
+    /// shaft 1 → 0; SF24 and SF6R on input shaft 2 → 1).
+    #[must_use]
+    pub fn input_shaft_index(self) -> usize {
+        match self {
+            Fork::SF13 | Fork::SF5N => 0,
+            Fork::SF24 | Fork::SF6R => 1,
+        }
+    }
 }
 
 /// Side of a fork: `Plus` = positive travel x_f > 0 (chamber A), `Minus` = x_f < 0 (chamber B).

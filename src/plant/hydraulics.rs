@@ -207,7 +207,7 @@ impl Default for ClutchValveFullParams {
     fn default() -> Self {
         Self {
             m_s: 0.010,
-            b_s: 15.0,
+            b_s: 60.0,
             k_s: 1000.0,
             f_s0: 0.5,
             a_fb: 8.0e-6,

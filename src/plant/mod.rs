@@ -21,6 +21,7 @@ pub mod params;
 pub mod plant_support;
 pub mod synchronizer;
 pub mod system;
+pub mod valve_delay;
 pub mod vehicle;
 
 use crate::fmi2::model::{
@@ -35,6 +36,7 @@ use karnopp::Mode;
 use line_pressure::LinePressureInputs;
 use params::{PlantParams, SolverChoice};
 use system::{sx, ClutchMode, Eval, Modes, PlantInputs, PlantSystem};
+use valve_delay::ValveDelay;
 
 /// Events located within one communication step beyond which the step fails
 /// (a chattering mode switch would otherwise never end).
@@ -57,6 +59,8 @@ struct Running {
     status: i32,
     /// Clutch torques at the last communication point (mesh losses, §4.3).
     t_clutch_prev: [f64; 2],
+    /// Pending dead-time changes of the on/off valves N88–N92 (syn_level = 1).
+    valve_delay: ValveDelay,
 }
 
 impl Running {
@@ -135,6 +139,7 @@ fn read_inputs(v: &VarStore, t_clutch_prev: [f64; 2]) -> PlantInputs {
         t_amb: re(r::env_T_amb),
         t_coolant: re(r::env_T_coolant),
         tst_w_e: re(r::tst_w_e),
+        q_test: re(r::tst_Q_line),
     }
 }
 
@@ -290,6 +295,37 @@ fn initial_state(
         p_pil = p_pil.min(line.p_line.max(0.0));
     }
     x[sx::P_PIL] = p_pil;
+    if p.hyd_full {
+        // line node and regulator spool at the quasi-static solution (equal to the
+        // physical circuit's steady state without consumers)
+        let line = line_pressure::solve_line_pressure(
+            &p.line,
+            &LinePressureInputs {
+                w_e,
+                p_pil,
+                consumer_flow: 0.0,
+                rho,
+            },
+        );
+        x[sx::P_L] = line.p_line;
+        x[sx::X_R] = line.x_r;
+        if p.hyd.n217_physical {
+            x[sx::P_PIL] = hydraulics::n217_static_pressure(&p.hyd.n217, i_n217).min(p_line);
+        }
+    }
+    if p.syn_full {
+        let v = &u.valves;
+        modes.onoff = [v.n88, v.n89, v.n90, v.n91, v.n92];
+        for k in 0..5 {
+            x[sx::Y[k]] = if modes.onoff[k] { 1.0 } else { 0.0 };
+        }
+        if v.n92 {
+            let sp = &p.hyd.syn;
+            x[sx::P_92] = p_line.max(0.0);
+            x[sx::X_M] =
+                plant_support::clamp((x[sx::P_92] * sp.a_m - sp.f_m0) / sp.k_m, 0.0, sp.x_m_max);
+        }
+    }
 
     // clutches: the clutch of the engaged gear at its film equilibrium for the start
     // pressure (stuck if it holds), the other released; pressure states at rest
@@ -326,6 +362,21 @@ fn initial_state(
         x[sx::PC[c]] = st.p_c;
         x[sx::VC[c]] = st.v_c;
         modes.actuator[c] = st.phase;
+        if p.hyd_full {
+            // valve current at its command, chamber at the fill pressure (or the static
+            // pressure once filled), spool at its force balance
+            let vp = &p.hyd.valve;
+            let i = plant_support::clamp(u.i_clutch[c], 0.0, vp.i_max);
+            x[sx::I_V[c]] = i;
+            let p_c = if x_p > 0.0 { p_c0 } else { p_c0.min(st.p_c) };
+            x[sx::PC[c]] = p_c;
+            x[sx::VC[c]] = 0.0;
+            x[sx::X_S[c]] = plant_support::clamp(
+                (vp.k_f * (i - vp.i_0).max(0.0) - vp.f_s0 - vp.a_fb * p_c) / vp.k_s,
+                -vp.x_max,
+                vp.x_max,
+            );
+        }
     }
 
     modes.running = p.prescribe_speeds || w_e >= p.engine.w_stall;
@@ -505,6 +556,32 @@ fn write_outputs(v: &mut VarStore, p: &PlantParams, x: &[f64], e: &Eval, run: &R
     set(r::hyd_Q_pump, e.q_pump);
     set(r::hyd_p_pilot, x[sx::P_PIL]);
     set(r::hyd_i_act_N217, x[sx::I_N217]);
+    set(r::hyd_i_act_N215, e.i_valve[0]);
+    set(r::hyd_i_act_N216, e.i_valve[1]);
+    let full = |k: usize, on: bool| if on { x[k] } else { 0.0 };
+    set(r::hyd_p_92, full(sx::P_92, p.syn_full));
+    set(r::hyd_x_reg, e.x_reg);
+    set(r::hyd_x_N215, full(sx::X_S[0], p.hyd_full));
+    set(r::hyd_x_N216, full(sx::X_S[1], p.hyd_full));
+    set(r::hyd_x_mux, e.x_mux);
+    set(r::hyd_mux_xi, e.xi);
+    set(r::hyd_Q_leak, e.q_leak);
+    set(r::hyd_Q_consumers, e.q_consumers);
+    set(r::hyd_V_pump, x[sx::V_PUMP]);
+    set(r::hyd_V_dump, x[sx::V_DUMP]);
+    set(r::hyd_V_consumers, x[sx::V_CONS]);
+    set(r::hyd_V_leak, x[sx::V_LEAK]);
+    let act = [
+        (r::act_pA_SF13, r::act_pB_SF13, r::act_F_SF13),
+        (r::act_pA_SF24, r::act_pB_SF24, r::act_F_SF24),
+        (r::act_pA_SF5N, r::act_pB_SF5N, r::act_F_SF5N),
+        (r::act_pA_SF6R, r::act_pB_SF6R, r::act_F_SF6R),
+    ];
+    for (k, (pa, pb, f)) in act.into_iter().enumerate() {
+        set(pa, full(sx::P_A[k], p.syn_full));
+        set(pb, full(sx::P_B[k], p.syn_full));
+        set(f, e.act_force[k]);
+    }
 
     set(r::veh_v, x[sx::V]);
     set(r::veh_a, e.dv);
@@ -628,6 +705,7 @@ impl Model for Plant {
             jacobian: Vec::new(),
             status: 0,
             t_clutch_prev: [0.0; 2],
+            valve_delay: ValveDelay::default(),
         };
         let mut run = run;
         refresh_outputs(vars, &p, &u, &self.tables, &mut run);
@@ -672,7 +750,6 @@ impl Model for Plant {
         };
         let t_end = t + h;
         let mut tt = t;
-        let mut t_chunk = t_end.min(t + MAX_ADVANCE_INTERVAL);
         let tables = &self.tables;
         let mut sys = PlantSystem {
             p: &p,
@@ -680,16 +757,32 @@ impl Model for Plant {
             tables,
             modes: run.modes,
         };
+        // on/off valves: the commands read now act after their dead time (H7)
+        let delay = &mut run.valve_delay;
+        if p.syn_full {
+            let v = &u.valves;
+            delay.schedule(
+                t,
+                p.hyd.syn.t_d,
+                [v.n88, v.n89, v.n90, v.n91, v.n92],
+                &mut sys.modes.onoff,
+            );
+        }
         if sys.transition(&mut run.x) {
             integrator.invalidate_jacobian();
         }
         let mut events = 0u32;
         loop {
-            match integrator.advance(&mut sys, &mut tt, &mut run.x, t_chunk) {
-                Ok(Advance::Reached) if t_chunk >= t_end => break,
+            let t_target = t_end
+                .min(tt + MAX_ADVANCE_INTERVAL)
+                .min(delay.next_due().unwrap_or(f64::INFINITY));
+            match integrator.advance(&mut sys, &mut tt, &mut run.x, t_target) {
                 Ok(Advance::Reached) => {
-                    t_chunk = t_end.min(tt + MAX_ADVANCE_INTERVAL);
-                    if sys.transition(&mut run.x) {
+                    let switched = delay.apply_due(tt, &mut sys.modes.onoff);
+                    if tt >= t_end {
+                        break;
+                    }
+                    if sys.transition(&mut run.x) || switched {
                         integrator.invalidate_jacobian();
                     }
                 }
@@ -758,6 +851,10 @@ impl Model for Plant {
                 run.integrator_state().save(&mut integ);
                 w.f64s(&integ);
                 w.f64s(&run.jacobian());
+                for on in m.onoff {
+                    w.bool(on);
+                }
+                w.f64s(&run.valve_delay.to_f64s());
             }
         }
     }
@@ -815,6 +912,10 @@ impl Model for Plant {
         let state = IntegratorState::load(&integ).map_err(|e| e.to_string())?;
         // RK4 keeps no Jacobian (4 bookkeeping values), ROS34PW2 an N x N one
         let jacobian = rd.f64s_one_of(&[4, 4 + sx::N * sx::N + sx::N])?;
+        for on in &mut modes.onoff {
+            *on = rd.bool()?;
+        }
+        let valve_delay = ValveDelay::from_f64s(&rd.f64s_one_of(&ValveDelay::saved_lengths())?)?;
         // The integrator is rebuilt from the (restored) fixed parameters at the next step.
         self.run = Some(Running {
             x,
@@ -824,6 +925,7 @@ impl Model for Plant {
             jacobian,
             status,
             t_clutch_prev: [t_prev[0], t_prev[1]],
+            valve_delay,
         });
         Ok(())
     }

@@ -8,6 +8,10 @@ use super::engine::{EngineParams, FuelMode};
 use super::fluid::FluidParams;
 use super::fork::{ForkParams, SynCmdMode, ValveRouting};
 use super::gears::{Gear, GearTable};
+use super::hydraulics::{
+    CircuitParams, ClutchValveFullParams, HydraulicsParams, LineDynamicsParams, N217PhysicalParams,
+    Routing, SynHydParams,
+};
 use super::line_pressure::LinePressureParams;
 use super::synchronizer::SyncParams;
 use super::vehicle::{RoadSurface, VehicleParams};
@@ -100,6 +104,12 @@ pub struct PlantParams {
     pub routing: ValveRouting,
     pub syn_cmd_mode: SynCmdMode,
     pub line: LinePressureParams,
+    /// Physical hydraulics (`hyd_level = 1`) and gear actuation (`syn_level = 1`).
+    pub hyd_full: bool,
+    pub syn_full: bool,
+    pub hyd: HydraulicsParams,
+    /// The valve routing in the form of [`super::hydraulics::Routing`].
+    pub hyd_routing: Routing,
     pub fluid: FluidParams,
     pub sump: SumpParams,
     /// `profile` = 1: verification (no spin losses).
@@ -306,7 +316,7 @@ impl PlantParams {
         }
         let clutch_level = ClutchLevel::from_index(int(i::clutch_level))
             .ok_or_else(|| format!("clutch_level = {} is not 0 or 1", int(i::clutch_level)))?;
-        enum_value("hyd_level", int(i::hyd_level), 0..=0)?;
+        let hyd_full = enum_value("hyd_level", int(i::hyd_level), 0..=1)? == 1;
         let actuator = ReducedActuatorParams {
             a_max: re(r::hyd_A_max),
             w_c: re(r::hyd_w_c),
@@ -320,13 +330,30 @@ impl PlantParams {
             i_0: re(r::hyd_i0_N215),
             f_s0: re(r::hyd_F_s0),
             a_fb: re(r::hyd_A_fb),
-            pressure_commands: enum_value("clutch_cmd_mode", int(i::clutch_cmd_mode), 0..=1)? == 1,
+            pressure_commands: {
+                let mode = enum_value("clutch_cmd_mode", int(i::clutch_cmd_mode), 0..=1)?;
+                if mode == 1 && hyd_full {
+                    return Err(
+                        "clutch_cmd_mode = 1 (pressure commands) needs hyd_level = 0; \
+                                the physical valves take the currents hyd_i_N215/N216"
+                            .into(),
+                    );
+                }
+                mode == 1
+            },
             q_cool_max: re(r::hyd_Q_cool_max),
             tau_cool: re(r::hyd_tau_cool),
         };
-        enum_value("syn_level", int(i::syn_level), 0..=0)?;
+        let syn_full = enum_value("syn_level", int(i::syn_level), 0..=1)? == 1;
         let syn_cmd_mode = SynCmdMode::from_index(int(i::syn_cmd_mode))
             .ok_or_else(|| format!("syn_cmd_mode = {} is not 0 or 1", int(i::syn_cmd_mode)))?;
+        if syn_full && syn_cmd_mode == SynCmdMode::Force {
+            return Err(
+                "syn_cmd_mode = 1 (fork force commands) needs syn_level = 0; \
+                        the physical actuators take the valves hyd_u_N88..N92"
+                    .into(),
+            );
+        }
         let sync = SyncParams {
             alpha_c: re(r::syn_alpha_c),
             mu_c: re(r::syn_mu_c),
@@ -386,6 +413,94 @@ impl PlantParams {
             0 => SolverChoice::Implicit,
             _ => SolverChoice::ExplicitRk4,
         };
+        if solver == SolverChoice::ExplicitRk4 && (hyd_full || syn_full) {
+            return Err(
+                "solver = 1 (explicit RK4) cannot carry the physical hydraulics: \
+                        set hyd_level = 0 and syn_level = 0, or use solver = 0"
+                    .into(),
+            );
+        }
+        line.regulator.k_leak_line = re(r::hyd_K_lL);
+        let hyd = HydraulicsParams {
+            circuit: CircuitParams {
+                beta: re(r::hyd_beta_eff),
+                c_d: line.regulator.c_d,
+                dp_tr: re(r::hyd_dp_tr),
+                k_ffc: line.regulator.k_ffc,
+                ..CircuitParams::default()
+            },
+            line_dyn: LineDynamicsParams {
+                m_r: re(r::hyd_m_r),
+                b_r: re(r::hyd_b_r),
+                v_l: re(r::hyd_V_L),
+            },
+            n217_physical: enum_value("n217_model", int(i::n217_model), 0..=1)? == 1,
+            n217: N217PhysicalParams {
+                m: re(r::hyd_m_N217),
+                b: re(r::hyd_b_N217),
+                k: re(r::hyd_k_N217),
+                f_s0: re(r::hyd_F_s0_N217),
+                a_fb: re(r::hyd_A_fb_N217),
+                k_f: re(r::hyd_K_F_N217),
+                i_0: line.pilot.i_0,
+                w: re(r::hyd_w_N217),
+                x_lap: re(r::hyd_x_lap_N217),
+                x_max: re(r::hyd_x_max_N217),
+                v_pil: re(r::hyd_V_pil),
+                a_bleed: re(r::hyd_A_bleed_N217),
+            },
+            valve: ClutchValveFullParams {
+                m_s: re(r::hyd_m_s),
+                b_s: re(r::hyd_b_s),
+                k_s: re(r::hyd_k_s),
+                f_s0: valves.f_s0,
+                a_fb: valves.a_fb,
+                w: re(r::hyd_w),
+                x_lap: re(r::hyd_x_lap),
+                x_max: re(r::hyd_x_s_max),
+                k_f: valves.k_f,
+                i_0: valves.i_0,
+                i_max: re(r::hyd_i_max),
+                tau_i: line.pilot.tau_i,
+                k_lc: re(r::hyd_K_lc),
+            },
+            syn: SynHydParams {
+                a_s: re(r::hyd_A_s),
+                a_e: re(r::hyd_A_e),
+                a_s92: re(r::hyd_A_s_N92),
+                a_e92: re(r::hyd_A_e_N92),
+                t_d: re(r::hyd_t_d),
+                tau_y: re(r::hyd_tau_y),
+                m_m: re(r::hyd_m_m),
+                b_m: re(r::hyd_b_m),
+                k_m: re(r::hyd_k_m),
+                f_m0: re(r::hyd_F_m0),
+                a_m: re(r::hyd_A_m),
+                x_m_max: re(r::hyd_x_m_max),
+                x_m1: re(r::hyd_x_m1),
+                x_m2: re(r::hyd_x_m2),
+                a_mux: re(r::hyd_A_mux),
+                v_92: re(r::hyd_V_92),
+                a_g: fork.a_g,
+                v_a0: re(r::act_V_A0),
+                v_b0: re(r::act_V_B0),
+                k_lp: re(r::act_K_lp),
+            },
+        };
+        hyd.validate().map_err(|e| e.to_string())?;
+        let routing = ValveRouting::default();
+        let hyd_routing: Routing = routing.table.map(|row| {
+            row.map(|t| {
+                (
+                    t.fork.index(),
+                    if t.side == super::gears::Side::Plus {
+                        1
+                    } else {
+                        -1
+                    },
+                )
+            })
+        });
 
         Ok(Self {
             engine,
@@ -397,9 +512,13 @@ impl PlantParams {
             valves,
             sync,
             fork,
-            routing: ValveRouting::default(),
+            routing,
             syn_cmd_mode,
             line,
+            hyd_full,
+            syn_full,
+            hyd,
+            hyd_routing,
             fluid,
             sump: SumpParams {
                 c_oil: re(r::oil_C_oil),

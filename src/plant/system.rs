@@ -33,6 +33,9 @@ use super::engine::{self, EngineInputs, EngineOutputs, EngineState};
 use super::fluid;
 use super::fork::{self, EngagedGears, ForkMode, ForkState, ForkSyncInputs, ValveCommands};
 use super::gears::{Fork, Gear};
+use super::hydraulics::{
+    self, ClutchValveInputs, ClutchValveState, LineInputs, LineState, SynHydInputs, SynHydState,
+};
 use super::karnopp::{self, Mode};
 use super::line_pressure::{self, LinePressureInputs, PilotState};
 use super::params::PlantParams;
@@ -86,7 +89,35 @@ pub mod sx {
     pub const X_F: [usize; 4] = [42, 43, 44, 45];
     pub const V_F: [usize; 4] = [46, 47, 48, 49];
     pub const F_F: [usize; 4] = [50, 51, 52, 53];
-    pub const N: usize = 54;
+    // ---- physical hydraulics (hyd_level = 1; frozen at hyd_level = 0) ----
+    /// Line pressure, regulator spool position and velocity.
+    pub const P_L: usize = 54;
+    pub const X_R: usize = 55;
+    pub const V_R: usize = 56;
+    /// Physical N217 spool position and velocity (n217_model = 1).
+    pub const X_217: usize = 57;
+    pub const V_217: usize = 58;
+    /// Per clutch valve N215/N216: solenoid current, spool position and velocity (the
+    /// chamber pressure is `PC`).
+    pub const I_V: [usize; 2] = [59, 60];
+    pub const X_S: [usize; 2] = [61, 62];
+    pub const V_S: [usize; 2] = [63, 64];
+    // ---- physical gear actuation (syn_level = 1; frozen at syn_level = 0) ----
+    /// N92 pilot pressure, multiplexer spool position and velocity.
+    pub const P_92: usize = 65;
+    pub const X_M: usize = 66;
+    pub const V_M: usize = 67;
+    /// Openings of N88, N89, N90, N91, N92.
+    pub const Y: [usize; 5] = [68, 69, 70, 71, 72];
+    /// Actuator chamber pressures per fork.
+    pub const P_A: [usize; 4] = [73, 74, 75, 76];
+    pub const P_B: [usize; 4] = [77, 78, 79, 80];
+    /// Volumes pumped, dumped, drawn by consumers, leaked (quadratures, hyd_level = 1).
+    pub const V_PUMP: usize = 81;
+    pub const V_DUMP: usize = 82;
+    pub const V_CONS: usize = 83;
+    pub const V_LEAK: usize = 84;
+    pub const N: usize = 85;
 }
 
 /// Absolute tolerances per state class (plant-model §8).
@@ -125,6 +156,30 @@ pub fn absolute_tolerances() -> Vec<f64> {
     }
     atol[sx::Q_COOL] = 1e-8;
     atol[sx::E_SYNC] = 1e-2;
+    for k in [sx::P_L, sx::P_92] {
+        atol[k] = 10.0;
+    }
+    for k in [sx::X_R, sx::X_217, sx::X_M] {
+        atol[k] = 1e-9;
+    }
+    for k in [sx::V_R, sx::V_217, sx::V_M] {
+        atol[k] = 1e-5;
+    }
+    for c in 0..2 {
+        atol[sx::I_V[c]] = 1e-5;
+        atol[sx::X_S[c]] = 1e-9;
+        atol[sx::V_S[c]] = 1e-5;
+    }
+    for k in sx::Y {
+        atol[k] = 1e-5;
+    }
+    for f in 0..4 {
+        atol[sx::P_A[f]] = 10.0;
+        atol[sx::P_B[f]] = 10.0;
+    }
+    for k in [sx::V_PUMP, sx::V_DUMP, sx::V_CONS, sx::V_LEAK] {
+        atol[k] = 1e-9;
+    }
     atol
 }
 
@@ -163,6 +218,8 @@ pub struct PlantInputs {
     /// Gear-actuator valves N88–N92 and the direct fork force commands.
     pub valves: ValveCommands,
     pub fork_force_cmd: [f64; 4],
+    /// Test harness: extra consumer flow on the line node (hyd_level = 1) [m³/s].
+    pub q_test: f64,
 }
 
 /// Latched state of one clutch's Karnopp element.
@@ -185,6 +242,9 @@ pub struct Modes {
     pub actuator: [ReducedPhase; 2],
     /// Synchronizer phase machine and end-stop state of each fork (Fork::index order).
     pub forks: [ForkMode; 4],
+    /// The on/off valve commands N88, N89, N90, N91, N92 after their dead time
+    /// (syn_level = 1; latched by `do_step` at the delayed switching times).
+    pub onoff: [bool; 5],
 }
 
 impl Modes {
@@ -199,6 +259,7 @@ impl Modes {
         }; 2],
         actuator: [ReducedPhase::Fill; 2],
         forks: [ForkMode::NEUTRAL; 4],
+        onoff: [false; 5],
     };
 
     /// The dogs locked by the forks (a gear per fork; two on one shaft is a tie-up).
@@ -222,6 +283,15 @@ pub struct Eval {
     pub q_dump: f64,
     pub q_cool: f64,
     pub p_c: [f64; 2],
+    pub q_leak: f64,
+    pub q_consumers: f64,
+    pub x_reg: f64,
+    /// Multiplexer routing weight and the actuator force on each fork.
+    pub xi: f64,
+    pub x_mux: f64,
+    pub act_force: [f64; 4],
+    /// Clutch valve solenoid currents (the clamped commands with hyd_level = 0).
+    pub i_valve: [f64; 2],
     pub clutch: [ClutchOutputs; 2],
     pub t_clutch: [f64; 2],
     pub clutch_power: [f64; 2],
@@ -343,6 +413,8 @@ impl PlantSystem<'_> {
         let p = self.p;
         let u = self.u;
         let mut e = Eval::default();
+        // states of a fidelity level not in use stay frozen
+        dx[..sx::N].fill(0.0);
 
         // ---- engine (§3) ----
         let w_e = if p.prescribe_speeds {
@@ -382,39 +454,59 @@ impl PlantSystem<'_> {
         dx[sx::FUEL_FILM] = ed.d_m_fuel_film;
         dx[sx::T_IG_LAG] = ed.d_t_ig_lag;
 
-        // ---- pump, line pressure, N217 pilot, N218 cooling (§6.1, reduced) ----
-        // The reduced model neglects the clutch fill flows in the line balance.
+        // ---- pump, line pressure, N217 pilot, N218 cooling (§6.1) ----
+        // Reduced (hyd_level = 0): quasi-static regulator, the clutch fill flows neglected in
+        // the line balance. Physical (hyd_level = 1): the line node and the regulator spool
+        // are states; their rates follow below, once the consumer flows are known.
         let t_oil = x[sx::T_OIL];
         let rho = fluid::density(&p.fluid, t_oil);
-        let line = line_pressure::solve_line_pressure(
-            &p.line,
-            &LinePressureInputs {
-                w_e,
-                p_pil: x[sx::P_PIL],
-                consumer_flow: 0.0,
-                rho,
-            },
-        );
-        let pd = line_pressure::pilot_derivatives(
-            &p.line.pilot,
-            &PilotState {
-                current: x[sx::I_N217],
-                p_pil: x[sx::P_PIL],
-                dp_pil: x[sx::DP_PIL],
-            },
-            u.i_n217,
-            line.p_line,
-        );
-        dx[sx::I_N217] = pd.d_current;
-        dx[sx::P_PIL] = pd.d_p_pil;
-        dx[sx::DP_PIL] = pd.dd_p_pil;
-        let t_pump = line.pump_torque;
+        let (p_line, q_pump, q_dump, t_pump, x_reg) = if p.hyd_full {
+            let p_l = x[sx::P_L];
+            (
+                p_l,
+                line_pressure::pump_flow(&p.line.pump, w_e, p_l),
+                line_pressure::dump_flow(&p.line.regulator, x[sx::X_R], p_l, rho),
+                line_pressure::pump_torque(&p.line.pump, w_e, p_l),
+                x[sx::X_R],
+            )
+        } else {
+            let line = line_pressure::solve_line_pressure(
+                &p.line,
+                &LinePressureInputs {
+                    w_e,
+                    p_pil: x[sx::P_PIL],
+                    consumer_flow: 0.0,
+                    rho,
+                },
+            );
+            let pd = line_pressure::pilot_derivatives(
+                &p.line.pilot,
+                &PilotState {
+                    current: x[sx::I_N217],
+                    p_pil: x[sx::P_PIL],
+                    dp_pil: x[sx::DP_PIL],
+                },
+                u.i_n217,
+                line.p_line,
+            );
+            dx[sx::I_N217] = pd.d_current;
+            dx[sx::P_PIL] = pd.d_p_pil;
+            dx[sx::DP_PIL] = pd.dd_p_pil;
+            (
+                line.p_line,
+                line.q_pump,
+                line.q_dump,
+                line.pump_torque,
+                line.x_r,
+            )
+        };
         let q_cool = x[sx::Q_COOL].max(0.0);
         let q_cool_cmd =
             p.valves.q_cool_max * plant_support::clamp((u.i_n218 - 0.1) / 0.8, 0.0, 1.0);
-        dx[sx::Q_COOL] = (q_cool_cmd.min(line.q_dump.max(0.0)) - x[sx::Q_COOL]) / p.valves.tau_cool;
+        dx[sx::Q_COOL] = (q_cool_cmd.min(q_dump.max(0.0)) - x[sx::Q_COOL]) / p.valves.tau_cool;
+        let mut q_consumers = u.q_test;
 
-        // ---- clutch actuation and clutches (§6.2 reduced, §4.6) ----
+        // ---- clutch actuation and clutches (§6.2, §4.6) ----
         let w_s = [
             if p.prescribe_speeds {
                 u.tst_w_s[0]
@@ -435,7 +527,7 @@ impl PlantSystem<'_> {
             let p_cmd = super::clutch_command(p, u, c);
             let act_in = ReducedInputs {
                 p_cmd,
-                p_l: line.p_line,
+                p_l: p_line,
                 t_oil,
             };
             let act_state = ReducedState {
@@ -457,8 +549,9 @@ impl PlantSystem<'_> {
                 t_s: x[sx::TS[c]],
                 t_pk: x[sx::TPK[c]],
             };
+            let p_c = if p.hyd_full { x[sx::PC[c]] } else { ao.p_c };
             let cin = ClutchInputs {
-                p_c: ao.p_c,
+                p_c,
                 w_e,
                 w_s: w_s[c],
                 t_oil,
@@ -468,11 +561,48 @@ impl PlantSystem<'_> {
             };
             let (cd, co) =
                 clutch::evaluate_level(self.level(), cp, self.tables, &p.fluid, &cs, &cin);
-            dx[sx::XP[c]] = ad.d_x_p.unwrap_or(cd.d_x_p);
-            dx[sx::PC[c]] = ad.d_p_c;
-            dx[sx::VC[c]] = ad.d_v_c;
-            e.p_c[c] = ao.p_c;
-            e.actuator_switching[c] = ao.switching;
+            if p.hyd_full {
+                let open = u.safety_open[c];
+                let r = hydraulics::clutch_valve_rates(
+                    &p.hyd.circuit,
+                    &p.hyd.valve,
+                    &ClutchValveState {
+                        i: x[sx::I_V[c]],
+                        x_s: x[sx::X_S[c]],
+                        v_s: x[sx::V_S[c]],
+                        p_c,
+                    },
+                    &ClutchValveInputs {
+                        i_cmd: u.i_clutch[c],
+                        p_supply: if open { p_line } else { 0.0 },
+                        rho,
+                        a_p: cp.a_p,
+                        x_p: x[sx::XP[c]],
+                        dx_p: cd.d_x_p,
+                        v_c0: cp.v_c0,
+                    },
+                );
+                dx[sx::XP[c]] = cd.d_x_p;
+                dx[sx::I_V[c]] = r.d.i;
+                dx[sx::X_S[c]] = r.d.x_s;
+                dx[sx::V_S[c]] = r.d.v_s;
+                dx[sx::PC[c]] = r.d.p_c;
+                if open {
+                    q_consumers += r.q_in;
+                }
+                e.actuator_switching[c] = 1.0;
+            } else {
+                dx[sx::XP[c]] = ad.d_x_p.unwrap_or(cd.d_x_p);
+                dx[sx::PC[c]] = ad.d_p_c;
+                dx[sx::VC[c]] = ad.d_v_c;
+                e.actuator_switching[c] = ao.switching;
+            }
+            e.p_c[c] = p_c;
+            e.i_valve[c] = if p.hyd_full {
+                x[sx::I_V[c]]
+            } else {
+                plant_support::clamp(u.i_clutch[c], 0.0, p.hyd.valve.i_max)
+            };
             cap[c] = co.t_c_max;
             let in_band = co.slip.abs() < cp.dv_c;
             t_kinetic[c] = if in_band && modes.clutch[c].break_sign != 0 {
@@ -581,9 +711,16 @@ impl PlantSystem<'_> {
             &p.routing,
             p.syn_cmd_mode,
             &u.valves,
-            line.p_line,
+            p_line,
             u.fork_force_cmd,
         );
+        let f_act: [f64; 4] = std::array::from_fn(|k| {
+            if p.syn_full {
+                p.hyd.syn.a_g * (x[sx::P_A[k]] - x[sx::P_B[k]])
+            } else {
+                x[sx::F_F[k]]
+            }
+        });
         let mut fork_in = [ForkSyncInputs::default(); 4];
         let mut syn_t = [0.0; 7];
         let mut p_cone = 0.0;
@@ -594,7 +731,7 @@ impl PlantSystem<'_> {
             fork_in[k] = ForkSyncInputs {
                 x: x[sx::X_F[k]],
                 v: x[sx::V_F[k]],
-                f_act: x[sx::F_F[k]],
+                f_act: f_act[k],
                 dw: [dw_of(fg.plus), dw_of(fg.minus)],
                 t_dog: 0.0,
             };
@@ -652,11 +789,7 @@ impl PlantSystem<'_> {
                 fork_in[k].t_dog = syn_t[g.index()];
             }
             let rc = fork::fork_reaction(&p.sync, &p.fork, &fg, &modes.forks[k], &fork_in[k]);
-            let shaft_of_fork = match fk {
-                Fork::SF13 | Fork::SF5N => 0,
-                Fork::SF24 | Fork::SF6R => 1,
-            };
-            let f_cmd = if u.safety_open[shaft_of_fork] {
+            let f_cmd = if u.safety_open[fk.input_shaft_index()] {
                 f_cmd_raw[k]
             } else {
                 0.0
@@ -664,15 +797,99 @@ impl PlantSystem<'_> {
             let st = ForkState {
                 x: x[sx::X_F[k]],
                 v: x[sx::V_F[k]],
-                f_lag: x[sx::F_F[k]],
+                f_lag: f_act[k],
             };
             let d = fork::fork_derivatives(&p.fork, &st, f_cmd, &rc);
             dx[sx::X_F[k]] = d.dx;
             dx[sx::V_F[k]] = d.dv;
-            dx[sx::F_F[k]] = d.df_lag;
+            dx[sx::F_F[k]] = if p.syn_full { 0.0 } else { d.df_lag };
             e.fork_switching[k] =
                 fork::fork_switching(&p.sync, &p.fork, &fg, &modes.forks[k], &fork_in[k]);
         }
+        // ---- gear actuation: N92, multiplexer, N88–N91, actuator chambers (§6.3) ----
+        e.xi = if u.valves.n92 { 1.0 } else { 0.0 };
+        e.x_mux = e.xi * p.hyd.syn.x_m_max;
+        if p.syn_full {
+            let st = SynHydState {
+                p_92: x[sx::P_92],
+                x_m: x[sx::X_M],
+                v_m: x[sx::V_M],
+                y: sx::Y.map(|k| x[k]),
+                p_a: sx::P_A.map(|k| x[k]),
+                p_b: sx::P_B.map(|k| x[k]),
+            };
+            let supply_open = Fork::ALL.map(|fk| u.safety_open[fk.input_shaft_index()]);
+            let (d, o) = hydraulics::syn_rates(
+                &p.hyd.circuit,
+                &p.hyd.syn,
+                &p.hyd_routing,
+                &st,
+                &SynHydInputs {
+                    p_l: p_line,
+                    rho,
+                    u: modes.onoff,
+                    supply_open,
+                    x_f: sx::X_F.map(|k| x[k]),
+                    v_f: sx::V_F.map(|k| x[k]),
+                    x_stop: p.fork.x_stop,
+                },
+            );
+            dx[sx::P_92] = d.p_92;
+            dx[sx::X_M] = d.x_m;
+            dx[sx::V_M] = d.v_m;
+            for k in 0..5 {
+                dx[sx::Y[k]] = d.y[k];
+            }
+            for f in 0..4 {
+                dx[sx::P_A[f]] = d.p_a[f];
+                dx[sx::P_B[f]] = d.p_b[f];
+            }
+            q_consumers += o.q_act + o.q_92;
+            e.xi = o.xi;
+            e.x_mux = x[sx::X_M];
+        }
+        e.act_force = f_act;
+        // ---- line node, regulator spool and N217 (§6.1, hyd_level = 1) ----
+        let mut q_leak = p.line.regulator.k_leak_line * p_line;
+        if p.hyd_full {
+            let (d, o) = hydraulics::line_rates(
+                &p.hyd,
+                &p.line,
+                &LineState {
+                    p_l: p_line,
+                    x_r: x[sx::X_R],
+                    v_r: x[sx::V_R],
+                    i_217: x[sx::I_N217],
+                    p_pil: x[sx::P_PIL],
+                    dp_pil: x[sx::DP_PIL],
+                    x_217: x[sx::X_217],
+                    v_217: x[sx::V_217],
+                },
+                &LineInputs {
+                    w_e,
+                    rho,
+                    i_217_cmd: u.i_n217,
+                    q_consumers,
+                },
+            );
+            dx[sx::P_L] = d.p_l;
+            dx[sx::X_R] = d.x_r;
+            dx[sx::V_R] = d.v_r;
+            dx[sx::I_N217] = d.i_217;
+            dx[sx::P_PIL] = d.p_pil;
+            dx[sx::DP_PIL] = d.dp_pil;
+            dx[sx::X_217] = d.x_217;
+            dx[sx::V_217] = d.v_217;
+            q_consumers += o.q_pilot;
+            q_leak = o.q_leak;
+            dx[sx::V_PUMP] = o.q_pump;
+            dx[sx::V_DUMP] = o.q_dump;
+            dx[sx::V_CONS] = q_consumers;
+            dx[sx::V_LEAK] = o.q_leak;
+        }
+        e.q_leak = q_leak;
+        e.q_consumers = q_consumers;
+        e.x_reg = x_reg;
         e.fork_inputs = fork_in;
         e.syn_dw = syn_dw;
         e.syn_t = syn_t;
@@ -815,9 +1032,9 @@ impl PlantSystem<'_> {
         e.dw_s = dw_s;
         e.t_e = t_e;
         e.t_pump = t_pump;
-        e.p_line = line.p_line;
-        e.q_pump = line.q_pump;
-        e.q_dump = line.q_dump;
+        e.p_line = p_line;
+        e.q_pump = q_pump;
+        e.q_dump = q_dump;
         e.q_cool = q_cool;
         e.clutch = clutch_out;
         e.t_clutch = t_clutch;
@@ -880,9 +1097,12 @@ impl PlantSystem<'_> {
             }
             self.project_onto_locks(x);
         }
-        // actuator phases
+        // actuator phases (reduced clutch actuation only)
         let (e0, _) = self.evaluate_with(x, &mut scratch, self.modes);
         for c in 0..2 {
+            if p.hyd_full {
+                break;
+            }
             let cp = &p.clutches[c];
             let p_cmd = super::clutch_command(p, self.u, c);
             let ain = ReducedInputs {

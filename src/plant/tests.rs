@@ -5,12 +5,17 @@ use super::*;
 use crate::fmi2::instance::fresh_store;
 use crate::models::plant_vars::VARIABLES;
 
+/// A variable store with the defaults and these values. The mechanics tests below were
+/// written for the reduced actuation: `hyd_level` and `syn_level` are 0 unless `ints` sets
+/// them.
 pub(crate) fn store_with(
     ints: &[(usize, i32)],
     reals: &[(usize, f64)],
     bools: &[(usize, bool)],
 ) -> VarStore {
     let mut v = fresh_store(&VARIABLES);
+    v.int[i::hyd_level] = 0;
+    v.int[i::syn_level] = 0;
     for (k, x) in ints {
         v.int[*k] = *x;
     }
