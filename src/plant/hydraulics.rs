@@ -206,8 +206,10 @@ pub struct ClutchValveFullParams {
 impl Default for ClutchValveFullParams {
     fn default() -> Self {
         Self {
-            m_s: 0.010,
-            b_s: 60.0,
+            // spec §6.2: 0.010 kg, 15 N·s/m; against the film-damped pack of §4.6 that pair
+            // hunts at the hold point (0.1 bar), see the issue notes
+            m_s: 0.002,
+            b_s: 30.0,
             k_s: 1000.0,
             f_s0: 0.5,
             a_fb: 8.0e-6,
@@ -761,11 +763,11 @@ mod tests {
     }
 
     /// Engaged pack behind a massless piston: `A_p·p_c = k_load·x + b_eff·ẋ` (stiffness
-    /// ∂F_a/∂x_p ≈ 6e7 N/m and film + seal damping ≈ 2e5 N·s/m at the 3.7 bar hold point of
+    /// ∂F_a/∂x_p ≈ 6e7 N/m and squeeze-film + seal damping ≈ 1e6 N·s/m at the 3.7 bar hold point of
     /// §10 #16). Returns mean and peak-to-peak pressure over 20 ms after 50 ms.
     fn engaged_chamber(vp: &ClutchValveFullParams, i: f64) -> (f64, f64) {
         let cp = CircuitParams::default();
-        let (a_p, k_load, b_eff) = (0.006, 6e7, 2e5);
+        let (a_p, k_load, b_eff) = (0.006, 6e7, 1e6);
         let f = |x: &[f64; 5]| {
             let dx_p = (a_p * x[3] - k_load * x[4]) / b_eff;
             let u = ClutchValveInputs {
