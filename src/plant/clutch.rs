@@ -487,7 +487,7 @@ impl ClutchParams {
     /// Greenwood–Williamson constant K_GW = 4/3·E'·η_s·√β_s·σ^{3/2} [Pa].
     #[must_use]
     pub fn k_gw(&self) -> f64 {
-        4.0 / 3.0 * self.e_prime * self.eta_s * self.beta_s.sqrt() * self.sigma.powf(1.5)
+        4.0 / 3.0 * self.e_prime * self.eta_s * self.beta_s.sqrt() * self.sigma * self.sigma.sqrt()
     }
 
     /// Contact-force scale A_n·K_GW [N] (F_a = this × F_{3/2}(H)).
@@ -823,7 +823,15 @@ pub fn viscous_torque(p: &ClutchParams, h: f64, slip: f64, mu_f: f64) -> f64 {
 #[must_use]
 pub fn friction_coefficient(s: &StribeckParams, w: f64, t: f64) -> f64 {
     let w = w.abs();
-    let x = (w / s.w_st.max(f64::MIN_POSITIVE)).powf(s.delta_st);
+    let r = w / s.w_st.max(f64::MIN_POSITIVE);
+    // the common exponents without a pow() call (pow(r, 1) = r exactly)
+    let x = if s.delta_st == 1.0 {
+        r
+    } else if s.delta_st == 2.0 {
+        r * r
+    } else {
+        r.powf(s.delta_st)
+    };
     let base = s.mu_k + (s.mu_s - s.mu_k) * (-x).exp() + s.c_v * w;
     let mu = base * (1.0 + s.k_t * (t - s.t_ref));
     mu.max(MU_A_FLOOR)

@@ -95,10 +95,18 @@ pub fn flow_force(
     k_ffc * flow_force_coefficient(c_d, c_v, jet_angle, w) * x_open.max(0.0) * dp
 }
 
+/// cos θ_j of the default jet angle (69°), precomputed (checked in the tests).
+pub const COS_JET_ANGLE: f64 = 0.358_367_949_545_300_4;
+
 /// The geometric factor `2·C_d·C_v·cos θ_j·w` [m] of (H4) (multiply by `k_ffc·x_open·Δp`).
 #[must_use]
 pub fn flow_force_coefficient(c_d: f64, c_v: f64, jet_angle: f64, w: f64) -> f64 {
-    2.0 * c_d * c_v * jet_angle.cos() * w
+    let cos = if jet_angle == JET_ANGLE {
+        COS_JET_ANGLE
+    } else {
+        jet_angle.cos()
+    };
+    2.0 * c_d * c_v * cos * w
 }
 
 /// Clamp of a hydraulic pressure at the cavitation floor `p_min` (spec §1).
@@ -156,6 +164,11 @@ pub fn solenoid_current_rate_voltage(inductance: f64, resistance: f64, u: f64, i
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn precomputed_jet_cosine() {
+        assert_eq!(COS_JET_ANGLE, JET_ANGLE.cos());
+    }
 
     const RHO: f64 = 850.0;
 

@@ -337,6 +337,28 @@ pub struct PlantSystem<'a> {
     pub modes: Modes,
 }
 
+/// Whether state `j` is in use at the fidelity levels of `p` (the others stay frozen).
+pub fn frozen_free(p: &PlantParams, j: usize) -> bool {
+    let full_line = (sx::P_L..=sx::V_S[1]).contains(&j);
+    let full_syn = (sx::P_92..=sx::P_B[3]).contains(&j);
+    if full_line {
+        return p.hyd_full && (p.hyd.n217_physical || !(sx::X_217..=sx::V_217).contains(&j));
+    }
+    if full_syn {
+        return p.syn_full;
+    }
+    if sx::VC.contains(&j) {
+        return !p.hyd_full;
+    }
+    if j == sx::DP_PIL {
+        return !(p.hyd_full && p.hyd.n217_physical);
+    }
+    if sx::F_F.contains(&j) {
+        return !p.syn_full;
+    }
+    true
+}
+
 /// Number of switching functions.
 pub const N_EVENTS: usize = 18 + 4 * fork::N_FORK_SWITCHING;
 
@@ -1351,10 +1373,16 @@ impl OdeSystem for PlantSystem<'_> {
         true
     }
 
+    /// Quadratures (distance, energies, oil volumes) feed back nowhere; neither do the
+    /// states of a fidelity level not in use, which stay frozen: the solver skips their
+    /// Jacobian columns.
     fn is_quadrature(&self, j: usize) -> bool {
+        let p = self.p;
         j == sx::X_V
             || (sx::E_FUEL..=sx::E_GRADE).contains(&j)
             || sx::E_CLUTCH.contains(&j)
             || j == sx::E_SYNC
+            || (sx::V_PUMP..=sx::V_LEAK).contains(&j)
+            || !frozen_free(p, j)
     }
 }

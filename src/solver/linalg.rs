@@ -18,8 +18,11 @@ pub(crate) struct Singular;
 #[derive(Clone, Debug)]
 pub(crate) struct DenseLu {
     /// On input the matrix, after `factor` its L (unit, strictly lower) and U factors.
+    /// Column-major; only the leading `dim × dim` block (stored contiguously with leading
+    /// dimension `dim`, see [`DenseLu::set_dim`]) is used.
     pub a: DMatrix<f64>,
     piv: Vec<usize>,
+    dim: usize,
 }
 
 impl DenseLu {
@@ -27,17 +30,31 @@ impl DenseLu {
         DenseLu {
             a: DMatrix::zeros(n, n),
             piv: vec![0; n],
+            dim: n,
         }
     }
 
-    pub(crate) fn dim(&self) -> usize {
+    /// Largest dimension the storage holds.
+    pub(crate) fn capacity(&self) -> usize {
         self.piv.len()
     }
 
-    /// Factor `self.a` in place.
+    /// Work on an `m × m` matrix (`m ≤ capacity`), stored column-major in the first `m²`
+    /// entries of `a`'s storage (leading dimension `m`). No allocation.
+    pub(crate) fn set_dim(&mut self, m: usize) {
+        self.dim = m.min(self.piv.len());
+    }
+
+    /// The storage of the `dim × dim` matrix, column-major with leading dimension `dim`.
+    pub(crate) fn block_mut(&mut self) -> &mut [f64] {
+        let m = self.dim;
+        &mut self.a.as_mut_slice()[..m * m]
+    }
+
+    /// Factor the matrix in place.
     pub(crate) fn factor(&mut self) -> Result<(), Singular> {
-        let n = self.piv.len();
-        let a = self.a.as_mut_slice(); // column-major: a[i + j*n]
+        let n = self.dim;
+        let a = &mut self.a.as_mut_slice()[..n * n]; // column-major: a[i + j*n]
         if a.iter().any(|v| !v.is_finite()) {
             return Err(Singular);
         }
@@ -77,10 +94,11 @@ impl DenseLu {
         Ok(())
     }
 
-    /// Solve `A x = b` in place using the factors (call `factor` first).
+    /// Solve `A x = b` in place using the factors (call `factor` first); `b` has `dim`
+    /// entries.
     pub(crate) fn solve(&self, b: &mut [f64]) {
-        let n = self.piv.len();
-        let a = self.a.as_slice();
+        let n = self.dim;
+        let a = &self.a.as_slice()[..n * n];
         for k in 0..n {
             let p = self.piv[k];
             if p != k {

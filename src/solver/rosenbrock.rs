@@ -39,6 +39,14 @@ pub(crate) struct RosWork {
     lu: DenseLu,
     /// `h` of the current factorisation (NaN: none).
     lu_h: f64,
+    /// Indices of the columns of W that are not identically zero, ascending, and their
+    /// count. The others (quadratures, states frozen at this fidelity) are eliminated
+    /// exactly: with `W_{·q} = 0` the system `(I/(hγ) − W) u = f` splits into the block of
+    /// the active states and `u_q = hγ (f_q + Σ_a W_qa u_a)`.
+    active: Vec<usize>,
+    n_active: usize,
+    /// Gather/scatter buffer of the active block.
+    fa: Vec<f64>,
     /// Stage increments U_1..U_s, `STAGES * n`.
     u: Vec<f64>,
     y: Vec<f64>,
@@ -61,6 +69,9 @@ impl RosWork {
             dfdt: vec![0.0; n],
             lu: DenseLu::new(n),
             lu_h: f64::NAN,
+            active: (0..n).collect(),
+            n_active: n,
+            fa: vec![0.0; n],
             u: vec![0.0; STAGES * n],
             y: vec![0.0; n],
             f: vec![0.0; n],
@@ -118,6 +129,7 @@ impl RosWork {
         }
         self.jac.as_mut_slice().copy_from_slice(&body[..n * n]);
         self.dfdt.copy_from_slice(&body[n * n..]);
+        self.find_active();
         self.jac_valid = valid;
         self.jac_age = age as u32;
         self.jac_fresh = fresh;
@@ -207,11 +219,25 @@ impl RosWork {
             self.jac_valid = false;
             return Err(SolverError::NonFinite { t });
         }
+        self.find_active();
         self.jac_valid = true;
         self.jac_fresh = true;
         self.jac_age = 0;
         self.lu_h = f64::NAN;
         Ok(())
+    }
+
+    /// The columns of W that are not identically zero.
+    fn find_active(&mut self) {
+        let n = self.n;
+        let mut m = 0;
+        for j in 0..n {
+            if self.jac.column(j).iter().any(|v| *v != 0.0) {
+                self.active[m] = j;
+                m += 1;
+            }
+        }
+        self.n_active = m;
     }
 
     /// Factor `I/(h gamma) - W` unless it is already factored for this `h`
@@ -225,22 +251,53 @@ impl RosWork {
             return Ok(());
         }
         self.lu_h = f64::NAN;
-        let n = self.n;
+        let m = self.n_active;
         let diag = 1.0 / (h * self.tab.gamma);
-        self.lu.a.copy_from(&self.jac);
+        self.lu.set_dim(m);
         {
-            let a = self.lu.a.as_mut_slice();
-            for v in a.iter_mut() {
-                *v = -*v;
-            }
-            for i in 0..n {
-                a[i + i * n] += diag;
+            let a = self.lu.block_mut();
+            for (jj, &j) in self.active[..m].iter().enumerate() {
+                let col = self.jac.column(j);
+                for (ii, &i) in self.active[..m].iter().enumerate() {
+                    a[ii + jj * m] = -col[i];
+                }
+                a[jj + jj * m] += diag;
             }
         }
         stats.lu_factorizations += 1;
         self.lu.factor()?;
         self.lu_h = h;
         Ok(())
+    }
+
+    /// Solves `(I/(hγ) − W) u = f` in place (the factorisation must be current for `h`).
+    fn solve_stage(&mut self, h: f64) {
+        let m = self.n_active;
+        if m == self.n {
+            self.lu.solve(&mut self.f);
+            return;
+        }
+        for (k, &j) in self.active[..m].iter().enumerate() {
+            self.fa[k] = self.f[j];
+        }
+        self.lu.solve(&mut self.fa[..m]);
+        let hg = h * self.tab.gamma;
+        // eliminated rows: u_q = hγ (f_q + Σ_a W_qa u_a) (W_qq' = 0 for eliminated q')
+        let mut next = 0;
+        for q in 0..self.n {
+            if next < m && self.active[next] == q {
+                next += 1;
+                continue;
+            }
+            let mut acc = self.f[q];
+            for (k, &j) in self.active[..m].iter().enumerate() {
+                acc += self.jac[(q, j)] * self.fa[k];
+            }
+            self.f[q] = hg * acc;
+        }
+        for (k, &j) in self.active[..m].iter().enumerate() {
+            self.f[j] = self.fa[k];
+        }
     }
 
     /// One step of size `h` from `(t, x0)` with `f0 = f(t, x0)`; writes the
@@ -258,12 +315,12 @@ impl RosWork {
         err: &mut [f64],
         stats: &mut Stats,
     ) -> Result<(), StepFail> {
-        debug_assert_eq!(self.lu.dim(), self.n);
+        debug_assert_eq!(self.lu.capacity(), self.n);
         self.ensure_lu(h, stats)?;
         let n = self.n;
         let inv_h = 1.0 / h;
         for i in 0..STAGES {
-            let (done, rest) = self.u.split_at_mut(i * n);
+            let done = &self.u[..i * n];
             if i == 0 {
                 self.f.copy_from_slice(f0);
             } else {
@@ -296,7 +353,8 @@ impl RosWork {
                     *fk += gh * dk;
                 }
             }
-            self.lu.solve(&mut self.f);
+            self.solve_stage(h);
+            let rest = &mut self.u[i * n..];
             rest[..n].copy_from_slice(&self.f);
         }
         out.copy_from_slice(x0);
