@@ -1,6 +1,9 @@
 """Benchmark: DctPlant's cost per simulated second at a 1 ms communication step,
 natively (cargo bench, Model trait) and through fmpy, beside the floor of the same fmpy
-loop with doStep replaced by a no-op FMI call (fmi2GetRealStatus). Prints ratios.
+loop with doStep replaced by a no-op FMI call (fmi2GetRealStatus). Prints ratios, the
+solver statistics (sol_steps, sol_rejected, sol_events) and the real-time factors of the
+full plant (hyd_level = syn_level = clutch_level = vehicle_level = 1) and of the reduced
+plant (all levels 0) against the hydraulics issue's targets (10x and 200x real time).
 
 Usage: .venv/bin/python tools/bench.py [--seconds S]   (after ./fmu-pack)
 """
@@ -27,30 +30,49 @@ ROOT = Path(__file__).resolve().parent.parent
 OUTPUTS = ("eng_speed", "eng_p_man", "veh_v", "hyd_p_line", "dct_T_halfshaft")
 
 
-def fmpy_loop(sim: Sim, seconds: float, step_call) -> float:
-    """Wall seconds per simulated second of: set one input, step, read five outputs."""
-    vr_in = sim.vars["eng_throttle_cmd"].valueReference
+FULL = {"hyd_level": 1, "syn_level": 1, "clutch_level": 1, "vehicle_level": 1}
+REDUCED = {"hyd_level": 0, "syn_level": 0, "clutch_level": 0, "vehicle_level": 0}
+LAUNCH = {"init_mode": 1, "init_gear": 1}
+TARGETS = {"full": 10.0, "reduced": 200.0}
+
+
+def launch_inputs(t: float) -> tuple[float, float]:
+    """Throttle [rad] and N215 current [A] of the launch in 1st: a 45 ms fill pulse, then
+    the valve's static characteristic ramped to 10 bar in 1.5 s, 11 degrees throttle."""
+    if t < 0.045:
+        return 0.2, 1.0
+    p_c = 1.0e6 * min(1.0, t / 1.5)
+    return 0.2, 0.1 + (p_c * 8e-6 + 0.5) / 10.0
+
+
+def fmpy_loop(sim: Sim, seconds: float, step_call, launch: bool) -> float:
+    """Wall seconds per simulated second of: set the inputs, step, read five outputs."""
+    vr_in = [sim.vars[n].valueReference for n in ("eng_throttle_cmd", "hyd_i_N215")]
     vr_out = [sim.vars[n].valueReference for n in OUTPUTS]
     n = int(round(seconds / sim.h))
     t0 = time.perf_counter()
     for k in range(n):
-        sim.fmu.setReal([vr_in], [0.026 if (k // 1000) % 2 == 0 else 0.12])
+        if launch:
+            sim.fmu.setReal(vr_in, list(launch_inputs(k * sim.h)))
+        else:
+            sim.fmu.setReal(vr_in[:1], [0.026 if (k // 1000) % 2 == 0 else 0.12])
         step_call(k)
         sim.fmu.getReal(vr_out)
     return (time.perf_counter() - t0) / seconds
 
 
-def fmpy_costs(seconds: float, start_values: dict) -> tuple[float, float]:
+def fmpy_costs(seconds: float, start_values: dict, launch: bool):
     with Sim(PLANT_FMU, start_values=start_values) as sim:
         h = sim.h
 
         def do_step(k):
             sim.fmu.doStep(currentCommunicationPoint=k * h, communicationStepSize=h)
 
-        plant = fmpy_loop(sim, seconds, do_step)
+        plant = fmpy_loop(sim, seconds, do_step, launch)
+        stats = {k: int(sim.get(k)) for k in ("sol_steps", "sol_rejected", "sol_events")}
     with Sim(PLANT_FMU, start_values=start_values) as sim:
-        floor = fmpy_loop(sim, seconds, lambda k: sim.fmu.getRealStatus(2))
-    return plant, floor
+        floor = fmpy_loop(sim, seconds, lambda k: sim.fmu.getRealStatus(2), launch)
+    return plant, floor, stats
 
 
 def native_costs() -> dict[str, float]:
@@ -71,22 +93,33 @@ def main() -> int:
     args = ap.parse_args()
     native = native_costs()
     print()
-    print("fmpy (FMU2Slave, 1 ms step, 1 set + doStep + 5 gets per step)")
-    print(f"{'case':<44} {'ms per sim s':>13} {'real-time x':>12} {'/ floor':>9}")
-    measured = {}
-    for name, sv in (("idle + throttle blips, implicit", {}),
-                     ("coast + blips, RK4 0.1 ms", {"init_mode": 1, "init_gear": 0,
-                                                     "init_speed": 27.78, "solver": 1})):
-        plant, floor = fmpy_costs(args.seconds, sv)
-        measured[name] = plant
-        print(f"{name:<44} {plant * 1e3:>13.3f} {1 / plant:>12.1f} {plant / floor:>9.2f}")
-        print(f"{'  floor: same loop, doStep -> no-op call':<44} {floor * 1e3:>13.3f} "
-              f"{1 / floor:>12.1f} {1.0:>9.2f}")
-    key = next((k for k in native if k.startswith("idle")), None)
-    if key:
-        plant = measured["idle + throttle blips, implicit"]
-        print(f"\nnative / fmpy for the idle case: {native[key] / plant:.2f} "
-              f"(fmpy adds {(plant - native[key]) * 1e3:.1f} ms per simulated second)")
+    print("fmpy (FMU2Slave, 1 ms step, set inputs + doStep + 5 gets per step)")
+    print(f"{'case':<46} {'ms/sim s':>9} {'RT x':>7} {'/floor':>7} {'steps':>7} "
+          f"{'rejected':>8} {'events':>6}")
+    cases = (("full: launch in 1st through currents", "full", {**FULL, **LAUNCH}, True),
+             ("full: idle + throttle blips", "full", FULL, False),
+             ("reduced: launch in 1st through currents", "reduced", {**REDUCED, **LAUNCH},
+              True),
+             ("reduced: idle + throttle blips", "reduced", REDUCED, False),
+             ("reduced: idle + blips, RK4 0.1 ms", "reduced", {**REDUCED, "solver": 1},
+              False))
+    worst = {}
+    floors = []
+    for name, level, sv, launch in cases:
+        plant, floor, st = fmpy_costs(args.seconds, sv, launch)
+        floors.append(floor)
+        worst[level] = max(worst.get(level, 0.0), plant)
+        print(f"{name:<46} {plant * 1e3:>9.2f} {1 / plant:>7.1f} {plant / floor:>7.2f} "
+              f"{st['sol_steps']:>7} {st['sol_rejected']:>8} {st['sol_events']:>6}")
+    floor = min(floors)
+    print(f"{'floor: same loop, doStep -> no-op FMI call':<46} {floor * 1e3:>9.2f} "
+          f"{1 / floor:>7.1f}")
+    print()
+    for level, target in TARGETS.items():
+        rt = 1.0 / worst[level]
+        verdict = "meets" if rt >= target else "misses"
+        print(f"{level} plant: {rt:.1f}x real time (slowest case) {verdict} the {target:.0f}x "
+              f"target; the fmpy loop alone allows at most {1 / floor:.0f}x")
     return 0
 
 

@@ -4,9 +4,11 @@ CSV logs and PNG plots under out/.
 Scenarios (no controller yet: scripted inputs, as a test rig would drive the plant):
   1. engine run-up: free engine in neutral, throttle blips from idle;
   2. neutral coast-down from 100 km/h, compared with the closed form of plant-model §10 #9;
-  3. launch in 1st and clutch-to-clutch 1->2 upshift from scripted pressure ramps
-     (tools/scenarios.py), with speeds, clutch torques split into viscous and contact
-     parts, slips, pressures and temperatures.
+  3. launch in 1st and clutch-to-clutch 1->2 upshift from scripted valve currents with fill
+     pulses (tools/scenarios.py, physical hydraulics), with speeds, clutch torques split into
+     viscous and contact parts, slips, pressures and temperatures;
+  4. the clutch valve and line-pressure regulator on a test bench (plant-model §10 #16,
+     #17): fill pulse, hold, pressure step; pilot-pressure step and a consumer pulse.
 """
 
 from __future__ import annotations
@@ -24,7 +26,7 @@ import numpy as np  # noqa: E402
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 from dctsim import DEG, KMH, Sim  # noqa: E402
-from scenarios import drive  # noqa: E402
+from scenarios import LAUNCH_UPSHIFT_CURRENTS, drive  # noqa: E402
 
 OUT = Path(__file__).resolve().parent.parent / "out"
 
@@ -112,7 +114,7 @@ def plot_coast(res: dict, path: Path) -> None:
 
 
 LAUNCH_NAMES = ("eng_speed", "dct_w_in1", "dct_w_in2", "dct_w_diff", "veh_v", "eng_throttle",
-                "hyd_p_c1", "hyd_p_c2", "clu1_T", "clu1_T_visc", "clu1_T_cont", "clu2_T",
+                "hyd_p_c1", "hyd_p_c2", "hyd_p_line", "hyd_i_N215", "hyd_i_N216", "clu1_T", "clu1_T_visc", "clu1_T_cont", "clu2_T",
                 "clu2_T_visc", "clu2_T_cont", "clu1_slip", "clu2_slip", "clu1_stuck",
                 "clu2_stuck", "clu1_T_surf", "clu1_T_pack", "clu2_T_surf", "clu2_T_pack",
                 "oil_T", "dct_T_halfshaft", "dct_gear_1", "dct_gear_2", "syn_phase_SF24",
@@ -120,7 +122,56 @@ LAUNCH_NAMES = ("eng_speed", "dct_w_in1", "dct_w_in2", "dct_w_diff", "veh_v", "e
 
 
 def launch_and_upshift() -> dict:
-    return drive(record=LAUNCH_NAMES, until=4.5)
+    return drive(LAUNCH_UPSHIFT_CURRENTS, record=LAUNCH_NAMES, until=4.5)
+
+
+def valve_bench() -> dict:
+    """N215 at a prescribed 1000 rpm, p_L = 15 bar: 1 A fill pulse for 40 ms, 0.45 A hold,
+    step to 0.75 A; then N217 from 0.35 A to 0.26 A and a 6 L/min consumer for 50 ms."""
+    names = ("hyd_i_N215", "hyd_i_act_N215", "hyd_x_N215", "hyd_p_c1", "clu1_x_p",
+             "hyd_p_line", "hyd_p_pilot", "hyd_x_reg", "hyd_Q_pump", "hyd_Q_dump")
+    w = 1000 * math.pi / 30
+    sv = {"profile": 1, "mech_prescribe_speeds": True, "tst_w_e": w, "tst_w_1": w,
+          "tst_w_2": w, "hyd_i_N217": 0.35}
+    schedule = [(0.0, {}), (0.1, {"hyd_i_N215": 1.0}), (0.14, {"hyd_i_N215": 0.45}),
+                (0.5, {"hyd_i_N215": 0.75}), (0.8, {"hyd_i_N217": 0.26}),
+                (1.1, {"tst_Q_line": 1e-4}), (1.15, {"tst_Q_line": 0.0})]
+
+    def control(sim):
+        for ts, values in schedule:
+            if abs(sim.t - ts) < 1e-9:
+                sim.set(**values)
+
+    with Sim(start_values=sv) as sim:
+        return sim.run(1.5, record=names, control=control)
+
+
+def plot_valves(res: dict, path: Path) -> None:
+    t = res["time"]
+    fig, ax = plt.subplots(4, 1, figsize=(9, 11), sharex=True)
+    ax[0].plot(t, res["hyd_i_N215"], label="N215 command")
+    ax[0].plot(t, res["hyd_i_act_N215"], label="N215 current")
+    ax[0].set_ylabel("current [A]")
+    ax[0].legend()
+    ax[1].plot(t, res["hyd_p_c1"] / 1e5, label="K1 pressure")
+    ax[1].plot(t, res["hyd_p_line"] / 1e5, label="line pressure")
+    ax[1].plot(t, res["hyd_p_pilot"] / 1e5, label="N217 pilot")
+    ax[1].set_ylabel("pressure [bar]")
+    ax[1].legend()
+    ax[2].plot(t, res["hyd_x_N215"] * 1e3, label="N215 spool")
+    ax[2].plot(t, res["hyd_x_reg"] * 1e3, label="regulator spool")
+    ax[2].plot(t, res["clu1_x_p"] * 1e3, label="K1 piston")
+    ax[2].set_ylabel("position [mm]")
+    ax[2].legend()
+    ax[3].plot(t, res["hyd_Q_pump"] * 6e4, label="pump")
+    ax[3].plot(t, res["hyd_Q_dump"] * 6e4, label="regulator dump")
+    ax[3].set_ylabel("flow [L/min]")
+    ax[3].legend()
+    ax[-1].set_xlabel("time [s]")
+    fig.suptitle("DctPlant hydraulics: N215 fill and step, N217 pilot step, consumer pulse")
+    fig.tight_layout()
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
 
 
 def plot_launch(res: dict, path: Path) -> None:
@@ -134,7 +185,8 @@ def plot_launch(res: dict, path: Path) -> None:
     ax[0].legend()
     ax[1].plot(t, res["hyd_p_c1"] / 1e5, label="K1")
     ax[1].plot(t, res["hyd_p_c2"] / 1e5, label="K2")
-    ax[1].set_ylabel("clutch pressure [bar]")
+    ax[1].plot(t, res["hyd_p_line"] / 1e5, ":", label="line")
+    ax[1].set_ylabel("pressure [bar]")
     ax[1].legend()
     for c, style in ((1, "-"), (2, "--")):
         ax[2].plot(t, res[f"clu{c}_T"], style, label=f"K{c} total")
@@ -153,7 +205,7 @@ def plot_launch(res: dict, path: Path) -> None:
     ax[4].set_ylabel("temperature [degC]")
     ax[4].legend(ncol=2, fontsize="small")
     ax[-1].set_xlabel("time [s]")
-    fig.suptitle("DctPlant: launch in 1st and 1-2 upshift from scripted pressure ramps")
+    fig.suptitle("DctPlant: launch in 1st and 1-2 upshift from scripted valve currents")
     fig.tight_layout()
     fig.savefig(path, dpi=110)
     plt.close(fig)
@@ -170,6 +222,9 @@ def main() -> int:
     launch = launch_and_upshift()
     write_csv(OUT / "launch_upshift.csv", launch)
     plot_launch(launch, OUT / "launch_upshift.png")
+    valves = valve_bench()
+    write_csv(OUT / "valve_bench.csv", valves)
+    plot_valves(valves, OUT / "valve_bench.png")
     v_ref = coast_closed_form(coast["time"], 100 * KMH)
     err = np.abs(coast["veh_v"] - v_ref).max() / (100 * KMH)
     print(f"engine run-up: peak {runup['eng_speed_rpm'].max():.0f} rpm, "
@@ -181,6 +236,9 @@ def main() -> int:
           f"{launch['time'][k]:.1f} s in gear {int(launch['dct_gear_2'][k])}, clutch energy "
           f"K1 {launch['E_clutch1'][k] / 1e3:.1f} kJ, K2 {launch['E_clutch2'][k] / 1e3:.1f} kJ, "
           f"peak half-shaft torque {launch['dct_T_halfshaft'].max():.0f} N.m")
+    p_hold = valves["hyd_p_c1"][(valves["time"] > 0.45) & (valves["time"] < 0.5)].mean()
+    print(f"valve bench: K1 holds {p_hold / 1e5:.2f} bar at 0.45 A, line "
+          f"{valves['hyd_p_line'][-1] / 1e5:.2f} bar at a 4 bar pilot")
     print(f"results written to {OUT}")
     return 0
 
