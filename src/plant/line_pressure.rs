@@ -426,22 +426,27 @@ pub fn solve_line_pressure(p: &LinePressureParams, u: &LinePressureInputs) -> Li
     let (p_line, converged, deficit) = if r_lo >= 0.0 {
         (p_lo, true, r_lo.max(0.0))
     } else {
-        // Upper bracket: the flow residual grows without bound in p_L (pump leakage, line
-        // leakage, dump flow); expand geometrically.
-        let mut p_hi = (p_lo + 1e5)
-            .max(2.0 * cracking_pressure(reg, u.p_pil))
-            .max(1e6);
-        let mut r_hi = residual(p_hi);
+        // Regulating, the root lies a little above the cracking pressure (spring droop and
+        // flow force): bracket it there first, expanding geometrically; the flow residual
+        // grows without bound in p_L (pump leakage, line leakage, dump flow).
+        let p_crack = cracking_pressure(reg, u.p_pil);
+        let (mut a, mut b) = (p_lo, p_crack.max(p_lo + 1e5));
+        if b > p_lo && residual(b) < 0.0 {
+            a = b;
+            b *= 1.02;
+        }
+        let mut r_hi = residual(b);
         let mut expansions = 0;
         while r_hi < 0.0 && expansions < 80 {
-            p_hi *= 2.0;
-            r_hi = residual(p_hi);
+            a = b;
+            b = if expansions < 4 { b * 1.1 } else { 2.0 * b };
+            r_hi = residual(b);
             expansions += 1;
         }
         if r_hi < 0.0 {
-            (p_hi, false, 0.0)
+            (b, false, 0.0)
         } else {
-            let root = solve_bracketed(residual, p_lo, p_hi, 1e-7 * (1.0 + p_hi.abs() * 1e-6), 200);
+            let root = solve_bracketed(residual, a, b, 1e-7 * (1.0 + b.abs() * 1e-6), 200);
             (root.x, root.converged, 0.0)
         }
     };

@@ -45,6 +45,8 @@ pub(crate) struct RosWork {
     /// the active states and `u_q = hγ (f_q + Σ_a W_qa u_a)`.
     active: Vec<usize>,
     n_active: usize,
+    /// The other columns (`n − n_active` of them), ascending.
+    eliminated: Vec<usize>,
     /// Gather/scatter buffer of the active block.
     fa: Vec<f64>,
     /// Stage increments U_1..U_s, `STAGES * n`.
@@ -71,6 +73,7 @@ impl RosWork {
             lu_h: f64::NAN,
             active: (0..n).collect(),
             n_active: n,
+            eliminated: vec![0; n],
             fa: vec![0.0; n],
             u: vec![0.0; STAGES * n],
             y: vec![0.0; n],
@@ -230,11 +233,14 @@ impl RosWork {
     /// The columns of W that are not identically zero.
     fn find_active(&mut self) {
         let n = self.n;
-        let mut m = 0;
+        let (mut m, mut e) = (0, 0);
         for j in 0..n {
             if self.jac.column(j).iter().any(|v| *v != 0.0) {
                 self.active[m] = j;
                 m += 1;
+            } else {
+                self.eliminated[e] = j;
+                e += 1;
             }
         }
         self.n_active = m;
@@ -273,7 +279,8 @@ impl RosWork {
     /// Solves `(I/(hγ) − W) u = f` in place (the factorisation must be current for `h`).
     fn solve_stage(&mut self, h: f64) {
         let m = self.n_active;
-        if m == self.n {
+        let n = self.n;
+        if m == n {
             self.lu.solve(&mut self.f);
             return;
         }
@@ -281,19 +288,23 @@ impl RosWork {
             self.fa[k] = self.f[j];
         }
         self.lu.solve(&mut self.fa[..m]);
-        let hg = h * self.tab.gamma;
-        // eliminated rows: u_q = hγ (f_q + Σ_a W_qa u_a) (W_qq' = 0 for eliminated q')
-        let mut next = 0;
-        for q in 0..self.n {
-            if next < m && self.active[next] == q {
-                next += 1;
+        // eliminated rows: u_q = hγ (f_q + Σ_a W_qa u_a) (W_qq' = 0 for eliminated q'),
+        // accumulated column by column over the contiguous columns of W
+        let elim = &self.eliminated[..n - m];
+        let w = self.jac.as_slice();
+        for (k, &j) in self.active[..m].iter().enumerate() {
+            let ua = self.fa[k];
+            if ua == 0.0 {
                 continue;
             }
-            let mut acc = self.f[q];
-            for (k, &j) in self.active[..m].iter().enumerate() {
-                acc += self.jac[(q, j)] * self.fa[k];
+            let col = &w[j * n..(j + 1) * n];
+            for &q in elim {
+                self.f[q] += col[q] * ua;
             }
-            self.f[q] = hg * acc;
+        }
+        let hg = h * self.tab.gamma;
+        for &q in elim {
+            self.f[q] *= hg;
         }
         for (k, &j) in self.active[..m].iter().enumerate() {
             self.f[j] = self.fa[k];
