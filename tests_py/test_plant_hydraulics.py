@@ -177,14 +177,14 @@ def regulator_run(b_r=None):
 def test_line_pressure_regulator_check17():
     """#17: pilot step 2 -> 4 bar at 2000 rpm: new steady p_L about 17.7 bar without
     sustained oscillation; a 6 L/min consumer for 50 ms dips p_L by about 3 bar and it
-    recovers. (With the widened dump edge the droop is smaller: 17.3 bar, 2.1 bar dip.)"""
+    recovers. (With the widened dump edge the spring droop is smaller: 17.3 bar.)"""
     step, dip, rec = regulator_run()
     assert step["hyd_p_pilot"][-1] == pytest.approx(4.0 * BAR, rel=1e-3)
     p_new = step["hyd_p_line"][-1]
     assert p_new == pytest.approx(17.7 * BAR, rel=0.04)
     assert peak_to_peak(step["hyd_p_line"][-200:]) < 0.01 * BAR
     drop = p_new - min(dip["hyd_p_line"].min(), rec["hyd_p_line"].min())
-    assert 1.5 * BAR <= drop <= 4.0 * BAR
+    assert 2.0 * BAR <= drop <= 4.0 * BAR
     assert rec["hyd_p_line"][-1] == pytest.approx(p_new, abs=0.05 * BAR)
 
 

@@ -111,12 +111,11 @@ def test_accumulated_time_master(plant):
 SPLITS = {"1x0.1": [0.1], "10x0.01": [0.01] * 10, "0.03+0.07": [0.03, 0.07],
           "100x0.001": [0.001] * 100}
 # agreement required between splittings of the same interval (STEP-06, "within the documented
-# tolerance": documentation/index.html gives about ten times solver_rtol = 1e-4 over a 0.1 s
-# transient); the internal integrator restarts at every communication point and shortens its
-# last sub-step to land on tc + h, so the error-controlled grids differ. The stiff line node
-# and regulator of the physical hydraulics (hyd_level = 1) show the largest differences
-# (6e-4 relative in p_L at 100 x 1 ms).
-SPLIT_RTOL, SPLIT_ATOL = 1e-3, 1e-9
+# tolerance": documentation/index.html states the solver's error control, solver_rtol = 1e-4);
+# the internal integrator restarts at every communication point and shortens its last
+# sub-step to land on tc + h, so only the error-controlled grids differ (the largest
+# difference, 2e-5, is in the lagged cooling flow hyd_Q_cool at 100 x 1 ms).
+SPLIT_RTOL, SPLIT_ATOL = 1e-4, 1e-9
 
 
 def _split_run(plant, parts, t_warm=0.05):

@@ -137,7 +137,9 @@ impl Default for LineDynamicsParams {
     fn default() -> Self {
         Self {
             m_r: 0.020,
-            b_r: 250.0,
+            // spec §6.1: 120 N·s/m; with the widened dump edge that violates (H8), and 250
+            // still leaves the 220 Hz loop mode at ζ ≈ 0.01 at idle with a consumer
+            b_r: 1000.0,
             v_l: 2.0e-4,
         }
     }
@@ -720,7 +722,7 @@ mod tests {
     #[test]
     fn regulator_default_satisfies_h8_with_the_wide_dump_edge() {
         // hyd_w_r = 35.5 mm (the 6 mm of the table saturates above ≈ 2400 rpm): the flow
-        // gain is six times larger, so b_r = 120 N·s/m is no longer enough; b_r = 250 is.
+        // gain is six times larger, so b_r = 120 N·s/m is no longer enough; the default is.
         let lp = line_pressure::LinePressureParams::default();
         let w_r = 0.0355;
         let dp = 17.7e5;
