@@ -19,14 +19,14 @@ detected the same way.
 
 **Phases.** With ``ctl_phase`` logged (§4.2 enum, taken mod 10), the torque phase is the time
 in phase 2 and the inertia phase the time in phase 3 between the command and ``t_lock``.
-Otherwise, from the plant signals: the *torque phase* is the time in ``[t_start, t_lock]``
-during which the off-going clutch is still locked and the on-coming one carries more than
-``T_THR`` = 10 N.m (above the open-clutch drag of plant-model check #6, ≤ 8.3 N.m); the
-*inertia phase* is the time from the first sample after ``t_start`` at which neither
-clutch is locked up to ``t_lock``. ``t_start`` = start of the torque-phase hand-over: the
-last time before ``t_lock`` at which the on-coming clutch torque rose through ``T_THR``
-while the off-going clutch was still locked (or the off-going lock end if the on-coming
-never passed ``T_THR`` before). The command time ``t_cmd`` is the last change of
+Otherwise, from the plant signals: ``t_start`` = start of the torque-phase hand-over, the
+last time before the off-going clutch unlocks at which the on-coming clutch torque rose
+through ``T_THR`` = 10 N.m (above the open-clutch drag of plant-model check #6, ≤ 8.3 N.m)
+while the off-going clutch was still locked — or the off-going unlock itself if the
+on-coming clutch carried less than ``T_THR`` then (no hand-over: the engine flares); the
+*inertia phase* starts at ``t_ip_start``, the first sample from ``t_start`` on at which
+neither clutch is locked, and ends at ``t_lock``; the *torque phase* is
+``[t_start, t_ip_start)``. The command time ``t_cmd`` is the last change of
 ``ctl_gear_tgt`` to b before ``t_lock``, else ``t_start`` (then ``t_shift`` excludes the fill
 and ``t_cmd_source`` says so).
 
@@ -321,8 +321,7 @@ def _measure(log, t, dt, ga, gb, j_off_end, i_lock, a_f, j_sig, faults, t_thr) -
             else math.nan
     else:
         phase_source = "signals"
-        tp = _window(t, t_start, t_lock) & off_locked & (np.abs(T_on) > t_thr)
-        t_tp = float(np.count_nonzero(tp) * dt)
+        t_tp = t_ip_start - t_start
         t_ip = t_lock - t_ip_start if len(after) else math.nan
         t_lat = math.nan
     r_a, r_b = RATIOS[ga], RATIOS[gb]
