@@ -1,0 +1,194 @@
+"""dist/DctDrive.ssp (fmi2-conformance CPL-01, tools/ssp.py): the SSD generated from the
+plant's model description and the controller's (a synthetic one from interface.md while
+dist/DctController.fmu is not packed), validated against the SSP 1.0 schema; the wiring
+errors; the libcosim SSP runner on a plant-only system against fmpy; and, once both FMUs
+exist, the closed loop through libcosim."""
+
+import sys
+import zipfile
+from pathlib import Path
+
+import numpy as np
+import pytest
+from fmpy.ssp.ssd import read_ssd
+from lxml import etree
+
+sys.path.insert(0, str(Path(__file__).resolve().parent.parent / "tools"))
+import ssp  # noqa: E402
+from dctsim import Sim  # noqa: E402
+from scenario_file import brake_torque, load_scenario  # noqa: E402
+
+NS = {"ssd": "http://ssp-standard.org/SSP1/SystemStructureDescription",
+      "ssc": "http://ssp-standard.org/SSP1/SystemStructureCommon"}
+
+# interface.md, as a controller model description would list them
+CTRL_OUT = [("eng_throttle_cmd", "Real", "rad"), ("eng_spark_adv", "Real", "deg"),
+            ("hyd_i_N215", "Real", "A"), ("hyd_i_N216", "Real", "A"),
+            ("hyd_i_N217", "Real", "A"), ("hyd_i_N218", "Real", "A"),
+            ("hyd_u_N88", "Boolean", ""), ("hyd_u_N89", "Boolean", ""),
+            ("hyd_u_N90", "Boolean", ""), ("hyd_u_N91", "Boolean", ""),
+            ("hyd_u_N92", "Boolean", "")]
+CTRL_IN = [("eng_speed", "Real", "rad/s"), ("dct_w_in1", "Real", "rad/s"),
+           ("dct_w_in2", "Real", "rad/s"), ("dct_w_diff", "Real", "rad/s"),
+           ("hyd_p_c1", "Real", "Pa"), ("hyd_p_c2", "Real", "Pa"), ("hyd_p_line", "Real", "Pa"),
+           ("act_x_SF13", "Real", "m"), ("act_x_SF24", "Real", "m"),
+           ("act_x_SF5N", "Real", "m"), ("act_x_SF6R", "Real", "m"), ("oil_T", "Real", "K"),
+           ("eng_p_man", "Real", "Pa")]
+DRV = [("drv_pedal", "Real", ""), ("drv_brake", "Real", ""), ("drv_selector", "Integer", ""),
+       ("drv_tip", "Integer", ""), ("drv_shift_force", "Integer", "")]
+DIAG = [("ctl_phase", "Integer", ""), ("ctl_p_cmd_K1", "Real", "Pa"),
+        ("est_mu_k_K1", "Real", "")]
+
+
+def synthetic_controller():
+    return ([ssp.Port(n, "output", t, u) for n, t, u in CTRL_OUT + DIAG]
+            + [ssp.Port(n, "input", t, u) for n, t, u in CTRL_IN + DRV])
+
+
+@pytest.fixture(scope="module")
+def plant_ports(plant_fmu_path):
+    return ssp.ports_from_fmu(plant_fmu_path)
+
+
+def write_ssd_zip(tmp_path, text):
+    p = tmp_path / "x.ssp"
+    with zipfile.ZipFile(p, "w") as z:
+        z.writestr("SystemStructure.ssd", text)
+    return p
+
+
+def test_ssd_from_the_plant_and_the_interface(plant_ports, tmp_path):
+    text = ssp.build_ssd(plant_ports, synthetic_controller(), stop_time=90.0)
+    path = write_ssd_zip(tmp_path, text)
+    read_ssd(str(path), validate=True)  # SSP 1.0 schema (fmpy's copy of the XSD)
+    root = etree.fromstring(text.encode())
+    conns = {(c.get("startElement"), c.get("startConnector"), c.get("endElement"),
+              c.get("endConnector")) for c in root.iterfind(".//ssd:Connection", NS)}
+    want = ({("ctrl", n, "plant", n) for n, _, _ in CTRL_OUT}
+            | {("plant", n, "ctrl", n) for n, _, _ in CTRL_IN})
+    assert conns == want  # 24 same-name pairs, no drv_*, no diagnostics
+    plant_md = {p.name: p for p in plant_ports}
+    comps = {c.get("name"): c for c in root.iterfind(".//ssd:Component", NS)}
+    assert comps["plant"].get("source") == "resources/DctPlant.fmu"
+    assert comps["ctrl"].get("source") == "resources/DctController.fmu"
+    for comp_name, comp in comps.items():
+        for con in comp.iterfind("ssd:Connectors/ssd:Connector", NS):
+            name, kind = con.get("name"), con.get("kind")
+            type_ = etree.QName(con[0]).localname
+            if comp_name == "plant":  # kind and type exactly as in the plant's XML
+                assert (kind, type_) == (plant_md[name].causality, plant_md[name].type)
+    sys_conns = root.findall("ssd:System/ssd:Connectors/ssd:Connector", NS)
+    assert {(c.get("name"), etree.QName(c[0]).localname) for c in sys_conns} == {
+        ("drv_pedal", "Real"), ("drv_brake", "Real"), ("drv_selector", "Integer"),
+        ("veh_brake_torque_cmd", "Real"), ("veh_grade", "Real")}
+    assert all(c.get("kind") == "input" for c in sys_conns)
+    assert root.find("ssd:DefaultExperiment", NS).get("stopTime") == "90"
+
+
+def test_system_inputs_can_be_wired_for_tools_that_support_it(plant_ports, tmp_path):
+    text = ssp.build_ssd(plant_ports, synthetic_controller(), wire_system_inputs=True)
+    read_ssd(str(write_ssd_zip(tmp_path, text)), validate=True)
+    root = etree.fromstring(text.encode())
+    from_system = {(c.get("endElement"), c.get("endConnector"))
+                   for c in root.iterfind(".//ssd:Connection", NS)
+                   if c.get("startElement") is None}
+    assert from_system == {("ctrl", "drv_pedal"), ("ctrl", "drv_brake"),
+                           ("ctrl", "drv_selector"), ("plant", "veh_brake_torque_cmd"),
+                           ("plant", "veh_grade")}
+
+
+@pytest.mark.parametrize("mutate,fragment", [
+    (lambda c: c + [ssp.Port("eng_speedx", "input", "Real", "rad/s")], "'eng_speedx'"),
+    (lambda c: c + [ssp.Port("hyd_i_N299", "output", "Real", "A")], "'hyd_i_N299'"),
+    (lambda c: [ssp.Port(p.name, p.causality, p.type, "rpm") if p.name == "eng_speed" else p
+                for p in c], "unit 'rpm'"),
+    (lambda c: [ssp.Port(p.name, p.causality, "Real") if p.name == "hyd_u_N92" else p
+                for p in c], "type Real"),
+    (lambda c: [p for p in c if p.name != "drv_selector"], "drv_selector"),
+])
+def test_wiring_errors_name_the_variable(plant_ports, mutate, fragment):
+    with pytest.raises(ssp.SspError, match=fragment.replace("(", r"\(")):
+        ssp.build_ssd(plant_ports, mutate(synthetic_controller()))
+
+
+def test_write_ssp_needs_both_fmus(tmp_path, plant_fmu_path):
+    with pytest.raises(FileNotFoundError, match="nope.fmu"):
+        ssp.write_ssp(tmp_path / "a.ssp", plant_fmu_path, tmp_path / "nope.fmu")
+
+
+PLANT_ONLY_SSD = """<?xml version="1.0" encoding="UTF-8"?>
+<ssd:SystemStructureDescription version="1.0" name="PlantOnly" {ns}>
+  <ssd:System name="Root">
+    <ssd:Connectors>
+      <ssd:Connector name="veh_grade" kind="input"><ssc:Real/></ssd:Connector>
+    </ssd:Connectors>
+    <ssd:Elements>
+      <ssd:Component name="plant" type="application/x-fmu-sharedlibrary"
+          source="resources/DctPlant.fmu">
+        <ssd:Connectors>
+          <ssd:Connector name="veh_grade" kind="input"><ssc:Real/></ssd:Connector>
+          <ssd:Connector name="veh_brake_torque_cmd" kind="input"><ssc:Real/></ssd:Connector>
+        </ssd:Connectors>
+      </ssd:Component>
+    </ssd:Elements>
+  </ssd:System>
+  <ssd:DefaultExperiment startTime="0" stopTime="1"/>
+</ssd:SystemStructureDescription>
+""".format(ns=ssp.SSD_NS)
+
+
+def test_libcosim_ssp_runner_on_a_plant_only_system(tmp_path, plant_fmu_path):
+    """The runner loads an .ssp in libcosim, applies a scenario file (grade and brake via
+    brake_torque) at every step and records by name; the vehicle, rolling at 36 km/h in
+    neutral, decelerates exactly as in an fmpy run with the same inputs."""
+    path = tmp_path / "plant_only.ssp"
+    with zipfile.ZipFile(path, "w") as z:
+        z.writestr("SystemStructure.ssd", PLANT_ONLY_SSD)
+        z.write(plant_fmu_path, "resources/DctPlant.fmu")
+    scen = tmp_path / "s.csv"
+    scen.write_text("time,drv_brake,veh_grade\n0,0,0\n0.3,0.2,0.05\n1,0.2,0.05\n")
+    params = {"init_mode": 1, "init_gear": 0, "init_speed": 10.0}
+    rec = ("veh_v", "plant.veh_grade", "veh_brake_torque_cmd")
+    res, log = ssp.run_ssp_libcosim(path, stop_time=1.0, scenario=scen, record=rec,
+                                    parameters={f"plant.{k}": v for k, v in params.items()})
+    assert len(res["time"]) == 1000
+    assert res["time"][0] == pytest.approx(1e-3) and res["time"][-1] == pytest.approx(1.0)
+    s = load_scenario(scen)
+    assert res["plant.veh_grade"][-1] == pytest.approx(0.05)
+    assert res["veh_brake_torque_cmd"][-1] == pytest.approx(brake_torque(0.2))
+    with Sim(start_values=params) as sim:
+        def control(x):
+            v = s.at(x.t)
+            x.set(veh_grade=v["veh_grade"], veh_brake_torque_cmd=brake_torque(v["drv_brake"]))
+        ref = sim.run(1.0, record=("veh_v",), control=control)
+    assert np.allclose(res["veh_v"], ref["veh_v"][1:], rtol=1e-6, atol=1e-9)
+    assert ref["veh_v"][-1] < 9.8  # it did decelerate (brake and grade acted)
+    # the only [error] lines allowed: FMIL's known false positive on the start value of
+    # `time` (MD-09; test_importers._fmil_errors checks that it is the `time` line)
+    errors = [ln for ln in log.splitlines() if "[error]" in ln]
+    assert all("Start attribute is required" in ln for ln in errors), errors
+
+
+@pytest.mark.skipif(not ssp.CONTROLLER_FMU.is_file(),
+                    reason="dist/DctController.fmu is not packed in this tree: the closed "
+                           "loop through dist/DctDrive.ssp cannot run (the SSD generator is "
+                           "tested above with a synthetic controller description)")
+def test_closed_loop_ssp_in_libcosim(tmp_path, plant_fmu_path):
+    """Both FMUs: write the SSP from the two model descriptions, check the connections are
+    those of the real controller, and run the hill start through libcosim at 1 ms: every
+    wired plant input follows the controller output (one communication step of delay at
+    most), and the vehicle leaves the hill."""
+    out = ssp.write_ssp(tmp_path / "DctDrive.ssp", plant_fmu_path, ssp.CONTROLLER_FMU)
+    read_ssd(str(out), validate=True)
+    ctrl = ssp.ports_from_fmu(ssp.CONTROLLER_FMU)
+    wired = [c.name for c in ctrl if c.causality == "output"
+             and not c.name.startswith(("ctl_", "est_"))]
+    rec = tuple(f"{comp}.{n}" for n in wired for comp in ("ctrl", "plant")) + (
+        "veh_v", "veh_x", "eng_speed")
+    res, _ = ssp.run_ssp_libcosim(out, stop_time=8.0,
+                                  scenario=ssp.ROOT / "scenarios" / "hill_start.csv",
+                                  record=rec)
+    for n in wired:
+        c, p = res[f"ctrl.{n}"], res[f"plant.{n}"]
+        assert np.allclose(p[1:], c[1:]) or np.allclose(p[1:], c[:-1]), n
+    assert res["veh_x"][-1] > res["veh_x"][0] + 1.0
