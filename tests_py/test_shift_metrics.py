@@ -167,6 +167,14 @@ def test_controller_phase_and_command_columns_are_used():
     assert s.t_shift == pytest.approx(0.6, abs=1.5e-3)
 
 
+def test_analyze_and_log_columns():
+    log = synthetic_upshift()
+    shifts, faults = sm.analyze(log)
+    assert len(shifts) == 1 and faults == []
+    # LOG_COLUMNS covers every column the metrics read from this log
+    assert set(log) - {"time"} <= set(sm.LOG_COLUMNS)
+
+
 def test_missing_column_is_named():
     log = synthetic_upshift()
     del log["veh_a"]

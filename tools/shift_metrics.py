@@ -73,6 +73,11 @@ SHAFT: dict[int, int] = {1: 1, 3: 1, 5: 1, -1: 1, 2: 2, 4: 2, 6: 2}
 
 REQUIRED = ("time", "eng_speed", "dct_w_in1", "dct_w_in2", "dct_w_diff", "dct_gear_1",
             "dct_gear_2", "clu1_T", "clu2_T", "veh_a", "dct_T_halfshaft")
+# optional columns used when present (plant ground truth and the controller's diagnostics)
+OPTIONAL = ("clu1_stuck", "clu2_stuck", "dct_tieup_fault", "ctl_phase", "ctl_gear_tgt",
+            "ctl_slip_ref", "ctl_fault")
+# what a master should record for these metrics (without `time`, which every log has)
+LOG_COLUMNS = REQUIRED[1:] + OPTIONAL
 T_THR = 10.0  # N.m: a clutch "carries torque" above this (open-clutch drag is below)
 DW_LOCK = 1.0  # rad/s: lock fallback without the stuck flags (§6.1)
 MIN_LOCK = 0.050  # s
@@ -387,6 +392,11 @@ def _measure(log, t, dt, ga, gb, j_off_end, i_lock, a_f, j_sig, faults, t_thr) -
             s.faults.append(f"{f.kind}:{f.detail}@{f.t_begin:.3f}")
             s.tieup = s.tieup or f.kind == "tieup"
     return s
+
+
+def analyze(log: dict, t_thr: float = T_THR) -> tuple[list[Shift], list[Fault]]:
+    """(detect_shifts(log), detect_faults(log)): the shifts and every fault of the log."""
+    return detect_shifts(log, t_thr), detect_faults(log, t_thr)
 
 
 def detect_faults(log: dict, t_thr: float = T_THR) -> list[Fault]:
