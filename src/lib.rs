@@ -7,6 +7,7 @@
 //! - [`plant`]: the powertrain physics;
 //! - [`models`]: the one place that binds the FMI layer to the models.
 
+pub mod estimation;
 pub mod fmi2;
 pub mod models;
 pub mod plant;

@@ -1,0 +1,329 @@
+//! Online recursive least squares with exponential forgetting — estimation-and-control.md §3.8.
+//!
+//! In scaled units (`θ = θ_s ⊙ c`, `φ_s = φ ⊙ c`, `c` = nominal magnitudes, so
+//! `P_0 = σ_0² I` means "σ_0 relative to nominal"):
+//! ```text
+//! K = P φ/(λ + φᵀ P φ)
+//! θ ← θ + K (y − φᵀθ)
+//! P ← [(I − Kφᵀ) P (I − Kφᵀ)ᵀ + λ K Kᵀ]/λ        (Joseph form of (P − Kφᵀ P)/λ)
+//! ```
+//! Safeguards: no update (and no forgetting) outside valid windows — the caller simply does not
+//! call [`Rls::update`]; `trace(P) ≤ P_max,tr` (P rescaled); P symmetrized each step; reset of P
+//! to P_0 when the normalized innovation `|e|/σ̂ > 4` for more than 30 consecutive samples
+//! (`σ̂²` an exponentially weighted mean of accepted innovations). Allocation-free, fixed size.
+
+use nalgebra::{SMatrix, SVector};
+
+use super::EstimError;
+
+/// RLS configuration.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct RlsConfig {
+    /// forgetting factor λ ∈ [0.98, 1]
+    pub lambda: f64,
+    /// initial relative standard deviation σ_0 (P_0 = σ_0² I in scaled units)
+    pub sigma0: f64,
+    /// bound on trace(P) (scaled units)
+    pub trace_max: f64,
+    /// normalized-innovation threshold for the jump detector
+    pub jump_threshold: f64,
+    /// consecutive samples above the threshold that trigger a reset
+    pub jump_count: u32,
+    /// initial innovation standard deviation σ̂ (units of y)
+    pub sigma_y0: f64,
+}
+
+impl Default for RlsConfig {
+    fn default() -> Self {
+        RlsConfig {
+            lambda: 0.999,
+            sigma0: 0.3,
+            trace_max: 10.0,
+            jump_threshold: 4.0,
+            jump_count: 30,
+            sigma_y0: 5.0,
+        }
+    }
+}
+
+/// What one update did.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct RlsStep {
+    /// a-priori innovation `y − φᵀθ`
+    pub innovation: f64,
+    /// `|e|/σ̂`
+    pub normalized: f64,
+    /// P was reset to P_0 by the jump detector in this step
+    pub reset: bool,
+}
+
+/// Fixed-size RLS estimator for `N` parameters.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Rls<const N: usize> {
+    cfg: RlsConfig,
+    scale: SVector<f64, N>,
+    theta_s: SVector<f64, N>,
+    p: SMatrix<f64, N, N>,
+    sigma2: f64,
+    above: u32,
+    updates: u64,
+}
+
+impl<const N: usize> Rls<N> {
+    /// Starts at `theta0` (nominal) with parameter scales `scale` (> 0, typically |θ_nom|).
+    pub fn new(theta0: [f64; N], scale: [f64; N], cfg: RlsConfig) -> Result<Self, EstimError> {
+        if !(cfg.lambda >= 0.98 && cfg.lambda <= 1.0) {
+            return Err(EstimError::Config(format!(
+                "forgetting factor λ = {} outside [0.98, 1]",
+                cfg.lambda
+            )));
+        }
+        if !(cfg.sigma0 > 0.0 && cfg.trace_max > 0.0 && cfg.sigma_y0 > 0.0) {
+            return Err(EstimError::Config(
+                "RLS needs σ_0, trace_max, σ_y0 > 0".into(),
+            ));
+        }
+        if scale.iter().any(|c| !(c.is_finite() && *c > 0.0))
+            || theta0.iter().any(|t| !t.is_finite())
+        {
+            return Err(EstimError::Config(
+                "RLS scales must be finite and > 0, θ_0 finite".into(),
+            ));
+        }
+        let scale = SVector::from(scale);
+        let theta_s = SVector::from(theta0).component_div(&scale);
+        Ok(Rls {
+            cfg,
+            scale,
+            theta_s,
+            p: SMatrix::identity() * cfg.sigma0 * cfg.sigma0,
+            sigma2: cfg.sigma_y0 * cfg.sigma_y0,
+            above: 0,
+            updates: 0,
+        })
+    }
+
+    /// One sample `(φ, y)` inside a valid window. Non-finite input is ignored (returns `None`).
+    pub fn update(&mut self, phi: &[f64; N], y: f64) -> Option<RlsStep> {
+        if !y.is_finite() || phi.iter().any(|v| !v.is_finite()) {
+            return None;
+        }
+        let lam = self.cfg.lambda;
+        let phis = SVector::<f64, N>::from(*phi).component_mul(&self.scale);
+        let e = y - phis.dot(&self.theta_s);
+        let normalized = e.abs() / self.sigma2.sqrt();
+        let pphi = self.p * phis;
+        let denom = lam + phis.dot(&pphi);
+        let k = pphi / denom;
+        self.theta_s += k * e;
+        let a = SMatrix::<f64, N, N>::identity() - k * phis.transpose();
+        let mut p = (a * self.p * a.transpose() + k * k.transpose() * lam) / lam;
+        p = (p + p.transpose()) * 0.5;
+        let tr = p.trace();
+        if tr > self.cfg.trace_max {
+            p *= self.cfg.trace_max / tr;
+        }
+        self.p = p;
+        self.updates += 1;
+        // jump detector
+        let mut reset = false;
+        if normalized > self.cfg.jump_threshold {
+            self.above += 1;
+            if self.above > self.cfg.jump_count {
+                self.p = SMatrix::identity() * self.cfg.sigma0 * self.cfg.sigma0;
+                self.above = 0;
+                self.sigma2 = self
+                    .sigma2
+                    .max(e * e / (self.cfg.jump_threshold * self.cfg.jump_threshold));
+                reset = true;
+            }
+        } else {
+            self.above = 0;
+            let w = 1.0 - lam.min(0.999);
+            self.sigma2 = (1.0 - w) * self.sigma2 + w * e * e;
+            self.sigma2 = self.sigma2.max(1e-12);
+        }
+        Some(RlsStep {
+            innovation: e,
+            normalized,
+            reset,
+        })
+    }
+
+    /// Current estimate in original units.
+    pub fn theta(&self) -> [f64; N] {
+        self.theta_s.component_mul(&self.scale).into()
+    }
+    /// Covariance `P` in original units (`diag(c) P_s diag(c)`), diagonal only.
+    pub fn variance(&self) -> [f64; N] {
+        let mut v = [0.0; N];
+        for (i, vi) in v.iter_mut().enumerate() {
+            *vi = self.p[(i, i)] * self.scale[i] * self.scale[i];
+        }
+        v
+    }
+    /// trace of P in scaled units.
+    pub fn trace(&self) -> f64 {
+        self.p.trace()
+    }
+    /// Number of accepted updates.
+    pub fn updates(&self) -> u64 {
+        self.updates
+    }
+    /// Resets P to P_0 (keeps θ).
+    pub fn reset_covariance(&mut self) {
+        self.p = SMatrix::identity() * self.cfg.sigma0 * self.cfg.sigma0;
+    }
+    /// Overwrites θ (original units), e.g. after a batch refit.
+    pub fn set_theta(&mut self, theta: [f64; N]) {
+        self.theta_s = SVector::from(theta).component_div(&self.scale);
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::estimation::test_util::Gauss;
+    use nalgebra::{DMatrix, DVector};
+
+    fn regs(i: usize) -> [f64; 3] {
+        let t = i as f64 * 1e-3;
+        [
+            1000.0 * (1.0 + 0.5 * (7.0 * t).sin()),
+            800.0 * (1.0 - (-t).exp()),
+            30.0 * (3.0 * t).cos() + 40.0,
+        ]
+    }
+
+    #[test]
+    fn lambda_one_equals_regularized_batch_closed_form() {
+        // With λ = 1, RLS is exactly θ = (ΦᵀΦ + P0⁻¹)⁻¹(Φᵀy + P0⁻¹θ0) (scaled units) — E9b.
+        let truth = [0.125, 0.1, 0.3];
+        let theta0 = [0.1, 0.12, 0.5];
+        let scale = [0.1, 0.1, 0.5];
+        let cfg = RlsConfig {
+            lambda: 1.0,
+            jump_threshold: 1e9,
+            ..RlsConfig::default()
+        };
+        let mut r = Rls::new(theta0, scale, cfg).unwrap();
+        let mut g = Gauss::new(3);
+        let n = 3000;
+        let mut phi = DMatrix::zeros(n, 3);
+        let mut y = DVector::zeros(n);
+        for i in 0..n {
+            let p = regs(i);
+            let yi = p.iter().zip(&truth).map(|(a, b)| a * b).sum::<f64>() + 2.0 * g.next();
+            r.update(&p, yi);
+            for j in 0..3 {
+                phi[(i, j)] = p[j] * scale[j];
+            }
+            y[i] = yi;
+        }
+        let p0inv = DMatrix::<f64>::identity(3, 3) / (0.3 * 0.3);
+        let th0 = DVector::from_fn(3, |j, _| theta0[j] / scale[j]);
+        let a = phi.transpose() * &phi + &p0inv;
+        let b = phi.transpose() * &y + &p0inv * th0;
+        let ts = a.lu().solve(&b).unwrap();
+        let th = r.theta();
+        for j in 0..3 {
+            let want = ts[j] * scale[j];
+            assert!(
+                ((th[j] - want) / want).abs() < 1e-6,
+                "{j}: {} vs {want}",
+                th[j]
+            );
+        }
+    }
+
+    #[test]
+    fn converges_clean_and_tracks_a_step_with_forgetting() {
+        let t1 = [0.125, 0.1, 0.3];
+        let t2 = [0.1, 0.08, 0.3]; // μ × 0.8
+        let mut r = Rls::new([0.11, 0.11, 0.4], [0.1, 0.1, 0.3], RlsConfig::default()).unwrap();
+        for i in 0..3000 {
+            let p = regs(i);
+            r.update(&p, p.iter().zip(&t1).map(|(a, b)| a * b).sum());
+        }
+        let th = r.theta();
+        for j in 0..3 {
+            assert!((th[j] / t1[j] - 1.0).abs() < 1e-3, "{j}: {:?}", th);
+        }
+        for i in 3000..9000 {
+            let p = regs(i);
+            r.update(&p, p.iter().zip(&t2).map(|(a, b)| a * b).sum());
+        }
+        let th = r.theta();
+        for j in 0..3 {
+            assert!((th[j] / t2[j] - 1.0).abs() < 1e-2, "{j}: {:?}", th);
+        }
+        assert!(r.trace() <= RlsConfig::default().trace_max + 1e-12);
+    }
+
+    #[test]
+    fn jump_detector_resets_covariance() {
+        let cfg = RlsConfig {
+            lambda: 1.0,
+            sigma_y0: 1.0,
+            ..RlsConfig::default()
+        };
+        let mut r = Rls::new([0.125, 0.1, 0.3], [0.1, 0.1, 0.3], cfg).unwrap();
+        let mut g = Gauss::new(1);
+        for i in 0..5000 {
+            let p = regs(i);
+            r.update(&p, p[0] * 0.125 + p[1] * 0.1 + p[2] * 0.3 + g.next());
+        }
+        let tr_before = r.trace();
+        assert!(tr_before < 1e-3);
+        let mut resets = 0;
+        for i in 5000..5100 {
+            let p = regs(i);
+            let s = r
+                .update(&p, p[0] * 0.08 + p[1] * 0.07 + p[2] * 0.3)
+                .unwrap();
+            if s.reset {
+                resets += 1;
+            }
+        }
+        assert!(resets >= 1, "no reset");
+        // the reset lets the estimate move to the new values quickly
+        for i in 5100..6000 {
+            let p = regs(i);
+            r.update(&p, p[0] * 0.08 + p[1] * 0.07 + p[2] * 0.3);
+        }
+        let th = r.theta();
+        assert!((th[0] / 0.08 - 1.0).abs() < 0.02, "{th:?}");
+    }
+
+    #[test]
+    fn no_excitation_no_windup_and_bad_input_ignored() {
+        let mut r = Rls::new(
+            [0.1, 0.1, 0.1],
+            [0.1, 0.1, 0.1],
+            RlsConfig {
+                lambda: 0.98,
+                ..Default::default()
+            },
+        )
+        .unwrap();
+        // a constant regressor direction: forgetting inflates P along the unexcited
+        // directions, the trace bound holds it.
+        for _ in 0..100_000 {
+            r.update(&[1000.0, 0.0, 0.0], 100.0);
+        }
+        assert!(r.trace() <= 10.0 + 1e-9);
+        assert!(r.theta().iter().all(|v| v.is_finite()));
+        assert!(r.update(&[f64::NAN, 0.0, 0.0], 1.0).is_none());
+        assert!(r.update(&[1.0, 0.0, 0.0], f64::INFINITY).is_none());
+        assert!(Rls::new(
+            [0.1; 3],
+            [0.1; 3],
+            RlsConfig {
+                lambda: 0.9,
+                ..Default::default()
+            }
+        )
+        .is_err());
+        assert!(Rls::new([0.1; 3], [0.0, 0.1, 0.1], RlsConfig::default()).is_err());
+    }
+}

@@ -1,0 +1,489 @@
+//! Stribeck friction curve and its separable fit — estimation-and-control.md (2.4), §3.6,
+//! §3.7 step 3.
+//!
+//! `μ(s) = μ_k + (μ_s − μ_k) e^{−(s/ω_st)^δ} + μ_v s`, `s = |Δω|`.
+//! Sample model (contact regime): `y_i = F_i μ(s_i) + κ_v g_i s_i`, with `F_i = n_f R_m F_c,i`
+//! and `g_i` the viscous gain of the film model (so `b_v = κ_v g`, N·m·s/rad).
+//! For fixed `(ω_st, δ)` this is linear:
+//! `φ_i = [F_i(1 − E_i), F_i E_i, F_i s_i, g_i s_i]`, `θ = [μ_k, μ_s, μ_v, κ_v]`.
+//! Fit: a grid `ω_st ∈ [0.5, 50]` (24 log-spaced points) × `δ ∈ {1, 2}`, scaled LS per grid
+//! point, then bounded Levenberg–Marquardt on all parameters from the grid minimum
+//! (`0.02 ≤ μ_k, μ_s ≤ 0.3`, `0.1 ≤ ω_st ≤ 100`, `0.5 ≤ δ ≤ 3`, `|μ_v| ≤ 1e-3 s/rad`).
+//! Reduced model (§3.6): when the scaled information matrix has `κ > κ_max`, `μ_v` is held at 0.
+//! Deterministic: no random restarts.
+
+use nalgebra::{DMatrix, DVector};
+
+use super::batch::{self, LsResult};
+use super::EstimError;
+
+/// Friction parameter set `θ_f` (2.4) plus the viscous multiplier of §3.5.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct StribeckParams {
+    pub mu_s: f64,
+    pub mu_k: f64,
+    /// Stribeck speed [rad/s]
+    pub w_st: f64,
+    pub delta: f64,
+    /// viscous friction slope [s/rad]
+    pub mu_v: f64,
+    /// viscous-torque multiplier `κ_v` (1 = nominal film model)
+    pub kappa_v: f64,
+}
+
+impl StribeckParams {
+    /// Friction coefficient at slip speed magnitude `s` [rad/s].
+    #[inline]
+    pub fn mu(&self, s: f64) -> f64 {
+        let s = s.abs();
+        self.mu_k
+            + (self.mu_s - self.mu_k) * (-(s / self.w_st).powf(self.delta)).exp()
+            + self.mu_v * s
+    }
+    /// `dμ/ds`.
+    pub fn dmu_ds(&self, s: f64) -> f64 {
+        let s = s.abs().max(1e-12);
+        let x = (s / self.w_st).powf(self.delta);
+        -(self.mu_s - self.mu_k) * (-x).exp() * self.delta * x / s + self.mu_v
+    }
+    /// The plant's healthy set (plant-model §4.6), the nominal `θ_nom`.
+    pub fn healthy() -> Self {
+        StribeckParams {
+            mu_s: 0.100,
+            mu_k: 0.125,
+            w_st: 8.0,
+            delta: 1.0,
+            mu_v: 5e-5,
+            kappa_v: 1.0,
+        }
+    }
+    /// As an array `[μ_k, μ_s, μ_v, κ_v, ω_st, δ]` (the LM ordering).
+    pub fn to_array(&self) -> [f64; 6] {
+        [
+            self.mu_k,
+            self.mu_s,
+            self.mu_v,
+            self.kappa_v,
+            self.w_st,
+            self.delta,
+        ]
+    }
+    pub fn from_array(a: [f64; 6]) -> Self {
+        StribeckParams {
+            mu_k: a[0],
+            mu_s: a[1],
+            mu_v: a[2],
+            kappa_v: a[3],
+            w_st: a[4],
+            delta: a[5],
+        }
+    }
+}
+
+/// One contact-regime sample.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct FrictionSample {
+    /// slip magnitude `s = |Δω|` [rad/s]
+    pub s: f64,
+    /// normal-force lever `F = n_f R_m F_c` [N·m]
+    pub f: f64,
+    /// viscous gain `g` [N·m·s/rad]
+    pub g: f64,
+    /// torque magnitude (sign-corrected `y`) [N·m]
+    pub y: f64,
+}
+
+/// Regressor `φ = [F(1 − E), F E, F s, g s]` for fixed shape `(ω_st, δ)`.
+#[inline]
+pub fn regressor(x: &FrictionSample, w_st: f64, delta: f64) -> [f64; 4] {
+    let e = (-(x.s / w_st).powf(delta)).exp();
+    [x.f * (1.0 - e), x.f * e, x.f * x.s, x.g * x.s]
+}
+
+/// Fit configuration (§3.6, §3.7).
+#[derive(Debug, Clone, PartialEq)]
+pub struct FitConfig {
+    pub w_st_grid: Vec<f64>,
+    pub deltas: Vec<f64>,
+    pub kappa_max: f64,
+    /// `Some(κ_v)`: hold the viscous multiplier (from the viscous pass); `None`: estimate it.
+    pub kappa_v_fixed: Option<f64>,
+    pub lm_max_iter: usize,
+}
+
+impl Default for FitConfig {
+    fn default() -> Self {
+        FitConfig {
+            w_st_grid: log_space(0.5, 50.0, 24),
+            deltas: vec![1.0, 2.0],
+            kappa_max: 1e4,
+            kappa_v_fixed: None,
+            lm_max_iter: 200,
+        }
+    }
+}
+
+/// `n` log-spaced points from `a` to `b` inclusive.
+pub fn log_space(a: f64, b: f64, n: usize) -> Vec<f64> {
+    if n < 2 {
+        return vec![a];
+    }
+    (0..n)
+        .map(|i| a * (b / a).powf(i as f64 / (n - 1) as f64))
+        .collect()
+}
+
+/// Bounds `[lo, hi]` for `[μ_k, μ_s, μ_v, κ_v, ω_st, δ]` (§3.7 step 3; κ_v ours).
+pub const LOWER: [f64; 6] = [0.02, 0.02, -1e-3, 0.0, 0.1, 0.5];
+pub const UPPER: [f64; 6] = [0.3, 0.3, 1e-3, 10.0, 100.0, 3.0];
+
+/// Result of the separable fit.
+#[derive(Debug, Clone, PartialEq)]
+pub struct FitResult {
+    pub params: StribeckParams,
+    /// 1-σ standard errors `[μ_k, μ_s, μ_v, κ_v, ω_st, δ]` (NaN where held or unidentifiable)
+    pub std_err: [f64; 6],
+    /// `μ_v` held at 0 (reduced model)
+    pub reduced: bool,
+    /// LS at the grid minimum (scaled conditioning, residual)
+    pub grid_ls: LsResult,
+    /// grid minimum `(ω_st, δ)`
+    pub grid_best: (f64, f64),
+    /// residual RMS after LM [N·m]
+    pub resid_rms: f64,
+    pub n: usize,
+    pub lm_iterations: usize,
+}
+
+fn linear_at(
+    samples: &[FrictionSample],
+    w_st: f64,
+    delta: f64,
+    cols: &[usize],
+    kv_fixed: Option<f64>,
+) -> Result<LsResult, EstimError> {
+    let n = samples.len();
+    let phi = DMatrix::from_fn(n, cols.len(), |i, j| {
+        regressor(&samples[i], w_st, delta)[cols[j]]
+    });
+    let y = DVector::from_fn(n, |i, _| {
+        let x = &samples[i];
+        x.y - kv_fixed.map_or(0.0, |k| k * x.g * x.s)
+    });
+    batch::solve(&phi, &y)
+}
+
+fn model(p: &[f64; 6], x: &FrictionSample) -> f64 {
+    let sp = StribeckParams::from_array(*p);
+    x.f * sp.mu(x.s) + p[3] * x.g * x.s
+}
+
+fn jac_row(p: &[f64; 6], x: &FrictionSample) -> [f64; 6] {
+    let (w, d) = (p[4], p[5]);
+    let q = (x.s / w).powf(d);
+    let e = (-q).exp();
+    let dmu = p[1] - p[0];
+    let de_dw = e * d * q / w;
+    let de_dd = if x.s > 0.0 {
+        -e * q * (x.s / w).ln()
+    } else {
+        0.0
+    };
+    [
+        x.f * (1.0 - e),
+        x.f * e,
+        x.f * x.s,
+        x.g * x.s,
+        x.f * dmu * de_dw,
+        x.f * dmu * de_dd,
+    ]
+}
+
+fn cost(p: &[f64; 6], samples: &[FrictionSample]) -> f64 {
+    samples.iter().map(|x| (x.y - model(p, x)).powi(2)).sum()
+}
+
+/// Separable (grid + LM) Stribeck fit to contact-regime samples.
+pub fn fit(samples: &[FrictionSample], cfg: &FitConfig) -> Result<FitResult, EstimError> {
+    let n = samples.len();
+    if n < 20 {
+        return Err(EstimError::TooFewSamples {
+            needed: 20,
+            got: n,
+            what: "Stribeck fit (contact samples)".into(),
+        });
+    }
+    if cfg.w_st_grid.is_empty() || cfg.deltas.is_empty() {
+        return Err(EstimError::Config("empty Stribeck grid".into()));
+    }
+    let kv = cfg.kappa_v_fixed;
+    let full: Vec<usize> = if kv.is_some() {
+        vec![0, 1, 2]
+    } else {
+        vec![0, 1, 2, 3]
+    };
+    let reduced_cols: Vec<usize> = full.iter().copied().filter(|&c| c != 2).collect();
+    let grid_search = |cols: &[usize]| -> Result<(LsResult, f64, f64), EstimError> {
+        let mut best: Option<(LsResult, f64, f64)> = None;
+        let mut last_err = None;
+        for &d in &cfg.deltas {
+            for &w in &cfg.w_st_grid {
+                match linear_at(samples, w, d, cols, kv) {
+                    Ok(r) => {
+                        if best.as_ref().is_none_or(|b| r.rss < b.0.rss) {
+                            best = Some((r, w, d));
+                        }
+                    }
+                    Err(e) => last_err = Some(e),
+                }
+            }
+        }
+        best.ok_or_else(|| {
+            last_err.unwrap_or_else(|| EstimError::Singular("no grid point solvable".into()))
+        })
+    };
+    let mut reduced = false;
+    let (ls, w0, d0) = match grid_search(&full) {
+        Ok(b) if b.0.cond <= cfg.kappa_max => b,
+        _ => {
+            reduced = true;
+            grid_search(&reduced_cols)?
+        }
+    };
+    if reduced && ls.cond > cfg.kappa_max {
+        return Err(EstimError::Excitation(format!(
+            "reduced Stribeck model still ill-conditioned (κ = {:.3e} > κ_max = {:.1e})",
+            ls.cond, cfg.kappa_max
+        )));
+    }
+    // initial parameter vector from the grid LS
+    let cols = if reduced { &reduced_cols } else { &full };
+    let mut p = [0.0, 0.0, 0.0, kv.unwrap_or(0.0), w0, d0];
+    for (j, &c) in cols.iter().enumerate() {
+        p[c] = ls.theta[j];
+    }
+    let mut active = [true; 6];
+    if reduced {
+        active[2] = false;
+        p[2] = 0.0;
+    }
+    if kv.is_some() {
+        active[3] = false;
+    }
+    for i in 0..6 {
+        p[i] = p[i].clamp(LOWER[i], UPPER[i]);
+    }
+    // bounded Levenberg–Marquardt (Marquardt diagonal scaling, projection onto the box)
+    let idx: Vec<usize> = (0..6).filter(|&i| active[i]).collect();
+    let a = idx.len();
+    let mut c0 = cost(&p, samples);
+    let mut lambda = 1e-3;
+    let mut iters = 0;
+    for it in 0..cfg.lm_max_iter {
+        iters = it + 1;
+        let mut jtj = DMatrix::<f64>::zeros(a, a);
+        let mut jtr = DVector::<f64>::zeros(a);
+        for x in samples {
+            let jr = jac_row(&p, x);
+            let r = x.y - model(&p, x);
+            for (u, &iu) in idx.iter().enumerate() {
+                jtr[u] += jr[iu] * r;
+                for (v, &iv) in idx.iter().enumerate() {
+                    jtj[(u, v)] += jr[iu] * jr[iv];
+                }
+            }
+        }
+        let mut improved = false;
+        for _ in 0..30 {
+            let mut m = jtj.clone();
+            for u in 0..a {
+                m[(u, u)] += lambda * jtj[(u, u)].max(1e-300);
+            }
+            let Some(step) = m.cholesky().map(|c| c.solve(&jtr)) else {
+                lambda *= 10.0;
+                continue;
+            };
+            let mut pn = p;
+            for (u, &iu) in idx.iter().enumerate() {
+                pn[iu] = (p[iu] + step[u]).clamp(LOWER[iu], UPPER[iu]);
+            }
+            let c1 = cost(&pn, samples);
+            if c1 < c0 {
+                let rel = (c0 - c1) / c0.max(1e-300);
+                p = pn;
+                c0 = c1;
+                lambda = (lambda / 3.0).max(1e-12);
+                improved = rel > 1e-13;
+                break;
+            }
+            lambda *= 4.0;
+        }
+        if !improved {
+            break;
+        }
+    }
+    // standard errors at the solution: σ̂² (JᵀJ)⁻¹ over the active parameters
+    let mut jtj = DMatrix::<f64>::zeros(a, a);
+    for x in samples {
+        let jr = jac_row(&p, x);
+        for (u, &iu) in idx.iter().enumerate() {
+            for (v, &iv) in idx.iter().enumerate() {
+                jtj[(u, v)] += jr[iu] * jr[iv];
+            }
+        }
+    }
+    let dof = (n.saturating_sub(a)).max(1) as f64;
+    let sigma2 = c0 / dof;
+    let mut std_err = [f64::NAN; 6];
+    let dscale = DVector::from_fn(a, |u, _| jtj[(u, u)].sqrt().max(1e-300));
+    let scaled = DMatrix::from_fn(a, a, |u, v| jtj[(u, v)] / (dscale[u] * dscale[v]));
+    if let Some(inv) = scaled.try_inverse() {
+        for (u, &iu) in idx.iter().enumerate() {
+            let var = sigma2 * inv[(u, u)] / (dscale[u] * dscale[u]);
+            std_err[iu] = if var >= 0.0 { var.sqrt() } else { f64::NAN };
+        }
+    }
+    Ok(FitResult {
+        params: StribeckParams::from_array(p),
+        std_err,
+        reduced,
+        grid_ls: ls,
+        grid_best: (w0, d0),
+        resid_rms: (c0 / n as f64).sqrt(),
+        n,
+        lm_iterations: iters,
+    })
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::estimation::test_util::Gauss;
+
+    /// Synthetic contact samples: an upshift-like sweep s: 100 → 1 rad/s with a pressure
+    /// ramp (F varies independently of s) and a film-like viscous gain.
+    fn synth(truth: &StribeckParams, noise: f64, seed: u64) -> Vec<FrictionSample> {
+        let mut g = Gauss::new(seed);
+        let n = 1200;
+        (0..n)
+            .map(|i| {
+                let u = i as f64 / (n - 1) as f64;
+                let s = 100.0 * (1.0 - u).powi(2) + 0.8;
+                let f = 0.7865 * (800.0 + 1500.0 * u + 300.0 * (17.0 * u).sin());
+                let gv = 0.3 + 0.1 * u;
+                let y0 = f * truth.mu(s) + truth.kappa_v * gv * s;
+                FrictionSample {
+                    s,
+                    f,
+                    g: gv,
+                    y: y0 + noise * g.next(),
+                }
+            })
+            .collect()
+    }
+
+    #[test]
+    fn mu_closed_form_and_slope() {
+        let p = StribeckParams::healthy();
+        assert!((p.mu(0.0) - 0.100).abs() < 1e-15);
+        assert!((p.mu(8.0) - (0.125 - 0.025 * (-1f64).exp() + 5e-5 * 8.0)).abs() < 1e-15);
+        let ds = 1e-5;
+        for s in [2.0, 5.0, 20.0, 50.0] {
+            let num = (p.mu(s + ds) - p.mu(s - ds)) / (2.0 * ds);
+            assert!((p.dmu_ds(s) - num).abs() < 1e-8);
+        }
+    }
+
+    #[test]
+    fn recovers_known_parameters_clean() {
+        let truth = StribeckParams {
+            mu_s: 0.10,
+            mu_k: 0.125,
+            w_st: 8.0,
+            delta: 1.0,
+            mu_v: 5e-5,
+            kappa_v: 1.0,
+        };
+        let r = fit(&synth(&truth, 0.0, 1), &FitConfig::default()).unwrap();
+        let p = r.params;
+        assert!(!r.reduced);
+        assert!((p.mu_k / truth.mu_k - 1.0).abs() < 1e-4, "{p:?}");
+        assert!((p.mu_s / truth.mu_s - 1.0).abs() < 1e-3, "{p:?}");
+        assert!((p.w_st / truth.w_st - 1.0).abs() < 1e-2, "{p:?}");
+        assert!((p.mu_v - truth.mu_v).abs() < 1e-7, "{p:?}");
+        assert!((p.kappa_v - 1.0).abs() < 1e-3, "{p:?}");
+        assert!(r.resid_rms < 1e-6);
+    }
+
+    #[test]
+    fn recovers_negative_slope_delta_two_noisy() {
+        // aged-fluid-like set, δ = 2; torque noise 2 N·m (≈1 %)
+        let truth = StribeckParams {
+            mu_s: 0.135,
+            mu_k: 0.115,
+            w_st: 12.0,
+            delta: 2.0,
+            mu_v: 2e-5,
+            kappa_v: 0.8,
+        };
+        let r = fit(&synth(&truth, 2.0, 5), &FitConfig::default()).unwrap();
+        let p = r.params;
+        assert!((p.mu_k / truth.mu_k - 1.0).abs() < 0.02, "{p:?}");
+        assert!((p.mu_s / truth.mu_s - 1.0).abs() < 0.05, "{p:?}");
+        assert!((p.w_st / truth.w_st - 1.0).abs() < 0.3, "{p:?}");
+        // the standard errors cover the true values at 4σ
+        assert!(
+            (p.mu_k - truth.mu_k).abs() < 4.0 * r.std_err[0],
+            "{:?}",
+            r.std_err
+        );
+        assert!(
+            (p.mu_s - truth.mu_s).abs() < 4.0 * r.std_err[1],
+            "{:?}",
+            r.std_err
+        );
+        for s in [5.0, 20.0, 50.0] {
+            assert_eq!(p.dmu_ds(s).signum(), truth.dmu_ds(s).signum());
+        }
+    }
+
+    #[test]
+    fn deterministic() {
+        let truth = StribeckParams::healthy();
+        let x = synth(&truth, 1.0, 9);
+        let a = fit(&x, &FitConfig::default()).unwrap();
+        let b = fit(&x, &FitConfig::default()).unwrap();
+        assert_eq!(a.params, b.params);
+    }
+
+    #[test]
+    fn reduced_model_when_f_tied_to_s() {
+        // F ∝ s-independent constant and g constant: F·s and g·s collinear ⇒ reduced.
+        let truth = StribeckParams::healthy();
+        let x: Vec<FrictionSample> = (0..500)
+            .map(|i| {
+                let s = 1.0 + 99.0 * i as f64 / 499.0;
+                let (f, gv) = (1000.0, 0.3);
+                FrictionSample {
+                    s,
+                    f,
+                    g: gv,
+                    y: f * truth.mu(s) + gv * s,
+                }
+            })
+            .collect();
+        let r = fit(&x, &FitConfig::default()).unwrap();
+        assert!(r.reduced);
+        assert_eq!(r.params.mu_v, 0.0);
+        assert!(r.std_err[2].is_nan());
+    }
+
+    #[test]
+    fn too_few_samples_is_an_error() {
+        let x = synth(&StribeckParams::healthy(), 0.0, 1);
+        assert!(matches!(
+            fit(&x[..10], &FitConfig::default()),
+            Err(EstimError::TooFewSamples { .. })
+        ));
+    }
+}
