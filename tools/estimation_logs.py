@@ -41,8 +41,22 @@ def add_noise(log, seed, speed_sigma=0.5, speed_quant=0.0, pressure_sigma=0.05e5
     return out
 
 
+BOOLEANS = ("clu1_stuck", "clu2_stuck")
+INTEGERS = ("dct_gear_1", "dct_gear_2")
+
+
 def write_csv(log, path, columns=None):
-    """Writes the log as fmpy.simulate_fmu does: header 'time,name,...', one row per step."""
+    """Writes the log with fmpy's own writer (``fmpy.util.write_csv``, what
+    ``fmpy.simulate_fmu`` results are saved with): quoted names, ``time`` first, Booleans
+    as True/False."""
+    from fmpy.util import write_csv as fmpy_write_csv
+
     cols = ["time"] + [c for c in (columns or log.keys()) if c != "time"]
-    data = np.column_stack([np.asarray(log[c], dtype=float) for c in cols])
-    np.savetxt(path, data, delimiter=",", header=",".join(cols), comments="", fmt="%.17g")
+
+    def dtype(c):
+        return np.bool_ if c in BOOLEANS else (np.int32 if c in INTEGERS else np.float64)
+
+    result = np.empty(len(log["time"]), dtype=[(c, dtype(c)) for c in cols])
+    for c in cols:
+        result[c] = np.asarray(log[c]).astype(dtype(c))
+    fmpy_write_csv(str(path), result)

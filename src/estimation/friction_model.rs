@@ -65,6 +65,12 @@ pub struct ClutchNominal {
     pub k_c: f64,
     pub h_c: f64,
     pub m_c: f64,
+    /// thermal nodes: surface capacity [J/K], surface→pack resistance [K/W], pack capacity
+    /// [J/K], pack→oil conductance [W/K] (cooling flow not modelled: `G_cool = G_0`)
+    pub c_s: f64,
+    pub r_s: f64,
+    pub c_pk: f64,
+    pub g_0: f64,
 }
 
 impl ClutchNominal {
@@ -96,6 +102,10 @@ impl ClutchNominal {
             k_c: 9786.0,
             h_c: 41.3e-6,
             m_c: 8.02,
+            c_s: 100.0,
+            r_s: 2.0e-3,
+            c_pk: 1000.0,
+            g_0: 20.0,
         }
     }
     /// K2 (inner, even gears).
@@ -113,6 +123,9 @@ impl ClutchNominal {
             k_c: 6893.0,
             h_c: 39.5e-6,
             m_c: 7.46,
+            c_s: 90.0,
+            r_s: 2.5e-3,
+            c_pk: 900.0,
             ..Self::k1()
         }
     }
@@ -180,6 +193,42 @@ impl ClutchNominal {
             1.0
         };
         self.c_v() * mu_oil * f_ae / (h + self.delta_sh)
+    }
+}
+
+/// Nominal two-node thermal model of a pack (plant-model §4.6 "simplified thermal model"):
+/// `C_s Ṫ_s = P − (T_s − T_pk)/R_s`, `C_pk Ṫ_pk = (T_s − T_pk)/R_s − G_0 (T_pk − T_oil)`,
+/// driven by the *estimated* friction power `P = |T̂_c Δω|`. The film viscosity is taken at
+/// `T̂_s` [R: the plant shears the film at the surface temperature, which rises 10–15 K in a
+/// launch; with the sump temperature the viscous torque is 20–30 % high at the end of a
+/// window]. Backward Euler (2×2 linear solve), allocation-free.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct ThermalModel {
+    pub nominal: ClutchNominal,
+    /// `[T_s, T_pk]` [K]
+    pub temps: [f64; 2],
+}
+
+impl ThermalModel {
+    /// Both nodes at `t0` [K].
+    pub fn new(nominal: ClutchNominal, t0: f64) -> Self {
+        ThermalModel {
+            nominal,
+            temps: [t0, t0],
+        }
+    }
+    /// Advances by `dt` with friction power `power` [W] and sump temperature `t_oil`; returns T_s.
+    pub fn step(&mut self, power: f64, t_oil: f64, dt: f64) -> f64 {
+        let c = &self.nominal;
+        let (a, b) = (c.c_s / dt, c.c_pk / dt);
+        let gs = 1.0 / c.r_s;
+        // [a + gs, −gs; −gs, b + gs + G0] [Ts; Tpk] = [a Ts + P; b Tpk + G0 Toil]
+        let (m11, m12, m21, m22) = (a + gs, -gs, -gs, b + gs + c.g_0);
+        let r1 = a * self.temps[0] + power.max(0.0);
+        let r2 = b * self.temps[1] + c.g_0 * t_oil;
+        let det = m11 * m22 - m12 * m21;
+        self.temps = [(r1 * m22 - m12 * r2) / det, (m11 * r2 - m21 * r1) / det];
+        self.temps[0]
     }
 }
 
@@ -351,6 +400,29 @@ mod tests {
             // settled: F_c = F_a − F_seal (seal holds the rest) within the seal band
             assert!((o.f_apply - o.f_contact) >= -1e-6 && (o.f_apply - o.f_contact) <= 30.0 + 1e-6);
         }
+    }
+
+    #[test]
+    fn thermal_model_steady_state_and_time_constant() {
+        // constant power P: steady T_pk = T_oil + P/G_0, T_s = T_pk + P R_s
+        let c = ClutchNominal::k1();
+        let mut m = ThermalModel::new(c, 353.0);
+        for _ in 0..2_000_000 {
+            m.step(1000.0, 353.0, 1e-2);
+        }
+        assert!((m.temps[1] - (353.0 + 1000.0 / 20.0)).abs() < 1e-6);
+        assert!((m.temps[0] - (m.temps[1] + 1000.0 * 2e-3)).abs() < 1e-6);
+        // difference mode for t ≪ C_pk/G_0 (G_0 negligible): d(T_s − T_pk)/dt =
+        // P/C_s − (T_s − T_pk)(1/C_s + 1/C_pk)/R_s, so T_s − T_pk = P R_s C_pk/(C_s + C_pk)·(1 − e^{−t/τ}),
+        // τ = R_s C_s C_pk/(C_s + C_pk)
+        let mut m = ThermalModel::new(c, 353.0);
+        for _ in 0..2000 {
+            m.step(10_000.0, 353.0, 1e-4);
+        }
+        let rise = m.temps[0] - m.temps[1];
+        let tau = 2e-3 * 100.0 * 1000.0 / 1100.0;
+        let want = 10_000.0 * 2e-3 * 1000.0 / 1100.0 * (1.0 - (-0.2 / tau).exp());
+        assert!((rise - want).abs() < 0.02, "{rise} vs {want}");
     }
 
     #[test]

@@ -1,1 +1,596 @@
-//! placeholder
+//! Offline (batch) friction estimation from a logged run — estimation-and-control.md §3.7,
+//! using §3.3 (torque), §3.4 (filters), §3.5 (film model), §3.6 (regression), §3.9 (gating).
+//!
+//! Pipeline for clutch k (j = the other clutch):
+//! 1. `T̂_e` causal from `eng_p_man`, `eng_speed`, `eng_spark_adv` (nominal engine model,
+//!    [`super::torque`]); `T_pump` from `hyd_p_line`.
+//! 2. Film models of both clutches run causally on the measured pressures ([`FilmModel`]).
+//! 3. The log is cut into **slip segments** of clutch k (`|Δω_k| > 0.5 rad/s`, one sign):
+//!    the speeds are differentiated and every other column smoothed by the same zero-phase
+//!    filter *within* each segment, so the acceleration step at a lock-up is not smeared
+//!    into the slipping samples.
+//! 4. `y = w_in y_in + (1 − w_in) y_out`; default `w_in = 1` [R: the spec's 0.7 assumes a hub
+//!    side of similar quality; in this plant the hub side sees the half-shaft compliance and tyre
+//!    dynamics (≈ 140 N·m RMS error in a launch vs ≈ 0.1 N·m for the drum side), so the
+//!    inverse-variance rule of §3.3 gives `w_in ≈ 1`].
+//! 5. Gating (§3.7 item 1): `P_k > P_kp,k + ΔP_min` (0.3 bar), `|Δω_k| > 1 rad/s`,
+//!    `P_j < P_kp,j + ΔP_min` [R: the spec says `P_j < P_kp,j`; the measured pressure of a
+//!    draining pack sits at its kiss point (K2: 0.96–0.99 bar vs `P_kp` = 0.95 bar after a 2→3
+//!    release), which would exclude every upshift window; any residual contact torque of j is
+//!    subtracted through its film model], film in the contact regime, (hub side only: gear
+//!    engaged, from the speed ratio), runs ≥ 100 ms.
+//! 6. Viscous pass on squeeze-regime samples (`κ_v`), Stribeck fit ([`stribeck::fit`]) on the
+//!    contact samples, PE acceptance ([`excitation::check`]).
+
+use super::excitation::{self, PeConfig, PeReport};
+use super::filters::OfflineDerivative;
+use super::friction_model::{oil_viscosity, ClutchNominal, FilmModel, Regime, ThermalModel};
+use super::log::Log;
+use super::stribeck::{self, log_space, FitConfig, FitResult, FrictionSample, StribeckParams};
+use super::torque::{
+    y_drum, y_fused, y_hub, DrivelineNominal, EngineNominal, EngineTorqueEstimator,
+};
+use super::{batch, EstimError};
+
+/// Offline estimator configuration (defaults from §3).
+#[derive(Debug, Clone, PartialEq)]
+pub struct OfflineConfig {
+    /// clutch to estimate (1 or 2)
+    pub clutch: u8,
+    /// drum-side weight `w_in` of the fused torque
+    pub w_in: f64,
+    pub derivative: OfflineDerivative,
+    /// pressure margin above the kiss point [Pa]
+    pub dp_min: f64,
+    /// minimum slip [rad/s]
+    pub s_min: f64,
+    /// minimum window length [s]
+    pub min_window: f64,
+    /// slip magnitude that ends a slip segment [rad/s]
+    pub segment_slip: f64,
+    /// spark advance [deg] when the log has no `eng_spark_adv` (the plant's start value)
+    pub spark_default: f64,
+    pub fit: FitConfig,
+    pub pe: PeConfig,
+    pub engine: EngineNominal,
+    pub driveline: DrivelineNominal,
+    /// nominal friction of the *other* (open) clutch, for its drag
+    pub theta_other: StribeckParams,
+    /// points of `mu_vs_slip`
+    pub n_curve: usize,
+}
+
+impl OfflineConfig {
+    pub fn new(clutch: u8) -> Self {
+        OfflineConfig {
+            clutch,
+            w_in: 1.0,
+            derivative: OfflineDerivative::default(),
+            dp_min: 0.3e5,
+            s_min: 1.0,
+            min_window: 0.1,
+            segment_slip: 0.5,
+            spark_default: 20.0,
+            fit: FitConfig::default(),
+            pe: PeConfig::default(),
+            engine: EngineNominal::default(),
+            driveline: DrivelineNominal::default(),
+            theta_other: StribeckParams::healthy(),
+            n_curve: 50,
+        }
+    }
+}
+
+/// The sensor signals the estimator reads (interface names).
+#[derive(Debug, Clone, PartialEq)]
+pub struct Signals {
+    pub t: Vec<f64>,
+    /// sample period [s]
+    pub h: f64,
+    pub w_e: Vec<f64>,
+    pub w_1: Vec<f64>,
+    pub w_2: Vec<f64>,
+    pub p_1: Vec<f64>,
+    pub p_2: Vec<f64>,
+    pub p_line: Vec<f64>,
+    pub p_man: Vec<f64>,
+    pub t_oil: Vec<f64>,
+    /// `eng_spark_adv` if logged
+    pub spark: Option<Vec<f64>>,
+    /// `dct_w_diff` (needed only for the hub side, `w_in < 1`)
+    pub w_d: Option<Vec<f64>>,
+}
+
+/// Columns always required.
+pub const REQUIRED: [&str; 9] = [
+    "eng_speed",
+    "dct_w_in1",
+    "dct_w_in2",
+    "hyd_p_c1",
+    "hyd_p_c2",
+    "hyd_p_line",
+    "eng_p_man",
+    "oil_T",
+    "time",
+];
+
+impl Signals {
+    /// Reads the signals from a log; `need_hub` makes `dct_w_diff` required.
+    pub fn from_log(log: &Log, need_hub: bool) -> Result<Self, EstimError> {
+        for c in REQUIRED {
+            if !log.has(c) {
+                return Err(EstimError::MissingColumn(c.to_string()));
+            }
+        }
+        if need_hub && !log.has("dct_w_diff") {
+            return Err(EstimError::MissingColumn(
+                "dct_w_diff (needed for the hub side, w_in < 1)".into(),
+            ));
+        }
+        let (t, h) = log.time()?;
+        Ok(Signals {
+            t,
+            h,
+            w_e: log.column("eng_speed")?,
+            w_1: log.column("dct_w_in1")?,
+            w_2: log.column("dct_w_in2")?,
+            p_1: log.column("hyd_p_c1")?,
+            p_2: log.column("hyd_p_c2")?,
+            p_line: log.column("hyd_p_line")?,
+            p_man: log.column("eng_p_man")?,
+            t_oil: log.column("oil_T")?,
+            spark: log.optional_column("eng_spark_adv")?,
+            w_d: if need_hub {
+                Some(log.column("dct_w_diff")?)
+            } else {
+                None
+            },
+        })
+    }
+}
+
+/// One accepted engagement window.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Window {
+    pub t_start: f64,
+    pub t_end: f64,
+    pub samples: usize,
+}
+
+/// Sample counts per gating reason (diagnostics for "too little data" errors).
+#[derive(Debug, Clone, Copy, PartialEq, Default)]
+pub struct GateStats {
+    pub total: usize,
+    pub in_slip_segments: usize,
+    pub pressure_ok: usize,
+    pub slip_ok: usize,
+    pub other_released: usize,
+    pub contact: usize,
+    pub gated: usize,
+    pub in_long_windows: usize,
+}
+
+/// Offline estimation result.
+#[derive(Debug, Clone, PartialEq)]
+pub struct OfflineResult {
+    pub clutch: u8,
+    pub fit: FitResult,
+    pub pe: PeReport,
+    /// viscous pass `(κ_v, se)` and its sample count
+    pub kappa_v_squeeze: Option<(f64, f64)>,
+    pub n_squeeze: usize,
+    /// the fit held κ_v at the viscous-pass value
+    pub kappa_v_held: bool,
+    /// `b_v = κ_v · mean(g)` over the contact samples and its standard error [N·m·s/rad]
+    pub b_v: f64,
+    pub b_v_se: f64,
+    pub windows: Vec<Window>,
+    pub samples: Vec<FrictionSample>,
+    pub sample_times: Vec<f64>,
+    pub mu_vs_slip: Vec<(f64, f64)>,
+    pub gate: GateStats,
+    pub w_in: f64,
+    pub notes: Vec<String>,
+}
+
+/// Runs of consecutive `true` as `[start, end)` index pairs.
+fn runs(mask: &[bool]) -> Vec<(usize, usize)> {
+    let mut out = Vec::new();
+    let mut i = 0;
+    while i < mask.len() {
+        if mask[i] {
+            let s = i;
+            while i < mask.len() && mask[i] {
+                i += 1;
+            }
+            out.push((s, i));
+        } else {
+            i += 1;
+        }
+    }
+    out
+}
+
+/// Per-segment smoothing/derivative of `x` over `[a, b)`.
+fn seg_apply(
+    d: &OfflineDerivative,
+    x: &[f64],
+    a: usize,
+    b: usize,
+    h: f64,
+) -> Result<(Vec<f64>, Vec<f64>), EstimError> {
+    d.apply(&x[a..b], h)
+}
+
+/// Offline estimation for `cfg.clutch` from the signals. The surface-temperature model is
+/// driven by the clutch power computed with the nominal friction first; the fit is then
+/// repeated once with the power from the fitted friction (deterministic fixed-point step).
+pub fn estimate(sig: &Signals, cfg: &OfflineConfig) -> Result<OfflineResult, EstimError> {
+    let first = estimate_with(sig, cfg, cfg.theta_other)?;
+    let theta = first.fit.params;
+    match estimate_with(sig, cfg, theta) {
+        Ok(second) => Ok(second),
+        Err(_) => Ok(first),
+    }
+}
+
+fn estimate_with(
+    sig: &Signals,
+    cfg: &OfflineConfig,
+    theta_k: StribeckParams,
+) -> Result<OfflineResult, EstimError> {
+    let k = cfg.clutch;
+    let cl = [ClutchNominal::k1(), ClutchNominal::k2()];
+    let (ik, ij) = match k {
+        1 => (0usize, 1usize),
+        2 => (1, 0),
+        _ => {
+            return Err(EstimError::Config(format!(
+                "clutch must be 1 or 2, got {k}"
+            )))
+        }
+    };
+    if !(0.0..=1.0).contains(&cfg.w_in) {
+        return Err(EstimError::Config(format!(
+            "w_in = {} outside [0, 1]",
+            cfg.w_in
+        )));
+    }
+    let n = sig.t.len();
+    let win = match cfg.derivative {
+        OfflineDerivative::SavitzkyGolay { window, .. } => window,
+        OfflineDerivative::Butterworth { .. } => 9,
+    };
+    if n < win.max(10) {
+        return Err(EstimError::TooFewSamples {
+            needed: win.max(10),
+            got: n,
+            what: "log rows".into(),
+        });
+    }
+    let h = sig.h;
+    let p = [&sig.p_1, &sig.p_2];
+    let w_s = [&sig.w_1, &sig.w_2];
+    let mut notes = Vec::new();
+    if sig.spark.is_none() {
+        notes.push(format!(
+            "no eng_spark_adv column: spark advance taken as {} deg",
+            cfg.spark_default
+        ));
+    }
+
+    // 1. engine torque minus pump load (causal)
+    let mut te_est = EngineTorqueEstimator::new(cfg.engine);
+    let mut t_drive = vec![0.0; n];
+    for i in 0..n {
+        let spark = sig.spark.as_ref().map_or(cfg.spark_default, |s| s[i]);
+        let te = te_est.update(sig.p_man[i], sig.w_e[i], spark, h);
+        t_drive[i] = te - cfg.engine.pump_torque(sig.p_line[i], sig.w_e[i]);
+    }
+    // 2. film and surface-temperature models (causal)
+    let mut fc = [vec![0.0; n], vec![0.0; n]];
+    let mut regime = [vec![Regime::Squeeze; n], vec![Regime::Squeeze; n]];
+    let mut hh = [vec![0.0; n], vec![0.0; n]];
+    let mut mu_oil_s = [vec![0.0; n], vec![0.0; n]];
+    for c in 0..2 {
+        let theta = if c == ik { theta_k } else { cfg.theta_other };
+        let mut film = FilmModel::new(cl[c]);
+        let mut thermal = ThermalModel::new(cl[c], sig.t_oil[0]);
+        for i in 0..n {
+            let t_s = thermal.temps[0];
+            let o = film.step(p[c][i], sig.w_e[i], t_s, h);
+            fc[c][i] = o.f_contact;
+            regime[c][i] = o.regime;
+            hh[c][i] = o.h;
+            let (mu_oil, _) = oil_viscosity(t_s);
+            mu_oil_s[c][i] = mu_oil;
+            let s = (sig.w_e[i] - w_s[c][i]).abs();
+            let torque = theta.kappa_v * cl[c].viscous_gain(o.h, mu_oil, s) * s
+                + cl[c].n_s * cl[c].r_m() * theta.mu(s) * o.f_contact.max(0.0);
+            thermal.step(torque * s, sig.t_oil[i], h);
+        }
+    }
+    // 3. slip segments of clutch k
+    let slip_raw: Vec<f64> = (0..n).map(|i| sig.w_e[i] - w_s[ik][i]).collect();
+    let mut seg_mask = vec![false; n];
+    for i in 0..n {
+        seg_mask[i] = slip_raw[i].abs() > cfg.segment_slip;
+    }
+    // split runs at sign changes
+    let mut segments = Vec::new();
+    for (a, b) in runs(&seg_mask) {
+        let mut s = a;
+        for i in a + 1..b {
+            if slip_raw[i].signum() != slip_raw[i - 1].signum() {
+                segments.push((s, i));
+                s = i;
+            }
+        }
+        segments.push((s, b));
+    }
+    let need_hub = cfg.w_in < 1.0;
+    let pkp = [cl[0].p_kiss(), cl[1].p_kiss()];
+    let min_len = (cfg.min_window / h).round() as usize;
+    let mut gate = GateStats {
+        total: n,
+        ..Default::default()
+    };
+    let mut contact: Vec<(usize, FrictionSample)> = Vec::new();
+    let mut squeeze: Vec<(usize, FrictionSample)> = Vec::new();
+    for &(a, b) in &segments {
+        if b - a < win {
+            continue;
+        }
+        let d = &cfg.derivative;
+        let (we_s, dwe) = seg_apply(d, &sig.w_e, a, b, h)?;
+        let (wk_s, dwk) = seg_apply(d, w_s[ik], a, b, h)?;
+        let (wj_s, _) = seg_apply(d, w_s[ij], a, b, h)?;
+        let drive = d.smooth(&t_drive[a..b], h)?;
+        let pk = d.smooth(&p[ik][a..b], h)?;
+        let pj = d.smooth(&p[ij][a..b], h)?;
+        let fck = d.smooth(&fc[ik][a..b], h)?;
+        let fcj = d.smooth(&fc[ij][a..b], h)?;
+        let hk = d.smooth(&hh[ik][a..b], h)?;
+        let hj = d.smooth(&hh[ij][a..b], h)?;
+        let wd = match (&sig.w_d, need_hub) {
+            (Some(w), true) => Some(seg_apply(d, w, a, b, h)?),
+            _ => None,
+        };
+        gate.in_slip_segments += b - a;
+        let mut gated = vec![false; b - a];
+        let mut sq = vec![false; b - a];
+        let mut smp = Vec::with_capacity(b - a);
+        for q in 0..b - a {
+            let i = a + q;
+            let slip_k = we_s[q] - wk_s[q];
+            let slip_j = we_s[q] - wj_s[q];
+            let s = slip_k.abs();
+            let g_k = cl[ik].viscous_gain(hk[q], mu_oil_s[ik][i], s);
+            let g_j = cl[ij].viscous_gain(hj[q], mu_oil_s[ij][i], slip_j.abs());
+            let t_other = slip_j.signum()
+                * (g_j * slip_j.abs()
+                    + cl[ij].n_s
+                        * cl[ij].r_m()
+                        * cfg.theta_other.mu(slip_j.abs())
+                        * fcj[q].max(0.0));
+            let j_e = cfg.driveline.j_e;
+            let y_in = y_drum(drive[q], 0.0, j_e, dwe[q], t_other);
+            let mut hub_ok = true;
+            let y = if let Some((wd_s, dwd)) = &wd {
+                // engaged gear from the speed ratio (within 2 %)
+                let ratio_of = |w: f64| {
+                    if wd_s[q].abs() < 1.0 {
+                        return None;
+                    }
+                    let r = w / wd_s[q];
+                    cfg.driveline
+                        .ratios
+                        .iter()
+                        .copied()
+                        .find(|&rg| ((r - rg) / rg).abs() < 0.02)
+                };
+                match ratio_of(wk_s[q]) {
+                    Some(r_k) => {
+                        let r_j = ratio_of(wj_s[q]).unwrap_or(0.0);
+                        let j_k = if ik == 0 {
+                            cfg.driveline.j_1
+                        } else {
+                            cfg.driveline.j_2
+                        };
+                        let j_j = if ij == 0 {
+                            cfg.driveline.j_1
+                        } else {
+                            cfg.driveline.j_2
+                        };
+                        let y_out = y_hub(
+                            j_k,
+                            dwk[q],
+                            r_k,
+                            cfg.driveline.j_v,
+                            r_j,
+                            j_j,
+                            dwd[q],
+                            cfg.driveline.road_load(wd_s[q]),
+                            t_other,
+                        );
+                        y_fused(cfg.w_in, y_in, y_out)
+                    }
+                    None => {
+                        hub_ok = false;
+                        y_in
+                    }
+                }
+            } else {
+                y_in
+            };
+            let f = cl[ik].n_s * cl[ik].r_m() * fck[q].max(0.0);
+            smp.push(FrictionSample {
+                s,
+                f,
+                g: g_k,
+                y: y * slip_k.signum(),
+            });
+            let p_ok = pk[q] > pkp[ik] + cfg.dp_min;
+            let s_ok = s > cfg.s_min;
+            let j_ok = pj[q] < pkp[ij] + cfg.dp_min;
+            let c_ok = regime[ik][i] == Regime::Contact;
+            gate.pressure_ok += p_ok as usize;
+            gate.slip_ok += s_ok as usize;
+            gate.other_released += j_ok as usize;
+            gate.contact += c_ok as usize;
+            gated[q] = p_ok && s_ok && j_ok && c_ok && hub_ok;
+            sq[q] = s_ok && j_ok && regime[ik][i] == Regime::Squeeze && hub_ok;
+            gate.gated += gated[q] as usize;
+        }
+        for (ra, rb) in runs(&gated) {
+            if rb - ra >= min_len {
+                gate.in_long_windows += rb - ra;
+                for q in ra..rb {
+                    contact.push((a + q, smp[q]));
+                }
+            }
+        }
+        for (ra, rb) in runs(&sq) {
+            if rb - ra >= min_len {
+                for q in ra..rb {
+                    squeeze.push((a + q, smp[q]));
+                }
+            }
+        }
+    }
+    if contact.is_empty() {
+        return Err(EstimError::Excitation(format!(
+            "no valid engagement window of clutch {k} (>= {} ms): of {} samples, {} slip with |Δω| > {} rad/s, \
+             {} have P_{k} > P_kp + {:.1} bar, {} |Δω| > {} rad/s, {} the other clutch released, {} film contact, \
+             {} pass all gates, {} in windows >= {} ms",
+            cfg.min_window * 1e3,
+            gate.total,
+            gate.in_slip_segments,
+            cfg.segment_slip,
+            gate.pressure_ok,
+            cfg.dp_min / 1e5,
+            gate.slip_ok,
+            cfg.s_min,
+            gate.other_released,
+            gate.contact,
+            gate.gated,
+            gate.in_long_windows,
+            cfg.min_window * 1e3
+        )));
+    }
+    // windows (contiguous sample indices)
+    let mut windows = Vec::new();
+    {
+        let mut s = 0;
+        for q in 1..=contact.len() {
+            if q == contact.len() || contact[q].0 != contact[q - 1].0 + 1 {
+                windows.push(Window {
+                    t_start: sig.t[contact[s].0],
+                    t_end: sig.t[contact[q - 1].0],
+                    samples: q - s,
+                });
+                s = q;
+            }
+        }
+    }
+    let samples: Vec<FrictionSample> = contact.iter().map(|c| c.1).collect();
+    let sample_times: Vec<f64> = contact.iter().map(|c| sig.t[c.0]).collect();
+    // coverage first: a clear error before any fitting
+    let cov = excitation::Coverage::of(&samples, &cfg.pe);
+    let cov_fail = cov.failures(&cfg.pe);
+    if !cov_fail.is_empty() {
+        return Err(EstimError::Excitation(format!(
+            "clutch {k}: {}",
+            cov_fail.join("; ")
+        )));
+    }
+    // viscous pass
+    let n_squeeze = squeeze.len();
+    let kappa_v_squeeze = if n_squeeze >= 20 {
+        let phi = nalgebra::DMatrix::from_fn(n_squeeze, 1, |i, _| squeeze[i].1.g * squeeze[i].1.s);
+        let y = nalgebra::DVector::from_fn(n_squeeze, |i, _| squeeze[i].1.y);
+        batch::solve(&phi, &y)
+            .ok()
+            .map(|r| (r.theta[0], r.std_err[0]))
+    } else {
+        None
+    };
+    // Stribeck fit (κ_v estimated; held at the viscous-pass value if that fails)
+    let mut kappa_v_held = false;
+    let fit = match stribeck::fit(&samples, &cfg.fit) {
+        Ok(f) => f,
+        Err(e) => match kappa_v_squeeze {
+            Some((kv, _)) => {
+                kappa_v_held = true;
+                notes.push(format!(
+                    "joint fit failed ({e}); κ_v held at the viscous-pass value {kv:.3}"
+                ));
+                let fc2 = FitConfig {
+                    kappa_v_fixed: Some(kv),
+                    ..cfg.fit.clone()
+                };
+                stribeck::fit(&samples, &fc2)?
+            }
+            None => return Err(e),
+        },
+    };
+    // PE on the final shape with the chosen columns
+    let fp = fit.params;
+    let mut cols = vec![0usize, 1];
+    if !fit.reduced {
+        cols.push(2);
+    }
+    if !kappa_v_held {
+        cols.push(3);
+    }
+    let phi = nalgebra::DMatrix::from_fn(samples.len(), cols.len(), |i, j| {
+        stribeck::regressor(&samples[i], fp.w_st, fp.delta)[cols[j]]
+    });
+    let (lmin, lmax, _) = batch::scaled_information_extremes(&phi)?;
+    let pe = excitation::check(
+        &samples,
+        lmin,
+        lmax / lmin,
+        fit.resid_rms,
+        fit.reduced,
+        &cfg.pe,
+    );
+    if !pe.accepted() {
+        return Err(EstimError::Excitation(format!(
+            "clutch {k}: {}",
+            pe.failures.join("; ")
+        )));
+    }
+    let g_mean = samples.iter().map(|x| x.g).sum::<f64>() / samples.len() as f64;
+    let b_v = fp.kappa_v * g_mean;
+    let b_v_se = fit.std_err[3] * g_mean;
+    let s_lo = pe.coverage.s_min_obs;
+    let s_hi = pe.coverage.s_max_obs;
+    let mu_vs_slip = log_space(s_lo, s_hi, cfg.n_curve)
+        .into_iter()
+        .map(|s| (s, fp.mu(s)))
+        .collect();
+    Ok(OfflineResult {
+        clutch: k,
+        fit,
+        pe,
+        kappa_v_squeeze,
+        n_squeeze,
+        kappa_v_held,
+        b_v,
+        b_v_se,
+        windows,
+        samples,
+        sample_times,
+        mu_vs_slip,
+        gate,
+        w_in: cfg.w_in,
+        notes,
+    })
+}
+
+/// Convenience: estimate from a log.
+pub fn estimate_log(log: &Log, cfg: &OfflineConfig) -> Result<OfflineResult, EstimError> {
+    let sig = Signals::from_log(log, cfg.w_in < 1.0)?;
+    estimate(&sig, cfg)
+}

@@ -1,0 +1,278 @@
+//! `dct-estimate` — offline wet-clutch friction estimator (estimation-and-control.md §3.1,
+//! §3.7; log format of `interface.md`).
+//!
+//! ```text
+//! dct-estimate LOG.csv --clutch 1|2 [--json OUT.json] [--w-in W] [--derivative sg|butter]
+//!              [--sg-window N]
+//! ```
+//! Reads a CSV log with interface names (extra columns ignored; only sensor signals are used),
+//! prints a summary and, with `--json`, writes the fitted parameters, standard errors, sample
+//! counts, quality measures, `mu_vs_slip` (50 slip speeds spanning the data) and the μ-sample
+//! cloud. Errors (missing column, NaN, non-monotonic time, too little slip or excitation) are
+//! reported with their cause and a non-zero exit status; the JSON is written to a temporary
+//! file and renamed only on success, so no partial JSON is ever left behind.
+//! Exit status: 0 success, 1 estimation/data error, 2 usage error.
+
+use std::path::{Path, PathBuf};
+use std::process::ExitCode;
+
+use dct::estimation::filters::OfflineDerivative;
+use dct::estimation::log::Log;
+use dct::estimation::offline::{estimate_log, OfflineConfig, OfflineResult};
+use serde_json::{json, Value};
+
+const USAGE: &str = "usage: dct-estimate LOG.csv --clutch 1|2 [--json OUT.json] [--w-in W] \
+                     [--derivative sg|butter] [--sg-window N]";
+
+struct Args {
+    log: PathBuf,
+    clutch: u8,
+    json: Option<PathBuf>,
+    w_in: f64,
+    derivative: OfflineDerivative,
+}
+
+fn parse_args(argv: &[String]) -> Result<Args, String> {
+    let mut log = None;
+    let mut clutch = None;
+    let mut json = None;
+    let mut w_in = 1.0;
+    let mut deriv = "sg".to_string();
+    let mut sg_window = 31usize;
+    let mut it = argv.iter();
+    while let Some(a) = it.next() {
+        let mut val = |name: &str| {
+            it.next()
+                .cloned()
+                .ok_or_else(|| format!("{name} needs a value"))
+        };
+        match a.as_str() {
+            "--clutch" => {
+                let v = val("--clutch")?;
+                clutch = Some(match v.as_str() {
+                    "1" => 1,
+                    "2" => 2,
+                    _ => return Err(format!("--clutch must be 1 or 2, got `{v}`")),
+                });
+            }
+            "--json" => json = Some(PathBuf::from(val("--json")?)),
+            "--w-in" => {
+                let v = val("--w-in")?;
+                w_in = v
+                    .parse::<f64>()
+                    .map_err(|_| format!("--w-in: not a number: `{v}`"))?;
+                if !(0.0..=1.0).contains(&w_in) {
+                    return Err(format!("--w-in must be in [0, 1], got {w_in}"));
+                }
+            }
+            "--derivative" => deriv = val("--derivative")?,
+            "--sg-window" => {
+                let v = val("--sg-window")?;
+                sg_window = v
+                    .parse::<usize>()
+                    .map_err(|_| format!("--sg-window: not an integer: `{v}`"))?;
+            }
+            "-h" | "--help" => return Err(String::new()),
+            s if s.starts_with("--") => return Err(format!("unknown option `{s}`")),
+            s => {
+                if log.replace(PathBuf::from(s)).is_some() {
+                    return Err("more than one log file given".into());
+                }
+            }
+        }
+    }
+    let derivative = match deriv.as_str() {
+        "sg" => {
+            if sg_window % 2 == 0 || sg_window < 5 {
+                return Err(format!("--sg-window must be odd and >= 5, got {sg_window}"));
+            }
+            OfflineDerivative::SavitzkyGolay {
+                window: sg_window,
+                order: 3,
+            }
+        }
+        "butter" => OfflineDerivative::Butterworth { fc: 25.0 },
+        d => return Err(format!("--derivative must be sg or butter, got `{d}`")),
+    };
+    Ok(Args {
+        log: log.ok_or("no log file given")?,
+        clutch: clutch.ok_or("--clutch 1|2 is required")?,
+        json,
+        w_in,
+        derivative,
+    })
+}
+
+fn num(x: f64) -> Value {
+    // NaN/inf (unidentified) become null
+    serde_json::Number::from_f64(x).map_or(Value::Null, Value::Number)
+}
+
+fn to_json(r: &OfflineResult, args: &Args) -> Value {
+    let p = r.fit.params;
+    let se = r.fit.std_err;
+    let curve: Vec<Value> = r
+        .mu_vs_slip
+        .iter()
+        .map(|&(s, m)| json!([num(s), num(m)]))
+        .collect();
+    let mu_samples: Vec<Value> = r
+        .samples
+        .iter()
+        .zip(&r.sample_times)
+        .map(|(x, &t)| {
+            let mu = (x.y - p.kappa_v * x.g * x.s) / x.f;
+            json!([num(t), num(x.s), num(mu), num(x.y)])
+        })
+        .collect();
+    json!({
+        "tool": "dct-estimate",
+        "log": args.log.display().to_string(),
+        "clutch": r.clutch,
+        "accepted": r.pe.accepted(),
+        "parameters": {
+            "mu_s": num(p.mu_s), "mu_k": num(p.mu_k), "w_st": num(p.w_st), "delta": num(p.delta),
+            "mu_v": num(p.mu_v), "b_v": num(r.b_v), "kappa_v": num(p.kappa_v)
+        },
+        "std_errors": {
+            "mu_s": num(se[1]), "mu_k": num(se[0]), "w_st": num(se[4]), "delta": num(se[5]),
+            "mu_v": num(se[2]), "b_v": num(r.b_v_se), "kappa_v": num(se[3])
+        },
+        "units": {"w_st": "rad/s", "mu_v": "s/rad", "b_v": "N.m.s/rad", "slip": "rad/s", "torque": "N.m"},
+        "reduced": r.fit.reduced,
+        "kappa_v_held": r.kappa_v_held,
+        "n_samples": r.samples.len(),
+        "windows": r.windows.iter().map(|w| json!({"t_start": num(w.t_start), "t_end": num(w.t_end), "samples": w.samples})).collect::<Vec<_>>(),
+        "quality": {
+            "resid_rms": num(r.fit.resid_rms),
+            "resid_rel": num(r.pe.resid_rel),
+            "cond": num(r.pe.cond),
+            "lambda_min": num(r.pe.lambda_min),
+            "slip_range": [num(r.pe.coverage.s_min_obs), num(r.pe.coverage.s_max_obs)],
+            "slip_bin_edges": r.pe.coverage.edges.iter().map(|&e| num(e)).collect::<Vec<_>>(),
+            "slip_bin_counts": r.pe.coverage.counts,
+            "f_variation": num(r.pe.coverage.f_variation),
+            "grid_best": [num(r.fit.grid_best.0), num(r.fit.grid_best.1)],
+            "lm_iterations": r.fit.lm_iterations
+        },
+        "viscous_pass": {
+            "kappa_v": r.kappa_v_squeeze.map_or(Value::Null, |k| num(k.0)),
+            "kappa_v_se": r.kappa_v_squeeze.map_or(Value::Null, |k| num(k.1)),
+            "n_samples": r.n_squeeze
+        },
+        "mu_vs_slip": curve,
+        "mu_samples_columns": ["time", "slip", "mu", "y"],
+        "mu_samples": mu_samples,
+        "config": {"w_in": r.w_in, "derivative": format!("{:?}", args.derivative)},
+        "notes": r.notes
+    })
+}
+
+fn summary(r: &OfflineResult) -> String {
+    let p = r.fit.params;
+    let se = r.fit.std_err;
+    let mut s = String::new();
+    s += &format!(
+        "clutch K{}: {} contact samples in {} window(s)",
+        r.clutch,
+        r.samples.len(),
+        r.windows.len()
+    );
+    for w in &r.windows {
+        s += &format!(" [{:.3}-{:.3} s, {}]", w.t_start, w.t_end, w.samples);
+    }
+    s += "\n";
+    s += &format!("  mu_s    = {:.5} ± {:.5}\n", p.mu_s, se[1]);
+    s += &format!("  mu_k    = {:.5} ± {:.5}\n", p.mu_k, se[0]);
+    s += &format!("  w_st    = {:.3} ± {:.3} rad/s\n", p.w_st, se[4]);
+    s += &format!("  delta   = {:.3} ± {:.3}\n", p.delta, se[5]);
+    if r.fit.reduced {
+        s += "  mu_v    = 0 (reduced model: mu_v not separable)\n";
+    } else {
+        s += &format!("  mu_v    = {:.3e} ± {:.3e} s/rad\n", p.mu_v, se[2]);
+    }
+    s += &format!(
+        "  b_v     = {:.4} ± {:.4} N.m.s/rad (kappa_v = {:.3}{})\n",
+        r.b_v,
+        r.b_v_se,
+        p.kappa_v,
+        if r.kappa_v_held { ", held" } else { "" }
+    );
+    s += &format!(
+        "  slip {:.2}..{:.2} rad/s, bins {:?}, residual {:.2} N.m ({:.2} % of mean |y|), cond {:.3e}, lambda_min {:.3e}\n",
+        r.pe.coverage.s_min_obs,
+        r.pe.coverage.s_max_obs,
+        r.pe.coverage.counts,
+        r.fit.resid_rms,
+        r.pe.resid_rel * 100.0,
+        r.pe.cond,
+        r.pe.lambda_min
+    );
+    for n in &r.notes {
+        s += &format!("  note: {n}\n");
+    }
+    s
+}
+
+fn write_atomic(path: &Path, text: &str) -> std::io::Result<()> {
+    let dir = path
+        .parent()
+        .filter(|d| !d.as_os_str().is_empty())
+        .unwrap_or(Path::new("."));
+    let name = path
+        .file_name()
+        .map(|n| n.to_string_lossy().into_owned())
+        .unwrap_or_else(|| "out.json".into());
+    let tmp = dir.join(format!(".{name}.tmp-{}", std::process::id()));
+    let res = std::fs::write(&tmp, text).and_then(|_| std::fs::rename(&tmp, path));
+    if res.is_err() {
+        let _ = std::fs::remove_file(&tmp);
+    }
+    res
+}
+
+fn main() -> ExitCode {
+    let argv: Vec<String> = std::env::args().skip(1).collect();
+    let args = match parse_args(&argv) {
+        Ok(a) => a,
+        Err(m) => {
+            if !m.is_empty() {
+                eprintln!("dct-estimate: {m}");
+            }
+            eprintln!("{USAGE}");
+            return ExitCode::from(2);
+        }
+    };
+    let log = match Log::read(&args.log) {
+        Ok(l) => l,
+        Err(e) => {
+            eprintln!("dct-estimate: {}: {e}", args.log.display());
+            return ExitCode::from(1);
+        }
+    };
+    let mut cfg = OfflineConfig::new(args.clutch);
+    cfg.w_in = args.w_in;
+    cfg.derivative = args.derivative;
+    let r = match estimate_log(&log, &cfg) {
+        Ok(r) => r,
+        Err(e) => {
+            eprintln!("dct-estimate: {}: {e}", args.log.display());
+            return ExitCode::from(1);
+        }
+    };
+    print!("{}", summary(&r));
+    if let Some(out) = &args.json {
+        let text = match serde_json::to_string_pretty(&to_json(&r, &args)) {
+            Ok(t) => t,
+            Err(e) => {
+                eprintln!("dct-estimate: JSON encoding failed: {e}");
+                return ExitCode::from(1);
+            }
+        };
+        if let Err(e) = write_atomic(out, &text) {
+            eprintln!("dct-estimate: cannot write {}: {e}", out.display());
+            return ExitCode::from(1);
+        }
+    }
+    ExitCode::SUCCESS
+}
