@@ -5,6 +5,10 @@
 //! dct-estimate LOG.csv --clutch 1|2 [--json OUT.json] [--w-in W] [--derivative sg|butter]
 //!              [--sg-window N]
 //! ```
+//! `--derivative auto` (default) takes the Savitzky–Golay window 31 (§3.4) or, when the
+//! measured engine-speed noise exceeds 0.1 rad/s, 51; `--sg-window N` forces a window.
+//! ```text
+//! ```
 //! Reads a CSV log with interface names (extra columns ignored; only sensor signals are used),
 //! prints a summary and, with `--json`, writes the fitted parameters, standard errors, sample
 //! counts, quality measures, `mu_vs_slip` (50 slip speeds spanning the data) and the μ-sample
@@ -22,14 +26,14 @@ use dct::estimation::offline::{estimate_log, OfflineConfig, OfflineResult};
 use serde_json::{json, Value};
 
 const USAGE: &str = "usage: dct-estimate LOG.csv --clutch 1|2 [--json OUT.json] [--w-in W] \
-                     [--derivative sg|butter] [--sg-window N]";
+                     [--derivative auto|sg|butter] [--sg-window N]";
 
 struct Args {
     log: PathBuf,
     clutch: u8,
     json: Option<PathBuf>,
     w_in: f64,
-    derivative: OfflineDerivative,
+    derivative: Option<OfflineDerivative>,
 }
 
 fn parse_args(argv: &[String]) -> Result<Args, String> {
@@ -37,8 +41,8 @@ fn parse_args(argv: &[String]) -> Result<Args, String> {
     let mut clutch = None;
     let mut json = None;
     let mut w_in = 1.0;
-    let mut deriv = "sg".to_string();
-    let mut sg_window = 31usize;
+    let mut deriv = "auto".to_string();
+    let mut sg_window: Option<usize> = None;
     let mut it = argv.iter();
     while let Some(a) = it.next() {
         let mut val = |name: &str| {
@@ -67,10 +71,14 @@ fn parse_args(argv: &[String]) -> Result<Args, String> {
             }
             "--derivative" => deriv = val("--derivative")?,
             "--sg-window" => {
+                if deriv == "auto" {
+                    deriv = "sg".into();
+                }
                 let v = val("--sg-window")?;
-                sg_window = v
-                    .parse::<usize>()
-                    .map_err(|_| format!("--sg-window: not an integer: `{v}`"))?;
+                sg_window = Some(
+                    v.parse::<usize>()
+                        .map_err(|_| format!("--sg-window: not an integer: `{v}`"))?,
+                );
             }
             "-h" | "--help" => return Err(String::new()),
             s if s.starts_with("--") => return Err(format!("unknown option `{s}`")),
@@ -82,17 +90,23 @@ fn parse_args(argv: &[String]) -> Result<Args, String> {
         }
     }
     let derivative = match deriv.as_str() {
-        "sg" => {
-            if sg_window % 2 == 0 || sg_window < 5 {
-                return Err(format!("--sg-window must be odd and >= 5, got {sg_window}"));
+        "auto" => None,
+        "sg" => match sg_window {
+            Some(w) if w % 2 == 0 || w < 5 => {
+                return Err(format!("--sg-window must be odd and >= 5, got {w}"))
             }
-            OfflineDerivative::SavitzkyGolay {
-                window: sg_window,
+            Some(w) => Some(OfflineDerivative::SavitzkyGolay {
+                window: w,
                 order: 3,
-            }
+            }),
+            None => Some(OfflineDerivative::default()),
+        },
+        "butter" => Some(OfflineDerivative::Butterworth { fc: 25.0 }),
+        d => {
+            return Err(format!(
+                "--derivative must be auto, sg or butter, got `{d}`"
+            ))
         }
-        "butter" => OfflineDerivative::Butterworth { fc: 25.0 },
-        d => return Err(format!("--derivative must be sg or butter, got `{d}`")),
     };
     Ok(Args {
         log: log.ok_or("no log file given")?,
@@ -163,7 +177,7 @@ fn to_json(r: &OfflineResult, args: &Args) -> Value {
         "mu_vs_slip": curve,
         "mu_samples_columns": ["time", "slip", "mu", "y"],
         "mu_samples": mu_samples,
-        "config": {"w_in": r.w_in, "derivative": format!("{:?}", args.derivative)},
+        "config": {"w_in": r.w_in, "derivative": format!("{:?}", r.derivative), "speed_noise_rad_per_s": num(r.speed_noise)},
         "notes": r.notes
     })
 }
@@ -207,6 +221,10 @@ fn summary(r: &OfflineResult) -> String {
         r.pe.resid_rel * 100.0,
         r.pe.cond,
         r.pe.lambda_min
+    );
+    s += &format!(
+        "  derivative {:?} (engine-speed noise {:.3} rad/s)\n",
+        r.derivative, r.speed_noise
     );
     for n in &r.notes {
         s += &format!("  note: {n}\n");

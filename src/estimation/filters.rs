@@ -7,8 +7,9 @@
 //!   Defaults `f_f = 25 Hz`, `ζ = 0.8`, `h = 1 ms`. Allocation-free `update`, state
 //!   readable/settable as two `f64` (for FMU state serialization).
 //! * [`savgol`]: offline zero-phase Savitzky–Golay smoothing and first derivative (default
-//!   window 31 samples, cubic); the ends use the asymmetric least-squares fit of the first/last
-//!   full window evaluated at the end sample.
+//!   window 31 samples, cubic); the ends use the asymmetric least-squares fit (order ≤ 2,
+//!   [`END_ORDER`]) of the first/last full window evaluated at the end sample.
+//! * [`noise_sigma`]: white-noise level of a sampled signal from its second differences.
 //! * [`butter2_filtfilt`] + [`central_difference`]: the other offline option (2nd-order
 //!   Butterworth, forward–backward, so zero phase and squared magnitude).
 
@@ -119,6 +120,11 @@ fn poly_weights(
     Ok((w0, w1))
 }
 
+/// Polynomial order cap for the asymmetric end fits: the end-point derivative of a cubic fit
+/// has several times the noise gain of the centre point, and the ends of a slip segment (the
+/// lock-up) carry the low-slip samples that identify μ_s; a quadratic halves that gain.
+pub const END_ORDER: usize = 2;
+
 /// Zero-phase Savitzky–Golay smoothing and first derivative of uniformly sampled `x`
 /// (period `h` [s]); `window` odd, `order < window`. Returns `(smoothed, derivative)`.
 pub fn savgol(
@@ -152,12 +158,28 @@ pub fn savgol(
     }
     for i in (0..half).chain(n - half..n) {
         let start = if i < half { 0 } else { n - window };
-        let (w0, w1) = poly_weights(&offs, order, (i - start) as f64)?;
+        let (w0, w1) = poly_weights(&offs, order.min(END_ORDER), (i - start) as f64)?;
         let seg = &x[start..start + window];
         s[i] = seg.iter().zip(&w0).map(|(a, b)| a * b).sum();
         d[i] = seg.iter().zip(&w1).map(|(a, b)| a * b).sum::<f64>() / h;
     }
     Ok((s, d))
+}
+
+/// White-noise standard deviation of `x` from its second differences
+/// (`var(x_{i+1} − 2x_i + x_{i−1}) = 6σ²` for white noise), robust (median absolute
+/// deviation). Smooth signals sampled fast contribute `ẍ h²`, negligible at 1 kHz.
+pub fn noise_sigma(x: &[f64]) -> f64 {
+    if x.len() < 3 {
+        return 0.0;
+    }
+    let mut d: Vec<f64> = x
+        .windows(3)
+        .map(|w| (w[2] - 2.0 * w[1] + w[0]).abs())
+        .collect();
+    d.sort_by(|a, b| a.total_cmp(b));
+    let med = d[d.len() / 2];
+    1.4826 * med / 6f64.sqrt()
 }
 
 /// Savitzky–Golay smoothing only (the same window applied to the non-differentiated
@@ -373,7 +395,35 @@ mod tests {
     }
 
     #[test]
-    fn savgol_exact_on_cubic_including_ends() {
+    fn savgol_ends_exact_on_quadratic() {
+        let h = 1e-3;
+        let x: Vec<f64> = (0..100)
+            .map(|k| 1.0 - 2.0 * k as f64 * h + 30.0 * (k as f64 * h).powi(2))
+            .collect();
+        let (s, d) = savgol(&x, h, 31, 3).unwrap();
+        for k in 0..100 {
+            let t = k as f64 * h;
+            assert!(
+                (s[k] - x[k]).abs() < 1e-9 && (d[k] - (-2.0 + 60.0 * t)).abs() < 1e-6,
+                "k {k}"
+            );
+        }
+    }
+
+    #[test]
+    fn noise_sigma_of_white_noise_on_a_smooth_signal() {
+        let mut g = Gauss::new(4);
+        let x: Vec<f64> = (0..20000)
+            .map(|k| 100.0 + 50.0 * (k as f64 * 1e-3).sin() + 0.5 * g.next())
+            .collect();
+        let s = noise_sigma(&x);
+        assert!((s / 0.5 - 1.0).abs() < 0.05, "{s}");
+        let clean: Vec<f64> = (0..2000).map(|k| 50.0 * (k as f64 * 1e-3).sin()).collect();
+        assert!(noise_sigma(&clean) < 1e-3);
+    }
+
+    #[test]
+    fn savgol_exact_on_cubic_in_the_interior() {
         let h = 1e-3;
         let x: Vec<f64> = (0..200)
             .map(|k| {
@@ -382,7 +432,7 @@ mod tests {
             })
             .collect();
         let (s, d) = savgol(&x, h, 31, 3).unwrap();
-        for k in 0..200 {
+        for k in 15..185 {
             let t = k as f64 * h;
             let dt = 3.0 - 80.0 * t + 300.0 * t * t;
             assert!((s[k] - x[k]).abs() < 1e-9, "k {k}");

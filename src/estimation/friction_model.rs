@@ -420,8 +420,8 @@ mod tests {
             m.step(10_000.0, 353.0, 1e-4);
         }
         let rise = m.temps[0] - m.temps[1];
-        let tau = 2e-3 * 100.0 * 1000.0 / 1100.0;
-        let want = 10_000.0 * 2e-3 * 1000.0 / 1100.0 * (1.0 - (-0.2 / tau).exp());
+        let tau: f64 = 2e-3 * 100.0 * 1000.0 / 1100.0;
+        let want: f64 = 10_000.0 * 2e-3 * 1000.0 / 1100.0 * (1.0 - (-0.2f64 / tau).exp());
         assert!((rise - want).abs() < 0.02, "{rise} vs {want}");
     }
 

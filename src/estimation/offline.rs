@@ -39,7 +39,15 @@ pub struct OfflineConfig {
     pub clutch: u8,
     /// drum-side weight `w_in` of the fused torque
     pub w_in: f64,
-    pub derivative: OfflineDerivative,
+    /// derivative method; `None` = automatic: Savitzky–Golay, cubic, window 31 (§3.4 default)
+    /// when the engine-speed noise level is below `noise_threshold`, else `noisy_window`
+    pub derivative: Option<OfflineDerivative>,
+    /// speed-noise level [rad/s] above which the automatic choice takes the longer window
+    pub noise_threshold: f64,
+    /// Savitzky–Golay window for noisy logs [R: 51 samples; at the E4 noise (σ = 0.5 rad/s)
+    /// the 31-sample default leaves ≈ 25 rad/s² RMS acceleration noise (≈ 5 N·m in `y`) and
+    /// μ_s errors up to −40 % on single seeds; 51 keeps them within ±10 %]
+    pub noisy_window: usize,
     /// pressure margin above the kiss point [Pa]
     pub dp_min: f64,
     /// minimum slip [rad/s]
@@ -65,7 +73,9 @@ impl OfflineConfig {
         OfflineConfig {
             clutch,
             w_in: 1.0,
-            derivative: OfflineDerivative::default(),
+            derivative: None,
+            noise_threshold: 0.1,
+            noisy_window: 51,
             dp_min: 0.3e5,
             s_min: 1.0,
             min_window: 0.1,
@@ -190,6 +200,9 @@ pub struct OfflineResult {
     pub mu_vs_slip: Vec<(f64, f64)>,
     pub gate: GateStats,
     pub w_in: f64,
+    /// the derivative method used and the measured engine-speed noise level [rad/s]
+    pub derivative: OfflineDerivative,
+    pub speed_noise: f64,
     pub notes: Vec<String>,
 }
 
@@ -239,6 +252,17 @@ fn estimate_with(
     cfg: &OfflineConfig,
     theta_k: StribeckParams,
 ) -> Result<OfflineResult, EstimError> {
+    let speed_noise = super::filters::noise_sigma(&sig.w_e);
+    let derivative = cfg
+        .derivative
+        .unwrap_or(if speed_noise < cfg.noise_threshold {
+            OfflineDerivative::default()
+        } else {
+            OfflineDerivative::SavitzkyGolay {
+                window: cfg.noisy_window,
+                order: 3,
+            }
+        });
     let k = cfg.clutch;
     let cl = [ClutchNominal::k1(), ClutchNominal::k2()];
     let (ik, ij) = match k {
@@ -257,7 +281,7 @@ fn estimate_with(
         )));
     }
     let n = sig.t.len();
-    let win = match cfg.derivative {
+    let win = match derivative {
         OfflineDerivative::SavitzkyGolay { window, .. } => window,
         OfflineDerivative::Butterworth { .. } => 9,
     };
@@ -287,7 +311,9 @@ fn estimate_with(
         let te = te_est.update(sig.p_man[i], sig.w_e[i], spark, h);
         t_drive[i] = te - cfg.engine.pump_torque(sig.p_line[i], sig.w_e[i]);
     }
-    // 2. film and surface-temperature models (causal)
+    // 2. film and surface-temperature models (causal), on the pressures smoothed by the same
+    //    zero-phase filter (offline only: sensor noise would make the regime flicker)
+    let p_sm = [derivative.smooth(p[0], h)?, derivative.smooth(p[1], h)?];
     let mut fc = [vec![0.0; n], vec![0.0; n]];
     let mut regime = [vec![Regime::Squeeze; n], vec![Regime::Squeeze; n]];
     let mut hh = [vec![0.0; n], vec![0.0; n]];
@@ -298,7 +324,7 @@ fn estimate_with(
         let mut thermal = ThermalModel::new(cl[c], sig.t_oil[0]);
         for i in 0..n {
             let t_s = thermal.temps[0];
-            let o = film.step(p[c][i], sig.w_e[i], t_s, h);
+            let o = film.step(p_sm[c][i], sig.w_e[i], t_s, h);
             fc[c][i] = o.f_contact;
             regime[c][i] = o.regime;
             hh[c][i] = o.h;
@@ -341,7 +367,7 @@ fn estimate_with(
         if b - a < win {
             continue;
         }
-        let d = &cfg.derivative;
+        let d = &derivative;
         let (we_s, dwe) = seg_apply(d, &sig.w_e, a, b, h)?;
         let (wk_s, dwk) = seg_apply(d, w_s[ik], a, b, h)?;
         let (wj_s, _) = seg_apply(d, w_s[ij], a, b, h)?;
@@ -585,6 +611,8 @@ fn estimate_with(
         mu_vs_slip,
         gate,
         w_in: cfg.w_in,
+        derivative,
+        speed_noise,
         notes,
     })
 }
