@@ -2,13 +2,15 @@
 //! §3.7; log format of `interface.md`).
 //!
 //! ```text
-//! dct-estimate LOG.csv --clutch 1|2 [--json OUT.json] [--w-in W] [--derivative sg|butter]
-//!              [--sg-window N]
+//! dct-estimate LOG.csv --clutch 1|2 [--json OUT.json] [--w-in W]
+//!              [--derivative auto|sg|butter] [--sg-window N]
 //! ```
-//! `--derivative auto` (default) takes the Savitzky–Golay window 31 (§3.4) or, when the
-//! measured engine-speed noise exceeds 0.1 rad/s, 51; `--sg-window N` forces a window.
-//! ```text
-//! ```
+//! `--derivative auto` (default) takes a cubic Savitzky–Golay window from the measured
+//! engine-speed noise σ̂ (11 + 80 σ̂ samples, odd, at most 51); `--sg-window N` forces a
+//! window (`--derivative sg` alone: the §3.4 default 31), `--derivative butter` the 25 Hz
+//! zero-phase Butterworth with central differences. `--w-in` is the drum-side weight of the
+//! fused torque (default 1, see `estimation::offline`).
+//!
 //! Reads a CSV log with interface names (extra columns ignored; only sensor signals are used),
 //! prints a summary and, with `--json`, writes the fitted parameters, standard errors, sample
 //! counts, quality measures, `mu_vs_slip` (50 slip speeds spanning the data) and the μ-sample
@@ -123,8 +125,8 @@ fn num(x: f64) -> Value {
 }
 
 fn to_json(r: &OfflineResult, args: &Args) -> Value {
-    let p = r.fit.params;
-    let se = r.fit.std_err;
+    let p = r.params;
+    let se = r.std_err;
     let curve: Vec<Value> = r
         .mu_vs_slip
         .iter()
@@ -134,8 +136,10 @@ fn to_json(r: &OfflineResult, args: &Args) -> Value {
         .samples
         .iter()
         .zip(&r.sample_times)
-        .map(|(x, &t)| {
-            let mu = (x.y - p.kappa_v * x.g * x.s) / x.f;
+        .zip(&r.sample_factor)
+        .map(|((x, &t), &ft)| {
+            // μ sample at the sample's own (estimated) surface temperature
+            let mu = (x.y - p.kappa_v * x.g * x.s) / x.f * ft;
             json!([num(t), num(x.s), num(mu), num(x.y)])
         })
         .collect();
@@ -153,6 +157,12 @@ fn to_json(r: &OfflineResult, args: &Args) -> Value {
             "mu_v": num(se[2]), "b_v": num(r.b_v_se), "kappa_v": num(se[3])
         },
         "units": {"w_st": "rad/s", "mu_v": "s/rad", "b_v": "N.m.s/rad", "slip": "rad/s", "torque": "N.m"},
+        "t_surf_est_mean": num(r.t_surf_mean),
+        "parameters_at_T_ref": {
+            "mu_s": num(r.fit.params.mu_s), "mu_k": num(r.fit.params.mu_k), "mu_v": num(r.fit.params.mu_v),
+            "k_T": num(dct::estimation::friction_model::ClutchNominal::for_clutch(r.clutch).map_or(f64::NAN, |c| c.k_t)),
+            "T_ref": num(dct::estimation::friction_model::ClutchNominal::for_clutch(r.clutch).map_or(f64::NAN, |c| c.t_ref))
+        },
         "reduced": r.fit.reduced,
         "kappa_v_held": r.kappa_v_held,
         "n_samples": r.samples.len(),
@@ -183,8 +193,8 @@ fn to_json(r: &OfflineResult, args: &Args) -> Value {
 }
 
 fn summary(r: &OfflineResult) -> String {
-    let p = r.fit.params;
-    let se = r.fit.std_err;
+    let p = r.params;
+    let se = r.std_err;
     let mut s = String::new();
     s += &format!(
         "clutch K{}: {} contact samples in {} window(s)",
@@ -196,6 +206,10 @@ fn summary(r: &OfflineResult) -> String {
         s += &format!(" [{:.3}-{:.3} s, {}]", w.t_start, w.t_end, w.samples);
     }
     s += "\n";
+    s += &format!(
+        "  (friction at the mean estimated surface temperature {:.1} degC)\n",
+        r.t_surf_mean - 273.15
+    );
     s += &format!("  mu_s    = {:.5} ± {:.5}\n", p.mu_s, se[1]);
     s += &format!("  mu_k    = {:.5} ± {:.5}\n", p.mu_k, se[0]);
     s += &format!("  w_st    = {:.3} ± {:.3} rad/s\n", p.w_st, se[4]);

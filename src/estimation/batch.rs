@@ -80,7 +80,7 @@ pub fn solve(phi: &DMatrix<f64>, y: &DVector<f64>) -> Result<LsResult, EstimErro
         });
     }
     let (lmin, lmax, scales) = scaled_information_extremes(phi)?;
-    if !(lmin > 1e-14 * lmax) {
+    if lmin.is_nan() || lmin <= 1e-14 * lmax {
         return Err(EstimError::Singular(format!(
             "information matrix is rank deficient (λ_min/λ_max = {:e})",
             lmin / lmax

@@ -102,7 +102,7 @@ impl Coverage {
         } else {
             0.0
         };
-        if !(ratio >= cfg.min_ratio) {
+        if ratio.is_nan() || ratio < cfg.min_ratio {
             f.push(format!(
                 "slip range {:.3}..{:.3} rad/s spans a ratio {ratio:.2} < {}",
                 self.s_min_obs, self.s_max_obs, cfg.min_ratio
@@ -141,13 +141,13 @@ pub fn check(
 ) -> PeReport {
     let coverage = Coverage::of(samples, cfg);
     let mut failures = coverage.failures(cfg);
-    if !(lambda_min >= cfg.alpha_pe) {
+    if lambda_min.is_nan() || lambda_min < cfg.alpha_pe {
         failures.push(format!(
             "λ_min of the scaled information matrix {lambda_min:.3e} < α_PE = {:.1e}",
             cfg.alpha_pe
         ));
     }
-    if !(cond <= cfg.kappa_max) {
+    if cond.is_nan() || cond > cfg.kappa_max {
         failures.push(format!(
             "condition number {cond:.3e} > κ_max = {:.1e}",
             cfg.kappa_max
@@ -166,7 +166,7 @@ pub fn check(
     } else {
         f64::INFINITY
     };
-    if !(resid_rel <= cfg.resid_max_rel) {
+    if resid_rel.is_nan() || resid_rel > cfg.resid_max_rel {
         failures.push(format!(
             "residual RMS {:.1} % of mean |y| > {:.1} %",
             resid_rel * 100.0,

@@ -133,7 +133,7 @@ pub fn savgol(
     window: usize,
     order: usize,
 ) -> Result<(Vec<f64>, Vec<f64>), EstimError> {
-    if window % 2 == 0 || window < 3 || order >= window || !(h > 0.0) {
+    if window % 2 == 0 || window < 3 || order >= window || h.is_nan() || h <= 0.0 {
         return Err(EstimError::Config(format!(
             "Savitzky-Golay needs an odd window >= 3 > order and h > 0 (window {window}, order {order}, h {h})"
         )));

@@ -71,6 +71,10 @@ pub struct ClutchNominal {
     pub r_s: f64,
     pub c_pk: f64,
     pub g_0: f64,
+    /// friction temperature coefficient [1/K] and reference [K] of the plant's μ family
+    /// (plant-model §4.6: `μ_a = μ(ω)·[1 + k_T (T_s − T_ref)]`)
+    pub k_t: f64,
+    pub t_ref: f64,
 }
 
 impl ClutchNominal {
@@ -106,6 +110,8 @@ impl ClutchNominal {
             r_s: 2.0e-3,
             c_pk: 1000.0,
             g_0: 20.0,
+            k_t: -1.0e-3,
+            t_ref: 353.0,
         }
     }
     /// K2 (inner, even gears).
@@ -138,6 +144,10 @@ impl ClutchNominal {
                 "clutch must be 1 or 2, got {k}"
             ))),
         }
+    }
+    /// Temperature factor `1 + k_T (T_s − T_ref)` of the friction coefficient.
+    pub fn temp_factor(&self, t_s: f64) -> f64 {
+        1.0 + self.k_t * (t_s - self.t_ref)
     }
     /// Mean friction radius `R_m = r_eff = ⅔(r_o³ − r_i³)/(r_o² − r_i²)`.
     pub fn r_m(&self) -> f64 {

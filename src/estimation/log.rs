@@ -66,10 +66,8 @@ impl Log {
 
     /// Reads and parses a file.
     pub fn read(path: &std::path::Path) -> Result<Self, EstimError> {
-        let text = std::fs::read_to_string(path).map_err(|e| EstimError::Parse {
-            line: 0,
-            message: format!("cannot read {}: {e}", path.display()),
-        })?;
+        let text = std::fs::read_to_string(path)
+            .map_err(|e| EstimError::Io(format!("cannot read {}: {e}", path.display())))?;
         Self::parse(&text)
     }
 
@@ -124,7 +122,7 @@ impl Log {
             });
         }
         for i in 1..t.len() {
-            if !(t[i] > t[i - 1]) {
+            if t[i] <= t[i - 1] {
                 return Err(EstimError::NonMonotonicTime { row: i + 1 });
             }
         }

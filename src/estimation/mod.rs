@@ -52,6 +52,8 @@ pub enum EstimError {
     Config(String),
     /// A linear algebra failure (singular system).
     Singular(String),
+    /// The log file cannot be read.
+    Io(String),
 }
 
 impl fmt::Display for EstimError {
@@ -82,6 +84,7 @@ impl fmt::Display for EstimError {
             EstimError::Excitation(m) => write!(f, "insufficient excitation: {m}"),
             EstimError::Config(m) => write!(f, "invalid configuration: {m}"),
             EstimError::Singular(m) => write!(f, "singular system: {m}"),
+            EstimError::Io(m) => write!(f, "{m}"),
         }
     }
 }

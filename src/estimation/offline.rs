@@ -39,15 +39,18 @@ pub struct OfflineConfig {
     pub clutch: u8,
     /// drum-side weight `w_in` of the fused torque
     pub w_in: f64,
-    /// derivative method; `None` = automatic: Savitzky–Golay, cubic, window 31 (§3.4 default)
-    /// when the engine-speed noise level is below `noise_threshold`, else `noisy_window`
+    /// derivative method; `None` = automatic ([`auto_derivative`]): cubic Savitzky–Golay with
+    /// the window `N = N_min + k_N σ̂` (odd, ≤ `N_max`) from the measured engine-speed noise σ̂
     pub derivative: Option<OfflineDerivative>,
-    /// speed-noise level [rad/s] above which the automatic choice takes the longer window
-    pub noise_threshold: f64,
-    /// Savitzky–Golay window for noisy logs [R: 51 samples; at the E4 noise (σ = 0.5 rad/s)
-    /// the 31-sample default leaves ≈ 25 rad/s² RMS acceleration noise (≈ 5 N·m in `y`) and
-    /// μ_s errors up to −40 % on single seeds; 51 keeps them within ±10 %]
-    pub noisy_window: usize,
+    /// automatic window: `N_min` (noise-free), slope `k_N` [samples per rad/s], `N_max`
+    /// [R, replaces the fixed 31 of §3.4: the window smears the lock-up, where the slip falls
+    /// at 200–550 rad/s², over `N h` × slip rate ≈ 8 rad/s of slip at N = 31 — the size of
+    /// ω_st — which biased ω_st by +60 % on the aged set; at the E4 noise (σ = 0.5 rad/s) 31
+    /// samples leave ≈ 25 rad/s² RMS acceleration noise and μ_s errors up to −40 % on single
+    /// seeds. N = 11 noise-free and 51 at σ = 0.5 rad/s keep both within the §6.4 tolerances]
+    pub window_min: usize,
+    pub window_per_noise: f64,
+    pub window_max: usize,
     /// pressure margin above the kiss point [Pa]
     pub dp_min: f64,
     /// minimum slip [rad/s]
@@ -74,8 +77,9 @@ impl OfflineConfig {
             clutch,
             w_in: 1.0,
             derivative: None,
-            noise_threshold: 0.1,
-            noisy_window: 51,
+            window_min: 11,
+            window_per_noise: 80.0,
+            window_max: 51,
             dp_min: 0.3e5,
             s_min: 1.0,
             min_window: 0.1,
@@ -184,6 +188,15 @@ pub struct GateStats {
 #[derive(Debug, Clone, PartialEq)]
 pub struct OfflineResult {
     pub clutch: u8,
+    /// the fitted friction at the mean estimated surface temperature `t_surf_mean` (what a
+    /// static model at that temperature should use; `fit.params` are at `T_ref`)
+    pub params: StribeckParams,
+    /// 1-σ standard errors of `params` (`[μ_k, μ_s, μ_v, κ_v, ω_st, δ]`)
+    pub std_err: [f64; 6],
+    /// mean estimated surface temperature of the contact samples [K]
+    pub t_surf_mean: f64,
+    /// temperature factor `1 + k_T (T̂_s − T_ref)` per contact sample
+    pub sample_factor: Vec<f64>,
     pub fit: FitResult,
     pub pe: PeReport,
     /// viscous pass `(κ_v, se)` and its sample count
@@ -235,6 +248,18 @@ fn seg_apply(
     d.apply(&x[a..b], h)
 }
 
+/// The automatic derivative filter for an engine-speed noise level `sigma` [rad/s]:
+/// cubic Savitzky–Golay, window `N_min + k_N σ` rounded up to odd, at most `N_max`.
+pub fn auto_derivative(sigma: f64, cfg: &OfflineConfig) -> OfflineDerivative {
+    let n = (cfg.window_min as f64 + cfg.window_per_noise * sigma.max(0.0)).round() as usize;
+    let n = n.clamp(cfg.window_min.max(5), cfg.window_max.max(5));
+    let n = if n % 2 == 0 { n + 1 } else { n };
+    OfflineDerivative::SavitzkyGolay {
+        window: n,
+        order: 3,
+    }
+}
+
 /// Offline estimation for `cfg.clutch` from the signals. The surface-temperature model is
 /// driven by the clutch power computed with the nominal friction first; the fit is then
 /// repeated once with the power from the fitted friction (deterministic fixed-point step).
@@ -255,14 +280,7 @@ fn estimate_with(
     let speed_noise = super::filters::noise_sigma(&sig.w_e);
     let derivative = cfg
         .derivative
-        .unwrap_or(if speed_noise < cfg.noise_threshold {
-            OfflineDerivative::default()
-        } else {
-            OfflineDerivative::SavitzkyGolay {
-                window: cfg.noisy_window,
-                order: 3,
-            }
-        });
+        .unwrap_or_else(|| auto_derivative(speed_noise, cfg));
     let k = cfg.clutch;
     let cl = [ClutchNominal::k1(), ClutchNominal::k2()];
     let (ik, ij) = match k {
@@ -318,6 +336,7 @@ fn estimate_with(
     let mut regime = [vec![Regime::Squeeze; n], vec![Regime::Squeeze; n]];
     let mut hh = [vec![0.0; n], vec![0.0; n]];
     let mut mu_oil_s = [vec![0.0; n], vec![0.0; n]];
+    let mut t_surf = [vec![0.0; n], vec![0.0; n]];
     for c in 0..2 {
         let theta = if c == ik { theta_k } else { cfg.theta_other };
         let mut film = FilmModel::new(cl[c]);
@@ -330,9 +349,14 @@ fn estimate_with(
             hh[c][i] = o.h;
             let (mu_oil, _) = oil_viscosity(t_s);
             mu_oil_s[c][i] = mu_oil;
+            t_surf[c][i] = t_s;
             let s = (sig.w_e[i] - w_s[c][i]).abs();
             let torque = theta.kappa_v * cl[c].viscous_gain(o.h, mu_oil, s) * s
-                + cl[c].n_s * cl[c].r_m() * theta.mu(s) * o.f_contact.max(0.0);
+                + cl[c].n_s
+                    * cl[c].r_m()
+                    * theta.mu(s)
+                    * cl[c].temp_factor(t_s)
+                    * o.f_contact.max(0.0);
             thermal.step(torque * s, sig.t_oil[i], h);
         }
     }
@@ -449,7 +473,8 @@ fn estimate_with(
             } else {
                 y_in
             };
-            let f = cl[ik].n_s * cl[ik].r_m() * fck[q].max(0.0);
+            // the μ family of the plant (§2.2 "like with like"): μ(s)·[1 + k_T (T̂_s − T_ref)]
+            let f = cl[ik].n_s * cl[ik].r_m() * fck[q].max(0.0) * cl[ik].temp_factor(t_surf[ik][i]);
             smp.push(FrictionSample {
                 s,
                 f,
@@ -471,16 +496,12 @@ fn estimate_with(
         for (ra, rb) in runs(&gated) {
             if rb - ra >= min_len {
                 gate.in_long_windows += rb - ra;
-                for q in ra..rb {
-                    contact.push((a + q, smp[q]));
-                }
+                contact.extend((ra..rb).map(|q| (a + q, smp[q])));
             }
         }
         for (ra, rb) in runs(&sq) {
             if rb - ra >= min_len {
-                for q in ra..rb {
-                    squeeze.push((a + q, smp[q]));
-                }
+                squeeze.extend((ra..rb).map(|q| (a + q, smp[q])));
             }
         }
     }
@@ -592,12 +613,33 @@ fn estimate_with(
     let b_v_se = fit.std_err[3] * g_mean;
     let s_lo = pe.coverage.s_min_obs;
     let s_hi = pe.coverage.s_max_obs;
+    // report the friction at the windows' mean estimated surface temperature (§3.10)
+    let sample_factor: Vec<f64> = contact
+        .iter()
+        .map(|c| cl[ik].temp_factor(t_surf[ik][c.0]))
+        .collect();
+    let t_surf_mean = contact.iter().map(|c| t_surf[ik][c.0]).sum::<f64>() / contact.len() as f64;
+    let f_mean = cl[ik].temp_factor(t_surf_mean);
+    let params = StribeckParams {
+        mu_s: fp.mu_s * f_mean,
+        mu_k: fp.mu_k * f_mean,
+        mu_v: fp.mu_v * f_mean,
+        ..fp
+    };
+    let mut std_err = fit.std_err;
+    for e in std_err.iter_mut().take(3) {
+        *e *= f_mean;
+    }
     let mu_vs_slip = log_space(s_lo, s_hi, cfg.n_curve)
         .into_iter()
-        .map(|s| (s, fp.mu(s)))
+        .map(|s| (s, params.mu(s)))
         .collect();
     Ok(OfflineResult {
         clutch: k,
+        params,
+        std_err,
+        t_surf_mean,
+        sample_factor,
         fit,
         pe,
         kappa_v_squeeze,

@@ -230,7 +230,7 @@ pub fn fit(samples: &[FrictionSample], cfg: &FitConfig) -> Result<FitResult, Est
             for &w in &cfg.w_st_grid {
                 match linear_at(samples, w, d, cols, kv) {
                     Ok(r) => {
-                        if best.as_ref().is_none_or(|b| r.rss < b.0.rss) {
+                        if best.as_ref().map_or(true, |b| r.rss < b.0.rss) {
                             best = Some((r, w, d));
                         }
                     }
