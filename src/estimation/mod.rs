@@ -23,6 +23,7 @@ pub mod filters;
 pub mod friction_model;
 pub mod log;
 pub mod offline;
+pub mod online;
 pub mod rls;
 pub mod stribeck;
 pub mod torque;

@@ -174,6 +174,39 @@ impl<const N: usize> Rls<N> {
     pub fn reset_covariance(&mut self) {
         self.p = SMatrix::identity() * self.cfg.sigma0 * self.cfg.sigma0;
     }
+    /// Length of the serialized state ([`Rls::save`]).
+    pub const STATE_LEN: usize = N + N * N + 3;
+
+    /// Writes the mutable state (θ_s, P, σ̂², jump counter, update count) into `out`
+    /// (`out.len() >= STATE_LEN`); no allocation.
+    pub fn save(&self, out: &mut [f64]) -> Result<(), EstimError> {
+        if out.len() < Self::STATE_LEN {
+            return Err(EstimError::Config(format!(
+                "RLS state needs {} values",
+                Self::STATE_LEN
+            )));
+        }
+        out[..N].copy_from_slice(self.theta_s.as_slice());
+        out[N..N + N * N].copy_from_slice(self.p.as_slice());
+        out[N + N * N] = self.sigma2;
+        out[N + N * N + 1] = self.above as f64;
+        out[N + N * N + 2] = self.updates as f64;
+        Ok(())
+    }
+
+    /// Restores a state written by [`Rls::save`] (configuration and scales are kept).
+    pub fn restore(&mut self, s: &[f64]) -> Result<(), EstimError> {
+        if s.len() < Self::STATE_LEN || s[..Self::STATE_LEN].iter().any(|v| !v.is_finite()) {
+            return Err(EstimError::Config("invalid RLS state".into()));
+        }
+        self.theta_s.as_mut_slice().copy_from_slice(&s[..N]);
+        self.p.as_mut_slice().copy_from_slice(&s[N..N + N * N]);
+        self.sigma2 = s[N + N * N];
+        self.above = s[N + N * N + 1] as u32;
+        self.updates = s[N + N * N + 2] as u64;
+        Ok(())
+    }
+
     /// Overwrites θ (original units), e.g. after a batch refit.
     pub fn set_theta(&mut self, theta: [f64; N]) {
         self.theta_s = SVector::from(theta).component_div(&self.scale);
@@ -293,6 +326,30 @@ mod tests {
         }
         let th = r.theta();
         assert!((th[0] / 0.08 - 1.0).abs() < 0.02, "{th:?}");
+    }
+
+    #[test]
+    fn save_restore_continues_identically() {
+        let mut a = Rls::new([0.1, 0.1, 0.3], [0.1, 0.1, 0.3], RlsConfig::default()).unwrap();
+        for i in 0..500 {
+            let p = regs(i);
+            a.update(
+                &p,
+                p[0] * 0.12 + p[1] * 0.09 + p[2] * 0.3 + (i as f64).sin(),
+            );
+        }
+        let mut buf = [0.0; Rls::<3>::STATE_LEN];
+        a.save(&mut buf).unwrap();
+        let mut b = Rls::new([0.0, 0.0, 0.0], [0.1, 0.1, 0.3], RlsConfig::default()).unwrap();
+        b.restore(&buf).unwrap();
+        for i in 500..600 {
+            let p = regs(i);
+            let y = p[0] * 0.12 + p[1] * 0.09 + p[2] * 0.3;
+            assert_eq!(a.update(&p, y), b.update(&p, y));
+        }
+        assert_eq!(a.theta(), b.theta());
+        assert!(b.restore(&[f64::NAN; 15]).is_err());
+        assert!(b.save(&mut [0.0; 3]).is_err());
     }
 
     #[test]
