@@ -195,7 +195,7 @@ impl OnlineEstimator {
     pub fn new(cfg: OnlineConfig) -> Result<Self, EstimError> {
         let min_len = (cfg.min_window / cfg.h).round() as usize;
         let settle_len = (cfg.settle / cfg.h).round() as usize;
-        if !(cfg.h > 0.0) || min_len == 0 || min_len > MAX_PENDING {
+        if cfg.h.is_nan() || cfg.h <= 0.0 || min_len == 0 || min_len > MAX_PENDING {
             return Err(EstimError::Config(format!(
                 "online estimator: h = {} s and min_window = {} s must give 1..{MAX_PENDING} samples",
                 cfg.h, cfg.min_window
@@ -293,9 +293,9 @@ impl OnlineEstimator {
             self.svf_we.reset(u.eng_speed);
             self.svf_w1.reset(u.dct_w_in1);
             self.svf_w2.reset(u.dct_w_in2);
-            for k in 0..2 {
-                self.c[k].thermal = ThermalModel::new(self.nominal[k], u.oil_t);
-                self.c[k].svf_p.reset(p[k]);
+            for ((c, nom), pk) in self.c.iter_mut().zip(self.nominal).zip(p) {
+                c.thermal = ThermalModel::new(nom, u.oil_t);
+                c.svf_p.reset(pk);
             }
         }
         let t_e = self

@@ -1,0 +1,165 @@
+//! Online estimator (estimation-and-control.md §3.8/§3.9) on the synthetic twin launch:
+//! no heap allocation per step, convergence to known parameters, PE gating, state round trip,
+//! NaN handling, and the E9b identity "RLS with λ = 1 = batch LS on the same samples".
+//! Separate test binary because it installs the counting global allocator.
+
+mod common;
+mod twin;
+
+use common::allocs;
+use dct::estimation::batch;
+use dct::estimation::offline::{estimate, OfflineConfig, Signals};
+use dct::estimation::online::{OnlineConfig, OnlineEstimator, OnlineInputs};
+use dct::estimation::rls::{Rls, RlsConfig};
+use dct::estimation::stribeck::{regressor, StribeckParams};
+use twin::{launch_twin, Twin};
+
+fn inputs(tw: &Twin, i: usize) -> OnlineInputs {
+    let r = &tw.rows[i];
+    let c = |n: &str| r[tw.col(n)];
+    OnlineInputs {
+        eng_speed: c("eng_speed"),
+        dct_w_in1: c("dct_w_in1"),
+        dct_w_in2: c("dct_w_in2"),
+        hyd_p_c1: c("hyd_p_c1"),
+        hyd_p_c2: c("hyd_p_c2"),
+        hyd_p_line: c("hyd_p_line"),
+        eng_p_man: c("eng_p_man"),
+        oil_t: c("oil_T"),
+        eng_spark_adv: c("eng_spark_adv"),
+    }
+}
+
+fn aged() -> StribeckParams {
+    StribeckParams {
+        mu_s: 0.135,
+        mu_k: 0.115,
+        ..StribeckParams::healthy()
+    }
+}
+
+/// The twin followed by 50 ms at lock (slip 0) so that the window closes.
+fn run(est: &mut OnlineEstimator, tw: &Twin) -> (u64, dct::estimation::online::OnlineOutputs) {
+    let all: Vec<OnlineInputs> = (0..tw.rows.len())
+        .map(|i| inputs(tw, i))
+        .chain((0..50).map(|_| {
+            let mut u = inputs(tw, tw.rows.len() - 1);
+            u.dct_w_in1 = u.eng_speed;
+            u
+        }))
+        .collect();
+    let before = allocs();
+    let mut out = est.step(&all[0]);
+    for u in &all[1..] {
+        out = est.step(u);
+    }
+    (allocs() - before, out)
+}
+
+#[test]
+fn step_does_not_allocate_and_converges_from_nominal_to_aged() {
+    // Start at the healthy nominal; the twin has the aged set (negative slope).
+    let tw = launch_twin(aged(), None);
+    let mut est = OnlineEstimator::new(OnlineConfig::default()).unwrap();
+    let (n_alloc, out) = run(&mut est, &tw);
+    assert_eq!(n_alloc, 0, "heap allocations in OnlineEstimator::step");
+    let k1 = out.clutch[0];
+    let th = k1.theta_ref;
+    assert!(k1.updates > 500, "updates {}", k1.updates);
+    assert!(k1.valid, "accepted after one launch (cond {})", k1.cond);
+    // one launch: μ_k and μ_s recovered (§6.4 online: within 5 % after the step)
+    assert!((th.mu_k / 0.115 - 1.0).abs() < 0.02, "{th:?}");
+    assert!((th.mu_s / 0.135 - 1.0).abs() < 0.05, "{th:?}");
+    assert!(th.mu_s > th.mu_k, "negative slope detected");
+    // clutch 2 never engaged: stays at nominal, not valid
+    assert_eq!(out.clutch[1].updates, 0);
+    assert!(!out.clutch[1].valid);
+    assert_eq!(out.clutch[1].theta_ref, StribeckParams::healthy());
+}
+
+#[test]
+fn short_window_is_not_accepted() {
+    // only the first 250 ms of engagement: too little slip coverage -> not valid
+    let mut tw = launch_twin(aged(), None);
+    tw.rows.truncate(450);
+    let mut est = OnlineEstimator::new(OnlineConfig::default()).unwrap();
+    let (_, out) = run(&mut est, &tw);
+    assert!(out.clutch[0].updates > 0);
+    assert!(!out.clutch[0].valid);
+}
+
+#[test]
+fn save_restore_continues_bit_identically_and_nan_is_rejected() {
+    let tw = launch_twin(StribeckParams::healthy(), None);
+    let mut a = OnlineEstimator::new(OnlineConfig::default()).unwrap();
+    let half = tw.rows.len() / 2;
+    for i in 0..half {
+        a.step(&inputs(&tw, i));
+    }
+    let mut buf = vec![0.0; OnlineEstimator::STATE_LEN];
+    a.save(&mut buf).unwrap();
+    let mut b = OnlineEstimator::new(OnlineConfig::default()).unwrap();
+    b.restore(&buf).unwrap();
+    for i in half..tw.rows.len() {
+        let u = inputs(&tw, i);
+        let (oa, ob) = (a.step(&u), b.step(&u));
+        assert_eq!(format!("{oa:?}"), format!("{ob:?}"), "row {i}");
+    }
+    assert!(b.restore(&buf[..10]).is_err());
+    // NaN: no update, estimate kept, not valid
+    let before = a.step(&inputs(&tw, tw.rows.len() - 1)).clutch[0];
+    let mut u = inputs(&tw, tw.rows.len() - 1);
+    u.hyd_p_c1 = f64::NAN;
+    let o = a.step(&u).clutch[0];
+    assert!(!o.valid);
+    assert_eq!(o.theta_ref, before.theta_ref);
+    assert_eq!(o.updates, before.updates);
+}
+
+#[test]
+fn rls_lambda_one_equals_batch_on_the_offline_samples() {
+    // E9b: the shared regression core — with λ = 1 and a vague prior, RLS over the offline
+    // contact samples (shape held at the offline ω_st, δ) equals the batch LS to 1e-6 (prior
+    // σ_0 = 1e3 in scaled units: its weight is ~1e-10 of the data; a far vaguer prior,
+    // 1e4, costs the Joseph-form update ~3e-6 in precision on the weakly excited μ_v).
+    let tw = launch_twin(StribeckParams::healthy(), None);
+    let names: Vec<&str> = tw.names.iter().map(|s| s.as_str()).collect();
+    let mut text = names.join(",") + "\n";
+    for r in &tw.rows {
+        text += &r
+            .iter()
+            .map(|v| format!("{v:e}"))
+            .collect::<Vec<_>>()
+            .join(",");
+        text += "\n";
+    }
+    let log = dct::estimation::log::Log::parse(&text).unwrap();
+    let res = estimate(
+        &Signals::from_log(&log, false).unwrap(),
+        &OfflineConfig::new(1),
+    )
+    .unwrap();
+    let (w, d) = (res.fit.params.w_st, res.fit.params.delta);
+    let n = res.samples.len();
+    let phi = nalgebra::DMatrix::from_fn(n, 4, |i, j| regressor(&res.samples[i], w, d)[j]);
+    let y = nalgebra::DVector::from_fn(n, |i, _| res.samples[i].y);
+    let b = batch::solve(&phi, &y).unwrap();
+    let cfg = RlsConfig {
+        lambda: 1.0,
+        sigma0: 1e3,
+        trace_max: 1e12,
+        jump_threshold: 1e300,
+        ..RlsConfig::default()
+    };
+    let mut r = Rls::new([0.1, 0.1, 1e-5, 1.0], [0.1, 0.1, 5e-5, 1.0], cfg).unwrap();
+    for x in &res.samples {
+        r.update(&regressor(x, w, d), x.y);
+    }
+    let th = r.theta();
+    for (j, (t_rls, t_batch)) in th.iter().zip(b.theta.iter()).enumerate() {
+        assert!(
+            ((t_rls - t_batch) / t_batch).abs() < 1e-6,
+            "{j}: {t_rls} vs {t_batch}"
+        );
+    }
+}
