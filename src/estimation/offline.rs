@@ -299,6 +299,23 @@ fn estimate_with(
         )));
     }
     let n = sig.t.len();
+    let lens = [
+        sig.w_e.len(),
+        sig.w_1.len(),
+        sig.w_2.len(),
+        sig.p_1.len(),
+        sig.p_2.len(),
+        sig.p_line.len(),
+        sig.p_man.len(),
+        sig.t_oil.len(),
+        sig.spark.as_ref().map_or(n, Vec::len),
+        sig.w_d.as_ref().map_or(n, Vec::len),
+    ];
+    if lens.iter().any(|&l| l != n) {
+        return Err(EstimError::Config(format!(
+            "signal lengths differ from the time column ({n}): {lens:?}"
+        )));
+    }
     let win = match derivative {
         OfflineDerivative::SavitzkyGolay { window, .. } => window,
         OfflineDerivative::Butterworth { .. } => 9,
@@ -602,6 +619,13 @@ fn estimate_with(
         fit.reduced,
         &cfg.pe,
     );
+    let at_bounds = fit.at_bounds();
+    if !at_bounds.is_empty() {
+        return Err(EstimError::Excitation(format!(
+            "clutch {k}: {} on the bounds of the fit (not determined by the data)",
+            at_bounds.join(", ")
+        )));
+    }
     if !pe.accepted() {
         return Err(EstimError::Excitation(format!(
             "clutch {k}: {}",
@@ -663,4 +687,62 @@ fn estimate_with(
 pub fn estimate_log(log: &Log, cfg: &OfflineConfig) -> Result<OfflineResult, EstimError> {
     let sig = Signals::from_log(log, cfg.w_in < 1.0)?;
     estimate(&sig, cfg)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn runs_of_true() {
+        let m = [false, true, true, false, true, false, false, true];
+        assert_eq!(runs(&m), vec![(1, 3), (4, 5), (7, 8)]);
+        assert!(runs(&[false; 4]).is_empty());
+    }
+
+    #[test]
+    fn automatic_window_rule() {
+        let cfg = OfflineConfig::new(1);
+        let w = |s: f64| match auto_derivative(s, &cfg) {
+            OfflineDerivative::SavitzkyGolay { window, order } => {
+                assert_eq!(order, 3);
+                window
+            }
+            OfflineDerivative::Butterworth { .. } => 0,
+        };
+        // N = 11 + 80 σ, odd, ≤ 51
+        assert_eq!(w(0.0), 11);
+        assert_eq!(w(0.1), 19);
+        assert_eq!(w(0.25), 31);
+        assert_eq!(w(0.5), 51);
+        assert_eq!(w(3.0), 51);
+    }
+
+    #[test]
+    fn mismatched_signal_lengths_are_an_error() {
+        let n = 100;
+        let v = vec![0.0; n];
+        let sig = Signals {
+            t: (0..n).map(|i| i as f64 * 1e-3).collect(),
+            h: 1e-3,
+            w_e: v.clone(),
+            w_1: v.clone(),
+            w_2: v[..50].to_vec(),
+            p_1: v.clone(),
+            p_2: v.clone(),
+            p_line: v.clone(),
+            p_man: v.clone(),
+            t_oil: v.clone(),
+            spark: None,
+            w_d: None,
+        };
+        assert!(matches!(
+            estimate(&sig, &OfflineConfig::new(1)),
+            Err(EstimError::Config(_))
+        ));
+        assert!(matches!(
+            estimate(&sig, &OfflineConfig::new(3)),
+            Err(EstimError::Config(_))
+        ));
+    }
 }

@@ -109,6 +109,8 @@ pub struct FitConfig {
     /// `Some(κ_v)`: hold the viscous multiplier (from the viscous pass); `None`: estimate it.
     pub kappa_v_fixed: Option<f64>,
     pub lm_max_iter: usize,
+    /// use the reduced model (μ_v held at 0) regardless of the conditioning
+    pub force_reduced: bool,
 }
 
 impl Default for FitConfig {
@@ -119,6 +121,7 @@ impl Default for FitConfig {
             kappa_max: 1e4,
             kappa_v_fixed: None,
             lm_max_iter: 200,
+            force_reduced: false,
         }
     }
 }
@@ -137,6 +140,21 @@ pub fn log_space(a: f64, b: f64, n: usize) -> Vec<f64> {
 pub const LOWER: [f64; 6] = [0.02, 0.02, -1e-3, 0.0, 0.1, 0.5];
 pub const UPPER: [f64; 6] = [0.3, 0.3, 1e-3, 10.0, 100.0, 3.0];
 
+/// Names of the parameters in the LM ordering.
+pub const NAMES: [&str; 6] = ["mu_k", "mu_s", "mu_v", "kappa_v", "w_st", "delta"];
+
+impl FitResult {
+    /// Active (estimated) parameters that ended on a bound of [`LOWER`]/[`UPPER`]: the data
+    /// did not determine them.
+    pub fn at_bounds(&self) -> Vec<&'static str> {
+        let a = self.params.to_array();
+        (0..6)
+            .filter(|&i| self.active[i] && (a[i] <= LOWER[i] || a[i] >= UPPER[i]))
+            .map(|i| NAMES[i])
+            .collect()
+    }
+}
+
 /// Result of the separable fit.
 #[derive(Debug, Clone, PartialEq)]
 pub struct FitResult {
@@ -153,6 +171,8 @@ pub struct FitResult {
     pub resid_rms: f64,
     pub n: usize,
     pub lm_iterations: usize,
+    /// which of `[μ_k, μ_s, μ_v, κ_v, ω_st, δ]` were estimated
+    pub active: [bool; 6],
 }
 
 fn linear_at(
@@ -242,9 +262,9 @@ pub fn fit(samples: &[FrictionSample], cfg: &FitConfig) -> Result<FitResult, Est
             last_err.unwrap_or_else(|| EstimError::Singular("no grid point solvable".into()))
         })
     };
-    let mut reduced = false;
-    let (ls, w0, d0) = match grid_search(&full) {
-        Ok(b) if b.0.cond <= cfg.kappa_max => b,
+    let mut reduced = cfg.force_reduced;
+    let (ls, w0, d0) = match (reduced, grid_search(&full)) {
+        (false, Ok(b)) if b.0.cond <= cfg.kappa_max => b,
         _ => {
             reduced = true;
             grid_search(&reduced_cols)?
@@ -322,6 +342,15 @@ pub fn fit(samples: &[FrictionSample], cfg: &FitConfig) -> Result<FitResult, Est
             break;
         }
     }
+    // μ_v on its bound: the data do not separate μ_v from μ_k/b_v (the bound, not the data,
+    // fixes it) -> the reduced model of §3.6
+    if !reduced && (p[2] <= LOWER[2] || p[2] >= UPPER[2]) {
+        let cfg_r = FitConfig {
+            force_reduced: true,
+            ..cfg.clone()
+        };
+        return fit(samples, &cfg_r);
+    }
     // standard errors at the solution: σ̂² (JᵀJ)⁻¹ over the active parameters
     let mut jtj = DMatrix::<f64>::zeros(a, a);
     for x in samples {
@@ -352,6 +381,7 @@ pub fn fit(samples: &[FrictionSample], cfg: &FitConfig) -> Result<FitResult, Est
         resid_rms: (c0 / n as f64).sqrt(),
         n,
         lm_iterations: iters,
+        active,
     })
 }
 
@@ -476,6 +506,23 @@ mod tests {
         assert!(r.reduced);
         assert_eq!(r.params.mu_v, 0.0);
         assert!(r.std_err[2].is_nan());
+    }
+
+    #[test]
+    fn bound_checks() {
+        let truth = StribeckParams::healthy();
+        let r = fit(&synth(&truth, 0.0, 1), &FitConfig::default()).unwrap();
+        assert!(r.at_bounds().is_empty());
+        let mut r2 = r.clone();
+        r2.params.w_st = UPPER[4];
+        assert_eq!(r2.at_bounds(), vec!["w_st"]);
+        // forced reduced model: μ_v = 0 and inactive
+        let cfg = FitConfig {
+            force_reduced: true,
+            ..FitConfig::default()
+        };
+        let r3 = fit(&synth(&truth, 0.0, 1), &cfg).unwrap();
+        assert!(r3.reduced && r3.params.mu_v == 0.0 && !r3.active[2]);
     }
 
     #[test]
