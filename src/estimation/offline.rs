@@ -598,6 +598,13 @@ fn estimate_with(
             None => return Err(e),
         },
     };
+    let at_bounds = fit.at_bounds();
+    if !at_bounds.is_empty() {
+        return Err(EstimError::Excitation(format!(
+            "clutch {k}: {} on the bounds of the fit (not determined by the data)",
+            at_bounds.join(", ")
+        )));
+    }
     // PE on the final shape with the chosen columns
     let fp = fit.params;
     let mut cols = vec![0usize, 1];
@@ -619,13 +626,6 @@ fn estimate_with(
         fit.reduced,
         &cfg.pe,
     );
-    let at_bounds = fit.at_bounds();
-    if !at_bounds.is_empty() {
-        return Err(EstimError::Excitation(format!(
-            "clutch {k}: {} on the bounds of the fit (not determined by the data)",
-            at_bounds.join(", ")
-        )));
-    }
     if !pe.accepted() {
         return Err(EstimError::Excitation(format!(
             "clutch {k}: {}",

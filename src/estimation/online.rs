@@ -349,14 +349,11 @@ impl OnlineEstimator {
                 }
             }
             let (z_f, _) = c.svf_z.update(z);
-            let mut phi_f = [0.0; 4];
-            for m in 0..4 {
-                phi_f[m] = c.svf_phi[m].update(phi_raw[k][m]).0;
+            for (f, &x) in c.svf_phi.iter_mut().zip(&phi_raw[k]) {
+                f.update(x);
             }
-            let (pk_f, _) = c.svf_p.update(p[k]);
-            let y = z_f - self.cfg.j_e * dwe;
-            c.torque = y;
-            let _ = pk_f;
+            c.svf_p.update(p[k]);
+            c.torque = z_f - self.cfg.j_e * dwe;
         }
         // gating needs the other clutch's filtered pressure
         let pf = [self.c[0].svf_p.value(), self.c[1].svf_p.value()];
