@@ -384,3 +384,69 @@ fn failure_keeps_an_existing_json_untouched() {
         "{\"previous\": true}"
     );
 }
+
+#[test]
+fn online_replay_converges_on_the_aged_twin() {
+    // the online estimator starts at the healthy nominal; one launch of the aged twin
+    let aged = StribeckParams {
+        mu_s: 0.135,
+        mu_k: 0.115,
+        ..StribeckParams::healthy()
+    };
+    let mut tw = launch_twin(aged, None);
+    // 50 ms locked after the launch so that the window closes inside the log
+    let last = tw.rows.last().unwrap().clone();
+    let (c_w1, c_t) = (tw.col("dct_w_in1"), tw.col("time"));
+    for k in 1..=50 {
+        let mut r = last.clone();
+        r[c_t] += k as f64 * 1e-3;
+        r[c_w1] = r[tw.col("eng_speed")];
+        tw.rows.push(r);
+    }
+    let log = tw.write("online_aged.csv");
+    let out = tmp("online_aged.json");
+    let r = run(&[
+        log.to_str().unwrap(),
+        "--clutch",
+        "1",
+        "--online",
+        "--json",
+        out.to_str().unwrap(),
+    ]);
+    assert_eq!(r.code, 0, "{}", r.stderr);
+    let j: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(&out).unwrap()).unwrap();
+    assert_eq!(j["mode"], "online");
+    assert!(j["accepted"].as_bool().unwrap());
+    let ts =
+        tw.rows[(j["t_estimate"].as_f64().unwrap() / 1e-3).round() as usize][tw.col("clu1_T_surf")];
+    let f = dct::estimation::friction_model::ClutchNominal::k1().temp_factor(ts);
+    assert!(
+        (par(&j, "mu_k") / (0.115 * f) - 1.0).abs() < 0.05,
+        "{}",
+        j["parameters"]
+    );
+    assert!(
+        (par(&j, "mu_s") / (0.135 * f) - 1.0).abs() < 0.10,
+        "{}",
+        j["parameters"]
+    );
+    assert_eq!(j["mu_vs_slip"].as_array().unwrap().len(), 50);
+    // clutch 2 never engages: a clear error, no JSON
+    let out2 = tmp("online_k2.json");
+    let r = run(&[
+        log.to_str().unwrap(),
+        "--clutch",
+        "2",
+        "--online",
+        "--json",
+        out2.to_str().unwrap(),
+    ]);
+    assert_eq!(r.code, 1);
+    assert!(
+        r.stderr.contains("no engagement window of clutch 2"),
+        "{}",
+        r.stderr
+    );
+    assert!(!out2.exists());
+}

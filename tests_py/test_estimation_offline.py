@@ -16,6 +16,9 @@ would then allow e_μ ≤ 5 % and μ_k ±5 %; the stricter clean tolerances are 
 E4 noise (added here, by the master): speeds σ = 0.5 rad/s plus 1 rpm quantization, pressures
 σ = 0.05 bar, seeds 1..10; noisy tolerances (2 × clean) on the median and on the worst seed.
 Exception, asserted at the level achieved and explained in the report: μ_v on the worst seed.
+
+The last two tests replay the same logs through the controller's online estimator
+(``dct-estimate --online``) and check the §6.4 online tolerances.
 """
 
 from __future__ import annotations
@@ -191,3 +194,55 @@ def test_refuses_poor_excitation(cli, healthy_log, tmp_path):
     assert r.returncode == 1
     assert "insufficient excitation" in r.stderr and "slip" in r.stderr, r.stderr
     assert not out.exists()
+
+
+# ---- the controller's online estimator replayed on the same logs (dct-estimate --online) ----
+
+def run_online(cli, log, tmp_path, name):
+    csv = tmp_path / f"{name}.csv"
+    out = tmp_path / f"{name}.json"
+    estimation_logs.write_csv(log, csv)
+    r = subprocess.run([str(cli), str(csv), "--clutch", "1", "--online", "--json", str(out)],
+                       capture_output=True, text=True)
+    assert r.returncode == 0, r.stderr
+    return json.loads(out.read_text())
+
+
+def online_metrics(res, truth_log, truth_set):
+    """e_μ, μ_k, μ_s errors of the online estimate after its last window, against the plant's
+    set at the true surface temperature at that time."""
+    par = res["parameters"]
+    i = int(np.searchsorted(truth_log["time"], res["t_estimate"] - 1e-9))
+    t_surf = float(truth_log["clu1_T_surf"][i])
+    f_t = 1.0 + K_T * (t_surf - T_REF)
+    lo, hi = res["quality"]["slip_range"]
+    sg = np.geomspace(lo, hi, 100)
+    mu_t = mu_set(truth_set, sg, t_surf)
+    return dict(e_curve=float(np.sqrt(np.mean((mu_fit(par, sg) - mu_t) ** 2)) / np.mean(mu_t)),
+                mu_k=par["mu_k"] / (truth_set["mu_k"] * f_t) - 1.0,
+                mu_s=par["mu_s"] / (truth_set["mu_s"] * f_t) - 1.0)
+
+
+def test_online_converges_from_nominal_to_aged(cli, aged_log, tmp_path):
+    """The online estimator starts at the healthy nominal (θ_nom) and sees the aged plant:
+    after the launch and the 2->3 upshift the §6.4 online tolerances hold (e_μ ≤ 5 %,
+    μ_k ±5 %), and the negative slope is found."""
+    res = run_online(cli, aged_log, tmp_path, "online_aged")
+    assert res["accepted"] and len(res["windows"]) == 2
+    m = online_metrics(res, aged_log, AGED)
+    assert m["e_curve"] <= 0.05 and abs(m["mu_k"]) <= 0.05, m
+    assert res["parameters"]["mu_s"] > res["parameters"]["mu_k"]
+
+
+def test_online_healthy_clean_and_noisy(cli, healthy_log, tmp_path):
+    """Healthy plant (θ_nom = truth, so this checks that the online estimate stays put): clean
+    within the clean tolerances × 1.5 (E9 before the step); E4 noise, 10 seeds, within the
+    online tolerances (e_μ ≤ 5 %, μ_k ±5 %)."""
+    m = online_metrics(run_online(cli, healthy_log, tmp_path, "online_clean"), healthy_log, HEALTHY)
+    assert m["e_curve"] <= 0.03 and abs(m["mu_k"]) <= 0.03 and abs(m["mu_s"]) <= 0.075, m
+    for seed in range(1, 11):
+        noisy = estimation_logs.add_noise(healthy_log, seed=seed, speed_sigma=0.5,
+                                          speed_quant=RPM, pressure_sigma=0.05e5)
+        m = online_metrics(run_online(cli, noisy, tmp_path, f"online_noisy{seed}"), healthy_log,
+                           HEALTHY)
+        assert m["e_curve"] <= 0.05 and abs(m["mu_k"]) <= 0.05, (seed, m)

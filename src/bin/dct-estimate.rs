@@ -9,7 +9,9 @@
 //! engine-speed noise σ̂ (11 + 80 σ̂ samples, odd, at most 51); `--sg-window N` forces a
 //! window (`--derivative sg` alone: the §3.4 default 31), `--derivative butter` the 25 Hz
 //! zero-phase Butterworth with central differences. `--w-in` is the drum-side weight of the
-//! fused torque (default 1, see `estimation::offline`).
+//! fused torque (default 1, see `estimation::offline`). `--online` replays the log through the
+//! controller's online estimator (`estimation::online`, SVF + RLS, defaults of §3.8) instead
+//! and reports its estimate after the last engagement window (and at every window end).
 //!
 //! Reads a CSV log with interface names (extra columns ignored; only sensor signals are used),
 //! prints a summary and, with `--json`, writes the fitted parameters, standard errors, sample
@@ -24,11 +26,13 @@ use std::process::ExitCode;
 
 use dct::estimation::filters::OfflineDerivative;
 use dct::estimation::log::Log;
-use dct::estimation::offline::{estimate_log, OfflineConfig, OfflineResult};
+use dct::estimation::offline::{estimate_log, OfflineConfig, OfflineResult, Signals};
+use dct::estimation::online::{replay, OnlineConfig, Replay, WindowEnd};
+use dct::estimation::stribeck::log_space;
 use serde_json::{json, Value};
 
 const USAGE: &str = "usage: dct-estimate LOG.csv --clutch 1|2 [--json OUT.json] [--w-in W] \
-                     [--derivative auto|sg|butter] [--sg-window N]";
+                     [--derivative auto|sg|butter] [--sg-window N] [--online]";
 
 struct Args {
     log: PathBuf,
@@ -36,6 +40,7 @@ struct Args {
     json: Option<PathBuf>,
     w_in: f64,
     derivative: Option<OfflineDerivative>,
+    online: bool,
 }
 
 fn parse_args(argv: &[String]) -> Result<Args, String> {
@@ -45,6 +50,7 @@ fn parse_args(argv: &[String]) -> Result<Args, String> {
     let mut w_in = 1.0;
     let mut deriv = "auto".to_string();
     let mut sg_window: Option<usize> = None;
+    let mut online = false;
     let mut it = argv.iter();
     while let Some(a) = it.next() {
         let mut val = |name: &str| {
@@ -82,6 +88,7 @@ fn parse_args(argv: &[String]) -> Result<Args, String> {
                         .map_err(|_| format!("--sg-window: not an integer: `{v}`"))?,
                 );
             }
+            "--online" => online = true,
             "-h" | "--help" => return Err(String::new()),
             s if s.starts_with("--") => return Err(format!("unknown option `{s}`")),
             s => {
@@ -116,6 +123,7 @@ fn parse_args(argv: &[String]) -> Result<Args, String> {
         json,
         w_in,
         derivative,
+        online,
     })
 }
 
@@ -263,6 +271,101 @@ fn write_atomic(path: &Path, text: &str) -> std::io::Result<()> {
     res
 }
 
+fn online_json(r: &Replay, last: &WindowEnd, args: &Args) -> Value {
+    let c = &last.estimate;
+    let p = c.theta_now();
+    let [lo, hi] = c.slip_range;
+    let curve: Vec<Value> = log_space(lo, hi, 50)
+        .into_iter()
+        .map(|s| json!([num(s), num(p.mu(s))]))
+        .collect();
+    let trace: Vec<Value> = r
+        .windows
+        .iter()
+        .map(|w| {
+            let q = w.estimate.theta_now();
+            json!({"t": num(w.t), "mu_s": num(q.mu_s), "mu_k": num(q.mu_k), "mu_v": num(q.mu_v),
+                   "kappa_v": num(q.kappa_v), "valid": w.estimate.valid, "updates": w.estimate.updates,
+                   "cond": num(w.estimate.cond), "t_surf_est": num(w.estimate.t_surf)})
+        })
+        .collect();
+    json!({
+        "tool": "dct-estimate",
+        "mode": "online",
+        "log": args.log.display().to_string(),
+        "clutch": args.clutch,
+        "accepted": c.valid,
+        "t_estimate": num(last.t),
+        "parameters": {
+            "mu_s": num(p.mu_s), "mu_k": num(p.mu_k), "w_st": num(p.w_st), "delta": num(p.delta),
+            "mu_v": num(p.mu_v), "kappa_v": num(p.kappa_v)
+        },
+        "held_shape": true,
+        "t_surf_est": num(c.t_surf),
+        "n_samples": c.updates,
+        "quality": {"cond": num(c.cond), "slip_range": [num(lo), num(hi)]},
+        "mu_vs_slip": curve,
+        "windows": trace
+    })
+}
+
+fn run_online(log: &Log, args: &Args) -> ExitCode {
+    let fail = |e: &dyn std::fmt::Display| {
+        eprintln!("dct-estimate: {}: {e}", args.log.display());
+        ExitCode::from(1)
+    };
+    let sig = match Signals::from_log(log, false) {
+        Ok(s) => s,
+        Err(e) => return fail(&e),
+    };
+    let r = match replay(&sig, args.clutch, OnlineConfig::default(), 20.0) {
+        Ok(r) => r,
+        Err(e) => return fail(&e),
+    };
+    let Some(last) = r.last else {
+        return fail(&format!(
+            "online: no engagement window of clutch {}",
+            args.clutch
+        ));
+    };
+    if !last.estimate.valid {
+        return fail(&format!(
+            "online: the estimate after the last window ({:.3} s) is not accepted by the \
+             excitation checks (cond {:.3e}, slip {:.2}..{:.2} rad/s, {} samples)",
+            last.t,
+            last.estimate.cond,
+            last.estimate.slip_range[0],
+            last.estimate.slip_range[1],
+            last.estimate.updates
+        ));
+    }
+    let p = last.estimate.theta_now();
+    println!(
+        "clutch K{} (online, {} windows, {} samples; shape held): mu_s = {:.5}, mu_k = {:.5}, \
+         mu_v = {:.3e} s/rad, kappa_v = {:.3} at {:.1} degC (t = {:.3} s)",
+        args.clutch,
+        r.windows.len(),
+        last.estimate.updates,
+        p.mu_s,
+        p.mu_k,
+        p.mu_v,
+        p.kappa_v,
+        last.estimate.t_surf - 273.15,
+        last.t
+    );
+    if let Some(out) = &args.json {
+        let text = match serde_json::to_string_pretty(&online_json(&r, &last, args)) {
+            Ok(t) => t,
+            Err(e) => return fail(&e),
+        };
+        if let Err(e) = write_atomic(out, &text) {
+            eprintln!("dct-estimate: cannot write {}: {e}", out.display());
+            return ExitCode::from(1);
+        }
+    }
+    ExitCode::SUCCESS
+}
+
 fn main() -> ExitCode {
     let argv: Vec<String> = std::env::args().skip(1).collect();
     let args = match parse_args(&argv) {
@@ -282,6 +385,9 @@ fn main() -> ExitCode {
             return ExitCode::from(1);
         }
     };
+    if args.online {
+        return run_online(&log, &args);
+    }
     let mut cfg = OfflineConfig::new(args.clutch);
     cfg.w_in = args.w_in;
     cfg.derivative = args.derivative;

@@ -111,6 +111,8 @@ pub struct ClutchEstimate {
     pub torque: f64,
     /// accepted RLS updates
     pub updates: u64,
+    /// slip range `[min, max]` of the accepted samples [rad/s]
+    pub slip_range: [f64; 2],
 }
 
 impl ClutchEstimate {
@@ -487,6 +489,7 @@ impl OnlineEstimator {
                 in_window: c.run > self.settle_len,
                 torque: c.torque,
                 updates: c.rls.updates(),
+                slip_range: [c.s_lo, c.s_hi],
             }
         };
         OnlineOutputs {
@@ -614,4 +617,94 @@ impl Reader<'_> {
     fn get2(&mut self) -> [f64; 2] {
         [self.get(), self.get()]
     }
+}
+
+/// One window end of a replay: time and the estimate of the replayed clutch after it.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct WindowEnd {
+    pub t: f64,
+    pub estimate: ClutchEstimate,
+}
+
+/// Result of [`replay`].
+#[derive(Debug, Clone, PartialEq)]
+pub struct Replay {
+    /// estimate of the replayed clutch after the last window end (None: no window ended)
+    pub last: Option<WindowEnd>,
+    /// every window end, in time order
+    pub windows: Vec<WindowEnd>,
+    /// the estimate at the end of the log
+    pub at_end: ClutchEstimate,
+}
+
+/// Runs the online estimator over a logged run (the controller's view, tick by tick) and
+/// records clutch `clutch`'s estimate at each window end. `spark_default` [deg] is used when
+/// the log has no `eng_spark_adv`. The log period must equal `cfg.h` (it is taken from the log).
+pub fn replay(
+    sig: &super::offline::Signals,
+    clutch: u8,
+    mut cfg: OnlineConfig,
+    spark_default: f64,
+) -> Result<Replay, EstimError> {
+    let k = match clutch {
+        1 => 0,
+        2 => 1,
+        _ => {
+            return Err(EstimError::Config(format!(
+                "clutch must be 1 or 2, got {clutch}"
+            )))
+        }
+    };
+    let n = sig.t.len();
+    if n == 0 {
+        return Err(EstimError::TooFewSamples {
+            needed: 1,
+            got: 0,
+            what: "log rows".into(),
+        });
+    }
+    cfg.h = sig.h;
+    let mut est = OnlineEstimator::new(cfg)?;
+    let mut windows = Vec::new();
+    let mut was_in = false;
+    let mut last_out = None;
+    for i in 0..n {
+        let u = OnlineInputs {
+            eng_speed: sig.w_e[i],
+            dct_w_in1: sig.w_1[i],
+            dct_w_in2: sig.w_2[i],
+            hyd_p_c1: sig.p_1[i],
+            hyd_p_c2: sig.p_2[i],
+            hyd_p_line: sig.p_line[i],
+            eng_p_man: sig.p_man[i],
+            oil_t: sig.t_oil[i],
+            eng_spark_adv: sig.spark.as_ref().map_or(spark_default, |s| s[i]),
+        };
+        let o = est.step(&u);
+        let c = o.clutch[k];
+        if was_in && !c.in_window {
+            windows.push(WindowEnd {
+                t: sig.t[i],
+                estimate: c,
+            });
+        }
+        was_in = c.in_window;
+        last_out = Some(c);
+    }
+    let at_end = last_out.ok_or_else(|| EstimError::TooFewSamples {
+        needed: 1,
+        got: 0,
+        what: "log rows".into(),
+    })?;
+    if was_in {
+        windows.push(WindowEnd {
+            t: sig.t[n - 1],
+            estimate: at_end,
+        });
+    }
+    Ok(Replay {
+        last: windows.last().copied(),
+        windows,
+        at_end,
+    })
 }
