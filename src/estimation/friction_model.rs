@@ -305,10 +305,11 @@ impl FilmModel {
         dz / (c.b_p + c_sq / c.n_s)
     }
 
-    /// Advances the film by `dt` with pressure `p` [Pa], drum speed `w_e`, oil temperature
-    /// `t_oil` [K] held (backward Euler); returns the forces and regime at the new state.
-    pub fn step(&mut self, p: f64, w_e: f64, t_oil: f64, dt: f64) -> FilmOutput {
-        let (mu_oil, rho) = oil_viscosity(t_oil);
+    /// Advances the film by `dt` with pressure `p` [Pa], drum speed `w_e` and film temperature
+    /// `t_film` [K] (the estimated surface temperature; the sump temperature without a thermal
+    /// model) held (backward Euler); returns the forces and regime at the new state.
+    pub fn step(&mut self, p: f64, w_e: f64, t_film: f64, dt: f64) -> FilmOutput {
+        let (mu_oil, rho) = oil_viscosity(t_film);
         let (lo0, hi0) = (self.h_min, self.nominal.h_open());
         let h_old = self.h.clamp(lo0, hi0);
         let n_s = self.nominal.n_s;
@@ -336,11 +337,11 @@ impl FilmModel {
     }
 
     /// Quasi-static equilibrium (film settled, `F_c = F_a − F_seal` in the apply direction).
-    pub fn settle(&mut self, p: f64, w_e: f64, t_oil: f64) -> FilmOutput {
+    pub fn settle(&mut self, p: f64, w_e: f64, t_film: f64) -> FilmOutput {
         for _ in 0..2000 {
-            self.step(p, w_e, t_oil, 1e-3);
+            self.step(p, w_e, t_film, 1e-3);
         }
-        let (_, rho) = oil_viscosity(t_oil);
+        let (_, rho) = oil_viscosity(t_film);
         self.output(p, w_e, rho)
     }
 
