@@ -5,8 +5,12 @@
 //!   references and a do_step", nothing about gearboxes);
 //! - [`solver`]: integrators and event location, generic over a state vector;
 //! - [`plant`]: the powertrain physics;
+//! - [`controller`]: the integrated transmission controller (pure, no FMI);
+//! - [`controller_fmu`]: its FMI binding;
 //! - [`models`]: the one place that binds the FMI layer to the models.
 
+pub mod controller;
+pub mod controller_fmu;
 pub mod fmi2;
 pub mod models;
 pub mod plant;

@@ -22,23 +22,23 @@ pub static PLANT: ModelInfo = ModelInfo {
     create: crate::plant::create,
 };
 
-// DctController slot: add modelDescription/DctController.json + DctController.vars, then
-//
-// pub mod controller_vars {
-//     include!(concat!(env!("OUT_DIR"), "/DctController_vars.rs"));
-// }
-// pub static CONTROLLER: ModelInfo = ModelInfo {
-//     model_identifier: controller_vars::MODEL_IDENTIFIER,
-//     guid: controller_vars::GUID,
-//     variables: &controller_vars::VARIABLES,
-//     model_description_xml: controller_vars::MODEL_DESCRIPTION_XML,
-//     create: crate::controller::create,
-// };
-//
-// and append `&CONTROLLER` to MODELS.
+/// Generated variable table of DctController (`crate::models::controller_vars::{r, i, b}`).
+pub mod controller_vars {
+    include!(concat!(env!("OUT_DIR"), "/DctController_vars.rs"));
+}
+
+/// DctController: the integrated transmission controller. Its FMI binding lives in
+/// `crate::controller_fmu` so that `src/controller/` stays free of the FMI layer.
+pub static CONTROLLER: ModelInfo = ModelInfo {
+    model_identifier: controller_vars::MODEL_IDENTIFIER,
+    guid: controller_vars::GUID,
+    variables: &controller_vars::VARIABLES,
+    model_description_xml: controller_vars::MODEL_DESCRIPTION_XML,
+    create: crate::controller_fmu::create,
+};
 
 /// Every model this library implements; `fmi2Instantiate` picks one by GUID.
-pub static MODELS: &[&ModelInfo] = &[&PLANT];
+pub static MODELS: &[&ModelInfo] = &[&PLANT, &CONTROLLER];
 
 /// The model with this GUID.
 pub fn find_by_guid(guid: &str) -> Option<&'static ModelInfo> {

@@ -1,0 +1,198 @@
+//! Feedforward: inversion of the simplified model of §2 with the static friction model
+//! (estimation-and-control §4.3, §4.5). Pure functions of measured/estimated signals
+//! and a friction parameter set θ (the adaptation seam: pass θ̂ instead of θ_nom).
+//!
+//!   T_in = T̂_e − J_e dω̂_e/dt                                  (drum torque to the clutches)
+//!   fill:    P_on = P_kp + ΔP_fill for t_fill,pulse, then P_kp (zero capacity, interlock
+//!            I1) until the sensor shows the kiss point (≥ P_kp − 0.02 bar) and t ≥ t_fill.
+//!            [R] change: the spec's kiss hold P_kp − 0.1 bar lies below the return-spring
+//!            preload of K2 (0.88 bar), so it would not hold the piston near the kiss point
+//!   torque:  σ = 3τ² − 2τ³, T_on* = σ T_in, C_off* = max((1 − σ) T_in k_m, 0)
+//!            P_on = P_of(T_on*, |Δω_on|), P_off = P_of_lock(C_off*) (P_kp − 0.2 bar at σ = 1)
+//!   inertia: Δ = ω_e − R_b ω_w,  Δ*(t) = Δ_end + (Δ_0 − Δ_end) q(τ),  q = 1 − 10τ³ + 15τ⁴ − 6τ⁵
+//!            ω_e* = R_b ω_w + Δ*,  dω_e*/dt = R_b dω̂_w/dt + (Δ_0 − Δ_end) q'(τ)/t_ip
+//!            T_c* = T̂_e − J_e dω_e*/dt                         (2.7): torque of the clutch
+//!            that controls the engine speed; capacity C = max(sgn(Δω_c) T_c*, 0)
+//!            power-on upshift: ΔT_red,ff = max(−J_e dω_e*/dt, 0)
+//!   lock:    P_hold = min(P_max, P_of_lock(k_res T_e,max)), ramp over t_lock_ramp
+
+use super::filters::{quintic_down, smoothstep};
+use super::model::{ClutchGeom, FrictionParams};
+use super::params::{Params, BAR};
+
+/// T_in: torque the drum delivers to the clutches.
+#[must_use]
+pub fn drum_torque(t_e: f64, j_e: f64, dw_e: f64) -> f64 {
+    t_e - j_e * dw_e
+}
+
+/// Fill command of the on-coming clutch at time `t` since fill start.
+#[must_use]
+pub fn fill_pressure(p: &Params, c: &ClutchGeom, t: f64) -> f64 {
+    if t < p.t_fill_pulse {
+        c.p_kp + p.dp_fill
+    } else {
+        c.p_kp
+    }
+}
+
+/// Fill complete: minimum time elapsed and the sensor at the kiss point.
+#[must_use]
+pub fn fill_done(p: &Params, c: &ClutchGeom, t: f64, p_meas: f64) -> bool {
+    t >= p.t_fill - 1e-9 && p_meas >= c.p_kp - 0.02 * BAR
+}
+
+/// Standby pressure (clutch open, piston released): P_kp − 0.3 bar.
+#[must_use]
+pub fn standby(c: &ClutchGeom) -> f64 {
+    (c.p_kp - 0.3 * BAR).max(0.0)
+}
+
+/// Hold pressure of a locked clutch.
+#[must_use]
+pub fn hold_pressure(p: &Params, c: &ClutchGeom, th: &FrictionParams) -> f64 {
+    c.pressure_for_locked(th, p.k_res * p.t_e_max).min(p.p_max)
+}
+
+/// Torque-phase commands: (P_on, P_off, T_on*, C_off*).
+#[must_use]
+#[allow(clippy::too_many_arguments)]
+pub fn torque_phase(
+    p: &Params,
+    on: (&ClutchGeom, &FrictionParams),
+    off: (&ClutchGeom, &FrictionParams),
+    sigma: f64,
+    t_in: f64,
+    slip_on: f64,
+    hold_off: Option<f64>,
+) -> (f64, f64, f64, f64) {
+    let t_in = t_in.max(0.0);
+    let t_on = sigma * t_in;
+    let p_on = on.0.pressure_for(on.1, t_on, slip_on);
+    let c_off = match hold_off {
+        Some(c) => c,
+        None => ((1.0 - sigma) * t_in * p.k_m).max(0.0),
+    };
+    let p_off = if sigma >= 1.0 && hold_off.is_none() {
+        off.0.p_kp - 0.2 * BAR
+    } else {
+        off.0.pressure_for_locked(off.1, c_off)
+    };
+    (p_on, p_off.max(0.0), t_on, c_off)
+}
+
+/// σ of the torque phase at normalised time τ.
+#[must_use]
+pub fn torque_ramp(tau: f64) -> f64 {
+    smoothstep(tau)
+}
+
+/// Inertia-phase engine-speed reference.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct SpeedRef {
+    /// Slip reference Δ* = ω_e* − R_b ω_w [rad/s].
+    pub slip: f64,
+    pub w_e: f64,
+    pub dw_e: f64,
+}
+
+/// Quintic engine-speed reference (§4.3) at `t` since phase start.
+#[must_use]
+#[allow(clippy::too_many_arguments)]
+pub fn speed_ref(
+    delta0: f64,
+    delta_end: f64,
+    t: f64,
+    t_ip: f64,
+    r_b: f64,
+    w_out: f64,
+    dw_out: f64,
+) -> SpeedRef {
+    let tau = if t_ip > 0.0 { t / t_ip } else { 1.0 };
+    let (q, dq) = quintic_down(tau);
+    let slip = delta_end + (delta0 - delta_end) * q;
+    let dslip = if t_ip > 0.0 {
+        (delta0 - delta_end) * dq / t_ip
+    } else {
+        0.0
+    };
+    SpeedRef {
+        slip,
+        w_e: r_b * w_out + slip,
+        dw_e: r_b * dw_out + dslip,
+    }
+}
+
+/// Torque the speed-controlling clutch must transmit (drum → hub) for `dw_ref` (2.7),
+/// and its capacity for the slip direction `dir` (+1 drum leads, −1 hub leads).
+#[must_use]
+pub fn controlling_torque(t_e: f64, j_e: f64, dw_ref: f64, fb: f64, dir: f64) -> (f64, f64) {
+    let t = t_e - j_e * dw_ref + fb;
+    (t, (dir * t).max(0.0))
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn k1() -> (ClutchGeom, FrictionParams) {
+        let p = Params::default();
+        (p.clutch[0], p.theta_nom[0])
+    }
+
+    #[test]
+    fn torque_phase_hands_over_the_drum_torque() {
+        let p = Params::default();
+        let (c, th) = k1();
+        let t_in = 120.0;
+        // start: off holds k_m T_in locked, on carries nothing (kiss point)
+        let (p_on, p_off, t_on, c_off) = torque_phase(&p, (&c, &th), (&c, &th), 0.0, t_in, 90.0, None);
+        assert_eq!(t_on, 0.0);
+        assert!((p_on - c.p_kp).abs() < 1e-9);
+        assert!((c_off - 1.15 * t_in).abs() < 1e-12);
+        assert!((c.capacity_locked(&th, p_off) - 1.15 * t_in).abs() < 1e-9);
+        // middle: half each, torques sum to T_in (k_m margin on off)
+        let s = torque_ramp(0.5);
+        let (p_on, _, t_on, c_off) = torque_phase(&p, (&c, &th), (&c, &th), s, t_in, 90.0, None);
+        assert!((t_on - 60.0).abs() < 1e-12 && (c_off - 0.5 * 1.15 * t_in).abs() < 1e-12);
+        assert!((c.capacity(&th, p_on, 90.0) - 60.0).abs() < 1e-9);
+        // end: off to P_kp − 0.2 bar
+        let (_, p_off, t_on, _) = torque_phase(&p, (&c, &th), (&c, &th), 1.0, t_in, 90.0, None);
+        assert!((t_on - t_in).abs() < 1e-12 && (p_off - (c.p_kp - 0.2 * BAR)).abs() < 1e-9);
+    }
+
+    #[test]
+    fn inertia_reference_starts_on_the_measured_slip_and_ends_on_the_new_gear() {
+        // E1 operating point: 241 → 143 rad/s, Δω_0 ≈ 98 rad/s, R_2 = 8.319
+        let (r_b, w_out) = (8.319, 143.0 / 8.319);
+        let r0 = speed_ref(98.0, 0.0, 0.0, 0.35, r_b, w_out, 0.0);
+        assert!((r0.w_e - 241.0).abs() < 1e-9 && r0.dw_e == 0.0);
+        let r1 = speed_ref(98.0, 0.0, 0.35, 0.35, r_b, w_out, 0.0);
+        assert!((r1.w_e - 143.0).abs() < 1e-9 && r1.dw_e.abs() < 1e-12);
+        // peak deceleration 15/8 Δω_0/t_ip at mid-phase
+        let rm = speed_ref(98.0, 0.0, 0.175, 0.35, r_b, w_out, 0.0);
+        assert!((rm.dw_e + 1.875 * 98.0 / 0.35).abs() < 1e-9);
+        // (2.7): J_e ω̇_e = T_e − T_on  ⇒  T_on = T_e − J_e ω̇_e*
+        let (t, cap) = controlling_torque(100.0, 0.2, rm.dw_e, 0.0, 1.0);
+        assert!((t - (100.0 + 0.2 * 525.0)).abs() < 1e-9 && cap == t);
+        // a hub-leading clutch (coast downshift) needs negative torque to pull the engine up
+        let (t, cap) = controlling_torque(-20.0, 0.2, 200.0, 0.0, -1.0);
+        assert!((t + 60.0).abs() < 1e-12 && (cap - 60.0).abs() < 1e-12);
+    }
+
+    #[test]
+    fn fill_and_hold() {
+        let p = Params::default();
+        let (c, th) = k1();
+        assert_eq!(fill_pressure(&p, &c, 0.0), c.p_kp + 1.5 * BAR);
+        assert_eq!(fill_pressure(&p, &c, 0.05), c.p_kp);
+        assert!(!fill_done(&p, &c, 0.07, c.p_kp - 0.05 * BAR));
+        assert!(fill_done(&p, &c, 0.07, c.p_kp));
+        assert!(!fill_done(&p, &c, 0.03, c.p_kp));
+        // P_hold holds 1.3 × 180 N·m at μ_s
+        let ph = hold_pressure(&p, &c, &th);
+        assert!((c.capacity_locked(&th, ph) - 234.0).abs() < 1e-9);
+        assert!(ph < p.p_max);
+        assert!((standby(&c) - 1.23 * BAR).abs() < 1e-9);
+    }
+}

@@ -1,0 +1,100 @@
+//! Saturations, rate limits and safety interlocks (estimation-and-control §4.9).
+//!   L1  0 ≤ P_cmd,k ≤ P_max;  P_line ∈ [P_line,min, P_line,max], ≥ max(P_1, P_2, p_sync) + 1.5 bar
+//!   L2  |dP_cmd,k/dt| ≤ 150 bar/s except the fill pulse and the release to standby
+//!   L3  throttle ∈ [0, 1.449] rad, ≤ 600 °/s; retard ∈ [0, 30°]; spark ∈ [−20, 50] deg
+//!   I1  outside the torque phase, with gears on both shafts, min(P_1, P_2) ≤ P_kp
+//!   I2  both clutches locked with different gears engaged (moving) → drop the non-target
+//!   I3  forks move only on an open shaft (in `preselection`); no apply on a shaft in neutral
+//!   I5  ω_e < 650 rpm with a clutch loaded → both clutches to standby
+//!   I6  |p_meas − P_cmd| > 3 bar for longer than 100 + 200 ms → SAFE
+//!   I7  phase timeouts (in the sequencer) → ABORT
+//!   plus a sensor range check: a sensor at or beyond its declared range (the FMI layer
+//!   clamps out-of-range inputs onto it) or not finite → SAFE.
+//! `ctl_fault` latches the bits below.
+
+use super::filters::{rate_limit, Debounce};
+use super::params::{Params, BAR, RPM};
+
+pub const TIEUP_CMD: i32 = 1;
+pub const TIEUP_DETECT: i32 = 2;
+pub const SYNC_INTERLOCK: i32 = 4;
+pub const OVERSPEED: i32 = 8;
+pub const STALL: i32 = 16;
+pub const PRESSURE: i32 = 32;
+pub const TIMEOUT: i32 = 64;
+pub const FORK_TIMEOUT: i32 = 128;
+pub const SENSOR: i32 = 256;
+
+/// L1 + L2 for one clutch setpoint.
+#[must_use]
+pub fn limit_clutch(p: &Params, prev: f64, target: f64, standby: f64, unlimited_rise: bool) -> f64 {
+    let t = target.clamp(0.0, p.p_max);
+    if (unlimited_rise && t >= prev) || t <= standby {
+        t
+    } else {
+        rate_limit(prev, t, p.dp_rate, p.h)
+    }
+}
+
+/// L1 line-pressure setpoint.
+#[must_use]
+pub fn line_setpoint(p: &Params, p1: f64, p2: f64, forks_active: bool) -> f64 {
+    let sync = if forks_active { p.p_sync } else { 0.0 };
+    (p1.max(p2).max(sync) + 1.5 * BAR).clamp(p.p_line_min, p.p_line_max)
+}
+
+/// I1: true when both clutches would hold capacity outside the torque phase.
+#[must_use]
+pub fn tie_up_command(p_set: [f64; 2], p_kp: [f64; 2], both_engaged: bool, in_torque_phase: bool) -> bool {
+    both_engaged && !in_torque_phase && p_set[0] > p_kp[0] && p_set[1] > p_kp[1]
+}
+
+/// I5: engine below 650 rpm with a loaded clutch.
+#[must_use]
+pub fn stall_risk(w_e: f64, p_set: [f64; 2], p_kp: [f64; 2]) -> bool {
+    w_e < 650.0 * RPM && (p_set[0] > p_kp[0] + 0.2 * BAR || p_set[1] > p_kp[1] + 0.2 * BAR)
+}
+
+/// I6 per clutch: tracking error beyond 3 bar for longer than 0.3 s.
+pub fn pressure_fault(timer: &mut Debounce, p_cmd: f64, p_meas: f64, h: f64) -> bool {
+    timer.update((p_meas - p_cmd).abs() > 3.0 * BAR, h, 0.3)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn clutch_limits() {
+        let p = Params::default();
+        // L2: 150 bar/s → 0.15 bar per 1 ms tick
+        let v = limit_clutch(&p, 2.0 * BAR, 8.0 * BAR, 1.2 * BAR, false);
+        assert!((v - 2.15 * BAR).abs() < 1e-6);
+        // fill pulse rises at once; release to standby at once
+        assert_eq!(limit_clutch(&p, 1.0 * BAR, 3.0 * BAR, 1.2 * BAR, true), 3.0 * BAR);
+        assert_eq!(limit_clutch(&p, 6.0 * BAR, 1.0 * BAR, 1.2 * BAR, false), 1.0 * BAR);
+        // L1 clamp
+        assert_eq!(limit_clutch(&p, 10.0 * BAR, 30.0 * BAR, 1.2 * BAR, true), 10.0 * BAR);
+        assert_eq!(line_setpoint(&p, 6.0 * BAR, 1.0 * BAR, false), 7.5 * BAR);
+        assert_eq!(line_setpoint(&p, 0.0, 0.0, false), 5.0 * BAR);
+        assert_eq!(line_setpoint(&p, 6.0 * BAR, 0.0, true), 16.5 * BAR);
+    }
+
+    #[test]
+    fn interlock_predicates() {
+        let kp = [1.53 * BAR, 0.95 * BAR];
+        assert!(tie_up_command([5.0 * BAR, 2.0 * BAR], kp, true, false));
+        assert!(!tie_up_command([5.0 * BAR, 2.0 * BAR], kp, true, true));
+        assert!(!tie_up_command([5.0 * BAR, 0.95 * BAR], kp, true, false));
+        assert!(stall_risk(600.0 * RPM, [5.0 * BAR, 0.0], kp));
+        assert!(!stall_risk(700.0 * RPM, [5.0 * BAR, 0.0], kp));
+        let mut t = Debounce::default();
+        let mut fired_at = None;
+        for k in 0..500 {
+            if pressure_fault(&mut t, 8.0 * BAR, 4.0 * BAR, 1e-3) && fired_at.is_none() {
+                fired_at = Some(k);
+            }
+        }
+        assert_eq!(fired_at, Some(299));
+    }
+}

@@ -1,0 +1,512 @@
+//! DctController: the integrated transmission controller (estimation-and-control §4, §5).
+//!
+//! Pure controller code, independent of the FMI layer and of the plant: `src/controller_fmu.rs`
+//! binds it to the variable store. One file per concern:
+//! - [`filters`]: SVF speeds/accelerations (§3.4), low-pass, rate limits, ramps;
+//! - [`model`]: simplified powertrain and static friction model (§2), friction seam θ;
+//! - [`engine_model`]: T̂_e from manifold pressure and speed, MBT and spark map (§4.4 b);
+//! - [`calibration`]: pressure→current maps and pressure loops (§5.2);
+//! - [`schedule`]: shift schedule (§4.8); [`preselection`]: preselection and forks (§4.7);
+//! - [`sequencer`]: shift phases (§4.2, §4.3), [`feedforward`], [`feedback`] (§4.4);
+//! - [`launch`]: creep and launch (§4.10); [`interlocks`]: limits and interlocks (§4.9).
+//!
+//! Timing (§4.1, §5): 1 ms tasks at every 1 ms tick counted from the start time, the
+//! schedule every 10 ms; the sensors read at a communication point act in the following
+//! step and the outputs are held between ticks (no direct feedthrough).
+
+pub mod calibration;
+pub mod engine_model;
+pub mod feedback;
+pub mod feedforward;
+pub mod filters;
+pub mod interlocks;
+pub mod launch;
+pub mod model;
+pub mod params;
+pub mod persist;
+pub mod preselection;
+pub mod schedule;
+pub mod sequencer;
+
+use crate::persist_fields;
+use calibration::{clutch_current, cooling_current, line_current, PressureLoop};
+use feedback::Pi;
+use feedforward::standby;
+use filters::{rate_limit, Debounce, Svf, SvfCoeffs};
+use model::{shaft_of, Gear};
+use params::{Params, BAR, RPM};
+use persist::{Cursor, Persist};
+use preselection::{gears_from_positions, next_preselection, ForkManager, Preselector};
+use schedule::{Schedule, ScheduleInputs};
+use sequencer::{Ctx, Phase, Sequencer};
+
+/// Sensor inputs (plant outputs of interface.md).
+#[derive(Debug, Clone, Copy, PartialEq, Default)]
+pub struct Sensors {
+    pub w_e: f64,
+    pub w_in: [f64; 2],
+    pub w_out: f64,
+    pub p_c: [f64; 2],
+    pub p_line: f64,
+    pub p_man: f64,
+    pub x_fork: [f64; 4],
+    pub oil_t: f64,
+    /// A sensor sits at or beyond its declared range (set by the binding).
+    pub range_fault: bool,
+}
+
+/// Driver / scenario inputs.
+#[derive(Debug, Clone, Copy, PartialEq, Default)]
+pub struct Driver {
+    pub pedal: f64,
+    pub brake: f64,
+    pub selector: i32,
+    pub tip: i32,
+    pub shift_force: i32,
+}
+
+/// Actuator commands (plant inputs of interface.md).
+#[derive(Debug, Clone, Copy, PartialEq, Default)]
+pub struct Commands {
+    pub throttle: f64,
+    pub spark_adv: f64,
+    pub i_clutch: [f64; 2],
+    pub i_line: f64,
+    pub i_cool: f64,
+    pub valves: [bool; 4],
+    pub mux: bool,
+}
+persist_fields!(Commands { throttle, spark_adv, i_clutch, i_line, i_cool, valves, mux });
+
+/// Diagnostic outputs (§5.3).
+#[derive(Debug, Clone, Copy, PartialEq, Default)]
+pub struct Diagnostics {
+    pub gear_cur: i32,
+    pub gear_tgt: i32,
+    pub gear_presel: i32,
+    pub phase: i32,
+    pub shift_id: i32,
+    pub gear_sh: [i32; 2],
+    pub fault: i32,
+    pub slip_ref: f64,
+    pub w_eng_ref: f64,
+    pub t_ax_ref: f64,
+    pub t_ff: [f64; 2],
+    pub p_ff: [f64; 2],
+    pub p_fb: [f64; 2],
+    pub p_cmd: [f64; 2],
+    pub p_cmd_line: f64,
+    pub t_e_est: f64,
+    pub t_red: f64,
+    pub acc_eng: f64,
+    pub acc_in: [f64; 2],
+    pub acc_out: f64,
+    pub v_veh: f64,
+}
+persist_fields!(Diagnostics {
+    gear_cur, gear_tgt, gear_presel, phase, shift_id, gear_sh, fault, slip_ref, w_eng_ref,
+    t_ax_ref, t_ff, p_ff, p_fb, p_cmd, p_cmd_line, t_e_est, t_red, acc_eng, acc_in, acc_out,
+    v_veh
+});
+
+#[derive(Debug, Clone, PartialEq, Default)]
+pub struct Controller {
+    pub started: bool,
+    pub ticks: u64,
+    pub svf: [Svf; 4],
+    pub sched: Schedule,
+    pub presel: Preselector,
+    pub forks: ForkManager,
+    pub seq: Sequencer,
+    pub pi_idle: Pi,
+    pub ploop: [PressureLoop; 3],
+    pub p_cmd: [f64; 2],
+    pub retard: f64,
+    pub fault: i32,
+    pub i6: [Debounce; 2],
+    pub target: Gear,
+    pub t_since_complete: f64,
+    pub last_shift_id: i32,
+    pub tip_prev: i32,
+    pub out: Commands,
+    pub diag: Diagnostics,
+}
+persist_fields!(Controller {
+    started, ticks, svf, sched, presel, forks, seq, pi_idle, ploop, p_cmd, retard, fault, i6,
+    target, t_since_complete, last_shift_id, tip_prev, out, diag
+});
+
+fn finite_sensors(s: &Sensors) -> bool {
+    let all = [
+        s.w_e, s.w_in[0], s.w_in[1], s.w_out, s.p_c[0], s.p_c[1], s.p_line, s.p_man,
+        s.x_fork[0], s.x_fork[1], s.x_fork[2], s.x_fork[3], s.oil_t,
+    ];
+    all.iter().all(|v| v.is_finite())
+}
+
+impl Controller {
+    #[must_use]
+    pub fn new() -> Self {
+        Controller::default()
+    }
+
+    /// Serialized controller state (FMU state, bit-identical restore).
+    #[must_use]
+    pub fn save(&self) -> Vec<f64> {
+        let mut out = Vec::with_capacity(512);
+        Persist::save(self, &mut out);
+        out
+    }
+
+    /// Restores [`Controller::save`]; on error `self` is unchanged.
+    pub fn load(&mut self, data: &[f64]) -> Result<(), String> {
+        let mut c = self.clone();
+        let mut cur = Cursor::new(data);
+        Persist::load(&mut c, &mut cur)?;
+        if cur.remaining() != 0 {
+            return Err(format!("{} unread values in the controller state", cur.remaining()));
+        }
+        *self = c;
+        Ok(())
+    }
+
+    /// Initial outputs before the first tick: safe (clutches open, valves off).
+    pub fn initialize(&mut self, p: &Params, s: &Sensors) {
+        *self = Controller::default();
+        let u = [s.w_e, s.w_in[0], s.w_in[1], s.w_out];
+        for (f, x) in self.svf.iter_mut().zip(u) {
+            f.reset_to(if x.is_finite() { x } else { 0.0 });
+        }
+        self.out = Commands {
+            throttle: p.alpha_idle,
+            spark_adv: p.engine.sigma_mbt(s.p_man, s.w_e) - p.spark_reserve_idle,
+            i_clutch: [0.0; 2],
+            i_line: line_current(p, p.p_line_min),
+            i_cool: p.i_cool_base,
+            valves: [false; 4],
+            mux: false,
+        };
+        self.diag.phase = Phase::Neutral.code();
+        self.started = true;
+    }
+
+    /// Number of 1 ms ticks due in a step from `t` to `t + h` of a run started at `t0`.
+    #[must_use]
+    pub fn ticks_due(&self, p: &Params, t0: f64, t_end: f64) -> u64 {
+        let n = ((t_end - t0) / p.h + 1e-6).floor();
+        let n = if n.is_finite() && n > 0.0 { n as u64 } else { 0 };
+        n.saturating_sub(self.ticks)
+    }
+
+    /// One 1 ms controller period.
+    #[allow(clippy::too_many_lines)]
+    pub fn tick(&mut self, p: &Params, s: &Sensors, d: &Driver) {
+        let h = p.h;
+        self.ticks += 1;
+        let sensors_ok = finite_sensors(s) && !s.range_fault;
+        if !sensors_ok {
+            self.fault |= interlocks::SENSOR;
+            if self.seq.phase != Phase::Safe {
+                self.seq.to_safe();
+                self.forks.cancel();
+            }
+            self.safe_outputs(p);
+            self.seq.t_phase += h;
+            if d.selector == 0 && self.seq.t_phase > 0.5 {
+                // stays SAFE while the sensors are implausible
+                self.seq.t_phase = 0.5;
+            }
+            return;
+        }
+        // signal conditioning (§3.4)
+        let c = SvfCoeffs::new(p.f_svf, p.zeta_svf, h);
+        let u = [s.w_e, s.w_in[0], s.w_in[1], s.w_out];
+        for (f, x) in self.svf.iter_mut().zip(u) {
+            f.update(&c, x);
+        }
+        let (engaged, double) = gears_from_positions(p, &s.x_fork);
+        let t_e = p.engine.torque(s.p_man, s.w_e, self.retard, s.p_line);
+        let t_drv = p.engine.torque(s.p_man, s.w_e, 0.0, s.p_line);
+        let t_ig = p.engine.indicated_mbt(s.p_man, s.w_e);
+        let t_red_max = t_ig * (1.0 - p.engine.spark_efficiency(p.spark_retard_max));
+        let pedal = d.pedal.clamp(0.0, 1.0);
+        let ctx = Ctx {
+            w_e: s.w_e,
+            dw_e: self.svf[0].dx,
+            w_sh: s.w_in,
+            dw_sh: [self.svf[1].dx, self.svf[2].dx],
+            w_out: s.w_out,
+            dw_out: self.svf[3].dx,
+            p_meas: s.p_c,
+            t_e,
+            t_drv,
+            t_red_max,
+            pedal,
+            brake: d.brake,
+            selector: d.selector.signum(),
+            engaged,
+        };
+
+        // schedule (10 ms) and shift requests
+        let shifting = self.seq.phase.shifting();
+        if self.ticks % 10 == 1 {
+            let gear = if self.seq.phase == Phase::Drive {
+                self.seq.gear
+            } else {
+                0
+            };
+            self.target = self.sched.update(
+                p,
+                &ScheduleInputs {
+                    pedal,
+                    w_out: s.w_out,
+                    gear,
+                    shifting,
+                },
+            );
+            if d.shift_force != 0 {
+                self.target = d.shift_force;
+            }
+            if d.tip != 0 && d.tip != self.tip_prev && (1..=6).contains(&(gear + d.tip)) {
+                self.target = gear + d.tip;
+            }
+            self.tip_prev = d.tip;
+        }
+        if self.seq.shift_id != self.last_shift_id && self.seq.phase == Phase::Drive {
+            self.last_shift_id = self.seq.shift_id;
+            self.sched.shift_completed();
+            self.t_since_complete = 0.0;
+        }
+        self.t_since_complete += h;
+
+        // shift start or preselection demand
+        let mut urgent = None;
+        if self.seq.phase == Phase::Drive && self.target != self.seq.gear && self.target != 0 {
+            let g = self.seq.gear;
+            let mut tgt = self.target;
+            if shaft_of(tgt) == shaft_of(g) {
+                // same-shaft skip: substitute the neighbour on the other shaft (§4.7)
+                let step = if tgt > g { 1 } else { -1 };
+                let larger = tgt + step;
+                let rpm_ok = |gn: Gear| {
+                    (1..=6).contains(&gn) && p.driveline.ratio(gn) * s.w_out <= 6300.0 * RPM
+                };
+                tgt = if self.sched.kickdown && rpm_ok(larger) {
+                    larger
+                } else {
+                    g + step
+                };
+            }
+            if let Some(sb) = shaft_of(tgt) {
+                if !self.forks.inhibited(tgt) {
+                    if engaged[sb] == tgt && !self.forks.busy() {
+                        self.seq.start_shift(p, &ctx, tgt);
+                    } else {
+                        urgent = Some(tgt);
+                    }
+                }
+            }
+        }
+        // preselection on the open shaft
+        let shaft_open = |k: usize| {
+            self.p_cmd[k] <= standby(&p.clutch[k]) + 1.0 && s.p_c[k] < p.clutch[k].p_kp
+        };
+        let open = [shaft_open(0), shaft_open(1)];
+        let want = match self.seq.phase {
+            Phase::Drive => {
+                let g = self.seq.gear;
+                urgent.unwrap_or_else(|| {
+                    if self.t_since_complete >= 0.1 {
+                        next_preselection(p, g, p.driveline.vehicle_speed(s.w_out), p.driveline.r_w * self.svf[3].dx, pedal)
+                    } else {
+                        0
+                    }
+                })
+            }
+            Phase::Launch | Phase::Neutral => {
+                // at rest: launch gear on shaft 1 first, then 2nd on shaft 2
+                let lg = if d.selector < 0 { model::REVERSE } else { 1 };
+                if d.selector != 0 && engaged[0] != lg {
+                    lg
+                } else if d.selector != 0 {
+                    2
+                } else {
+                    0
+                }
+            }
+            _ => 0,
+        };
+        if let Some(sb) = shaft_of(want) {
+            let busy_shaft = self.seq.phase == Phase::Drive && shaft_of(self.seq.gear) == Some(sb);
+            if !busy_shaft {
+                if let Some(g) = self.presel.update(p, want, engaged[sb], urgent.is_some() || self.seq.phase != Phase::Drive) {
+                    if open[sb] {
+                        self.forks.request(g);
+                    }
+                }
+            }
+        }
+        let ev = self.forks.tick(p, &s.x_fork, open);
+        if ev.interlock {
+            self.fault |= interlocks::SYNC_INTERLOCK;
+        }
+        if ev.timeout {
+            self.fault |= interlocks::FORK_TIMEOUT;
+        }
+
+        // sequencer
+        let theta = p.theta_nom;
+        let mut so = self.seq.tick(p, &ctx, &theta);
+        if so.timeout {
+            self.fault |= interlocks::TIMEOUT;
+        }
+        let kp = [p.clutch[0].p_kp, p.clutch[1].p_kp];
+        let sb = [standby(&p.clutch[0]), standby(&p.clutch[1])];
+        // I3: no apply on a shaft without a confirmed gear
+        for k in 0..2 {
+            if engaged[k] == 0 && so.p_set[k] > kp[k] && !so.fill_pulse[k] {
+                so.p_set[k] = sb[k];
+            }
+        }
+        // I1: capacity on both shafts outside the torque phase
+        let both = engaged[0] != 0 && engaged[1] != 0;
+        let in_tp = self.seq.phase == Phase::Torque;
+        let fill_exempt = |k: usize| so.fill_pulse[k] && s.p_c[k] < kp[k];
+        if !fill_exempt(0) && !fill_exempt(1) && interlocks::tie_up_command(so.p_set, kp, both, in_tp) {
+            let keep = so.scheduled.unwrap_or(0);
+            so.p_set[1 - keep] = sb[1 - keep];
+            self.fault |= interlocks::TIEUP_CMD;
+        }
+        // I2: both locked with two different gears while moving
+        if both && s.w_out.abs() > 1.0 && (s.w_e - s.w_in[0]).abs() < 1.0 && (s.w_e - s.w_in[1]).abs() < 1.0 {
+            let keep = shaft_of(self.seq.to).unwrap_or(0);
+            so.p_set[1 - keep] = sb[1 - keep];
+            self.fault |= interlocks::TIEUP_DETECT;
+        }
+        // I5: stall prevention
+        if interlocks::stall_risk(s.w_e, so.p_set, kp) {
+            so.p_set = sb;
+            self.fault |= interlocks::STALL;
+            if self.seq.phase != Phase::Launch && self.seq.phase != Phase::Safe && d.selector != 0 {
+                self.seq.gear = if d.selector > 0 { 1 } else { model::REVERSE };
+                self.seq.launch_mode = launch::LaunchMode::Hold;
+                self.seq.phase = Phase::Launch;
+                self.seq.t_phase = 0.0;
+            }
+        }
+        // I4: overspeed → maximum retard
+        if s.w_e > 6500.0 * RPM {
+            so.t_red = so.t_red.max(t_red_max);
+            self.fault |= interlocks::OVERSPEED;
+        }
+        // L1/L2 and the pressure loops (§5.2)
+        for k in 0..2 {
+            self.p_cmd[k] =
+                interlocks::limit_clutch(p, self.p_cmd[k], so.p_set[k], sb[k], so.fill_pulse[k]);
+        }
+        // I6: pressure tracking
+        for k in 0..2 {
+            if interlocks::pressure_fault(&mut self.i6[k], self.p_cmd[k], s.p_c[k], h) {
+                self.fault |= interlocks::PRESSURE;
+                self.seq.to_safe();
+            }
+        }
+        if self.seq.phase == Phase::Safe {
+            self.safe_outputs(p);
+            self.fill_diag(p, &so, engaged, t_e, s, double);
+            return;
+        }
+        let mut i_cl = [0.0; 2];
+        for k in 0..2 {
+            let filled = s.p_c[k] >= kp[k] && self.p_cmd[k] > kp[k] + 0.3 * BAR && !so.fill_pulse[k];
+            let set = self.ploop[k].update(p, self.p_cmd[k], s.p_c[k], filled);
+            i_cl[k] = if self.p_cmd[k] <= 0.0 { 0.0 } else { clutch_current(p, set.max(0.0)) };
+        }
+        let p_line = interlocks::line_setpoint(p, self.p_cmd[0], self.p_cmd[1], self.forks.busy());
+        let line_corr = self.ploop[2].update(p, p_line, s.p_line, true);
+        // engine: pedal map, idle PI floor, blip, spark
+        let alpha_ped = p.alpha_idle + pedal * (p.alpha_wot - p.alpha_idle);
+        let idle = self.pi_idle.update(
+            p.kp_idle,
+            p.ki_idle,
+            p.w_idle - s.w_e,
+            -p.alpha_idle,
+            0.3,
+            h,
+            pedal >= 0.05,
+        ) + p.alpha_idle;
+        let alpha_base = if pedal < 0.05 { idle.max(0.0) } else { alpha_ped.max(idle) };
+        let alpha = (alpha_base + so.d_alpha).clamp(0.0, p.alpha_wot);
+        let throttle = rate_limit(self.out.throttle, alpha, 600.0 * std::f64::consts::PI / 180.0, h);
+        let reserve = if pedal < 0.05 { p.spark_reserve_idle } else { 0.0 };
+        let red = p.engine.retard_for(so.t_red, s.p_man, s.w_e, p.spark_retard_max);
+        self.retard = reserve.max(red).clamp(0.0, p.spark_retard_max);
+        let spark = (p.engine.sigma_mbt(s.p_man, s.w_e) - self.retard).clamp(-20.0, 50.0);
+        let cool = if so.slipping { 1.0 } else { (p.i_cool_base - 0.1) / 0.8 };
+        self.out = Commands {
+            throttle,
+            spark_adv: spark,
+            i_clutch: i_cl,
+            i_line: line_current(p, line_corr),
+            i_cool: if so.slipping { cooling_current(cool).max(p.i_cool_slip.min(1.0)) } else { p.i_cool_base },
+            valves: self.forks.valves,
+            mux: self.forks.mux,
+        };
+        self.fill_diag(p, &so, engaged, t_e, s, double);
+    }
+
+    fn safe_outputs(&mut self, p: &Params) {
+        self.p_cmd = [0.0; 2];
+        self.retard = 0.0;
+        self.out.i_clutch = [0.0; 2];
+        self.out.valves = [false; 4];
+        self.out.throttle = p.alpha_idle;
+        self.out.i_line = line_current(p, p.p_line_min);
+        self.out.i_cool = p.i_cool_base;
+        self.diag.phase = Phase::Safe.code();
+        self.diag.p_cmd = [0.0; 2];
+        self.diag.fault = self.fault;
+    }
+
+    fn fill_diag(
+        &mut self,
+        p: &Params,
+        so: &sequencer::SeqOut,
+        engaged: [Gear; 2],
+        t_e: f64,
+        s: &Sensors,
+        double: bool,
+    ) {
+        if double {
+            self.fault |= interlocks::TIEUP_DETECT;
+        }
+        let presel_busy = self.forks.busy();
+        let seq = &self.seq;
+        self.diag = Diagnostics {
+            gear_cur: seq.gear,
+            gear_tgt: if seq.phase.shifting() { seq.to } else { self.target },
+            gear_presel: shaft_of(seq.gear).map_or(0, |sa| engaged[1 - sa]),
+            phase: seq.phase.code() + if presel_busy { 10 } else { 0 },
+            shift_id: seq.shift_id,
+            gear_sh: engaged,
+            fault: self.fault,
+            slip_ref: so.slip_ref,
+            w_eng_ref: so.w_e_ref,
+            t_ax_ref: so.t_ax_ref,
+            t_ff: so.t_ff,
+            p_ff: so.p_ff,
+            p_fb: so.p_fb,
+            p_cmd: self.p_cmd,
+            p_cmd_line: interlocks::line_setpoint(p, self.p_cmd[0], self.p_cmd[1], presel_busy),
+            t_e_est: t_e,
+            t_red: so.t_red,
+            acc_eng: self.svf[0].dx,
+            acc_in: [self.svf[1].dx, self.svf[2].dx],
+            acc_out: self.svf[3].dx,
+            v_veh: p.driveline.vehicle_speed(s.w_out),
+        };
+    }
+}
+
+#[cfg(test)]
+mod tests;

@@ -1,0 +1,254 @@
+//! The controller's own simplified powertrain model (estimation-and-control §2) and the
+//! static clutch friction model of the feedforward (§2.2 (2.3)–(2.4), §4.3, §4.5).
+//! A model a TCU could run: rigid shafts and tyres, nominal parameter copies (§5.5).
+//!
+//! Symbols: ω_e drum speed, ω_k hub speed of clutch k, ω_w output (differential) speed,
+//! R_g overall ratio of gear g (final drive included), Δω_k = ω_e − ω_k,
+//! T_k = sgn(Δω) [n_f R_m μ(|Δω|) A_p (P − P_kp)⁺ + b_v |Δω|]                 (2.3)
+//! μ(s) = μ_k + (μ_s − μ_k) exp(−(s/ω_st)^δ) + μ_v s                          (2.4)
+//! J_w* = J_v + R_a² J_1 + R_b² J_2                                            (2.2)
+//! T_L = r_w (m g (f_r cos θ + sin θ) + ½ ρ C_d A v²)
+
+/// Gear numbers as on the interface: 1…6, −1 reverse, 0 neutral.
+pub type Gear = i32;
+pub const REVERSE: Gear = -1;
+
+/// Input shaft (0 = shaft 1 / K1, 1 = shaft 2 / K2) of a gear; `None` for neutral.
+#[must_use]
+pub fn shaft_of(g: Gear) -> Option<usize> {
+    match g {
+        1 | 3 | 5 | REVERSE => Some(0),
+        2 | 4 | 6 => Some(1),
+        _ => None,
+    }
+}
+
+/// Friction parameter set θ_f of one clutch (§2.2): the interface between the
+/// feedforward and a future estimator/adaptation (§4.6).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct FrictionParams {
+    pub mu_s: f64,
+    pub mu_k: f64,
+    pub w_st: f64,
+    pub delta: f64,
+    pub mu_v: f64,
+    pub b_v: f64,
+}
+
+impl Default for FrictionParams {
+    /// Healthy plant set (plant-model §4.6): μ_s 0.100, μ_k 0.125, ω_st 8 rad/s, δ 1,
+    /// c_v 5e-5 s/rad; no separate viscous torque term.
+    fn default() -> Self {
+        FrictionParams {
+            mu_s: 0.100,
+            mu_k: 0.125,
+            w_st: 8.0,
+            delta: 1.0,
+            mu_v: 5e-5,
+            b_v: 0.0,
+        }
+    }
+}
+
+impl FrictionParams {
+    /// μ(s), s = |Δω| (2.4); never below 0.01 (keeps the inverse finite).
+    #[must_use]
+    pub fn mu(&self, slip: f64) -> f64 {
+        let s = slip.abs();
+        let e = if self.w_st > 0.0 {
+            (-(s / self.w_st).powf(self.delta)).exp()
+        } else {
+            0.0
+        };
+        (self.mu_k + (self.mu_s - self.mu_k) * e + self.mu_v * s).max(0.01)
+    }
+}
+
+/// Geometry and kiss point of one clutch.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct ClutchGeom {
+    /// Friction surfaces (plant N_s).
+    pub n_f: f64,
+    /// Mean friction radius [m].
+    pub r_m: f64,
+    /// Piston area [m²].
+    pub a_p: f64,
+    /// Kiss-point pressure [Pa].
+    pub p_kp: f64,
+}
+
+impl ClutchGeom {
+    /// Slipping torque magnitude at pressure `p` and slip `s` (2.3).
+    #[must_use]
+    pub fn capacity(&self, th: &FrictionParams, p: f64, s: f64) -> f64 {
+        self.n_f * self.r_m * th.mu(s) * self.a_p * (p - self.p_kp).max(0.0) + th.b_v * s.abs()
+    }
+
+    /// Static (locked) capacity at pressure `p`.
+    #[must_use]
+    pub fn capacity_locked(&self, th: &FrictionParams, p: f64) -> f64 {
+        self.n_f * self.r_m * th.mu_s.max(0.01) * self.a_p * (p - self.p_kp).max(0.0)
+    }
+
+    /// P_of(T, s, θ): pressure for a slipping torque magnitude `t` (inverse of (2.3)).
+    #[must_use]
+    pub fn pressure_for(&self, th: &FrictionParams, t: f64, s: f64) -> f64 {
+        let contact = (t - th.b_v * s.abs()).max(0.0);
+        self.p_kp + contact / (self.n_f * self.r_m * self.a_p * th.mu(s))
+    }
+
+    /// P_of_lock(T, θ): pressure at which the locked clutch holds `t`.
+    #[must_use]
+    pub fn pressure_for_locked(&self, th: &FrictionParams, t: f64) -> f64 {
+        self.p_kp + t.max(0.0) / (self.n_f * self.r_m * self.a_p * th.mu_s.max(0.01))
+    }
+
+    /// Pressure change per torque change at slip `s` (loop-gain normalisation of §4.4 (a)).
+    #[must_use]
+    pub fn pressure_per_torque(&self, th: &FrictionParams, s: f64) -> f64 {
+        1.0 / (self.n_f * self.r_m * self.a_p * th.mu(s))
+    }
+}
+
+/// Nominal driveline and vehicle (plant-model §4.1, §4.2, §5.4).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Driveline {
+    pub j_e: f64,
+    pub j_1: f64,
+    pub j_2: f64,
+    pub j_v: f64,
+    /// Overall ratios R_1 … R_6, R_R.
+    pub ratios: [f64; 7],
+    pub r_w: f64,
+    pub m: f64,
+    pub c_rr: f64,
+    pub c_d: f64,
+    pub a_f: f64,
+    pub rho_air: f64,
+    pub g: f64,
+}
+
+impl Default for Driveline {
+    fn default() -> Self {
+        Driveline {
+            j_e: 0.20,
+            j_1: 0.010,
+            j_2: 0.008,
+            j_v: 149.3,
+            ratios: [14.049, 8.319, 5.275, 3.660, 2.866, 2.371, -12.503],
+            r_w: 0.31,
+            m: 1500.0,
+            c_rr: 0.011,
+            c_d: 0.32,
+            a_f: 2.22,
+            rho_air: 1.20,
+            g: 9.81,
+        }
+    }
+}
+
+impl Driveline {
+    /// R_g; 0 for neutral or an invalid gear.
+    #[must_use]
+    pub fn ratio(&self, g: Gear) -> f64 {
+        match g {
+            1..=6 => self.ratios.get((g - 1) as usize).copied().unwrap_or(0.0),
+            REVERSE => self.ratios[6],
+            _ => 0.0,
+        }
+    }
+
+    /// J_w* with gear `a` on shaft 1 and `b` on shaft 2 (0 = neutral drops the term).
+    #[must_use]
+    pub fn j_w_star(&self, gear_sh1: Gear, gear_sh2: Gear) -> f64 {
+        let r1 = self.ratio(gear_sh1);
+        let r2 = self.ratio(gear_sh2);
+        self.j_v + r1 * r1 * self.j_1 + r2 * r2 * self.j_2
+    }
+
+    /// Road load T_L at the ω_w axis on a level road at vehicle speed `v` [m/s].
+    #[must_use]
+    pub fn road_load(&self, v: f64) -> f64 {
+        let roll = self.m * self.g * self.c_rr * (v / 0.05).tanh();
+        let aero = 0.5 * self.rho_air * self.c_d * self.a_f * v * v.abs();
+        self.r_w * (roll + aero)
+    }
+
+    /// Engine speed in gear `g` at output speed `w_w`.
+    #[must_use]
+    pub fn engine_speed_in(&self, g: Gear, w_w: f64) -> f64 {
+        self.ratio(g) * w_w
+    }
+
+    /// Vehicle speed [m/s] at output speed `w_w` (rigid tyre).
+    #[must_use]
+    pub fn vehicle_speed(&self, w_w: f64) -> f64 {
+        self.r_w * w_w
+    }
+
+    /// Steady axle torque of the locked gear `g`: (2.2) in phase 0 with the engine
+    /// accelerating with the vehicle, T_ax = R_g (T_e − J_e R_g ω̇_w).
+    #[must_use]
+    pub fn locked_output_accel(&self, g: Gear, t_e: f64, v: f64, j_w_star: f64) -> f64 {
+        let r = self.ratio(g);
+        (r * t_e - self.road_load(v)) / (self.j_e * r * r + j_w_star)
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn stribeck_limits_and_slope() {
+        let th = FrictionParams::default();
+        assert!((th.mu(0.0) - th.mu_s).abs() < 1e-15);
+        // far above ω_st the exponential is gone: μ_k + μ_v s
+        assert!((th.mu(300.0) - (th.mu_k + th.mu_v * 300.0)).abs() < 1e-12);
+        // healthy set: positive slope everywhere
+        assert!(th.mu(5.0) > th.mu(1.0) && th.mu(50.0) > th.mu(5.0));
+    }
+
+    #[test]
+    fn pressure_inverses_round_trip_the_static_model() {
+        let c = ClutchGeom {
+            n_f: 8.0,
+            r_m: 0.0983,
+            a_p: 6.0e-3,
+            p_kp: 1.53e5,
+        };
+        let th = FrictionParams {
+            b_v: 0.05,
+            ..FrictionParams::default()
+        };
+        for (t, s) in [(10.0, 100.0), (150.0, 30.0), (200.0, 2.0)] {
+            let p = c.pressure_for(&th, t, s);
+            assert!((c.capacity(&th, p, s) - t).abs() < 1e-9 * t);
+        }
+        let p = c.pressure_for_locked(&th, 120.0);
+        assert!((c.capacity_locked(&th, p) - 120.0).abs() < 1e-9);
+        // plant-model §4.6 derived value: static gain N_s μ r_eff A_p = 56.6 N·m/bar at μ 0.12
+        let gain: f64 = 8.0 * 0.12 * 0.0983 * 6.0e-3 * 1e5;
+        assert!((gain - 56.6).abs() < 0.05, "{gain}");
+        assert_eq!(c.pressure_for(&th, -5.0, 10.0), c.p_kp);
+    }
+
+    #[test]
+    fn driveline_values_from_the_spec() {
+        let d = Driveline::default();
+        // plant-model §4.1: 4514 rpm in 3rd at 100 km/h
+        let w_w = (100.0 / 3.6) / d.r_w;
+        let n3 = d.engine_speed_in(3, w_w) * 30.0 / std::f64::consts::PI;
+        assert!((n3 - 4514.0).abs() < 2.0, "{n3}");
+        assert_eq!(shaft_of(1), Some(0));
+        assert_eq!(shaft_of(REVERSE), Some(0));
+        assert_eq!(shaft_of(6), Some(1));
+        assert_eq!(shaft_of(0), None);
+        let j = d.j_w_star(1, 2);
+        assert!((j - (149.3 + 14.049f64.powi(2) * 0.01 + 8.319f64.powi(2) * 0.008)).abs() < 1e-9);
+        // road load at 100 km/h: r_w (m g f_r + ½ ρ C_d A v²)
+        let v: f64 = 100.0 / 3.6;
+        let expect = 0.31 * (1500.0 * 9.81 * 0.011 + 0.5 * 1.2 * 0.32 * 2.22 * v * v);
+        assert!((d.road_load(v) - expect).abs() < 1e-6 * expect);
+    }
+}

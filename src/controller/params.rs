@@ -1,0 +1,214 @@
+//! Controller parameters (estimation-and-control §5.5): nominal plant copies for the
+//! simplified model, calibration, feedforward, feedback, launch, schedule and limits.
+//! Defaults reproduce the reference vehicle of plant-model.md; the FMU exposes every field
+//! as a `ctl_*` parameter (modelDescription/DctController.vars), the FMI binding fills the
+//! struct from the variable store at every step.
+
+use super::engine_model::EngineModel;
+use super::model::{ClutchGeom, Driveline, FrictionParams};
+
+/// Pedal breakpoints of the schedule tables `n_up`, `n_dn` (§4.8).
+pub const PEDAL_BREAKS: [f64; 7] = [0.0, 0.1, 0.2, 0.3, 0.5, 0.75, 1.0];
+
+pub const BAR: f64 = 1e5;
+pub const RPM: f64 = std::f64::consts::PI / 30.0;
+
+#[derive(Debug, Clone, PartialEq)]
+pub struct Params {
+    pub driveline: Driveline,
+    pub clutch: [ClutchGeom; 2],
+    /// θ_nom per clutch (static friction model, §4.5); the seam for adaptation (§4.6).
+    pub theta_nom: [FrictionParams; 2],
+    pub engine: EngineModel,
+    // calibration (§5.2)
+    pub valve_gain: f64,
+    pub valve_i0: f64,
+    pub valve_i_max: f64,
+    pub line_p0: f64,
+    pub line_gain: f64,
+    pub line_p_pil_max: f64,
+    pub line_i0: f64,
+    pub line_di: f64,
+    pub ki_press: f64,
+    pub dp_corr_max: f64,
+    pub i_cool_base: f64,
+    pub i_cool_slip: f64,
+    // forks (§4.7)
+    pub x_engaged: f64,
+    pub x_neutral: f64,
+    pub x_release: f64,
+    pub t_confirm: f64,
+    pub t_fork_timeout: f64,
+    pub t_mux: f64,
+    pub p_sync: f64,
+    // feedforward (§4.3)
+    pub t_fill: f64,
+    pub t_fill_pulse: f64,
+    pub dp_fill: f64,
+    pub t_fill_max: f64,
+    pub t_tp: f64,
+    pub t_ip: f64,
+    pub t_ip_max: f64,
+    pub k_m: f64,
+    pub k_hold: f64,
+    pub k_res: f64,
+    pub gamma_tp: f64,
+    pub dw_lock: f64,
+    pub t_lock_ramp: f64,
+    pub dw_m: f64,
+    pub t_pwr_on: f64,
+    pub t_e_max: f64,
+    // feedback (§4.4)
+    pub kp_slip: f64,
+    pub ki_slip: f64,
+    pub kp_sp: f64,
+    pub kp_th: f64,
+    pub ki_th: f64,
+    pub dw_flare: f64,
+    pub kp_idle: f64,
+    pub ki_idle: f64,
+    // engine interface
+    pub alpha_idle: f64,
+    pub alpha_wot: f64,
+    pub spark_reserve_idle: f64,
+    pub spark_retard_max: f64,
+    // launch (§4.10)
+    pub w_idle: f64,
+    pub t_creep: f64,
+    pub n_launch0: f64,
+    pub n_launch_slope: f64,
+    pub t_launch_ramp: f64,
+    pub dw_close: f64,
+    pub t_close: f64,
+    pub k_rb: f64,
+    // schedule (§4.8), engine speeds [rad/s] at PEDAL_BREAKS
+    pub n_up: [f64; 7],
+    pub n_dn: [f64; 7],
+    // limits (§4.9)
+    pub p_max: f64,
+    pub dp_rate: f64,
+    pub p_line_min: f64,
+    pub p_line_max: f64,
+    /// Controller period h [s].
+    pub h: f64,
+    pub f_svf: f64,
+    pub zeta_svf: f64,
+}
+
+impl Default for Params {
+    fn default() -> Self {
+        let rpm = |n: [f64; 7]| n.map(|x| x * RPM);
+        Params {
+            driveline: Driveline::default(),
+            clutch: [
+                ClutchGeom {
+                    n_f: 8.0,
+                    r_m: 0.0983,
+                    a_p: 6.0e-3,
+                    p_kp: 1.53 * BAR,
+                },
+                ClutchGeom {
+                    n_f: 10.0,
+                    r_m: 0.0759,
+                    a_p: 6.0e-3,
+                    p_kp: 0.95 * BAR,
+                },
+            ],
+            theta_nom: [FrictionParams::default(); 2],
+            engine: EngineModel::default(),
+            valve_gain: 12.5 * BAR,
+            valve_i0: 0.15,
+            valve_i_max: 1.2,
+            line_p0: 3.1 * BAR,
+            line_gain: 3.4,
+            line_p_pil_max: 5.0 * BAR,
+            line_i0: 0.1,
+            line_di: 0.8,
+            ki_press: 4.0,
+            dp_corr_max: 1.0 * BAR,
+            i_cool_base: 0.3,
+            i_cool_slip: 0.9,
+            x_engaged: 7.0e-3,
+            x_neutral: 1.0e-3,
+            x_release: 5.0e-3,
+            t_confirm: 0.02,
+            t_fork_timeout: 0.5,
+            t_mux: 0.03,
+            p_sync: 15.0 * BAR,
+            t_fill: 0.06,
+            t_fill_pulse: 0.03,
+            dp_fill: 1.5 * BAR,
+            t_fill_max: 0.3,
+            t_tp: 0.15,
+            t_ip: 0.35,
+            t_ip_max: 1.5,
+            k_m: 1.15,
+            k_hold: 1.3,
+            k_res: 1.3,
+            gamma_tp: 0.0,
+            dw_lock: 2.0,
+            t_lock_ramp: 0.15,
+            dw_m: 2.0,
+            t_pwr_on: 10.0,
+            t_e_max: 180.0,
+            kp_slip: 4.0,
+            ki_slip: 16.0,
+            kp_sp: 1.0,
+            kp_th: 0.002,
+            ki_th: 0.01,
+            dw_flare: 3.0,
+            kp_idle: 0.0015,
+            ki_idle: 0.006,
+            alpha_idle: 0.026,
+            alpha_wot: 1.449,
+            spark_reserve_idle: 10.0,
+            spark_retard_max: 30.0,
+            w_idle: 750.0 * RPM,
+            t_creep: 20.0,
+            n_launch0: 1000.0 * RPM,
+            n_launch_slope: 2000.0 * RPM,
+            t_launch_ramp: 0.3,
+            dw_close: 30.0,
+            t_close: 0.3,
+            k_rb: 500.0,
+            n_up: rpm([1600.0, 1800.0, 2000.0, 2300.0, 3000.0, 4200.0, 6000.0]),
+            n_dn: rpm([1100.0, 1150.0, 1250.0, 1350.0, 1700.0, 2400.0, 3600.0]),
+            p_max: 10.0 * BAR,
+            dp_rate: 150.0 * BAR,
+            p_line_min: 5.0 * BAR,
+            p_line_max: 20.0 * BAR,
+            h: 1e-3,
+            f_svf: 25.0,
+            zeta_svf: 0.8,
+        }
+    }
+}
+
+impl Params {
+    /// Consistency checks the per-variable ranges cannot express.
+    pub fn validate(&self) -> Result<(), String> {
+        if self.p_line_min >= self.p_line_max {
+            return Err("ctl_P_line_min must be below ctl_P_line_max".into());
+        }
+        for (k, c) in self.clutch.iter().enumerate() {
+            if c.p_kp >= self.p_max {
+                return Err(format!("K{} kiss-point pressure must be below ctl_P_max", k + 1));
+            }
+        }
+        if self.alpha_idle >= self.alpha_wot {
+            return Err("ctl_alpha_idle must be below ctl_alpha_wot".into());
+        }
+        for w in self.n_up.windows(2).chain(self.n_dn.windows(2)) {
+            if w[1] < w[0] {
+                return Err("schedule engine speeds must not fall with the pedal".into());
+            }
+        }
+        if self.n_dn.iter().zip(&self.n_up).any(|(d, u)| d >= u) {
+            return Err("every ctl_n_dn must be below its ctl_n_up".into());
+        }
+        if self.x_neutral >= self.x_engaged || self.x_release >= self.x_engaged {
+            return Err("fork bands: neutral and release bands must lie inside the engaged band".into());
+        }
+        Ok(())
+    }
+}

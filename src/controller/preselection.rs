@@ -1,0 +1,483 @@
+//! Gear preselection on the open shaft and the fork/valve sequencing that executes it
+//! (estimation-and-control §4.7, plant-model §4.1 gear table, §6.3 routing table).
+//!
+//! Forks (index): 0 SF13 (+1st / −3rd), 1 SF24 (+2nd / −4th), 2 SF5N (+5th / − neutral
+//! stop), 3 SF6R (+6th / −R). Valves: N92 off (A) routes N88→SF13+, N89→SF13−, N90→SF24+,
+//! N91→SF24−; N92 on (B) routes N88→SF5N+, N89→SF5N−, N90→SF6R+, N91→SF6R−. N92 is switched
+//! only with N88–N91 all off. A gear counts as engaged when its fork is beyond the engaged
+//! band `x_engaged` toward its side; a fork is neutral inside ±`x_neutral`.
+//!
+//!   p_next = g+1 if (v ≥ v_mid(g) and dv/dt ≥ −0.2 m/s² and pedal ≥ 0.05) or g = 1,
+//!            g−1 otherwise (g = 6 ⇒ 5),   v_mid = ½ (v_dn(g→g−1) + v_up(g→g+1))
+//! A change of the wanted preselection must persist 300 ms; 200 ms dwell between fork
+//! actions on a shaft; a move not confirmed within 500 ms is retried once, then shifts to
+//! that gear are inhibited (fault FORK_TIMEOUT).
+
+use super::filters::Debounce;
+use super::model::{shaft_of, Gear, REVERSE};
+use super::params::Params;
+use super::schedule::{v_dn, v_up};
+use crate::{persist_enum, persist_fields};
+
+/// (fork, side) of a gear; side +1 / −1.
+#[must_use]
+pub fn fork_of(g: Gear) -> Option<(usize, f64)> {
+    match g {
+        1 => Some((0, 1.0)),
+        3 => Some((0, -1.0)),
+        2 => Some((1, 1.0)),
+        4 => Some((1, -1.0)),
+        5 => Some((2, 1.0)),
+        6 => Some((3, 1.0)),
+        REVERSE => Some((3, -1.0)),
+        _ => None,
+    }
+}
+
+/// Gear selected by fork `f` toward `side`, if any (SF5N − is a neutral stop).
+fn gear_of(f: usize, side: f64) -> Gear {
+    match (f, side > 0.0) {
+        (0, true) => 1,
+        (0, false) => 3,
+        (1, true) => 2,
+        (1, false) => 4,
+        (2, true) => 5,
+        (3, true) => 6,
+        (3, false) => REVERSE,
+        _ => 0,
+    }
+}
+
+/// Forks that can carry a gear of shaft `s` (SF6R serves both: 6th on 2, R on 1).
+fn forks_of_shaft(s: usize) -> &'static [usize] {
+    if s == 0 {
+        &[0, 2, 3]
+    } else {
+        &[1, 3]
+    }
+}
+
+/// Engaged gear per shaft from the fork positions, and whether a shaft shows two
+/// engaged gears (impossible state).
+#[must_use]
+pub fn gears_from_positions(p: &Params, x: &[f64; 4]) -> ([Gear; 2], bool) {
+    let mut out = [0; 2];
+    let mut double = false;
+    for (f, &xf) in x.iter().enumerate() {
+        let side = if xf >= 0.0 { 1.0 } else { -1.0 };
+        if side * xf >= p.x_engaged {
+            let g = gear_of(f, side);
+            if let Some(s) = shaft_of(g) {
+                if out[s] != 0 {
+                    double = true;
+                } else {
+                    out[s] = g;
+                }
+            }
+        }
+    }
+    (out, double)
+}
+
+/// Valve index (0 N88 … 3 N91) and multiplexer state pushing fork `f` toward `side`.
+fn valve_for(f: usize, side: f64) -> (usize, bool) {
+    let base = if f == 0 || f == 2 { 0 } else { 2 };
+    let k = if side > 0.0 { base } else { base + 1 };
+    (k, f >= 2)
+}
+
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
+pub enum ForkStep {
+    #[default]
+    Idle,
+    MuxWait,
+    Moving,
+    Settling,
+}
+persist_enum!(ForkStep {
+    ForkStep::Idle,
+    ForkStep::MuxWait,
+    ForkStep::Moving,
+    ForkStep::Settling
+});
+
+/// Result flags of one fork-manager tick.
+#[derive(Debug, Clone, Copy, PartialEq, Default)]
+pub struct ForkEvents {
+    pub interlock: bool,
+    pub timeout: bool,
+}
+
+/// Executes one "engage gear g" (or "neutral on shaft s") request through the valves.
+#[derive(Debug, Clone, Copy, PartialEq, Default)]
+pub struct ForkManager {
+    pub step: ForkStep,
+    /// Gear to engage (0 with `neutral_shaft` ≥ 0: clear the shaft).
+    pub target: Gear,
+    pub shaft: i32,
+    pub fork: i32,
+    /// Direction of the current move (+1 / −1) and whether it is a neutralisation.
+    pub dir: f64,
+    pub neutralising: bool,
+    pub t_step: f64,
+    pub t_move: f64,
+    pub retries: u32,
+    pub mux: bool,
+    pub valves: [bool; 4],
+    pub confirm: Debounce,
+    /// Shifts into gear k (1…6, index 0 = R) inhibited after a failed preselection.
+    pub inhibit: [bool; 7],
+}
+persist_fields!(ForkManager {
+    step, target, shaft, fork, dir, neutralising, t_step, t_move, retries, mux, valves,
+    confirm, inhibit
+});
+
+fn inhibit_index(g: Gear) -> usize {
+    if g == REVERSE {
+        0
+    } else {
+        g.clamp(0, 6) as usize
+    }
+}
+
+impl ForkManager {
+    #[must_use]
+    pub fn busy(&self) -> bool {
+        self.step != ForkStep::Idle
+    }
+
+    #[must_use]
+    pub fn inhibited(&self, g: Gear) -> bool {
+        self.inhibit.get(inhibit_index(g)).copied().unwrap_or(false)
+    }
+
+    /// Starts engaging `g` on its shaft (no-op while busy).
+    pub fn request(&mut self, g: Gear) {
+        let Some(s) = shaft_of(g) else { return };
+        if self.busy() || self.inhibited(g) {
+            return;
+        }
+        self.target = g;
+        self.shaft = s as i32;
+        self.retries = 0;
+        self.start_move_planning();
+    }
+
+    fn start_move_planning(&mut self) {
+        self.step = ForkStep::Moving;
+        self.fork = -1;
+        self.t_move = 0.0;
+        self.t_step = 0.0;
+        self.confirm = Debounce::default();
+    }
+
+    fn stop(&mut self) {
+        self.step = ForkStep::Idle;
+        self.valves = [false; 4];
+        self.fork = -1;
+    }
+
+    /// Aborts the running request (valves off).
+    pub fn cancel(&mut self) {
+        self.stop();
+    }
+
+    /// Decides the next move: (fork, direction, neutralising), or None when done.
+    fn plan(&self, p: &Params, x: &[f64; 4]) -> Option<(usize, f64, bool)> {
+        let (tf, tside) = fork_of(self.target)?;
+        let s = usize::try_from(self.shaft).ok()?;
+        // another fork of this shaft holding a gear of this shaft: neutral first
+        for &f in forks_of_shaft(s) {
+            if f == tf {
+                continue;
+            }
+            let side = if x[f] >= 0.0 { 1.0 } else { -1.0 };
+            let g = gear_of(f, side);
+            let out_of_neutral = if f == 2 {
+                x[f] > p.x_neutral
+            } else {
+                x[f].abs() > p.x_neutral
+            };
+            if out_of_neutral && shaft_of(g) == Some(s) {
+                return Some((f, -side, true));
+            }
+        }
+        if tside * x[tf] >= p.x_engaged {
+            return None;
+        }
+        Some((tf, tside, false))
+    }
+
+    /// One controller period. `shaft_open[s]` is interlock I3 for shaft s.
+    pub fn tick(&mut self, p: &Params, x: &[f64; 4], shaft_open: [bool; 2]) -> ForkEvents {
+        let mut ev = ForkEvents::default();
+        if self.step == ForkStep::Idle {
+            self.valves = [false; 4];
+            return ev;
+        }
+        let s = usize::try_from(self.shaft).unwrap_or(0).min(1);
+        if !shaft_open[s] {
+            ev.interlock = true;
+            self.stop();
+            return ev;
+        }
+        self.t_move += p.h;
+        self.t_step += p.h;
+        if self.t_move > p.t_fork_timeout {
+            self.retries += 1;
+            if self.retries > 1 {
+                if let Some(slot) = self.inhibit.get_mut(inhibit_index(self.target)) {
+                    *slot = true;
+                }
+                ev.timeout = true;
+                self.stop();
+            } else {
+                let r = self.retries;
+                self.start_move_planning();
+                self.retries = r;
+                self.valves = [false; 4];
+            }
+            return ev;
+        }
+        if self.step == ForkStep::Settling {
+            self.valves = [false; 4];
+            let f = usize::try_from(self.fork).unwrap_or(0).min(3);
+            let settled = if f == 2 {
+                x[f] < p.x_neutral
+            } else {
+                x[f].abs() < p.x_neutral
+            };
+            if self.confirm.update(settled, p.h, p.t_confirm) {
+                self.step = ForkStep::Moving;
+                self.fork = -1;
+                self.confirm = Debounce::default();
+            }
+            return ev;
+        }
+        let Some((f, dir, neutralising)) = self.plan(p, x) else {
+            self.stop();
+            return ev;
+        };
+        let (k, mux) = valve_for(f, dir);
+        if mux != self.mux {
+            // N92 switches only with N88–N91 off, then the routing needs t_mux
+            self.valves = [false; 4];
+            self.mux = mux;
+            self.step = ForkStep::MuxWait;
+            self.t_step = 0.0;
+            return ev;
+        }
+        if self.step == ForkStep::MuxWait {
+            self.valves = [false; 4];
+            if self.t_step >= p.t_mux - 1e-9 {
+                self.step = ForkStep::Moving;
+            }
+            return ev;
+        }
+        if self.fork != f as i32 || self.neutralising != neutralising {
+            self.fork = f as i32;
+            self.dir = dir;
+            self.neutralising = neutralising;
+            self.confirm = Debounce::default();
+        }
+        let mut valves = [false; 4];
+        if neutralising {
+            // push out of the gear; release inside the release band, then settle on
+            // the neutral detent (SF5N: to its neutral stop)
+            let from_side = -dir;
+            let still_in = if f == 2 {
+                x[f] > -p.x_engaged
+            } else {
+                from_side * x[f] > p.x_release
+            };
+            if still_in {
+                valves[k] = true;
+            } else {
+                self.step = ForkStep::Settling;
+                self.confirm = Debounce::default();
+            }
+        } else {
+            let engaged = dir * x[f] >= p.x_engaged;
+            if self.confirm.update(engaged, p.h, p.t_confirm) {
+                valves = [false; 4];
+            } else {
+                valves[k] = true;
+            }
+        }
+        self.valves = valves;
+        ev
+    }
+}
+
+/// Wanted preselection on the open shaft after a completed shift into `g` (§4.7).
+#[must_use]
+pub fn next_preselection(p: &Params, g: Gear, v: f64, dv: f64, pedal: f64) -> Gear {
+    match g {
+        REVERSE => 2,
+        0 => 1,
+        1 => 2,
+        6 => 5,
+        _ => {
+            let v_mid = 0.5 * (v_dn(p, g, pedal) + v_up(p, g, pedal));
+            if v >= v_mid && dv >= -0.2 && pedal >= 0.05 {
+                g + 1
+            } else {
+                g - 1
+            }
+        }
+    }
+}
+
+/// The 300 ms persistence and 200 ms dwell of §4.7 for the open shaft.
+#[derive(Debug, Clone, Copy, PartialEq, Default)]
+pub struct Preselector {
+    pub wanted: Gear,
+    pub persist: Debounce,
+    pub t_since_action: [f64; 2],
+}
+persist_fields!(Preselector { wanted, persist, t_since_action });
+
+impl Preselector {
+    /// Returns the gear to request now, if any. `engaged` is the gear on that shaft.
+    pub fn update(&mut self, p: &Params, want: Gear, engaged: Gear, urgent: bool) -> Option<Gear> {
+        for t in &mut self.t_since_action {
+            *t += p.h;
+        }
+        if want != self.wanted {
+            self.wanted = want;
+            self.persist = Debounce::default();
+        }
+        let held = self.persist.update(true, p.h, 0.3);
+        let s = shaft_of(want)?;
+        if want == engaged {
+            return None;
+        }
+        if (held || urgent) && self.t_since_action[s] >= 0.2 - 1e-9 {
+            self.t_since_action[s] = 0.0;
+            return Some(want);
+        }
+        None
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn gears_from_fork_positions() {
+        let p = Params::default();
+        let (g, d) = gears_from_positions(&p, &[8e-3, 8e-3, -8.5e-3, 0.0]);
+        assert_eq!((g, d), ([1, 2], false));
+        let (g, _) = gears_from_positions(&p, &[-8e-3, 0.0, 0.0, 8e-3]);
+        assert_eq!(g, [3, 6]);
+        let (g, _) = gears_from_positions(&p, &[0.0, 0.0, 0.0, -8e-3]);
+        assert_eq!(g, [REVERSE, 0]);
+        let (_, d) = gears_from_positions(&p, &[8e-3, 0.0, 8e-3, 0.0]);
+        assert!(d, "1st and 5th together on shaft 1");
+    }
+
+    #[test]
+    fn routing_table_of_plant_model_6_3() {
+        assert_eq!(valve_for(0, 1.0), (0, false)); // N88 → 1st
+        assert_eq!(valve_for(0, -1.0), (1, false)); // N89 → 3rd
+        assert_eq!(valve_for(1, 1.0), (2, false)); // N90 → 2nd
+        assert_eq!(valve_for(1, -1.0), (3, false)); // N91 → 4th
+        assert_eq!(valve_for(2, 1.0), (0, true)); // N88 → 5th
+        assert_eq!(valve_for(2, -1.0), (1, true)); // N89 → SF5N neutral stop
+        assert_eq!(valve_for(3, 1.0), (2, true)); // N90 → 6th
+        assert_eq!(valve_for(3, -1.0), (3, true)); // N91 → R
+    }
+
+    /// A fork that follows its valve force with a first-order lag and ideal detents
+    /// (enough to check the sequencing, not the plant's fork dynamics).
+    fn simulate(fm: &mut ForkManager, p: &Params, x: &mut [f64; 4], open: bool, n: usize) {
+        for _ in 0..n {
+            fm.tick(p, x, [open, open]);
+            let mux = fm.mux;
+            for (f, xf) in x.iter_mut().enumerate() {
+                let mut dir = 0.0;
+                for side in [1.0, -1.0] {
+                    let (k, m) = valve_for(f, side);
+                    if fm.valves[k] && m == mux {
+                        dir += side;
+                    }
+                }
+                let lim = if f == 2 { (-8.5e-3, 8e-3) } else { (-8e-3, 8e-3) };
+                if dir != 0.0 {
+                    *xf = (*xf + dir * 0.1e-3).clamp(lim.0, lim.1);
+                } else if xf.abs() < 6e-3 {
+                    *xf *= 0.8; // detent pulls to neutral
+                }
+            }
+        }
+    }
+
+    #[test]
+    fn engages_through_neutral_and_switches_the_multiplexer_with_valves_off() {
+        let p = Params::default();
+        let mut fm = ForkManager::default();
+        // 3rd engaged on shaft 1, request 5th: SF13 to neutral, then N92 on, SF5N to 5th
+        let mut x = [-8e-3, 8e-3, -8.5e-3, 0.0];
+        fm.request(5);
+        let mut saw_mux_switch_with_valves_on = false;
+        let mut prev_mux = fm.mux;
+        for _ in 0..400 {
+            simulate(&mut fm, &p, &mut x, true, 1);
+            if fm.mux != prev_mux && fm.valves.iter().any(|v| *v) {
+                saw_mux_switch_with_valves_on = true;
+            }
+            prev_mux = fm.mux;
+        }
+        assert!(!saw_mux_switch_with_valves_on);
+        let (g, d) = gears_from_positions(&p, &x);
+        assert_eq!(g[0], 5, "{x:?}");
+        assert!(!d);
+        assert!(!fm.busy());
+    }
+
+    #[test]
+    fn closed_shaft_refuses_and_a_blocked_fork_is_inhibited_after_one_retry() {
+        let p = Params::default();
+        let mut fm = ForkManager::default();
+        let x = [0.0; 4];
+        fm.request(1);
+        let ev = fm.tick(&p, &x, [false, true]);
+        assert!(ev.interlock && !fm.busy());
+        // fork that never moves: timeout, retry, inhibit
+        fm.request(1);
+        let mut timeouts = 0;
+        for _ in 0..1200 {
+            if fm.tick(&p, &x, [true, true]).timeout {
+                timeouts += 1;
+            }
+        }
+        assert_eq!(timeouts, 1);
+        assert!(fm.inhibited(1));
+        assert!(!fm.busy());
+        fm.request(1);
+        assert!(!fm.busy(), "inhibited gear is not requested again");
+    }
+
+    #[test]
+    fn preselection_rule_and_persistence() {
+        let p = Params::default();
+        assert_eq!(next_preselection(&p, 1, 0.0, 0.0, 0.0), 2);
+        assert_eq!(next_preselection(&p, 6, 30.0, 0.0, 0.3), 5);
+        // 2nd at 30 % pedal, 30 km/h accelerating: above v_mid → 3rd
+        assert_eq!(next_preselection(&p, 2, 30.0 / 3.6, 1.0, 0.3), 3);
+        // decelerating hard → 1st
+        assert_eq!(next_preselection(&p, 2, 30.0 / 3.6, -1.0, 0.3), 1);
+        let mut ps = Preselector::default();
+        ps.t_since_action = [1.0; 2];
+        let mut got = None;
+        let mut n = 0;
+        while got.is_none() && n < 1000 {
+            got = ps.update(&p, 3, 1, false);
+            n += 1;
+        }
+        assert_eq!(got, Some(3));
+        assert!((n as f64 * p.h - 0.3).abs() < 1.5e-3, "{n}");
+    }
+}

@@ -1,0 +1,642 @@
+//! Shift sequencer (estimation-and-control §4.2, §1.2 phase orders, §4.3 laws, §4.10
+//! launch): one state machine, 1 ms period, producing the clutch pressure setpoints,
+//! the engine torque reduction and the references.
+//!
+//! Phases (`ctl_phase`): 0 DRIVE, 1 FILL, 2 TORQUE, 3 INERTIA, 4 LOCK, 5 ABORT, 6 SAFE,
+//! 7 LAUNCH, 8 NEUTRAL (+10 while a preselection runs, added by the caller).
+//! Orders: power-on upshift FILL → TORQUE → INERTIA → LOCK; power-off upshift and power-off
+//! downshift FILL → INERTIA (on-coming clutch controls the engine speed) → LOCK; power-on
+//! downshift INERTIA (off-going clutch slips, on-coming fills meanwhile) → TORQUE → LOCK.
+
+use super::feedback::{spark_reduction, Pi};
+use super::feedforward::{
+    controlling_torque, drum_torque, fill_done, fill_pressure, hold_pressure, speed_ref, standby,
+    torque_phase, torque_ramp,
+};
+use super::filters::Debounce;
+use super::launch::{self, LaunchMode};
+use super::model::{shaft_of, Gear, REVERSE};
+use super::params::{Params, BAR};
+use crate::{persist_enum, persist_fields};
+
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
+pub enum Phase {
+    Drive,
+    Fill,
+    Torque,
+    Inertia,
+    Lock,
+    Abort,
+    Safe,
+    Launch,
+    #[default]
+    Neutral,
+}
+persist_enum!(Phase {
+    Phase::Drive,
+    Phase::Fill,
+    Phase::Torque,
+    Phase::Inertia,
+    Phase::Lock,
+    Phase::Abort,
+    Phase::Safe,
+    Phase::Launch,
+    Phase::Neutral
+});
+
+impl Phase {
+    #[must_use]
+    pub fn code(self) -> i32 {
+        match self {
+            Phase::Drive => 0,
+            Phase::Fill => 1,
+            Phase::Torque => 2,
+            Phase::Inertia => 3,
+            Phase::Lock => 4,
+            Phase::Abort => 5,
+            Phase::Safe => 6,
+            Phase::Launch => 7,
+            Phase::Neutral => 8,
+        }
+    }
+
+    #[must_use]
+    pub fn shifting(self) -> bool {
+        matches!(
+            self,
+            Phase::Fill | Phase::Torque | Phase::Inertia | Phase::Lock | Phase::Abort
+        )
+    }
+}
+
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
+pub enum Kind {
+    #[default]
+    UpOn,
+    UpOff,
+    DownOn,
+    DownOff,
+    /// Lock-up at the end of a launch.
+    Launch,
+}
+persist_enum!(Kind {
+    Kind::UpOn,
+    Kind::UpOff,
+    Kind::DownOn,
+    Kind::DownOff,
+    Kind::Launch
+});
+
+/// Signals of one tick, conditioned by the caller.
+#[derive(Debug, Clone, Copy, PartialEq, Default)]
+pub struct Ctx {
+    pub w_e: f64,
+    pub dw_e: f64,
+    pub w_sh: [f64; 2],
+    pub dw_sh: [f64; 2],
+    pub w_out: f64,
+    pub dw_out: f64,
+    pub p_meas: [f64; 2],
+    /// T̂_e with the commanded retard, and at MBT (driver demand).
+    pub t_e: f64,
+    pub t_drv: f64,
+    /// Largest torque the spark can remove now [N·m].
+    pub t_red_max: f64,
+    pub pedal: f64,
+    pub brake: f64,
+    pub selector: i32,
+    /// Gears engaged per shaft (from the fork positions).
+    pub engaged: [Gear; 2],
+}
+
+/// What the sequencer commands this tick.
+#[derive(Debug, Clone, Copy, PartialEq, Default)]
+pub struct SeqOut {
+    pub p_set: [f64; 2],
+    /// Clutch with a running fill pulse (no L2 limit on its rise).
+    pub fill_pulse: [bool; 2],
+    pub t_red: f64,
+    /// Throttle addition of the rev-match / blip loop [rad].
+    pub d_alpha: f64,
+    pub slip_ref: f64,
+    pub w_e_ref: f64,
+    pub t_ax_ref: f64,
+    pub t_ff: [f64; 2],
+    pub p_ff: [f64; 2],
+    pub p_fb: [f64; 2],
+    /// The clutch that must carry torque now (I1 keeps the other one open), if any.
+    pub scheduled: Option<usize>,
+    pub slipping: bool,
+    pub timeout: bool,
+}
+
+#[derive(Debug, Clone, Copy, PartialEq, Default)]
+pub struct Sequencer {
+    pub phase: Phase,
+    pub kind: Kind,
+    pub gear: Gear,
+    pub from: Gear,
+    pub to: Gear,
+    pub t_phase: f64,
+    pub t_shift: f64,
+    pub t_fill: f64,
+    pub filling: bool,
+    pub filled: bool,
+    pub tau: f64,
+    pub hold_off: f64,
+    pub holding_off: bool,
+    pub delta0: f64,
+    pub delta_end: f64,
+    pub c_off0: f64,
+    pub p_lock0: f64,
+    pub t_red0: f64,
+    pub t_red: f64,
+    pub launch_mode: LaunchMode,
+    pub t_launch: f64,
+    pub w_e0: f64,
+    pub slip0: f64,
+    pub creep0: f64,
+    pub creep_t: f64,
+    pub lock_db: Debounce,
+    pub shift_id: i32,
+    pub abort_on: bool,
+    pub pi_slip: Pi,
+    pub pi_th: Pi,
+    pub p_prev: [f64; 2],
+}
+persist_fields!(Sequencer {
+    phase, kind, gear, from, to, t_phase, t_shift, t_fill, filling, filled, tau, hold_off,
+    holding_off, delta0, delta_end, c_off0, p_lock0, t_red0, t_red, launch_mode, t_launch,
+    w_e0, slip0, creep0, creep_t, lock_db, shift_id, abort_on, pi_slip, pi_th, p_prev
+});
+
+fn other(s: usize) -> usize {
+    1 - s.min(1)
+}
+
+impl Sequencer {
+    fn enter(&mut self, phase: Phase) {
+        self.phase = phase;
+        self.t_phase = 0.0;
+        self.lock_db = Debounce::default();
+    }
+
+    /// Enters SAFE (both clutches open) until the selector goes to N.
+    pub fn to_safe(&mut self) {
+        self.enter(Phase::Safe);
+        self.filling = false;
+        self.t_red = 0.0;
+    }
+
+    /// Starts a shift `from → to` (the target must be engaged on the other shaft).
+    pub fn start_shift(&mut self, p: &Params, c: &Ctx, to: Gear) {
+        let from = self.gear;
+        let up = p.driveline.ratio(to).abs() < p.driveline.ratio(from).abs();
+        let power_on = c.t_e > p.t_pwr_on;
+        self.kind = match (up, power_on) {
+            (true, true) => Kind::UpOn,
+            (true, false) => Kind::UpOff,
+            (false, true) => Kind::DownOn,
+            (false, false) => Kind::DownOff,
+        };
+        self.from = from;
+        self.to = to;
+        self.shift_id += 1;
+        self.t_shift = 0.0;
+        self.t_fill = 0.0;
+        self.filling = true;
+        self.filled = false;
+        self.tau = 0.0;
+        self.holding_off = false;
+        self.pi_slip.reset();
+        self.pi_th.reset();
+        if self.kind == Kind::DownOn {
+            self.begin_inertia(p, c);
+        } else {
+            self.enter(Phase::Fill);
+        }
+    }
+
+    fn begin_inertia(&mut self, p: &Params, c: &Ctx) {
+        let r_b = p.driveline.ratio(self.to);
+        self.delta0 = c.w_e - r_b * c.w_out;
+        self.delta_end = if self.kind == Kind::DownOn { p.dw_m } else { 0.0 };
+        self.pi_slip.reset();
+        self.enter(Phase::Inertia);
+    }
+
+    fn begin_lock(&mut self, p_on: f64) {
+        self.p_lock0 = p_on;
+        self.t_red0 = self.t_red;
+        self.filling = false;
+        self.enter(Phase::Lock);
+    }
+
+    /// One controller period.
+    #[allow(clippy::too_many_lines)]
+    pub fn tick(&mut self, p: &Params, c: &Ctx, theta: &[super::model::FrictionParams; 2]) -> SeqOut {
+        let h = p.h;
+        self.t_phase += h;
+        self.t_shift += h;
+        let cl = &p.clutch;
+        let sb = [standby(&cl[0]), standby(&cl[1])];
+        let hold = [hold_pressure(p, &cl[0], &theta[0]), hold_pressure(p, &cl[1], &theta[1])];
+        let mut o = SeqOut {
+            p_set: sb,
+            w_e_ref: c.w_e,
+            ..SeqOut::default()
+        };
+        let t_in = drum_torque(c.t_e, p.driveline.j_e, c.dw_e);
+
+        // selector handling outside SAFE
+        if self.phase != Phase::Safe {
+            if c.selector == 0 && self.phase != Phase::Neutral && !self.phase.shifting() {
+                self.enter(Phase::Neutral);
+                self.gear = 0;
+            }
+            if c.selector != 0 && self.phase == Phase::Neutral {
+                let v = p.driveline.vehicle_speed(c.w_out).abs();
+                if v < 2.0 {
+                    self.gear = if c.selector > 0 { 1 } else { REVERSE };
+                    self.launch_mode = LaunchMode::Hold;
+                    self.creep_t = 0.0;
+                    self.creep0 = 0.0;
+                    self.enter(Phase::Launch);
+                }
+            }
+        }
+
+        match self.phase {
+            Phase::Neutral | Phase::Safe => {
+                if self.phase == Phase::Safe {
+                    o.p_set = [0.0, 0.0];
+                    if c.selector == 0 && self.t_phase > 0.5 {
+                        self.enter(Phase::Neutral);
+                    }
+                }
+                self.t_red = 0.0;
+            }
+            Phase::Launch => self.launch(p, c, theta, &mut o, t_in),
+            Phase::Drive => {
+                let s = shaft_of(self.gear).unwrap_or(0);
+                o.p_set[s] = (self.p_prev[s] + p.dp_rate * h).min(hold[s]);
+                o.scheduled = Some(s);
+                self.t_red = 0.0;
+                // back to launch control when the engine would be pulled below idle
+                let low = c.w_sh[s] < p.w_idle + 5.0 && c.pedal < 0.05
+                    || c.w_sh[s] < p.w_idle * 0.9;
+                if low && (self.gear == 1 || self.gear == REVERSE) {
+                    self.launch_mode = LaunchMode::Creep;
+                    self.creep0 = p.t_creep;
+                    self.creep_t = 0.0;
+                    self.enter(Phase::Launch);
+                }
+            }
+            Phase::Fill | Phase::Torque | Phase::Inertia => self.shift(p, c, theta, &mut o, t_in, &sb),
+            Phase::Lock => {
+                let on = shaft_of(self.to).unwrap_or(0);
+                let a = (self.t_phase / p.t_lock_ramp).min(1.0);
+                o.p_set[on] = self.p_lock0 + (hold[on] - self.p_lock0) * a;
+                o.p_set[other(on)] = sb[other(on)];
+                o.scheduled = Some(on);
+                self.t_red = self.t_red0 * (1.0 - self.t_phase / 0.1).max(0.0);
+                if self.t_phase >= p.t_lock_ramp - 1e-9 {
+                    self.gear = self.to;
+                    self.enter(Phase::Drive);
+                }
+            }
+            Phase::Abort => {
+                let (keep, g) = if self.abort_on {
+                    (shaft_of(self.to).unwrap_or(0), self.to)
+                } else {
+                    (shaft_of(self.from).unwrap_or(0), self.from)
+                };
+                o.p_set[keep] = (self.p_prev[keep] + p.dp_rate * h).min(hold[keep]);
+                o.p_set[other(keep)] = sb[other(keep)];
+                o.scheduled = Some(keep);
+                self.t_red = if self.abort_on { c.t_red_max } else { 0.0 };
+                let slip = c.w_e - c.w_sh[keep];
+                if self.lock_db.update(slip.abs() < p.dw_lock, h, 0.02) || self.t_phase > 1.0 {
+                    self.gear = g;
+                    self.t_red = 0.0;
+                    self.enter(Phase::Drive);
+                }
+            }
+        }
+        o.t_red = self.t_red;
+        self.p_prev = o.p_set;
+        o
+    }
+
+    #[allow(clippy::too_many_arguments)]
+    fn launch(
+        &mut self,
+        p: &Params,
+        c: &Ctx,
+        theta: &[super::model::FrictionParams; 2],
+        o: &mut SeqOut,
+        t_in: f64,
+    ) {
+        let _ = t_in;
+        let h = p.h;
+        let lg = self.gear;
+        let s = shaft_of(lg).unwrap_or(0);
+        let geom = &p.clutch[s];
+        let th = &theta[s];
+        let dir = if lg == REVERSE { -1.0 } else { 1.0 };
+        o.p_set = [standby(&p.clutch[0]), standby(&p.clutch[1])];
+        self.t_red = 0.0;
+        if c.engaged[s] != lg {
+            // launch gear not engaged yet: keep its clutch open (I3) until the fork confirms
+            self.launch_mode = LaunchMode::Hold;
+            return;
+        }
+        o.scheduled = Some(s);
+        let slip = c.w_e - c.w_sh[s];
+        let pressing = c.pedal >= 0.05;
+        let brake = c.brake >= 0.1;
+        let mode = self.launch_mode;
+        let next = match mode {
+            LaunchMode::Hold | LaunchMode::Creep if pressing => {
+                self.w_e0 = c.w_e;
+                self.t_launch = 0.0;
+                self.pi_slip.reset();
+                LaunchMode::Slip
+            }
+            LaunchMode::Hold if !brake => {
+                self.creep_t = 0.0;
+                self.creep0 = 0.0;
+                LaunchMode::Creep
+            }
+            LaunchMode::Creep if brake => LaunchMode::Hold,
+            LaunchMode::Slip | LaunchMode::Close if !pressing => {
+                self.creep_t = 0.0;
+                self.creep0 = p.t_creep;
+                LaunchMode::Creep
+            }
+            LaunchMode::Slip if slip < p.dw_close => {
+                self.slip0 = slip.max(0.0);
+                self.t_launch = 0.0;
+                LaunchMode::Close
+            }
+            m => m,
+        };
+        self.launch_mode = next;
+        let roll = launch::rollback_torque(p, c.w_out, dir);
+        match next {
+            LaunchMode::Hold => {
+                o.p_set[s] = geom.p_kp - 0.1 * BAR;
+            }
+            LaunchMode::Creep => {
+                self.creep_t += h;
+                let t = launch::creep_torque(p, self.creep0, self.creep_t) + roll;
+                o.t_ff[s] = t;
+                o.p_set[s] = geom.pressure_for(th, t, slip);
+                o.p_ff[s] = o.p_set[s];
+                o.slipping = true;
+            }
+            LaunchMode::Slip | LaunchMode::Close => {
+                self.t_launch += h;
+                let (w_ref, dw_ref) = if next == LaunchMode::Slip {
+                    launch::slip_reference(p, self.w_e0, c.pedal, self.t_launch)
+                } else {
+                    let (ds, dds) = launch::close_reference(p, self.slip0, self.t_launch);
+                    (c.w_sh[s] + ds, c.dw_sh[s] + dds)
+                };
+                o.w_e_ref = w_ref;
+                o.slip_ref = w_ref - c.w_sh[s];
+                let (t_ff, _) = controlling_torque(c.t_e, p.driveline.j_e, dw_ref, 0.0, 1.0);
+                let p_ff = geom.pressure_for(th, t_ff.max(0.0) + roll, slip);
+                let prev = self.p_prev[s];
+                let sat = prev >= p.p_max - 1.0 || (t_ff <= 0.0 && c.w_e < w_ref);
+                let fb = self.pi_slip.update(
+                    p.kp_slip,
+                    p.ki_slip,
+                    c.w_e - w_ref,
+                    -200.0,
+                    400.0,
+                    h,
+                    sat,
+                );
+                let t_cmd = (t_ff + fb).max(0.0) + roll;
+                o.t_ff[s] = t_ff + roll;
+                o.p_ff[s] = p_ff;
+                o.p_set[s] = geom.pressure_for(th, t_cmd, slip);
+                o.p_fb[s] = o.p_set[s] - p_ff;
+                o.slipping = true;
+                if next == LaunchMode::Close
+                    && self.lock_db.update(slip.abs() < p.dw_lock, h, 0.02)
+                {
+                    self.kind = Kind::Launch;
+                    self.from = lg;
+                    self.to = lg;
+                    let ps = o.p_set[s];
+                    self.begin_lock(ps);
+                }
+            }
+        }
+    }
+
+    #[allow(clippy::too_many_arguments)]
+    fn shift(
+        &mut self,
+        p: &Params,
+        c: &Ctx,
+        theta: &[super::model::FrictionParams; 2],
+        o: &mut SeqOut,
+        t_in: f64,
+        sb: &[f64; 2],
+    ) {
+        let h = p.h;
+        let on = shaft_of(self.to).unwrap_or(1);
+        let off = other(on);
+        let (g_on, g_off) = (&p.clutch[on], &p.clutch[off]);
+        let (th_on, th_off) = (&theta[on], &theta[off]);
+        let r_a = p.driveline.ratio(self.from);
+        let r_b = p.driveline.ratio(self.to);
+        let slip_on = c.w_e - c.w_sh[on];
+        let slip_off = c.w_e - c.w_sh[off];
+        o.slipping = true;
+        // the on-coming fill runs in FILL and, for power-on downshifts, during INERTIA
+        let mut p_on_fill = None;
+        if self.filling {
+            self.t_fill += h;
+            if fill_done(p, g_on, self.t_fill, c.p_meas[on]) {
+                self.filling = false;
+                self.filled = true;
+            } else {
+                p_on_fill = Some(fill_pressure(p, g_on, self.t_fill));
+                o.fill_pulse[on] = self.t_fill < p.t_fill_pulse;
+            }
+            if self.t_fill > p.t_fill_max {
+                o.timeout = true;
+                self.abort(false);
+                return;
+            }
+        }
+        match self.phase {
+            Phase::Fill => {
+                o.p_set[on] = p_on_fill.unwrap_or(g_on.p_kp);
+                o.p_set[off] = g_off.pressure_for_locked(th_off, p.k_hold * t_in.max(0.0));
+                o.scheduled = Some(off);
+                if self.filled {
+                    if self.kind == Kind::UpOn {
+                        self.tau = 0.0;
+                        self.enter(Phase::Torque);
+                    } else {
+                        self.begin_inertia(p, c);
+                    }
+                }
+            }
+            Phase::Torque => {
+                let flare = self.kind == Kind::UpOn && c.w_e - r_a * c.w_out > p.dw_flare;
+                let rate = if flare { 2.0 } else { 1.0 };
+                self.tau = (self.tau + rate * h / p.t_tp).min(1.0);
+                let sigma = torque_ramp(self.tau);
+                if self.kind == Kind::UpOn {
+                    if flare && !self.holding_off {
+                        self.holding_off = true;
+                        self.hold_off = ((1.0 - sigma) * t_in * p.k_m).max(0.0);
+                    }
+                    let hold_off = if self.holding_off && sigma < 1.0 {
+                        Some(self.hold_off)
+                    } else {
+                        None
+                    };
+                    let (p_on, p_off, t_on, c_off) = torque_phase(
+                        p,
+                        (g_on, th_on),
+                        (g_off, th_off),
+                        sigma,
+                        t_in,
+                        slip_on,
+                        hold_off,
+                    );
+                    o.p_set = [0.0; 2];
+                    o.p_set[on] = p_on;
+                    o.p_set[off] = p_off;
+                    o.t_ff[on] = t_on;
+                    o.t_ff[off] = c_off;
+                    o.t_ax_ref = r_a * (t_in - t_on) + r_b * t_on;
+                    if self.tau >= 1.0 {
+                        self.begin_inertia(p, c);
+                    }
+                } else {
+                    // power-on downshift hand-over: on takes σ T_in, off gives up its share
+                    let t_on = sigma * t_in.max(0.0);
+                    let c_off = (1.0 - sigma) * self.c_off0;
+                    o.p_set[on] = g_on.pressure_for(th_on, t_on, slip_on);
+                    o.p_set[off] = if sigma >= 1.0 {
+                        sb[off]
+                    } else {
+                        g_off.pressure_for(th_off, c_off, slip_off)
+                    };
+                    o.t_ff[on] = t_on;
+                    o.t_ff[off] = c_off;
+                    o.t_ax_ref = r_b * t_on + r_a * c_off;
+                    if self.tau >= 1.0 {
+                        let pon = o.p_set[on];
+                        self.begin_lock(pon);
+                    }
+                }
+                o.scheduled = Some(on);
+                if self.t_phase > 2.0 * p.t_tp {
+                    o.timeout = true;
+                    self.abort(true);
+                }
+            }
+            Phase::Inertia => {
+                let (ctl, dir) = match self.kind {
+                    Kind::DownOn => (off, 1.0),
+                    Kind::DownOff => (on, -1.0),
+                    _ => (on, 1.0),
+                };
+                let geom = &p.clutch[ctl];
+                let th = &theta[ctl];
+                let slip_c = c.w_e - c.w_sh[ctl];
+                let r = speed_ref(
+                    self.delta0,
+                    self.delta_end,
+                    self.t_phase.min(p.t_ip),
+                    p.t_ip,
+                    r_b,
+                    c.w_out,
+                    c.dw_out,
+                );
+                o.w_e_ref = r.w_e;
+                o.slip_ref = r.slip;
+                let (t_ff, _) = controlling_torque(c.t_e, p.driveline.j_e, r.dw_e, 0.0, dir);
+                let p_ff = geom.pressure_for(th, (dir * t_ff).max(0.0), slip_c);
+                let sat = self.p_prev[ctl] >= p.p_max - 1.0 || dir * t_ff <= 0.0 && dir * (c.w_e - r.w_e) < 0.0;
+                let fb = self.pi_slip.update(
+                    p.kp_slip,
+                    p.ki_slip,
+                    c.w_e - r.w_e,
+                    -300.0,
+                    300.0,
+                    h,
+                    sat,
+                );
+                let (t_cmd, cap) = controlling_torque(c.t_e, p.driveline.j_e, r.dw_e, fb, dir);
+                o.p_set[ctl] = geom.pressure_for(th, cap, slip_c);
+                o.t_ff[ctl] = t_ff;
+                o.p_ff[ctl] = p_ff;
+                o.p_fb[ctl] = o.p_set[ctl] - p_ff;
+                o.scheduled = Some(ctl);
+                o.t_ax_ref = if ctl == on { r_b * t_cmd } else { r_a * t_cmd };
+                let other_c = other(ctl);
+                o.p_set[other_c] = if self.kind == Kind::DownOn {
+                    p_on_fill.unwrap_or(g_on.p_kp)
+                } else {
+                    sb[other_c]
+                };
+                // engine torque: spark reduction on power-on upshifts, blip on downshifts
+                match self.kind {
+                    Kind::UpOn | Kind::UpOff => {
+                        let ff = (-p.driveline.j_e * r.dw_e).max(0.0);
+                        let ff = if self.kind == Kind::UpOn { ff } else { 0.0 };
+                        self.t_red = spark_reduction(p.kp_sp, c.w_e, r.w_e, ff, c.t_red_max);
+                    }
+                    Kind::DownOn | Kind::DownOff => {
+                        self.t_red = 0.0;
+                        o.d_alpha = self.pi_th.update(
+                            p.kp_th,
+                            p.ki_th,
+                            r.w_e - c.w_e,
+                            0.0,
+                            0.5,
+                            h,
+                            false,
+                        );
+                    }
+                    Kind::Launch => {}
+                }
+                let done = match self.kind {
+                    Kind::DownOn => c.w_e - r_b * c.w_out > -p.dw_m && self.filled,
+                    _ => self.lock_db.update(slip_on.abs() < p.dw_lock, h, 0.02),
+                };
+                if done {
+                    if self.kind == Kind::DownOn {
+                        self.c_off0 = cap;
+                        self.tau = 0.0;
+                        self.enter(Phase::Torque);
+                    } else {
+                        let pon = o.p_set[on];
+                        self.begin_lock(pon);
+                    }
+                } else if self.t_phase > p.t_ip_max {
+                    o.timeout = true;
+                    self.abort(true);
+                }
+            }
+            _ => {}
+        }
+    }
+
+    /// I7: ABORT; `to_on` completes on the on-coming clutch, else reverts to the old gear.
+    fn abort(&mut self, to_on: bool) {
+        self.abort_on = to_on;
+        self.filling = false;
+        self.enter(Phase::Abort);
+    }
+}

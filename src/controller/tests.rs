@@ -1,0 +1,98 @@
+//! Controller-level tests: safe state on implausible sensors, neutral, state round trip.
+
+use super::*;
+
+fn sensors_idle() -> Sensors {
+    Sensors {
+        w_e: 750.0 * RPM,
+        w_in: [5.0, 5.0],
+        w_out: 0.0,
+        p_c: [0.0, 0.0],
+        p_line: 10.0 * BAR,
+        p_man: 0.3e5,
+        x_fork: [8e-3, 8e-3, -8.5e-3, 0.0],
+        oil_t: 353.0,
+        range_fault: false,
+    }
+}
+
+#[test]
+fn implausible_sensor_opens_both_clutches() {
+    let p = Params::default();
+    let mut c = Controller::new();
+    let s = sensors_idle();
+    c.initialize(&p, &s);
+    let d = Driver {
+        pedal: 0.3,
+        selector: 1,
+        ..Driver::default()
+    };
+    for _ in 0..300 {
+        c.tick(&p, &s, &d);
+    }
+    // launching with 1st and 2nd engaged: K1 carries torque
+    assert!(c.out.i_clutch[0] > 0.2, "{:?}", c.out);
+    let mut bad = s;
+    bad.w_out = f64::NAN;
+    c.tick(&p, &bad, &d);
+    assert_eq!(c.out.i_clutch, [0.0, 0.0]);
+    assert_eq!(c.diag.phase, 6);
+    assert_ne!(c.diag.fault & interlocks::SENSOR, 0);
+    let mut rail = s;
+    rail.range_fault = true;
+    let mut c2 = Controller::new();
+    c2.initialize(&p, &s);
+    for _ in 0..300 {
+        c2.tick(&p, &s, &d);
+    }
+    c2.tick(&p, &rail, &d);
+    assert_eq!(c2.out.i_clutch, [0.0, 0.0]);
+    assert_eq!(c2.out.valves, [false; 4]);
+}
+
+#[test]
+fn neutral_keeps_both_clutches_at_standby() {
+    let p = Params::default();
+    let mut c = Controller::new();
+    let s = sensors_idle();
+    c.initialize(&p, &s);
+    let d = Driver {
+        pedal: 0.5,
+        selector: 0,
+        ..Driver::default()
+    };
+    for _ in 0..500 {
+        c.tick(&p, &s, &d);
+        assert!(c.p_cmd[0] <= p.clutch[0].p_kp - 0.3 * BAR + 1e-9);
+        assert!(c.p_cmd[1] <= p.clutch[1].p_kp - 0.3 * BAR + 1e-9);
+    }
+    assert_eq!(c.diag.phase % 10, 8);
+}
+
+#[test]
+fn saved_state_continues_bit_identically() {
+    let p = Params::default();
+    let mut a = Controller::new();
+    let s = sensors_idle();
+    a.initialize(&p, &s);
+    let d = Driver {
+        pedal: 0.3,
+        selector: 1,
+        ..Driver::default()
+    };
+    for _ in 0..123 {
+        a.tick(&p, &s, &d);
+    }
+    let snap = a.save();
+    let mut b = Controller::new();
+    b.load(&snap).unwrap();
+    assert_eq!(a, b);
+    let mut s2 = s;
+    for k in 0..200 {
+        s2.w_e = 750.0 * RPM + f64::from(k) * 0.1;
+        a.tick(&p, &s2, &d);
+        b.tick(&p, &s2, &d);
+    }
+    assert_eq!(a.save(), b.save());
+    assert!(b.load(&snap[..snap.len() - 1]).is_err());
+}

@@ -1,0 +1,388 @@
+//! The FMI binding of the controller: implements the FMI layer's `Model` trait for
+//! [`crate::controller::Controller`], reading sensors, driver inputs and parameters from the
+//! variable store (parameters at every step, so tunables act at once) and writing the
+//! commands and diagnostics back. The controller itself (`src/controller/`) never sees the
+//! FMI layer.
+//!
+//! Inputs: the FMI layer refuses a NaN/Inf input (fmi2Error) and clamps an out-of-range one
+//! onto its declared limit with one warning per variable. A sensor sitting at or beyond its
+//! declared range is therefore treated as a range fault: the controller goes SAFE (both
+//! clutch currents 0, fork valves off, throttle at idle).
+
+use crate::controller::model::{ClutchGeom, FrictionParams};
+use crate::controller::params::Params;
+use crate::controller::{Controller, Driver, Sensors};
+use crate::fmi2::model::{
+    InstantiateContext, Model, ModelError, ModelLog, StateReader, StateWriter, StepEnd, VarStore,
+};
+use crate::fmi2::vars::Causality;
+use crate::models::controller_vars::{b, i, r, VARIABLES};
+
+/// Creates a controller instance (registered in `crate::models`).
+pub fn create(_ctx: &InstantiateContext) -> Result<Box<dyn Model>, String> {
+    Ok(Box::new(ControllerFmu::default()))
+}
+
+#[derive(Default)]
+struct ControllerFmu {
+    ctl: Controller,
+    t0: f64,
+    initialized: bool,
+    /// Sensor range fault already logged in this run.
+    logged_range: bool,
+}
+
+fn re(v: &VarStore, k: usize) -> f64 {
+    v.real.get(k).copied().unwrap_or(0.0)
+}
+
+fn int(v: &VarStore, k: usize) -> i32 {
+    v.int.get(k).copied().unwrap_or(0)
+}
+
+fn params_from_store(v: &VarStore) -> Result<Params, String> {
+    let mut p = Params::default();
+    let d = &mut p.driveline;
+    d.j_e = re(v, r::ctl_J_e);
+    d.j_1 = re(v, r::ctl_J_1);
+    d.j_2 = re(v, r::ctl_J_2);
+    d.j_v = re(v, r::ctl_J_v);
+    d.ratios = [
+        re(v, r::ctl_R_g_1),
+        re(v, r::ctl_R_g_2),
+        re(v, r::ctl_R_g_3),
+        re(v, r::ctl_R_g_4),
+        re(v, r::ctl_R_g_5),
+        re(v, r::ctl_R_g_6),
+        re(v, r::ctl_R_g_R),
+    ];
+    d.r_w = re(v, r::ctl_r_w);
+    d.m = re(v, r::ctl_m_veh);
+    d.c_rr = re(v, r::ctl_C_rr);
+    d.c_d = 1.0;
+    d.a_f = re(v, r::ctl_CdA);
+    let clutch = |nf, rm, ap, kp| ClutchGeom {
+        n_f: re(v, nf),
+        r_m: re(v, rm),
+        a_p: re(v, ap),
+        p_kp: re(v, kp),
+    };
+    p.clutch = [
+        clutch(r::ctl_n_f_K1, r::ctl_R_m_K1, r::ctl_A_p_K1, r::ctl_P_kp_K1),
+        clutch(r::ctl_n_f_K2, r::ctl_R_m_K2, r::ctl_A_p_K2, r::ctl_P_kp_K2),
+    ];
+    let theta = |k: [usize; 6]| FrictionParams {
+        mu_s: re(v, k[0]),
+        mu_k: re(v, k[1]),
+        w_st: re(v, k[2]),
+        delta: re(v, k[3]),
+        mu_v: re(v, k[4]),
+        b_v: re(v, k[5]),
+    };
+    p.theta_nom = [
+        theta([
+            r::ctl_mu_s_K1,
+            r::ctl_mu_k_K1,
+            r::ctl_w_st_K1,
+            r::ctl_delta_K1,
+            r::ctl_mu_v_K1,
+            r::ctl_b_v_K1,
+        ]),
+        theta([
+            r::ctl_mu_s_K2,
+            r::ctl_mu_k_K2,
+            r::ctl_w_st_K2,
+            r::ctl_delta_K2,
+            r::ctl_mu_v_K2,
+            r::ctl_b_v_K2,
+        ]),
+    ];
+    let e = &mut p.engine;
+    e.v_d = re(v, r::ctl_eng_V_d);
+    e.eta_ig = re(v, r::ctl_eng_eta_ig);
+    e.c_sigma = re(v, r::ctl_eng_c_sigma);
+    e.t_acc = re(v, r::ctl_eng_T_acc);
+    e.t_m = re(v, r::ctl_eng_T_m);
+    p.t_e_max = re(v, r::ctl_T_e_max);
+    p.valve_gain = re(v, r::ctl_valve_gain);
+    p.valve_i0 = re(v, r::ctl_valve_i0);
+    p.ki_press = re(v, r::ctl_Ki_press);
+    p.dp_corr_max = re(v, r::ctl_dp_corr_max);
+    p.i_cool_base = re(v, r::ctl_i_cool_base);
+    p.p_sync = re(v, r::ctl_p_sync);
+    p.x_engaged = re(v, r::ctl_x_engaged);
+    p.x_neutral = re(v, r::ctl_x_neutral);
+    p.x_release = re(v, r::ctl_x_release);
+    p.t_fork_timeout = re(v, r::ctl_t_fork_timeout);
+    p.t_fill = re(v, r::ctl_t_fill);
+    p.t_fill_pulse = re(v, r::ctl_t_fill_pulse);
+    p.dp_fill = re(v, r::ctl_dp_fill);
+    p.t_tp = re(v, r::ctl_t_tp);
+    p.t_ip = re(v, r::ctl_t_ip);
+    p.t_ip_max = re(v, r::ctl_t_ip_max);
+    p.k_m = re(v, r::ctl_k_m);
+    p.k_hold = re(v, r::ctl_k_hold);
+    p.k_res = re(v, r::ctl_k_res);
+    p.t_lock_ramp = re(v, r::ctl_t_lock_ramp);
+    p.kp_slip = re(v, r::ctl_Kp_slip);
+    p.ki_slip = re(v, r::ctl_Ki_slip);
+    p.kp_sp = re(v, r::ctl_Kp_sp);
+    p.kp_th = re(v, r::ctl_Kp_th);
+    p.ki_th = re(v, r::ctl_Ki_th);
+    p.dw_flare = re(v, r::ctl_dw_flare);
+    p.kp_idle = re(v, r::ctl_Kp_idle);
+    p.ki_idle = re(v, r::ctl_Ki_idle);
+    p.alpha_idle = re(v, r::ctl_alpha_idle);
+    p.spark_reserve_idle = re(v, r::ctl_spark_reserve);
+    p.w_idle = re(v, r::ctl_n_idle);
+    p.t_creep = re(v, r::ctl_T_creep);
+    p.n_launch0 = re(v, r::ctl_n_launch0);
+    p.n_launch_slope = re(v, r::ctl_n_launch_slope);
+    p.dw_close = re(v, r::ctl_dw_close);
+    p.t_close = re(v, r::ctl_t_close);
+    p.k_rb = re(v, r::ctl_K_rb);
+    p.n_up = [
+        re(v, r::ctl_n_up_0),
+        re(v, r::ctl_n_up_10),
+        re(v, r::ctl_n_up_20),
+        re(v, r::ctl_n_up_30),
+        re(v, r::ctl_n_up_50),
+        re(v, r::ctl_n_up_75),
+        re(v, r::ctl_n_up_100),
+    ];
+    p.n_dn = [
+        re(v, r::ctl_n_dn_0),
+        re(v, r::ctl_n_dn_10),
+        re(v, r::ctl_n_dn_20),
+        re(v, r::ctl_n_dn_30),
+        re(v, r::ctl_n_dn_50),
+        re(v, r::ctl_n_dn_75),
+        re(v, r::ctl_n_dn_100),
+    ];
+    p.p_max = re(v, r::ctl_P_max);
+    p.dp_rate = re(v, r::ctl_dP_max);
+    p.p_line_min = re(v, r::ctl_P_line_min);
+    p.p_line_max = re(v, r::ctl_P_line_max);
+    p.f_svf = re(v, r::ctl_f_svf);
+    p.zeta_svf = re(v, r::ctl_zeta_svf);
+    p.validate()?;
+    Ok(p)
+}
+
+const SENSOR_VARS: [usize; 13] = [
+    r::eng_speed,
+    r::dct_w_in1,
+    r::dct_w_in2,
+    r::dct_w_diff,
+    r::hyd_p_c1,
+    r::hyd_p_c2,
+    r::hyd_p_line,
+    r::eng_p_man,
+    r::act_x_SF13,
+    r::act_x_SF24,
+    r::act_x_SF5N,
+    r::act_x_SF6R,
+    r::oil_T,
+];
+
+/// Sensor inputs at or beyond their declared range (names, for the log).
+fn sensors_at_range_limit(v: &VarStore) -> Vec<&'static str> {
+    let mut out = Vec::new();
+    for def in VARIABLES.iter() {
+        if def.causality != Causality::Input || !SENSOR_VARS.contains(&def.index) {
+            continue;
+        }
+        if def.ty != crate::fmi2::vars::VarType::Real {
+            continue;
+        }
+        let x = re(v, def.index);
+        let low = def.min.is_some_and(|m| x <= m);
+        let high = def.max.is_some_and(|m| x >= m);
+        if low || high || !x.is_finite() {
+            out.push(def.name);
+        }
+    }
+    out
+}
+
+fn read_sensors(v: &VarStore, range_fault: bool) -> Sensors {
+    Sensors {
+        w_e: re(v, r::eng_speed),
+        w_in: [re(v, r::dct_w_in1), re(v, r::dct_w_in2)],
+        w_out: re(v, r::dct_w_diff),
+        p_c: [re(v, r::hyd_p_c1), re(v, r::hyd_p_c2)],
+        p_line: re(v, r::hyd_p_line),
+        p_man: re(v, r::eng_p_man),
+        x_fork: [
+            re(v, r::act_x_SF13),
+            re(v, r::act_x_SF24),
+            re(v, r::act_x_SF5N),
+            re(v, r::act_x_SF6R),
+        ],
+        oil_t: re(v, r::oil_T),
+        range_fault,
+    }
+}
+
+fn read_driver(v: &VarStore) -> Driver {
+    Driver {
+        pedal: re(v, r::drv_pedal),
+        brake: re(v, r::drv_brake),
+        selector: int(v, i::drv_selector),
+        tip: int(v, i::drv_tip),
+        shift_force: int(v, i::drv_shift_force),
+    }
+}
+
+fn write_outputs(v: &mut VarStore, c: &Controller) {
+    let o = &c.out;
+    let dg = &c.diag;
+    let reals = [
+        (r::eng_throttle_cmd, o.throttle),
+        (r::eng_spark_adv, o.spark_adv),
+        (r::hyd_i_N215, o.i_clutch[0]),
+        (r::hyd_i_N216, o.i_clutch[1]),
+        (r::hyd_i_N217, o.i_line),
+        (r::hyd_i_N218, o.i_cool),
+        (r::ctl_slip_ref, dg.slip_ref),
+        (r::ctl_w_eng_ref, dg.w_eng_ref),
+        (r::ctl_T_ax_ref, dg.t_ax_ref),
+        (r::ctl_T_ff_K1, dg.t_ff[0]),
+        (r::ctl_T_ff_K2, dg.t_ff[1]),
+        (r::ctl_p_ff_K1, dg.p_ff[0]),
+        (r::ctl_p_ff_K2, dg.p_ff[1]),
+        (r::ctl_p_fb_K1, dg.p_fb[0]),
+        (r::ctl_p_fb_K2, dg.p_fb[1]),
+        (r::ctl_p_cmd_K1, dg.p_cmd[0]),
+        (r::ctl_p_cmd_K2, dg.p_cmd[1]),
+        (r::ctl_p_cmd_line, dg.p_cmd_line),
+        (r::ctl_T_e_est, dg.t_e_est),
+        (r::ctl_T_red, dg.t_red),
+        (r::ctl_v_veh, dg.v_veh),
+        (r::est_acc_eng, dg.acc_eng),
+        (r::est_acc_in1, dg.acc_in[0]),
+        (r::est_acc_in2, dg.acc_in[1]),
+        (r::est_acc_out, dg.acc_out),
+    ];
+    for (k, x) in reals {
+        if let Some(s) = v.real.get_mut(k) {
+            *s = if x.is_finite() { x } else { 0.0 };
+        }
+    }
+    let ints = [
+        (i::ctl_gear_cur, dg.gear_cur),
+        (i::ctl_gear_tgt, dg.gear_tgt),
+        (i::ctl_gear_presel, dg.gear_presel),
+        (i::ctl_phase, dg.phase),
+        (i::ctl_shift_id, dg.shift_id),
+        (i::ctl_gear_sh1, dg.gear_sh[0]),
+        (i::ctl_gear_sh2, dg.gear_sh[1]),
+        (i::ctl_fault, dg.fault),
+    ];
+    for (k, x) in ints {
+        if let Some(s) = v.int.get_mut(k) {
+            *s = x;
+        }
+    }
+    let bools = [
+        (b::hyd_u_N88, o.valves[0]),
+        (b::hyd_u_N89, o.valves[1]),
+        (b::hyd_u_N90, o.valves[2]),
+        (b::hyd_u_N91, o.valves[3]),
+        (b::hyd_u_N92, o.mux),
+    ];
+    for (k, x) in bools {
+        if let Some(s) = v.boolean.get_mut(k) {
+            *s = x;
+        }
+    }
+}
+
+impl ControllerFmu {
+    fn check_range(&mut self, vars: &VarStore, log: &mut ModelLog) -> bool {
+        let bad = sensors_at_range_limit(vars);
+        if !bad.is_empty() && !self.logged_range {
+            self.logged_range = true;
+            log.warn(format!(
+                "sensor input(s) {} at or beyond the declared range: sensor range fault, \
+                 controller in SAFE (both clutches open)",
+                bad.join(", ")
+            ));
+        }
+        !bad.is_empty()
+    }
+}
+
+impl Model for ControllerFmu {
+    fn setup_experiment(&mut self, _tol: Option<f64>, start_time: f64, _stop: Option<f64>) {
+        self.t0 = start_time;
+    }
+
+    fn initialize(
+        &mut self,
+        vars: &mut VarStore,
+        t0: f64,
+        log: &mut ModelLog,
+    ) -> Result<(), ModelError> {
+        let p = params_from_store(vars).map_err(ModelError)?;
+        self.t0 = t0;
+        self.logged_range = false;
+        let fault = self.check_range(vars, log);
+        self.ctl.initialize(&p, &read_sensors(vars, fault));
+        self.initialized = true;
+        write_outputs(vars, &self.ctl);
+        Ok(())
+    }
+
+    fn do_step(
+        &mut self,
+        vars: &mut VarStore,
+        t: f64,
+        h: f64,
+        log: &mut ModelLog,
+    ) -> Result<StepEnd, ModelError> {
+        if !self.initialized {
+            return Err(ModelError("doStep before initialisation".into()));
+        }
+        let p = params_from_store(vars).map_err(ModelError)?;
+        let fault = self.check_range(vars, log);
+        let s = read_sensors(vars, fault);
+        let d = read_driver(vars);
+        let n = self.ctl.ticks_due(&p, self.t0, t + h);
+        for _ in 0..n {
+            self.ctl.tick(&p, &s, &d);
+        }
+        write_outputs(vars, &self.ctl);
+        Ok(StepEnd::Continue)
+    }
+
+    fn reset(&mut self) {
+        *self = ControllerFmu::default();
+    }
+
+    fn save_state(&self, w: &mut StateWriter) {
+        w.bool(self.initialized);
+        w.f64(self.t0);
+        w.bool(self.logged_range);
+        w.f64s(&self.ctl.save());
+    }
+
+    fn load_state(&mut self, rd: &mut StateReader<'_>) -> Result<(), String> {
+        let initialized = rd.bool()?;
+        let t0 = rd.f64()?;
+        let logged = rd.bool()?;
+        let n = rd.u64()?;
+        let n = usize::try_from(n).map_err(|_| "controller state too long".to_string())?;
+        if n > rd.remaining() / 8 {
+            return Err(format!("controller state of {n} values is truncated"));
+        }
+        let data: Vec<f64> = (0..n).map(|_| rd.f64()).collect::<Result<_, _>>()?;
+        let mut ctl = self.ctl.clone();
+        ctl.load(&data)?;
+        self.ctl = ctl;
+        self.initialized = initialized;
+        self.t0 = t0;
+        self.logged_range = logged;
+        Ok(())
+    }
+}
