@@ -5,8 +5,8 @@
 //!                       ⇒ i = i_0 + Δi (1 − (p_L − p_0)/(k p_pil,max))
 //!   N218 (cooling):     Q/Q_max = clamp((i − 0.1 A)/0.8 A, 0, 1)
 //! Pressure loop: an integral correction Δp = K_i ∫(p_cmd − p_meas) dt added to the
-//! setpoint before the map, limited to ±Δp_max and frozen while the clutch is not filled
-//! (sensor below the kiss point) or the error is a transient (> 1 bar).
+//! setpoint before the map, limited to ±Δp_max; it integrates and acts only while the loop
+//! is active (clutch filled and applied, error below 1 bar) and is kept, unused, otherwise.
 
 use super::params::{Params, BAR};
 use crate::persist_fields;
@@ -46,7 +46,10 @@ impl PressureLoop {
     /// Returns the corrected setpoint.
     pub fn update(&mut self, p: &Params, p_set: f64, p_meas: f64, active: bool) -> f64 {
         let e = p_set - p_meas;
-        if active && e.abs() < 1.0 * BAR {
+        if !active {
+            return p_set;
+        }
+        if e.abs() < 1.0 * BAR {
             self.corr =
                 (self.corr + p.ki_press * e * p.h).clamp(-p.dp_corr_max, p.dp_corr_max);
         }
@@ -92,9 +95,9 @@ mod tests {
             meas = 0.9 * cmd;
         }
         assert!((meas - set).abs() < 1e-3 * BAR, "{meas}");
-        // frozen when inactive
+        // inactive: kept but not applied
         let c = lp.corr;
-        lp.update(&p, set, 0.0, false);
+        assert_eq!(lp.update(&p, set, 0.0, false), set);
         assert_eq!(lp.corr, c);
     }
 }

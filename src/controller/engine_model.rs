@@ -7,7 +7,9 @@
 //!   T_fp = V_d/(4π) [fmep(n) + p_ex − p_m],  fmep = fmep0 + fmep1 n + fmep2 n²
 //!   T̂_e = T_ind − T_fp − T_acc − T_pump,  T_pump = D_p p_L/(2π η_hm) + T_p0
 //!   σ_MBT = clamp(20 + 4n − 10 p_m/p_amb, 10, 45) deg
-//! The induction-to-power lag and the wall film are ignored (both a few tens of ms).
+//! The induction-to-power delay is the plant's first-order lag over Δθ_ip = 2π of crank
+//! angle, τ_ip = Δθ_ip/ω_e, applied to T_ig ([`EngineModel::lag_indicated`]); the wall film
+//! is ignored.
 
 use std::f64::consts::PI;
 
@@ -106,10 +108,24 @@ impl EngineModel {
     /// T̂_e: net torque at the crank (after accessories and the oil pump).
     #[must_use]
     pub fn torque(&self, p_m: f64, w: f64, retard_deg: f64, p_line: f64) -> f64 {
-        self.spark_efficiency(retard_deg) * self.indicated_mbt(p_m, w)
+        self.torque_from(self.indicated_mbt(p_m, w), p_m, w, retard_deg, p_line)
+    }
+
+    /// T̂_e from a (lagged) gross indicated torque `t_ig`.
+    #[must_use]
+    pub fn torque_from(&self, t_ig: f64, p_m: f64, w: f64, retard_deg: f64, p_line: f64) -> f64 {
+        self.spark_efficiency(retard_deg) * t_ig
             - self.friction_pumping(p_m, w)
             - self.t_acc
             - self.pump_torque(p_line)
+    }
+
+    /// One step `h` of the induction-to-power lag T_ig,lag' = (T_ig − T_ig,lag)/τ_ip,
+    /// τ_ip = 2π/max(ω_e, 40 rad/s), exact for a held input.
+    #[must_use]
+    pub fn lag_indicated(&self, t_lag: f64, p_m: f64, w: f64, h: f64) -> f64 {
+        let tau = 2.0 * PI / w.max(40.0);
+        t_lag + (1.0 - (-h / tau).exp()) * (self.indicated_mbt(p_m, w) - t_lag)
     }
 
     /// σ_MBT(n, p_m) [deg BTDC], the controller's nominal MBT table.
@@ -163,6 +179,16 @@ mod tests {
         let d = e.retard_for(0.1 * t_ig, pm, w, 30.0);
         assert!((1.0 - e.spark_efficiency(d) - 0.1).abs() < 1e-12);
         assert_eq!(e.retard_for(0.9 * t_ig, pm, w, 30.0), 30.0);
+        // induction lag: one time constant 2π/ω_e after a step, 1 − 1/e of the way
+        let w = rpm(1500.0);
+        let tau = 2.0 * PI / w;
+        let n = (tau / 1e-5).round() as usize;
+        let mut lag = 0.0;
+        for _ in 0..n {
+            lag = e.lag_indicated(lag, 0.9e5, w, 1e-5);
+        }
+        let full = e.indicated_mbt(0.9e5, w);
+        assert!((lag / full - (1.0 - (-1.0f64).exp())).abs() < 2e-3, "{}", lag / full);
         // MBT table at 2000 rpm, 0.5 bar: 20 + 8 − 10·0.5/1.01325
         assert!((e.sigma_mbt(0.5 * 101_325.0, rpm(2000.0)) - 23.0).abs() < 1e-9);
     }

@@ -3,10 +3,13 @@
 //! and a friction parameter set θ (the adaptation seam: pass θ̂ instead of θ_nom).
 //!
 //!   T_in = T̂_e − J_e dω̂_e/dt                                  (drum torque to the clutches)
-//!   fill:    P_on = P_kp + ΔP_fill for t_fill,pulse, then P_kp (zero capacity, interlock
-//!            I1) until the sensor shows the kiss point (≥ P_kp − 0.02 bar) and t ≥ t_fill.
-//!            [R] change: the spec's kiss hold P_kp − 0.1 bar lies below the return-spring
-//!            preload of K2 (0.88 bar), so it would not hold the piston near the kiss point
+//!   fill:    P_on = P_kp + ΔP_fill for t_fill,pulse, then P_kp + 0.15 bar until the sensor
+//!            shows the kiss point (≥ P_kp + 0.1 bar) and t ≥ t_fill.
+//!            [R] change: the spec's kiss hold P_kp − 0.1 bar cannot complete the stroke: the
+//!            piston needs (F_rs(x_kiss) + F_seal)/A_p ≈ P_kp + 0.05 bar to reach the kiss
+//!            point (K2's P_kp − 0.1 bar is even below its spring preload). During the stroke
+//!            the chamber reads the spring balance ≤ P_kp + 0.05 bar, so a reading above
+//!            P_kp + 0.1 bar means the piston is at the pack
 //!   torque:  σ = 3τ² − 2τ³, T_on* = σ T_in, C_off* = max((1 − σ) T_in k_m, 0)
 //!            P_on = P_of(T_on*, |Δω_on|), P_off = P_of_lock(C_off*) (P_kp − 0.2 bar at σ = 1)
 //!   inertia: Δ = ω_e − R_b ω_w,  Δ*(t) = Δ_end + (Δ_0 − Δ_end) q(τ),  q = 1 − 10τ³ + 15τ⁴ − 6τ⁵
@@ -32,14 +35,14 @@ pub fn fill_pressure(p: &Params, c: &ClutchGeom, t: f64) -> f64 {
     if t < p.t_fill_pulse {
         c.p_kp + p.dp_fill
     } else {
-        c.p_kp
+        c.p_kp + 0.15 * BAR
     }
 }
 
 /// Fill complete: minimum time elapsed and the sensor at the kiss point.
 #[must_use]
 pub fn fill_done(p: &Params, c: &ClutchGeom, t: f64, p_meas: f64) -> bool {
-    t >= p.t_fill - 1e-9 && p_meas >= c.p_kp - 0.02 * BAR
+    t >= p.t_fill - 1e-9 && p_meas >= c.p_kp + 0.1 * BAR
 }
 
 /// Standby pressure (clutch open, piston released): P_kp − 0.3 bar.
@@ -185,10 +188,11 @@ mod tests {
         let p = Params::default();
         let (c, th) = k1();
         assert_eq!(fill_pressure(&p, &c, 0.0), c.p_kp + 1.5 * BAR);
-        assert_eq!(fill_pressure(&p, &c, 0.05), c.p_kp);
-        assert!(!fill_done(&p, &c, 0.07, c.p_kp - 0.05 * BAR));
-        assert!(fill_done(&p, &c, 0.07, c.p_kp));
-        assert!(!fill_done(&p, &c, 0.03, c.p_kp));
+        assert_eq!(fill_pressure(&p, &c, 0.05), c.p_kp + 0.15 * BAR);
+        // the stroke reads the spring balance (≤ P_kp + F_seal/A_p = P_kp + 0.05 bar for K1)
+        assert!(!fill_done(&p, &c, 0.07, c.p_kp + 0.05 * BAR));
+        assert!(fill_done(&p, &c, 0.07, c.p_kp + 0.12 * BAR));
+        assert!(!fill_done(&p, &c, 0.03, c.p_kp + 0.12 * BAR));
         // P_hold holds 1.3 × 180 N·m at μ_s
         let ph = hold_pressure(&p, &c, &th);
         assert!((c.capacity_locked(&th, ph) - 234.0).abs() < 1e-9);

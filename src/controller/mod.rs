@@ -122,6 +122,7 @@ pub struct Controller {
     pub ploop: [PressureLoop; 3],
     pub p_cmd: [f64; 2],
     pub retard: f64,
+    pub t_ig_lag: f64,
     pub fault: i32,
     pub i6: [Debounce; 2],
     pub target: Gear,
@@ -132,7 +133,7 @@ pub struct Controller {
     pub diag: Diagnostics,
 }
 persist_fields!(Controller {
-    started, ticks, svf, sched, presel, forks, seq, pi_idle, ploop, p_cmd, retard, fault, i6,
+    started, ticks, svf, sched, presel, forks, seq, pi_idle, ploop, p_cmd, retard, t_ig_lag, fault, i6,
     target, t_since_complete, last_shift_id, tip_prev, out, diag
 });
 
@@ -225,8 +226,13 @@ impl Controller {
             f.update(&c, x);
         }
         let (engaged, double) = gears_from_positions(p, &s.x_fork);
-        let t_e = p.engine.torque(s.p_man, s.w_e, self.retard, s.p_line);
-        let t_drv = p.engine.torque(s.p_man, s.w_e, 0.0, s.p_line);
+        self.t_ig_lag = if self.ticks == 1 {
+            p.engine.indicated_mbt(s.p_man, s.w_e)
+        } else {
+            p.engine.lag_indicated(self.t_ig_lag, s.p_man, s.w_e, h)
+        };
+        let t_e = p.engine.torque_from(self.t_ig_lag, s.p_man, s.w_e, self.retard, s.p_line);
+        let t_drv = p.engine.torque_from(self.t_ig_lag, s.p_man, s.w_e, 0.0, s.p_line);
         let t_ig = p.engine.indicated_mbt(s.p_man, s.w_e);
         let t_red_max = t_ig * (1.0 - p.engine.spark_efficiency(p.spark_retard_max));
         let pedal = d.pedal.clamp(0.0, 1.0);
@@ -236,6 +242,7 @@ impl Controller {
             w_sh: s.w_in,
             dw_sh: [self.svf[1].dx, self.svf[2].dx],
             w_out: s.w_out,
+            w_out_f: self.svf[3].x,
             dw_out: self.svf[3].dx,
             p_meas: s.p_c,
             t_e,
@@ -371,7 +378,7 @@ impl Controller {
         // I1: capacity on both shafts outside the torque phase
         let both = engaged[0] != 0 && engaged[1] != 0;
         let in_tp = self.seq.phase == Phase::Torque;
-        let fill_exempt = |k: usize| so.fill_pulse[k] && s.p_c[k] < kp[k];
+        let fill_exempt = |k: usize| so.filling[k];
         if !fill_exempt(0) && !fill_exempt(1) && interlocks::tie_up_command(so.p_set, kp, both, in_tp) {
             let keep = so.scheduled.unwrap_or(0);
             so.p_set[1 - keep] = sb[1 - keep];

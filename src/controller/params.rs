@@ -81,6 +81,9 @@ pub struct Params {
     pub dw_close: f64,
     pub t_close: f64,
     pub k_rb: f64,
+    /// Rise-rate limit of the launch clutch torque [N·m/s] (keeps the driveline's shuffle
+    /// mode from being excited) [R].
+    pub dt_launch: f64,
     // schedule (§4.8), engine speeds [rad/s] at PEDAL_BREAKS
     pub n_up: [f64; 7],
     pub n_dn: [f64; 7],
@@ -171,6 +174,7 @@ impl Default for Params {
             dw_close: 30.0,
             t_close: 0.3,
             k_rb: 500.0,
+            dt_launch: 1000.0,
             n_up: rpm([1600.0, 1800.0, 2000.0, 2300.0, 3000.0, 4200.0, 6000.0]),
             n_dn: rpm([1100.0, 1150.0, 1250.0, 1350.0, 1700.0, 2400.0, 3600.0]),
             p_max: 10.0 * BAR,

@@ -95,6 +95,8 @@ pub struct Ctx {
     pub w_sh: [f64; 2],
     pub dw_sh: [f64; 2],
     pub w_out: f64,
+    /// SVF-filtered output speed.
+    pub w_out_f: f64,
     pub dw_out: f64,
     pub p_meas: [f64; 2],
     /// T̂_e with the commanded retard, and at MBT (driver demand).
@@ -115,6 +117,8 @@ pub struct SeqOut {
     pub p_set: [f64; 2],
     /// Clutch with a running fill pulse (no L2 limit on its rise).
     pub fill_pulse: [bool; 2],
+    /// Clutch stroking to its kiss point (fill pulse or kiss hold; exempt from I1).
+    pub filling: [bool; 2],
     pub t_red: f64,
     /// Throttle addition of the rev-match / blip loop [rad].
     pub d_alpha: f64,
@@ -163,6 +167,8 @@ pub struct Sequencer {
     pub pi_slip: Pi,
     pub pi_th: Pi,
     pub p_prev: [f64; 2],
+    /// Launch clutch torque command of the previous tick (rate limit, model acceleration).
+    pub t_launch_prev: f64,
 }
 persist_fields!(Sequencer {
     phase, kind, gear, from, to, t_phase, t_shift, t_fill, filling, filled, tau, hold_off,
@@ -353,6 +359,9 @@ impl Sequencer {
         }
         o.scheduled = Some(s);
         let slip = c.w_e - c.w_sh[s];
+        // slip against the filtered output speed: free of the driveline's shuffle mode
+        let r_g = p.driveline.ratio(lg);
+        let slip_f = c.w_e - r_g * c.w_out_f;
         let pressing = c.pedal >= 0.05;
         let brake = c.brake >= 0.1;
         let mode = self.launch_mode;
@@ -374,8 +383,8 @@ impl Sequencer {
                 self.creep0 = p.t_creep;
                 LaunchMode::Creep
             }
-            LaunchMode::Slip if slip < p.dw_close => {
-                self.slip0 = slip.max(0.0);
+            LaunchMode::Slip if slip_f < p.dw_close => {
+                self.slip0 = slip_f.max(0.0);
                 self.t_launch = 0.0;
                 LaunchMode::Close
             }
@@ -386,10 +395,12 @@ impl Sequencer {
         match next {
             LaunchMode::Hold => {
                 o.p_set[s] = geom.p_kp - 0.1 * BAR;
+                self.t_launch_prev = 0.0;
             }
             LaunchMode::Creep => {
                 self.creep_t += h;
                 let t = launch::creep_torque(p, self.creep0, self.creep_t) + roll;
+                self.t_launch_prev = t;
                 o.t_ff[s] = t;
                 o.p_set[s] = geom.pressure_for(th, t, slip);
                 o.p_ff[s] = o.p_set[s];
@@ -400,15 +411,21 @@ impl Sequencer {
                 let (w_ref, dw_ref) = if next == LaunchMode::Slip {
                     launch::slip_reference(p, self.w_e0, c.pedal, self.t_launch)
                 } else {
+                    // hub speed from the filtered output speed, its acceleration from the
+                    // simplified model (2.2) with the clutch torque commanded last tick
                     let (ds, dds) = launch::close_reference(p, self.slip0, self.t_launch);
-                    (c.w_sh[s] + ds, c.dw_sh[s] + dds)
+                    let j = p.driveline.j_w_star(c.engaged[0], c.engaged[1]);
+                    let v = p.driveline.vehicle_speed(c.w_out_f);
+                    let a_out = (r_g * self.t_launch_prev - p.driveline.road_load(v)) / j;
+                    (r_g * c.w_out_f + ds, r_g * a_out + dds)
                 };
                 o.w_e_ref = w_ref;
                 o.slip_ref = w_ref - c.w_sh[s];
                 let (t_ff, _) = controlling_torque(c.t_e, p.driveline.j_e, dw_ref, 0.0, 1.0);
                 let p_ff = geom.pressure_for(th, t_ff.max(0.0) + roll, slip);
                 let prev = self.p_prev[s];
-                let sat = prev >= p.p_max - 1.0 || (t_ff <= 0.0 && c.w_e < w_ref);
+                let limited = (t_ff + self.pi_slip.integ).max(0.0) + roll > self.t_launch_prev + p.dt_launch * h;
+                let sat = prev >= p.p_max - 1.0 || (t_ff <= 0.0 && c.w_e < w_ref) || limited;
                 let fb = self.pi_slip.update(
                     p.kp_slip,
                     p.ki_slip,
@@ -418,14 +435,16 @@ impl Sequencer {
                     h,
                     sat,
                 );
-                let t_cmd = (t_ff + fb).max(0.0) + roll;
+                let t_want = (t_ff + fb).max(0.0) + roll;
+                let t_cmd = t_want.min(self.t_launch_prev + p.dt_launch * h);
+                self.t_launch_prev = t_cmd;
                 o.t_ff[s] = t_ff + roll;
                 o.p_ff[s] = p_ff;
-                o.p_set[s] = geom.pressure_for(th, t_cmd, slip);
+                o.p_set[s] = geom.pressure_for(th, t_cmd, slip_f);
                 o.p_fb[s] = o.p_set[s] - p_ff;
                 o.slipping = true;
                 if next == LaunchMode::Close
-                    && self.lock_db.update(slip.abs() < p.dw_lock, h, 0.02)
+                    && self.lock_db.update(slip.abs() < p.dw_lock && slip_f.abs() < p.dw_lock, h, 0.02)
                 {
                     self.kind = Kind::Launch;
                     self.from = lg;
@@ -467,6 +486,7 @@ impl Sequencer {
             } else {
                 p_on_fill = Some(fill_pressure(p, g_on, self.t_fill));
                 o.fill_pulse[on] = self.t_fill < p.t_fill_pulse;
+                o.filling[on] = true;
             }
             if self.t_fill > p.t_fill_max {
                 o.timeout = true;

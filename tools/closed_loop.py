@@ -1,0 +1,230 @@
+"""Closed-loop co-simulation of DctController and DctPlant (fmpy, hand-written master).
+
+Same-name wiring (interface.md): every controller input except the drv_* ones is read from
+the plant output of the same name, every controller output that is a plant input drives it.
+The master also sets the plant's veh_brake_torque_cmd from drv_brake (and veh_grade from the
+scenario). Jacobi coupling at a fixed step (1 ms): at each communication point both FMUs'
+outputs are read, exchanged, then both step; the controller has no direct feedthrough
+(a documented one-step delay), so the loop is well posed.
+
+    from closed_loop import run_closed_loop
+    log = run_closed_loop("dist/DctPlant.fmu", "dist/DctController.fmu", {
+        "duration": 8.0,
+        "drv_pedal": [(0, 0), (1.0, 0), (1.001, 0.3)],   # (t, value), linear in between
+        "drv_brake": [(0, 1), (0.9, 1), (1.0, 0)],
+        "drv_selector": [(0, 1)],                         # held (piecewise constant)
+    })
+    log["time"], log["veh_v"], log["ctl_phase"], ...
+
+Scenario keys: "duration"; time series for any controller drv_* input and "veh_grade";
+"plant_start" / "controller_start" start values; "brake_torque_max" [N·m] for drv_brake = 1.
+Returns {name: numpy array} for "time", every wired signal, every ctl_*/est_* output and
+the plant ground truth listed in PLANT_TRUTH.
+"""
+
+from __future__ import annotations
+
+import shutil
+from pathlib import Path
+
+import numpy as np
+from fmpy import extract, read_model_description
+from fmpy.fmi1 import calloc, free
+from fmpy.fmi2 import (
+    FMU2Slave,
+    fmi2CallbackAllocateMemoryTYPE,
+    fmi2CallbackFreeMemoryTYPE,
+    fmi2CallbackFunctions,
+    fmi2CallbackLoggerTYPE,
+)
+
+ROOT = Path(__file__).resolve().parent.parent
+PLANT_FMU = ROOT / "dist" / "DctPlant.fmu"
+CONTROLLER_FMU = ROOT / "dist" / "DctController.fmu"
+
+PLANT_TRUTH = (
+    "veh_v", "veh_a", "veh_x", "dct_gear_1", "dct_gear_2", "clu1_stuck", "clu2_stuck",
+    "clu1_T", "clu2_T", "clu1_slip", "clu2_slip", "dct_T_halfshaft", "eng_running",
+    "dct_tieup_fault", "eng_torque_brake", "syn_clash", "clu1_P", "clu2_P",
+)
+HELD = ("drv_selector", "drv_tip", "drv_shift_force")
+
+
+def series_value(points, t, held=False):
+    """Value at t of a list of (t_k, v_k): piecewise linear, or held if `held`."""
+    if t <= points[0][0]:
+        return points[0][1]
+    for (t0, v0), (t1, v1) in zip(points, points[1:]):
+        if t < t1:
+            if held or t1 <= t0:
+                return v0
+            a = (t - t0) / (t1 - t0)
+            return v0 * (1.0 - a) + v1 * a
+    return points[-1][1]
+
+
+class _Fmu:
+    def __init__(self, path, name, start_values):
+        self.md = read_model_description(str(path))
+        self.dir = extract(str(path))
+        self.vars = {v.name: v for v in self.md.modelVariables}
+        self.log = []
+        self._logger = fmi2CallbackLoggerTYPE(self._log_message)
+        self._cb = fmi2CallbackFunctions()
+        self._cb.logger = self._logger
+        self._cb.allocateMemory = fmi2CallbackAllocateMemoryTYPE(calloc)
+        self._cb.freeMemory = fmi2CallbackFreeMemoryTYPE(free)
+        self.fmu = FMU2Slave(guid=self.md.guid, unzipDirectory=self.dir,
+                             modelIdentifier=self.md.coSimulation.modelIdentifier,
+                             instanceName=name)
+        self.failed = False
+        self.fmu.instantiate(callbacks=self._cb)
+        self.fmu.setupExperiment(startTime=0.0)
+        self.set(start_values or {})
+        self.fmu.enterInitializationMode()
+
+    def _log_message(self, env, instance, status, category, message):
+        self.log.append((status, (category or b"").decode(), (message or b"").decode()))
+
+    def names(self, causality):
+        return [v.name for v in self.md.modelVariables if v.causality == causality]
+
+    def set(self, values):
+        groups = {"Real": ([], []), "Integer": ([], []), "Boolean": ([], [])}
+        for n, x in values.items():
+            v = self.vars[n]
+            groups[v.type][0].append(v.valueReference)
+            groups[v.type][1].append(x)
+        if groups["Real"][0]:
+            self.fmu.setReal(groups["Real"][0], [float(x) for x in groups["Real"][1]])
+        if groups["Integer"][0]:
+            self.fmu.setInteger(groups["Integer"][0], [int(x) for x in groups["Integer"][1]])
+        if groups["Boolean"][0]:
+            self.fmu.setBoolean(groups["Boolean"][0], [bool(x) for x in groups["Boolean"][1]])
+
+    def getter(self, names):
+        """A function returning the values of `names` (in that order) as floats."""
+        by_type = {"Real": [], "Integer": [], "Boolean": []}
+        for k, n in enumerate(names):
+            v = self.vars[n]
+            by_type[v.type].append((k, v.valueReference))
+        fmu = self.fmu
+
+        def get():
+            out = [0.0] * len(names)
+            for ty, items in by_type.items():
+                if not items:
+                    continue
+                vrs = [vr for _, vr in items]
+                vals = (fmu.getReal(vrs) if ty == "Real" else
+                        fmu.getInteger(vrs) if ty == "Integer" else fmu.getBoolean(vrs))
+                for (k, _), x in zip(items, vals):
+                    out[k] = float(x)
+            return out
+        return get
+
+    def close(self):
+        try:
+            if not self.failed:
+                self.fmu.terminate()
+        finally:
+            self.fmu.freeInstance()
+            shutil.rmtree(self.dir, ignore_errors=True)
+
+
+def wiring(plant_md_vars, ctl_md_vars):
+    """(plant→controller names, controller→plant names) by the same-name rule."""
+    p_out = {n for n, v in plant_md_vars.items() if v.causality == "output"}
+    p_in = {n for n, v in plant_md_vars.items() if v.causality == "input"}
+    to_ctl = [n for n, v in ctl_md_vars.items()
+              if v.causality == "input" and not n.startswith("drv_") and n in p_out]
+    to_plant = [n for n, v in ctl_md_vars.items() if v.causality == "output" and n in p_in]
+    return to_ctl, to_plant
+
+
+def run_closed_loop(plant_fmu=PLANT_FMU, controller_fmu=CONTROLLER_FMU, scenario=None,
+                    step=1e-3, record=()):
+    """Runs the scenario; returns {name: numpy array} (see the module docstring)."""
+    sc = dict(scenario or {})
+    duration = float(sc.get("duration", 5.0))
+    brake_max = float(sc.get("brake_torque_max", 3000.0))
+    plant = _Fmu(plant_fmu, "plant", sc.get("plant_start"))
+    ctl = _Fmu(controller_fmu, "controller", sc.get("controller_start"))
+    try:
+        to_ctl, to_plant = wiring(plant.vars, ctl.vars)
+        drv = [n for n in ctl.names("input") if n.startswith("drv_")]
+        ctl_diag = [n for n in ctl.names("output") if n.startswith(("ctl_", "est_"))]
+        truth = [n for n in (*PLANT_TRUTH, *record) if n in plant.vars and n not in to_ctl]
+        get_p = plant.getter(to_ctl + truth)
+        get_c = ctl.getter(to_plant + ctl_diag)
+
+        def driver(t):
+            vals = {}
+            for n in drv:
+                if n in sc:
+                    vals[n] = series_value(sc[n], t, held=n in HELD)
+            return vals
+
+        def plant_extra(t, d):
+            extra = {"veh_brake_torque_cmd": brake_max * float(d.get("drv_brake", 0.0))}
+            if "veh_grade" in sc:
+                extra["veh_grade"] = series_value(sc["veh_grade"], t)
+            return extra
+
+        # initialisation: driver values and the plant's initial outputs into the controller
+        d0 = driver(0.0)
+        plant.set(plant_extra(0.0, d0))
+        plant.fmu.exitInitializationMode()
+        pv = get_p()
+        ctl.set({**dict(zip(to_ctl, pv[:len(to_ctl)])), **d0})
+        ctl.fmu.exitInitializationMode()
+        cv = get_c()
+        n_steps = int(round(duration / step))
+        names = ["time", *drv, *to_ctl, *truth, *to_plant, *ctl_diag]
+        data = np.empty((n_steps + 1, len(names)))
+        n_drv = len(drv)
+
+        def row(k, t, d, pv, cv):
+            data[k, 0] = t
+            data[k, 1:1 + n_drv] = [float(d.get(n, 0.0)) for n in drv]
+            data[k, 1 + n_drv:] = pv + cv
+
+        row(0, 0.0, d0, pv, cv)
+        error = None
+        last = n_steps
+        for k in range(1, n_steps + 1):
+            t = (k - 1) * step
+            d = driver(t)
+            who = ctl
+            try:
+                ctl.set({**dict(zip(to_ctl, pv[:len(to_ctl)])), **d})
+                who = plant
+                plant.set({**dict(zip(to_plant, cv[:len(to_plant)])), **plant_extra(t, d)})
+                who = ctl
+                ctl.fmu.doStep(currentCommunicationPoint=t, communicationStepSize=step)
+                who = plant
+                plant.fmu.doStep(currentCommunicationPoint=t, communicationStepSize=step)
+            except Exception as e:  # noqa: BLE001 - reported in the result
+                who.failed = True
+                error = f"t = {t:.3f}: {who.fmu.instanceName}: {e}"
+                last = k - 1
+                break
+            pv = get_p()
+            cv = get_c()
+            row(k, k * step, d, pv, cv)
+        out = {n: data[:last + 1, j].copy() for j, n in enumerate(names)}
+        out["_logs"] = {"plant": plant.log, "controller": ctl.log}
+        out["_error"] = error
+        return out
+    finally:
+        ctl.close()
+        plant.close()
+
+
+LAUNCH_30 = {
+    "duration": 9.0,
+    "drv_selector": [(0.0, 1)],
+    "drv_brake": [(0.0, 1.0), (0.9, 1.0), (1.0, 0.0)],
+    "drv_pedal": [(0.0, 0.0), (1.0, 0.0), (1.001, 0.3)],
+    "brake_torque_max": 1500.0,
+}
