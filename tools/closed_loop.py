@@ -228,3 +228,101 @@ LAUNCH_30 = {
     "drv_pedal": [(0.0, 0.0), (1.0, 0.0), (1.001, 0.3)],
     "brake_torque_max": 1500.0,
 }
+
+
+# ---- metrics (estimation-and-control §6.1), one implementation for tests and reports -------
+RATIOS = {1: 14.049, 2: 8.319, 3: 5.275, 4: 3.660, 5: 2.866, 6: 2.371, -1: -12.503}
+RPM_PER_RAD_S = 30.0 / np.pi
+
+
+def butter2_zero_phase(x, fc, dt):
+    """2nd-order Butterworth low-pass (bilinear), applied forward and backward."""
+    k = np.tan(np.pi * fc * dt)
+    q = np.sqrt(2.0)
+    norm = 1.0 / (1.0 + q * k + k * k)
+    b0 = k * k * norm
+    b = (b0, 2.0 * b0, b0)
+    a1 = 2.0 * (k * k - 1.0) * norm
+    a2 = (1.0 - q * k + k * k) * norm
+
+    def run(u):
+        y = np.empty_like(u)
+        x1 = x2 = u[0]
+        y1 = y2 = u[0]
+        for i, xi in enumerate(u):
+            yi = b[0] * xi + b[1] * x1 + b[2] * x2 - a1 * y1 - a2 * y2
+            x2, x1 = x1, xi
+            y2, y1 = y1, yi
+            y[i] = yi
+        return y
+
+    return run(run(np.asarray(x, float))[::-1])[::-1]
+
+
+def jerk(log, fc=20.0):
+    """j = d/dt of veh_a low-passed (Butterworth 2nd order, zero phase), central differences."""
+    t = log["time"]
+    a = butter2_zero_phase(log["veh_a"], fc, t[1] - t[0])
+    return np.gradient(a, t)
+
+
+def shift_metrics(log):
+    """One dict per shift started by the controller (ctl_shift_id increments)."""
+    t = log["time"]
+    dt = t[1] - t[0]
+    sid = log["ctl_shift_id"].astype(int)
+    phase = log["ctl_phase"].astype(int) % 10
+    gear = log["ctl_gear_cur"].astype(int)
+    tgt = log["ctl_gear_tgt"].astype(int)
+    j = jerk(log)
+    out = []
+    starts = np.nonzero(np.diff(sid) > 0)[0] + 1
+    for n, k0 in enumerate(starts):
+        k_end = starts[n + 1] if n + 1 < len(starts) else len(t)
+        g_from = int(gear[k0 - 1])
+        g_to = int(tgt[k0])
+        on = 1 if g_to in (1, 3, 5, -1) else 2
+        stuck = log[f"clu{on}_stuck"] > 0.5
+        n50 = int(round(0.05 / dt))
+        t_lock = None
+        for k in range(k0, k_end - n50):
+            if stuck[k] and stuck[k:k + n50].all():
+                t_lock = t[k]
+                k_lock = k
+                break
+        m = {"from": g_from, "to": g_to, "t_cmd": t[k0], "t_lock": t_lock,
+             "t_shift": None if t_lock is None else t_lock - t[k0]}
+        for name, code in (("t_tp", 2), ("t_ip", 3)):
+            sel = (phase[k0:k_end] == code)
+            m[name] = sel.sum() * dt
+        k_win_end = k_end if t_lock is None else min(k_end, k_lock + int(round(0.5 / dt)))
+        m["j_peak"] = float(np.max(np.abs(j[k0:k_win_end])))
+        k_excl = k_win_end if t_lock is None else k_lock + n50
+        jw = np.abs(np.concatenate([j[k0:k_lock if t_lock is not None else k_win_end],
+                                     j[min(k_excl, k_win_end):k_win_end]]))
+        m["j_peak_excl_50ms"] = float(jw.max()) if jw.size else 0.0
+        r_a = RATIOS.get(g_from, 0.0)
+        tp = np.nonzero(phase[k0:k_end] == 2)[0] + k0
+        if tp.size and g_to > g_from:
+            slip = log["eng_speed"][tp] - r_a * log["dct_w_diff"][tp]
+            m["flare_rpm"] = float(max(0.0, slip.max()) * RPM_PER_RAD_S)
+        else:
+            m["flare_rpm"] = 0.0
+        n100 = int(round(0.1 / dt))
+        t_pre = float(np.mean(log["dct_T_halfshaft"][max(0, k0 - n100):k0]))
+        if tp.size and t_pre > 1.0 and g_from in RATIOS and g_to in RATIOS:
+            t_ideal = RATIOS[g_to] / RATIOS[g_from] * t_pre
+            m["D_excess"] = float((t_ideal - log["dct_T_halfshaft"][tp].min()) / t_pre)
+        else:
+            m["D_excess"] = 0.0
+        m["tieup_fault"] = bool(np.any(log["dct_tieup_fault"][k0:k_win_end] > 0.5))
+        m["ctl_fault"] = int(log["ctl_fault"][k_win_end - 1])
+        out.append(m)
+    return out
+
+
+def time_to_speed(log, v_kmh, t_from=0.0):
+    """First time after t_from at which veh_v reaches v_kmh, minus t_from (None if never)."""
+    t = log["time"]
+    k = np.nonzero((t >= t_from) & (log["veh_v"] * 3.6 >= v_kmh))[0]
+    return None if k.size == 0 else float(t[k[0]] - t_from)

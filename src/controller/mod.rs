@@ -114,6 +114,8 @@ pub struct Controller {
     pub started: bool,
     pub ticks: u64,
     pub svf: [Svf; 4],
+    /// Slow SVF on the output speed for the references (3 Hz, ζ 0.8, lag-compensated).
+    pub svf_out_slow: Svf,
     pub sched: Schedule,
     pub presel: Preselector,
     pub forks: ForkManager,
@@ -133,9 +135,13 @@ pub struct Controller {
     pub diag: Diagnostics,
 }
 persist_fields!(Controller {
-    started, ticks, svf, sched, presel, forks, seq, pi_idle, ploop, p_cmd, retard, t_ig_lag, fault, i6,
+    started, ticks, svf, svf_out_slow, sched, presel, forks, seq, pi_idle, ploop, p_cmd, retard, t_ig_lag, fault, i6,
     target, t_since_complete, last_shift_id, tip_prev, out, diag
 });
+
+/// Bandwidth of the slow output-speed filter [Hz]: well below the driveline shuffle mode
+/// (≈ 12–20 Hz with a slipping clutch), so that the speed references do not feed it back.
+const SLOW_HZ: f64 = 3.0;
 
 fn finite_sensors(s: &Sensors) -> bool {
     let all = [
@@ -178,6 +184,8 @@ impl Controller {
         for (f, x) in self.svf.iter_mut().zip(u) {
             f.reset_to(if x.is_finite() { x } else { 0.0 });
         }
+        self.svf_out_slow
+            .reset_to(if s.w_out.is_finite() { s.w_out } else { 0.0 });
         self.out = Commands {
             throttle: p.alpha_idle,
             spark_adv: p.engine.sigma_mbt(s.p_man, s.w_e) - p.spark_reserve_idle,
@@ -225,6 +233,10 @@ impl Controller {
         for (f, x) in self.svf.iter_mut().zip(u) {
             f.update(&c, x);
         }
+        let c_slow = SvfCoeffs::new(SLOW_HZ, 0.8, h);
+        self.svf_out_slow.update(&c_slow, s.w_out);
+        let lag = 2.0 * 0.8 / (2.0 * std::f64::consts::PI * SLOW_HZ);
+        let w_out_slow = self.svf_out_slow.x + lag * self.svf_out_slow.dx;
         let (engaged, double) = gears_from_positions(p, &s.x_fork);
         self.t_ig_lag = if self.ticks == 1 {
             p.engine.indicated_mbt(s.p_man, s.w_e)
@@ -242,8 +254,8 @@ impl Controller {
             w_sh: s.w_in,
             dw_sh: [self.svf[1].dx, self.svf[2].dx],
             w_out: s.w_out,
-            w_out_f: self.svf[3].x,
-            dw_out: self.svf[3].dx,
+            w_out_f: w_out_slow,
+            dw_out: self.svf_out_slow.dx,
             p_meas: s.p_c,
             t_e,
             t_drv,

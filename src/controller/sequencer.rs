@@ -95,7 +95,8 @@ pub struct Ctx {
     pub w_sh: [f64; 2],
     pub dw_sh: [f64; 2],
     pub w_out: f64,
-    /// SVF-filtered output speed.
+    /// Slow, lag-compensated output speed and acceleration (references; free of the
+    /// driveline shuffle mode).
     pub w_out_f: f64,
     pub dw_out: f64,
     pub p_meas: [f64; 2],
@@ -225,7 +226,7 @@ impl Sequencer {
 
     fn begin_inertia(&mut self, p: &Params, c: &Ctx) {
         let r_b = p.driveline.ratio(self.to);
-        self.delta0 = c.w_e - r_b * c.w_out;
+        self.delta0 = c.w_e - r_b * c.w_out_f;
         self.delta_end = if self.kind == Kind::DownOn { p.dw_m } else { 0.0 };
         self.pi_slip.reset();
         self.enter(Phase::Inertia);
@@ -509,7 +510,7 @@ impl Sequencer {
                 }
             }
             Phase::Torque => {
-                let flare = self.kind == Kind::UpOn && c.w_e - r_a * c.w_out > p.dw_flare;
+                let flare = self.kind == Kind::UpOn && slip_off > p.dw_flare;
                 let rate = if flare { 2.0 } else { 1.0 };
                 self.tau = (self.tau + rate * h / p.t_tp).min(1.0);
                 let sigma = torque_ramp(self.tau);
@@ -580,7 +581,7 @@ impl Sequencer {
                     self.t_phase.min(p.t_ip),
                     p.t_ip,
                     r_b,
-                    c.w_out,
+                    c.w_out_f,
                     c.dw_out,
                 );
                 o.w_e_ref = r.w_e;
@@ -632,7 +633,7 @@ impl Sequencer {
                     Kind::Launch => {}
                 }
                 let done = match self.kind {
-                    Kind::DownOn => c.w_e - r_b * c.w_out > -p.dw_m && self.filled,
+                    Kind::DownOn => c.w_e - r_b * c.w_out_f > -p.dw_m && self.filled,
                     _ => self.lock_db.update(slip_on.abs() < p.dw_lock, h, 0.02),
                 };
                 if done {
