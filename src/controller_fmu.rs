@@ -124,6 +124,10 @@ fn params_from_store(v: &VarStore) -> Result<Params, String> {
     p.k_hold = re(v, r::ctl_k_hold);
     p.k_res = re(v, r::ctl_k_res);
     p.t_lock_ramp = re(v, r::ctl_t_lock_ramp);
+    p.tp_shape = int(v, i::ctl_tp_shape);
+    p.t_on_lead = re(v, r::ctl_t_on_lead);
+    p.t_squeeze = re(v, r::ctl_t_squeeze);
+    p.dp_squeeze = re(v, r::ctl_dp_squeeze);
     p.kp_slip = re(v, r::ctl_Kp_slip);
     p.ki_slip = re(v, r::ctl_Ki_slip);
     p.kp_sp = re(v, r::ctl_Kp_sp);

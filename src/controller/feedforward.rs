@@ -10,7 +10,7 @@
 //!            point (K2's P_kp − 0.1 bar is even below its spring preload). During the stroke
 //!            the chamber reads the spring balance ≤ P_kp + 0.05 bar, so a reading above
 //!            P_kp + 0.1 bar means the piston is at the pack
-//!   torque:  σ = 3τ² − 2τ³, T_on* = σ T_in, C_off* = max((1 − σ) T_in k_m, 0)
+//!   torque:  σ = 3τ² − 2τ³, T_on* = σ(τ + t_lead/t_tp) T_in, C_off* = max((1 − σ) T_in k_m, 0)
 //!            P_on = P_of(T_on*, |Δω_on|), P_off = P_of_lock(C_off*) (P_kp − 0.2 bar at σ = 1)
 //!   inertia: Δ = ω_e − R_b ω_w,  Δ*(t) = Δ_end + (Δ_0 − Δ_end) q(τ),  q = 1 − 10τ³ + 15τ⁴ − 6τ⁵
 //!            ω_e* = R_b ω_w + Δ*,  dω_e*/dt = R_b dω̂_w/dt + (Δ_0 − Δ_end) q'(τ)/t_ip
@@ -64,19 +64,19 @@ pub fn torque_phase(
     p: &Params,
     on: (&ClutchGeom, &FrictionParams),
     off: (&ClutchGeom, &FrictionParams),
-    sigma: f64,
+    (sigma_on, sigma): (f64, f64),
     t_in: f64,
     slip_on: f64,
     hold_off: Option<f64>,
 ) -> (f64, f64, f64, f64) {
     let t_in = t_in.max(0.0);
-    let t_on = sigma * t_in;
+    let t_on = sigma_on * t_in;
     let p_on = on.0.pressure_for(on.1, t_on, slip_on);
     let c_off = match hold_off {
         Some(c) => c,
         None => ((1.0 - sigma) * t_in * p.k_m).max(0.0),
     };
-    let p_off = if sigma >= 1.0 && hold_off.is_none() {
+    let p_off = if (sigma >= 1.0 && hold_off.is_none()) || hold_off == Some(0.0) {
         off.0.p_kp - 0.2 * BAR
     } else {
         off.0.pressure_for_locked(off.1, c_off)
@@ -84,10 +84,17 @@ pub fn torque_phase(
     (p_on, p_off.max(0.0), t_on, c_off)
 }
 
-/// σ of the torque phase at normalised time τ.
+/// σ of the torque phase at normalised time τ: 0 = the spec's σ = 3τ² − 2τ³, 1 = linear.
+/// [R] option: the axle torque falls monotonically through the torque phase, so the
+/// jerk there is ∝ dσ/dτ; the linear ramp has the smallest peak (1 instead of 1.5 ΔT/t_tp);
+/// its corners are rounded by the pressure lag of the actuator.
 #[must_use]
-pub fn torque_ramp(tau: f64) -> f64 {
-    smoothstep(tau)
+pub fn torque_ramp(shape: i32, tau: f64) -> f64 {
+    if shape == 1 {
+        tau.clamp(0.0, 1.0)
+    } else {
+        smoothstep(tau)
+    }
 }
 
 /// Inertia-phase engine-speed reference.
@@ -149,18 +156,19 @@ mod tests {
         let (c, th) = k1();
         let t_in = 120.0;
         // start: off holds k_m T_in locked, on carries nothing (kiss point)
-        let (p_on, p_off, t_on, c_off) = torque_phase(&p, (&c, &th), (&c, &th), 0.0, t_in, 90.0, None);
+        let (p_on, p_off, t_on, c_off) = torque_phase(&p, (&c, &th), (&c, &th), (0.0, 0.0), t_in, 90.0, None);
         assert_eq!(t_on, 0.0);
         assert!((p_on - c.p_kp).abs() < 1e-9);
         assert!((c_off - 1.15 * t_in).abs() < 1e-12);
         assert!((c.capacity_locked(&th, p_off) - 1.15 * t_in).abs() < 1e-9);
         // middle: half each, torques sum to T_in (k_m margin on off)
-        let s = torque_ramp(0.5);
-        let (p_on, _, t_on, c_off) = torque_phase(&p, (&c, &th), (&c, &th), s, t_in, 90.0, None);
+        let s = torque_ramp(0, 0.5);
+        assert_eq!(torque_ramp(1, 0.25), 0.25);
+        let (p_on, _, t_on, c_off) = torque_phase(&p, (&c, &th), (&c, &th), (s, s), t_in, 90.0, None);
         assert!((t_on - 60.0).abs() < 1e-12 && (c_off - 0.5 * 1.15 * t_in).abs() < 1e-12);
         assert!((c.capacity(&th, p_on, 90.0) - 60.0).abs() < 1e-9);
         // end: off to P_kp − 0.2 bar
-        let (_, p_off, t_on, _) = torque_phase(&p, (&c, &th), (&c, &th), 1.0, t_in, 90.0, None);
+        let (_, p_off, t_on, _) = torque_phase(&p, (&c, &th), (&c, &th), (1.0, 1.0), t_in, 90.0, None);
         assert!((t_on - t_in).abs() < 1e-12 && (p_off - (c.p_kp - 0.2 * BAR)).abs() < 1e-9);
     }
 

@@ -98,6 +98,34 @@ impl Svf {
     }
 }
 
+/// Output-speed observer for the references: the simplified model (2.2) predicts the
+/// output acceleration a_m from the estimated clutch torques, a disturbance state d absorbs
+/// what the model leaves out (brakes, grade, road-load error), and a low-gain correction on
+/// the measured speed keeps it honest:
+///   ω̂' = a_m + d̂ + 2ζω_o (ω_w − ω̂),   d̂' = ω_o² (ω_w − ω̂)
+/// With ω_o ≈ 5 rad/s the driveline's shuffle mode (≈ 75–120 rad/s) is attenuated ≈ 20×,
+/// unlike any derivative of the measured speed (explicit Euler at h; ω_o h ≪ 1).
+#[derive(Debug, Clone, Copy, PartialEq, Default)]
+pub struct OutputObserver {
+    pub w: f64,
+    pub d: f64,
+}
+persist_fields!(OutputObserver { w, d });
+
+impl OutputObserver {
+    pub fn update(&mut self, a_model: f64, w_meas: f64, w_o: f64, h: f64) {
+        let e = w_meas - self.w;
+        self.w += h * (a_model + self.d + 2.0 * 0.7 * w_o * e);
+        self.d += h * w_o * w_o * e;
+    }
+
+    /// Estimated acceleration a_m + d̂.
+    #[must_use]
+    pub fn accel(&self, a_model: f64) -> f64 {
+        a_model + self.d
+    }
+}
+
 /// First-order low-pass y' = (u − y)/τ, exact for a held input.
 #[derive(Debug, Clone, Copy, PartialEq, Default)]
 pub struct LowPass {
@@ -198,6 +226,26 @@ mod tests {
         let lag = 2.0 * 0.8 / (2.0 * std::f64::consts::PI * 25.0);
         let expect = slope * (399.0e-3 - lag);
         assert!((s.x - expect).abs() < slope * 1e-3, "{} vs {expect}", s.x);
+    }
+
+    #[test]
+    fn observer_tracks_a_wrong_model_and_rejects_the_shuffle_mode() {
+        // true output: ramp 20 rad/s² plus a 12 Hz shuffle of ±3 rad/s; model says 15
+        let mut o = OutputObserver::default();
+        let (h, w_o) = (1e-3, 5.0);
+        let mut worst: f64 = 0.0;
+        for k in 0..4000 {
+            let t = k as f64 * h;
+            let w_true = 20.0 * t;
+            let w_meas = w_true + 3.0 * (2.0 * std::f64::consts::PI * 12.0 * t).sin();
+            o.update(15.0, w_meas, w_o, h);
+            if t > 2.5 {
+                worst = worst.max((o.w - w_true).abs());
+            }
+        }
+        // the 5 rad/s² model error is absorbed by d̂; the shuffle passes attenuated ≈ 1/10
+        assert!((o.accel(15.0) - 20.0).abs() < 0.5, "{}", o.accel(15.0));
+        assert!(worst < 0.35, "{worst}");
     }
 
     #[test]

@@ -32,7 +32,7 @@ use crate::persist_fields;
 use calibration::{clutch_current, cooling_current, line_current, PressureLoop};
 use feedback::Pi;
 use feedforward::standby;
-use filters::{rate_limit, Debounce, Svf, SvfCoeffs};
+use filters::{rate_limit, Debounce, OutputObserver, Svf, SvfCoeffs};
 use model::{shaft_of, Gear};
 use params::{Params, BAR, RPM};
 use persist::{Cursor, Persist};
@@ -114,8 +114,8 @@ pub struct Controller {
     pub started: bool,
     pub ticks: u64,
     pub svf: [Svf; 4],
-    /// Slow SVF on the output speed for the references (3 Hz, ζ 0.8, lag-compensated).
-    pub svf_out_slow: Svf,
+    /// Output-speed observer for the references (model (2.2) + disturbance state).
+    pub obs: OutputObserver,
     pub sched: Schedule,
     pub presel: Preselector,
     pub forks: ForkManager,
@@ -135,13 +135,13 @@ pub struct Controller {
     pub diag: Diagnostics,
 }
 persist_fields!(Controller {
-    started, ticks, svf, svf_out_slow, sched, presel, forks, seq, pi_idle, ploop, p_cmd, retard, t_ig_lag, fault, i6,
+    started, ticks, svf, obs, sched, presel, forks, seq, pi_idle, ploop, p_cmd, retard, t_ig_lag, fault, i6,
     target, t_since_complete, last_shift_id, tip_prev, out, diag
 });
 
-/// Bandwidth of the slow output-speed filter [Hz]: well below the driveline shuffle mode
-/// (≈ 12–20 Hz with a slipping clutch), so that the speed references do not feed it back.
-const SLOW_HZ: f64 = 3.0;
+/// Bandwidth of the output-speed observer [rad/s]: well below the driveline shuffle mode
+/// (≈ 12–20 Hz), so that the speed references do not feed it back.
+const OBSERVER_W: f64 = 5.0;
 
 fn finite_sensors(s: &Sensors) -> bool {
     let all = [
@@ -184,8 +184,7 @@ impl Controller {
         for (f, x) in self.svf.iter_mut().zip(u) {
             f.reset_to(if x.is_finite() { x } else { 0.0 });
         }
-        self.svf_out_slow
-            .reset_to(if s.w_out.is_finite() { s.w_out } else { 0.0 });
+        self.obs.w = if s.w_out.is_finite() { s.w_out } else { 0.0 };
         self.out = Commands {
             throttle: p.alpha_idle,
             spark_adv: p.engine.sigma_mbt(s.p_man, s.w_e) - p.spark_reserve_idle,
@@ -233,10 +232,7 @@ impl Controller {
         for (f, x) in self.svf.iter_mut().zip(u) {
             f.update(&c, x);
         }
-        let c_slow = SvfCoeffs::new(SLOW_HZ, 0.8, h);
-        self.svf_out_slow.update(&c_slow, s.w_out);
-        let lag = 2.0 * 0.8 / (2.0 * std::f64::consts::PI * SLOW_HZ);
-        let w_out_slow = self.svf_out_slow.x + lag * self.svf_out_slow.dx;
+
         let (engaged, double) = gears_from_positions(p, &s.x_fork);
         self.t_ig_lag = if self.ticks == 1 {
             p.engine.indicated_mbt(s.p_man, s.w_e)
@@ -248,14 +244,45 @@ impl Controller {
         let t_ig = p.engine.indicated_mbt(s.p_man, s.w_e);
         let t_red_max = t_ig * (1.0 - p.engine.spark_efficiency(p.spark_retard_max));
         let pedal = d.pedal.clamp(0.0, 1.0);
+        // output acceleration of the simplified model (2.2) from the estimated clutch
+        // torques: static model on the measured pressures for a slipping clutch, the drum
+        // balance T_in − T_other for a locked one
+        let a_model = {
+            let t_in = t_e - p.driveline.j_e * self.svf[0].dx;
+            let slip = [s.w_e - s.w_in[0], s.w_e - s.w_in[1]];
+            let mut tk = [0.0; 2];
+            let mut locked = [false; 2];
+            for k in 0..2 {
+                if engaged[k] == 0 {
+                    continue;
+                }
+                if slip[k].abs() > 2.0 {
+                    tk[k] = slip[k].signum()
+                        * p.clutch[k].capacity(&p.theta_nom[k], s.p_c[k], slip[k].abs());
+                } else if s.p_c[k] > p.clutch[k].p_kp {
+                    locked[k] = true;
+                }
+            }
+            for k in 0..2 {
+                if locked[k] {
+                    tk[k] = if locked[1 - k] { 0.5 * t_in } else { t_in - tk[1 - k] };
+                }
+            }
+            let v = p.driveline.vehicle_speed(self.obs.w);
+            let j = p.driveline.j_w_star(engaged[0], engaged[1]);
+            (p.driveline.ratio(engaged[0]) * tk[0] + p.driveline.ratio(engaged[1]) * tk[1]
+                - p.driveline.road_load(v))
+                / j
+        };
+        self.obs.update(a_model, s.w_out, OBSERVER_W, h);
         let ctx = Ctx {
             w_e: s.w_e,
             dw_e: self.svf[0].dx,
             w_sh: s.w_in,
             dw_sh: [self.svf[1].dx, self.svf[2].dx],
             w_out: s.w_out,
-            w_out_f: w_out_slow,
-            dw_out: self.svf_out_slow.dx,
+            w_out_f: self.obs.w,
+            dw_out: self.obs.accel(a_model),
             p_meas: s.p_c,
             t_e,
             t_drv,

@@ -53,6 +53,13 @@ pub struct Params {
     pub k_hold: f64,
     pub k_res: f64,
     pub gamma_tp: f64,
+    /// Torque-phase ramp: 0 σ = 3τ² − 2τ³ (spec), 1 linear.
+    pub tp_shape: i32,
+    /// Lead of the on-coming ramp over the off-going release in the torque phase [s] [R].
+    pub t_on_lead: f64,
+    /// Film squeeze at the end of the fill: duration [s] and pressure above P_kp [Pa] [R].
+    pub t_squeeze: f64,
+    pub dp_squeeze: f64,
     pub dw_lock: f64,
     pub t_lock_ramp: f64,
     pub dw_m: f64,
@@ -117,7 +124,19 @@ impl Default for Params {
                     p_kp: 0.95 * BAR,
                 },
             ],
-            theta_nom: [FrictionParams::default(); 2],
+            // θ_nom calibrated on the plant's derived effective μ at 6 bar, 80 °C
+            // (plant-model §4.6: K1 0.135/0.146/0.188, K2 0.132/0.139/0.167 at 50/100/300
+            // rad/s, viscous drag included): μ_k 0.125 and the slope in μ_v
+            theta_nom: [
+                FrictionParams {
+                    mu_v: 2.1e-4,
+                    ..FrictionParams::default()
+                },
+                FrictionParams {
+                    mu_v: 1.4e-4,
+                    ..FrictionParams::default()
+                },
+            ],
             engine: EngineModel::default(),
             valve_gain: 12.5 * BAR,
             valve_i0: 0.15,
@@ -149,6 +168,10 @@ impl Default for Params {
             k_hold: 1.3,
             k_res: 1.3,
             gamma_tp: 0.0,
+            tp_shape: 0,
+            t_on_lead: 0.0,
+            t_squeeze: 0.04,
+            dp_squeeze: 0.4 * BAR,
             dw_lock: 2.0,
             t_lock_ramp: 0.15,
             dw_m: 2.0,

@@ -4,6 +4,10 @@
 //!
 //! Phases (`ctl_phase`): 0 DRIVE, 1 FILL, 2 TORQUE, 3 INERTIA, 4 LOCK, 5 ABORT, 6 SAFE,
 //! 7 LAUNCH, 8 NEUTRAL (+10 while a preselection runs, added by the caller).
+//! Fill: pulse, kiss-point hold until the sensor confirms the kiss point, then `t_squeeze`
+//! at P_kp + ΔP_squeeze so that the squeeze film of the wet clutch is in contact when the
+//! hand-over starts [R: without it the on-coming torque lags its command by ≈ 50 ms and
+//! then catches up steeply, which excites the driveline's shuffle mode].
 //! Orders: power-on upshift FILL → TORQUE → INERTIA → LOCK; power-off upshift and power-off
 //! downshift FILL → INERTIA (on-coming clutch controls the engine speed) → LOCK; power-on
 //! downshift INERTIA (off-going clutch slips, on-coming fills meanwhile) → TORQUE → LOCK.
@@ -95,8 +99,8 @@ pub struct Ctx {
     pub w_sh: [f64; 2],
     pub dw_sh: [f64; 2],
     pub w_out: f64,
-    /// Slow, lag-compensated output speed and acceleration (references; free of the
-    /// driveline shuffle mode).
+    /// Observed output speed and acceleration (references; free of the driveline shuffle
+    /// mode, see `filters::OutputObserver`).
     pub w_out_f: f64,
     pub dw_out: f64,
     pub p_meas: [f64; 2],
@@ -145,11 +149,15 @@ pub struct Sequencer {
     pub t_phase: f64,
     pub t_shift: f64,
     pub t_fill: f64,
+    /// Time since the kiss point was detected (< 0 before).
+    pub t_kiss: f64,
     pub filling: bool,
     pub filled: bool,
     pub tau: f64,
     pub hold_off: f64,
     pub holding_off: bool,
+    /// Tie-up detected in this torque phase: the off-going clutch is released.
+    pub tied: bool,
     pub delta0: f64,
     pub delta_end: f64,
     pub c_off0: f64,
@@ -172,8 +180,8 @@ pub struct Sequencer {
     pub t_launch_prev: f64,
 }
 persist_fields!(Sequencer {
-    phase, kind, gear, from, to, t_phase, t_shift, t_fill, filling, filled, tau, hold_off,
-    holding_off, delta0, delta_end, c_off0, p_lock0, t_red0, t_red, launch_mode, t_launch,
+    phase, kind, gear, from, to, t_phase, t_shift, t_fill, t_kiss, filling, filled, tau, hold_off,
+    holding_off, tied, delta0, delta_end, c_off0, p_lock0, t_red0, t_red, launch_mode, t_launch,
     w_e0, slip0, creep0, creep_t, lock_db, shift_id, abort_on, pi_slip, pi_th, p_prev
 });
 
@@ -211,10 +219,12 @@ impl Sequencer {
         self.shift_id += 1;
         self.t_shift = 0.0;
         self.t_fill = 0.0;
+        self.t_kiss = -1.0;
         self.filling = true;
         self.filled = false;
         self.tau = 0.0;
         self.holding_off = false;
+        self.tied = false;
         self.pi_slip.reset();
         self.pi_th.reset();
         if self.kind == Kind::DownOn {
@@ -412,13 +422,9 @@ impl Sequencer {
                 let (w_ref, dw_ref) = if next == LaunchMode::Slip {
                     launch::slip_reference(p, self.w_e0, c.pedal, self.t_launch)
                 } else {
-                    // hub speed from the filtered output speed, its acceleration from the
-                    // simplified model (2.2) with the clutch torque commanded last tick
+                    // hub speed and acceleration from the output observer
                     let (ds, dds) = launch::close_reference(p, self.slip0, self.t_launch);
-                    let j = p.driveline.j_w_star(c.engaged[0], c.engaged[1]);
-                    let v = p.driveline.vehicle_speed(c.w_out_f);
-                    let a_out = (r_g * self.t_launch_prev - p.driveline.road_load(v)) / j;
-                    (r_g * c.w_out_f + ds, r_g * a_out + dds)
+                    (r_g * c.w_out_f + ds, r_g * c.dw_out + dds)
                 };
                 o.w_e_ref = w_ref;
                 o.slip_ref = w_ref - c.w_sh[s];
@@ -481,11 +487,22 @@ impl Sequencer {
         let mut p_on_fill = None;
         if self.filling {
             self.t_fill += h;
-            if fill_done(p, g_on, self.t_fill, c.p_meas[on]) {
+            if self.t_kiss < 0.0 && fill_done(p, g_on, self.t_fill, c.p_meas[on]) {
+                self.t_kiss = 0.0;
+            }
+            if self.t_kiss >= 0.0 {
+                // at the kiss point: squeeze the film into contact before the hand-over
+                self.t_kiss += h;
+            }
+            if self.t_kiss >= p.t_squeeze - 1e-9 {
                 self.filling = false;
                 self.filled = true;
             } else {
-                p_on_fill = Some(fill_pressure(p, g_on, self.t_fill));
+                p_on_fill = Some(if self.t_kiss >= 0.0 {
+                    g_on.p_kp + p.dp_squeeze
+                } else {
+                    fill_pressure(p, g_on, self.t_fill)
+                });
                 o.fill_pulse[on] = self.t_fill < p.t_fill_pulse;
                 o.filling[on] = true;
             }
@@ -513,13 +530,23 @@ impl Sequencer {
                 let flare = self.kind == Kind::UpOn && slip_off > p.dw_flare;
                 let rate = if flare { 2.0 } else { 1.0 };
                 self.tau = (self.tau + rate * h / p.t_tp).min(1.0);
-                let sigma = torque_ramp(self.tau);
+                let sigma = torque_ramp(p.tp_shape, self.tau);
+                // the on-coming clutch leads by t_on_lead (its squeeze film delays the torque)
+                let sigma_on = torque_ramp(p.tp_shape, self.tau + p.t_on_lead / p.t_tp);
                 if self.kind == Kind::UpOn {
                     if flare && !self.holding_off {
                         self.holding_off = true;
                         self.hold_off = ((1.0 - sigma) * t_in * p.k_m).max(0.0);
                     }
-                    let hold_off = if self.holding_off && sigma < 1.0 {
+                    // tie-up guard (§4.4 c): off-going torque from (2.6) with the on-coming
+                    // torque of the measured pressure; negative beyond 10 % of T_in → release
+                    let t_on_meas = g_on.capacity(th_on, c.p_meas[on], slip_on);
+                    if t_in - t_on_meas < -0.1 * t_in.abs() {
+                        self.tied = true;
+                    }
+                    let hold_off = if self.tied {
+                        Some(0.0)
+                    } else if self.holding_off && sigma < 1.0 {
                         Some(self.hold_off)
                     } else {
                         None
@@ -528,7 +555,7 @@ impl Sequencer {
                         p,
                         (g_on, th_on),
                         (g_off, th_off),
-                        sigma,
+                        (sigma_on, sigma),
                         t_in,
                         slip_on,
                         hold_off,
