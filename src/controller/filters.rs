@@ -234,17 +234,21 @@ mod tests {
         let mut o = OutputObserver::default();
         let (h, w_o) = (1e-3, 5.0);
         let mut worst: f64 = 0.0;
+        let (mut acc_sum, mut n) = (0.0, 0.0);
         for k in 0..4000 {
             let t = k as f64 * h;
             let w_true = 20.0 * t;
             let w_meas = w_true + 3.0 * (2.0 * std::f64::consts::PI * 12.0 * t).sin();
             o.update(15.0, w_meas, w_o, h);
-            if t > 2.5 {
+            if t >= 3.0 {
                 worst = worst.max((o.w - w_true).abs());
+                acc_sum += o.accel(15.0);
+                n += 1.0;
             }
         }
-        // the 5 rad/s² model error is absorbed by d̂; the shuffle passes attenuated ≈ 1/10
-        assert!((o.accel(15.0) - 20.0).abs() < 0.5, "{}", o.accel(15.0));
+        // the 5 rad/s² model error is absorbed by d̂ (mean over whole shuffle periods); the
+        // shuffle reaches ω̂ through |(2ζω_o s + ω_o²)/(s² + 2ζω_o s + ω_o²)| ≈ 0.094 at 12 Hz
+        assert!((acc_sum / n - 20.0).abs() < 0.1, "{}", acc_sum / n);
         assert!(worst < 0.35, "{worst}");
     }
 
