@@ -306,8 +306,10 @@ impl ControllerFmu {
     fn check_range(&mut self, vars: &VarStore, log: &mut ModelLog) -> bool {
         let bad = sensors_at_range_limit(vars);
         if !bad.is_empty() && !self.logged_range {
+            // the FMI layer already warned once when it clamped the value (VAR-05); the
+            // controller's reaction is an event line
             self.logged_range = true;
-            log.warn(format!(
+            log.event(format!(
                 "sensor input(s) {} at or beyond the declared range: sensor range fault, \
                  controller in SAFE (both clutches open)",
                 bad.join(", ")

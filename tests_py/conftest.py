@@ -1,7 +1,8 @@
 """Fixtures of the FMI 2.0 CS conformance suite (docs: /work/shared/spec/fmi2-conformance.md).
 
 The suite tests the packed FMUs exactly as a user receives them: `dist/DctPlant.fmu`
-(and `dist/DctController.fmu` once it exists). It never builds `dist/` itself — the one test
+and `dist/DctController.fmu`. The FMU-generic suites take the `dut` fixtures (the FMU under
+test, parametrized over both); plant physics tests take `plant`. It never builds `dist/` itself — the one test
 command (`tools/run-tests`) runs `./fmu-pack` first — and fails clearly when `dist/` is missing.
 The only builds done here are the extra variants a test needs (the `panic-trigger` feature of
 ABI-03, the second pack of PKG-07), into temporary directories.
@@ -49,6 +50,51 @@ def plant(plant_session):
 @pytest.fixture(scope="session")
 def plant_md(plant_session) -> ModelDescription:
     return plant_session.md
+
+
+@pytest.fixture(scope="session")
+def controller_fmu_path() -> Path:
+    return _require(DIST / f"{CONTROLLER}.fmu")
+
+
+@pytest.fixture(scope="session")
+def controller_session(controller_fmu_path, tmp_path_factory) -> Fmu:
+    return load_fmu(controller_fmu_path, tmp_path_factory.mktemp("DctController"))
+
+
+@pytest.fixture
+def controller(controller_session):
+    """The controller FMU; instances created with controller.new() are freed after the test."""
+    yield controller_session
+    controller_session.free_all()
+
+
+# ---- the FMU-generic suites run over both FMUs ------------------------------------------
+GENERIC = (PLANT, CONTROLLER)
+
+
+@pytest.fixture(scope="session", params=GENERIC)
+def dut_session(request) -> Fmu:
+    """The FMU under test of the generic conformance suites: DctPlant, then DctController."""
+    return request.getfixturevalue("plant_session" if request.param == PLANT
+                                   else "controller_session")
+
+
+@pytest.fixture
+def dut(dut_session):
+    """The FMU under test; instances created with dut.new() are freed after the test."""
+    yield dut_session
+    dut_session.free_all()
+
+
+@pytest.fixture(scope="session")
+def dut_md(dut_session):
+    return dut_session.md
+
+
+def session_fmu(request, name: str) -> Fmu:
+    """The loaded FMU `name` (for tests parametrized at collection time by model name)."""
+    return request.getfixturevalue("plant_session" if name == PLANT else "controller_session")
 
 
 @pytest.fixture(scope="session")

@@ -30,25 +30,29 @@ from mdinfo import ModelDescription, in_range_value
 from smmodel import (
     E, H, I, IM, SC, STATE_WORDS, STATES, T, Ctx, Reps, build, norm, ops_for, probe_state,
 )
+from conftest import GENERIC, session_fmu
 from support import DIST, forked
 
 
-# ---- parametrization of the SM-01 sweep (needs the model description at collection) ------
-def _md_or_none():
+# ---- parametrization of the SM-01 sweep (needs the model descriptions at collection) -----
+def _md_or_none(model):
     try:
-        return ModelDescription.from_fmu(DIST / "DctPlant.fmu")
+        return ModelDescription.from_fmu(DIST / f"{model}.fmu")
     except Exception:  # noqa: BLE001 - reported by the test itself
         return None
 
 
 def pytest_generate_tests(metafunc):
+    # one case per (FMU, operation of that FMU's variable kinds, state)
     if "sweep_case" in metafunc.fixturenames:
-        md = _md_or_none()
-        if md is None:
-            metafunc.parametrize("sweep_case", [("dist/DctPlant.fmu missing", I)])
-            return
-        cases = [(op.name, st) for op in ops_for(md) for st in STATES]
-        metafunc.parametrize("sweep_case", cases, ids=[f"{o}@{s}" for o, s in cases])
+        cases = []
+        for model in GENERIC:
+            md = _md_or_none(model)
+            if md is None:
+                cases.append((model, f"dist/{model}.fmu missing", I))
+                continue
+            cases += [(model, op.name, st) for op in ops_for(md) for st in STATES]
+        metafunc.parametrize("sweep_case", cases, ids=[f"{m}-{o}@{s}" for m, o, s in cases])
 
 
 def assert_illegal(inst: Instance, status: int, fn_name: str, state_word: str | None = None):
@@ -70,16 +74,18 @@ def assert_quiet_ok(inst: Instance, status: int, what: str):
 # SM-01: every function in every reachable state
 # =============================================================================================
 @forked()
-def test_state_table(plant, sweep_case):
+def test_state_table(request, sweep_case):
     """SM-01 (+ STAT-05, CAP-01 (f)): status, one log line for illegal calls, next state."""
-    op_name, state = sweep_case
-    ops = {o.name: o for o in ops_for(plant.md)}
+    model, op_name, state = sweep_case
+    dut = session_fmu(request, model)
+    request.addfinalizer(dut.free_all)
+    ops = {o.name: o for o in ops_for(dut.md)}
     op = ops[op_name]
-    ctx = Ctx(plant, Reps.of(plant.md))
+    ctx = Ctx(dut, Reps.of(dut.md))
     exp_status, exp_next = op.expect(state)
 
     def run():
-        inst = build(plant, state)
+        inst = build(dut, state)
         s = op.call(inst, ctx)
         return inst, s
 
@@ -98,93 +104,93 @@ def test_state_table(plant, sweep_case):
 
 @forked()
 @pytest.mark.parametrize("state", STATES)
-def test_free_instance_in_every_state(plant, state):
+def test_free_instance_in_every_state(dut, state):
     """SM-03: FreeInstance is safe in every state, frees the instance's FMU states too;
     afterwards the handle and those states are invalid (ABI-07)."""
-    inst = build(plant, state)
+    inst = build(dut, state)
     s, st = inst.get_state()
     assert s == OK
     inst.clear_log()
-    plant.lib.fmi2FreeInstance(inst.c)
+    dut.lib.fmi2FreeInstance(inst.c)
     inst.freed = True
     assert inst.log == [], "FreeInstance must not log"
-    assert plant.lib.fmi2DoStep(inst.c, 0.0, H, 1) == ERROR
-    assert plant.lib.fmi2Reset(inst.c) == ERROR
-    other = build(plant, SC, name="other")
+    assert dut.lib.fmi2DoStep(inst.c, 0.0, H, 1) == ERROR
+    assert dut.lib.fmi2Reset(inst.c) == ERROR
+    other = build(dut, SC, name="other")
     s = other.set_state(st)
     assert_illegal(other, s, "fmi2SetFMUstate")
 
 
 @forked()
-def test_free_instance_null_is_ignored(plant):
+def test_free_instance_null_is_ignored(dut):
     """SM-03: fmi2FreeInstance(NULL) does nothing."""
-    plant.lib.fmi2FreeInstance(None)
-    inst = build(plant, SC)
+    dut.lib.fmi2FreeInstance(None)
+    inst = build(dut, SC)
     assert inst.step(H) == OK
 
 
 # =============================================================================================
 # FN-01, INST-*
 # =============================================================================================
-def test_types_platform_and_version(plant):
+def test_types_platform_and_version(dut):
     """FN-01: static strings "default" and "2.0", callable without an instance."""
-    assert plant.lib.fmi2GetTypesPlatform() == b"default"
-    assert plant.lib.fmi2GetVersion() == b"2.0"
-    raw_tp = ctypes.cast(plant.lib.dll.fmi2GetTypesPlatform, ctypes.CFUNCTYPE(c_void_p))
-    raw_v = ctypes.cast(plant.lib.dll.fmi2GetVersion, ctypes.CFUNCTYPE(c_void_p))
+    assert dut.lib.fmi2GetTypesPlatform() == b"default"
+    assert dut.lib.fmi2GetVersion() == b"2.0"
+    raw_tp = ctypes.cast(dut.lib.dll.fmi2GetTypesPlatform, ctypes.CFUNCTYPE(c_void_p))
+    raw_v = ctypes.cast(dut.lib.dll.fmi2GetVersion, ctypes.CFUNCTYPE(c_void_p))
     assert raw_tp() == raw_tp() and raw_v() == raw_v(), "must be static strings"
 
 
 @forked()
 @pytest.mark.parametrize("name", [None, "", "   ", "\t\n"], ids=["NULL", "empty", "blanks", "ws"])
-def test_instantiate_bad_name(plant, name):
+def test_instantiate_bad_name(dut, name):
     """INST-01: NULL/empty/whitespace instanceName -> NULL, logged through the logger."""
-    inst = Instance(plant.lib, plant.guid, name=name, resource_uri=plant.resource_uri)
+    inst = Instance(dut.lib, dut.guid, name=name, resource_uri=dut.resource_uri)
     assert not inst.c
     check_one_status_line(inst.log, ERROR, must_contain=["fmi2Instantiate"])
 
 
 @forked()
-def test_instantiate_model_exchange(plant):
+def test_instantiate_model_exchange(dut):
     """INST-02: fmuType ModelExchange -> NULL with a log line."""
-    inst = Instance(plant.lib, plant.guid, fmu_type=fmi2ModelExchange,
-                    resource_uri=plant.resource_uri)
+    inst = Instance(dut.lib, dut.guid, fmu_type=fmi2ModelExchange,
+                    resource_uri=dut.resource_uri)
     assert not inst.c
     check_one_status_line(inst.log, ERROR, must_contain=["fmi2Instantiate"])
-    inst = Instance(plant.lib, plant.guid, fmu_type=7, resource_uri=plant.resource_uri)
+    inst = Instance(dut.lib, dut.guid, fmu_type=7, resource_uri=dut.resource_uri)
     assert not inst.c
 
 
 @forked()
-def test_instantiate_wrong_guid(plant):
+def test_instantiate_wrong_guid(dut):
     """INST-03: wrong GUID -> NULL; the line gives the expected and the received GUID."""
     wrong = "{00000000-0000-0000-0000-000000000000}"
-    inst = Instance(plant.lib, wrong, resource_uri=plant.resource_uri)
+    inst = Instance(dut.lib, wrong, resource_uri=dut.resource_uri)
     assert not inst.c
     r = check_one_status_line(inst.log, ERROR, must_contain=["fmi2Instantiate"])
-    assert plant.guid in r.text and wrong in r.text, r
+    assert dut.guid in r.text and wrong in r.text, r
 
 
 @forked()
-def test_instantiate_null_guid(plant):
+def test_instantiate_null_guid(dut):
     """INST-03: NULL GUID -> NULL with a log line."""
-    inst = Instance(plant.lib, None, resource_uri=plant.resource_uri)
+    inst = Instance(dut.lib, None, resource_uri=dut.resource_uri)
     assert not inst.c
     check_one_status_line(inst.log, ERROR, must_contain=["fmi2Instantiate"])
 
 
 @forked()
-def test_instantiate_null_functions(plant):
+def test_instantiate_null_functions(dut):
     """INST-04: functions == NULL -> NULL (and no crash)."""
-    c = plant.lib.fmi2Instantiate(b"x", fmi2CoSimulation, plant.guid.encode(),
-                                  plant.resource_uri.encode(), None, 0, 0)
+    c = dut.lib.fmi2Instantiate(b"x", fmi2CoSimulation, dut.guid.encode(),
+                                  dut.resource_uri.encode(), None, 0, 0)
     assert not c
 
 
 @forked()
-def test_instantiate_null_logger_works_and_never_logs(plant):
+def test_instantiate_null_logger_works_and_never_logs(dut):
     """INST-04: logger NULL -> instance created; it runs and fails calls without crashing."""
-    inst = plant.new(callbacks=Callbacks(logger=False, memory=False))
+    inst = dut.new(callbacks=Callbacks(logger=False, memory=False))
     assert inst.c
     inst.init()
     assert inst.step(H) == OK
@@ -194,47 +200,47 @@ def test_instantiate_null_logger_works_and_never_logs(plant):
 
 
 @forked()
-def test_instantiate_copies_callbacks_and_name(plant):
+def test_instantiate_copies_callbacks_and_name(dut):
     """INST-05: the callbacks struct and the name are copied; componentEnvironment is kept."""
     cb = Callbacks(env=0xC0FFEE)
     name_buf = ctypes.create_string_buffer(b"original-name")
     struct = fmi2CallbackFunctions()
     ctypes.memmove(byref(struct), byref(cb.struct), ctypes.sizeof(struct))
-    c = plant.lib.fmi2Instantiate(name_buf, fmi2CoSimulation, plant.guid.encode(),
-                                  plant.resource_uri.encode(), byref(struct), 0, 0)
+    c = dut.lib.fmi2Instantiate(name_buf, fmi2CoSimulation, dut.guid.encode(),
+                                  dut.resource_uri.encode(), byref(struct), 0, 0)
     assert c
     try:
         other = Callbacks(env=0xBAD)
         ctypes.memmove(byref(struct), byref(other.struct), ctypes.sizeof(struct))
         ctypes.memset(name_buf, ord("X"), len(b"original-name"))
-        assert plant.lib.fmi2DoStep(c, 0.0, H, 1) == ERROR  # illegal in Instantiated
+        assert dut.lib.fmi2DoStep(c, 0.0, H, 1) == ERROR  # illegal in Instantiated
         assert other.log == [], "the FMU read the caller's struct after fmi2Instantiate returned"
         assert len(cb.log) == 1
         assert cb.log[0].instance_name == "original-name"   # LOG-07
         assert cb.log[0].env == 0xC0FFEE                     # LOG-07
     finally:
-        plant.lib.fmi2FreeInstance(c)
+        dut.lib.fmi2FreeInstance(c)
 
 
 @forked()
-def test_instantiate_distinct_independent_instances(plant):
+def test_instantiate_distinct_independent_instances(dut):
     """INST-08: each call gives a distinct handle of an independent instance."""
-    a = build(plant, SC, name="a")
-    b = plant.new("b")
+    a = build(dut, SC, name="a")
+    b = dut.new("b")
     assert a.c and b.c and a.c != b.c
     assert b.setup(0.0) == OK          # b is in Instantiated although a is in StepComplete
     assert a.step(H) == OK
 
 
 @forked()
-def test_instantiate_logging_on_flag(plant):
+def test_instantiate_logging_on_flag(dut):
     """INST-07 / LOG-02: loggingOn=False: no logFmiCalls/logEvents lines for good calls;
     loggingOn=True: the calls are logged in logFmiCalls."""
-    quiet = plant.new("quiet", logging_on=False)
+    quiet = dut.new("quiet", logging_on=False)
     quiet.init()
     quiet.step(H)
     assert quiet.log == [], [str(r) for r in quiet.log]
-    loud = plant.new("loud", logging_on=True)
+    loud = dut.new("loud", logging_on=True)
     loud.init()
     loud.step(H)
     cats = {r.category for r in loud.log}
@@ -244,24 +250,24 @@ def test_instantiate_logging_on_flag(plant):
 # =============================================================================================
 # RES-01 / RES-02
 # =============================================================================================
-def _needs_resources(plant) -> bool:
-    return (plant.dir / "resources").is_dir() and any((plant.dir / "resources").iterdir())
+def _needs_resources(dut) -> bool:
+    return (dut.dir / "resources").is_dir() and any((dut.dir / "resources").iterdir())
 
 
 @forked()
-def test_resource_location_forms(plant, tmp_path):
+def test_resource_location_forms(dut, tmp_path):
     """RES-01: file:///abs, file:/abs, file://localhost/abs, trailing slash, %-encoding."""
     import shutil
     import urllib.parse
     spaced = tmp_path / "dir with spaces é"
-    shutil.copytree(plant.dir, spaced)
+    shutil.copytree(dut.dir, spaced)
     res = spaced / "resources"
     res.mkdir(exist_ok=True)
     p = urllib.parse.quote(str(res))
     forms = [f"file://{p}", f"file://{p}/", f"file:{p}", f"file://localhost{p}",
              res.as_uri(), res.as_uri() + "/"]
     for uri in forms:
-        inst = plant.new("res", resource_uri=uri)
+        inst = dut.new("res", resource_uri=uri)
         assert inst.c, f"fmi2Instantiate refused {uri!r}: {[str(r) for r in inst.log]}"
         inst.init()
         assert inst.step(H) == OK
@@ -271,11 +277,11 @@ def test_resource_location_forms(plant, tmp_path):
 @pytest.mark.parametrize("uri", [None, "", "http://example.com/resources",
                                  "file:///nonexistent/dir/resources"],
                          ids=["NULL", "empty", "http", "missing"])
-def test_resource_location_unusable(plant, uri):
+def test_resource_location_unusable(dut, uri):
     """RES-02: with resources needed, an unusable location -> NULL with a line naming the path;
     without resources, the argument is ignored."""
-    inst = plant.new("res", resource_uri=uri)
-    if _needs_resources(plant):
+    inst = dut.new("res", resource_uri=uri)
+    if _needs_resources(dut):
         assert not inst.c
         r = check_one_status_line(inst.log, ERROR, must_contain=["fmi2Instantiate"])
         if uri:
@@ -299,59 +305,59 @@ NAN, INF = math.nan, math.inf
     (1, 0.0, 0.0, 0, 0.0), (1, -1e-3, 0.0, 0, 0.0), (1, NAN, 0.0, 0, 0.0), (1, INF, 0.0, 0, 0.0),
 ], ids=["start-nan", "start-inf", "start-minf", "stop-nan", "stop-inf", "stop<start",
         "tol-0", "tol-neg", "tol-nan", "tol-inf"])
-def test_setup_bad_arguments(plant, args):
+def test_setup_bad_arguments(dut, args):
     """SETUP-02: non-finite start/stop, stop < start, bad tolerance -> illegal call."""
     tol_def, tol, start, stop_def, stop = args
-    inst = plant.new()
-    s = plant.lib.fmi2SetupExperiment(inst.c, tol_def, tol, start, stop_def, stop)
+    inst = dut.new()
+    s = dut.lib.fmi2SetupExperiment(inst.c, tol_def, tol, start, stop_def, stop)
     assert_illegal(inst, s, "fmi2SetupExperiment")
 
 
 @forked()
-def test_setup_undefined_values_are_ignored(plant):
+def test_setup_undefined_values_are_ignored(dut):
     """SETUP-02: tolerance/stopTime are only checked when their *Defined flag is true."""
-    inst = plant.new()
-    s = plant.lib.fmi2SetupExperiment(inst.c, 0, NAN, 0.0, 0, NAN)
+    inst = dut.new()
+    s = dut.lib.fmi2SetupExperiment(inst.c, 0, NAN, 0.0, 0, NAN)
     assert_quiet_ok(inst, s, "SetupExperiment with undefined NaN tolerance/stop")
 
 
 @forked()
-def test_setup_last_call_wins(plant):
+def test_setup_last_call_wins(dut):
     """SETUP-01: repeated SetupExperiment in Instantiated, the last one wins."""
-    inst = plant.new()
+    inst = dut.new()
     assert inst.setup(1.0, stop=5.0) == OK
     assert inst.setup(2.0) == OK
     assert inst.enter_init() == OK and inst.exit_init() == OK
-    assert inst.get_real([plant.md.time.vr]) == (OK, [2.0])
+    assert inst.get_real([dut.md.time.vr]) == (OK, [2.0])
     assert inst.do_step(2.0, 0.01) == OK
     assert inst.do_step(2.01, 4.0) == OK   # the stop time 5 of the first call is gone
 
 
 @forked()
-def test_enter_init_without_setup_warns(plant):
+def test_enter_init_without_setup_warns(dut):
     """INIT-01: no SetupExperiment -> start 0, no stop time, fmi2Warning with one line."""
-    inst = plant.new()
+    inst = dut.new()
     s = inst.enter_init()
     assert s == WARNING
     check_one_status_line(inst.log, WARNING)
     inst.clear_log()
     assert inst.exit_init() == OK
-    assert inst.get_real([plant.md.time.vr]) == (OK, [0.0])
+    assert inst.get_real([dut.md.time.vr]) == (OK, [0.0])
     assert inst.do_step(0.0, 0.1) == OK
 
 
 @forked()
-def test_exit_init_computes_outputs(plant):
+def test_exit_init_computes_outputs(dut):
     """INIT-02 / VAR-09: after ExitInitializationMode every Real output is finite and
     time equals the start time."""
-    inst = plant.new()
+    inst = dut.new()
     inst.init(start=0.25)
-    outs = [v for v in plant.md.outputs if v.type == "Real"]
+    outs = [v for v in dut.md.outputs if v.type == "Real"]
     s, vals = inst.get_real([v.vr for v in outs])
     assert s == OK
     bad = [(v.name, x) for v, x in zip(outs, vals) if not math.isfinite(x)]
     assert not bad, bad
-    assert inst.get_real([plant.md.time.vr]) == (OK, [0.25])
+    assert inst.get_real([dut.md.time.vr]) == (OK, [0.25])
 
 
 # =============================================================================================
@@ -384,13 +390,13 @@ def _bad_third(md, kind):
 
 @forked()
 @pytest.mark.parametrize("kind", ["unknown-vr", "nan", "output", "param-out-of-range"])
-def test_partially_invalid_set_changes_nothing(plant, kind):
+def test_partially_invalid_set_changes_nothing(dut, kind):
     """SM-04 / VAR-04: a SetReal whose 3rd entry is invalid sets none of the values; after
     SetFMUstate back to the saved state the run continues exactly like an untouched one."""
-    md = plant.md
+    md = dut.md
     real_inputs = [v for v in md.inputs if v.type == "Real"][:2]
     assert len(real_inputs) == 2
-    inst = build(plant, SC)
+    inst = build(dut, SC)
     s, saved = inst.get_state()
     before = _all_values(inst, md)
     bad_vr, bad_val = _bad_third(md, kind)
@@ -404,19 +410,19 @@ def test_partially_invalid_set_changes_nothing(plant, kind):
                and not (isinstance(before[k], float) and math.isnan(before[k]))}
     assert not changed, f"illegal SetReal changed values: {changed}"
     assert inst.set_state(saved) == OK
-    ref = build(plant, SC, name="ref")
+    ref = build(dut, SC, name="ref")
     for k in range(5):
         assert inst.step(H) == OK and ref.step(H) == OK
     assert _all_values(inst, md) == _all_values(ref, md)
 
 
 @forked()
-def test_recover_from_error_by_set_fmu_state(plant):
+def test_recover_from_error_by_set_fmu_state(dut):
     """SM-05: Error in StepComplete, SetFMUstate(saved) -> continue; identical results to an
     uninterrupted run."""
-    md = plant.md
-    inst = build(plant, SC)
-    ref = build(plant, SC, name="ref")
+    md = dut.md
+    inst = build(dut, SC)
+    ref = build(dut, SC, name="ref")
     s, saved = inst.get_state()
     assert inst.do_step(inst.time + 0.5, H) == ERROR
     assert inst.step(H) == ERROR              # really in Error
@@ -428,24 +434,24 @@ def test_recover_from_error_by_set_fmu_state(plant):
 
 
 @forked()
-def test_recover_from_error_by_reset(plant):
+def test_recover_from_error_by_reset(dut):
     """SM-05 / RST-01: Error -> Reset -> Instantiated; a new run equals a fresh instance's."""
-    md = plant.md
-    inst = build(plant, E)
+    md = dut.md
+    inst = build(dut, E)
     assert inst.reset() == OK
     inst.init()
-    fresh = plant.new("fresh").init()
+    fresh = dut.new("fresh").init()
     for _ in range(20):
         assert inst.step(H) == OK and fresh.step(H) == OK
     assert _all_values(inst, md) == _all_values(fresh, md)
 
 
 @forked()
-def test_get_after_set_without_step(plant):
+def test_get_after_set_without_step(dut):
     """SM-06: in StepComplete a Get after a Set (no DoStep between) returns OK with the values
     of the last communication point (no direct feedthrough)."""
-    md = plant.md
-    inst = build(plant, SC)
+    md = dut.md
+    inst = build(dut, SC)
     outs = md.outputs
     before = {v.name: inst.get(v) for v in outs}
     for v in md.inputs:
@@ -455,11 +461,11 @@ def test_get_after_set_without_step(plant):
 
 
 @forked()
-def test_terminate_keeps_values_readable(plant):
+def test_terminate_keeps_values_readable(dut):
     """SM-07: Terminate -> Terminated; values stay readable with their final values; DoStep is
     illegal afterwards."""
-    md = plant.md
-    inst = build(plant, SC)
+    md = dut.md
+    inst = build(dut, SC)
     for _ in range(3):
         inst.step(H)
     before = _all_values(inst, md)
@@ -478,10 +484,10 @@ GETSET = ["fmi2GetReal", "fmi2GetInteger", "fmi2GetBoolean", "fmi2GetString",
 
 @forked()
 @pytest.mark.parametrize("fn", GETSET)
-def test_zero_count_is_ok_with_nulls(plant, fn):
+def test_zero_count_is_ok_with_nulls(dut, fn):
     """VAR-01: nvr == 0 -> OK without touching vr or value (both NULL here)."""
-    inst = build(plant, SC)
-    s = plant.lib[fn](inst.c, None, 0, None)
+    inst = build(dut, SC)
+    s = dut.lib[fn](inst.c, None, 0, None)
     assert_quiet_ok(inst, s, f"{fn} with nvr=0")
     assert inst.step(H) == OK
 
@@ -489,9 +495,9 @@ def test_zero_count_is_ok_with_nulls(plant, fn):
 @forked()
 @pytest.mark.parametrize("fn", GETSET)
 @pytest.mark.parametrize("which", ["vr", "value"])
-def test_null_arrays_with_count(plant, fn, which):
+def test_null_arrays_with_count(dut, fn, which):
     """VAR-02 / ABI-05: vr or value NULL with nvr > 0 -> illegal call."""
-    md = plant.md
+    md = dut.md
     ty = fn.replace("fmi2Get", "").replace("fmi2Set", "")
     v = (md.pick(ty, "input") or md.pick(ty, "output") or md.pick(ty, "parameter")
          or md.time)
@@ -499,22 +505,22 @@ def test_null_arrays_with_count(plant, fn, which):
     ctype = {"Real": fmi2Real, "Integer": fmi2Integer, "Boolean": fmi2Boolean,
              "String": fmi2String}[ty]
     val = (ctype * 1)()
-    inst = build(plant, SC)
-    s = plant.lib[fn](inst.c, None if which == "vr" else vr, 1, None if which == "value" else val)
+    inst = build(dut, SC)
+    s = dut.lib[fn](inst.c, None if which == "vr" else vr, 1, None if which == "value" else val)
     assert_illegal(inst, s, fn)
 
 
 @forked()
 @pytest.mark.parametrize("fn", GETSET)
-def test_unknown_value_reference(plant, fn):
+def test_unknown_value_reference(dut, fn):
     """VAR-03: unknown value reference -> illegal call naming the value reference."""
-    bad = plant.md.unused_vr()
+    bad = dut.md.unused_vr()
     ty = fn.replace("fmi2Get", "").replace("fmi2Set", "")
     ctype = {"Real": fmi2Real, "Integer": fmi2Integer, "Boolean": fmi2Boolean,
              "String": fmi2String}[ty]
     val = (ctype * 1)(*([b"x"] if ty == "String" else [0]))
-    inst = build(plant, SC)
-    s = plant.lib[fn](inst.c, vr_array([bad]), 1, val)
+    inst = build(dut, SC)
+    s = dut.lib[fn](inst.c, vr_array([bad]), 1, val)
     assert_illegal(inst, s, fn)
     assert str(bad) in inst.log[0].text, f"the message must name value reference {bad}"
 
@@ -523,14 +529,14 @@ def test_unknown_value_reference(plant, fn):
 @pytest.mark.parametrize("fn,vtype", [("fmi2GetInteger", "Real"), ("fmi2GetReal", "Integer"),
                                       ("fmi2GetBoolean", "Real"), ("fmi2SetInteger", "Real"),
                                       ("fmi2SetReal", "Boolean"), ("fmi2SetBoolean", "Integer")])
-def test_wrong_base_type(plant, fn, vtype):
+def test_wrong_base_type(dut, fn, vtype):
     """VAR-03: a value reference of another base type -> illegal call naming it."""
-    v = plant.md.pick(vtype, "input") or plant.md.pick(vtype, "output")
+    v = dut.md.pick(vtype, "input") or dut.md.pick(vtype, "output")
     assert v is not None
     ctype = {"Real": fmi2Real, "Integer": fmi2Integer, "Boolean": fmi2Boolean}[
         fn.replace("fmi2Get", "").replace("fmi2Set", "")]
-    inst = build(plant, SC)
-    s = plant.lib[fn](inst.c, vr_array([v.vr]), 1, (ctype * 1)())
+    inst = build(dut, SC)
+    s = dut.lib[fn](inst.c, vr_array([v.vr]), 1, (ctype * 1)())
     assert_illegal(inst, s, fn)
     assert str(v.vr) in inst.log[0].text, f"the message must name value reference {v.vr}"
 
@@ -538,23 +544,23 @@ def test_wrong_base_type(plant, fn, vtype):
 @forked()
 @pytest.mark.parametrize("value", [NAN, INF, -INF], ids=["nan", "inf", "-inf"])
 @pytest.mark.parametrize("cls", ["input", "tunable-parameter"])
-def test_set_real_non_finite(plant, value, cls):
+def test_set_real_non_finite(dut, value, cls):
     """VAR-05: NaN/Inf -> illegal call."""
-    reps = Reps.of(plant.md)
+    reps = Reps.of(dut.md)
     v = reps.real_in if cls == "input" else reps.real_tunable
-    inst = build(plant, SC)
+    inst = build(dut, SC)
     assert_illegal(inst, inst.set(v, value), "fmi2SetReal")
 
 
 @forked()
-def test_set_input_out_of_range_warns_once_per_variable(plant):
+def test_set_input_out_of_range_warns_once_per_variable(dut):
     """VAR-05: a finite input value outside [min, max] is accepted with fmi2Warning, logged once
     per variable per run; LOG-04: a non-OK return always comes with exactly one line.
     After Reset (a new run) the warning comes again."""
-    ranged = [v for v in plant.md.inputs if v.type == "Real" and v.max is not None]
+    ranged = [v for v in dut.md.inputs if v.type == "Real" and v.max is not None]
     assert len(ranged) >= 2
     a, b = ranged[:2]
-    inst = build(plant, SC)
+    inst = build(dut, SC)
     s = inst.set(a, a.max + 1.0)
     assert s == WARNING, (s, inst.log)
     r = check_one_status_line(inst.log, WARNING)
@@ -582,48 +588,48 @@ def test_set_input_out_of_range_warns_once_per_variable(plant):
 
 @forked()
 @pytest.mark.parametrize("state", [I, IM, SC])
-def test_set_parameter_out_of_range_is_illegal(plant, state):
+def test_set_parameter_out_of_range_is_illegal(dut, state):
     """Out-of-range PARAMETER values are an illegal call (3), not clamped."""
-    reps = Reps.of(plant.md)
+    reps = Reps.of(dut.md)
     v = reps.real_tunable if state == SC else reps.real_fixed
-    inst = build(plant, state)
+    inst = build(dut, state)
     assert_illegal(inst, inst.set(v, v.max * 2 + 1.0), "fmi2SetReal")
     iv = reps.int_tunable if state == SC else reps.int_fixed
     if iv is not None and iv.max is not None:
-        inst = build(plant, state)
+        inst = build(dut, state)
         assert_illegal(inst, inst.set(iv, int(iv.max) + 1), "fmi2SetInteger")
 
 
 @forked()
-def test_boolean_any_nonzero_is_true_and_get_writes_0_or_1(plant):
+def test_boolean_any_nonzero_is_true_and_get_writes_0_or_1(dut):
     """VAR-06: SetBoolean treats non-zero as true; GetBoolean writes only 0 or 1."""
-    bools = plant.md.select(type="Boolean")
+    bools = dut.md.select(type="Boolean")
     settable = [v for v in bools if v.settable_in(SC)]
-    inst = build(plant, SC)
+    inst = build(dut, SC)
     for v in settable:
         for raw in (2, -1, 0x100):
             assert inst.set_boolean([v.vr], [raw]) == OK, inst.log
             buf = (fmi2Boolean * 1)(77)
-            assert plant.lib.fmi2GetBoolean(inst.c, vr_array([v.vr]), 1, buf) == OK
+            assert dut.lib.fmi2GetBoolean(inst.c, vr_array([v.vr]), 1, buf) == OK
             assert buf[0] == 1, f"{v.name}: set {raw}, got {buf[0]}"
     buf = (fmi2Boolean * len(bools))(*([77] * len(bools)))
-    assert plant.lib.fmi2GetBoolean(inst.c, vr_array([v.vr for v in bools]), len(bools), buf) == OK
+    assert dut.lib.fmi2GetBoolean(inst.c, vr_array([v.vr for v in bools]), len(bools), buf) == OK
     assert set(buf) <= {0, 1}, list(buf)
 
 
 @forked()
-def test_get_time(plant):
+def test_get_time(dut):
     """VAR-08: GetReal(time) is the instance time (also in InitializationMode)."""
-    inst = plant.new()
+    inst = dut.new()
     inst.setup(0.5)
     inst.enter_init()
-    assert inst.get_real([plant.md.time.vr]) == (OK, [0.5])
+    assert inst.get_real([dut.md.time.vr]) == (OK, [0.5])
     inst.exit_init()
     t = 0.5
     for h in (0.001, 0.002, 0.0005):
         assert inst.do_step(t, h) == OK
         t = t + h
-        assert inst.get_real([plant.md.time.vr]) == (OK, [t])
+        assert inst.get_real([dut.md.time.vr]) == (OK, [t])
 
 
 # =============================================================================================
@@ -631,13 +637,13 @@ def test_get_time(plant):
 # =============================================================================================
 @forked()
 @pytest.mark.parametrize("logging_on", [False, True])
-def test_status_discard_leaves_value_untouched(plant, logging_on):
+def test_status_discard_leaves_value_untouched(dut, logging_on):
     """STAT-01: GetStatus(DoStepStatus) and GetStringStatus(PendingStatus) return Discard and
     leave the value untouched; logged only with debug logging on (logStatusDiscard)."""
-    inst = build(plant, SC, logging_on=logging_on)
+    inst = build(dut, SC, logging_on=logging_on)
     inst.clear_log()
     v = fmi2Status(-77)
-    assert plant.lib.fmi2GetStatus(inst.c, fmi2DoStepStatus, byref(v)) == DISCARD
+    assert dut.lib.fmi2GetStatus(inst.c, fmi2DoStepStatus, byref(v)) == DISCARD
     assert v.value == -77
     if logging_on:
         check_one_status_line(inst.log, DISCARD)
@@ -645,16 +651,16 @@ def test_status_discard_leaves_value_untouched(plant, logging_on):
         assert status_lines(inst.log) == []
     inst.clear_log()
     sv = fmi2String(b"sentinel")
-    assert plant.lib.fmi2GetStringStatus(inst.c, fmi2PendingStatus, byref(sv)) == DISCARD
+    assert dut.lib.fmi2GetStringStatus(inst.c, fmi2PendingStatus, byref(sv)) == DISCARD
     assert sv.value == b"sentinel"
     assert inst.step(H) == OK   # STAT-05: state unchanged
 
 
 @forked()
-def test_last_successful_time_and_terminated(plant):
-    """STAT-02 / STAT-03: LastSuccessfulTime == instance time; Terminated flag false (the plant
+def test_last_successful_time_and_terminated(dut):
+    """STAT-02 / STAT-03: LastSuccessfulTime == instance time; Terminated flag false (the dut
     never requests termination), in StepComplete and in Terminated."""
-    inst = build(plant, SC)
+    inst = build(dut, SC)
     for _ in range(4):
         inst.step(0.0025)
     t = H + 0.0025 + 0.0025 + 0.0025 + 0.0025
@@ -677,11 +683,11 @@ STAT_CTYPE = {"fmi2GetStatus": fmi2Status, "fmi2GetRealStatus": fmi2Real,
 
 @forked()
 @pytest.mark.parametrize("fn,kind", OTHER_PAIRS, ids=[f"{f[7:]}-{k}" for f, k in OTHER_PAIRS])
-def test_status_other_pairs_discard(plant, fn, kind):
+def test_status_other_pairs_discard(dut, fn, kind):
     """STAT-04: every other (function, kind) pair returns Discard, no state change."""
-    inst = build(plant, SC)
+    inst = build(dut, SC)
     v = STAT_CTYPE[fn]()
-    assert plant.lib[fn](inst.c, kind, byref(v)) == DISCARD
+    assert dut.lib[fn](inst.c, kind, byref(v)) == DISCARD
     assert status_lines(inst.log) == []
     assert inst.step(H) == OK
 
@@ -689,21 +695,21 @@ def test_status_other_pairs_discard(plant, fn, kind):
 @forked()
 @pytest.mark.parametrize("fn", list(STAT_CTYPE))
 @pytest.mark.parametrize("kind", [-1, 4, 1000])
-def test_status_bad_kind(plant, fn, kind):
+def test_status_bad_kind(dut, fn, kind):
     """STAT-04: a kind outside 0..3 is an illegal call."""
-    inst = build(plant, SC)
+    inst = build(dut, SC)
     v = STAT_CTYPE[fn]()
-    assert_illegal(inst, plant.lib[fn](inst.c, kind, byref(v)), fn)
+    assert_illegal(inst, dut.lib[fn](inst.c, kind, byref(v)), fn)
 
 
 @forked()
 @pytest.mark.parametrize("fn", list(STAT_CTYPE))
-def test_status_null_value(plant, fn):
+def test_status_null_value(dut, fn):
     """STAT-04 / ABI-05: NULL value pointer is an illegal call."""
-    inst = build(plant, SC)
+    inst = build(dut, SC)
     kind = {"fmi2GetStatus": 0, "fmi2GetRealStatus": 2, "fmi2GetIntegerStatus": 0,
             "fmi2GetBooleanStatus": 3, "fmi2GetStringStatus": 1}[fn]
-    assert_illegal(inst, plant.lib[fn](inst.c, kind, None), fn)
+    assert_illegal(inst, dut.lib[fn](inst.c, kind, None), fn)
 
 
 @forked()
@@ -712,26 +718,26 @@ def test_status_null_value(plant, fn):
     ("fmi2GetRealOutputDerivatives", "maxOutputDerivativeOrder"),
     ("fmi2GetDirectionalDerivative", "providesDirectionalDerivative"),
 ])
-def test_capability_stubs(plant, fn, flag):
+def test_capability_stubs(dut, fn, flag):
     """CAP-01: disabled capabilities -> fmi2Error with a line naming the flag; Error state."""
-    reps = Reps.of(plant.md)
-    inst = build(plant, SC)
+    reps = Reps.of(dut.md)
+    inst = build(dut, SC)
     vr = vr_array([reps.real_in.vr])
     if fn == "fmi2GetDirectionalDerivative":
-        s = plant.lib[fn](inst.c, vr_array([reps.real_out.vr]), 1, vr, 1, (fmi2Real * 1)(1.0),
+        s = dut.lib[fn](inst.c, vr_array([reps.real_out.vr]), 1, vr, 1, (fmi2Real * 1)(1.0),
                           (fmi2Real * 1)())
     else:
-        s = plant.lib[fn](inst.c, vr, 1, (fmi2Integer * 1)(1), (fmi2Real * 1)(0.0))
+        s = dut.lib[fn](inst.c, vr, 1, (fmi2Integer * 1)(1), (fmi2Real * 1)(0.0))
     assert_illegal(inst, s, fn)
     assert flag.lower() in inst.log[0].text.lower(), inst.log[0]
     assert inst.step(H) == ERROR   # in Error now
 
 
 @forked()
-def test_cancel_step_always_illegal(plant):
+def test_cancel_step_always_illegal(dut):
     """CAP-01: fmi2CancelStep is always an illegal call."""
-    inst = build(plant, SC)
-    assert_illegal(inst, plant.lib.fmi2CancelStep(inst.c), "fmi2CancelStep")
+    inst = build(dut, SC)
+    assert_illegal(inst, dut.lib.fmi2CancelStep(inst.c), "fmi2CancelStep")
 
 
 # =============================================================================================
@@ -789,14 +795,14 @@ NULL_CASES = _null_cases()
 
 @forked()
 @pytest.mark.parametrize("case", NULL_CASES, ids=[c[0] for c in NULL_CASES])
-def test_null_pointer_arguments(plant, case):
+def test_null_pointer_arguments(dut, case):
     """ABI-05 (+ STATE-06 for FreeFMUstate): NULL where data is needed -> illegal call, never
     a crash; FreeFMUstate(NULL) / FreeFMUstate(&NULL) are OK no-ops."""
     _, call, expected, fn = case
-    inst = build(plant, SC)
+    inst = build(dut, SC)
     s, st = inst.get_state()
     inst.clear_log()
-    s = call(plant.lib, inst, st)
+    s = call(dut.lib, inst, st)
     if expected == ERROR:
         assert_illegal(inst, s, fn)
     else:
@@ -810,14 +816,14 @@ assert len(COMPONENT_FUNCTIONS) == 30  # 34 minus GetTypesPlatform, GetVersion, 
 
 @forked()
 @pytest.mark.parametrize("handle", ["NULL", "freed", "random", "zeroed-memory"])
-def test_invalid_component_handles(plant, handle):
+def test_invalid_component_handles(dut, handle):
     """ABI-05 / ABI-07: NULL, freed, random and garbage component pointers -> fmi2Error for
     every function, without dereferencing (no crash); FreeInstance on them is ignored."""
     keep = None
     if handle == "NULL":
         c = None
     elif handle == "freed":
-        inst = build(plant, SC)
+        inst = build(dut, SC)
         c = inst.c
         inst.free()
     elif handle == "random":
@@ -825,34 +831,34 @@ def test_invalid_component_handles(plant, handle):
     else:
         keep = ctypes.create_string_buffer(1 << 16)
         c = ctypes.addressof(keep) + 4096
-    calls = component_calls(plant.lib, c)
+    calls = component_calls(dut.lib, c)
     bad = {}
     for name in COMPONENT_FUNCTIONS:
         s = calls[name]()
         if s != ERROR:
             bad[name] = s
     assert not bad, f"{handle} handle: functions that did not return fmi2Error: {bad}"
-    plant.lib.fmi2FreeInstance(c)
-    other = build(plant, SC, name="other")   # the FMU is still fine
+    dut.lib.fmi2FreeInstance(c)
+    other = build(dut, SC, name="other")   # the FMU is still fine
     assert other.step(H) == OK
     del keep
 
 
 @forked()
-def test_double_free_and_foreign_fmu_state(plant):
+def test_double_free_and_foreign_fmu_state(dut):
     """STATE-06 / ABI-07: a freed or never-issued FMU state pointer is an illegal call."""
-    inst = build(plant, SC)
+    inst = build(dut, SC)
     s, st = inst.get_state()
     stale = c_void_p(st.value)
     assert inst.free_state(st) == OK and st.value is None
     inst.clear_log()
     assert_illegal(inst, inst.free_state(stale), "fmi2FreeFMUstate")
-    inst = build(plant, SC)
+    inst = build(dut, SC)
     assert_illegal(inst, inst.set_state(c_void_p(0x7E57_0000_4560)), "fmi2SetFMUstate")
-    inst = build(plant, SC)
+    inst = build(dut, SC)
     junk = ctypes.create_string_buffer(4096)
     assert_illegal(inst, inst.set_state(c_void_p(ctypes.addressof(junk))), "fmi2SetFMUstate")
-    inst = build(plant, SC)
+    inst = build(dut, SC)
     fake = c_void_p(ctypes.addressof(junk))
     assert_illegal(inst, inst.lib.fmi2GetFMUstate(inst.c, byref(fake)), "fmi2GetFMUstate")
 
@@ -861,11 +867,11 @@ def test_double_free_and_foreign_fmu_state(plant):
 # LOG-03, LOG-05
 # =============================================================================================
 @forked()
-def test_set_debug_logging_categories(plant):
+def test_set_debug_logging_categories(dut):
     """LOG-03: n == 0 switches all categories on/off (errors included: a disabled category
     is never emitted, LOG-04); with n > 0 only the listed ones change; logAll means all;
     an unknown name -> Warning with one warning line, the instance stays usable."""
-    inst = build(plant, SC)
+    inst = build(dut, SC)
     assert inst.set_debug_logging(True) == OK
     inst.clear_log()
     inst.step(H)
@@ -876,7 +882,7 @@ def test_set_debug_logging_categories(plant):
     assert inst.do_step(inst.time + 1.0, H) == ERROR
     assert inst.log == [], f"all categories off, yet: {[str(r) for r in inst.log]}"
 
-    inst = build(plant, SC)
+    inst = build(dut, SC)
     assert inst.set_debug_logging(True, ["logFmiCalls"]) == OK
     inst.clear_log()
     inst.step(H)
@@ -892,7 +898,7 @@ def test_set_debug_logging_categories(plant):
     r = check_one_status_line(inst.log, ERROR)            # only the re-enabled category
     assert {x.category for x in inst.log} == {"logStatusError"}
 
-    inst = build(plant, SC)
+    inst = build(dut, SC)
     s = inst.set_debug_logging(True, ["noSuchCategory"])
     assert s == WARNING
     r = check_one_status_line(inst.log, WARNING)
@@ -902,11 +908,11 @@ def test_set_debug_logging_categories(plant):
 
 
 @forked()
-def test_printf_and_hash_characters_are_doubled(plant):
+def test_printf_and_hash_characters_are_doubled(dut):
     """LOG-05: '%' and '#' reach the logger doubled, never as live format directives; the
     instance name with them arrives verbatim in instanceName (LOG-07)."""
     nasty = "inst%s%n#x"
-    inst = plant.new(nasty)
+    inst = dut.new(nasty)
     assert inst.c
     inst.init()
     s = inst.set_debug_logging(True, ["cat%s%n#1"])
@@ -919,13 +925,13 @@ def test_printf_and_hash_characters_are_doubled(plant):
         stripped = m.replace("%%", "").replace("##", "")
         assert "%" not in stripped and "#" not in stripped, f"undoubled % or #: {m!r}"
     wrong_guid = "{bad%s%n#guid}"
-    bad = Instance(plant.lib, wrong_guid, name=nasty, resource_uri=plant.resource_uri)
+    bad = Instance(dut.lib, wrong_guid, name=nasty, resource_uri=dut.resource_uri)
     assert not bad.c
     r = check_one_status_line(bad.log, ERROR)
     assert "{bad%%s%%n##guid}" in r.message, r.message
 
 
-def test_printf_text_through_fmpy_logger(plant, tmp_path):
+def test_printf_text_through_fmpy_logger(dut, tmp_path):
     """LOG-05 with fmpy's printf-style logger proxy: the literal text arrives, no crash."""
     from fmpy.fmi2 import FMU2Slave
     from fmpy.fmi2 import fmi2CallbackFunctions as FCB, fmi2CallbackLoggerTYPE
@@ -938,8 +944,8 @@ def test_printf_text_through_fmpy_logger(plant, tmp_path):
     cb = FCB()
     cb.logger = fmi2CallbackLoggerTYPE(logger)
     addLoggerProxy(byref(cb))
-    fmu = FMU2Slave(guid=plant.guid, unzipDirectory=str(plant.dir),
-                    modelIdentifier=plant.md.model_identifier, instanceName="fm%s%n#py")
+    fmu = FMU2Slave(guid=dut.guid, unzipDirectory=str(dut.dir),
+                    modelIdentifier=dut.md.model_identifier, instanceName="fm%s%n#py")
     fmu.instantiate(callbacks=cb)
     try:
         s = fmu.fmi2SetDebugLogging(fmu.component, 1, 1, (fmi2String * 1)(b"c%s%n#x"))
@@ -990,13 +996,13 @@ class _Globals:
         return d
 
 
-def test_no_global_side_effects(plant, capfd):
+def test_no_global_side_effects(dut, capfd):
     """ABI-06: rounding mode, FP control (incl. FTZ/DAZ), locale, environment, signal
     handlers unchanged by a whole life cycle; nothing written to stdout/stderr."""
     before = _Globals()
     capfd.readouterr()
     for rep in range(2):
-        inst = plant.new(f"g{rep}", logging_on=bool(rep))
+        inst = dut.new(f"g{rep}", logging_on=bool(rep))
         inst.init(stop=10.0)
         for _ in range(200):
             assert inst.step(H) == OK
@@ -1029,11 +1035,11 @@ class RandomModel:
         self.stale = []
 
 
-def _random_run(plant, seed: int, n_calls: int):
+def _random_run(dut, seed: int, n_calls: int):
     rng = random.Random(seed)
-    md = plant.md
+    md = dut.md
     m = RandomModel(md)
-    inst = plant.new(f"rnd{seed}")
+    inst = dut.new(f"rnd{seed}")
     assert inst.c
     settable_vars = [v for v in md.variables
                      if v.type in ("Real", "Integer", "Boolean") and v.causality != "independent"]
@@ -1205,8 +1211,8 @@ def _random_run(plant, seed: int, n_calls: int):
 
 @forked(timeout=900)
 @pytest.mark.parametrize("seed", [1, 2, 3, 4])
-def test_random_call_sequences(plant, seed):
+def test_random_call_sequences(dut, seed):
     """SM-01 as a state machine: ~600 seeded random calls per seed (2400 in all) on one
     instance, every status and log line checked against the Python model."""
-    n = _random_run(plant, seed, 700)
+    n = _random_run(dut, seed, 700)
     assert n >= 500

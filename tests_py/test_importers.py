@@ -2,7 +2,7 @@
 
 Conformance items: MD-15 (FMIL log clean), MD-08 (default experiment and fmpy's default
 interval), PKG-05 (fmpy's partial extract), RES-01 (paths with spaces and non-ASCII), THR-01
-(libcosim steps two plant instances on worker threads), INST-03 through fmpy, STAT via fmpy
+(libcosim steps two dut instances on worker threads), INST-03 through fmpy, STAT via fmpy
 (`FMICallException.status == 2`), and the cross-importer agreement of fmpy, libcosim and a
 plain ctypes master on the same scenario (helpers in harness.py).
 """
@@ -62,21 +62,21 @@ def _fmil_errors(log: str, md) -> list[str]:
 
 
 @pytest.fixture(scope="module")
-def runs(plant_session):
-    md = plant_session.md
+def runs(dut_session):
+    md = dut_session.md
     inp = scenario(md)
-    a = run_fmpy(plant_session.path, inp, stop=STOP, step=STEP)
-    b, log = run_libcosim_with_log(plant_session.path, inp, stop=STOP, step=STEP)
-    c = run_ctypes(plant_session.dir, inp, stop=STOP, step=STEP, lib=plant_session.lib)
+    a = run_fmpy(dut_session.path, inp, stop=STOP, step=STEP)
+    b, log = run_libcosim_with_log(dut_session.path, inp, stop=STOP, step=STEP)
+    c = run_ctypes(dut_session.dir, inp, stop=STOP, step=STEP, lib=dut_session.lib)
     return a, b, c, log
 
 
-def test_libcosim_log_clean(runs, plant_md):
+def test_libcosim_log_clean(runs, dut_md):
     """MD-15: no [error] lines in libcosim/FMIL's log for a normal run (FMIL's independent
     variable false positive excepted, see _fmil_errors)."""
     log = runs[3]
     assert "Successfully loaded all the interface functions" in log, log[-3000:]
-    errs = _fmil_errors(log, plant_md)
+    errs = _fmil_errors(log, dut_md)
     assert not errs, "\n".join(errs)
     assert not [l for l in log.splitlines() if "[warning]" in l and "FMI status" in l], \
         "the FMU logged warnings in a run with in-range inputs"
@@ -101,7 +101,7 @@ def test_fmpy_equals_ctypes_master(runs):
     assert_bit_identical(a, c, "fmpy vs ctypes master")
 
 
-def test_results_are_not_trivial(runs, plant_md):
+def test_results_are_not_trivial(runs, dut_md):
     """Guard: the scenario really exercises the model (an input changed; time advanced)."""
     a = runs[0]
     assert a["time"][-1] == pytest.approx(STOP)
@@ -109,24 +109,24 @@ def test_results_are_not_trivial(runs, plant_md):
 
 
 @pytest.mark.slow
-def test_libcosim_two_instances_on_worker_threads(plant_session, runs):
-    """THR-01: libcosim steps two plant instances (worker threads); both equal the single run."""
-    inp = scenario(plant_session.md)
-    (r0, r1), log = run_libcosim_with_log(plant_session.path, inp, stop=STOP, step=STEP,
+def test_libcosim_two_instances_on_worker_threads(dut_session, runs):
+    """THR-01: libcosim steps two dut instances (worker threads); both equal the single run."""
+    inp = scenario(dut_session.md)
+    (r0, r1), log = run_libcosim_with_log(dut_session.path, inp, stop=STOP, step=STEP,
                                           instances=2, log_level="WARNING")
     assert_bit_identical(r0, r1, "instance 0 vs instance 1")
     assert_bit_identical(r0, runs[1], "two-instance run vs single run")
 
 
-def test_default_experiment_run(plant_session):
+def test_default_experiment_run(dut_session):
     """MD-08: simulate_fmu with no options completes; the communication step is the
     DefaultExperiment stepSize doubled until at most 1000 intervals (fmpy's rule)."""
-    de = plant_session.md.default_experiment
+    de = dut_session.md.default_experiment
     t0, t1, h = float(de["startTime"]), float(de["stopTime"]), float(de["stepSize"])
     while (t1 - t0) / h > 1000:
         h *= 2
     calls = []
-    res = fmpy.simulate_fmu(str(plant_session.path), fmi_call_logger=calls.append, timeout=1200)
+    res = fmpy.simulate_fmu(str(dut_session.path), fmi_call_logger=calls.append, timeout=1200)
     steps = [float(m.group(1)) for c in calls
              if (m := re.search(r"fmi2DoStep\(.*communicationStepSize=([0-9.eE+-]+)", c))]
     assert steps, "no fmi2DoStep calls logged"
@@ -135,19 +135,19 @@ def test_default_experiment_run(plant_session):
     assert len(steps) == pytest.approx((t1 - t0) / h, abs=1)
 
 
-def test_path_with_spaces_and_non_ascii(plant_session, tmp_path):
+def test_path_with_spaces_and_non_ascii(dut_session, tmp_path):
     """RES-01 / PKG-05: extracted into a directory whose path has spaces and non-ASCII
     characters, the FMU runs in fmpy (resource URI percent-encoded by fmpy) with the same
     results."""
     d = tmp_path / "dir with spaces ÄÖü €"
-    fmpy.extract(str(plant_session.path), unzipdir=str(d))
+    fmpy.extract(str(dut_session.path), unzipdir=str(d))
     r1 = fmpy.simulate_fmu(str(d), stop_time=0.05, output_interval=0.001, timeout=120)
-    r2 = fmpy.simulate_fmu(str(plant_session.path), stop_time=0.05, output_interval=0.001,
+    r2 = fmpy.simulate_fmu(str(dut_session.path), stop_time=0.05, output_interval=0.001,
                            timeout=120)
     assert r1.tobytes() == r2.tobytes()
 
 
-def test_fmpy_wrong_guid(plant_session):
+def test_fmpy_wrong_guid(dut_session):
     """INST-03 through fmpy: FMU2Slave with a wrong GUID fails to instantiate and our message
     (expected and received GUID) reaches fmpy's logger."""
     from fmpy.fmi2 import FMU2Slave, fmi2CallbackFunctions, fmi2CallbackLoggerTYPE
@@ -155,21 +155,21 @@ def test_fmpy_wrong_guid(plant_session):
     cb = fmi2CallbackFunctions()
     cb.logger = fmi2CallbackLoggerTYPE(lambda env, n, s, c, m: got.append((s, m.decode())))
     wrong = "{00000000-1111-2222-3333-444444444444}"
-    fmu = FMU2Slave(guid=wrong, unzipDirectory=str(plant_session.dir),
-                    modelIdentifier=plant_session.md.model_identifier, instanceName="g")
+    fmu = FMU2Slave(guid=wrong, unzipDirectory=str(dut_session.dir),
+                    modelIdentifier=dut_session.md.model_identifier, instanceName="g")
     with pytest.raises(Exception, match="Failed to instantiate model"):
         fmu.instantiate(callbacks=cb)
-    assert any(s == 3 and wrong in m and plant_session.guid in m for s, m in got), got
+    assert any(s == 3 and wrong in m and dut_session.guid in m for s, m in got), got
     fmu.freeLibrary()
 
 
-def test_fmpy_status_inquiry(plant_session):
+def test_fmpy_status_inquiry(dut_session):
     """STAT-01/02 through fmpy: getStatus(DoStepStatus) raises FMICallException status 2;
     getRealStatus(LastSuccessfulTime) returns the time."""
     from fmpy.fmi1 import FMICallException
     from fmpy.fmi2 import FMU2Slave
-    fmu = FMU2Slave(guid=plant_session.guid, unzipDirectory=str(plant_session.dir),
-                    modelIdentifier=plant_session.md.model_identifier, instanceName="s")
+    fmu = FMU2Slave(guid=dut_session.guid, unzipDirectory=str(dut_session.dir),
+                    modelIdentifier=dut_session.md.model_identifier, instanceName="s")
     fmu.instantiate()
     try:
         fmu.setupExperiment(startTime=0.0)
@@ -186,13 +186,13 @@ def test_fmpy_status_inquiry(plant_session):
         fmu.freeInstance()
 
 
-def test_fmpy_two_slaves_side_by_side(plant_session, tmp_path):
+def test_fmpy_two_slaves_side_by_side(dut_session, tmp_path):
     """MI-02 (fmpy part): two FMU2Slave objects of the FMU(s) in one process, both run."""
     import glob
     from fmpy.fmi2 import FMU2Slave
     slaves = []
-    for i, path in enumerate(sorted(glob.glob(str(plant_session.path.parent / "*.fmu")))
-                             + [str(plant_session.path)]):
+    for i, path in enumerate(sorted(glob.glob(str(dut_session.path.parent / "*.fmu")))
+                             + [str(dut_session.path)]):
         md = fmpy.read_model_description(path)
         d = fmpy.extract(path, unzipdir=str(tmp_path / f"u{i}"))
         s = FMU2Slave(guid=md.guid, unzipDirectory=d,
@@ -222,7 +222,7 @@ np.save(out, run_ctypes(fmu_dir, scenario(md), stop=STOP, step=STEP), allow_pick
 """
 
 
-def test_independent_of_cwd_and_environment(plant_session, runs, tmp_path):
+def test_independent_of_cwd_and_environment(dut_session, runs, tmp_path):
     """RES-03: the FMU depends neither on the working directory nor on environment variables:
     a run from cwd=/ with an almost empty environment equals the normal one bit for bit."""
     import subprocess
@@ -230,7 +230,7 @@ def test_independent_of_cwd_and_environment(plant_session, runs, tmp_path):
     from support import TESTS
     env = {"PATH": "/usr/bin:/bin", "PYTHONPATH": str(TESTS), "LANG": "C", "LC_ALL": "C"}
     out = tmp_path / "cwd.npy"
-    p = subprocess.run([sys.executable, "-c", _CWD_RUN, str(plant_session.dir), str(out)],
+    p = subprocess.run([sys.executable, "-c", _CWD_RUN, str(dut_session.dir), str(out)],
                        cwd="/", env=env, capture_output=True, text=True, timeout=300)
     assert p.returncode == 0, p.stdout + p.stderr
     assert_bit_identical(runs[2], np.load(out), "run from / with a stripped environment")

@@ -41,13 +41,13 @@ def _exercise(inst, md):
 
 @forked()
 @pytest.mark.parametrize("logging_on", [True, False])
-def test_message_form_and_categories(plant, logging_on):
+def test_message_form_and_categories(dut, logging_on):
     """LOG-01: category never NULL, always a declared one; LOG-06: valid UTF-8, no trailing
     newline, <= 1000 bytes; LOG-07: instanceName and componentEnvironment are the instance's
     own; LOG-08: on the calling thread."""
-    md = plant.md
+    md = dut.md
     cb = Callbacks(env=0x1234)
-    inst = plant.new("form-check", callbacks=cb, logging_on=logging_on)
+    inst = dut.new("form-check", callbacks=cb, logging_on=logging_on)
     _exercise(inst, md)
     assert cb.log, "no messages at all"
     declared = set(md.log_categories)
@@ -64,27 +64,27 @@ def test_message_form_and_categories(plant, logging_on):
 
 
 @forked()
-def test_default_enablement(plant):
+def test_default_enablement(dut):
     """LOG-02: with loggingOn=False, warnings and errors are still logged, but no logEvents,
     logStatusDiscard or logFmiCalls lines appear; with loggingOn=True they do (calls)."""
-    md = plant.md
-    quiet = plant.new("quiet", logging_on=False)
+    md = dut.md
+    quiet = dut.new("quiet", logging_on=False)
     _exercise(quiet, md)
     cats = {r.category for r in quiet.log}
     assert cats <= {"logStatusWarning", "logStatusError"}, cats
     assert "logStatusWarning" in cats and "logStatusError" in cats
-    loud = plant.new("loud", logging_on=True)
+    loud = dut.new("loud", logging_on=True)
     _exercise(loud, md)
     cats = {r.category for r in loud.log}
     assert {"logFmiCalls", "logStatusWarning", "logStatusError", "logStatusDiscard"} <= cats, cats
 
 
 @forked()
-def test_fmi_calls_one_line_per_call(plant):
+def test_fmi_calls_one_line_per_call(dut):
     """LOG-09 / MD-07: with logFmiCalls on, every API call gives exactly one logFmiCalls line
     that names the function."""
-    md = plant.md
-    inst = plant.new("calls", logging_on=True)
+    md = dut.md
+    inst = dut.new("calls", logging_on=True)
     real_in = [v for v in md.inputs if v.type == "Real"][0]
     calls = [
         ("fmi2SetupExperiment", lambda: inst.setup(0.0)),
@@ -106,11 +106,11 @@ def test_fmi_calls_one_line_per_call(plant):
 
 
 @forked()
-def test_non_ok_returns_come_with_one_line(plant):
+def test_non_ok_returns_come_with_one_line(dut):
     """LOG-04: warning -> one logStatusWarning line with status 1; error -> one logStatusError
     line with status 3; OK -> none (loggingOn=False)."""
-    md = plant.md
-    inst = build(plant, SC)
+    md = dut.md
+    inst = build(dut, SC)
     ranged = [v for v in md.inputs if v.type == "Real" and v.max is not None][0]
     assert inst.set(ranged, ranged.max + 1.0) == WARNING
     check_one_status_line(inst.log, WARNING)
@@ -121,54 +121,54 @@ def test_non_ok_returns_come_with_one_line(plant):
 
 
 @forked(timeout=120)
-def test_logger_may_call_back_into_the_fmu(plant):
+def test_logger_may_call_back_into_the_fmu(dut):
     """LOG-08: no internal lock is held while the logger runs: a logger that calls another
     instance of the same FMU (registry lookups) does not deadlock."""
-    other = build(plant, SC, name="other")
+    other = build(dut, SC, name="other")
     seen = []
 
     def reentrant(env, name, status, category, message):
         s, v = other.get_real([0])
-        seen.append((s, plant.lib.fmi2GetVersion()))
+        seen.append((s, dut.lib.fmi2GetVersion()))
 
     cb = Callbacks(logger=False)
     cb._reentrant = fmi2CallbackLogger(reentrant)   # kept alive by cb
     cb.struct.logger = cb._reentrant
-    inst = plant.new("reentrant", callbacks=cb)
+    inst = dut.new("reentrant", callbacks=cb)
     inst.init()
     assert inst.do_step(inst.time + 1.0, H) == ERROR    # logs -> logger calls `other`
     assert seen and all(s == OK for s, _ in seen), seen
 
 
 @forked()
-def test_no_logging_after_free(plant):
+def test_no_logging_after_free(dut):
     """LOG-08: nothing calls the logger after FreeInstance (no background activity)."""
     cb = Callbacks()
-    inst = plant.new("free", callbacks=cb, logging_on=True)
+    inst = dut.new("free", callbacks=cb, logging_on=True)
     inst.init()
-    drive(inst, plant.md, 5)
+    drive(inst, dut.md, 5)
     inst.free()
     n = len(cb.log)
     time.sleep(0.3)
     assert len(cb.log) == n
 
 
-def test_fmpy_logger_capture(plant_session):
+def test_fmpy_logger_capture(dut_session):
     """LOG-01/02 through fmpy: simulate_fmu(debug_logging=True, logger=capture) sees only
     declared categories and our instance name; with debug_logging=False a clean run logs
     nothing at all."""
-    md = plant_session.md
+    md = dut_session.md
     got = []
 
     def capture(env, name, status, category, message):
         got.append((name.decode(), status, category.decode(), message.decode()))
 
-    fmpy.simulate_fmu(str(plant_session.dir), stop_time=0.01, output_interval=1e-3,
+    fmpy.simulate_fmu(str(dut_session.dir), stop_time=0.01, output_interval=1e-3,
                       debug_logging=True, logger=capture, timeout=120)
     assert got, "debug logging produced no messages"
     assert {c for _, _, c, _ in got} <= set(md.log_categories)
     assert {n for n, _, _, _ in got} == {md.model_identifier}
     got.clear()
-    fmpy.simulate_fmu(str(plant_session.dir), stop_time=0.01, output_interval=1e-3,
+    fmpy.simulate_fmu(str(dut_session.dir), stop_time=0.01, output_interval=1e-3,
                       debug_logging=False, logger=capture, timeout=120)
     assert got == [], got

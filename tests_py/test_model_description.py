@@ -2,7 +2,7 @@
 
 Conformance items: MD-01..MD-14 (MD-15, the FMIL log check, is in test_importers.py), CPL-02
 (dependencies="" design target), CPL-04 (distinct GUIDs / identifiers).
-Tests taking `fmu_path` run for every FMU in dist/; the rest are about the plant.
+Tests taking `fmu_path` run for every FMU in dist/; the rest are about the dut.
 """
 
 from __future__ import annotations
@@ -168,10 +168,10 @@ def _display(md, unit, disp):
     raise AssertionError(f"unit {unit} has no DisplayUnit {disp}")
 
 
-def test_display_unit_conversions(plant_md):
+def test_display_unit_conversions(dut_md):
     """MD-05: rpm, bar, degC, km/h, deg display units with the exact factors/offsets, checked
     by converting known values (value_display = factor * value + offset)."""
-    md = plant_md
+    md = dut_md
     f, o = _display(md, "rad/s", "rpm")
     assert f == 9.549296585513721 and o == 0.0
     assert math.isclose(f * (2 * math.pi * 3000 / 60) + o, 3000.0, rel_tol=1e-15)
@@ -189,11 +189,11 @@ def test_display_unit_conversions(plant_md):
     assert base is not None and (base.get("kg"), base.get("m"), base.get("s")) == ("1", "2", "-2")
 
 
-def test_spark_advance_in_degrees(plant_md):
+def test_spark_advance_in_degrees(dut_md):
     """MD-05 / CPL-03: eng_spark_adv has unit deg = rad with factor pi/180."""
-    v = plant_md.by_name["eng_spark_adv"]
+    v = dut_md.by_name["eng_spark_adv"]
     assert v.unit == "deg"
-    bu = plant_md.units["deg"].find("BaseUnit")
+    bu = dut_md.units["deg"].find("BaseUnit")
     assert bu.get("rad") == "1"
     assert float(bu.get("factor")) == 0.017453292519943295
     assert float(bu.get("offset", "0")) == 0.0
@@ -361,11 +361,11 @@ def test_initial_unknowns_structure(md):
 
 
 # ---- MD-14: XML and binary agree ------------------------------------------------------------
-def test_exact_start_values_read_back(plant):
+def test_exact_start_values_read_back(dut):
     """MD-14: after EnterInitializationMode with no sets, every initial-exact variable reads
     back its XML start value (bit-exact for Reals)."""
-    md = plant.md
-    inst = plant.new()
+    md = dut.md
+    inst = dut.new()
     assert inst.setup(0.0) == OK and inst.enter_init() == OK
     bad = []
     for v in md.variables:
@@ -379,21 +379,21 @@ def test_exact_start_values_read_back(plant):
     assert not bad, "\n".join(bad)
 
 
-def test_inputs_start_values_read_back(plant):
+def test_inputs_start_values_read_back(dut):
     """MD-14: inputs read back their XML start too (they are settable before init)."""
-    inst = plant.new()
+    inst = dut.new()
     inst.setup(0.0)
     inst.enter_init()
-    for v in plant.md.inputs:
+    for v in dut.md.inputs:
         s, x = inst.get(v)
         assert s == OK and x == (int(v.start) if v.type == "Boolean" else v.start), (v.name, x)
 
 
-def test_every_variable_gettable_with_its_type(plant):
+def test_every_variable_gettable_with_its_type(dut):
     """MD-14: every XML variable is gettable with its declared type; other value references
     (0 .. max+100, and the debug trigger 99999) are unknown to the binary with every type."""
-    md = plant.md
-    inst = build(plant, SC)
+    md = dut.md
+    inst = build(dut, SC)
     getters = {"Real": inst.get_real, "Integer": inst.get_integer, "Boolean": inst.get_boolean}
     for v in md.variables:
         s, _ = getters[v.type]([v.vr])
@@ -410,14 +410,14 @@ def test_every_variable_gettable_with_its_type(plant):
     assert not wrong, "binary variable table differs from the XML:\n" + "\n".join(wrong[:40])
 
 
-def test_guid_in_binary_equals_xml(plant):
+def test_guid_in_binary_equals_xml(dut):
     """MD-14 / INST-03: the XML guid is the one the binary accepts; a one-character change is
     refused."""
-    good = plant.new("good")
+    good = dut.new("good")
     assert good.c
-    g = plant.guid
+    g = dut.guid
     i = 1
     flipped = g[:i] + ("0" if g[i] != "0" else "1") + g[i + 1:]
-    bad = Instance(plant.lib, flipped, resource_uri=plant.resource_uri)
+    bad = Instance(dut.lib, flipped, resource_uri=dut.resource_uri)
     assert not bad.c
     assert len(status_lines(bad.log)) == 1

@@ -6,7 +6,7 @@ library loaded with RTLD_GLOBAL, plus the controller when it is packed), MI-03 (
 load/unload cycles with flat RSS), INST-08 (1000 instantiate/free cycles with flat RSS).
 
 All comparisons use every variable of the model, so they stay meaningful as the physics grows
-(with the placeholder model outputs are constant; once the plant integrates, different
+(with the placeholder model outputs are constant; once the dut integrates, different
 parameters give different trajectories and the tests check each instance keeps its own).
 """
 
@@ -52,12 +52,12 @@ def _run(fmu, name="r", param_value=None, n=N_STEPS, inst=None):
 
 
 # ---- RST ------------------------------------------------------------------------------------
-def test_reset_run_equals_fresh_run_fmpy(plant_session):
+def test_reset_run_equals_fresh_run_fmpy(dut_session):
     """RST-02 (fmpy): simulate via fmu_instance (terminate=False), reset, simulate again:
     bit-identical to a fresh instance; a run with changed parameters before the reset leaves
     no trace (start values restored, RST-01)."""
     from fmpy.fmi2 import FMU2Slave
-    f = plant_session
+    f = dut_session
     md = f.md
     p = _param(md)
     kw = dict(stop_time=0.2, output_interval=1e-3, timeout=600)
@@ -80,18 +80,18 @@ def test_reset_run_equals_fresh_run_fmpy(plant_session):
 
 
 @forked(timeout=900)
-def test_reset_loop_identical_and_flat_memory(plant):
+def test_reset_loop_identical_and_flat_memory(dut):
     """RST-02: 100 reset + run cycles on one instance, each bit-identical to a fresh run;
     RSS flat (< 2 MB growth after warm-up)."""
-    md = plant.md
-    ref = _run(plant, "fresh", n=60)
-    inst = plant.new("loop")
-    first = _run(plant, inst=inst, n=60)
+    md = dut.md
+    ref = _run(dut, "fresh", n=60)
+    inst = dut.new("loop")
+    first = _run(dut, inst=inst, n=60)
     assert_bit_identical(ref, first, "first run")
     rss0 = None
     for k in range(100):
         assert inst.reset() == OK
-        got = _run(plant, inst=inst, n=60)
+        got = _run(dut, inst=inst, n=60)
         assert_bit_identical(ref, got, f"run after reset no. {k + 1}")
         if k == 9:
             rss0 = rss_bytes()
@@ -100,11 +100,11 @@ def test_reset_loop_identical_and_flat_memory(plant):
 
 
 @forked()
-def test_reset_restores_start_values_keeps_states(plant):
+def test_reset_restores_start_values_keeps_states(dut):
     """RST-01: after Reset every exact variable is back at its start, setup is needed again
     (DoStep is illegal), and FMU states taken before the reset stay valid."""
-    md = plant.md
-    inst = build(plant, SC)
+    md = dut.md
+    inst = build(dut, SC)
     p = _param(md)
     assert inst.set(p, in_range_value(p)) == OK
     for v in md.inputs:
@@ -128,22 +128,22 @@ def test_reset_restores_start_values_keeps_states(plant):
 
 # ---- THR --------------------------------------------------------------------------------------
 @forked(timeout=900)
-def test_two_instances_in_two_threads(plant):
+def test_two_instances_in_two_threads(dut):
     """THR-01: two instances driven concurrently from two threads (ctypes releases the GIL
     during FMU calls) give the same results as sequential runs."""
-    md = plant.md
+    md = dut.md
     p = _param(md)
     vals = [p.start, in_range_value(p)]
-    seq = [_run(plant, f"seq{i}", vals[i]) for i in range(2)]
+    seq = [_run(dut, f"seq{i}", vals[i]) for i in range(2)]
     results = [None, None]
     barrier = threading.Barrier(2)
     errors = []
 
     def worker(i):
         try:
-            inst = plant.new(f"thr{i}")
+            inst = dut.new(f"thr{i}")
             barrier.wait()
-            results[i] = _run(plant, inst=inst, param_value=vals[i])
+            results[i] = _run(dut, inst=inst, param_value=vals[i])
         except BaseException as e:  # noqa: BLE001
             errors.append(e)
 
@@ -158,12 +158,12 @@ def test_two_instances_in_two_threads(plant):
 
 
 @forked()
-def test_one_instance_from_changing_threads(plant):
+def test_one_instance_from_changing_threads(dut):
     """THR-02: one instance called from a different thread for every step equals the
     single-thread run (no thread-local state bound to an instance)."""
-    md = plant.md
-    ref = _run(plant, "ref", n=100)
-    inst = plant.new("hop")
+    md = dut.md
+    ref = _run(dut, "ref", n=100)
+    inst = dut.new("hop")
     inst.setup(0.0)
     inst.enter_init()
     inst.exit_init()
@@ -182,12 +182,12 @@ def test_one_instance_from_changing_threads(plant):
 
 
 @forked()
-def test_concurrent_calls_do_not_corrupt_other_instances(plant):
+def test_concurrent_calls_do_not_corrupt_other_instances(dut):
     """THR-03: while one instance is hammered with calls from two threads, another instance
     stepped in a third thread is unaffected."""
-    md = plant.md
-    ref = _run(plant, "ref")
-    victim = build(plant, SC, name="hammered")
+    md = dut.md
+    ref = _run(dut, "ref")
+    victim = build(dut, SC, name="hammered")
     stop = threading.Event()
 
     def hammer():
@@ -200,7 +200,7 @@ def test_concurrent_calls_do_not_corrupt_other_instances(plant):
     for t in hs:
         t.start()
     out = []
-    t = threading.Thread(target=lambda: out.append(_run(plant, "other")))
+    t = threading.Thread(target=lambda: out.append(_run(dut, "other")))
     t.start()
     t.join()
     stop.set()
@@ -210,13 +210,13 @@ def test_concurrent_calls_do_not_corrupt_other_instances(plant):
 
 
 @forked()
-def test_fmu_starts_no_threads(plant):
+def test_fmu_starts_no_threads(dut):
     """THR-04: instantiate, simulate, state round trip, free: the process thread count never
     changes (nothing runs after FreeInstance)."""
     proc = psutil.Process()
     n0 = proc.num_threads()
-    inst = build(plant, SC)
-    drive(inst, plant.md, 20)
+    inst = build(dut, SC)
+    drive(inst, dut.md, 20)
     assert proc.num_threads() == n0
     s, st = inst.get_state()
     inst.serialize(st)
@@ -226,15 +226,15 @@ def test_fmu_starts_no_threads(plant):
 
 # ---- MI ---------------------------------------------------------------------------------------
 @forked(timeout=900)
-def test_eight_live_instances_with_different_parameters(plant):
+def test_eight_live_instances_with_different_parameters(dut):
     """MI-01: 8 live instances with different values of a tunable parameter, stepped
     interleaved, each equal to a separate single-instance run."""
-    md = plant.md
+    md = dut.md
     p = _param(md)
     lo, hi = p.min, p.max
     values = [lo + (hi - lo) * k / 7.0 for k in range(8)]
-    single = [_run(plant, f"single{k}", values[k], n=150) for k in range(8)]
-    insts = [plant.new(f"multi{k}") for k in range(8)]
+    single = [_run(dut, f"single{k}", values[k], n=150) for k in range(8)]
+    insts = [dut.new(f"multi{k}") for k in range(8)]
     for inst, val in zip(insts, values):
         assert inst.setup(0.0) == OK
         assert inst.set(p, val) == OK, inst.log
@@ -255,23 +255,23 @@ def test_eight_live_instances_with_different_parameters(plant):
 
 
 @forked(timeout=900)
-def test_library_loaded_twice_with_rtld_global(plant, tmp_path, all_fmus):
-    """MI-02: two copies of the plant library (and the controller, when packed) loaded with
+def test_library_loaded_twice_with_rtld_global(dut, tmp_path, all_fmus):
+    """MI-02: two copies of the dut library (and the controller, when packed) loaded with
     RTLD_GLOBAL in one process: no symbol interference, each copy gives the normal results;
     a component of one copy is unknown to the other (ABI-07)."""
-    md = plant.md
-    ref = _run(plant, "ref", n=100)
+    md = dut.md
+    ref = _run(dut, "ref", n=100)
     libs = []
     for k in range(2):
         d = tmp_path / f"copy{k}"
-        shutil.copytree(plant.dir, d)
+        shutil.copytree(dut.dir, d)
         so = d / "binaries" / "linux64" / f"{md.model_identifier}.so"
         libs.append(Fmi2Library(so, mode=os.RTLD_GLOBAL))
     others = []
     for fmu in all_fmus:
         if fmu.stem != md.model_identifier:
             others.append(load_fmu(fmu, tmp_path / f"other-{fmu.stem}", mode=os.RTLD_GLOBAL))
-    insts = [Instance(lib, md.guid, name=f"g{k}", resource_uri=plant.resource_uri)
+    insts = [Instance(lib, md.guid, name=f"g{k}", resource_uri=dut.resource_uri)
              for k, lib in enumerate(libs)]
     for inst in insts:
         assert inst.c, inst.log
@@ -280,11 +280,11 @@ def test_library_loaded_twice_with_rtld_global(plant, tmp_path, all_fmus):
         assert oi.c, oi.log
         oi.init()
         assert oi.step(H) == OK
-        # the plant GUID is refused by the other model's library (no cross-talk)
+        # the dut GUID is refused by the other model's library (no cross-talk)
         assert not Instance(o.lib, md.guid, resource_uri=o.resource_uri).c
         oi.free()
     for inst in insts:
-        got = _run(plant, inst=inst, n=100)
+        got = _run(dut, inst=inst, n=100)
         assert_bit_identical(ref, got, f"copy loaded with RTLD_GLOBAL ({inst.name})")
     assert libs[1].fmi2DoStep(insts[0].c, insts[0].time, H, 1) == ERROR, \
         "copy 2 accepted a component of copy 1"
@@ -294,10 +294,10 @@ def test_library_loaded_twice_with_rtld_global(plant, tmp_path, all_fmus):
 
 @pytest.mark.slow
 @forked(timeout=900)
-def test_instantiate_free_cycles_flat_memory(plant):
+def test_instantiate_free_cycles_flat_memory(dut):
     """INST-08 / SM-03: 1000 instantiate/init/step/free cycles without RSS growth."""
     def cycle():
-        inst = Instance(plant.lib, plant.guid, name="cyc", resource_uri=plant.resource_uri)
+        inst = Instance(dut.lib, dut.guid, name="cyc", resource_uri=dut.resource_uri)
         assert inst.c
         inst.init()
         assert inst.step(H) == OK
@@ -315,16 +315,16 @@ def test_instantiate_free_cycles_flat_memory(plant):
 
 @pytest.mark.slow
 @forked(timeout=1200)
-def test_fmpy_load_unload_cycles_flat_memory(plant):
+def test_fmpy_load_unload_cycles_flat_memory(dut):
     """MI-03: 100 x (dlopen -> instantiate -> simulate -> free -> dlclose) through
     fmpy.simulate_fmu with flat RSS."""
     kw = dict(stop_time=0.01, output_interval=1e-3, timeout=120)
-    first = fmpy.simulate_fmu(str(plant.dir), **kw)
+    first = fmpy.simulate_fmu(str(dut.dir), **kw)
     for _ in range(10):
-        fmpy.simulate_fmu(str(plant.dir), **kw)
+        fmpy.simulate_fmu(str(dut.dir), **kw)
     rss0 = rss_bytes()
     for k in range(100):
-        r = fmpy.simulate_fmu(str(plant.dir), **kw)
+        r = fmpy.simulate_fmu(str(dut.dir), **kw)
         assert r.tobytes() == first.tobytes(), f"cycle {k} differs"
     grown = rss_bytes() - rss0
     assert grown < 4 * 2**20, f"RSS grew by {grown / 2**20:.2f} MB over 100 load/unload cycles"

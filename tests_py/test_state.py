@@ -62,12 +62,12 @@ def _input_schedule(md, at=5, back_to_start=False):
 
 # ---- STATE-01 / 03 / 05 ---------------------------------------------------------------------
 @forked()
-def test_restore_is_exact(plant):
+def test_restore_is_exact(dut):
     """STATE-05 / STATE-01: run to t1, get state, continue to t2 (with an input change after
     t1) recording every variable; set the state, repeat -> bit-identical. Inputs changed after
     t1 are restored too (the replay reads them before re-setting them)."""
-    md = plant.md
-    inst = build(plant, SC)
+    md = dut.md
+    inst = build(dut, SC)
     drive(inst, md, 20, _input_schedule(md, at=3))
     t1 = inst.time
     s, st = inst.get_state()
@@ -86,22 +86,22 @@ def test_restore_is_exact(plant):
 
 
 @forked()
-def test_state_is_an_independent_copy_and_portable_between_instances(plant):
+def test_state_is_an_independent_copy_and_portable_between_instances(dut):
     """STATE-03: later changes of the instance do not affect the state; the state can be set
     into another live instance (STATE-04: even a freshly instantiated one) and continues it
     exactly."""
-    md = plant.md
-    a = build(plant, SC, name="a")
+    md = dut.md
+    a = build(dut, SC, name="a")
     drive(a, md, 10)
     s, st = a.get_state()
     t1 = a.time
     ref = drive(a, md, 25, _input_schedule(md, at=2))
-    b = plant.new("b")                     # Instantiated, never initialised
+    b = dut.new("b")                     # Instantiated, never initialised
     assert b.set_state(st) == OK, b.log
     b.time = t1
     got = drive(b, md, 25, _input_schedule(md, at=2))
     assert_bit_identical(ref, got, "state set into a fresh instance")
-    c = build(plant, SC, name="c")
+    c = build(dut, SC, name="c")
     drive(c, md, 3)
     assert c.set_state(st) == OK
     c.time = t1
@@ -110,16 +110,16 @@ def test_state_is_an_independent_copy_and_portable_between_instances(plant):
 
 @forked()
 @pytest.mark.parametrize("mode", [I, IM, SC, T])
-def test_state_restores_mode_and_time(plant, mode):
+def test_state_restores_mode_and_time(dut, mode):
     """STATE-04: SetFMUstate restores the mode stored in the state (into an instance in any
     other mode), and the time."""
-    md = plant.md
-    src = build(plant, mode, name="src")
+    md = dut.md
+    src = build(dut, mode, name="src")
     if mode == SC:
         drive(src, md, 7)
     s, st = src.get_state()
     assert s == OK
-    dst = build(plant, T if mode != T else SC, name="dst")
+    dst = build(dut, T if mode != T else SC, name="dst")
     assert dst.set_state(st) == OK, dst.log
     if mode == I:
         assert dst.setup(0.0) == OK and dst.enter_init() == OK, dst.log
@@ -130,15 +130,15 @@ def test_state_restores_mode_and_time(plant, mode):
         assert dst.do_step(src.time, H) == OK, dst.log
     else:
         assert dst.do_step(dst.time, H) == ERROR   # Terminated: DoStep illegal
-        dst2 = build(plant, SC, name="dst2")
+        dst2 = build(dut, SC, name="dst2")
         assert dst2.set_state(st) == OK and dst2.terminate() == ERROR   # still Terminated
 
 
 @forked()
-def test_get_state_into_existing_state_overwrites_in_place(plant):
+def test_get_state_into_existing_state_overwrites_in_place(dut):
     """STATE-02: GetFMUstate with a live *s overwrites it and returns the same pointer."""
-    md = plant.md
-    inst = build(plant, SC)
+    md = dut.md
+    inst = build(dut, SC)
     s, st = inst.get_state()
     addr = st.value
     drive(inst, md, 5)
@@ -153,11 +153,11 @@ def test_get_state_into_existing_state_overwrites_in_place(plant):
 
 
 @forked()
-def test_free_state_semantics(plant):
+def test_free_state_semantics(dut):
     """STATE-06: FreeFMUstate(NULL) and (*s == NULL) are OK no-ops; a live state is freed and
     *s set to NULL; freeing it again is an illegal call."""
-    inst = build(plant, SC)
-    assert plant.lib.fmi2FreeFMUstate(inst.c, None) == OK
+    inst = build(dut, SC)
+    assert dut.lib.fmi2FreeFMUstate(inst.c, None) == OK
     null = c_void_p()
     assert inst.free_state(null) == OK and null.value is None
     s, st = inst.get_state()
@@ -172,36 +172,36 @@ def test_free_state_semantics(plant):
 
 # ---- STATE-07 / 08 ----------------------------------------------------------------------------
 @forked()
-def test_serialized_size_and_buffer_rules(plant):
+def test_serialized_size_and_buffer_rules(dut):
     """STATE-07: size is exact; serializing into size >= n writes exactly n bytes; size < n
     or a NULL buffer is an illegal call that writes nothing."""
-    inst = build(plant, SC)
+    inst = build(dut, SC)
     s, st = inst.get_state()
     n = c_size_t()
-    assert plant.lib.fmi2SerializedFMUstateSize(inst.c, st, byref(n)) == OK
+    assert dut.lib.fmi2SerializedFMUstateSize(inst.c, st, byref(n)) == OK
     n = n.value
     assert n > 0
     big = (fmi2Byte * (n + 64))(*([b"\xaa"] * (n + 64)))
-    assert plant.lib.fmi2SerializeFMUstate(inst.c, st, big, n + 64) == OK
+    assert dut.lib.fmi2SerializeFMUstate(inst.c, st, big, n + 64) == OK
     raw = bytes(big)
     assert raw[n:] == b"\xaa" * 64, "wrote beyond the serialized size"
     s, exact = inst.serialize(st)
     assert s == OK and exact == raw[:n]
     small = (fmi2Byte * n)(*([b"\xaa"] * n))
     inst.clear_log()
-    assert plant.lib.fmi2SerializeFMUstate(inst.c, st, small, n - 1) == ERROR
+    assert dut.lib.fmi2SerializeFMUstate(inst.c, st, small, n - 1) == ERROR
     check_one_status_line(inst.log, ERROR, must_contain=["fmi2SerializeFMUstate"])
     assert bytes(small) == b"\xaa" * n, "an illegal serialize call wrote into the buffer"
 
 
 @forked()
-def test_serialized_format_is_self_describing(plant):
+def test_serialized_format_is_self_describing(dut):
     """STATE-08: the buffer carries the GUID, ends with a little-endian CRC-32 of everything
     before it, contains no pointers (identical bytes for identical states of different
     instances, serialize twice -> same bytes)."""
-    md = plant.md
-    a = build(plant, SC, name="a")
-    b = build(plant, SC, name="b")
+    md = dut.md
+    a = build(dut, SC, name="a")
+    b = build(dut, SC, name="b")
     drive(a, md, 4)
     drive(b, md, 4)
     sa, sta = a.get_state()
@@ -211,23 +211,23 @@ def test_serialized_format_is_self_describing(plant):
     _, db = b.serialize(stb)
     assert da == da2
     assert da == db, "serialized states of equal instances differ (pointers or garbage inside?)"
-    assert plant.guid.encode() in da, "the serialized state must carry the FMU GUID"
+    assert dut.guid.encode() in da, "the serialized state must carry the FMU GUID"
     crc = struct.unpack("<I", da[-4:])[0]
     assert crc == zlib.crc32(da[:-4]), "last 4 bytes are not the CRC-32 of the rest"
 
 
 @forked()
-def test_deserialize_into_fresh_instance_continues_exactly(plant):
+def test_deserialize_into_fresh_instance_continues_exactly(dut):
     """STATE-04 / STATE-09: deserialize into a fresh instance (allocating, *s == NULL), set it,
     continue bit-identically; deserializing into a live *s reuses it."""
-    md = plant.md
-    a = build(plant, SC, name="a")
+    md = dut.md
+    a = build(dut, SC, name="a")
     drive(a, md, 12, _input_schedule(md, at=4))
     s, st = a.get_state()
     _, data = a.serialize(st)
     t1 = a.time
     ref = drive(a, md, 20)
-    b = plant.new("b")
+    b = dut.new("b")
     s, stb = b.deserialize(data)
     assert s == OK and stb.value
     assert b.set_state(stb) == OK
@@ -240,13 +240,13 @@ def test_deserialize_into_fresh_instance_continues_exactly(plant):
 
 
 @forked()
-def test_deserialize_rejects_foreign_guid(plant):
+def test_deserialize_rejects_foreign_guid(dut):
     """STATE-09: a buffer with another GUID (checksum made consistent) is refused with a
     precise line; *s unchanged."""
-    inst = build(plant, SC)
+    inst = build(dut, SC)
     s, st = inst.get_state()
     _, data = inst.serialize(st)
-    g = plant.guid.encode()
+    g = dut.guid.encode()
     other = (g[:1] + (b"0" if g[1:2] != b"0" else b"1") + g[2:])
     forged = data[:-4].replace(g, other)
     assert forged != data[:-4]
@@ -261,15 +261,15 @@ def test_deserialize_rejects_foreign_guid(plant):
 
 
 @forked()
-def test_header_fields_checked_beyond_the_checksum(plant):
+def test_header_fields_checked_beyond_the_checksum(dut):
     """STATE-08 / STATE-09: magic, format version, GUID and payload length are validated in
     their own right: any change to a header byte (STATE-08 order: magic, version, GUID,
     payload length; here every byte up to 8 bytes past the GUID) with the CRC-32 recomputed
     is still refused."""
-    inst = build(plant, SC)
+    inst = build(dut, SC)
     s, st = inst.get_state()
     _, data = inst.serialize(st)
-    g = plant.guid.encode()
+    g = dut.guid.encode()
     g0 = data.find(g)
     assert g0 > 0, "GUID not found in the serialized state"
     accepted = []
@@ -317,12 +317,12 @@ def _variants(data: bytes, rng: random.Random):
 
 
 @forked(timeout=600)
-def test_hostile_buffers_refused_without_crash(plant):
+def test_hostile_buffers_refused_without_crash(dut):
     """STATE-10 / STATE-09: a few hundred truncated, bit-flipped, random and extreme buffers:
     each is refused with fmi2Error and exactly one line, *s stays unchanged, no crash, no
     hang, no unbounded allocation."""
     rng = random.Random(20241215)
-    inst = build(plant, SC)
+    inst = build(dut, SC)
     s, st = inst.get_state()
     _, data = inst.serialize(st)
     rss0 = rss_bytes()
@@ -350,11 +350,11 @@ def test_hostile_buffers_refused_without_crash(plant):
 
 @pytest.mark.slow
 @forked(timeout=900)
-def test_no_leak_over_state_cycles(plant):
+def test_no_leak_over_state_cycles(dut):
     """STATE-11: 10^4 get / serialize / deserialize / free cycles without RSS growth
     (< 2 MB after a warm-up of 1000 cycles)."""
-    inst = build(plant, SC)
-    drive(inst, plant.md, 3)
+    inst = build(dut, SC)
+    drive(inst, dut.md, 3)
 
     def cycle():
         s, st = inst.get_state()
@@ -384,13 +384,13 @@ np.save(out_file, res, allow_pickle=False)
 
 
 @pytest.mark.slow
-def test_resume_in_another_process(plant_session, tmp_path):
+def test_resume_in_another_process(dut_session, tmp_path):
     """STATE-08 / STATE-04 (fmpy's pause/resume path): process A runs to t_saved with fmpy,
     serializes the state to a file and continues to t_end; process B (a fresh interpreter)
     resumes from the file with simulate_fmu(fmu_state=bytes, start_time=t_saved) -> outputs
     bit-identical to A's continuation and to an uninterrupted run."""
     from fmpy.fmi2 import FMU2Slave
-    f = plant_session
+    f = dut_session
     md = f.md
     tv = md.pick("Real", "parameter", "tunable", prefer=("eng_T_acc", "veh_C_rr"))
     params = {tv.name: in_range_value(tv)}   # must travel inside the state
@@ -425,11 +425,11 @@ def test_resume_in_another_process(plant_session, tmp_path):
 
 
 @pytest.mark.slow
-def test_fmpy_pause_resume_same_instance(plant_session):
+def test_fmpy_pause_resume_same_instance(dut_session):
     """STATE-05, fmpy style: pause with getFMUState, continue, setFMUState, continue again via
     simulate_fmu(fmu_instance=..., initialize=False): both continuations bit-identical."""
     from fmpy.fmi2 import FMU2Slave
-    f = plant_session
+    f = dut_session
     md = f.md
     fmu = FMU2Slave(guid=md.guid, unzipDirectory=str(f.dir),
                     modelIdentifier=md.model_identifier, instanceName="P")

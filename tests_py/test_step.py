@@ -30,12 +30,12 @@ def delta(t):
 # ---- STEP-02 / STEP-05 ------------------------------------------------------------------------
 @forked()
 @pytest.mark.parametrize("t0", [0.0, 1000.0])
-def test_communication_point_tolerance(plant, t0):
+def test_communication_point_tolerance(dut, t0):
     """STEP-02: |tc - t| <= delta(t) is accepted, and the new time is tc + h from the master's
     arguments (STEP-05); beyond delta it is an illegal call whose line gives both times with
     17 significant digits."""
-    md = plant.md
-    inst = plant.new()
+    md = dut.md
+    inst = dut.new()
     inst.init(start=t0)
     tc = t0 + 0.9 * delta(t0)
     assert inst.do_step(tc, 1e-3) == OK, inst.log
@@ -55,19 +55,19 @@ def test_communication_point_tolerance(plant, t0):
 @forked()
 @pytest.mark.parametrize("h", [0.0, -1e-3, math.nan, math.inf, -math.inf, -0.0],
                          ids=["zero", "negative", "nan", "inf", "-inf", "-zero"])
-def test_bad_step_size(plant, h):
+def test_bad_step_size(dut, h):
     """STEP-03: communicationStepSize must be finite and > 0."""
-    inst = build(plant, SC)
+    inst = build(dut, SC)
     assert inst.do_step(inst.time, h) == ERROR
     check_one_status_line(inst.log, ERROR, must_contain=["fmi2DoStep"])
 
 
 @forked()
-def test_stop_time(plant):
+def test_stop_time(dut):
     """STEP-04: an accumulated-time master may land within delta of the stop time; a step
     ending beyond stopTime + delta(stopTime) is an illegal call."""
-    md = plant.md
-    inst = plant.new()
+    md = dut.md
+    inst = dut.new()
     inst.init(stop=0.1)
     t = 0.0
     for _ in range(10):
@@ -77,23 +77,23 @@ def test_stop_time(plant):
     inst.clear_log()
     assert inst.do_step(t, 0.01) == ERROR
     check_one_status_line(inst.log, ERROR, must_contain=["fmi2DoStep"])
-    ok = plant.new("edge")
+    ok = dut.new("edge")
     ok.init(stop=1.0)
     assert ok.do_step(0.0, 1.0 + 0.5e-9) == OK, ok.log
-    over = plant.new("over")
+    over = dut.new("over")
     over.init(stop=1.0)
     assert over.do_step(0.0, 1.0 + 3e-9) == ERROR
 
 
 @pytest.mark.slow
 @forked(timeout=1800)
-def test_accumulated_time_master(plant):
+def test_accumulated_time_master(dut):
     """STEP-05: a master that accumulates time (t += h) for 10^5 steps of 1 ms never trips
     STEP-02 and the FMU time is exactly the accumulated t."""
-    md = plant.md
-    inst = plant.new()
+    md = dut.md
+    inst = dut.new()
     inst.init()
-    step = plant.lib.fmi2DoStep
+    step = dut.lib.fmi2DoStep
     c = inst.c
     t = 0.0
     h = 1e-3
@@ -116,9 +116,9 @@ SPLITS = {"1x0.1": [0.1], "10x0.01": [0.01] * 10, "0.03+0.07": [0.03, 0.07],
 SPLIT_RTOL, SPLIT_ATOL = 1e-6, 1e-9
 
 
-def _split_run(plant, parts, t_warm=0.05):
-    md = plant.md
-    inst = build(plant, SC)
+def _split_run(dut, parts, t_warm=0.05):
+    md = dut.md
+    inst = build(dut, SC)
     drive(inst, md, int(round(t_warm / H)) - 1)
     for v in md.inputs:   # a change at the start of the compared interval, held (STEP-07)
         if v.type == "Real" and v.max is not None:
@@ -131,16 +131,16 @@ def _split_run(plant, parts, t_warm=0.05):
 
 
 @forked()
-def test_step_splitting_agrees(plant):
+def test_step_splitting_agrees(dut):
     """STEP-06 / STEP-07: one step of 0.1 s, 10 x 0.01 s, 0.03 + 0.07 s and 100 x 1 ms over the
     same interval with inputs held -> every variable within tolerance (sol_* counters and
     time excepted)."""
-    md = plant.md
+    md = dut.md
     names = [v.name for v in md.variables if v.type == "Real"] + \
             [v.name for v in md.variables if v.type == "Integer"] + \
             [v.name for v in md.variables if v.type == "Boolean"]
     skip = {i for i, n in enumerate(names) if n.startswith("sol_") or n == "time"}
-    res = {k: _split_run(plant, parts) for k, parts in SPLITS.items()}
+    res = {k: _split_run(dut, parts) for k, parts in SPLITS.items()}
     ref, t_ref = res["1x0.1"]
     bad = []
     for k, (x, t) in res.items():
@@ -154,12 +154,12 @@ def test_step_splitting_agrees(plant):
 
 
 @forked()
-def test_no_set_fmu_state_prior_flag_does_not_change_results(plant):
+def test_no_set_fmu_state_prior_flag_does_not_change_results(dut):
     """STEP-08: noSetFMUStatePriorToCurrentPoint true/false give bit-identical results."""
-    md = plant.md
+    md = dut.md
     rows = []
     for flag in (0, 1):
-        inst = build(plant, SC, name=f"f{flag}")
+        inst = build(dut, SC, name=f"f{flag}")
         r = []
         for k in range(100):
             assert inst.do_step(inst.time, H, flag) == OK
@@ -169,9 +169,9 @@ def test_no_set_fmu_state_prior_flag_does_not_change_results(plant):
 
 
 @forked()
-def test_step_never_pending_and_ok_status(plant):
+def test_step_never_pending_and_ok_status(dut):
     """STEP-09: DoStep returns OK during a normal run (never Pending, never Discard)."""
-    inst = build(plant, SC)
+    inst = build(dut, SC)
     for h in (1e-4, 1e-3, 1e-2, 0.1, 0.5):
         s = inst.step(h)
         assert s == OK and s != PENDING, (h, s, inst.log)
@@ -179,11 +179,11 @@ def test_step_never_pending_and_ok_status(plant):
 
 # ---- STEP-10 ------------------------------------------------------------------------------
 @forked()
-def test_step_finished_called_once_per_step(plant):
+def test_step_finished_called_once_per_step(dut):
     """STEP-10: stepFinished is called exactly once per successful DoStep, on the calling
     thread, with the stored componentEnvironment and the status returned."""
     cb = Callbacks(step_finished=True, env=0xABCD)
-    inst = plant.new(callbacks=cb)
+    inst = dut.new(callbacks=cb)
     inst.init()
     assert cb.steps == [], "stepFinished called outside DoStep"
     for _ in range(25):

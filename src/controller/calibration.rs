@@ -50,8 +50,7 @@ impl PressureLoop {
             return p_set;
         }
         if e.abs() < 1.0 * BAR {
-            self.corr =
-                (self.corr + p.ki_press * e * p.h).clamp(-p.dp_corr_max, p.dp_corr_max);
+            self.corr = (self.corr + p.ki_press * e * p.h).clamp(-p.dp_corr_max, p.dp_corr_max);
         }
         p_set + self.corr
     }

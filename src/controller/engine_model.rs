@@ -79,8 +79,8 @@ impl EngineModel {
         }
         let n = krpm(w);
         let eta_w = self.a0 + self.a1 * n + self.a2 * n * n;
-        let eta_p = ((self.r_c - (self.p_ex / p_m).powf(1.0 / self.kappa)) / (self.r_c - 1.0))
-            .max(0.0);
+        let eta_p =
+            ((self.r_c - (self.p_ex / p_m).powf(1.0 / self.kappa)) / (self.r_c - 1.0)).max(0.0);
         self.eta_ig * self.q_lhv * eta_w * eta_p * p_m * self.v_d
             / (4.0 * PI * self.r_gas * self.t_m * self.afr_s)
     }
@@ -159,7 +159,12 @@ mod tests {
     fn wot_torque_matches_the_plant_reference_table() {
         // plant-model §3.7: p_m 0.97 bar at WOT, MBT, T_acc included, pump not included
         let e = EngineModel::default();
-        for (n, t_ref) in [(1000.0, 170.4), (2000.0, 177.1), (3000.0, 180.2), (6000.0, 168.4)] {
+        for (n, t_ref) in [
+            (1000.0, 170.4),
+            (2000.0, 177.1),
+            (3000.0, 180.2),
+            (6000.0, 168.4),
+        ] {
             let t = e.torque(0.97e5, rpm(n), 0.0, 0.0) + e.pump_t0;
             assert!((t - t_ref).abs() < 0.2, "{n} rpm: {t} vs {t_ref}");
         }
@@ -188,7 +193,11 @@ mod tests {
             lag = e.lag_indicated(lag, 0.9e5, w, 1e-5);
         }
         let full = e.indicated_mbt(0.9e5, w);
-        assert!((lag / full - (1.0 - (-1.0f64).exp())).abs() < 2e-3, "{}", lag / full);
+        assert!(
+            (lag / full - (1.0 - (-1.0f64).exp())).abs() < 2e-3,
+            "{}",
+            lag / full
+        );
         // MBT table at 2000 rpm, 0.5 bar: 20 + 8 − 10·0.5/1.01325
         assert!((e.sigma_mbt(0.5 * 101_325.0, rpm(2000.0)) - 23.0).abs() < 1e-9);
     }

@@ -18,6 +18,7 @@ persist_fields!(Pi { integ });
 
 impl Pi {
     /// Output for error `e`, limited to [lo, hi]. `freeze` stops the integrator.
+    #[allow(clippy::too_many_arguments)]
     pub fn update(
         &mut self,
         kp: f64,

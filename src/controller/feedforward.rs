@@ -156,7 +156,8 @@ mod tests {
         let (c, th) = k1();
         let t_in = 120.0;
         // start: off holds k_m T_in locked, on carries nothing (kiss point)
-        let (p_on, p_off, t_on, c_off) = torque_phase(&p, (&c, &th), (&c, &th), (0.0, 0.0), t_in, 90.0, None);
+        let (p_on, p_off, t_on, c_off) =
+            torque_phase(&p, (&c, &th), (&c, &th), (0.0, 0.0), t_in, 90.0, None);
         assert_eq!(t_on, 0.0);
         assert!((p_on - c.p_kp).abs() < 1e-9);
         assert!((c_off - 1.15 * t_in).abs() < 1e-12);
@@ -164,11 +165,13 @@ mod tests {
         // middle: half each, torques sum to T_in (k_m margin on off)
         let s = torque_ramp(0, 0.5);
         assert_eq!(torque_ramp(1, 0.25), 0.25);
-        let (p_on, _, t_on, c_off) = torque_phase(&p, (&c, &th), (&c, &th), (s, s), t_in, 90.0, None);
+        let (p_on, _, t_on, c_off) =
+            torque_phase(&p, (&c, &th), (&c, &th), (s, s), t_in, 90.0, None);
         assert!((t_on - 60.0).abs() < 1e-12 && (c_off - 0.5 * 1.15 * t_in).abs() < 1e-12);
         assert!((c.capacity(&th, p_on, 90.0) - 60.0).abs() < 1e-9);
         // end: off to P_kp − 0.2 bar
-        let (_, p_off, t_on, _) = torque_phase(&p, (&c, &th), (&c, &th), (1.0, 1.0), t_in, 90.0, None);
+        let (_, p_off, t_on, _) =
+            torque_phase(&p, (&c, &th), (&c, &th), (1.0, 1.0), t_in, 90.0, None);
         assert!((t_on - t_in).abs() < 1e-12 && (p_off - (c.p_kp - 0.2 * BAR)).abs() < 1e-9);
     }
 

@@ -135,7 +135,11 @@ persist_fields!(LowPass { y });
 
 impl LowPass {
     pub fn update(&mut self, u: f64, tau: f64, h: f64) -> f64 {
-        let a = if tau > 0.0 { 1.0 - (-h / tau).exp() } else { 1.0 };
+        let a = if tau > 0.0 {
+            1.0 - (-h / tau).exp()
+        } else {
+            1.0
+        };
         self.y += a * (u - self.y);
         self.y
     }

@@ -45,7 +45,12 @@ pub fn line_setpoint(p: &Params, p1: f64, p2: f64, forks_active: bool) -> f64 {
 
 /// I1: true when both clutches would hold capacity outside the torque phase.
 #[must_use]
-pub fn tie_up_command(p_set: [f64; 2], p_kp: [f64; 2], both_engaged: bool, in_torque_phase: bool) -> bool {
+pub fn tie_up_command(
+    p_set: [f64; 2],
+    p_kp: [f64; 2],
+    both_engaged: bool,
+    in_torque_phase: bool,
+) -> bool {
     both_engaged && !in_torque_phase && p_set[0] > p_kp[0] && p_set[1] > p_kp[1]
 }
 
@@ -71,10 +76,19 @@ mod tests {
         let v = limit_clutch(&p, 2.0 * BAR, 8.0 * BAR, 1.2 * BAR, false);
         assert!((v - 2.15 * BAR).abs() < 1e-6);
         // fill pulse rises at once; release to standby at once
-        assert_eq!(limit_clutch(&p, 1.0 * BAR, 3.0 * BAR, 1.2 * BAR, true), 3.0 * BAR);
-        assert_eq!(limit_clutch(&p, 6.0 * BAR, 1.0 * BAR, 1.2 * BAR, false), 1.0 * BAR);
+        assert_eq!(
+            limit_clutch(&p, 1.0 * BAR, 3.0 * BAR, 1.2 * BAR, true),
+            3.0 * BAR
+        );
+        assert_eq!(
+            limit_clutch(&p, 6.0 * BAR, 1.0 * BAR, 1.2 * BAR, false),
+            1.0 * BAR
+        );
         // L1 clamp
-        assert_eq!(limit_clutch(&p, 10.0 * BAR, 30.0 * BAR, 1.2 * BAR, true), 10.0 * BAR);
+        assert_eq!(
+            limit_clutch(&p, 10.0 * BAR, 30.0 * BAR, 1.2 * BAR, true),
+            10.0 * BAR
+        );
         assert_eq!(line_setpoint(&p, 6.0 * BAR, 1.0 * BAR, false), 7.5 * BAR);
         assert_eq!(line_setpoint(&p, 0.0, 0.0, false), 5.0 * BAR);
         assert_eq!(line_setpoint(&p, 6.0 * BAR, 0.0, true), 16.5 * BAR);

@@ -50,7 +50,10 @@ pub fn rollback_torque(p: &Params, w_out: f64, dir: f64) -> f64 {
 pub fn slip_reference(p: &Params, w_e0: f64, pedal: f64, t: f64) -> (f64, f64) {
     let target = launch_speed(p, pedal);
     let (q, dq) = quintic_down(t / p.t_launch_ramp);
-    (target + (w_e0 - target) * q, (w_e0 - target) * dq / p.t_launch_ramp)
+    (
+        target + (w_e0 - target) * q,
+        (w_e0 - target) * dq / p.t_launch_ramp,
+    )
 }
 
 /// Slip reference while closing: (Δω*, dΔω*/dt).

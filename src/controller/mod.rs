@@ -76,7 +76,15 @@ pub struct Commands {
     pub valves: [bool; 4],
     pub mux: bool,
 }
-persist_fields!(Commands { throttle, spark_adv, i_clutch, i_line, i_cool, valves, mux });
+persist_fields!(Commands {
+    throttle,
+    spark_adv,
+    i_clutch,
+    i_line,
+    i_cool,
+    valves,
+    mux
+});
 
 /// Diagnostic outputs (§5.3).
 #[derive(Debug, Clone, Copy, PartialEq, Default)]
@@ -104,8 +112,26 @@ pub struct Diagnostics {
     pub v_veh: f64,
 }
 persist_fields!(Diagnostics {
-    gear_cur, gear_tgt, gear_presel, phase, shift_id, gear_sh, fault, slip_ref, w_eng_ref,
-    t_ax_ref, t_ff, p_ff, p_fb, p_cmd, p_cmd_line, t_e_est, t_red, acc_eng, acc_in, acc_out,
+    gear_cur,
+    gear_tgt,
+    gear_presel,
+    phase,
+    shift_id,
+    gear_sh,
+    fault,
+    slip_ref,
+    w_eng_ref,
+    t_ax_ref,
+    t_ff,
+    p_ff,
+    p_fb,
+    p_cmd,
+    p_cmd_line,
+    t_e_est,
+    t_red,
+    acc_eng,
+    acc_in,
+    acc_out,
     v_veh
 });
 
@@ -135,8 +161,27 @@ pub struct Controller {
     pub diag: Diagnostics,
 }
 persist_fields!(Controller {
-    started, ticks, svf, obs, sched, presel, forks, seq, pi_idle, ploop, p_cmd, retard, t_ig_lag, fault, i6,
-    target, t_since_complete, last_shift_id, tip_prev, out, diag
+    started,
+    ticks,
+    svf,
+    obs,
+    sched,
+    presel,
+    forks,
+    seq,
+    pi_idle,
+    ploop,
+    p_cmd,
+    retard,
+    t_ig_lag,
+    fault,
+    i6,
+    target,
+    t_since_complete,
+    last_shift_id,
+    tip_prev,
+    out,
+    diag
 });
 
 /// Bandwidth of the output-speed observer [rad/s]: well below the driveline shuffle mode
@@ -145,8 +190,19 @@ const OBSERVER_W: f64 = 5.0;
 
 fn finite_sensors(s: &Sensors) -> bool {
     let all = [
-        s.w_e, s.w_in[0], s.w_in[1], s.w_out, s.p_c[0], s.p_c[1], s.p_line, s.p_man,
-        s.x_fork[0], s.x_fork[1], s.x_fork[2], s.x_fork[3], s.oil_t,
+        s.w_e,
+        s.w_in[0],
+        s.w_in[1],
+        s.w_out,
+        s.p_c[0],
+        s.p_c[1],
+        s.p_line,
+        s.p_man,
+        s.x_fork[0],
+        s.x_fork[1],
+        s.x_fork[2],
+        s.x_fork[3],
+        s.oil_t,
     ];
     all.iter().all(|v| v.is_finite())
 }
@@ -171,7 +227,10 @@ impl Controller {
         let mut cur = Cursor::new(data);
         Persist::load(&mut c, &mut cur)?;
         if cur.remaining() != 0 {
-            return Err(format!("{} unread values in the controller state", cur.remaining()));
+            return Err(format!(
+                "{} unread values in the controller state",
+                cur.remaining()
+            ));
         }
         *self = c;
         Ok(())
@@ -202,7 +261,11 @@ impl Controller {
     #[must_use]
     pub fn ticks_due(&self, p: &Params, t0: f64, t_end: f64) -> u64 {
         let n = ((t_end - t0) / p.h + 1e-6).floor();
-        let n = if n.is_finite() && n > 0.0 { n as u64 } else { 0 };
+        let n = if n.is_finite() && n > 0.0 {
+            n as u64
+        } else {
+            0
+        };
         n.saturating_sub(self.ticks)
     }
 
@@ -239,8 +302,12 @@ impl Controller {
         } else {
             p.engine.lag_indicated(self.t_ig_lag, s.p_man, s.w_e, h)
         };
-        let t_e = p.engine.torque_from(self.t_ig_lag, s.p_man, s.w_e, self.retard, s.p_line);
-        let t_drv = p.engine.torque_from(self.t_ig_lag, s.p_man, s.w_e, 0.0, s.p_line);
+        let t_e = p
+            .engine
+            .torque_from(self.t_ig_lag, s.p_man, s.w_e, self.retard, s.p_line);
+        let t_drv = p
+            .engine
+            .torque_from(self.t_ig_lag, s.p_man, s.w_e, 0.0, s.p_line);
         let t_ig = p.engine.indicated_mbt(s.p_man, s.w_e);
         let t_red_max = t_ig * (1.0 - p.engine.spark_efficiency(p.spark_retard_max));
         let pedal = d.pedal.clamp(0.0, 1.0);
@@ -265,7 +332,11 @@ impl Controller {
             }
             for k in 0..2 {
                 if locked[k] {
-                    tk[k] = if locked[1 - k] { 0.5 * t_in } else { t_in - tk[1 - k] };
+                    tk[k] = if locked[1 - k] {
+                        0.5 * t_in
+                    } else {
+                        t_in - tk[1 - k]
+                    };
                 }
             }
             let v = p.driveline.vehicle_speed(self.obs.w);
@@ -354,16 +425,21 @@ impl Controller {
             }
         }
         // preselection on the open shaft
-        let shaft_open = |k: usize| {
-            self.p_cmd[k] <= standby(&p.clutch[k]) + 1.0 && s.p_c[k] < p.clutch[k].p_kp
-        };
+        let shaft_open =
+            |k: usize| self.p_cmd[k] <= standby(&p.clutch[k]) + 1.0 && s.p_c[k] < p.clutch[k].p_kp;
         let open = [shaft_open(0), shaft_open(1)];
         let want = match self.seq.phase {
             Phase::Drive => {
                 let g = self.seq.gear;
                 urgent.unwrap_or_else(|| {
                     if self.t_since_complete >= 0.1 {
-                        next_preselection(p, g, p.driveline.vehicle_speed(s.w_out), p.driveline.r_w * self.svf[3].dx, pedal)
+                        next_preselection(
+                            p,
+                            g,
+                            p.driveline.vehicle_speed(s.w_out),
+                            p.driveline.r_w * self.svf[3].dx,
+                            pedal,
+                        )
                     } else {
                         0
                     }
@@ -385,7 +461,12 @@ impl Controller {
         if let Some(sb) = shaft_of(want) {
             let busy_shaft = self.seq.phase == Phase::Drive && shaft_of(self.seq.gear) == Some(sb);
             if !busy_shaft {
-                if let Some(g) = self.presel.update(p, want, engaged[sb], urgent.is_some() || self.seq.phase != Phase::Drive) {
+                if let Some(g) = self.presel.update(
+                    p,
+                    want,
+                    engaged[sb],
+                    urgent.is_some() || self.seq.phase != Phase::Drive,
+                ) {
                     if open[sb] {
                         self.forks.request(g);
                     }
@@ -418,13 +499,20 @@ impl Controller {
         let both = engaged[0] != 0 && engaged[1] != 0;
         let in_tp = self.seq.phase == Phase::Torque;
         let fill_exempt = |k: usize| so.filling[k];
-        if !fill_exempt(0) && !fill_exempt(1) && interlocks::tie_up_command(so.p_set, kp, both, in_tp) {
+        if !fill_exempt(0)
+            && !fill_exempt(1)
+            && interlocks::tie_up_command(so.p_set, kp, both, in_tp)
+        {
             let keep = so.scheduled.unwrap_or(0);
             so.p_set[1 - keep] = sb[1 - keep];
             self.fault |= interlocks::TIEUP_CMD;
         }
         // I2: both locked with two different gears while moving
-        if both && s.w_out.abs() > 1.0 && (s.w_e - s.w_in[0]).abs() < 1.0 && (s.w_e - s.w_in[1]).abs() < 1.0 {
+        if both
+            && s.w_out.abs() > 1.0
+            && (s.w_e - s.w_in[0]).abs() < 1.0
+            && (s.w_e - s.w_in[1]).abs() < 1.0
+        {
             let keep = shaft_of(self.seq.to).unwrap_or(0);
             so.p_set[1 - keep] = sb[1 - keep];
             self.fault |= interlocks::TIEUP_DETECT;
@@ -446,9 +534,9 @@ impl Controller {
             self.fault |= interlocks::OVERSPEED;
         }
         // L1/L2 and the pressure loops (§5.2)
-        for k in 0..2 {
+        for (k, sbk) in sb.iter().enumerate() {
             self.p_cmd[k] =
-                interlocks::limit_clutch(p, self.p_cmd[k], so.p_set[k], sb[k], so.fill_pulse[k]);
+                interlocks::limit_clutch(p, self.p_cmd[k], so.p_set[k], *sbk, so.fill_pulse[k]);
         }
         // I6: pressure tracking
         for k in 0..2 {
@@ -464,9 +552,14 @@ impl Controller {
         }
         let mut i_cl = [0.0; 2];
         for k in 0..2 {
-            let filled = s.p_c[k] >= kp[k] && self.p_cmd[k] > kp[k] + 0.3 * BAR && !so.fill_pulse[k];
+            let filled =
+                s.p_c[k] >= kp[k] && self.p_cmd[k] > kp[k] + 0.3 * BAR && !so.fill_pulse[k];
             let set = self.ploop[k].update(p, self.p_cmd[k], s.p_c[k], filled);
-            i_cl[k] = if self.p_cmd[k] <= 0.0 { 0.0 } else { clutch_current(p, set.max(0.0)) };
+            i_cl[k] = if self.p_cmd[k] <= 0.0 {
+                0.0
+            } else {
+                clutch_current(p, set.max(0.0))
+            };
         }
         let p_line = interlocks::line_setpoint(p, self.p_cmd[0], self.p_cmd[1], self.forks.busy());
         let line_corr = self.ploop[2].update(p, p_line, s.p_line, true);
@@ -481,20 +574,43 @@ impl Controller {
             h,
             pedal >= 0.05,
         ) + p.alpha_idle;
-        let alpha_base = if pedal < 0.05 { idle.max(0.0) } else { alpha_ped.max(idle) };
+        let alpha_base = if pedal < 0.05 {
+            idle.max(0.0)
+        } else {
+            alpha_ped.max(idle)
+        };
         let alpha = (alpha_base + so.d_alpha).clamp(0.0, p.alpha_wot);
-        let throttle = rate_limit(self.out.throttle, alpha, 600.0 * std::f64::consts::PI / 180.0, h);
-        let reserve = if pedal < 0.05 { p.spark_reserve_idle } else { 0.0 };
-        let red = p.engine.retard_for(so.t_red, s.p_man, s.w_e, p.spark_retard_max);
+        let throttle = rate_limit(
+            self.out.throttle,
+            alpha,
+            600.0 * std::f64::consts::PI / 180.0,
+            h,
+        );
+        let reserve = if pedal < 0.05 {
+            p.spark_reserve_idle
+        } else {
+            0.0
+        };
+        let red = p
+            .engine
+            .retard_for(so.t_red, s.p_man, s.w_e, p.spark_retard_max);
         self.retard = reserve.max(red).clamp(0.0, p.spark_retard_max);
         let spark = (p.engine.sigma_mbt(s.p_man, s.w_e) - self.retard).clamp(-20.0, 50.0);
-        let cool = if so.slipping { 1.0 } else { (p.i_cool_base - 0.1) / 0.8 };
+        let cool = if so.slipping {
+            1.0
+        } else {
+            (p.i_cool_base - 0.1) / 0.8
+        };
         self.out = Commands {
             throttle,
             spark_adv: spark,
             i_clutch: i_cl,
             i_line: line_current(p, line_corr),
-            i_cool: if so.slipping { cooling_current(cool).max(p.i_cool_slip.min(1.0)) } else { p.i_cool_base },
+            i_cool: if so.slipping {
+                cooling_current(cool).max(p.i_cool_slip.min(1.0))
+            } else {
+                p.i_cool_base
+            },
             valves: self.forks.valves,
             mux: self.forks.mux,
         };
@@ -530,7 +646,11 @@ impl Controller {
         let seq = &self.seq;
         self.diag = Diagnostics {
             gear_cur: seq.gear,
-            gear_tgt: if seq.phase.shifting() { seq.to } else { self.target },
+            gear_tgt: if seq.phase.shifting() {
+                seq.to
+            } else {
+                self.target
+            },
             gear_presel: shaft_of(seq.gear).map_or(0, |sa| engaged[1 - sa]),
             phase: seq.phase.code() + if presel_busy { 10 } else { 0 },
             shift_id: seq.shift_id,

@@ -219,7 +219,10 @@ impl Params {
         }
         for (k, c) in self.clutch.iter().enumerate() {
             if c.p_kp >= self.p_max {
-                return Err(format!("K{} kiss-point pressure must be below ctl_P_max", k + 1));
+                return Err(format!(
+                    "K{} kiss-point pressure must be below ctl_P_max",
+                    k + 1
+                ));
             }
         }
         if self.alpha_idle >= self.alpha_wot {
@@ -234,7 +237,9 @@ impl Params {
             return Err("every ctl_n_dn must be below its ctl_n_up".into());
         }
         if self.x_neutral >= self.x_engaged || self.x_release >= self.x_engaged {
-            return Err("fork bands: neutral and release bands must lie inside the engaged band".into());
+            return Err(
+                "fork bands: neutral and release bands must lie inside the engaged band".into(),
+            );
         }
         Ok(())
     }

@@ -16,7 +16,7 @@ impl<'a> Cursor<'a> {
         Cursor { data, pos: 0 }
     }
 
-    pub fn next(&mut self) -> Result<f64, String> {
+    pub fn take(&mut self) -> Result<f64, String> {
         let v = self
             .data
             .get(self.pos)
@@ -42,7 +42,7 @@ impl Persist for f64 {
         out.push(*self);
     }
     fn load(&mut self, c: &mut Cursor<'_>) -> Result<(), String> {
-        *self = c.next()?;
+        *self = c.take()?;
         Ok(())
     }
 }
@@ -52,7 +52,7 @@ impl Persist for bool {
         out.push(if *self { 1.0 } else { 0.0 });
     }
     fn load(&mut self, c: &mut Cursor<'_>) -> Result<(), String> {
-        let v = c.next()?;
+        let v = c.take()?;
         *self = if v == 1.0 {
             true
         } else if v == 0.0 {
@@ -77,7 +77,7 @@ impl Persist for i32 {
         out.push(f64::from(*self));
     }
     fn load(&mut self, c: &mut Cursor<'_>) -> Result<(), String> {
-        let v = integer(c.next()?, f64::from(i32::MIN), f64::from(i32::MAX))?;
+        let v = integer(c.take()?, f64::from(i32::MIN), f64::from(i32::MAX))?;
         *self = v as i32;
         Ok(())
     }
@@ -88,7 +88,7 @@ impl Persist for u32 {
         out.push(f64::from(*self));
     }
     fn load(&mut self, c: &mut Cursor<'_>) -> Result<(), String> {
-        let v = integer(c.next()?, 0.0, f64::from(u32::MAX))?;
+        let v = integer(c.take()?, 0.0, f64::from(u32::MAX))?;
         *self = v as u32;
         Ok(())
     }
@@ -99,7 +99,7 @@ impl Persist for u64 {
         out.push(*self as f64);
     }
     fn load(&mut self, c: &mut Cursor<'_>) -> Result<(), String> {
-        let v = integer(c.next()?, 0.0, 9.007_199_254_740_992e15)?;
+        let v = integer(c.take()?, 0.0, 9.007_199_254_740_992e15)?;
         *self = v as u64;
         Ok(())
     }
@@ -153,7 +153,7 @@ macro_rules! persist_enum {
                 c: &mut $crate::controller::persist::Cursor<'_>,
             ) -> Result<(), String> {
                 let table = [$($v),*];
-                let v = c.next()?;
+                let v = c.take()?;
                 let k = if v.fract() == 0.0 && v >= 0.0 { v as usize } else { usize::MAX };
                 *self = *table.get(k).ok_or_else(|| {
                     format!("invalid {} code {v} in controller state", stringify!($ty))

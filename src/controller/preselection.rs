@@ -129,8 +129,19 @@ pub struct ForkManager {
     pub inhibit: [bool; 7],
 }
 persist_fields!(ForkManager {
-    step, target, shaft, fork, dir, neutralising, t_step, t_move, retries, mux, valves,
-    confirm, inhibit
+    step,
+    target,
+    shaft,
+    fork,
+    dir,
+    neutralising,
+    t_step,
+    t_move,
+    retries,
+    mux,
+    valves,
+    confirm,
+    inhibit
 });
 
 fn inhibit_index(g: Gear) -> usize {
@@ -336,7 +347,11 @@ pub struct Preselector {
     pub persist: Debounce,
     pub t_since_action: [f64; 2],
 }
-persist_fields!(Preselector { wanted, persist, t_since_action });
+persist_fields!(Preselector {
+    wanted,
+    persist,
+    t_since_action
+});
 
 impl Preselector {
     /// Returns the gear to request now, if any. `engaged` is the gear on that shaft.
@@ -404,7 +419,11 @@ mod tests {
                         dir += side;
                     }
                 }
-                let lim = if f == 2 { (-8.5e-3, 8e-3) } else { (-8e-3, 8e-3) };
+                let lim = if f == 2 {
+                    (-8.5e-3, 8e-3)
+                } else {
+                    (-8e-3, 8e-3)
+                };
                 if dir != 0.0 {
                     *xf = (*xf + dir * 0.1e-3).clamp(lim.0, lim.1);
                 } else if xf.abs() < 6e-3 {
@@ -469,8 +488,10 @@ mod tests {
         assert_eq!(next_preselection(&p, 2, 30.0 / 3.6, 1.0, 0.3), 3);
         // decelerating hard → 1st
         assert_eq!(next_preselection(&p, 2, 30.0 / 3.6, -1.0, 0.3), 1);
-        let mut ps = Preselector::default();
-        ps.t_since_action = [1.0; 2];
+        let mut ps = Preselector {
+            t_since_action: [1.0; 2],
+            ..Preselector::default()
+        };
         let mut got = None;
         let mut n = 0;
         while got.is_none() && n < 1000 {

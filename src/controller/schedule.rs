@@ -61,7 +61,16 @@ pub struct Schedule {
     pub target: Gear,
     pub started: bool,
 }
-persist_fields!(Schedule { pedal_f, pedal_prev, up, dn, kickdown, t_since_shift, target, started });
+persist_fields!(Schedule {
+    pedal_f,
+    pedal_prev,
+    up,
+    dn,
+    kickdown,
+    t_since_shift,
+    target,
+    started
+});
 
 pub struct ScheduleInputs {
     pub pedal: f64,
@@ -148,16 +157,35 @@ mod tests {
         // estimation-and-control §4.8 example table, km/h (pedal 0, 0.3, 1.0 rows), printed to 0.1
         let p = Params::default();
         let rows = [
-            (0.0, [13.3, 22.5, 35.4, 51.1, 65.2], [10.3, 19.1, 30.1, 43.4, 54.2]),
-            (0.3, [19.1, 32.3, 51.0, 73.4, 93.8], [16.1, 27.5, 43.1, 55.0, 66.5]),
-            (1.0, [49.9, 84.3, 132.9, 191.6, 244.6], [42.4, 71.6, 113.0, 146.8, 177.5]),
+            (
+                0.0,
+                [13.3, 22.5, 35.4, 51.1, 65.2],
+                [10.3, 19.1, 30.1, 43.4, 54.2],
+            ),
+            (
+                0.3,
+                [19.1, 32.3, 51.0, 73.4, 93.8],
+                [16.1, 27.5, 43.1, 55.0, 66.5],
+            ),
+            (
+                1.0,
+                [49.9, 84.3, 132.9, 191.6, 244.6],
+                [42.4, 71.6, 113.0, 146.8, 177.5],
+            ),
         ];
         for (pedal, ups, dns) in rows {
             for g in 1..=5 {
                 let v = v_up(&p, g, pedal) * 3.6;
-                assert!((v - ups[(g - 1) as usize]).abs() < 0.1, "up {g} at {pedal}: {v}");
+                assert!(
+                    (v - ups[(g - 1) as usize]).abs() < 0.1,
+                    "up {g} at {pedal}: {v}"
+                );
                 let vd = v_dn(&p, g + 1, pedal) * 3.6;
-                assert!((vd - dns[(g - 1) as usize]).abs() < 0.1, "dn {} at {pedal}: {vd}", g + 1);
+                assert!(
+                    (vd - dns[(g - 1) as usize]).abs() < 0.1,
+                    "dn {} at {pedal}: {vd}",
+                    g + 1
+                );
             }
         }
     }

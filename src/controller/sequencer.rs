@@ -180,9 +180,39 @@ pub struct Sequencer {
     pub t_launch_prev: f64,
 }
 persist_fields!(Sequencer {
-    phase, kind, gear, from, to, t_phase, t_shift, t_fill, t_kiss, filling, filled, tau, hold_off,
-    holding_off, tied, delta0, delta_end, c_off0, p_lock0, t_red0, t_red, launch_mode, t_launch,
-    w_e0, slip0, creep0, creep_t, lock_db, shift_id, abort_on, pi_slip, pi_th, p_prev
+    phase,
+    kind,
+    gear,
+    from,
+    to,
+    t_phase,
+    t_shift,
+    t_fill,
+    t_kiss,
+    filling,
+    filled,
+    tau,
+    hold_off,
+    holding_off,
+    tied,
+    delta0,
+    delta_end,
+    c_off0,
+    p_lock0,
+    t_red0,
+    t_red,
+    launch_mode,
+    t_launch,
+    w_e0,
+    slip0,
+    creep0,
+    creep_t,
+    lock_db,
+    shift_id,
+    abort_on,
+    pi_slip,
+    pi_th,
+    p_prev
 });
 
 fn other(s: usize) -> usize {
@@ -237,7 +267,11 @@ impl Sequencer {
     fn begin_inertia(&mut self, p: &Params, c: &Ctx) {
         let r_b = p.driveline.ratio(self.to);
         self.delta0 = c.w_e - r_b * c.w_out_f;
-        self.delta_end = if self.kind == Kind::DownOn { p.dw_m } else { 0.0 };
+        self.delta_end = if self.kind == Kind::DownOn {
+            p.dw_m
+        } else {
+            0.0
+        };
         self.pi_slip.reset();
         self.enter(Phase::Inertia);
     }
@@ -251,13 +285,21 @@ impl Sequencer {
 
     /// One controller period.
     #[allow(clippy::too_many_lines)]
-    pub fn tick(&mut self, p: &Params, c: &Ctx, theta: &[super::model::FrictionParams; 2]) -> SeqOut {
+    pub fn tick(
+        &mut self,
+        p: &Params,
+        c: &Ctx,
+        theta: &[super::model::FrictionParams; 2],
+    ) -> SeqOut {
         let h = p.h;
         self.t_phase += h;
         self.t_shift += h;
         let cl = &p.clutch;
         let sb = [standby(&cl[0]), standby(&cl[1])];
-        let hold = [hold_pressure(p, &cl[0], &theta[0]), hold_pressure(p, &cl[1], &theta[1])];
+        let hold = [
+            hold_pressure(p, &cl[0], &theta[0]),
+            hold_pressure(p, &cl[1], &theta[1]),
+        ];
         let mut o = SeqOut {
             p_set: sb,
             w_e_ref: c.w_e,
@@ -300,8 +342,8 @@ impl Sequencer {
                 o.scheduled = Some(s);
                 self.t_red = 0.0;
                 // back to launch control when the engine would be pulled below idle
-                let low = c.w_sh[s] < p.w_idle + 5.0 && c.pedal < 0.05
-                    || c.w_sh[s] < p.w_idle * 0.9;
+                let low =
+                    c.w_sh[s] < p.w_idle + 5.0 && c.pedal < 0.05 || c.w_sh[s] < p.w_idle * 0.9;
                 if low && (self.gear == 1 || self.gear == REVERSE) {
                     self.launch_mode = LaunchMode::Creep;
                     self.creep0 = p.t_creep;
@@ -309,7 +351,9 @@ impl Sequencer {
                     self.enter(Phase::Launch);
                 }
             }
-            Phase::Fill | Phase::Torque | Phase::Inertia => self.shift(p, c, theta, &mut o, t_in, &sb),
+            Phase::Fill | Phase::Torque | Phase::Inertia => {
+                self.shift(p, c, theta, &mut o, t_in, &sb)
+            }
             Phase::Lock => {
                 let on = shaft_of(self.to).unwrap_or(0);
                 let a = (self.t_phase / p.t_lock_ramp).min(1.0);
@@ -431,17 +475,12 @@ impl Sequencer {
                 let (t_ff, _) = controlling_torque(c.t_e, p.driveline.j_e, dw_ref, 0.0, 1.0);
                 let p_ff = geom.pressure_for(th, t_ff.max(0.0) + roll, slip);
                 let prev = self.p_prev[s];
-                let limited = (t_ff + self.pi_slip.integ).max(0.0) + roll > self.t_launch_prev + p.dt_launch * h;
+                let limited = (t_ff + self.pi_slip.integ).max(0.0) + roll
+                    > self.t_launch_prev + p.dt_launch * h;
                 let sat = prev >= p.p_max - 1.0 || (t_ff <= 0.0 && c.w_e < w_ref) || limited;
-                let fb = self.pi_slip.update(
-                    p.kp_slip,
-                    p.ki_slip,
-                    c.w_e - w_ref,
-                    -200.0,
-                    400.0,
-                    h,
-                    sat,
-                );
+                let fb =
+                    self.pi_slip
+                        .update(p.kp_slip, p.ki_slip, c.w_e - w_ref, -200.0, 400.0, h, sat);
                 let t_want = (t_ff + fb).max(0.0) + roll;
                 let t_cmd = t_want.min(self.t_launch_prev + p.dt_launch * h);
                 self.t_launch_prev = t_cmd;
@@ -451,7 +490,11 @@ impl Sequencer {
                 o.p_fb[s] = o.p_set[s] - p_ff;
                 o.slipping = true;
                 if next == LaunchMode::Close
-                    && self.lock_db.update(slip.abs() < p.dw_lock && slip_f.abs() < p.dw_lock, h, 0.02)
+                    && self.lock_db.update(
+                        slip.abs() < p.dw_lock && slip_f.abs() < p.dw_lock,
+                        h,
+                        0.02,
+                    )
                 {
                     self.kind = Kind::Launch;
                     self.from = lg;
@@ -615,16 +658,11 @@ impl Sequencer {
                 o.slip_ref = r.slip;
                 let (t_ff, _) = controlling_torque(c.t_e, p.driveline.j_e, r.dw_e, 0.0, dir);
                 let p_ff = geom.pressure_for(th, (dir * t_ff).max(0.0), slip_c);
-                let sat = self.p_prev[ctl] >= p.p_max - 1.0 || dir * t_ff <= 0.0 && dir * (c.w_e - r.w_e) < 0.0;
-                let fb = self.pi_slip.update(
-                    p.kp_slip,
-                    p.ki_slip,
-                    c.w_e - r.w_e,
-                    -300.0,
-                    300.0,
-                    h,
-                    sat,
-                );
+                let sat = self.p_prev[ctl] >= p.p_max - 1.0
+                    || dir * t_ff <= 0.0 && dir * (c.w_e - r.w_e) < 0.0;
+                let fb =
+                    self.pi_slip
+                        .update(p.kp_slip, p.ki_slip, c.w_e - r.w_e, -300.0, 300.0, h, sat);
                 let (t_cmd, cap) = controlling_torque(c.t_e, p.driveline.j_e, r.dw_e, fb, dir);
                 o.p_set[ctl] = geom.pressure_for(th, cap, slip_c);
                 o.t_ff[ctl] = t_ff;
@@ -647,15 +685,9 @@ impl Sequencer {
                     }
                     Kind::DownOn | Kind::DownOff => {
                         self.t_red = 0.0;
-                        o.d_alpha = self.pi_th.update(
-                            p.kp_th,
-                            p.ki_th,
-                            r.w_e - c.w_e,
-                            0.0,
-                            0.5,
-                            h,
-                            false,
-                        );
+                        o.d_alpha =
+                            self.pi_th
+                                .update(p.kp_th, p.ki_th, r.w_e - c.w_e, 0.0, 0.5, h, false);
                     }
                     Kind::Launch => {}
                 }

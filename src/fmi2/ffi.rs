@@ -230,10 +230,11 @@ pub unsafe extern "C" fn fmi2Instantiate(
     visible: fmi2Boolean,
     loggingOn: fmi2Boolean,
 ) -> fmi2Component {
+    let own = models_of_this_library();
     // SAFETY: forwarded contract.
     unsafe {
         instantiate_from(
-            crate::models::MODELS,
+            &own,
             instanceName,
             fmuType,
             fmuGUID,
@@ -245,8 +246,46 @@ pub unsafe extern "C" fn fmi2Instantiate(
     }
 }
 
-/// `fmi2Instantiate` over an explicit model list (the exported function passes
-/// `crate::models::MODELS`; tests pass their own models).
+/// The models this copy of the library serves. One cdylib implements every model, and
+/// `fmu-pack` copies it into each FMU as `binaries/linux64/<modelIdentifier>.so`: a copy
+/// whose file name is a modelIdentifier accepts only that model's GUID (INST-03, and no
+/// cross-talk between the FMUs of one process, MI-02); under any other name (`libdct.so`
+/// in the build tree) it serves all models.
+fn models_of_this_library() -> Vec<&'static ModelInfo> {
+    let all = crate::models::MODELS;
+    let stem = own_library_stem();
+    let own: Vec<&'static ModelInfo> = all
+        .iter()
+        .copied()
+        .filter(|m| stem.as_deref() == Some(m.model_identifier))
+        .collect();
+    if own.is_empty() {
+        all.to_vec()
+    } else {
+        own
+    }
+}
+
+/// File stem of the shared object this code was loaded from (`dladdr`), if known.
+fn own_library_stem() -> Option<String> {
+    // SAFETY: dladdr only reads the loader's tables; `info` is written by it on success and
+    // `dli_fname` then points to a NUL-terminated string owned by the loader.
+    unsafe {
+        let mut info: libc::Dl_info = std::mem::zeroed();
+        // a private (not exported) function: its address cannot be interposed by another copy
+        // of the library loaded with RTLD_GLOBAL (the exported fmi2Instantiate can)
+        let addr = own_library_stem as *const () as *const libc::c_void;
+        if libc::dladdr(addr, &mut info) == 0 || info.dli_fname.is_null() {
+            return None;
+        }
+        let path = std::ffi::CStr::from_ptr(info.dli_fname).to_str().ok()?;
+        let name = std::path::Path::new(path).file_name()?.to_str()?;
+        Some(name.strip_suffix(".so").unwrap_or(name).to_owned())
+    }
+}
+
+/// `fmi2Instantiate` over an explicit model list (the exported function passes the models
+/// of this library copy, see [`models_of_this_library`]; tests pass their own models).
 ///
 /// # Safety
 /// As `fmi2Instantiate`.
