@@ -119,6 +119,7 @@ fn params_from_store(v: &VarStore) -> Result<Params, String> {
     p.dp_fill = re(v, r::ctl_dp_fill);
     p.t_tp = re(v, r::ctl_t_tp);
     p.t_ip = re(v, r::ctl_t_ip);
+    p.ip_ramp = re(v, r::ctl_ip_ramp);
     p.t_ip_max = re(v, r::ctl_t_ip_max);
     p.k_m = re(v, r::ctl_k_m);
     p.k_hold = re(v, r::ctl_k_hold);
@@ -134,6 +135,7 @@ fn params_from_store(v: &VarStore) -> Result<Params, String> {
     p.kp_th = re(v, r::ctl_Kp_th);
     p.ki_th = re(v, r::ctl_Ki_th);
     p.dw_flare = re(v, r::ctl_dw_flare);
+    p.k_damp = re(v, r::ctl_K_damp);
     p.kp_idle = re(v, r::ctl_Kp_idle);
     p.ki_idle = re(v, r::ctl_Ki_idle);
     p.alpha_idle = re(v, r::ctl_alpha_idle);

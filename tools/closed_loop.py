@@ -296,7 +296,10 @@ def shift_metrics(log):
             sel = (phase[k0:k_end] == code)
             m[name] = sel.sum() * dt
         k_win_end = k_end if t_lock is None else min(k_end, k_lock + int(round(0.5 / dt)))
-        m["j_peak"] = float(np.max(np.abs(j[k0:k_win_end])))
+        k_pk = k0 + int(np.argmax(np.abs(j[k0:k_win_end])))
+        m["j_peak"] = float(abs(j[k_pk]))
+        m["t_j_peak"] = float(t[k_pk] - t[k0])
+        m["phase_j_peak"] = int(phase[k_pk])
         k_excl = k_win_end if t_lock is None else k_lock + n50
         jw = np.abs(np.concatenate([j[k0:k_lock if t_lock is not None else k_win_end],
                                      j[min(k_excl, k_win_end):k_win_end]]))

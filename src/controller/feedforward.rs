@@ -106,23 +106,69 @@ pub struct SpeedRef {
     pub dw_e: f64,
 }
 
-/// Quintic engine-speed reference (§4.3) at `t` since phase start.
+/// Speed-change profile 1 − q(τ) of the inertia phase, (F, dF/dτ). `ramp` = 0: the spec's
+/// quintic 10τ³ − 15τ⁴ + 6τ⁵ (peak slope 1.875). `ramp` r ∈ (0, 0.5): a plateau of the
+/// slope with smoothstep ramps of width r at both ends (peak slope 1/(1 − r), zero slope
+/// and curvature at both ends) [R]: it spreads the engine deceleration evenly over the
+/// phase, so the spark authority covers it and the clutch torque stays flat.
+#[must_use]
+pub fn speed_profile(tau: f64, ramp: f64) -> (f64, f64) {
+    if ramp <= 0.0 || ramp >= 0.5 {
+        let (q, dq) = quintic_down(tau);
+        return (1.0 - q, -dq);
+    }
+    let t = tau.clamp(0.0, 1.0);
+    let r = ramp;
+    let k = 1.0 / (1.0 - r);
+    // ∫₀ˣ smoothstep = x³ − x⁴/2
+    let big_s = |x: f64| x * x * x - 0.5 * x * x * x * x;
+    let rise = |x: f64| (r * big_s(x / r) * k, smoothstep(x / r) * k);
+    if t < r {
+        rise(t)
+    } else if t > 1.0 - r {
+        let (f, df) = rise(1.0 - t);
+        (1.0 - f, df)
+    } else {
+        ((0.5 * r + t - r) * k, k)
+    }
+}
+
+/// Quintic Hermite basis with zero curvature at both ends: H1(τ) = τ − 6τ³ + 8τ⁴ − 3τ⁵
+/// (H1(0) = H1(1) = 0, H1'(0) = 1, H1'(1) = 0, H1'' = 0 at both ends) and H1'.
+#[must_use]
+pub fn hermite_slope(tau: f64) -> (f64, f64) {
+    if !(0.0..=1.0).contains(&tau) {
+        return (0.0, 0.0);
+    }
+    let t2 = tau * tau;
+    (
+        tau - t2 * tau * (6.0 - 8.0 * tau + 3.0 * t2),
+        1.0 - t2 * (18.0 - 32.0 * tau + 15.0 * t2),
+    )
+}
+
+/// Quintic engine-speed reference (§4.3) at `t` since phase start. [R] extension: the slip
+/// reference also starts with the slip rate `v0` the phase inherits (the old gear still
+/// locked: v0 = (R_a − R_b) dω_w/dt), Δ* = Δ_end + (Δ_0 − Δ_end) q(τ) + v0 t_ip H1(τ), so
+/// that the engine-speed reference, and with it the clutch torque (2.7), has no step in
+/// acceleration at the phase entry; v0 = 0 gives the spec's quintic.
 #[must_use]
 #[allow(clippy::too_many_arguments)]
 pub fn speed_ref(
-    delta0: f64,
+    (delta0, v0): (f64, f64),
     delta_end: f64,
-    t: f64,
-    t_ip: f64,
+    (t, t_ip, ramp): (f64, f64, f64),
     r_b: f64,
     w_out: f64,
     dw_out: f64,
 ) -> SpeedRef {
     let tau = if t_ip > 0.0 { t / t_ip } else { 1.0 };
-    let (q, dq) = quintic_down(tau);
-    let slip = delta_end + (delta0 - delta_end) * q;
+    let (f, df) = speed_profile(tau, ramp);
+    let (q, dq) = (1.0 - f, -df);
+    let (hs, dhs) = hermite_slope(tau);
+    let slip = delta_end + (delta0 - delta_end) * q + v0 * t_ip * hs;
     let dslip = if t_ip > 0.0 {
-        (delta0 - delta_end) * dq / t_ip
+        (delta0 - delta_end) * dq / t_ip + v0 * dhs
     } else {
         0.0
     };
@@ -179,13 +225,42 @@ mod tests {
     fn inertia_reference_starts_on_the_measured_slip_and_ends_on_the_new_gear() {
         // E1 operating point: 241 → 143 rad/s, Δω_0 ≈ 98 rad/s, R_2 = 8.319
         let (r_b, w_out) = (8.319, 143.0 / 8.319);
-        let r0 = speed_ref(98.0, 0.0, 0.0, 0.35, r_b, w_out, 0.0);
+        let r0 = speed_ref((98.0, 0.0), 0.0, (0.0, 0.35, 0.0), r_b, w_out, 0.0);
         assert!((r0.w_e - 241.0).abs() < 1e-9 && r0.dw_e == 0.0);
-        let r1 = speed_ref(98.0, 0.0, 0.35, 0.35, r_b, w_out, 0.0);
+        let r1 = speed_ref((98.0, 0.0), 0.0, (0.35, 0.35, 0.0), r_b, w_out, 0.0);
         assert!((r1.w_e - 143.0).abs() < 1e-9 && r1.dw_e.abs() < 1e-12);
         // peak deceleration 15/8 Δω_0/t_ip at mid-phase
-        let rm = speed_ref(98.0, 0.0, 0.175, 0.35, r_b, w_out, 0.0);
+        let rm = speed_ref((98.0, 0.0), 0.0, (0.175, 0.35, 0.0), r_b, w_out, 0.0);
         assert!((rm.dw_e + 1.875 * 98.0 / 0.35).abs() < 1e-9);
+        // with an inherited slip rate v0: starts with that slope, ends as before
+        let v0 = 60.0;
+        let a = speed_ref((98.0, v0), 0.0, (0.0, 0.35, 0.0), r_b, w_out, 0.0);
+        assert!((a.dw_e - v0).abs() < 1e-12 && (a.w_e - 241.0).abs() < 1e-9);
+        let b = speed_ref((98.0, v0), 0.0, (0.35, 0.35, 0.0), r_b, w_out, 0.0);
+        assert!((b.w_e - 143.0).abs() < 1e-9 && b.dw_e.abs() < 1e-12);
+        // H1'' = 0 at both ends (finite differences)
+        let e = 1e-4;
+        let d2 = |x: f64| (hermite_slope(x + e).1 - hermite_slope(x - e).1) / (2.0 * e);
+        assert!(d2(e).abs() < 1e-2 && d2(1.0 - e).abs() < 1e-2);
+        // plateau profile: F(0) = 0, F(1) = 1, slope 1/(1 − r) in the middle, 0 at the ends,
+        // continuous at the ramp joints
+        for r in [0.1, 0.2, 0.3] {
+            assert_eq!(speed_profile(0.0, r), (0.0, 0.0));
+            let (f1, d1) = speed_profile(1.0, r);
+            assert!((f1 - 1.0).abs() < 1e-12 && d1.abs() < 1e-12);
+            assert!((speed_profile(0.5, r).0 - 0.5).abs() < 1e-12);
+            assert!((speed_profile(0.5, r).1 - 1.0 / (1.0 - r)).abs() < 1e-12);
+            let (a, b) = (speed_profile(r - 1e-9, r), speed_profile(r + 1e-9, r));
+            assert!((a.0 - b.0).abs() < 1e-8 && (a.1 - b.1).abs() < 1e-6);
+            // slope integrates to F (trapezoidal rule)
+            let n = 20_000;
+            let mut acc = 0.0;
+            for k in 0..n {
+                let (x0, x1) = (k as f64 / n as f64, (k + 1) as f64 / n as f64);
+                acc += 0.5 * (speed_profile(x0, r).1 + speed_profile(x1, r).1) / n as f64;
+            }
+            assert!((acc - 1.0).abs() < 1e-6, "{acc}");
+        }
         // (2.7): J_e ω̇_e = T_e − T_on  ⇒  T_on = T_e − J_e ω̇_e*
         let (t, cap) = controlling_torque(100.0, 0.2, rm.dw_e, 0.0, 1.0);
         assert!((t - (100.0 + 0.2 * 525.0)).abs() < 1e-9 && cap == t);

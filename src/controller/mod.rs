@@ -569,7 +569,8 @@ impl Controller {
             p.kp_idle,
             p.ki_idle,
             p.w_idle - s.w_e,
-            -p.alpha_idle,
+            // only adds to the idle throttle: the engine never sees a closed plate (§4.10)
+            0.0,
             0.3,
             h,
             pedal >= 0.05,

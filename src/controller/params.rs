@@ -48,6 +48,9 @@ pub struct Params {
     pub t_fill_max: f64,
     pub t_tp: f64,
     pub t_ip: f64,
+    /// Inertia-phase speed profile: 0 the spec's quintic, r ∈ (0, 0.5) plateau of the
+    /// deceleration with ramps of width r [R].
+    pub ip_ramp: f64,
     pub t_ip_max: f64,
     pub k_m: f64,
     pub k_hold: f64,
@@ -72,6 +75,8 @@ pub struct Params {
     pub kp_th: f64,
     pub ki_th: f64,
     pub dw_flare: f64,
+    /// Active shuffle damping on the output axis [N·m·s/rad] [R].
+    pub k_damp: f64,
     pub kp_idle: f64,
     pub ki_idle: f64,
     // engine interface
@@ -163,6 +168,7 @@ impl Default for Params {
             t_fill_max: 0.3,
             t_tp: 0.15,
             t_ip: 0.35,
+            ip_ramp: 0.0,
             t_ip_max: 1.5,
             k_m: 1.15,
             k_hold: 1.3,
@@ -183,8 +189,9 @@ impl Default for Params {
             kp_th: 0.002,
             ki_th: 0.01,
             dw_flare: 3.0,
+            k_damp: 100.0,
             kp_idle: 0.0015,
-            ki_idle: 0.006,
+            ki_idle: 0.002,
             alpha_idle: 0.026,
             alpha_wot: 1.449,
             spark_reserve_idle: 10.0,

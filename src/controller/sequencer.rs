@@ -4,6 +4,9 @@
 //!
 //! Phases (`ctl_phase`): 0 DRIVE, 1 FILL, 2 TORQUE, 3 INERTIA, 4 LOCK, 5 ABORT, 6 SAFE,
 //! 7 LAUNCH, 8 NEUTRAL (+10 while a preselection runs, added by the caller).
+//! Active shuffle damping [R]: the clutch that slips (launch, inertia phase) adds
+//! ΔT = −(c_d/R_g)(ω_w − ω̂_w), ω̂_w the observer's smooth output speed, i.e. a damper of
+//! c_d [N·m·s/rad] on the output across the driveline's shuffle mode.
 //! Fill: pulse, kiss-point hold until the sensor confirms the kiss point, then `t_squeeze`
 //! at P_kp + ΔP_squeeze so that the squeeze film of the wet clutch is in contact when the
 //! hand-over starts [R: without it the on-coming torque lags its command by ≈ 50 ms and
@@ -159,6 +162,7 @@ pub struct Sequencer {
     /// Tie-up detected in this torque phase: the off-going clutch is released.
     pub tied: bool,
     pub delta0: f64,
+    pub slip_rate0: f64,
     pub delta_end: f64,
     pub c_off0: f64,
     pub p_lock0: f64,
@@ -267,6 +271,8 @@ impl Sequencer {
     fn begin_inertia(&mut self, p: &Params, c: &Ctx) {
         let r_b = p.driveline.ratio(self.to);
         self.delta0 = c.w_e - r_b * c.w_out_f;
+        // the old gear is still locked: the slip to the new gear grows at (R_a − R_b) ω̇_w
+        self.slip_rate0 = (p.driveline.ratio(self.from) - r_b) * c.dw_out;
         self.delta_end = if self.kind == Kind::DownOn {
             p.dw_m
         } else {
@@ -344,7 +350,13 @@ impl Sequencer {
                 // back to launch control when the engine would be pulled below idle
                 let low =
                     c.w_sh[s] < p.w_idle + 5.0 && c.pedal < 0.05 || c.w_sh[s] < p.w_idle * 0.9;
-                if low && (self.gear == 1 || self.gear == REVERSE) {
+                // (in 2nd and above the schedule normally downshifts first; under hard
+                // braking the clutch opens here rather than by the stall interlock I5, and
+                // the launch waits for 1st on shaft 1)
+                if low {
+                    if self.gear != REVERSE && self.gear != 1 {
+                        self.gear = 1;
+                    }
                     self.launch_mode = LaunchMode::Creep;
                     self.creep0 = p.t_creep;
                     self.creep_t = 0.0;
@@ -481,7 +493,9 @@ impl Sequencer {
                 let fb =
                     self.pi_slip
                         .update(p.kp_slip, p.ki_slip, c.w_e - w_ref, -200.0, 400.0, h, sat);
-                let t_want = (t_ff + fb).max(0.0) + roll;
+                // active shuffle damping through the slipping clutch (§4.4 (a) extension)
+                let damp = -p.k_damp / r_g.abs().max(1.0) * dir * (c.w_out - c.w_out_f);
+                let t_want = (t_ff + fb + damp).max(0.0) + roll;
                 let t_cmd = t_want.min(self.t_launch_prev + p.dt_launch * h);
                 self.t_launch_prev = t_cmd;
                 o.t_ff[s] = t_ff + roll;
@@ -558,7 +572,15 @@ impl Sequencer {
         match self.phase {
             Phase::Fill => {
                 o.p_set[on] = p_on_fill.unwrap_or(g_on.p_kp);
-                o.p_set[off] = g_off.pressure_for_locked(th_off, p.k_hold * t_in.max(0.0));
+                // power-off downshift: the off-going clutch opens at once (the idle-speed
+                // loop holds the engine, which the on-coming clutch then pulls up); a coast
+                // downshift under braking would otherwise drag the engine below idle
+                // during the fill. Otherwise it holds k_hold T_in locked.
+                o.p_set[off] = if self.kind == Kind::DownOff {
+                    sb[off]
+                } else {
+                    g_off.pressure_for_locked(th_off, p.k_hold * t_in.max(0.0))
+                };
                 o.scheduled = Some(off);
                 if self.filled {
                     if self.kind == Kind::UpOn {
@@ -646,10 +668,9 @@ impl Sequencer {
                 let th = &theta[ctl];
                 let slip_c = c.w_e - c.w_sh[ctl];
                 let r = speed_ref(
-                    self.delta0,
+                    (self.delta0, self.slip_rate0),
                     self.delta_end,
-                    self.t_phase.min(p.t_ip),
-                    p.t_ip,
+                    (self.t_phase.min(p.t_ip), p.t_ip, p.ip_ramp),
                     r_b,
                     c.w_out_f,
                     c.dw_out,
@@ -663,7 +684,11 @@ impl Sequencer {
                 let fb =
                     self.pi_slip
                         .update(p.kp_slip, p.ki_slip, c.w_e - r.w_e, -300.0, 300.0, h, sat);
-                let (t_cmd, cap) = controlling_torque(c.t_e, p.driveline.j_e, r.dw_e, fb, dir);
+                // active shuffle damping through the slipping clutch: ΔT = −(c_d/R) (ω_w − ω̂_w)
+                let r_c = if ctl == on { r_b } else { r_a };
+                let damp = -p.k_damp / r_c.abs().max(1.0) * (c.w_out - c.w_out_f);
+                let (t_cmd, cap) =
+                    controlling_torque(c.t_e, p.driveline.j_e, r.dw_e, fb + damp, dir);
                 o.p_set[ctl] = geom.pressure_for(th, cap, slip_c);
                 o.t_ff[ctl] = t_ff;
                 o.p_ff[ctl] = p_ff;
