@@ -13,7 +13,9 @@ import numpy as np
 import pytest
 
 sys.path.insert(0, str(Path(__file__).resolve().parent.parent / "tools"))
-from closed_loop import LAUNCH_30, run_closed_loop, shift_metrics, time_to_speed  # noqa: E402
+from closed_loop import (  # noqa: E402
+    DRIVE_CYCLE, LAUNCH_30, run_closed_loop, shift_metrics, time_to_speed,
+)
 
 RPM = np.pi / 30.0
 PEDAL_STEP = 1.0  # s, LAUNCH_30: brake released at 0.9-1.0 s, pedal 0.3 from 1.0 s
@@ -85,3 +87,43 @@ def test_nominal_upshift_band(launch):
 def test_nominal_upshift_jerk(launch):
     for s in shift_metrics(launch)[:2]:
         assert s["j_peak"] <= 10.0, s
+
+
+@pytest.fixture(scope="module")
+def cycle(plant_fmu_path, controller_fmu_path):
+    log = run_closed_loop(plant_fmu_path, controller_fmu_path, DRIVE_CYCLE)
+    assert log["_error"] is None, (log["_error"], log["_logs"]["plant"][-3:])
+    return log
+
+
+def test_drive_cycle_uses_every_gear_without_fault(cycle):
+    """E12-like cycle: up to 6th, a kickdown, coast and braking downshifts to a stop in D.
+    Every shift completes on the plant (on-coming clutch locked), no interlock fault, no
+    tie-up, no synchronizer clash on a loaded shaft, the engine never stalls."""
+    m = shift_metrics(cycle)
+    gears = {s["to"] for s in m}
+    assert {2, 3, 4, 5, 6} <= gears, m
+    assert any(s["to"] < s["from"] for s in m), "no downshift"
+    for s in m:
+        assert s["t_lock"] is not None, s
+        assert not s["tieup_fault"], s
+    assert int(cycle["ctl_fault"][-1]) == 0
+    assert not np.any(cycle["dct_tieup_fault"] > 0.5)
+    assert cycle["eng_running"].min() > 0.5
+    assert cycle["eng_speed"].min() > 600.0 * RPM
+    # kickdown at full pedal: the first shift after 9 s is a downshift
+    after = [s for s in m if s["t_cmd"] > 9.0]
+    assert after and after[0]["to"] < after[0]["from"], after[:2]
+
+
+def test_drive_cycle_ends_at_rest_in_first_with_both_clutches_open(cycle):
+    """Stopped with the brake held: 1st on shaft 1, 2nd preselected, K1 at the kiss point
+    (no torque), K2 open; the engine idles at 750 ± 60 rpm."""
+    t = cycle["time"]
+    end = t > t[-1] - 2.0
+    assert np.all(np.abs(cycle["veh_v"][end]) < 0.05)
+    assert np.all(cycle["dct_gear_1"][end] == 1) and np.all(cycle["dct_gear_2"][end] == 2)
+    assert np.all(np.abs(cycle["clu1_T"][end]) < 10.0)
+    assert np.all(np.abs(cycle["clu2_T"][end]) < 10.0)
+    n = cycle["eng_speed"][end] / RPM
+    assert abs(n.mean() - 750.0) < 60.0 and n.min() > 650.0, (n.min(), n.mean(), n.max())

@@ -329,3 +329,15 @@ def time_to_speed(log, v_kmh, t_from=0.0):
     t = log["time"]
     k = np.nonzero((t >= t_from) & (log["veh_v"] * 3.6 >= v_kmh))[0]
     return None if k.size == 0 else float(t[k[0]] - t_from)
+
+
+# Rolling through the gears and back: launch at 30 % pedal, kickdown at ≈60 km/h (pedal step
+# to 1.0), tip-out and coast, braking to a stop with the brake held (E12-like drive cycle).
+DRIVE_CYCLE = {
+    "duration": 30.0,
+    "drv_selector": [(0.0, 1)],
+    "drv_brake": [(0.0, 1.0), (0.9, 1.0), (1.0, 0.0), (18.0, 0.0), (18.5, 0.4)],
+    "drv_pedal": [(0.0, 0.0), (1.0, 0.0), (1.001, 0.3), (9.0, 0.3), (9.001, 1.0), (11.0, 1.0),
+                  (11.001, 0.0)],
+    "brake_torque_max": 3000.0,
+}
