@@ -127,3 +127,48 @@ def test_drive_cycle_ends_at_rest_in_first_with_both_clutches_open(cycle):
     assert np.all(np.abs(cycle["clu2_T"][end]) < 10.0)
     n = cycle["eng_speed"][end] / RPM
     assert abs(n.mean() - 750.0) < 60.0 and n.min() > 650.0, (n.min(), n.mean(), n.max())
+
+
+def test_hill_start_rolls_back_less_than_10_cm(plant_fmu_path, controller_fmu_path):
+    """E15 hill start on a 10 % grade: brake released as the pedal is pressed; roll-back
+    < 0.1 m, 20 km/h reached, no stall, no fault."""
+    sc = {"duration": 6.0, "drv_selector": [(0.0, 1)], "brake_torque_max": 3000.0,
+          "drv_brake": [(0.0, 1.0), (1.4, 1.0), (1.5, 0.0)],
+          "drv_pedal": [(0.0, 0.0), (1.5, 0.0), (1.501, 0.3)],
+          "veh_grade": [(0.0, float(np.arctan(0.10)))]}
+    log = run_closed_loop(plant_fmu_path, controller_fmu_path, sc)
+    assert log["_error"] is None, log["_error"]
+    t, x = log["time"], log["veh_x"]
+    k = t >= 1.4
+    assert x[k][0] - x[k].min() < 0.1
+    assert time_to_speed(log, 20.0, 1.5) is not None
+    assert log["eng_speed"].min() > 650.0 * RPM
+    assert int(log["ctl_fault"][-1]) == 0
+
+
+def test_reverse_launch_moves_backwards(plant_fmu_path, controller_fmu_path):
+    """Selector R: reverse on shaft 1 (SF6R −), K1 slip launch, the vehicle moves backwards."""
+    sc = {"duration": 4.0, "drv_selector": [(0.0, -1)], "brake_torque_max": 3000.0,
+          "drv_brake": [(0.0, 1.0), (0.9, 1.0), (1.0, 0.0)],
+          "drv_pedal": [(0.0, 0.0), (1.0, 0.0), (1.001, 0.2)]}
+    log = run_closed_loop(plant_fmu_path, controller_fmu_path, sc)
+    assert log["_error"] is None, log["_error"]
+    assert log["dct_gear_1"][-1] == -1
+    assert log["veh_v"][-1] < -2.0
+    assert log["eng_speed"].min() > 650.0 * RPM
+    assert int(log["ctl_fault"][-1]) == 0
+
+
+def test_neutral_transmits_no_torque(plant_fmu_path, controller_fmu_path):
+    """Selector N with the pedal pressed: both clutches stay open (|T| < 5 N·m, the drag of
+    open wet clutches), the engine is speed-limited, then D engages without a fault."""
+    sc = {"duration": 4.0, "drv_selector": [(0.0, 0), (2.0, 1)], "brake_torque_max": 3000.0,
+          "drv_brake": [(0.0, 1.0)], "drv_pedal": [(0.0, 0.5), (1.5, 0.5), (1.6, 0.0)]}
+    log = run_closed_loop(plant_fmu_path, controller_fmu_path, sc)
+    assert log["_error"] is None, log["_error"]
+    n = log["time"] < 2.0
+    assert np.all(log["ctl_phase"][n] % 10 == 8)
+    assert np.abs(log["clu1_T"][n]).max() < 5.0 and np.abs(log["clu2_T"][n]).max() < 5.0
+    assert log["eng_speed"].max() < 5000.0 * RPM
+    assert log["ctl_phase"][-1] % 10 == 7
+    assert int(log["ctl_fault"][-1]) == 0

@@ -580,6 +580,17 @@ impl Controller {
         } else {
             alpha_ped.max(idle)
         };
+        // engine speed limiter: 4000 rpm without a driving clutch (N, SAFE), 6300 rpm else
+        let n_max = if matches!(self.seq.phase, Phase::Neutral | Phase::Safe) {
+            4000.0 * RPM
+        } else {
+            6300.0 * RPM
+        };
+        let alpha_base = if s.w_e > n_max {
+            p.alpha_idle
+        } else {
+            alpha_base
+        };
         let alpha = (alpha_base + so.d_alpha).clamp(0.0, p.alpha_wot);
         let throttle = rate_limit(
             self.out.throttle,
