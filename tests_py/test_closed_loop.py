@@ -172,3 +172,21 @@ def test_neutral_transmits_no_torque(plant_fmu_path, controller_fmu_path):
     assert log["eng_speed"].max() < 5000.0 * RPM
     assert log["ctl_phase"][-1] % 10 == 7
     assert int(log["ctl_fault"][-1]) == 0
+
+
+def test_rolling_engagement_from_neutral(plant_fmu_path, controller_fmu_path):
+    """Plant started rolling at 15 km/h with 1st and 2nd engaged and both clutches open
+    (init_mode 1), controller in D with 30 % pedal: it engages the schedule's gear (1st)
+    by slip control within 0.5 s, then upshifts normally; no fault, no stall."""
+    sc = {"duration": 3.0, "drv_selector": [(0.0, 1)], "drv_brake": [(0.0, 0.0)],
+          "drv_pedal": [(0.0, 0.3)],
+          "plant_start": {"init_mode": 1, "init_gear": 1, "init_preselect": 2,
+                          "init_speed": 15.0 / 3.6}}
+    log = run_closed_loop(plant_fmu_path, controller_fmu_path, sc)
+    assert log["_error"] is None, log["_error"]
+    m = shift_metrics(log)
+    assert (m[0]["from"], m[0]["to"]) == (0, 1), m[0]
+    assert m[0]["t_shift"] is not None and m[0]["t_shift"] < 0.5, m[0]
+    assert (m[1]["from"], m[1]["to"]) == (1, 2) and m[1]["t_lock"] is not None, m[1]
+    assert log["eng_speed"].min() > 650.0 * RPM
+    assert int(log["ctl_fault"][-1]) == 0

@@ -448,7 +448,10 @@ impl Controller {
             Phase::Launch | Phase::Neutral => {
                 // at rest: launch gear on shaft 1 first, then 2nd on shaft 2
                 let lg = if d.selector < 0 { model::REVERSE } else { 1 };
-                if d.selector != 0 && engaged[0] != lg {
+                let at_rest = p.driveline.vehicle_speed(s.w_out).abs() < 2.0;
+                if !at_rest && self.seq.phase == Phase::Neutral {
+                    0
+                } else if d.selector != 0 && engaged[0] != lg {
                     lg
                 } else if d.selector != 0 {
                     2
@@ -580,8 +583,10 @@ impl Controller {
         } else {
             alpha_ped.max(idle)
         };
-        // engine speed limiter: 4000 rpm without a driving clutch (N, SAFE), 6300 rpm else
-        let n_max = if matches!(self.seq.phase, Phase::Neutral | Phase::Safe) {
+        // engine speed limiter: 4000 rpm without a driving clutch (N, SAFE, engagement from
+        // N), 6300 rpm else
+        let engaging = self.seq.phase.shifting() && self.seq.from == 0;
+        let n_max = if matches!(self.seq.phase, Phase::Neutral | Phase::Safe) || engaging {
             4000.0 * RPM
         } else {
             6300.0 * RPM

@@ -24,6 +24,7 @@ use super::filters::Debounce;
 use super::launch::{self, LaunchMode};
 use super::model::{shaft_of, Gear, REVERSE};
 use super::params::{Params, BAR};
+use super::schedule::v_up;
 use crate::{persist_enum, persist_fields};
 
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
@@ -268,6 +269,19 @@ impl Sequencer {
         }
     }
 
+    /// Engages gear `g` from neutral while moving: FILL → INERTIA (the clutch brings the
+    /// engine to the gear's speed, up or down) → LOCK, with the other clutch open.
+    pub fn start_engagement(&mut self, p: &Params, c: &Ctx, g: Gear) {
+        self.gear = 0;
+        self.start_shift(p, c, g);
+        self.kind = if c.w_e > p.driveline.ratio(g) * c.w_out {
+            Kind::UpOff
+        } else {
+            Kind::DownOff
+        };
+        self.enter(Phase::Fill);
+    }
+
     fn begin_inertia(&mut self, p: &Params, c: &Ctx) {
         let r_b = p.driveline.ratio(self.to);
         self.delta0 = c.w_e - r_b * c.w_out_f;
@@ -327,6 +341,16 @@ impl Sequencer {
                     self.creep_t = 0.0;
                     self.creep0 = 0.0;
                     self.enter(Phase::Launch);
+                } else if c.selector > 0 && c.w_out > 0.0 {
+                    // rolling engagement (N → D while moving): the gear the schedule gives
+                    // at this speed, if its fork already holds it
+                    let mut g = 1;
+                    while g < 6 && p.driveline.vehicle_speed(c.w_out) > v_up(p, g, c.pedal) {
+                        g += 1;
+                    }
+                    if shaft_of(g).is_some_and(|sh| c.engaged[sh] == g) {
+                        self.start_engagement(p, c, g);
+                    }
                 }
             }
         }
@@ -576,7 +600,7 @@ impl Sequencer {
                 // loop holds the engine, which the on-coming clutch then pulls up); a coast
                 // downshift under braking would otherwise drag the engine below idle
                 // during the fill. Otherwise it holds k_hold T_in locked.
-                o.p_set[off] = if self.kind == Kind::DownOff {
+                o.p_set[off] = if self.kind == Kind::DownOff || self.from == 0 {
                     sb[off]
                 } else {
                     g_off.pressure_for_locked(th_off, p.k_hold * t_in.max(0.0))
@@ -660,6 +684,8 @@ impl Sequencer {
             }
             Phase::Inertia => {
                 let (ctl, dir) = match self.kind {
+                    // engagement from neutral: the clutch acts in the direction of its slip
+                    _ if self.from == 0 => (on, if slip_on >= 0.0 { 1.0 } else { -1.0 }),
                     Kind::DownOn => (off, 1.0),
                     Kind::DownOff => (on, -1.0),
                     _ => (on, 1.0),
