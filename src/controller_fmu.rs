@@ -120,6 +120,7 @@ fn params_from_store(v: &VarStore) -> Result<Params, String> {
     p.t_tp = re(v, r::ctl_t_tp);
     p.t_ip = re(v, r::ctl_t_ip);
     p.ip_ramp = re(v, r::ctl_ip_ramp);
+    p.ip_axle_law = v.boolean.get(b::ctl_ip_axle_law).copied().unwrap_or(false);
     p.t_ip_max = re(v, r::ctl_t_ip_max);
     p.k_m = re(v, r::ctl_k_m);
     p.k_hold = re(v, r::ctl_k_hold);

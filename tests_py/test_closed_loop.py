@@ -80,9 +80,11 @@ def test_nominal_upshift_band(launch):
         assert s["ctl_fault"] == 0, s
 
 
-@pytest.mark.xfail(reason="§6.4 j_peak ≤ 10 m/s³ not met yet: the torque-phase hand-over at "
-                          "≈165 N·m (30 % pedal on the linear throttle map is ≈ 92 % of WOT "
-                          "torque) excites the driveline shuffle mode; see the issue note",
+@pytest.mark.xfail(reason="§6.4 j_peak ≤ 10 m/s³ not met yet (≈16 m/s³ at 1-2 and 2-3): at the "
+                          "end of the torque phase the on-coming clutch's real gain exceeds the "
+                          "nominal friction set by ≈8 %, the off-going clutch is back-driven "
+                          "(≈10 % tie-up) and the hand-over excites the driveline shuffle mode; "
+                          "the friction estimator / adaptation is meant to remove that error",
                    strict=False)
 def test_nominal_upshift_jerk(launch):
     for s in shift_metrics(launch)[:2]:

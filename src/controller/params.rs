@@ -51,6 +51,9 @@ pub struct Params {
     /// Inertia-phase speed profile: 0 the spec's quintic, r ∈ (0, 0.5) plateau of the
     /// deceleration with ramps of width r [R].
     pub ip_ramp: f64,
+    /// Power-on upshift inertia phase: axle-torque law (on-coming torque blends to the
+    /// driver's torque, spark takes the inertia torque) instead of (2.7) with T̂_e.
+    pub ip_axle_law: bool,
     pub t_ip_max: f64,
     pub k_m: f64,
     pub k_hold: f64,
@@ -169,6 +172,7 @@ impl Default for Params {
             t_tp: 0.15,
             t_ip: 0.35,
             ip_ramp: 0.0,
+            ip_axle_law: false,
             t_ip_max: 1.5,
             k_m: 1.15,
             k_hold: 1.3,
@@ -249,5 +253,26 @@ impl Params {
             );
         }
         Ok(())
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn defaults_are_consistent_and_inconsistent_sets_are_refused() {
+        let p = Params::default();
+        assert_eq!(p.validate(), Ok(()));
+        // §4.8 engine-speed targets, rpm
+        assert!((p.n_up[3] / RPM - 2300.0).abs() < 1e-9 && (p.n_dn[3] / RPM - 1350.0).abs() < 1e-9);
+        let bad = Params {
+            p_line_min: 25.0 * BAR,
+            ..Params::default()
+        };
+        assert!(bad.validate().is_err());
+        let mut bad = Params::default();
+        bad.n_dn[2] = bad.n_up[2] + 1.0;
+        assert!(bad.validate().is_err());
     }
 }

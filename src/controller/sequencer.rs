@@ -164,6 +164,8 @@ pub struct Sequencer {
     pub tied: bool,
     pub delta0: f64,
     pub slip_rate0: f64,
+    /// On-coming torque at the end of the torque phase (T_in then).
+    pub t_on_end: f64,
     pub delta_end: f64,
     pub c_off0: f64,
     pub p_lock0: f64,
@@ -285,6 +287,7 @@ impl Sequencer {
     fn begin_inertia(&mut self, p: &Params, c: &Ctx) {
         let r_b = p.driveline.ratio(self.to);
         self.delta0 = c.w_e - r_b * c.w_out_f;
+        self.t_on_end = drum_torque(c.t_e, p.driveline.j_e, c.dw_e).max(0.0);
         // the old gear is still locked: the slip to the new gear grows at (R_a − R_b) ω̇_w
         self.slip_rate0 = (p.driveline.ratio(self.from) - r_b) * c.dw_out;
         self.delta_end = if self.kind == Kind::DownOn {
@@ -703,7 +706,17 @@ impl Sequencer {
                 );
                 o.w_e_ref = r.w_e;
                 o.slip_ref = r.slip;
-                let (t_ff, _) = controlling_torque(c.t_e, p.driveline.j_e, r.dw_e, 0.0, dir);
+                // power-on upshift with the axle-torque law (§4.3): the on-coming torque
+                // blends from its torque-phase end value to the driver's torque and the
+                // spark takes the engine's inertia torque; otherwise (2.7) with T̂_e
+                let axle_law = self.kind == Kind::UpOn && p.ip_axle_law && self.from != 0;
+                let tau_ip = (self.t_phase / p.t_ip).min(1.0);
+                let t_on_blend = self.t_on_end + (c.t_drv - self.t_on_end) * tau_ip;
+                let (t_ff, _) = if axle_law {
+                    (t_on_blend, t_on_blend.max(0.0))
+                } else {
+                    controlling_torque(c.t_e, p.driveline.j_e, r.dw_e, 0.0, dir)
+                };
                 let p_ff = geom.pressure_for(th, (dir * t_ff).max(0.0), slip_c);
                 let sat = self.p_prev[ctl] >= p.p_max - 1.0
                     || dir * t_ff <= 0.0 && dir * (c.w_e - r.w_e) < 0.0;
@@ -713,8 +726,12 @@ impl Sequencer {
                 // active shuffle damping through the slipping clutch: ΔT = −(c_d/R) (ω_w − ω̂_w)
                 let r_c = if ctl == on { r_b } else { r_a };
                 let damp = -p.k_damp / r_c.abs().max(1.0) * (c.w_out - c.w_out_f);
-                let (t_cmd, cap) =
-                    controlling_torque(c.t_e, p.driveline.j_e, r.dw_e, fb + damp, dir);
+                let (t_cmd, cap) = if axle_law {
+                    let t = t_on_blend + fb + damp;
+                    (t, t.max(0.0))
+                } else {
+                    controlling_torque(c.t_e, p.driveline.j_e, r.dw_e, fb + damp, dir)
+                };
                 o.p_set[ctl] = geom.pressure_for(th, cap, slip_c);
                 o.t_ff[ctl] = t_ff;
                 o.p_ff[ctl] = p_ff;
@@ -730,7 +747,12 @@ impl Sequencer {
                 // engine torque: spark reduction on power-on upshifts, blip on downshifts
                 match self.kind {
                     Kind::UpOn | Kind::UpOff => {
-                        let ff = (-p.driveline.j_e * r.dw_e).max(0.0);
+                        // T_e,ff = T_on* + J_e dω_e*/dt, ΔT_red = T_drv − T_e,ff
+                        let ff = if axle_law {
+                            (c.t_drv - t_on_blend - p.driveline.j_e * r.dw_e).max(0.0)
+                        } else {
+                            (-p.driveline.j_e * r.dw_e).max(0.0)
+                        };
                         let ff = if self.kind == Kind::UpOn { ff } else { 0.0 };
                         self.t_red = spark_reduction(p.kp_sp, c.w_e, r.w_e, ff, c.t_red_max);
                     }
@@ -769,5 +791,112 @@ impl Sequencer {
         self.abort_on = to_on;
         self.filling = false;
         self.enter(Phase::Abort);
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::controller::feedforward::torque_ramp;
+
+    fn ctx_in_first() -> Ctx {
+        // 1st on shaft 1 locked at 240 rad/s, 2nd preselected on shaft 2
+        let w_out = 240.0 / 14.049;
+        Ctx {
+            w_e: 240.0,
+            w_sh: [240.0, 8.319 * w_out],
+            w_out,
+            w_out_f: w_out,
+            p_meas: [6.5 * BAR, 0.0],
+            t_e: 150.0,
+            t_drv: 150.0,
+            t_red_max: 60.0,
+            pedal: 0.3,
+            selector: 1,
+            engaged: [1, 2],
+            ..Ctx::default()
+        }
+    }
+
+    #[test]
+    fn power_on_upshift_runs_fill_torque_inertia_lock() {
+        let p = Params::default();
+        let th = p.theta_nom;
+        let mut s = Sequencer {
+            phase: Phase::Drive,
+            gear: 1,
+            ..Sequencer::default()
+        };
+        let mut c = ctx_in_first();
+        s.start_shift(&p, &c, 2);
+        assert_eq!((s.kind, s.phase), (Kind::UpOn, Phase::Fill));
+        let o = s.tick(&p, &c, &th);
+        // fill pulse on K2, K1 holds k_hold T_in locked
+        assert!((o.p_set[1] - (p.clutch[1].p_kp + p.dp_fill)).abs() < 1.0);
+        let hold = p.clutch[0].pressure_for_locked(&th[0], p.k_hold * 150.0);
+        assert!((o.p_set[0] - hold).abs() < 1.0);
+        // the kiss point is reached after 70 ms; the film squeeze adds t_squeeze
+        let mut n = 1;
+        while s.phase == Phase::Fill && n < 1000 {
+            if n == 70 {
+                c.p_meas[1] = p.clutch[1].p_kp + 0.15 * BAR;
+            }
+            s.tick(&p, &c, &th);
+            n += 1;
+        }
+        assert_eq!(s.phase, Phase::Torque);
+        let t_fill = n as f64 * p.h;
+        assert!((t_fill - (0.070 + p.t_squeeze)).abs() < 2.5e-3, "{t_fill}");
+        // half-way through the torque phase the on-coming clutch carries σ T_in
+        let mut o = s.tick(&p, &c, &th);
+        for _ in 1..(p.t_tp / p.h / 2.0) as usize {
+            o = s.tick(&p, &c, &th);
+        }
+        let sigma = torque_ramp(0, s.tau);
+        assert!((o.t_ff[1] - sigma * 150.0).abs() < 1e-6 && (sigma - 0.5).abs() < 0.02);
+        while s.phase == Phase::Torque {
+            s.tick(&p, &c, &th);
+        }
+        assert_eq!(s.phase, Phase::Inertia);
+        // inertia: the reference starts on the measured slip, off-going at standby
+        let o = s.tick(&p, &c, &th);
+        assert!((o.slip_ref - (240.0 - 8.319 * c.w_out)).abs() < 0.5);
+        assert!((o.p_set[0] - standby(&p.clutch[0])).abs() < 1e-9);
+        // slip closes: lock, then DRIVE in 2nd
+        c.w_e = c.w_sh[1] + 0.5;
+        for _ in 0..400 {
+            s.tick(&p, &c, &th);
+        }
+        assert_eq!((s.phase, s.gear), (Phase::Drive, 2));
+    }
+
+    #[test]
+    fn coast_downshift_opens_the_off_going_clutch_at_once() {
+        let p = Params::default();
+        let th = p.theta_nom;
+        // 3rd on shaft 1 at 900 rpm coasting, 2nd preselected
+        let w_out = 94.2 / 5.275;
+        let c = Ctx {
+            w_e: 94.2,
+            w_sh: [94.2, 8.319 * w_out],
+            w_out,
+            w_out_f: w_out,
+            p_meas: [6.5 * BAR, 0.0],
+            t_e: -20.0,
+            t_drv: -20.0,
+            selector: 1,
+            engaged: [3, 2],
+            ..Ctx::default()
+        };
+        let mut s = Sequencer {
+            phase: Phase::Drive,
+            gear: 3,
+            ..Sequencer::default()
+        };
+        s.start_shift(&p, &c, 2);
+        assert_eq!(s.kind, Kind::DownOff);
+        let o = s.tick(&p, &c, &th);
+        assert_eq!(o.p_set[0], standby(&p.clutch[0]));
+        assert!(o.p_set[1] > p.clutch[1].p_kp);
     }
 }
