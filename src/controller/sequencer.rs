@@ -1,0 +1,902 @@
+//! Shift sequencer (estimation-and-control §4.2, §1.2 phase orders, §4.3 laws, §4.10
+//! launch): one state machine, 1 ms period, producing the clutch pressure setpoints,
+//! the engine torque reduction and the references.
+//!
+//! Phases (`ctl_phase`): 0 DRIVE, 1 FILL, 2 TORQUE, 3 INERTIA, 4 LOCK, 5 ABORT, 6 SAFE,
+//! 7 LAUNCH, 8 NEUTRAL (+10 while a preselection runs, added by the caller).
+//! Active shuffle damping [R]: the clutch that slips (launch, inertia phase) adds
+//! ΔT = −(c_d/R_g)(ω_w − ω̂_w), ω̂_w the observer's smooth output speed, i.e. a damper of
+//! c_d [N·m·s/rad] on the output across the driveline's shuffle mode.
+//! Fill: pulse, kiss-point hold until the sensor confirms the kiss point, then `t_squeeze`
+//! at P_kp + ΔP_squeeze so that the squeeze film of the wet clutch is in contact when the
+//! hand-over starts [R: without it the on-coming torque lags its command by ≈ 50 ms and
+//! then catches up steeply, which excites the driveline's shuffle mode].
+//! Orders: power-on upshift FILL → TORQUE → INERTIA → LOCK; power-off upshift and power-off
+//! downshift FILL → INERTIA (on-coming clutch controls the engine speed) → LOCK; power-on
+//! downshift INERTIA (off-going clutch slips, on-coming fills meanwhile) → TORQUE → LOCK.
+
+use super::feedback::{spark_reduction, Pi};
+use super::feedforward::{
+    controlling_torque, drum_torque, fill_done, fill_pressure, hold_pressure, speed_ref, standby,
+    torque_phase, torque_ramp,
+};
+use super::filters::Debounce;
+use super::launch::{self, LaunchMode};
+use super::model::{shaft_of, Gear, REVERSE};
+use super::params::{Params, BAR};
+use super::schedule::v_up;
+use crate::{persist_enum, persist_fields};
+
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
+pub enum Phase {
+    Drive,
+    Fill,
+    Torque,
+    Inertia,
+    Lock,
+    Abort,
+    Safe,
+    Launch,
+    #[default]
+    Neutral,
+}
+persist_enum!(Phase {
+    Phase::Drive,
+    Phase::Fill,
+    Phase::Torque,
+    Phase::Inertia,
+    Phase::Lock,
+    Phase::Abort,
+    Phase::Safe,
+    Phase::Launch,
+    Phase::Neutral
+});
+
+impl Phase {
+    #[must_use]
+    pub fn code(self) -> i32 {
+        match self {
+            Phase::Drive => 0,
+            Phase::Fill => 1,
+            Phase::Torque => 2,
+            Phase::Inertia => 3,
+            Phase::Lock => 4,
+            Phase::Abort => 5,
+            Phase::Safe => 6,
+            Phase::Launch => 7,
+            Phase::Neutral => 8,
+        }
+    }
+
+    #[must_use]
+    pub fn shifting(self) -> bool {
+        matches!(
+            self,
+            Phase::Fill | Phase::Torque | Phase::Inertia | Phase::Lock | Phase::Abort
+        )
+    }
+}
+
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
+pub enum Kind {
+    #[default]
+    UpOn,
+    UpOff,
+    DownOn,
+    DownOff,
+    /// Lock-up at the end of a launch.
+    Launch,
+}
+persist_enum!(Kind {
+    Kind::UpOn,
+    Kind::UpOff,
+    Kind::DownOn,
+    Kind::DownOff,
+    Kind::Launch
+});
+
+/// Signals of one tick, conditioned by the caller.
+#[derive(Debug, Clone, Copy, PartialEq, Default)]
+pub struct Ctx {
+    pub w_e: f64,
+    pub dw_e: f64,
+    pub w_sh: [f64; 2],
+    pub dw_sh: [f64; 2],
+    pub w_out: f64,
+    /// Observed output speed and acceleration (references; free of the driveline shuffle
+    /// mode, see `filters::OutputObserver`).
+    pub w_out_f: f64,
+    pub dw_out: f64,
+    pub p_meas: [f64; 2],
+    /// T̂_e with the commanded retard, and at MBT (driver demand).
+    pub t_e: f64,
+    pub t_drv: f64,
+    /// Largest torque the spark can remove now [N·m].
+    pub t_red_max: f64,
+    pub pedal: f64,
+    pub brake: f64,
+    pub selector: i32,
+    /// Gears engaged per shaft (from the fork positions).
+    pub engaged: [Gear; 2],
+}
+
+/// What the sequencer commands this tick.
+#[derive(Debug, Clone, Copy, PartialEq, Default)]
+pub struct SeqOut {
+    pub p_set: [f64; 2],
+    /// Clutch with a running fill pulse (no L2 limit on its rise).
+    pub fill_pulse: [bool; 2],
+    /// Clutch stroking to its kiss point (fill pulse or kiss hold; exempt from I1).
+    pub filling: [bool; 2],
+    pub t_red: f64,
+    /// Throttle addition of the rev-match / blip loop [rad].
+    pub d_alpha: f64,
+    pub slip_ref: f64,
+    pub w_e_ref: f64,
+    pub t_ax_ref: f64,
+    pub t_ff: [f64; 2],
+    pub p_ff: [f64; 2],
+    pub p_fb: [f64; 2],
+    /// The clutch that must carry torque now (I1 keeps the other one open), if any.
+    pub scheduled: Option<usize>,
+    pub slipping: bool,
+    pub timeout: bool,
+}
+
+#[derive(Debug, Clone, Copy, PartialEq, Default)]
+pub struct Sequencer {
+    pub phase: Phase,
+    pub kind: Kind,
+    pub gear: Gear,
+    pub from: Gear,
+    pub to: Gear,
+    pub t_phase: f64,
+    pub t_shift: f64,
+    pub t_fill: f64,
+    /// Time since the kiss point was detected (< 0 before).
+    pub t_kiss: f64,
+    pub filling: bool,
+    pub filled: bool,
+    pub tau: f64,
+    pub hold_off: f64,
+    pub holding_off: bool,
+    /// Tie-up detected in this torque phase: the off-going clutch is released.
+    pub tied: bool,
+    pub delta0: f64,
+    pub slip_rate0: f64,
+    /// On-coming torque at the end of the torque phase (T_in then).
+    pub t_on_end: f64,
+    pub delta_end: f64,
+    pub c_off0: f64,
+    pub p_lock0: f64,
+    pub t_red0: f64,
+    pub t_red: f64,
+    pub launch_mode: LaunchMode,
+    pub t_launch: f64,
+    pub w_e0: f64,
+    pub slip0: f64,
+    pub creep0: f64,
+    pub creep_t: f64,
+    pub lock_db: Debounce,
+    pub shift_id: i32,
+    pub abort_on: bool,
+    pub pi_slip: Pi,
+    pub pi_th: Pi,
+    pub p_prev: [f64; 2],
+    /// Launch clutch torque command of the previous tick (rate limit, model acceleration).
+    pub t_launch_prev: f64,
+}
+persist_fields!(Sequencer {
+    phase,
+    kind,
+    gear,
+    from,
+    to,
+    t_phase,
+    t_shift,
+    t_fill,
+    t_kiss,
+    filling,
+    filled,
+    tau,
+    hold_off,
+    holding_off,
+    tied,
+    delta0,
+    delta_end,
+    c_off0,
+    p_lock0,
+    t_red0,
+    t_red,
+    launch_mode,
+    t_launch,
+    w_e0,
+    slip0,
+    creep0,
+    creep_t,
+    lock_db,
+    shift_id,
+    abort_on,
+    pi_slip,
+    pi_th,
+    p_prev
+});
+
+fn other(s: usize) -> usize {
+    1 - s.min(1)
+}
+
+impl Sequencer {
+    fn enter(&mut self, phase: Phase) {
+        self.phase = phase;
+        self.t_phase = 0.0;
+        self.lock_db = Debounce::default();
+    }
+
+    /// Enters SAFE (both clutches open) until the selector goes to N.
+    pub fn to_safe(&mut self) {
+        self.enter(Phase::Safe);
+        self.filling = false;
+        self.t_red = 0.0;
+    }
+
+    /// Starts a shift `from → to` (the target must be engaged on the other shaft).
+    pub fn start_shift(&mut self, p: &Params, c: &Ctx, to: Gear) {
+        let from = self.gear;
+        let up = p.driveline.ratio(to).abs() < p.driveline.ratio(from).abs();
+        let power_on = c.t_e > p.t_pwr_on;
+        self.kind = match (up, power_on) {
+            (true, true) => Kind::UpOn,
+            (true, false) => Kind::UpOff,
+            (false, true) => Kind::DownOn,
+            (false, false) => Kind::DownOff,
+        };
+        self.from = from;
+        self.to = to;
+        self.shift_id += 1;
+        self.t_shift = 0.0;
+        self.t_fill = 0.0;
+        self.t_kiss = -1.0;
+        self.filling = true;
+        self.filled = false;
+        self.tau = 0.0;
+        self.holding_off = false;
+        self.tied = false;
+        self.pi_slip.reset();
+        self.pi_th.reset();
+        if self.kind == Kind::DownOn {
+            self.begin_inertia(p, c);
+        } else {
+            self.enter(Phase::Fill);
+        }
+    }
+
+    /// Engages gear `g` from neutral while moving: FILL → INERTIA (the clutch brings the
+    /// engine to the gear's speed, up or down) → LOCK, with the other clutch open.
+    pub fn start_engagement(&mut self, p: &Params, c: &Ctx, g: Gear) {
+        self.gear = 0;
+        self.start_shift(p, c, g);
+        self.kind = if c.w_e > p.driveline.ratio(g) * c.w_out {
+            Kind::UpOff
+        } else {
+            Kind::DownOff
+        };
+        self.enter(Phase::Fill);
+    }
+
+    fn begin_inertia(&mut self, p: &Params, c: &Ctx) {
+        let r_b = p.driveline.ratio(self.to);
+        self.delta0 = c.w_e - r_b * c.w_out_f;
+        self.t_on_end = drum_torque(c.t_e, p.driveline.j_e, c.dw_e).max(0.0);
+        // the old gear is still locked: the slip to the new gear grows at (R_a − R_b) ω̇_w
+        self.slip_rate0 = (p.driveline.ratio(self.from) - r_b) * c.dw_out;
+        self.delta_end = if self.kind == Kind::DownOn {
+            p.dw_m
+        } else {
+            0.0
+        };
+        self.pi_slip.reset();
+        self.enter(Phase::Inertia);
+    }
+
+    fn begin_lock(&mut self, p_on: f64) {
+        self.p_lock0 = p_on;
+        self.t_red0 = self.t_red;
+        self.filling = false;
+        self.enter(Phase::Lock);
+    }
+
+    /// One controller period.
+    #[allow(clippy::too_many_lines)]
+    pub fn tick(
+        &mut self,
+        p: &Params,
+        c: &Ctx,
+        theta: &[super::model::FrictionParams; 2],
+    ) -> SeqOut {
+        let h = p.h;
+        self.t_phase += h;
+        self.t_shift += h;
+        let cl = &p.clutch;
+        let sb = [standby(&cl[0]), standby(&cl[1])];
+        let hold = [
+            hold_pressure(p, &cl[0], &theta[0]),
+            hold_pressure(p, &cl[1], &theta[1]),
+        ];
+        let mut o = SeqOut {
+            p_set: sb,
+            w_e_ref: c.w_e,
+            ..SeqOut::default()
+        };
+        let t_in = drum_torque(c.t_e, p.driveline.j_e, c.dw_e);
+
+        // selector handling outside SAFE
+        if self.phase != Phase::Safe {
+            if c.selector == 0 && self.phase != Phase::Neutral && !self.phase.shifting() {
+                self.enter(Phase::Neutral);
+                self.gear = 0;
+            }
+            if c.selector != 0 && self.phase == Phase::Neutral {
+                let v = p.driveline.vehicle_speed(c.w_out).abs();
+                if v < 2.0 {
+                    self.gear = if c.selector > 0 { 1 } else { REVERSE };
+                    self.launch_mode = LaunchMode::Hold;
+                    self.creep_t = 0.0;
+                    self.creep0 = 0.0;
+                    self.enter(Phase::Launch);
+                } else if c.selector > 0 && c.w_out > 0.0 {
+                    // rolling engagement (N → D while moving): the gear the schedule gives
+                    // at this speed, if its fork already holds it
+                    let mut g = 1;
+                    while g < 6 && p.driveline.vehicle_speed(c.w_out) > v_up(p, g, c.pedal) {
+                        g += 1;
+                    }
+                    if shaft_of(g).is_some_and(|sh| c.engaged[sh] == g) {
+                        self.start_engagement(p, c, g);
+                    }
+                }
+            }
+        }
+
+        match self.phase {
+            Phase::Neutral | Phase::Safe => {
+                if self.phase == Phase::Safe {
+                    o.p_set = [0.0, 0.0];
+                    if c.selector == 0 && self.t_phase > 0.5 {
+                        self.enter(Phase::Neutral);
+                    }
+                }
+                self.t_red = 0.0;
+            }
+            Phase::Launch => self.launch(p, c, theta, &mut o, t_in),
+            Phase::Drive => {
+                let s = shaft_of(self.gear).unwrap_or(0);
+                o.p_set[s] = (self.p_prev[s] + p.dp_rate * h).min(hold[s]);
+                o.scheduled = Some(s);
+                self.t_red = 0.0;
+                // back to launch control when the engine would be pulled below idle
+                let low =
+                    c.w_sh[s] < p.w_idle + 5.0 && c.pedal < 0.05 || c.w_sh[s] < p.w_idle * 0.9;
+                // (in 2nd and above the schedule normally downshifts first; under hard
+                // braking the clutch opens here rather than by the stall interlock I5, and
+                // the launch waits for 1st on shaft 1)
+                if low {
+                    if self.gear != REVERSE && self.gear != 1 {
+                        self.gear = 1;
+                    }
+                    self.launch_mode = LaunchMode::Creep;
+                    self.creep0 = p.t_creep;
+                    self.creep_t = 0.0;
+                    self.enter(Phase::Launch);
+                }
+            }
+            Phase::Fill | Phase::Torque | Phase::Inertia => {
+                self.shift(p, c, theta, &mut o, t_in, &sb)
+            }
+            Phase::Lock => {
+                let on = shaft_of(self.to).unwrap_or(0);
+                let a = (self.t_phase / p.t_lock_ramp).min(1.0);
+                o.p_set[on] = self.p_lock0 + (hold[on] - self.p_lock0) * a;
+                o.p_set[other(on)] = sb[other(on)];
+                o.scheduled = Some(on);
+                self.t_red = self.t_red0 * (1.0 - self.t_phase / 0.1).max(0.0);
+                if self.t_phase >= p.t_lock_ramp - 1e-9 {
+                    self.gear = self.to;
+                    self.enter(Phase::Drive);
+                }
+            }
+            Phase::Abort => {
+                let (keep, g) = if self.abort_on {
+                    (shaft_of(self.to).unwrap_or(0), self.to)
+                } else {
+                    (shaft_of(self.from).unwrap_or(0), self.from)
+                };
+                o.p_set[keep] = (self.p_prev[keep] + p.dp_rate * h).min(hold[keep]);
+                o.p_set[other(keep)] = sb[other(keep)];
+                o.scheduled = Some(keep);
+                self.t_red = if self.abort_on { c.t_red_max } else { 0.0 };
+                let slip = c.w_e - c.w_sh[keep];
+                if self.lock_db.update(slip.abs() < p.dw_lock, h, 0.02) || self.t_phase > 1.0 {
+                    self.gear = g;
+                    self.t_red = 0.0;
+                    self.enter(Phase::Drive);
+                }
+            }
+        }
+        o.t_red = self.t_red;
+        self.p_prev = o.p_set;
+        o
+    }
+
+    #[allow(clippy::too_many_arguments)]
+    fn launch(
+        &mut self,
+        p: &Params,
+        c: &Ctx,
+        theta: &[super::model::FrictionParams; 2],
+        o: &mut SeqOut,
+        t_in: f64,
+    ) {
+        let _ = t_in;
+        let h = p.h;
+        let lg = self.gear;
+        let s = shaft_of(lg).unwrap_or(0);
+        let geom = &p.clutch[s];
+        let th = &theta[s];
+        let dir = if lg == REVERSE { -1.0 } else { 1.0 };
+        o.p_set = [standby(&p.clutch[0]), standby(&p.clutch[1])];
+        self.t_red = 0.0;
+        if c.engaged[s] != lg {
+            // launch gear not engaged yet: keep its clutch open (I3) until the fork confirms
+            self.launch_mode = LaunchMode::Hold;
+            return;
+        }
+        o.scheduled = Some(s);
+        let slip = c.w_e - c.w_sh[s];
+        // slip against the filtered output speed: free of the driveline's shuffle mode
+        let r_g = p.driveline.ratio(lg);
+        let slip_f = c.w_e - r_g * c.w_out_f;
+        let pressing = c.pedal >= 0.05;
+        let brake = c.brake >= 0.1;
+        let mode = self.launch_mode;
+        let next = match mode {
+            LaunchMode::Hold | LaunchMode::Creep if pressing => {
+                self.w_e0 = c.w_e;
+                self.t_launch = 0.0;
+                self.pi_slip.reset();
+                LaunchMode::Slip
+            }
+            LaunchMode::Hold if !brake => {
+                self.creep_t = 0.0;
+                self.creep0 = 0.0;
+                LaunchMode::Creep
+            }
+            LaunchMode::Creep if brake => LaunchMode::Hold,
+            LaunchMode::Slip | LaunchMode::Close if !pressing => {
+                self.creep_t = 0.0;
+                self.creep0 = p.t_creep;
+                LaunchMode::Creep
+            }
+            LaunchMode::Slip if slip_f < p.dw_close => {
+                self.slip0 = slip_f.max(0.0);
+                self.t_launch = 0.0;
+                LaunchMode::Close
+            }
+            m => m,
+        };
+        self.launch_mode = next;
+        let roll = launch::rollback_torque(p, c.w_out, dir);
+        match next {
+            LaunchMode::Hold => {
+                o.p_set[s] = geom.p_kp - 0.1 * BAR;
+                self.t_launch_prev = 0.0;
+            }
+            LaunchMode::Creep => {
+                self.creep_t += h;
+                let t = launch::creep_torque(p, self.creep0, self.creep_t) + roll;
+                self.t_launch_prev = t;
+                o.t_ff[s] = t;
+                o.p_set[s] = geom.pressure_for(th, t, slip);
+                o.p_ff[s] = o.p_set[s];
+                o.slipping = true;
+            }
+            LaunchMode::Slip | LaunchMode::Close => {
+                self.t_launch += h;
+                let (w_ref, dw_ref) = if next == LaunchMode::Slip {
+                    launch::slip_reference(p, self.w_e0, c.pedal, self.t_launch)
+                } else {
+                    // hub speed and acceleration from the output observer
+                    let (ds, dds) = launch::close_reference(p, self.slip0, self.t_launch);
+                    (r_g * c.w_out_f + ds, r_g * c.dw_out + dds)
+                };
+                o.w_e_ref = w_ref;
+                o.slip_ref = w_ref - c.w_sh[s];
+                let (t_ff, _) = controlling_torque(c.t_e, p.driveline.j_e, dw_ref, 0.0, 1.0);
+                let p_ff = geom.pressure_for(th, t_ff.max(0.0) + roll, slip);
+                let prev = self.p_prev[s];
+                let limited = (t_ff + self.pi_slip.integ).max(0.0) + roll
+                    > self.t_launch_prev + p.dt_launch * h;
+                let sat = prev >= p.p_max - 1.0 || (t_ff <= 0.0 && c.w_e < w_ref) || limited;
+                let fb =
+                    self.pi_slip
+                        .update(p.kp_slip, p.ki_slip, c.w_e - w_ref, -200.0, 400.0, h, sat);
+                // active shuffle damping through the slipping clutch (§4.4 (a) extension)
+                let damp = -p.k_damp / r_g.abs().max(1.0) * dir * (c.w_out - c.w_out_f);
+                let t_want = (t_ff + fb + damp).max(0.0) + roll;
+                let t_cmd = t_want.min(self.t_launch_prev + p.dt_launch * h);
+                self.t_launch_prev = t_cmd;
+                o.t_ff[s] = t_ff + roll;
+                o.p_ff[s] = p_ff;
+                o.p_set[s] = geom.pressure_for(th, t_cmd, slip_f);
+                o.p_fb[s] = o.p_set[s] - p_ff;
+                o.slipping = true;
+                if next == LaunchMode::Close
+                    && self.lock_db.update(
+                        slip.abs() < p.dw_lock && slip_f.abs() < p.dw_lock,
+                        h,
+                        0.02,
+                    )
+                {
+                    self.kind = Kind::Launch;
+                    self.from = lg;
+                    self.to = lg;
+                    let ps = o.p_set[s];
+                    self.begin_lock(ps);
+                }
+            }
+        }
+    }
+
+    #[allow(clippy::too_many_arguments)]
+    fn shift(
+        &mut self,
+        p: &Params,
+        c: &Ctx,
+        theta: &[super::model::FrictionParams; 2],
+        o: &mut SeqOut,
+        t_in: f64,
+        sb: &[f64; 2],
+    ) {
+        let h = p.h;
+        let on = shaft_of(self.to).unwrap_or(1);
+        let off = other(on);
+        let (g_on, g_off) = (&p.clutch[on], &p.clutch[off]);
+        let (th_on, th_off) = (&theta[on], &theta[off]);
+        let r_a = p.driveline.ratio(self.from);
+        let r_b = p.driveline.ratio(self.to);
+        let slip_on = c.w_e - c.w_sh[on];
+        let slip_off = c.w_e - c.w_sh[off];
+        o.slipping = true;
+        // the on-coming fill runs in FILL and, for power-on downshifts, during INERTIA
+        let mut p_on_fill = None;
+        if self.filling {
+            self.t_fill += h;
+            if self.t_kiss < 0.0 && fill_done(p, g_on, self.t_fill, c.p_meas[on]) {
+                self.t_kiss = 0.0;
+            }
+            if self.t_kiss >= 0.0 {
+                // at the kiss point: squeeze the film into contact before the hand-over
+                self.t_kiss += h;
+            }
+            if self.t_kiss >= p.t_squeeze - 1e-9 {
+                self.filling = false;
+                self.filled = true;
+            } else {
+                p_on_fill = Some(if self.t_kiss >= 0.0 {
+                    g_on.p_kp + p.dp_squeeze
+                } else {
+                    fill_pressure(p, g_on, self.t_fill)
+                });
+                o.fill_pulse[on] = self.t_fill < p.t_fill_pulse;
+                o.filling[on] = true;
+            }
+            if self.t_fill > p.t_fill_max {
+                o.timeout = true;
+                self.abort(false);
+                return;
+            }
+        }
+        match self.phase {
+            Phase::Fill => {
+                o.p_set[on] = p_on_fill.unwrap_or(g_on.p_kp);
+                // power-off downshift: the off-going clutch opens at once (the idle-speed
+                // loop holds the engine, which the on-coming clutch then pulls up); a coast
+                // downshift under braking would otherwise drag the engine below idle
+                // during the fill. Otherwise it holds k_hold T_in locked.
+                o.p_set[off] = if self.kind == Kind::DownOff || self.from == 0 {
+                    sb[off]
+                } else {
+                    g_off.pressure_for_locked(th_off, p.k_hold * t_in.max(0.0))
+                };
+                o.scheduled = Some(off);
+                if self.filled {
+                    if self.kind == Kind::UpOn {
+                        self.tau = 0.0;
+                        self.enter(Phase::Torque);
+                    } else {
+                        self.begin_inertia(p, c);
+                    }
+                }
+            }
+            Phase::Torque => {
+                let flare = self.kind == Kind::UpOn && slip_off > p.dw_flare;
+                let rate = if flare { 2.0 } else { 1.0 };
+                self.tau = (self.tau + rate * h / p.t_tp).min(1.0);
+                let sigma = torque_ramp(p.tp_shape, self.tau);
+                // the on-coming clutch leads by t_on_lead (its squeeze film delays the torque)
+                let sigma_on = torque_ramp(p.tp_shape, self.tau + p.t_on_lead / p.t_tp);
+                if self.kind == Kind::UpOn {
+                    if flare && !self.holding_off {
+                        self.holding_off = true;
+                        self.hold_off = ((1.0 - sigma) * t_in * p.k_m).max(0.0);
+                    }
+                    // tie-up guard (§4.4 c): off-going torque from (2.6) with the on-coming
+                    // torque of the measured pressure; negative beyond 10 % of T_in → release
+                    let t_on_meas = g_on.capacity(th_on, c.p_meas[on], slip_on);
+                    if t_in - t_on_meas < -0.1 * t_in.abs() {
+                        self.tied = true;
+                    }
+                    let hold_off = if self.tied {
+                        Some(0.0)
+                    } else if self.holding_off && sigma < 1.0 {
+                        Some(self.hold_off)
+                    } else {
+                        None
+                    };
+                    let (p_on, p_off, t_on, c_off) = torque_phase(
+                        p,
+                        (g_on, th_on),
+                        (g_off, th_off),
+                        (sigma_on, sigma),
+                        t_in,
+                        slip_on,
+                        hold_off,
+                    );
+                    o.p_set = [0.0; 2];
+                    o.p_set[on] = p_on;
+                    o.p_set[off] = p_off;
+                    o.t_ff[on] = t_on;
+                    o.t_ff[off] = c_off;
+                    o.t_ax_ref = r_a * (t_in - t_on) + r_b * t_on;
+                    if self.tau >= 1.0 {
+                        self.begin_inertia(p, c);
+                    }
+                } else {
+                    // power-on downshift hand-over: on takes σ T_in, off gives up its share
+                    let t_on = sigma * t_in.max(0.0);
+                    let c_off = (1.0 - sigma) * self.c_off0;
+                    o.p_set[on] = g_on.pressure_for(th_on, t_on, slip_on);
+                    o.p_set[off] = if sigma >= 1.0 {
+                        sb[off]
+                    } else {
+                        g_off.pressure_for(th_off, c_off, slip_off)
+                    };
+                    o.t_ff[on] = t_on;
+                    o.t_ff[off] = c_off;
+                    o.t_ax_ref = r_b * t_on + r_a * c_off;
+                    if self.tau >= 1.0 {
+                        let pon = o.p_set[on];
+                        self.begin_lock(pon);
+                    }
+                }
+                o.scheduled = Some(on);
+                if self.t_phase > 2.0 * p.t_tp {
+                    o.timeout = true;
+                    self.abort(true);
+                }
+            }
+            Phase::Inertia => {
+                let (ctl, dir) = match self.kind {
+                    // engagement from neutral: the clutch acts in the direction of its slip
+                    _ if self.from == 0 => (on, if slip_on >= 0.0 { 1.0 } else { -1.0 }),
+                    Kind::DownOn => (off, 1.0),
+                    Kind::DownOff => (on, -1.0),
+                    _ => (on, 1.0),
+                };
+                let geom = &p.clutch[ctl];
+                let th = &theta[ctl];
+                let slip_c = c.w_e - c.w_sh[ctl];
+                let r = speed_ref(
+                    (self.delta0, self.slip_rate0),
+                    self.delta_end,
+                    (self.t_phase.min(p.t_ip), p.t_ip, p.ip_ramp),
+                    r_b,
+                    c.w_out_f,
+                    c.dw_out,
+                );
+                o.w_e_ref = r.w_e;
+                o.slip_ref = r.slip;
+                // power-on upshift with the axle-torque law (§4.3): the on-coming torque
+                // blends from its torque-phase end value to the driver's torque and the
+                // spark takes the engine's inertia torque; otherwise (2.7) with T̂_e
+                let axle_law = self.kind == Kind::UpOn && p.ip_axle_law && self.from != 0;
+                let tau_ip = (self.t_phase / p.t_ip).min(1.0);
+                let t_on_blend = self.t_on_end + (c.t_drv - self.t_on_end) * tau_ip;
+                let (t_ff, _) = if axle_law {
+                    (t_on_blend, t_on_blend.max(0.0))
+                } else {
+                    controlling_torque(c.t_e, p.driveline.j_e, r.dw_e, 0.0, dir)
+                };
+                let p_ff = geom.pressure_for(th, (dir * t_ff).max(0.0), slip_c);
+                let sat = self.p_prev[ctl] >= p.p_max - 1.0
+                    || dir * t_ff <= 0.0 && dir * (c.w_e - r.w_e) < 0.0;
+                let fb =
+                    self.pi_slip
+                        .update(p.kp_slip, p.ki_slip, c.w_e - r.w_e, -300.0, 300.0, h, sat);
+                // active shuffle damping through the slipping clutch: ΔT = −(c_d/R) (ω_w − ω̂_w)
+                let r_c = if ctl == on { r_b } else { r_a };
+                let damp = -p.k_damp / r_c.abs().max(1.0) * (c.w_out - c.w_out_f);
+                let (t_cmd, cap) = if axle_law {
+                    let t = t_on_blend + fb + damp;
+                    (t, t.max(0.0))
+                } else {
+                    controlling_torque(c.t_e, p.driveline.j_e, r.dw_e, fb + damp, dir)
+                };
+                o.p_set[ctl] = geom.pressure_for(th, cap, slip_c);
+                o.t_ff[ctl] = t_ff;
+                o.p_ff[ctl] = p_ff;
+                o.p_fb[ctl] = o.p_set[ctl] - p_ff;
+                o.scheduled = Some(ctl);
+                o.t_ax_ref = if ctl == on { r_b * t_cmd } else { r_a * t_cmd };
+                let other_c = other(ctl);
+                o.p_set[other_c] = if self.kind == Kind::DownOn {
+                    p_on_fill.unwrap_or(g_on.p_kp)
+                } else {
+                    sb[other_c]
+                };
+                // engine torque: spark reduction on power-on upshifts, blip on downshifts
+                match self.kind {
+                    Kind::UpOn | Kind::UpOff => {
+                        // T_e,ff = T_on* + J_e dω_e*/dt, ΔT_red = T_drv − T_e,ff
+                        let ff = if axle_law {
+                            (c.t_drv - t_on_blend - p.driveline.j_e * r.dw_e).max(0.0)
+                        } else {
+                            (-p.driveline.j_e * r.dw_e).max(0.0)
+                        };
+                        let ff = if self.kind == Kind::UpOn { ff } else { 0.0 };
+                        self.t_red = spark_reduction(p.kp_sp, c.w_e, r.w_e, ff, c.t_red_max);
+                    }
+                    Kind::DownOn | Kind::DownOff => {
+                        self.t_red = 0.0;
+                        o.d_alpha =
+                            self.pi_th
+                                .update(p.kp_th, p.ki_th, r.w_e - c.w_e, 0.0, 0.5, h, false);
+                    }
+                    Kind::Launch => {}
+                }
+                let done = match self.kind {
+                    Kind::DownOn => c.w_e - r_b * c.w_out_f > -p.dw_m && self.filled,
+                    _ => self.lock_db.update(slip_on.abs() < p.dw_lock, h, 0.02),
+                };
+                if done {
+                    if self.kind == Kind::DownOn {
+                        self.c_off0 = cap;
+                        self.tau = 0.0;
+                        self.enter(Phase::Torque);
+                    } else {
+                        let pon = o.p_set[on];
+                        self.begin_lock(pon);
+                    }
+                } else if self.t_phase > p.t_ip_max {
+                    o.timeout = true;
+                    self.abort(true);
+                }
+            }
+            _ => {}
+        }
+    }
+
+    /// I7: ABORT; `to_on` completes on the on-coming clutch, else reverts to the old gear.
+    fn abort(&mut self, to_on: bool) {
+        self.abort_on = to_on;
+        self.filling = false;
+        self.enter(Phase::Abort);
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::controller::feedforward::torque_ramp;
+
+    fn ctx_in_first() -> Ctx {
+        // 1st on shaft 1 locked at 240 rad/s, 2nd preselected on shaft 2
+        let w_out = 240.0 / 14.049;
+        Ctx {
+            w_e: 240.0,
+            w_sh: [240.0, 8.319 * w_out],
+            w_out,
+            w_out_f: w_out,
+            p_meas: [6.5 * BAR, 0.0],
+            t_e: 150.0,
+            t_drv: 150.0,
+            t_red_max: 60.0,
+            pedal: 0.3,
+            selector: 1,
+            engaged: [1, 2],
+            ..Ctx::default()
+        }
+    }
+
+    #[test]
+    fn power_on_upshift_runs_fill_torque_inertia_lock() {
+        let p = Params::default();
+        let th = p.theta_nom;
+        let mut s = Sequencer {
+            phase: Phase::Drive,
+            gear: 1,
+            ..Sequencer::default()
+        };
+        let mut c = ctx_in_first();
+        s.start_shift(&p, &c, 2);
+        assert_eq!((s.kind, s.phase), (Kind::UpOn, Phase::Fill));
+        let o = s.tick(&p, &c, &th);
+        // fill pulse on K2, K1 holds k_hold T_in locked
+        assert!((o.p_set[1] - (p.clutch[1].p_kp + p.dp_fill)).abs() < 1.0);
+        let hold = p.clutch[0].pressure_for_locked(&th[0], p.k_hold * 150.0);
+        assert!((o.p_set[0] - hold).abs() < 1.0);
+        // the kiss point is reached after 70 ms; the film squeeze adds t_squeeze
+        let mut n = 1;
+        while s.phase == Phase::Fill && n < 1000 {
+            if n == 70 {
+                c.p_meas[1] = p.clutch[1].p_kp + 0.15 * BAR;
+            }
+            s.tick(&p, &c, &th);
+            n += 1;
+        }
+        assert_eq!(s.phase, Phase::Torque);
+        let t_fill = n as f64 * p.h;
+        assert!((t_fill - (0.070 + p.t_squeeze)).abs() < 2.5e-3, "{t_fill}");
+        // half-way through the torque phase the on-coming clutch carries σ T_in
+        let mut o = s.tick(&p, &c, &th);
+        for _ in 1..(p.t_tp / p.h / 2.0) as usize {
+            o = s.tick(&p, &c, &th);
+        }
+        let sigma = torque_ramp(0, s.tau);
+        assert!((o.t_ff[1] - sigma * 150.0).abs() < 1e-6 && (sigma - 0.5).abs() < 0.02);
+        while s.phase == Phase::Torque {
+            s.tick(&p, &c, &th);
+        }
+        assert_eq!(s.phase, Phase::Inertia);
+        // inertia: the reference starts on the measured slip, off-going at standby
+        let o = s.tick(&p, &c, &th);
+        assert!((o.slip_ref - (240.0 - 8.319 * c.w_out)).abs() < 0.5);
+        assert!((o.p_set[0] - standby(&p.clutch[0])).abs() < 1e-9);
+        // slip closes: lock, then DRIVE in 2nd
+        c.w_e = c.w_sh[1] + 0.5;
+        for _ in 0..400 {
+            s.tick(&p, &c, &th);
+        }
+        assert_eq!((s.phase, s.gear), (Phase::Drive, 2));
+    }
+
+    #[test]
+    fn coast_downshift_opens_the_off_going_clutch_at_once() {
+        let p = Params::default();
+        let th = p.theta_nom;
+        // 3rd on shaft 1 at 900 rpm coasting, 2nd preselected
+        let w_out = 94.2 / 5.275;
+        let c = Ctx {
+            w_e: 94.2,
+            w_sh: [94.2, 8.319 * w_out],
+            w_out,
+            w_out_f: w_out,
+            p_meas: [6.5 * BAR, 0.0],
+            t_e: -20.0,
+            t_drv: -20.0,
+            selector: 1,
+            engaged: [3, 2],
+            ..Ctx::default()
+        };
+        let mut s = Sequencer {
+            phase: Phase::Drive,
+            gear: 3,
+            ..Sequencer::default()
+        };
+        s.start_shift(&p, &c, 2);
+        assert_eq!(s.kind, Kind::DownOff);
+        let o = s.tick(&p, &c, &th);
+        assert_eq!(o.p_set[0], standby(&p.clutch[0]));
+        assert!(o.p_set[1] > p.clutch[1].p_kp);
+    }
+}
