@@ -85,7 +85,7 @@ def test_nominal_upshift_band(launch):
                           "nominal friction set by ≈8 %, the off-going clutch is back-driven "
                           "(≈10 % tie-up) and the hand-over excites the driveline shuffle mode; "
                           "the friction estimator / adaptation is meant to remove that error",
-                   strict=False)
+                   strict=True)
 def test_nominal_upshift_jerk(launch):
     for s in shift_metrics(launch)[:2]:
         assert s["j_peak"] <= 10.0, s

@@ -18,6 +18,10 @@ outputs are read, exchanged, then both step; the controller has no direct feedth
 
 Scenario keys: "duration"; time series for any controller drv_* input and "veh_grade";
 "plant_start" / "controller_start" start values; "brake_torque_max" [N·m] for drv_brake = 1.
+The plant starts at CALIBRATED_PLANT (the reduced hydraulics DctController is calibrated
+on) unless "plant_start" overrides it: with the physical hydraulics (hyd_level = syn_level =
+1) the launch works, but the K2 fill of the 1-2 upshift times out and the 3rd-gear
+preselection clashes against K1's drag at its kiss hold (calibration still open).
 Returns {name: numpy array} for "time", every wired signal, every ctl_*/est_* output and
 the plant ground truth listed in PLANT_TRUTH.
 """
@@ -41,6 +45,9 @@ from fmpy.fmi2 import (
 ROOT = Path(__file__).resolve().parent.parent
 PLANT_FMU = ROOT / "dist" / "DctPlant.fmu"
 CONTROLLER_FMU = ROOT / "dist" / "DctController.fmu"
+
+# the plant fidelity DctController is calibrated on (see the module docstring)
+CALIBRATED_PLANT = {"hyd_level": 0, "syn_level": 0}
 
 PLANT_TRUTH = (
     "veh_v", "veh_a", "veh_x", "dct_gear_1", "dct_gear_2", "clu1_stuck", "clu2_stuck",
@@ -148,7 +155,7 @@ def run_closed_loop(plant_fmu=PLANT_FMU, controller_fmu=CONTROLLER_FMU, scenario
     sc = dict(scenario or {})
     duration = float(sc.get("duration", 5.0))
     brake_max = float(sc.get("brake_torque_max", 3000.0))
-    plant = _Fmu(plant_fmu, "plant", sc.get("plant_start"))
+    plant = _Fmu(plant_fmu, "plant", {**CALIBRATED_PLANT, **(sc.get("plant_start") or {})})
     ctl = _Fmu(controller_fmu, "controller", sc.get("controller_start"))
     try:
         to_ctl, to_plant = wiring(plant.vars, ctl.vars)

@@ -476,7 +476,7 @@ pub struct ForkReaction {
     pub f_ax: f64,
     /// Cone torque T_syn on the idler of `cone_gear` [N·m] (apply with `syn_loads`).
     pub t_syn: f64,
-    /// Gear receiving `t_syn` (P1 only).
+    /// Gear receiving `t_syn` (the cone in P1, the dog chamfers in a dog clash).
     pub cone_gear: Option<Gear>,
     /// Gear whose dog constraint is active.
     pub dog_locked: Option<Gear>,
@@ -504,7 +504,7 @@ pub fn fork_reaction(
         held: sr.held,
         f_ax: sr.f_ax,
         t_syn: sr.t_syn,
-        cone_gear: if mode.phase == Phase::Synchronising {
+        cone_gear: if matches!(mode.phase, Phase::Synchronising | Phase::DogClash) {
             gear
         } else {
             None

@@ -26,7 +26,7 @@
 //! | `Indexing` | P2 | s1 ≤ s < s2, resistance F_idx·tanh(max(v,0)/v_ε) | 0 |
 //! | `FreeFlight` | P2 | s2 ≤ s < s3, free | 0 |
 //! | `DogContact` | P3 | s3 ≤ s < s4 − ε_s, dogs sliding in (|Δω| ≤ Δω_dog at s3) | 0 |
-//! | `DogClash` | P3 | **held** at s3 while f > 0 (|Δω| > Δω_dog at s3): dog clash | 0 |
+//! | `DogClash` | P3 | **held** at s3 while f > 0 (|Δω| > Δω_dog at s3): dog clash | T_clash (dog chamfers) |
 //! | `Engaged` | P4 | dog locked from s4 − ε_s down to s3; flank friction F_dog | dog constraint |
 //! | `EngagedStuck` | P4 | **held** by flank stiction (|f| ≤ F_dog) | dog constraint |
 //!
@@ -222,6 +222,23 @@ pub fn syn_torque(p: &SyncParams, cone: &ConeGeometry, f_ax: f64, dw: f64) -> f6
 #[must_use]
 pub fn index_torque(p: &SyncParams, cone: &ConeGeometry, f_ax: f64) -> f64 {
     saturate(index_torque_per_force(p, cone) * saturate(f_ax).max(0.0))
+}
+
+/// Dog-clash torque on the idler [N·m]: the sleeve held on the dog chamfers at s3 with the
+/// axial force F_ax turns the gear against the sleeve through the chamfers,
+/// `F_ax·R_dog·(1 − μ_ch tan φ)/(μ_ch + tan φ)·tanh(Δω/Δω_ε)` (the index-torque law with the
+/// dog pitch radius), reducing the slip until the dogs pass (|Δω| ≤ Δω_dog). An assumption
+/// added to the spec, whose clash holds without a torque: with a drag torque keeping the
+/// slip open (an open clutch on the input shaft) such a clash would never resolve.
+#[must_use]
+pub fn dog_clash_torque(p: &SyncParams, f_ax: f64, dw: f64) -> f64 {
+    let t = p.phi_ch.tan();
+    let den = p.mu_ch + t;
+    if !is_positive(den) {
+        return 0.0;
+    }
+    let per_force = (p.r_dog * (1.0 - p.mu_ch * t) / den).max(0.0);
+    saturate(per_force * saturate(f_ax).max(0.0) * smooth_sign(saturate(dw), p.dw_eps))
 }
 
 /// `T_cone/T_idx` (independent of F_ax); f64::MAX for a self-locking chamfer.
@@ -694,7 +711,12 @@ pub fn side_reaction(
         Phase::Indexing => {
             r.f_res = p.f_idx * smooth_sign(saturate(k.v).max(0.0), p.v_eps);
         }
-        Phase::DogClash | Phase::EngagedStuck => r.f_res = f,
+        Phase::DogClash => {
+            r.f_res = f;
+            r.f_ax = f.max(0.0);
+            r.t_syn = dog_clash_torque(p, r.f_ax, k.dw);
+        }
+        Phase::EngagedStuck => r.f_res = f,
         Phase::Engaged => {
             let f_dog = dog_release_force(p, k.t_dog);
             r.f_res = if k.v > 0.0 {
@@ -1003,7 +1025,13 @@ mod tests {
         let held = kin(p.s3, 0.0, 400.0, 10.0);
         assert_eq!(side_step(&p, Some(&c), Phase::DogClash, &held), None);
         let r = side_reaction(&p, Some(&c), Phase::DogClash, &held);
-        assert!(r.held && r.f_res == 400.0 && r.t_syn == 0.0);
+        assert!(r.held && r.f_res == 400.0);
+        // the dog chamfers turn the gear toward the sleeve's speed: the index-torque law
+        // with R_dog, 400 N·0.045 m·(1 − 0.1 tan φ)/(0.1 + tan φ), the sign of the slip
+        let t = p.phi_ch.tan();
+        let expect = 400.0 * p.r_dog * (1.0 - p.mu_ch * t) / (p.mu_ch + t) * (10.0f64 / p.dw_eps).tanh();
+        assert!((r.t_syn - expect).abs() < 1e-12 * expect && r.t_syn > 0.0);
+        assert_eq!(r.f_ax, 400.0);
         let ok = kin(p.s3, 0.0, 400.0, 2.9);
         assert!(side_switching(&p, Some(&c), Phase::DogClash, &ok)[1] < 0.0);
         assert_eq!(
