@@ -169,26 +169,37 @@ def test_libcosim_ssp_runner_on_a_plant_only_system(tmp_path, plant_fmu_path):
     assert all("Start attribute is required" in ln for ln in errors), errors
 
 
-@pytest.mark.skipif(not ssp.CONTROLLER_FMU.is_file(),
-                    reason="dist/DctController.fmu is not packed in this tree: the closed "
-                           "loop through dist/DctDrive.ssp cannot run (the SSD generator is "
-                           "tested above with a synthetic controller description)")
-def test_closed_loop_ssp_in_libcosim(tmp_path, plant_fmu_path):
+def test_closed_loop_ssp_in_libcosim_matches_the_fmpy_master(tmp_path, plant_fmu_path,
+                                                             controller_fmu_path):
     """Both FMUs: write the SSP from the two model descriptions, check the connections are
     those of the real controller, and run the hill start through libcosim at 1 ms: every
     wired plant input follows the controller output (one communication step of delay at
-    most), and the vehicle leaves the hill."""
-    out = ssp.write_ssp(tmp_path / "DctDrive.ssp", plant_fmu_path, ssp.CONTROLLER_FMU)
+    most), the vehicle leaves the hill, and the run agrees with the project's fmpy master
+    (tools/closed_loop.py) on the same scenario file."""
+    from closed_loop import CALIBRATED_PLANT, run_closed_loop, scenario_from_file
+
+    out = ssp.write_ssp(tmp_path / "DctDrive.ssp", plant_fmu_path, controller_fmu_path)
     read_ssd(str(out), validate=True)
-    ctrl = ssp.ports_from_fmu(ssp.CONTROLLER_FMU)
+    ctrl = ssp.ports_from_fmu(controller_fmu_path)
     wired = [c.name for c in ctrl if c.causality == "output"
              and not c.name.startswith(("ctl_", "est_"))]
     rec = tuple(f"{comp}.{n}" for n in wired for comp in ("ctrl", "plant")) + (
         "veh_v", "veh_x", "eng_speed")
-    res, _ = ssp.run_ssp_libcosim(out, stop_time=8.0,
-                                  scenario=ssp.ROOT / "scenarios" / "hill_start.csv",
-                                  record=rec)
+    scenario = ssp.ROOT / "scenarios" / "hill_start.csv"
+    stop = 8.0
+    res, _ = ssp.run_ssp_libcosim(out, stop_time=stop, scenario=scenario, record=rec,
+                                  parameters={f"plant.{k}": v
+                                              for k, v in CALIBRATED_PLANT.items()})
     for n in wired:
         c, p = res[f"ctrl.{n}"], res[f"plant.{n}"]
         assert np.allclose(p[1:], c[1:]) or np.allclose(p[1:], c[:-1]), n
     assert res["veh_x"][-1] > res["veh_x"][0] + 1.0
+    ref = run_closed_loop(plant_fmu_path, controller_fmu_path,
+                          {**scenario_from_file(scenario), "duration": stop})
+    assert ref["_error"] is None, ref["_error"]
+    # both masters: fixed 1 ms, the same wiring; compare on the common time grid
+    t = res["time"]
+    v_ref = np.interp(t, ref["time"], ref["veh_v"])
+    assert np.max(np.abs(res["veh_v"] - v_ref)) < 0.05 * max(1.0, np.max(np.abs(v_ref)))
+    x_ref = np.interp(t, ref["time"], ref["veh_x"])
+    assert abs(res["veh_x"][-1] - x_ref[-1]) < 0.05 * abs(x_ref[-1]) + 0.05

@@ -33,6 +33,7 @@ from pathlib import Path
 
 import numpy as np
 from fmpy import extract, read_model_description
+from scenario_file import BRAKE_TORQUE_MAX, load_scenario
 from fmpy.fmi1 import calloc, free
 from fmpy.fmi2 import (
     FMU2Slave,
@@ -45,6 +46,16 @@ from fmpy.fmi2 import (
 ROOT = Path(__file__).resolve().parent.parent
 PLANT_FMU = ROOT / "dist" / "DctPlant.fmu"
 CONTROLLER_FMU = ROOT / "dist" / "DctController.fmu"
+
+def scenario_from_file(path) -> dict:
+    """A scenario file (tools/scenario_file.py: time, drv_*, veh_grade) as the scenario dict
+    of run_closed_loop (duration = the file's last time)."""
+    sf = load_scenario(path)
+    out = {"duration": float(sf.duration)}
+    for name, values in sf.columns.items():
+        out[name] = [(float(t), float(v)) for t, v in zip(sf.time, values)]
+    return out
+
 
 # the plant fidelity DctController is calibrated on (see the module docstring)
 CALIBRATED_PLANT = {"hyd_level": 0, "syn_level": 0}
@@ -154,7 +165,7 @@ def run_closed_loop(plant_fmu=PLANT_FMU, controller_fmu=CONTROLLER_FMU, scenario
     """Runs the scenario; returns {name: numpy array} (see the module docstring)."""
     sc = dict(scenario or {})
     duration = float(sc.get("duration", 5.0))
-    brake_max = float(sc.get("brake_torque_max", 3000.0))
+    brake_max = float(sc.get("brake_torque_max", BRAKE_TORQUE_MAX))
     plant = _Fmu(plant_fmu, "plant", {**CALIBRATED_PLANT, **(sc.get("plant_start") or {})})
     ctl = _Fmu(controller_fmu, "controller", sc.get("controller_start"))
     try:

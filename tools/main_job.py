@@ -8,7 +8,12 @@ Scenarios (no controller yet: scripted inputs, as a test rig would drive the pla
      pulses (tools/scenarios.py, physical hydraulics), with speeds, clutch torques split into
      viscous and contact parts, slips, pressures and temperatures;
   4. the clutch valve and line-pressure regulator on a test bench (plant-model §10 #16,
-     #17): fill pulse, hold, pressure step; pilot-pressure step and a consumer pulse.
+     #17): fill pulse, hold, pressure step; pilot-pressure step and a consumer pulse;
+  5. the reference drive in closed loop with DctController (scenarios/reference_drive.csv:
+     launch at 30 % pedal, upshifts to 6th, cruise, kickdown, tip-out, braking to a stop)
+     and the hill start on a 10 % grade (scenarios/hill_start.csv), with the per-shift
+     metrics of estimation-and-control §6.1 (out/reference_drive_shifts.md) and plots;
+  6. dist/DctDrive.ssp, the SSP wiring both FMUs by equal names.
 """
 
 from __future__ import annotations
@@ -27,6 +32,11 @@ import numpy as np  # noqa: E402
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 from dctsim import DEG, KMH, Sim  # noqa: E402
 from scenarios import LAUNCH_UPSHIFT_CURRENTS, drive  # noqa: E402
+import shift_metrics  # noqa: E402
+import ssp  # noqa: E402
+from closed_loop import run_closed_loop, scenario_from_file  # noqa: E402
+
+SCENARIOS = Path(__file__).resolve().parent.parent / "scenarios"
 
 OUT = Path(__file__).resolve().parent.parent / "out"
 
@@ -211,6 +221,41 @@ def plot_launch(res: dict, path: Path) -> None:
     plt.close(fig)
 
 
+def closed_loop_drive(name: str) -> tuple[dict, list, list]:
+    """Runs scenarios/<name>.csv in closed loop; returns (log, shifts, faults)."""
+    log = run_closed_loop(scenario=scenario_from_file(SCENARIOS / f"{name}.csv"),
+                          record=tuple(shift_metrics.LOG_COLUMNS))
+    if log["_error"] is not None:
+        raise RuntimeError(f"{name}: {log['_error']}")
+    arrays = {k: v for k, v in log.items() if not k.startswith("_")}
+    shifts, faults = shift_metrics.analyze(arrays)
+    return arrays, shifts, faults
+
+
+def reference_drives() -> list[str]:
+    lines = []
+    for name in ("reference_drive", "hill_start"):
+        log, shifts, faults = closed_loop_drive(name)
+        write_csv(OUT / f"{name}.csv", log)
+        shift_metrics.plot_drive(log, shifts, OUT / f"{name}.png",
+                                 title=f"DctController + DctPlant: {name.replace('_', ' ')}")
+        table = shift_metrics.report(shifts)
+        fault_lines = [f"- {f.kind} from {f.t_begin:.3f} s to {f.t_end:.3f} s: {f.detail}"
+                       for f in faults] or ["- none"]
+        ctl_fault = int(np.max(log["ctl_fault"])) if "ctl_fault" in log else 0
+        (OUT / f"{name}_shifts.md").write_text(
+            f"# {name}: per-shift metrics (estimation-and-control.md §6.1)\n\n{table}\n\n"
+            f"Faults detected in the log:\n" + "\n".join(fault_lines)
+            + f"\n\nController fault bits (ctl_fault, latched): {ctl_fault}\n")
+        x = log["veh_x"]
+        rollback = max(0.0, float(x[0] - np.min(x)))
+        lines.append(f"{name}: {len(shifts)} shifts, {len(faults)} faults detected, ctl_fault "
+                     f"{ctl_fault}, top speed {np.max(log['veh_v']) / KMH:.1f} km/h, "
+                     f"roll-back {100 * rollback:.1f} cm")
+        lines.append(table)
+    return lines
+
+
 def main() -> int:
     OUT.mkdir(exist_ok=True)
     runup = engine_runup()
@@ -239,6 +284,9 @@ def main() -> int:
     p_hold = valves["hyd_p_c1"][(valves["time"] > 0.45) & (valves["time"] < 0.5)].mean()
     print(f"valve bench: K1 holds {p_hold / 1e5:.2f} bar at 0.45 A, line "
           f"{valves['hyd_p_line'][-1] / 1e5:.2f} bar at a 4 bar pilot")
+    for line in reference_drives():
+        print(line)
+    print(f"SSP written: {ssp.write_ssp()}")
     print(f"results written to {OUT}")
     return 0
 
