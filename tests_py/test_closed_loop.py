@@ -192,3 +192,18 @@ def test_rolling_engagement_from_neutral(plant_fmu_path, controller_fmu_path):
     assert (m[1]["from"], m[1]["to"]) == (1, 2) and m[1]["t_lock"] is not None, m[1]
     assert log["eng_speed"].min() > 650.0 * RPM
     assert int(log["ctl_fault"][-1]) == 0
+
+
+def test_launch_with_the_physical_hydraulics_runs_through(plant_fmu_path, controller_fmu_path):
+    """The launch at 30 % pedal with the plant's physical hydraulics (hyd_level = syn_level
+    = 1; the controller is calibrated on the reduced ones): K1 slipping under slip control at
+    its Karnopp band made the plant's event loop chatter (more than 10000 mode switches in
+    one step at t = 1.614 s) until the chattering guard held the clutch slipping for the rest
+    of the step. The run must complete, the engine keep running and the car move off."""
+    log = run_closed_loop(plant_fmu_path, controller_fmu_path,
+                          {**LAUNCH_30, "duration": 3.0,
+                           "plant_start": {"hyd_level": 1, "syn_level": 1}})
+    assert log["_error"] is None, (log["_error"], log["_logs"]["plant"][-3:])
+    assert np.all(log["eng_running"] > 0.5)
+    assert np.min(log["eng_speed"]) > 650 * RPM
+    assert log["veh_v"][-1] > 3.0

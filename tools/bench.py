@@ -25,6 +25,7 @@ from pathlib import Path  # noqa: E402
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 from dctsim import PLANT_FMU, Sim  # noqa: E402
+from closed_loop import LAUNCH_30, run_closed_loop  # noqa: E402
 
 ROOT = Path(__file__).resolve().parent.parent
 OUTPUTS = ("eng_speed", "eng_p_man", "veh_v", "hyd_p_line", "dct_T_halfshaft")
@@ -114,6 +115,24 @@ def main() -> int:
     floor = min(floors)
     print(f"{'floor: same loop, doStep -> no-op FMI call':<46} {floor * 1e3:>9.2f} "
           f"{1 / floor:>7.1f}")
+    print()
+    print()
+    print("closed loop (tools/closed_loop.py: DctController + DctPlant, fmpy, 1 ms, "
+          "launch at 30 % pedal with the 1-2 and 2-3 upshifts)")
+    print(f"{'case':<46} {'ms/sim s':>9} {'RT x':>7} {'/floor':>7}")
+    sc = {**LAUNCH_30, "duration": args.seconds + 1.0}
+    t0 = time.perf_counter()
+    run_closed_loop(scenario=sc, no_op_steps=True)
+    loop_floor = (time.perf_counter() - t0) / sc["duration"]
+    for name, plant_start in (("closed loop, plant full (levels 1)", FULL),
+                              ("closed loop, plant reduced (levels 0)", REDUCED)):
+        t0 = time.perf_counter()
+        log = run_closed_loop(scenario={**sc, "plant_start": plant_start})
+        cost = (time.perf_counter() - t0) / sc["duration"]
+        ok = "" if log["_error"] is None else f"  ({log['_error']})"
+        print(f"{name:<46} {cost * 1e3:>9.2f} {1 / cost:>7.1f} {cost / loop_floor:>7.2f}{ok}")
+    print(f"{'floor: same master, both doSteps -> no-op call':<46} {loop_floor * 1e3:>9.2f} "
+          f"{1 / loop_floor:>7.1f}")
     print()
     for level, target in TARGETS.items():
         rt = 1.0 / worst[level]

@@ -161,8 +161,10 @@ def wiring(plant_md_vars, ctl_md_vars):
 
 
 def run_closed_loop(plant_fmu=PLANT_FMU, controller_fmu=CONTROLLER_FMU, scenario=None,
-                    step=1e-3, record=()):
-    """Runs the scenario; returns {name: numpy array} (see the module docstring)."""
+                    step=1e-3, record=(), no_op_steps=False):
+    """Runs the scenario; returns {name: numpy array} (see the module docstring).
+    `no_op_steps` replaces both doStep calls by a no-op FMI call (fmi2GetRealStatus): the
+    master's own cost with the same exchange of values, for benchmarks."""
     sc = dict(scenario or {})
     duration = float(sc.get("duration", 5.0))
     brake_max = float(sc.get("brake_torque_max", BRAKE_TORQUE_MAX))
@@ -218,10 +220,14 @@ def run_closed_loop(plant_fmu=PLANT_FMU, controller_fmu=CONTROLLER_FMU, scenario
                 ctl.set({**dict(zip(to_ctl, pv[:len(to_ctl)])), **d})
                 who = plant
                 plant.set({**dict(zip(to_plant, cv[:len(to_plant)])), **plant_extra(t, d)})
-                who = ctl
-                ctl.fmu.doStep(currentCommunicationPoint=t, communicationStepSize=step)
-                who = plant
-                plant.fmu.doStep(currentCommunicationPoint=t, communicationStepSize=step)
+                if no_op_steps:
+                    ctl.fmu.getRealStatus(2)
+                    plant.fmu.getRealStatus(2)
+                else:
+                    who = ctl
+                    ctl.fmu.doStep(currentCommunicationPoint=t, communicationStepSize=step)
+                    who = plant
+                    plant.fmu.doStep(currentCommunicationPoint=t, communicationStepSize=step)
             except Exception as e:  # noqa: BLE001 - reported in the result
                 who.failed = True
                 error = f"t = {t:.3f}: {who.fmu.instanceName}: {e}"

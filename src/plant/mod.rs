@@ -41,6 +41,9 @@ use valve_delay::ValveDelay;
 /// Events located within one communication step beyond which the step fails
 /// (a chattering mode switch would otherwise never end).
 const MAX_EVENTS_PER_STEP: u32 = 10_000;
+/// Band events of one clutch within one communication step beyond which it counts as
+/// chattering (see `do_step`).
+const CHATTER_EVENTS: u32 = 200;
 /// A communication step longer than this is integrated in chunks of this length, so
 /// that the integrator's per-call step limit never caps the communication step.
 const MAX_ADVANCE_INTERVAL: f64 = 10.0;
@@ -388,6 +391,7 @@ fn initial_state(
         u,
         tables,
         modes,
+        chatter_guard: [false; 2],
     };
     for _ in 0..3 {
         sys.transition(&mut x);
@@ -678,6 +682,7 @@ fn refresh_outputs(
         u,
         tables,
         modes: run.modes,
+        chatter_guard: [false; 2],
     };
     let mut dx = [0.0; sx::N];
     let e = sys.evaluate(&run.x, &mut dx);
@@ -756,6 +761,7 @@ impl Model for Plant {
             u: &u,
             tables,
             modes: run.modes,
+            chatter_guard: [false; 2],
         };
         // on/off valves: the commands read now act after their dead time (H7)
         let delay = &mut run.valve_delay;
@@ -772,6 +778,7 @@ impl Model for Plant {
             integrator.invalidate_jacobian();
         }
         let mut events = 0u32;
+        let mut band_events = [0u32; 2];
         loop {
             let t_target = t_end
                 .min(tt + MAX_ADVANCE_INTERVAL)
@@ -788,6 +795,23 @@ impl Model for Plant {
                 }
                 Ok(Advance::Event(info)) => {
                     events += 1;
+                    // stick-slip chattering at a clutch's Karnopp band (the band events
+                    // repeat without progress): hold that clutch slipping for the rest of
+                    // the step; the next step starts with the normal selection again
+                    for (c, count) in band_events.iter_mut().enumerate() {
+                        let k = system::clutch_band_event(c);
+                        if info.fired(k) || info.fired(k + 1) {
+                            *count += 1;
+                            if *count == CHATTER_EVENTS && !sys.chatter_guard[c] {
+                                sys.chatter_guard[c] = true;
+                                log.event(format!(
+                                    "t = {tt}: K{} stick-slip chattering at its Karnopp band; \
+                                     held slipping until the end of the step",
+                                    c + 1
+                                ));
+                            }
+                        }
+                    }
                     let before = sys.modes;
                     if sys.transition(&mut run.x) {
                         integrator.invalidate_jacobian();

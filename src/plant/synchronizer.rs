@@ -1029,7 +1029,8 @@ mod tests {
         // the dog chamfers turn the gear toward the sleeve's speed: the index-torque law
         // with R_dog, 400 N·0.045 m·(1 − 0.1 tan φ)/(0.1 + tan φ), the sign of the slip
         let t = p.phi_ch.tan();
-        let expect = 400.0 * p.r_dog * (1.0 - p.mu_ch * t) / (p.mu_ch + t) * (10.0f64 / p.dw_eps).tanh();
+        let expect =
+            400.0 * p.r_dog * (1.0 - p.mu_ch * t) / (p.mu_ch + t) * (10.0f64 / p.dw_eps).tanh();
         assert!((r.t_syn - expect).abs() < 1e-12 * expect && r.t_syn > 0.0);
         assert_eq!(r.f_ax, 400.0);
         let ok = kin(p.s3, 0.0, 400.0, 2.9);

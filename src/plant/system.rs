@@ -335,6 +335,16 @@ pub struct PlantSystem<'a> {
     pub u: &'a PlantInputs,
     pub tables: &'a AsperityTables,
     pub modes: Modes,
+    /// Chattering guard per clutch (set by `do_step` for the rest of a communication step
+    /// when the clutch's Karnopp band events repeat without progress): the clutch is held
+    /// slipping and its band and break-away events are masked.
+    pub chatter_guard: [bool; 2],
+}
+
+/// Index of clutch `c`'s Karnopp band switching function (its break-away one follows).
+#[must_use]
+pub fn clutch_band_event(c: usize) -> usize {
+    8 + 5 * c
 }
 
 /// Whether state `j` is in use at the fidelity levels of `p` (the others stay frozen).
@@ -1173,7 +1183,9 @@ impl PlantSystem<'_> {
         for c in 0..2 {
             let slip = w_e - x[sx::W_S[c]];
             cand.clutch[c] = ClutchMode {
-                stuck: !p.prescribe_speeds && slip.abs() < p.clutches[c].dv_c,
+                stuck: !p.prescribe_speeds
+                    && !self.chatter_guard[c]
+                    && slip.abs() < p.clutches[c].dv_c,
                 break_sign: 0,
             };
         }
@@ -1227,6 +1239,22 @@ impl PlantSystem<'_> {
                     1
                 };
                 self.modes.clutch[c] = ClutchMode { stuck, break_sign };
+            } else if self.chatter_guard[c] {
+                // held slipping: inside the band with the torque at its capacity in the
+                // direction of the slip (the break-away torque), outside it kinetic
+                let slip = w_e - x[sx::W_S[c]];
+                let keep = self.modes.clutch[c].break_sign;
+                let sign = if slip > 0.0 {
+                    1
+                } else if slip < 0.0 {
+                    -1
+                } else {
+                    keep
+                };
+                self.modes.clutch[c] = ClutchMode {
+                    stuck: false,
+                    break_sign: sign,
+                };
             } else {
                 self.modes.clutch[c] = ClutchMode {
                     stuck: false,
@@ -1335,11 +1363,13 @@ impl PlantSystem<'_> {
             g[7] = p.engine.lambda_max - e.eng.lambda;
         }
         for c in 0..2 {
-            let k = 8 + 5 * c;
+            let k = clutch_band_event(c);
             let co = &e.clutch[c];
-            g[k] = co.switching.slip_band;
-            if self.modes.clutch[c].stuck {
-                g[k + 1] = co.t_c_max - e.lambda_clutch[c].abs();
+            if !self.chatter_guard[c] {
+                g[k] = co.switching.slip_band;
+                if self.modes.clutch[c].stuck {
+                    g[k + 1] = co.t_c_max - e.lambda_clutch[c].abs();
+                }
             }
             g[k + 2] = e.actuator_switching[c];
             g[k + 3] = co.switching.lower_stop;
