@@ -498,6 +498,16 @@ impl Controller {
                 so.p_set[k] = sb[k];
             }
         }
+        // a preselection needs its shaft free: the clutch of that shaft fully released (at
+        // the standby pressure, just short of the kiss point, the narrow gap's viscous drag at
+        // a high slip holds the shaft near engine speed against the synchronizer cone)
+        if self.forks.busy() {
+            if let Ok(k) = usize::try_from(self.forks.shaft) {
+                if k < 2 && !so.filling[k] && so.p_set[k] <= sb[k] {
+                    so.p_set[k] = 0.0;
+                }
+            }
+        }
         // I1: capacity on both shafts outside the torque phase
         let both = engaged[0] != 0 && engaged[1] != 0;
         let in_tp = self.seq.phase == Phase::Torque;
