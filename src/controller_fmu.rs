@@ -9,6 +9,7 @@
 //! declared range is therefore treated as a range fault: the controller goes SAFE (both
 //! clutch currents 0, fork valves off, throttle at idle).
 
+use crate::controller::adaptation::Adaptation;
 use crate::controller::model::{ClutchGeom, FrictionParams};
 use crate::controller::params::Params;
 use crate::controller::{Controller, Driver, Sensors};
@@ -26,6 +27,8 @@ pub fn create(_ctx: &InstantiateContext) -> Result<Box<dyn Model>, String> {
 #[derive(Default)]
 struct ControllerFmu {
     ctl: Controller,
+    /// The online friction estimator (`ctl_est_mode = 1`).
+    adapt: Option<Adaptation>,
     t0: f64,
     initialized: bool,
     /// Sensor range fault already logged in this run.
@@ -121,6 +124,12 @@ fn params_from_store(v: &VarStore) -> Result<Params, String> {
     p.t_ip = re(v, r::ctl_t_ip);
     p.ip_ramp = re(v, r::ctl_ip_ramp);
     p.ip_axle_law = v.boolean.get(b::ctl_ip_axle_law).copied().unwrap_or(false);
+    p.adapt_enable = v.boolean.get(b::ctl_adapt_enable).copied().unwrap_or(true);
+    p.est_online = match int(v, i::ctl_est_mode) {
+        0 => false,
+        1 => true,
+        m => return Err(format!("ctl_est_mode = {m} is not 0 or 1")),
+    };
     p.t_ip_max = re(v, r::ctl_t_ip_max);
     p.k_m = re(v, r::ctl_k_m);
     p.k_hold = re(v, r::ctl_k_hold);
@@ -241,6 +250,68 @@ fn read_driver(v: &VarStore) -> Driver {
     }
 }
 
+/// The online estimator's outputs (`est_*`, §5.3): the nominal set until a clutch's estimate
+/// is valid.
+fn write_estimator_outputs(v: &mut VarStore, p: &Params, a: Option<&Adaptation>, c: &Controller) {
+    let out = a.and_then(Adaptation::outputs);
+    for k in 0..2 {
+        let (mu, t_cl, t_s, valid, updates) = match out {
+            Some(o) => {
+                let e = &o.clutch[k];
+                let th = e.theta_now();
+                (
+                    (th.mu_s, th.mu_k, th.mu_v),
+                    e.torque,
+                    e.t_surf,
+                    e.valid,
+                    e.updates,
+                )
+            }
+            None => {
+                let th = &p.theta_nom[k];
+                ((th.mu_s, th.mu_k, th.mu_v), 0.0, 0.0, false, 0)
+            }
+        };
+        let (rs, rk, rv, rt, rts, bv, iu, ba) = if k == 0 {
+            (
+                r::est_mu_s_K1,
+                r::est_mu_k_K1,
+                r::est_mu_v_K1,
+                r::est_T_cl1,
+                r::est_T_surf_K1,
+                b::est_valid_K1,
+                i::est_updates_K1,
+                b::ctl_adapt_active_K1,
+            )
+        } else {
+            (
+                r::est_mu_s_K2,
+                r::est_mu_k_K2,
+                r::est_mu_v_K2,
+                r::est_T_cl2,
+                r::est_T_surf_K2,
+                b::est_valid_K2,
+                i::est_updates_K2,
+                b::ctl_adapt_active_K2,
+            )
+        };
+        for (idx, x) in [(rs, mu.0), (rk, mu.1), (rv, mu.2), (rt, t_cl), (rts, t_s)] {
+            if let Some(slot) = v.real.get_mut(idx) {
+                *slot = if x.is_finite() { x } else { 0.0 };
+            }
+        }
+        if let Some(slot) = v.boolean.get_mut(bv) {
+            *slot = valid;
+        }
+        if let Some(slot) = v.boolean.get_mut(ba) {
+            *slot = c.theta_adapt[k].is_some();
+        }
+        if let Some(slot) = v.int.get_mut(iu) {
+            *slot = i32::try_from(updates).unwrap_or(i32::MAX);
+        }
+    }
+}
+
 fn write_outputs(v: &mut VarStore, c: &Controller) {
     let o = &c.out;
     let dg = &c.diag;
@@ -338,8 +409,14 @@ impl Model for ControllerFmu {
         self.logged_range = false;
         let fault = self.check_range(vars, log);
         self.ctl.initialize(&p, &read_sensors(vars, fault));
+        self.adapt = if p.est_online {
+            Some(Adaptation::new(&p).map_err(ModelError)?)
+        } else {
+            None
+        };
         self.initialized = true;
         write_outputs(vars, &self.ctl);
+        write_estimator_outputs(vars, &p, self.adapt.as_ref(), &self.ctl);
         Ok(())
     }
 
@@ -359,9 +436,13 @@ impl Model for ControllerFmu {
         let d = read_driver(vars);
         let n = self.ctl.ticks_due(&p, self.t0, t + h);
         for _ in 0..n {
+            if let Some(a) = self.adapt.as_mut() {
+                self.ctl.theta_adapt = a.tick(&p, &s, self.ctl.out.spark_adv, p.adapt_enable);
+            }
             self.ctl.tick(&p, &s, &d);
         }
         write_outputs(vars, &self.ctl);
+        write_estimator_outputs(vars, &p, self.adapt.as_ref(), &self.ctl);
         Ok(StepEnd::Continue)
     }
 
@@ -374,6 +455,14 @@ impl Model for ControllerFmu {
         w.f64(self.t0);
         w.bool(self.logged_range);
         w.f64s(&self.ctl.save());
+        let mut est = Vec::new();
+        if let Some(a) = &self.adapt {
+            // a state the estimator cannot write is saved without it (restarts it at θ_nom)
+            if a.save(&mut est).is_err() {
+                est.clear();
+            }
+        }
+        w.f64s(&est);
     }
 
     fn load_state(&mut self, rd: &mut StateReader<'_>) -> Result<(), String> {
@@ -388,6 +477,18 @@ impl Model for ControllerFmu {
         let data: Vec<f64> = (0..n).map(|_| rd.f64()).collect::<Result<_, _>>()?;
         let mut ctl = self.ctl.clone();
         ctl.load(&data)?;
+        let est = rd.f64s_one_of(&[0, Adaptation::STATE_LEN])?;
+        let adapt = if est.is_empty() {
+            None
+        } else {
+            let p = Params::default();
+            let mut a = self.adapt.clone().map_or_else(|| Adaptation::new(&p), Ok)?;
+            a.load(&est)?;
+            Some(a)
+        };
+        // the adapted set is recomputed from the restored estimator before its next use
+        ctl.theta_adapt = [None; 2];
+        self.adapt = adapt;
         self.ctl = ctl;
         self.initialized = initialized;
         self.t0 = t0;

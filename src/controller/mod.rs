@@ -14,6 +14,7 @@
 //! schedule every 10 ms; the sensors read at a communication point act in the following
 //! step and the outputs are held between ticks (no direct feedthrough).
 
+pub mod adaptation;
 pub mod calibration;
 pub mod engine_model;
 pub mod feedback;
@@ -159,6 +160,10 @@ pub struct Controller {
     pub tip_prev: i32,
     pub out: Commands,
     pub diag: Diagnostics,
+    /// Friction set per clutch from the online estimator (§4.6; `None`: θ_nom). Set by the
+    /// caller before each tick from [`adaptation::Adaptation::tick`]; not part of the saved
+    /// state (the estimator's state is, and it recomputes this every tick).
+    pub theta_adapt: [Option<model::FrictionParams>; 2],
 }
 persist_fields!(Controller {
     started,
@@ -485,7 +490,10 @@ impl Controller {
         }
 
         // sequencer
-        let theta = p.theta_nom;
+        let theta = [
+            self.theta_adapt[0].unwrap_or(p.theta_nom[0]),
+            self.theta_adapt[1].unwrap_or(p.theta_nom[1]),
+        ];
         let mut so = self.seq.tick(p, &ctx, &theta);
         if so.timeout {
             self.fault |= interlocks::TIMEOUT;

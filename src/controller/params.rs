@@ -19,6 +19,10 @@ pub struct Params {
     pub clutch: [ClutchGeom; 2],
     /// θ_nom per clutch (static friction model, §4.5); the seam for adaptation (§4.6).
     pub theta_nom: [FrictionParams; 2],
+    /// Adaptation (§4.6): the feedforward takes a clutch's online estimate once valid.
+    pub adapt_enable: bool,
+    /// The online estimator runs (`ctl_est_mode = 1`).
+    pub est_online: bool,
     pub engine: EngineModel,
     // calibration (§5.2)
     pub valve_gain: f64,
@@ -135,6 +139,8 @@ impl Default for Params {
             // θ_nom calibrated on the plant's derived effective μ at 6 bar, 80 °C
             // (plant-model §4.6: K1 0.135/0.146/0.188, K2 0.132/0.139/0.167 at 50/100/300
             // rad/s, viscous drag included): μ_k 0.125 and the slope in μ_v
+            adapt_enable: true,
+            est_online: true,
             theta_nom: [
                 FrictionParams {
                     mu_v: 2.1e-4,
