@@ -29,6 +29,16 @@ struct ControllerFmu {
     ctl: Controller,
     /// The online friction estimator (`ctl_est_mode = 1`).
     adapt: Option<Adaptation>,
+    /// A restored estimator state, applied at the next step to an estimator built from the
+    /// parameters then in force (like the plant's integrator after a restore).
+    pending_est: Option<Vec<f64>>,
+    /// The `est_*` values last written (saved with the state, so a restored instance
+    /// reports them until its estimator has stepped again).
+    est_view: [EstView; 2],
+    /// The estimator's configuration from the parameters at initialisation (control period,
+    /// engine inertia, θ_nom of both clutches), saved with the state so that a restored
+    /// estimator is the same one whatever the parameters are at the restore.
+    est_cfg: [f64; EST_CFG_LEN],
     t0: f64,
     initialized: bool,
     /// Sensor range fault already logged in this run.
@@ -250,28 +260,68 @@ fn read_driver(v: &VarStore) -> Driver {
     }
 }
 
-/// The online estimator's outputs (`est_*`, §5.3): the nominal set until a clutch's estimate
-/// is valid.
-fn write_estimator_outputs(v: &mut VarStore, p: &Params, a: Option<&Adaptation>, c: &Controller) {
-    let out = a.and_then(Adaptation::outputs);
+const EST_CFG_LEN: usize = 2 + 2 * 6;
+
+fn est_cfg_of(p: &Params) -> [f64; EST_CFG_LEN] {
+    let mut c = [0.0; EST_CFG_LEN];
+    c[0] = p.h;
+    c[1] = p.driveline.j_e;
+    for (k, th) in p.theta_nom.iter().enumerate() {
+        c[2 + 6 * k..8 + 6 * k]
+            .copy_from_slice(&[th.mu_s, th.mu_k, th.w_st, th.delta, th.mu_v, th.b_v]);
+    }
+    c
+}
+
+/// `p` with the estimator configuration `c` (see [`est_cfg_of`]).
+fn with_est_cfg(p: &Params, c: &[f64; EST_CFG_LEN]) -> Params {
+    let mut q = p.clone();
+    q.h = c[0];
+    q.driveline.j_e = c[1];
     for k in 0..2 {
-        let (mu, t_cl, t_s, valid, updates) = match out {
-            Some(o) => {
-                let e = &o.clutch[k];
-                let th = e.theta_now();
-                (
-                    (th.mu_s, th.mu_k, th.mu_v),
-                    e.torque,
-                    e.t_surf,
-                    e.valid,
-                    e.updates,
-                )
-            }
-            None => {
-                let th = &p.theta_nom[k];
-                ((th.mu_s, th.mu_k, th.mu_v), 0.0, 0.0, false, 0)
-            }
+        let v = &c[2 + 6 * k..8 + 6 * k];
+        q.theta_nom[k] = FrictionParams {
+            mu_s: v[0],
+            mu_k: v[1],
+            w_st: v[2],
+            delta: v[3],
+            mu_v: v[4],
+            b_v: v[5],
         };
+    }
+    q
+}
+
+/// The `est_*` values of one clutch (§5.3): μ_s, μ_k, μ_v, reconstructed torque, surface
+/// temperature, valid (0/1), updates.
+type EstView = [f64; 7];
+
+/// The estimator's latest values, or the nominal set until it has run.
+fn estimator_view(p: &Params, a: Option<&Adaptation>) -> [EstView; 2] {
+    std::array::from_fn(|k| match a.and_then(Adaptation::outputs) {
+        Some(o) => {
+            let e = &o.clutch[k];
+            let th = e.theta_now();
+            [
+                th.mu_s,
+                th.mu_k,
+                th.mu_v,
+                e.torque,
+                e.t_surf,
+                f64::from(u8::from(e.valid)),
+                e.updates as f64,
+            ]
+        }
+        None => {
+            let th = &p.theta_nom[k];
+            [th.mu_s, th.mu_k, th.mu_v, 0.0, 0.0, 0.0, 0.0]
+        }
+    })
+}
+
+/// Writes the `est_*` outputs and `ctl_adapt_active_K*`.
+fn write_estimator_outputs(v: &mut VarStore, view: &[EstView; 2], c: &Controller) {
+    for (k, e) in view.iter().enumerate() {
         let (rs, rk, rv, rt, rts, bv, iu, ba) = if k == 0 {
             (
                 r::est_mu_s_K1,
@@ -295,19 +345,24 @@ fn write_estimator_outputs(v: &mut VarStore, p: &Params, a: Option<&Adaptation>,
                 b::ctl_adapt_active_K2,
             )
         };
-        for (idx, x) in [(rs, mu.0), (rk, mu.1), (rv, mu.2), (rt, t_cl), (rts, t_s)] {
+        for (idx, x) in [(rs, e[0]), (rk, e[1]), (rv, e[2]), (rt, e[3]), (rts, e[4])] {
             if let Some(slot) = v.real.get_mut(idx) {
                 *slot = if x.is_finite() { x } else { 0.0 };
             }
         }
         if let Some(slot) = v.boolean.get_mut(bv) {
-            *slot = valid;
+            *slot = e[5] != 0.0;
         }
         if let Some(slot) = v.boolean.get_mut(ba) {
             *slot = c.theta_adapt[k].is_some();
         }
         if let Some(slot) = v.int.get_mut(iu) {
-            *slot = i32::try_from(updates).unwrap_or(i32::MAX);
+            // a count below 2^31 in practice; saturated otherwise
+            *slot = if e[6] >= f64::from(i32::MAX) {
+                i32::MAX
+            } else {
+                e[6] as i32
+            };
         }
     }
 }
@@ -414,9 +469,12 @@ impl Model for ControllerFmu {
         } else {
             None
         };
+        self.pending_est = None;
+        self.est_cfg = est_cfg_of(&p);
+        self.est_view = estimator_view(&p, self.adapt.as_ref());
         self.initialized = true;
         write_outputs(vars, &self.ctl);
-        write_estimator_outputs(vars, &p, self.adapt.as_ref(), &self.ctl);
+        write_estimator_outputs(vars, &self.est_view, &self.ctl);
         Ok(())
     }
 
@@ -434,6 +492,18 @@ impl Model for ControllerFmu {
         let fault = self.check_range(vars, log);
         let s = read_sensors(vars, fault);
         let d = read_driver(vars);
+        if let Some(est) = self.pending_est.take() {
+            let q = with_est_cfg(&p, &self.est_cfg);
+            self.adapt = if p.est_online && !est.is_empty() {
+                let mut a = Adaptation::new(&q).map_err(ModelError)?;
+                a.load(&est).map_err(ModelError)?;
+                Some(a)
+            } else if p.est_online {
+                Some(Adaptation::new(&q).map_err(ModelError)?)
+            } else {
+                None
+            };
+        }
         let n = self.ctl.ticks_due(&p, self.t0, t + h);
         for _ in 0..n {
             if let Some(a) = self.adapt.as_mut() {
@@ -441,8 +511,11 @@ impl Model for ControllerFmu {
             }
             self.ctl.tick(&p, &s, &d);
         }
+        if self.adapt.as_ref().is_some_and(|a| a.outputs().is_some()) || !p.est_online {
+            self.est_view = estimator_view(&p, self.adapt.as_ref());
+        }
         write_outputs(vars, &self.ctl);
-        write_estimator_outputs(vars, &p, self.adapt.as_ref(), &self.ctl);
+        write_estimator_outputs(vars, &self.est_view, &self.ctl);
         Ok(StepEnd::Continue)
     }
 
@@ -456,13 +529,17 @@ impl Model for ControllerFmu {
         w.bool(self.logged_range);
         w.f64s(&self.ctl.save());
         let mut est = Vec::new();
-        if let Some(a) = &self.adapt {
+        if let Some(pending) = &self.pending_est {
+            est.clone_from(pending);
+        } else if let Some(a) = &self.adapt {
             // a state the estimator cannot write is saved without it (restarts it at θ_nom)
             if a.save(&mut est).is_err() {
                 est.clear();
             }
         }
         w.f64s(&est);
+        w.f64s(self.est_view.as_flattened());
+        w.f64s(&self.est_cfg);
     }
 
     fn load_state(&mut self, rd: &mut StateReader<'_>) -> Result<(), String> {
@@ -478,17 +555,21 @@ impl Model for ControllerFmu {
         let mut ctl = self.ctl.clone();
         ctl.load(&data)?;
         let est = rd.f64s_one_of(&[0, Adaptation::STATE_LEN])?;
-        let adapt = if est.is_empty() {
-            None
-        } else {
-            let p = Params::default();
-            let mut a = self.adapt.clone().map_or_else(|| Adaptation::new(&p), Ok)?;
-            a.load(&est)?;
-            Some(a)
-        };
+        let view = rd.f64s_exact(14)?;
+        let cfg = rd.f64s_exact(EST_CFG_LEN)?;
+        let mut est_cfg = [0.0; EST_CFG_LEN];
+        est_cfg.copy_from_slice(&cfg);
+        // checked now (a state it cannot take is refused here), applied at the next step
+        if !est.is_empty() {
+            let mut probe = Adaptation::new(&with_est_cfg(&Params::default(), &est_cfg))?;
+            probe.load(&est)?;
+        }
         // the adapted set is recomputed from the restored estimator before its next use
         ctl.theta_adapt = [None; 2];
-        self.adapt = adapt;
+        self.adapt = None;
+        self.pending_est = Some(est);
+        self.est_cfg = est_cfg;
+        self.est_view = std::array::from_fn(|k| std::array::from_fn(|j| view[7 * k + j]));
         self.ctl = ctl;
         self.initialized = initialized;
         self.t0 = t0;
