@@ -319,44 +319,57 @@ fn estimator_view(p: &Params, a: Option<&Adaptation>) -> [EstView; 2] {
     })
 }
 
+/// Value references of one clutch's `est_*` outputs: the reals of [`EstView`] 0..5, then
+/// `est_valid`, `est_updates`, `ctl_adapt_active`.
+struct EstVars {
+    reals: [usize; 5],
+    valid: usize,
+    updates: usize,
+    active: usize,
+}
+
+const EST_VARS: [EstVars; 2] = [
+    EstVars {
+        reals: [
+            r::est_mu_s_K1,
+            r::est_mu_k_K1,
+            r::est_mu_v_K1,
+            r::est_T_cl1,
+            r::est_T_surf_K1,
+        ],
+        valid: b::est_valid_K1,
+        updates: i::est_updates_K1,
+        active: b::ctl_adapt_active_K1,
+    },
+    EstVars {
+        reals: [
+            r::est_mu_s_K2,
+            r::est_mu_k_K2,
+            r::est_mu_v_K2,
+            r::est_T_cl2,
+            r::est_T_surf_K2,
+        ],
+        valid: b::est_valid_K2,
+        updates: i::est_updates_K2,
+        active: b::ctl_adapt_active_K2,
+    },
+];
+
 /// Writes the `est_*` outputs and `ctl_adapt_active_K*`.
 fn write_estimator_outputs(v: &mut VarStore, view: &[EstView; 2], c: &Controller) {
-    for (k, e) in view.iter().enumerate() {
-        let (rs, rk, rv, rt, rts, bv, iu, ba) = if k == 0 {
-            (
-                r::est_mu_s_K1,
-                r::est_mu_k_K1,
-                r::est_mu_v_K1,
-                r::est_T_cl1,
-                r::est_T_surf_K1,
-                b::est_valid_K1,
-                i::est_updates_K1,
-                b::ctl_adapt_active_K1,
-            )
-        } else {
-            (
-                r::est_mu_s_K2,
-                r::est_mu_k_K2,
-                r::est_mu_v_K2,
-                r::est_T_cl2,
-                r::est_T_surf_K2,
-                b::est_valid_K2,
-                i::est_updates_K2,
-                b::ctl_adapt_active_K2,
-            )
-        };
-        for (idx, x) in [(rs, e[0]), (rk, e[1]), (rv, e[2]), (rt, e[3]), (rts, e[4])] {
+    for (k, (e, vars)) in view.iter().zip(&EST_VARS).enumerate() {
+        for (&idx, &x) in vars.reals.iter().zip(e.iter()) {
             if let Some(slot) = v.real.get_mut(idx) {
                 *slot = if x.is_finite() { x } else { 0.0 };
             }
         }
-        if let Some(slot) = v.boolean.get_mut(bv) {
+        if let Some(slot) = v.boolean.get_mut(vars.valid) {
             *slot = e[5] != 0.0;
         }
-        if let Some(slot) = v.boolean.get_mut(ba) {
+        if let Some(slot) = v.boolean.get_mut(vars.active) {
             *slot = c.theta_adapt[k].is_some();
         }
-        if let Some(slot) = v.int.get_mut(iu) {
+        if let Some(slot) = v.int.get_mut(vars.updates) {
             // a count below 2^31 in practice; saturated otherwise
             *slot = if e[6] >= f64::from(i32::MAX) {
                 i32::MAX
