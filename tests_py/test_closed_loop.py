@@ -207,3 +207,23 @@ def test_launch_with_the_physical_hydraulics_runs_through(plant_fmu_path, contro
     assert np.all(log["eng_running"] > 0.5)
     assert np.min(log["eng_speed"]) > 650 * RPM
     assert log["veh_v"][-1] > 3.0
+
+
+def test_kickdown_3_2_power_on_e11(plant_fmu_path, controller_fmu_path):
+    """E11, the power-on kickdown: in 3rd at 30 % pedal, a pedal step to 100 % gives the
+    3-2 power-on downshift, complete within 1.0 s with a flare of at most 100 rpm and no
+    interlock fault until 0.2 s after its lock. (The 2-1 coast downshift of E11 is not
+    covered here; the 3rd-gear re-preselection that follows at full pedal can still latch
+    SYNC_INTERLOCK: the neutralising fork overshoots with the reduced actuator, see the
+    issue notes.)"""
+    sc = {"duration": 9.0, "drv_selector": [(0.0, 1)],
+          "drv_brake": [(0.0, 1.0), (0.9, 1.0), (1.0, 0.0)],
+          "drv_pedal": [(0.0, 0.0), (1.0, 0.0), (1.001, 0.3), (7.0, 0.3), (7.05, 1.0)]}
+    log = run_closed_loop(plant_fmu_path, controller_fmu_path, sc)
+    assert log["_error"] is None, log["_error"]
+    kd = [s for s in shift_metrics(log) if (s["from"], s["to"]) == (3, 2)]
+    assert len(kd) == 1, shift_metrics(log)
+    s = kd[0]
+    assert s["t_cmd"] > 7.0 and s["t_shift"] <= 1.0 and s["flare_rpm"] <= 100.0, s
+    after_lock = np.searchsorted(log["time"], s["t_lock"] + 0.2)
+    assert s["ctl_fault"] == 0 and log["ctl_fault"][after_lock] == 0, s
