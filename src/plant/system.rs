@@ -5,20 +5,24 @@
 //! differential carrier (ω_d) — coupled by the lock constraints of [`constraints`]
 //! (stuck clutches, engaged dogs, the engine's no-reverse hold) — then the half-shaft
 //! twist θ_hs, driven wheels (ω_w) and vehicle body (v, κ, x). Engine states of §3; the
-//! two wet clutches of §4.6 (piston travel, surface and pack temperatures) behind the
-//! reduced clutch actuation of §6.2 (pressure state with its rate, fill phase); the
-//! reduced line-pressure model of §6.1 (N217 current and pilot, quasi-static regulator)
-//! with the N218 cooling flow; the sump temperature of §4.6; and the energy integrals of
-//! §9.2 as quadrature states.
+//! two wet clutches of §4.6 (piston travel, surface and pack temperatures); the sump
+//! temperature of §4.6; the energy integrals of §9.2 as quadrature states.
+//!
+//! Hydraulics (§6) at two fidelity levels, both driven by the same valve currents and
+//! on/off valve states: `hyd_level = 1` / `syn_level = 1` the physical circuit of
+//! [`hydraulics`] (line node and regulator spool, N217, N215/N216 with the clutch chambers,
+//! N92 and the multiplexer, N88–N91 with their dead time, the actuator chambers on the
+//! forks); level 0 the reduced clutch actuation of §6.2 (pressure state with its rate,
+//! fill phase), the quasi-static line pressure with the behavioural N217 pilot and the
+//! lagged fork force of §6.3. The states of the level not in use stay frozen
+//! ([`frozen_free`]); the N218 cooling flow is common.
 //!
 //! Karnopp elements (§4.5) with latched modes: both clutches and the engine's no-reverse
 //! limit through the constraint solver's selection, the front brake on ω_w and the rear
 //! brake on v (in the rigid vehicle both brakes act as one hold on the lumped carrier).
 //! Modes only change at located events, so the right-hand side is smooth inside every
-//! integrator step.
-//!
-//! Gear engagement is a discrete state per input shaft (the dog rows); the shift forks
-//! and synchronizers that change it are not yet wired in (see the mechanics issue).
+//! integrator step. Gear engagement is a discrete state per fork (synchronizer phases and
+//! dog locks, [`fork`]).
 
 // Per-clutch and per-shaft quantities are parallel arrays indexed by c = 0, 1.
 #![allow(clippy::needless_range_loop)]
