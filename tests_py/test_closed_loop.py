@@ -227,3 +227,21 @@ def test_kickdown_3_2_power_on_e11(plant_fmu_path, controller_fmu_path):
     assert s["t_cmd"] > 7.0 and s["t_shift"] <= 1.0 and s["flare_rpm"] <= 100.0, s
     after_lock = np.searchsorted(log["time"], s["t_lock"] + 0.2)
     assert s["ctl_fault"] == 0 and log["ctl_fault"][after_lock] == 0, s
+
+
+def test_pressure_sensor_bias_trips_i6_e13b(plant_fmu_path, controller_fmu_path):
+    """E13 (b): a +3.5 bar bias on the K1 pressure sensor (added by the master from t = 3 s,
+    during the 1-2 upshift) breaks the pressure tracking |p_meas - P_cmd| > 3 bar; I6 trips
+    after its 100 + 200 ms persistence and the controller goes SAFE in the same control
+    period: PRESSURE fault latched, both clutch currents 0 A."""
+    log = run_closed_loop(plant_fmu_path, controller_fmu_path,
+                          {**LAUNCH_30, "duration": 4.0,
+                           "sensor_bias": {"hyd_p_c1": (3.0, 3.5e5)}})
+    assert log["_error"] is None, log["_error"]
+    t, fault = log["time"], log["ctl_fault"].astype(int)
+    assert np.all(fault[t < 3.0] == 0)
+    k = int(np.argmax((fault & 32) != 0))
+    assert fault[k] & 32, "I6 never tripped"
+    assert 0.25 <= t[k] - 3.0 <= 0.302, t[k]
+    assert log["hyd_i_N215"][k] == 0.0 and log["hyd_i_N216"][k] == 0.0
+    assert np.all(log["hyd_i_N215"][k:] == 0.0) and np.all(log["hyd_i_N216"][k:] == 0.0)

@@ -17,7 +17,8 @@ outputs are read, exchanged, then both step; the controller has no direct feedth
     log["time"], log["veh_v"], log["ctl_phase"], ...
 
 Scenario keys: "duration"; time series for any controller drv_* input and "veh_grade";
-"plant_start" / "controller_start" start values; "brake_torque_max" [N·m] for drv_brake = 1.
+"plant_start" / "controller_start" start values; "brake_torque_max" [N·m] for drv_brake = 1;
+"sensor_bias": {sensor: (t_from, bias)} adds a bias to what the controller reads (E13).
 The plant starts at CALIBRATED_PLANT (the reduced hydraulics DctController is calibrated
 on) unless "plant_start" overrides it: with the physical hydraulics (hyd_level = syn_level =
 1) the launch works, but the K2 fill of the 1-2 upshift times out and the 3rd-gear
@@ -168,6 +169,8 @@ def run_closed_loop(plant_fmu=PLANT_FMU, controller_fmu=CONTROLLER_FMU, scenario
     sc = dict(scenario or {})
     duration = float(sc.get("duration", 5.0))
     brake_max = float(sc.get("brake_torque_max", BRAKE_TORQUE_MAX))
+    # sensor faults injected by the master (E13): {sensor name: (from time, additive bias)}
+    bias_of = dict(sc.get("sensor_bias") or {})
     plant = _Fmu(plant_fmu, "plant", {**CALIBRATED_PLANT, **(sc.get("plant_start") or {})})
     ctl = _Fmu(controller_fmu, "controller", sc.get("controller_start"))
     try:
@@ -217,7 +220,11 @@ def run_closed_loop(plant_fmu=PLANT_FMU, controller_fmu=CONTROLLER_FMU, scenario
             d = driver(t)
             who = ctl
             try:
-                ctl.set({**dict(zip(to_ctl, pv[:len(to_ctl)])), **d})
+                sensed = dict(zip(to_ctl, pv[:len(to_ctl)]))
+                for name, (t_from, bias) in bias_of.items():
+                    if t >= t_from and name in sensed:
+                        sensed[name] += bias
+                ctl.set({**sensed, **d})
                 who = plant
                 plant.set({**dict(zip(to_plant, cv[:len(to_plant)])), **plant_extra(t, d)})
                 if no_op_steps:
