@@ -245,3 +245,22 @@ def test_pressure_sensor_bias_trips_i6_e13b(plant_fmu_path, controller_fmu_path)
     assert 0.25 <= t[k] - 3.0 <= 0.302, t[k]
     assert log["hyd_i_N215"][k] == 0.0 and log["hyd_i_N216"][k] == 0.0
     assert np.all(log["hyd_i_N215"][k:] == 0.0) and np.all(log["hyd_i_N216"][k:] == 0.0)
+
+
+def test_blocked_fork_confirmation_retries_then_inhibits_e13d(plant_fmu_path,
+                                                               controller_fmu_path):
+    """E13 (d): the SF24 position sensor stuck at neutral (held by the master): the 2nd-gear
+    preselection is never confirmed, the fork manager retries once, then gives up with
+    FORK_TIMEOUT, switches its valves off and inhibits 2nd: the controller stays in 1st
+    (no shift into an unconfirmed gear), no tie-up, no other fault."""
+    log = run_closed_loop(plant_fmu_path, controller_fmu_path,
+                          {**LAUNCH_30, "duration": 4.0,
+                           "sensor_hold": {"act_x_SF24": (0.0, 0.0)}})
+    assert log["_error"] is None, log["_error"]
+    t, fault = log["time"], log["ctl_fault"].astype(int)
+    k = int(np.argmax(fault != 0))
+    assert fault[k] == 128 and fault[-1] == 128, (t[k], fault[k], fault[-1])
+    assert log["hyd_u_N90"][k:].max() == 0 and log["hyd_u_N91"][k:].max() == 0
+    assert np.all(log["ctl_gear_cur"][t > 1.0] == 1)
+    assert not log["dct_tieup_fault"].any()
+    assert log["veh_v"][-1] > 20 / 3.6

@@ -18,7 +18,8 @@ outputs are read, exchanged, then both step; the controller has no direct feedth
 
 Scenario keys: "duration"; time series for any controller drv_* input and "veh_grade";
 "plant_start" / "controller_start" start values; "brake_torque_max" [N·m] for drv_brake = 1;
-"sensor_bias": {sensor: (t_from, bias)} adds a bias to what the controller reads (E13).
+"sensor_bias": {sensor: (t_from, bias)} adds a bias to what the controller reads and
+"sensor_hold": {sensor: (t_from, value)} holds it at a value (E13).
 The plant starts at CALIBRATED_PLANT (the reduced hydraulics DctController is calibrated
 on) unless "plant_start" overrides it: with the physical hydraulics (hyd_level = syn_level =
 1) the launch works, but the K2 fill of the 1-2 upshift times out and the 3rd-gear
@@ -171,6 +172,8 @@ def run_closed_loop(plant_fmu=PLANT_FMU, controller_fmu=CONTROLLER_FMU, scenario
     brake_max = float(sc.get("brake_torque_max", BRAKE_TORQUE_MAX))
     # sensor faults injected by the master (E13): {sensor name: (from time, additive bias)}
     bias_of = dict(sc.get("sensor_bias") or {})
+    # ... and {sensor name: (from time, value held)} (a stuck sensor)
+    held_of = dict(sc.get("sensor_hold") or {})
     plant = _Fmu(plant_fmu, "plant", {**CALIBRATED_PLANT, **(sc.get("plant_start") or {})})
     ctl = _Fmu(controller_fmu, "controller", sc.get("controller_start"))
     try:
@@ -224,6 +227,9 @@ def run_closed_loop(plant_fmu=PLANT_FMU, controller_fmu=CONTROLLER_FMU, scenario
                 for name, (t_from, bias) in bias_of.items():
                     if t >= t_from and name in sensed:
                         sensed[name] += bias
+                for name, (t_from, value) in held_of.items():
+                    if t >= t_from and name in sensed:
+                        sensed[name] = value
                 ctl.set({**sensed, **d})
                 who = plant
                 plant.set({**dict(zip(to_plant, cv[:len(to_plant)])), **plant_extra(t, d)})
