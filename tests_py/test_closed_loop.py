@@ -264,3 +264,23 @@ def test_blocked_fork_confirmation_retries_then_inhibits_e13d(plant_fmu_path,
     assert np.all(log["ctl_gear_cur"][t > 1.0] == 1)
     assert not log["dct_tieup_fault"].any()
     assert log["veh_v"][-1] > 20 / 3.6
+
+
+def test_upshifts_1_to_6_at_30_percent_pedal_e10(plant_fmu_path, controller_fmu_path):
+    """E10 at 30 % pedal: from rest, every upshift 1-2 ... 5-6 follows on the schedule and
+    stays in the §6.4 nominal band for command-to-lock (<= 0.8 s) and flare (<= 30 rpm),
+    without a fault; the 4-5 and 5-6 also meet the jerk limit (10 m/s3; the 1-2 and 2-3 do
+    not, see test_nominal_upshift_jerk). (At 60 % pedal the 2-3 latches SYNC_INTERLOCK: the
+    neutralising fork overshoots, see the issue notes.)"""
+    sc = {"duration": 30.0, "drv_selector": [(0.0, 1)],
+          "drv_brake": [(0.0, 1.0), (0.9, 1.0), (1.0, 0.0)],
+          "drv_pedal": [(0.0, 0.0), (1.0, 0.0), (1.001, 0.3)]}
+    log = run_closed_loop(plant_fmu_path, controller_fmu_path, sc)
+    assert log["_error"] is None, log["_error"]
+    shifts = shift_metrics(log)
+    assert [(s["from"], s["to"]) for s in shifts] == [(1, 2), (2, 3), (3, 4), (4, 5), (5, 6)]
+    for s in shifts:
+        assert s["t_shift"] <= 0.8 and s["flare_rpm"] <= 30.0 and s["ctl_fault"] == 0, s
+    for s in shifts[3:]:
+        assert s["j_peak"] <= 10.0, s
+    assert log["ctl_fault"].max() == 0
