@@ -267,7 +267,8 @@ def test_blocked_fork_confirmation_retries_then_inhibits_e13d(plant_fmu_path,
 
 
 def test_upshifts_1_to_6_at_30_percent_pedal_e10(plant_fmu_path, controller_fmu_path):
-    """E10 at 30 % pedal: from rest, every upshift 1-2 ... 5-6 follows on the schedule and
+    """E10 at 30 % pedal (and E12's upshift thresholds): from rest, every upshift 1-2 ... 5-6
+    is commanded at the schedule's speed and
     stays in the §6.4 nominal band for command-to-lock (<= 0.8 s) and flare (<= 30 rpm),
     without a fault; the 4-5 and 5-6 also meet the jerk limit (10 m/s3; the 1-2 and 2-3 do
     not, see test_nominal_upshift_jerk). (At 60 % pedal the 2-3 latches SYNC_INTERLOCK: the
@@ -284,3 +285,9 @@ def test_upshifts_1_to_6_at_30_percent_pedal_e10(plant_fmu_path, controller_fmu_
     for s in shifts[3:]:
         assert s["j_peak"] <= 10.0, s
     assert log["ctl_fault"].max() == 0
+    # E12's threshold check for these upshifts: commanded at the §4.8 table's speeds for
+    # 30 % pedal within +-1 km/h (100 ms persistence and the 0.2 s pedal filter included)
+    v_up_30 = [19.1, 32.3, 51.0, 73.4, 93.8]
+    for s, v_ref in zip(shifts, v_up_30):
+        v_cmd = np.interp(s["t_cmd"], log["time"], log["veh_v"]) * 3.6
+        assert abs(v_cmd - v_ref) <= 1.0, (s["from"], s["to"], v_cmd, v_ref)
