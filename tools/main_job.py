@@ -13,7 +13,10 @@ Scenarios (no controller yet: scripted inputs, as a test rig would drive the pla
      launch at 30 % pedal, upshifts to 6th, cruise, kickdown, tip-out, braking to a stop)
      and the hill start on a 10 % grade (scenarios/hill_start.csv), with the per-shift
      metrics of estimation-and-control §6.1 (out/reference_drive_shifts.md) and plots;
-  6. dist/DctDrive.ssp, the SSP wiring both FMUs by equal names.
+  6. dist/DctDrive.ssp, the SSP wiring both FMUs by equal names;
+  7. the online friction estimate against the plant's true friction after a launch
+     (out/friction_estimate.png) and the adaptive against the non-adaptive controller with
+     the plant's friction lowered by 20 % (out/adaptation_ab.md, out/adaptation_ab.png).
 """
 
 from __future__ import annotations
@@ -34,7 +37,8 @@ from dctsim import DEG, KMH, Sim  # noqa: E402
 from scenarios import LAUNCH_UPSHIFT_CURRENTS, drive  # noqa: E402
 import shift_metrics  # noqa: E402
 import ssp  # noqa: E402
-from closed_loop import run_closed_loop, scenario_from_file  # noqa: E402
+from closed_loop import LAUNCH_30, run_closed_loop, scenario_from_file  # noqa: E402
+from closed_loop import shift_metrics as cl_shift_metrics  # noqa: E402
 
 SCENARIOS = Path(__file__).resolve().parent.parent / "scenarios"
 
@@ -256,6 +260,73 @@ def reference_drives() -> list[str]:
     return lines
 
 
+def stribeck(mu_s, mu_k, mu_v, w, w_st=8.0, delta=1.0):
+    w = np.abs(w)
+    return mu_k + (mu_s - mu_k) * np.exp(-(w / w_st) ** delta) + mu_v * w
+
+
+def friction_report() -> list[str]:
+    """Online estimate vs the plant's true μ after a nominal launch; adaptive vs
+    non-adaptive at 0.8 x friction."""
+    rec = ("clu1_mu_a", "clu2_mu_a", "clu1_slip", "clu2_slip")
+    base = run_closed_loop(scenario={**LAUNCH_30, "duration": 9.0}, record=rec)
+    fig, ax = plt.subplots(1, 2, figsize=(11, 4.5))
+    lines = []
+    for c in (1, 2):
+        slip, mu = base[f"clu{c}_slip"], base[f"clu{c}_mu_a"]
+        loaded = (np.abs(slip) > 0.5) & (np.abs(base[f"clu{c}_T"]) > 30.0)
+        w = np.linspace(0.0, max(1.0, np.abs(slip[loaded]).max()), 100)
+        est = stribeck(base[f"est_mu_s_K{c}"][-1], base[f"est_mu_k_K{c}"][-1],
+                       base[f"est_mu_v_K{c}"][-1], w)
+        nom = stribeck(0.100, 0.125, 5e-5, w)
+        ax[c - 1].plot(np.abs(slip[loaded]), mu[loaded], ".", ms=2, label="plant clu_mu_a (true)")
+        ax[c - 1].plot(w, est, label="online estimate (end of run)")
+        ax[c - 1].plot(w, nom, "--", label="nominal set (feedforward before)")
+        ax[c - 1].set_title(f"K{c}")
+        ax[c - 1].set_xlabel("slip [rad/s]")
+        ax[c - 1].set_ylabel("friction coefficient")
+        ax[c - 1].legend(fontsize="small")
+        e = np.sqrt(np.mean(((stribeck(base[f"est_mu_s_K{c}"][-1], base[f"est_mu_k_K{c}"][-1],
+                                       base[f"est_mu_v_K{c}"][-1], slip[loaded])
+                              - mu[loaded]) / mu[loaded]) ** 2))
+        lines.append(f"K{c}: online estimate valid {bool(base[f'est_valid_K{c}'][-1])}, "
+                     f"RMS error against the true friction {100 * e:.2f} %")
+    fig.suptitle("Online wet-clutch friction estimate after a launch and two upshifts")
+    fig.tight_layout()
+    fig.savefig(OUT / "friction_estimate.png", dpi=110)
+    plt.close(fig)
+    low = {"clutch_friction_set": 2}
+    for c in (1, 2):
+        low.update({f"clu{c}_mu_s": 0.080, f"clu{c}_mu_k": 0.100, f"clu{c}_c_v": 4e-5})
+    rows = ["| arm | shift | t_shift [s] | t_ip [s] | j_peak [m/s³] | flare [rpm] | fault |",
+            "|---|---|---|---|---|---|---|"]
+    fig, ax = plt.subplots(2, 1, figsize=(9, 7), sharex=True)
+    for name, sc in (("nominal friction, adaptive", {}),
+                     ("0.8 x friction, non-adaptive",
+                      {"plant_start": low, "controller_start": {"ctl_adapt_enable": False}}),
+                     ("0.8 x friction, adaptive", {"plant_start": low})):
+        log = run_closed_loop(scenario={**LAUNCH_30, "duration": 9.0, **sc})
+        for s in cl_shift_metrics(log)[:3]:
+            rows.append(f"| {name} | {int(s['from'])}→{int(s['to'])} | {s['t_shift']:.3f} | "
+                        f"{s['t_ip']:.3f} | {s['j_peak']:.1f} | {s['flare_rpm']:.1f} | "
+                        f"{int(s['ctl_fault'])} |")
+        ax[0].plot(log["time"], log["eng_speed"] * 30 / math.pi, label=name)
+        ax[1].plot(log["time"], log["veh_a"], label=name)
+    ax[0].set_ylabel("engine speed [rpm]")
+    ax[1].set_ylabel("vehicle accel. [m/s²]")
+    ax[1].set_xlabel("time [s]")
+    ax[0].legend(fontsize="small")
+    fig.suptitle("Adaptive against non-adaptive feedforward (launch at 30 %, 1-2, 2-3, 3-4)")
+    fig.tight_layout()
+    fig.savefig(OUT / "adaptation_ab.png", dpi=110)
+    plt.close(fig)
+    table = "\n".join(rows)
+    (OUT / "adaptation_ab.md").write_text(
+        "# Adaptive vs non-adaptive upshifts (estimation-and-control §6.3 E5/E6/E10)\n\n"
+        + table + "\n")
+    return lines + [table]
+
+
 def main() -> int:
     OUT.mkdir(exist_ok=True)
     runup = engine_runup()
@@ -285,6 +356,8 @@ def main() -> int:
     print(f"valve bench: K1 holds {p_hold / 1e5:.2f} bar at 0.45 A, line "
           f"{valves['hyd_p_line'][-1] / 1e5:.2f} bar at a 4 bar pilot")
     for line in reference_drives():
+        print(line)
+    for line in friction_report():
         print(line)
     print(f"SSP written: {ssp.write_ssp()}")
     print(f"results written to {OUT}")
