@@ -355,28 +355,37 @@ const EST_VARS: [EstVars; 2] = [
     },
 ];
 
+/// Stores `x` into slot `k` (an index from the generated tables; out of range is ignored).
+fn put<T>(slots: &mut [T], k: usize, x: T) {
+    if let Some(slot) = slots.get_mut(k) {
+        *slot = x;
+    }
+}
+
+/// A real output: non-finite values are written as 0.
+fn finite_or_zero(x: f64) -> f64 {
+    if x.is_finite() {
+        x
+    } else {
+        0.0
+    }
+}
+
 /// Writes the `est_*` outputs and `ctl_adapt_active_K*`.
 fn write_estimator_outputs(v: &mut VarStore, view: &[EstView; 2], c: &Controller) {
     for (k, (e, vars)) in view.iter().zip(&EST_VARS).enumerate() {
         for (&idx, &x) in vars.reals.iter().zip(e.iter()) {
-            if let Some(slot) = v.real.get_mut(idx) {
-                *slot = if x.is_finite() { x } else { 0.0 };
-            }
+            put(&mut v.real, idx, finite_or_zero(x));
         }
-        if let Some(slot) = v.boolean.get_mut(vars.valid) {
-            *slot = e[5] != 0.0;
-        }
-        if let Some(slot) = v.boolean.get_mut(vars.active) {
-            *slot = c.theta_adapt[k].is_some();
-        }
-        if let Some(slot) = v.int.get_mut(vars.updates) {
-            // a count below 2^31 in practice; saturated otherwise
-            *slot = if e[6] >= f64::from(i32::MAX) {
-                i32::MAX
-            } else {
-                e[6] as i32
-            };
-        }
+        put(&mut v.boolean, vars.valid, e[5] != 0.0);
+        put(&mut v.boolean, vars.active, c.theta_adapt[k].is_some());
+        // a count below 2^31 in practice; saturated otherwise
+        let updates = if e[6] >= f64::from(i32::MAX) {
+            i32::MAX
+        } else {
+            e[6] as i32
+        };
+        put(&mut v.int, vars.updates, updates);
     }
 }
 
@@ -411,9 +420,7 @@ fn write_outputs(v: &mut VarStore, c: &Controller) {
         (r::est_acc_out, dg.acc_out),
     ];
     for (k, x) in reals {
-        if let Some(s) = v.real.get_mut(k) {
-            *s = if x.is_finite() { x } else { 0.0 };
-        }
+        put(&mut v.real, k, finite_or_zero(x));
     }
     let ints = [
         (i::ctl_gear_cur, dg.gear_cur),
@@ -426,9 +433,7 @@ fn write_outputs(v: &mut VarStore, c: &Controller) {
         (i::ctl_fault, dg.fault),
     ];
     for (k, x) in ints {
-        if let Some(s) = v.int.get_mut(k) {
-            *s = x;
-        }
+        put(&mut v.int, k, x);
     }
     let bools = [
         (b::hyd_u_N88, o.valves[0]),
@@ -438,9 +443,7 @@ fn write_outputs(v: &mut VarStore, c: &Controller) {
         (b::hyd_u_N92, o.mux),
     ];
     for (k, x) in bools {
-        if let Some(s) = v.boolean.get_mut(k) {
-            *s = x;
-        }
+        put(&mut v.boolean, k, x);
     }
 }
 

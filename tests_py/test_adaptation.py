@@ -20,6 +20,7 @@ import pytest
 
 sys.path.insert(0, str(Path(__file__).resolve().parent.parent / "tools"))
 from closed_loop import LAUNCH_30, run_closed_loop, shift_metrics  # noqa: E402
+from main_job import stribeck  # noqa: E402
 
 NOMINAL = {"mu_s": 0.100, "mu_k": 0.125, "c_v": 5e-5}  # the plant's healthy set
 
@@ -46,11 +47,6 @@ def launch(plant=None, adapt=True, duration=9.0):
 @pytest.fixture(scope="module")
 def nominal(plant_fmu_path, controller_fmu_path):
     return launch()
-
-
-def stribeck(mu_s, mu_k, mu_v, w, w_st=8.0, delta=1.0):
-    w = np.abs(w)
-    return mu_k + (mu_s - mu_k) * np.exp(-(w / w_st) ** delta) + mu_v * w
 
 
 def test_online_estimate_matches_the_plant_friction(nominal):

@@ -261,6 +261,8 @@ def reference_drives() -> list[str]:
 
 
 def stribeck(mu_s, mu_k, mu_v, w, w_st=8.0, delta=1.0):
+    """Stribeck friction coefficient at slip `w` (plant-model §4.6, without the temperature
+    factor; the shape ω_st, δ of the nominal set the online estimator holds)."""
     w = np.abs(w)
     return mu_k + (mu_s - mu_k) * np.exp(-(w / w_st) ** delta) + mu_v * w
 
@@ -276,8 +278,8 @@ def friction_report() -> list[str]:
         slip, mu = base[f"clu{c}_slip"], base[f"clu{c}_mu_a"]
         loaded = (np.abs(slip) > 0.5) & (np.abs(base[f"clu{c}_T"]) > 30.0)
         w = np.linspace(0.0, max(1.0, np.abs(slip[loaded]).max()), 100)
-        est = stribeck(base[f"est_mu_s_K{c}"][-1], base[f"est_mu_k_K{c}"][-1],
-                       base[f"est_mu_v_K{c}"][-1], w)
+        theta = tuple(base[f"est_{k}_K{c}"][-1] for k in ("mu_s", "mu_k", "mu_v"))
+        est = stribeck(*theta, w)
         nom = stribeck(0.100, 0.125, 5e-5, w)
         ax[c - 1].plot(np.abs(slip[loaded]), mu[loaded], ".", ms=2, label="plant clu_mu_a (true)")
         ax[c - 1].plot(w, est, label="online estimate (end of run)")
@@ -286,9 +288,7 @@ def friction_report() -> list[str]:
         ax[c - 1].set_xlabel("slip [rad/s]")
         ax[c - 1].set_ylabel("friction coefficient")
         ax[c - 1].legend(fontsize="small")
-        e = np.sqrt(np.mean(((stribeck(base[f"est_mu_s_K{c}"][-1], base[f"est_mu_k_K{c}"][-1],
-                                       base[f"est_mu_v_K{c}"][-1], slip[loaded])
-                              - mu[loaded]) / mu[loaded]) ** 2))
+        e = np.sqrt(np.mean(((stribeck(*theta, slip[loaded]) - mu[loaded]) / mu[loaded]) ** 2))
         lines.append(f"K{c}: online estimate valid {bool(base[f'est_valid_K{c}'][-1])}, "
                      f"RMS error against the true friction {100 * e:.2f} %")
     fig.suptitle("Online wet-clutch friction estimate after a launch and two upshifts")

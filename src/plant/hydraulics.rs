@@ -399,6 +399,40 @@ pub struct ClutchValveRates {
     pub q_leak: f64,
 }
 
+/// Flows and flow force of a three-way pressure-reducing spool (the N215/N216 clutch valves,
+/// the physical N217): supply edge `p_supply → p_out` open for `x > x_lap`, exhaust edge
+/// `p_out → sump` open for `x < −x_lap` (H3, H2), each edge's flow force (H4) tending to
+/// close it.
+#[derive(Debug, Clone, Copy, PartialEq)]
+struct ReducingEdges {
+    q_in: f64,
+    q_ex: f64,
+    /// Net flow force on the spool, positive toward the supply side [N].
+    f_ff: f64,
+}
+
+fn reducing_edges(
+    cp: &CircuitParams,
+    w: f64,
+    x_lap: f64,
+    x: f64,
+    p_supply: f64,
+    p_out: f64,
+    rho: f64,
+) -> ReducingEdges {
+    let dp_sup = p_supply - p_out;
+    let q_in = orifice_flow(cp.c_d, supply_edge_area(w, x, x_lap), dp_sup, rho, cp.dp_tr);
+    let q_ex = orifice_flow(cp.c_d, exhaust_edge_area(w, x, x_lap), p_out, rho, cp.dp_tr);
+    let fff = cp.flow_force_factor(w);
+    let f_ff_sup = fff * (x - x_lap).max(0.0) * dp_sup.abs();
+    let f_ff_ex = fff * (-x - x_lap).max(0.0) * p_out.abs();
+    ReducingEdges {
+        q_in,
+        q_ex,
+        f_ff: f_ff_ex - f_ff_sup,
+    }
+}
+
 /// Clutch valve N215/N216 with its clutch chamber.
 #[must_use]
 pub fn clutch_valve_rates(
@@ -407,18 +441,12 @@ pub fn clutch_valve_rates(
     s: &ClutchValveState,
     u: &ClutchValveInputs,
 ) -> ClutchValveRates {
-    let a_sup = supply_edge_area(vp.w, s.x_s, vp.x_lap);
-    let a_ex = exhaust_edge_area(vp.w, s.x_s, vp.x_lap);
-    let dp_sup = u.p_supply - s.p_c;
-    let q_in = orifice_flow(cp.c_d, a_sup, dp_sup, u.rho, cp.dp_tr);
-    let q_ex = orifice_flow(cp.c_d, a_ex, s.p_c, u.rho, cp.dp_tr);
+    let ReducingEdges { q_in, q_ex, f_ff } =
+        reducing_edges(cp, vp.w, vp.x_lap, s.x_s, u.p_supply, s.p_c, u.rho);
     let q_leak = vp.k_lc * s.p_c;
-    let fff = cp.flow_force_factor(vp.w);
-    let f_ff_sup = fff * (s.x_s - vp.x_lap).max(0.0) * dp_sup.abs();
-    let f_ff_ex = fff * (-s.x_s - vp.x_lap).max(0.0) * s.p_c.abs();
     let f_m = vp.k_f * (s.i - vp.i_0).max(0.0);
-    let f_net = f_m - vp.f_s0 - vp.k_s * s.x_s - vp.a_fb * s.p_c - vp.b_s * s.v_s - f_ff_sup
-        + f_ff_ex
+    let f_net = f_m - vp.f_s0 - vp.k_s * s.x_s - vp.a_fb * s.p_c - vp.b_s * s.v_s
+        + f_ff
         + stop_force(s.x_s, s.v_s, -vp.x_max, vp.x_max);
     let volume = u.v_c0 + u.a_p * u.x_p.max(0.0);
     let net = q_in - q_ex - u.a_p * u.dx_p - q_leak;
@@ -478,18 +506,15 @@ pub fn line_rates(
     let mut q_pilot = 0.0;
     if hp.n217_physical {
         let n = &hp.n217;
-        let a_sup = supply_edge_area(n.w, s.x_217, n.x_lap);
-        let a_ex = exhaust_edge_area(n.w, s.x_217, n.x_lap);
-        let dp_sup = s.p_l - s.p_pil;
-        let q_s = orifice_flow(cp.c_d, a_sup, dp_sup, u.rho, cp.dp_tr);
-        let q_e = orifice_flow(cp.c_d, a_ex, s.p_pil, u.rho, cp.dp_tr);
+        let ReducingEdges {
+            q_in: q_s,
+            q_ex: q_e,
+            f_ff,
+        } = reducing_edges(cp, n.w, n.x_lap, s.x_217, s.p_l, s.p_pil, u.rho);
         let q_b = orifice_flow(C_D_FIXED_ORIFICE, n.a_bleed, s.p_pil, u.rho, cp.dp_tr);
-        let fff = cp.flow_force_factor(n.w);
-        let f_ff_sup = fff * (s.x_217 - n.x_lap).max(0.0) * dp_sup.abs();
-        let f_ff_ex = fff * (-s.x_217 - n.x_lap).max(0.0) * s.p_pil.abs();
         let f_m = n.k_f * (s.i_217 - n.i_0).max(0.0);
-        let f = n.f_s0 - f_m - n.a_fb * s.p_pil - n.k * s.x_217 - n.b * s.v_217 - f_ff_sup
-            + f_ff_ex
+        let f = n.f_s0 - f_m - n.a_fb * s.p_pil - n.k * s.x_217 - n.b * s.v_217
+            + f_ff
             + stop_force(s.x_217, s.v_217, -n.x_max, n.x_max);
         d.i_217 = solenoid_current_rate(lp.pilot.tau_i, lp.pilot.i_max, u.i_217_cmd, s.i_217);
         d.x_217 = s.v_217;

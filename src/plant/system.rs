@@ -560,32 +560,34 @@ impl PlantSystem<'_> {
         let mut cap = [0.0; 2];
         for c in 0..2 {
             let cp = &p.clutches[c];
-            let p_cmd = super::clutch_command(p, u, c);
-            let act_in = ReducedInputs {
-                p_cmd,
-                p_l: p_line,
-                t_oil,
-            };
-            let act_state = ReducedState {
-                p_c: x[sx::PC[c]],
-                v_c: x[sx::VC[c]],
-                phase: modes.actuator[c],
-            };
-            let (ad, ao) = actuator::evaluate(
-                &p.valves.actuator,
-                cp,
-                &p.fluid,
-                self.level(),
-                x[sx::XP[c]],
-                &act_state,
-                &act_in,
-            );
+            // the reduced clutch actuation (hyd_level = 0); the physical valve follows below
+            let reduced = (!p.hyd_full).then(|| {
+                let act_in = ReducedInputs {
+                    p_cmd: super::clutch_command(p, u, c),
+                    p_l: p_line,
+                    t_oil,
+                };
+                let act_state = ReducedState {
+                    p_c: x[sx::PC[c]],
+                    v_c: x[sx::VC[c]],
+                    phase: modes.actuator[c],
+                };
+                actuator::evaluate(
+                    &p.valves.actuator,
+                    cp,
+                    &p.fluid,
+                    self.level(),
+                    x[sx::XP[c]],
+                    &act_state,
+                    &act_in,
+                )
+            });
             let cs = ClutchState {
                 x_p: x[sx::XP[c]],
                 t_s: x[sx::TS[c]],
                 t_pk: x[sx::TPK[c]],
             };
-            let p_c = if p.hyd_full { x[sx::PC[c]] } else { ao.p_c };
+            let p_c = reduced.map_or(x[sx::PC[c]], |(_, ao)| ao.p_c);
             let cin = ClutchInputs {
                 p_c,
                 w_e,
@@ -627,7 +629,7 @@ impl PlantSystem<'_> {
                     q_consumers += r.q_in;
                 }
                 e.actuator_switching[c] = 1.0;
-            } else {
+            } else if let Some((ad, ao)) = reduced {
                 dx[sx::XP[c]] = ad.d_x_p.unwrap_or(cd.d_x_p);
                 dx[sx::PC[c]] = ad.d_p_c;
                 dx[sx::VC[c]] = ad.d_v_c;
@@ -1134,45 +1136,44 @@ impl PlantSystem<'_> {
             self.project_onto_locks(x);
         }
         // actuator phases (reduced clutch actuation only)
-        let (e0, _) = self.evaluate_with(x, &mut scratch, self.modes);
-        for c in 0..2 {
-            if p.hyd_full {
-                break;
-            }
-            let cp = &p.clutches[c];
-            let p_cmd = super::clutch_command(p, self.u, c);
-            let ain = ReducedInputs {
-                p_cmd,
-                p_l: e0.p_line,
-                t_oil: x[sx::T_OIL],
-            };
-            let st = ReducedState {
-                p_c: x[sx::PC[c]],
-                v_c: x[sx::VC[c]],
-                phase: self.modes.actuator[c],
-            };
-            let new_phase = actuator::phase_for(
-                &p.valves.actuator,
-                cp,
-                &p.fluid,
-                self.level(),
-                x[sx::XP[c]],
-                &st,
-                &ain,
-            );
-            if new_phase != self.modes.actuator[c] {
-                let h = actuator::handover(
+        if !p.hyd_full {
+            let (e0, _) = self.evaluate_with(x, &mut scratch, self.modes);
+            for c in 0..2 {
+                let cp = &p.clutches[c];
+                let p_cmd = super::clutch_command(p, self.u, c);
+                let ain = ReducedInputs {
+                    p_cmd,
+                    p_l: e0.p_line,
+                    t_oil: x[sx::T_OIL],
+                };
+                let st = ReducedState {
+                    p_c: x[sx::PC[c]],
+                    v_c: x[sx::VC[c]],
+                    phase: self.modes.actuator[c],
+                };
+                let new_phase = actuator::phase_for(
                     &p.valves.actuator,
                     cp,
                     &p.fluid,
-                    new_phase,
+                    self.level(),
                     x[sx::XP[c]],
+                    &st,
                     &ain,
                 );
-                x[sx::XP[c]] = h.x_p;
-                x[sx::PC[c]] = h.state.p_c;
-                x[sx::VC[c]] = h.state.v_c;
-                self.modes.actuator[c] = new_phase;
+                if new_phase != self.modes.actuator[c] {
+                    let h = actuator::handover(
+                        &p.valves.actuator,
+                        cp,
+                        &p.fluid,
+                        new_phase,
+                        x[sx::XP[c]],
+                        &ain,
+                    );
+                    x[sx::XP[c]] = h.x_p;
+                    x[sx::PC[c]] = h.state.p_c;
+                    x[sx::VC[c]] = h.state.v_c;
+                    self.modes.actuator[c] = new_phase;
+                }
             }
         }
         let w_e = if p.prescribe_speeds {
