@@ -118,6 +118,18 @@ def test_drive_cycle_uses_every_gear_without_fault(cycle):
     assert after and after[0]["to"] < after[0]["from"], after[:2]
 
 
+@pytest.mark.xfail(reason="the 3-2 kickdown, the 2-3 tip-out upshift and the 3-4 after it "
+                          "show opposed clutch torques for 20-60 ms (the §6.1 tie-up rule: the "
+                          "smaller above 30 % of the larger): the on-coming clutch is applied "
+                          "before the engine reaches its synchronous speed (kickdown) and the "
+                          "off-going one is not released when the driveline torque reverses",
+                   strict=True)
+def test_drive_cycle_shifts_without_clutch_tieup(cycle):
+    """§6.4 no tie-up: no shift of the drive cycle has opposed clutch torques (§6.1)."""
+    bad = [(s["from"], s["to"], s["faults"]) for s in shift_metrics(cycle) if s["tieup"]]
+    assert not bad, bad
+
+
 def test_drive_cycle_ends_at_rest_in_first_with_both_clutches_open(cycle):
     """Stopped with the brake held: 1st on shaft 1, 2nd preselected, K1 at the kiss point
     (no torque), K2 open; the engine idles at 750 ± 60 rpm."""

@@ -19,7 +19,9 @@ outputs are read, exchanged, then both step; the controller has no direct feedth
 Scenario keys: "duration"; time series for any controller drv_* input and "veh_grade";
 "plant_start" / "controller_start" start values; "brake_torque_max" [N·m] for drv_brake = 1;
 "sensor_bias": {sensor: (t_from, bias)} adds a bias to what the controller reads and
-"sensor_hold": {sensor: (t_from, value)} holds it at a value (E13).
+"sensor_hold": {sensor: (t_from, value)} holds it at a value (E13);
+"set_at": [(t, "plant" | "controller", name, value), ...] sets a tunable parameter at the
+first communication point at or after t (§5.4 friction steps, E13 test hooks).
 The plant starts at CALIBRATED_PLANT (the reduced hydraulics DctController is calibrated
 on) unless "plant_start" overrides it: with the physical hydraulics (hyd_level = syn_level =
 1) the launch works, but the K2 fill of the 1-2 upshift times out and the 3rd-gear
@@ -35,6 +37,7 @@ from pathlib import Path
 
 import numpy as np
 from fmpy import extract, read_model_description
+import shift_metrics as sm
 from scenario_file import BRAKE_TORQUE_MAX, load_scenario
 from fmpy.fmi1 import calloc, free
 from fmpy.fmi2 import (
@@ -174,6 +177,10 @@ def run_closed_loop(plant_fmu=PLANT_FMU, controller_fmu=CONTROLLER_FMU, scenario
     bias_of = dict(sc.get("sensor_bias") or {})
     # ... and {sensor name: (from time, value held)} (a stuck sensor)
     held_of = dict(sc.get("sensor_hold") or {})
+    set_at = sorted(sc.get("set_at") or [], key=lambda e: e[0])
+    for _t, who_, _n, _v in set_at:
+        if who_ not in ("plant", "controller"):
+            raise ValueError(f"set_at: {who_!r} is neither 'plant' nor 'controller'")
     plant = _Fmu(plant_fmu, "plant", {**CALIBRATED_PLANT, **(sc.get("plant_start") or {})})
     ctl = _Fmu(controller_fmu, "controller", sc.get("controller_start"))
     try:
@@ -230,6 +237,9 @@ def run_closed_loop(plant_fmu=PLANT_FMU, controller_fmu=CONTROLLER_FMU, scenario
                 for name, (t_from, value) in held_of.items():
                     if t >= t_from and name in sensed:
                         sensed[name] = value
+                while set_at and set_at[0][0] <= t + 1e-9:
+                    _t, target, name, value = set_at.pop(0)
+                    (plant if target == "plant" else ctl).set({name: value})
                 ctl.set({**sensed, **d})
                 who = plant
                 plant.set({**dict(zip(to_plant, cv[:len(to_plant)])), **plant_extra(t, d)})
@@ -267,96 +277,52 @@ LAUNCH_30 = {
 }
 
 
-# ---- metrics (estimation-and-control §6.1), one implementation for tests and reports -------
-RATIOS = {1: 14.049, 2: 8.319, 3: 5.275, 4: 3.660, 5: 2.866, 6: 2.371, -1: -12.503}
-RPM_PER_RAD_S = 30.0 / np.pi
-
-
-def butter2_zero_phase(x, fc, dt):
-    """2nd-order Butterworth low-pass (bilinear), applied forward and backward."""
-    k = np.tan(np.pi * fc * dt)
-    q = np.sqrt(2.0)
-    norm = 1.0 / (1.0 + q * k + k * k)
-    b0 = k * k * norm
-    b = (b0, 2.0 * b0, b0)
-    a1 = 2.0 * (k * k - 1.0) * norm
-    a2 = (1.0 - q * k + k * k) * norm
-
-    def run(u):
-        y = np.empty_like(u)
-        x1 = x2 = u[0]
-        y1 = y2 = u[0]
-        for i, xi in enumerate(u):
-            yi = b[0] * xi + b[1] * x1 + b[2] * x2 - a1 * y1 - a2 * y2
-            x2, x1 = x1, xi
-            y2, y1 = y1, yi
-            y[i] = yi
-        return y
-
-    return run(run(np.asarray(x, float))[::-1])[::-1]
-
-
-def jerk(log, fc=20.0):
-    """j = d/dt of veh_a low-passed (Butterworth 2nd order, zero phase), central differences."""
-    t = log["time"]
-    a = butter2_zero_phase(log["veh_a"], fc, t[1] - t[0])
-    return np.gradient(a, t)
-
-
+# ---- metrics (estimation-and-control §6.1): tools/shift_metrics.py is the one implementation
 def shift_metrics(log):
-    """One dict per shift started by the controller (ctl_shift_id increments)."""
-    t = log["time"]
+    """One dict per shift the controller commands (each increment of ctl_shift_id), with the
+    §6.1 metrics of shift_metrics.detect_shifts (every field of its Shift) for the plant
+    shift that completes the command (the first lock on the target gear before the next
+    command), plus the keys the tests use: from, to (the controller's current and target
+    gear), t_cmd (the command), t_lock and t_shift (None if the shift never locked),
+    flare_rpm (F), j_peak_excl_50ms, tieup_fault (the plant's dct_tieup_fault, two gears on
+    one shaft, in the window), tieup (a clutch tie-up of §6.1: both locked on different
+    gears, or opposed clutch torques, the smaller above 30 % of the larger, for 20 ms) and
+    ctl_fault (at the window's end). A command that no
+    detected shift completes (the engagement out of neutral, which is no gear-to-gear
+    shift) gets t_lock from the on-coming clutch's lock (§6.1: stuck for >= 50 ms) and no
+    other metric."""
+    log = {k: v for k, v in log.items() if not k.startswith("_")}
+    shifts = sm.detect_shifts(log)
+    t = np.asarray(log["time"], float)
     dt = t[1] - t[0]
-    sid = log["ctl_shift_id"].astype(int)
-    phase = log["ctl_phase"].astype(int) % 10
-    gear = log["ctl_gear_cur"].astype(int)
-    tgt = log["ctl_gear_tgt"].astype(int)
-    j = jerk(log)
-    out = []
+    sid = np.rint(log["ctl_shift_id"]).astype(int)
+    gear = np.rint(log["ctl_gear_cur"]).astype(int)
+    tgt = np.rint(log["ctl_gear_tgt"]).astype(int)
+    n50 = int(round(sm.MIN_LOCK / dt))
     starts = np.nonzero(np.diff(sid) > 0)[0] + 1
+    out = []
     for n, k0 in enumerate(starts):
-        k_end = starts[n + 1] if n + 1 < len(starts) else len(t)
-        g_from = int(gear[k0 - 1])
-        g_to = int(tgt[k0])
-        on = 1 if g_to in (1, 3, 5, -1) else 2
-        stuck = log[f"clu{on}_stuck"] > 0.5
-        n50 = int(round(0.05 / dt))
-        t_lock = None
-        for k in range(k0, k_end - n50):
-            if stuck[k] and stuck[k:k + n50].all():
-                t_lock = t[k]
-                k_lock = k
-                break
-        m = {"from": g_from, "to": g_to, "t_cmd": t[k0], "t_lock": t_lock,
-             "t_shift": None if t_lock is None else t_lock - t[k0]}
-        for name, code in (("t_tp", 2), ("t_ip", 3)):
-            sel = (phase[k0:k_end] == code)
-            m[name] = sel.sum() * dt
-        k_win_end = k_end if t_lock is None else min(k_end, k_lock + int(round(0.5 / dt)))
-        k_pk = k0 + int(np.argmax(np.abs(j[k0:k_win_end])))
-        m["j_peak"] = float(abs(j[k_pk]))
-        m["t_j_peak"] = float(t[k_pk] - t[k0])
-        m["phase_j_peak"] = int(phase[k_pk])
-        k_excl = k_win_end if t_lock is None else k_lock + n50
-        jw = np.abs(np.concatenate([j[k0:k_lock if t_lock is not None else k_win_end],
-                                     j[min(k_excl, k_win_end):k_win_end]]))
-        m["j_peak_excl_50ms"] = float(jw.max()) if jw.size else 0.0
-        r_a = RATIOS.get(g_from, 0.0)
-        tp = np.nonzero(phase[k0:k_end] == 2)[0] + k0
-        if tp.size and g_to > g_from:
-            slip = log["eng_speed"][tp] - r_a * log["dct_w_diff"][tp]
-            m["flare_rpm"] = float(max(0.0, slip.max()) * RPM_PER_RAD_S)
+        k_next = starts[n + 1] if n + 1 < len(starts) else len(t)
+        g_from, g_to = int(gear[k0 - 1]), int(tgt[k0])
+        t_next = t[k_next] if k_next < len(t) else np.inf
+        done = [s for s in shifts if s.gear_to == g_to and t[k0] <= s.t_lock < t_next]
+        m = done[0].as_dict() if done else {}
+        if done:
+            t_lock = done[0].t_lock
         else:
-            m["flare_rpm"] = 0.0
-        n100 = int(round(0.1 / dt))
-        t_pre = float(np.mean(log["dct_T_halfshaft"][max(0, k0 - n100):k0]))
-        if tp.size and t_pre > 1.0 and g_from in RATIOS and g_to in RATIOS:
-            t_ideal = RATIOS[g_to] / RATIOS[g_from] * t_pre
-            m["D_excess"] = float((t_ideal - log["dct_T_halfshaft"][tp].min()) / t_pre)
-        else:
-            m["D_excess"] = 0.0
-        m["tieup_fault"] = bool(np.any(log["dct_tieup_fault"][k0:k_win_end] > 0.5))
-        m["ctl_fault"] = int(log["ctl_fault"][k_win_end - 1])
+            stuck = sm.locked(log, sm.SHAFT.get(g_to, 1))
+            k_lock = next((k for k in range(k0, k_next - n50) if stuck[k:k + n50].all()), None)
+            t_lock = None if k_lock is None else float(t[k_lock])
+        k_end = k_next if t_lock is None else min(len(t), int(np.searchsorted(
+            t, t_lock + sm.POST)) + 1)
+        m.update({
+            "from": g_from, "to": g_to, "t_cmd": float(t[k0]), "t_lock": t_lock,
+            "t_shift": None if t_lock is None else t_lock - float(t[k0]),
+            "flare_rpm": m.get("F_rpm", 0.0), "j_peak_excl_50ms": m.get("j_peak_excl"),
+            "tieup_fault": bool(np.any(log["dct_tieup_fault"][k0:k_end] > 0.5)),
+            "tieup": bool(m.get("tieup", False)),
+            "ctl_fault": int(log["ctl_fault"][k_end - 1]),
+        })
         out.append(m)
     return out
 

@@ -519,6 +519,14 @@ impl Controller {
         // I1: capacity on both shafts outside the torque phase
         let both = engaged[0] != 0 && engaged[1] != 0;
         let in_tp = self.seq.phase == Phase::Torque;
+        if p.test_p_inject > 0.0 && !in_tp {
+            // E13 (a): the test hook's faulty setpoints reach the interlocks
+            so.p_set = [
+                so.p_set[0].max(p.test_p_inject),
+                so.p_set[1].max(p.test_p_inject),
+            ];
+            so.filling = [false; 2];
+        }
         let fill_exempt = |k: usize| so.filling[k];
         if !fill_exempt(0)
             && !fill_exempt(1)

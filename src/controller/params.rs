@@ -65,6 +65,9 @@ pub struct Params {
     pub gamma_tp: f64,
     /// Torque-phase ramp: 0 σ = 3τ² − 2τ³ (spec), 1 linear.
     pub tp_shape: i32,
+    /// E13 (a) test hook: a faulty setpoint generator asks this pressure of both clutches
+    /// outside the torque phase (0 = off) [Pa], ahead of the interlocks (I1 must act).
+    pub test_p_inject: f64,
     /// Lead of the on-coming ramp over the off-going release in the torque phase [s] [R].
     pub t_on_lead: f64,
     /// Film squeeze at the end of the fill: duration [s] and pressure above P_kp [Pa] [R].
@@ -185,6 +188,7 @@ impl Default for Params {
             k_res: 1.3,
             gamma_tp: 0.0,
             tp_shape: 0,
+            test_p_inject: 0.0,
             t_on_lead: 0.0,
             t_squeeze: 0.04,
             dp_squeeze: 0.4 * BAR,
