@@ -238,3 +238,23 @@ def test_scripted_upshift_metrics(scripted):
     assert s.T_ax_pre > 0 and s.T_ax_post > 0
     assert not s.tieup and s.faults == []
     assert sm.detect_faults(r) == []
+
+
+def test_band_check_thresholds_and_nan():
+    """§6.4 nominal band: each threshold passes inside, fails just outside; NaN fails."""
+    base = dict(gear_from=1, gear_to=2, kind="up", power_on=True, clutch_off=1, clutch_on=2,
+                t_cmd=0.0, t_cmd_source="ctl_gear_tgt", t_start=0.2, t_ip_start=0.35,
+                t_lock=0.7, t_end=1.2, phase_source="ctl_phase", t_shift=0.7, t_tp=0.15,
+                t_ip=0.35, j_peak=9.9, D_excess=0.05, O=0.1, F_rpm=5.0, e_rms_rel=0.04,
+                slip_rate_lock=80.0, post_lock_p2p=100.0, T_ax_post=1000.0)
+    ok = sm.band_check(sm.Shift(**base))
+    assert all(ok.values()), ok
+    for name, bad in (("t_tp", 0.09), ("t_tp", 0.26), ("t_ip", 0.51), ("t_shift", 0.81),
+                      ("j_peak", 10.1), ("D_excess", 0.11), ("O", 0.16), ("F_rpm", 31.0),
+                      ("e_rms_rel", 0.051), ("slip_rate_lock", 101.0), ("j_peak", math.nan)):
+        res = sm.band_check(sm.Shift(**{**base, name: bad}))
+        assert not res[name] and sum(not v for v in res.values()) == 1, (name, bad, res)
+    res = sm.band_check(sm.Shift(**{**base, "post_lock_p2p": 201.0}))
+    assert not res["post_lock_rel"]
+    res = sm.band_check(sm.Shift(**{**base, "tieup": True, "faults": ["tieup:x@0.3"]}))
+    assert not res["tieup"] and not res["faults"]

@@ -22,7 +22,10 @@ Scenarios (no controller yet: scripted inputs, as a test rig would drive the pla
 from __future__ import annotations
 
 import csv
+import dataclasses
+import json
 import math
+import subprocess
 import sys
 from pathlib import Path
 
@@ -31,6 +34,7 @@ import matplotlib
 matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
+from fmpy import read_model_description  # noqa: E402
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 from dctsim import DEG, KMH, Sim  # noqa: E402
@@ -236,6 +240,40 @@ def closed_loop_drive(name: str) -> tuple[dict, list, list]:
     return arrays, shifts, faults
 
 
+def provenance() -> dict:
+    """The git commit of the tree the FMUs were packed from and both FMUs' GUIDs (§6.5)."""
+    root = Path(__file__).resolve().parent.parent
+    git = subprocess.run(["git", "-C", str(root), "rev-parse", "HEAD"], capture_output=True,
+                         text=True, check=False).stdout.strip() or "unknown"
+    dirty = subprocess.run(["git", "-C", str(root), "status", "--porcelain", "--", "src",
+                            "modelDescription", "build.rs", "Cargo.toml"], capture_output=True,
+                           text=True, check=False).stdout.strip() != ""
+    guids = {p.stem: read_model_description(str(p)).guid
+             for p in (root / "dist" / "DctPlant.fmu", root / "dist" / "DctController.fmu")}
+    return {"git_commit": git, "source_modified": dirty, "fmu_guid": guids}
+
+
+def write_summary(name: str, shifts: list, faults: list, extra: dict) -> Path:
+    """§6.5: a JSON summary per experiment: per shift the §6.1 metrics with pass/fail per
+    §6.4 nominal-band threshold (power-on upshifts only: the band is defined for those),
+    the faults, the provenance and the experiment's own figures."""
+    def clean(v):
+        return None if isinstance(v, float) and not math.isfinite(v) else v
+
+    rows = []
+    for s in shifts:
+        row = {k: clean(v) for k, v in s.as_dict().items()}
+        if s.kind == "up" and s.power_on:
+            row["band_pass"] = shift_metrics.band_check(s)
+        rows.append(row)
+    doc = {"experiment": name, **provenance(), "shifts": rows,
+           "faults": [dataclasses.asdict(f) for f in faults],
+           **extra}
+    path = OUT / f"{name}.json"
+    path.write_text(json.dumps(doc, indent=1, default=float) + "\n")
+    return path
+
+
 def reference_drives() -> list[str]:
     lines = []
     for name in ("reference_drive", "hill_start"):
@@ -253,6 +291,10 @@ def reference_drives() -> list[str]:
             + f"\n\nController fault bits (ctl_fault, latched): {ctl_fault}\n")
         x = log["veh_x"]
         rollback = max(0.0, float(x[0] - np.min(x)))
+        write_summary(name, shifts, faults, {
+            "ctl_fault": ctl_fault, "rollback_m": rollback,
+            "v_max_kmh": float(np.max(log["veh_v"]) / KMH),
+            "eng_speed_min_rpm": float(np.min(log["eng_speed"]) * 30 / math.pi)})
         lines.append(f"{name}: {len(shifts)} shifts, {len(faults)} faults detected, ctl_fault "
                      f"{ctl_fault}, top speed {np.max(log['veh_v']) / KMH:.1f} km/h, "
                      f"roll-back {100 * rollback:.1f} cm")

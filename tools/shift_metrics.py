@@ -431,6 +431,29 @@ def detect_faults(log: dict, t_thr: float = T_THR) -> list[Fault]:
     return sorted(out, key=lambda f: f.t_begin)
 
 
+# ---- §6.4 nominal shift band (power-on upshifts at the E1 operating point) -----------------
+# metric -> (lower, upper); None = unbounded. post_lock_rel = post-lock T_ax p-p / T_ax,post.
+NOMINAL_BAND: dict[str, tuple[float | None, float | None]] = {
+    "t_tp": (0.10, 0.25), "t_ip": (0.25, 0.50), "t_shift": (None, 0.80),
+    "j_peak": (None, 10.0), "D_excess": (None, 0.10), "O": (None, 0.15), "F_rpm": (None, 30.0),
+    "e_rms_rel": (None, 0.05), "slip_rate_lock": (None, 100.0), "post_lock_rel": (None, 0.2),
+}
+
+
+def band_check(s: Shift) -> dict[str, bool]:
+    """Pass/fail of each §6.4 nominal-band threshold for one shift (a metric that could not
+    be formed, NaN, fails), plus "tieup" (no tie-up) and "faults" (no fault in the window)."""
+    values = {**s.as_dict(), "post_lock_rel": (s.post_lock_p2p / s.T_ax_post
+                                              if s.T_ax_post else math.nan)}
+    out = {}
+    for name, (lo, hi) in NOMINAL_BAND.items():
+        v = values[name]
+        out[name] = bool(np.isfinite(v) and (lo is None or v >= lo) and (hi is None or v <= hi))
+    out["tieup"] = not s.tieup
+    out["faults"] = not s.faults
+    return out
+
+
 # ---- output --------------------------------------------------------------------------------
 REPORT_COLUMNS = (("shift", None, ""), ("t_lock", "t_lock", "{:.3f}"),
                   ("t_shift [s]", "t_shift", "{:.3f}"), ("t_tp [s]", "t_tp", "{:.3f}"),
