@@ -69,6 +69,14 @@ def test_upshifts_1_2_3_complete(launch):
     assert not np.any(launch["dct_tieup_fault"] > 0.5)
 
 
+def test_target_gear_is_never_neutral_while_driving(launch):
+    """ctl_gear_tgt (diagnostic, used by the §6.1 command detection) stays on a gear from
+    the launch engagement on: no glitch to 0 when a shift locks."""
+    t = launch["time"]
+    k = t > 2.5  # K1 engaged in 1st after the launch
+    assert np.all(launch["ctl_gear_tgt"][k] >= 1), np.unique(launch["ctl_gear_tgt"][k])
+
+
 def test_nominal_upshift_band(launch):
     """§6.4 nominal band for the power-on upshifts: command to lock ≤ 0.8 s, flare ≤ 30 rpm,
     torque phase 0.10–0.25 s, inertia phase 0.25–0.50 s, no interlock fault."""

@@ -691,6 +691,9 @@ impl Controller {
             gear_cur: seq.gear,
             gear_tgt: if seq.phase.shifting() {
                 seq.to
+            } else if seq.phase == Phase::Drive && self.target == 0 {
+                // the schedule's first tick after a lock-up has not run yet: no request
+                seq.gear
             } else {
                 self.target
             },
