@@ -147,6 +147,7 @@ fn params_from_store(v: &VarStore) -> Result<Params, String> {
     p.t_lock_ramp = re(v, r::ctl_t_lock_ramp);
     p.tp_shape = int(v, i::ctl_tp_shape);
     p.test_p_inject = re(v, r::ctl_test_p_inject);
+    p.t_standby = re(v, r::ctl_t_standby);
     p.t_on_lead = re(v, r::ctl_t_on_lead);
     p.t_squeeze = re(v, r::ctl_t_squeeze);
     p.dp_squeeze = re(v, r::ctl_dp_squeeze);

@@ -126,11 +126,11 @@ def test_drive_cycle_uses_every_gear_without_fault(cycle):
     assert after and after[0]["to"] < after[0]["from"], after[:2]
 
 
-@pytest.mark.xfail(reason="the 3-2 kickdown, the 2-3 tip-out upshift and the 3-4 after it "
-                          "show opposed clutch torques for 20-60 ms (the §6.1 tie-up rule: the "
-                          "smaller above 30 % of the larger): the on-coming clutch is applied "
-                          "before the engine reaches its synchronous speed (kickdown) and the "
-                          "off-going one is not released when the driveline torque reverses",
+@pytest.mark.xfail(reason="the power-off upshifts after the tip-out (2-3, 3-4) show opposed "
+                          "clutch torques for 20-60 ms (the §6.1 tie-up rule: the smaller above "
+                          "30 % of the larger): the off-going clutch, released with its film "
+                          "still squeezed, drags 11-30 N.m at -180 rad/s slip while the "
+                          "on-coming torque is small in the fill and near synchronisation",
                    strict=True)
 def test_drive_cycle_shifts_without_clutch_tieup(cycle):
     """§6.4 no tie-up: no shift of the drive cycle has opposed clutch torques (§6.1)."""
@@ -231,11 +231,10 @@ def test_launch_with_the_physical_hydraulics_runs_through(plant_fmu_path, contro
 
 def test_kickdown_3_2_power_on_e11(plant_fmu_path, controller_fmu_path):
     """E11, the power-on kickdown: in 3rd at 30 % pedal, a pedal step to 100 % gives the
-    3-2 power-on downshift, complete within 1.0 s with a flare of at most 100 rpm and no
-    interlock fault until 0.2 s after its lock. (The 2-1 coast downshift of E11 is not
-    covered here; the 3rd-gear re-preselection that follows at full pedal can still latch
-    SYNC_INTERLOCK: the neutralising fork overshoots with the reduced actuator, see the
-    issue notes.)"""
+    3-2 power-on downshift, complete within 1.0 s with a flare of at most 100 rpm, no
+    clutch tie-up (§6.1: the on-coming clutch fills only as the engine nears its new
+    speed; filled early, it dragged at its kiss point against the engine) and no interlock
+    fault until the end of the run."""
     sc = {"duration": 9.0, "drv_selector": [(0.0, 1)],
           "drv_brake": [(0.0, 1.0), (0.9, 1.0), (1.0, 0.0)],
           "drv_pedal": [(0.0, 0.0), (1.0, 0.0), (1.001, 0.3), (7.0, 0.3), (7.05, 1.0)]}
@@ -245,8 +244,8 @@ def test_kickdown_3_2_power_on_e11(plant_fmu_path, controller_fmu_path):
     assert len(kd) == 1, shift_metrics(log)
     s = kd[0]
     assert s["t_cmd"] > 7.0 and s["t_shift"] <= 1.0 and s["flare_rpm"] <= 100.0, s
-    after_lock = np.searchsorted(log["time"], s["t_lock"] + 0.2)
-    assert s["ctl_fault"] == 0 and log["ctl_fault"][after_lock] == 0, s
+    assert not s["tieup"], s["faults"]
+    assert s["ctl_fault"] == 0 and log["ctl_fault"][-1] == 0, s
 
 
 def test_pressure_sensor_bias_trips_i6_e13b(plant_fmu_path, controller_fmu_path):

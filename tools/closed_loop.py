@@ -337,10 +337,10 @@ def time_to_speed(log, v_kmh, t_from=0.0):
 # Rolling through the gears and back: launch at 30 % pedal, kickdown at ≈60 km/h (pedal step
 # to 1.0), tip-out and coast, braking to a stop with the brake held (E12-like drive cycle).
 DRIVE_CYCLE = {
-    "duration": 30.0,
+    "duration": 32.0,
     "drv_selector": [(0.0, 1)],
-    "drv_brake": [(0.0, 1.0), (0.9, 1.0), (1.0, 0.0), (18.0, 0.0), (18.5, 0.4)],
-    "drv_pedal": [(0.0, 0.0), (1.0, 0.0), (1.001, 0.3), (9.0, 0.3), (9.001, 1.0), (11.0, 1.0),
-                  (11.001, 0.0)],
+    "drv_brake": [(0.0, 1.0), (0.9, 1.0), (1.0, 0.0), (20.0, 0.0), (20.5, 0.4)],
+    "drv_pedal": [(0.0, 0.0), (1.0, 0.0), (1.001, 0.3), (9.0, 0.3), (9.001, 1.0), (12.0, 1.0),
+                  (12.001, 0.0)],
     "brake_torque_max": 3000.0,
 }

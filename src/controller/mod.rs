@@ -187,6 +187,8 @@ persist_fields!(Controller {
     tip_prev,
     out,
     diag
+} skip {
+    theta_adapt
 });
 
 /// Bandwidth of the output-speed observer [rad/s]: well below the driveline shuffle mode

@@ -68,6 +68,9 @@ pub struct Params {
     /// E13 (a) test hook: a faulty setpoint generator asks this pressure of both clutches
     /// outside the torque phase (0 = off) [Pa], ahead of the interlocks (I1 must act).
     pub test_p_inject: f64,
+    /// Time the clutch that is not driving stays at standby after a shift or launch before
+    /// it drains to 0 [s] (at standby its squeezed film drags tens of N·m at a high slip).
+    pub t_standby: f64,
     /// Lead of the on-coming ramp over the off-going release in the torque phase [s] [R].
     pub t_on_lead: f64,
     /// Film squeeze at the end of the fill: duration [s] and pressure above P_kp [Pa] [R].
@@ -189,6 +192,7 @@ impl Default for Params {
             gamma_tp: 0.0,
             tp_shape: 0,
             test_p_inject: 0.0,
+            t_standby: 0.3,
             t_on_lead: 0.0,
             t_squeeze: 0.04,
             dp_squeeze: 0.4 * BAR,

@@ -119,13 +119,19 @@ impl<T: Persist, const N: usize> Persist for [T; N] {
     }
 }
 
-/// Implements [`Persist`] for a struct from the list of its fields (all `Persist`).
+/// Implements [`Persist`] for a struct from the list of its fields (all `Persist`). The list
+/// is exhaustive: a field neither listed nor named after `skip` (recomputed, not state) is a
+/// compile error, so that no state is silently lost from the FMU state.
 #[macro_export]
 macro_rules! persist_fields {
-    ($ty:ty { $($f:ident),* $(,)? }) => {
+    ($ty:ident { $($f:ident),* $(,)? }) => {
+        $crate::persist_fields!($ty { $($f),* } skip {});
+    };
+    ($ty:ident { $($f:ident),* $(,)? } skip { $($s:ident),* $(,)? }) => {
         impl $crate::controller::persist::Persist for $ty {
             fn save(&self, out: &mut Vec<f64>) {
-                $( $crate::controller::persist::Persist::save(&self.$f, out); )*
+                let $ty { $($f,)* $($s: _,)* } = self;
+                $( $crate::controller::persist::Persist::save($f, out); )*
             }
             fn load(
                 &mut self,

@@ -157,6 +157,9 @@ pub struct Sequencer {
     pub t_kiss: f64,
     pub filling: bool,
     pub filled: bool,
+    /// The on-coming clutch was at its standby pressure when the shift started (piston at
+    /// the kiss point's doorstep): its fill needs no pulse.
+    pub prefilled: bool,
     pub tau: f64,
     pub hold_off: f64,
     pub holding_off: bool,
@@ -198,6 +201,7 @@ persist_fields!(Sequencer {
     t_kiss,
     filling,
     filled,
+    prefilled,
     tau,
     hold_off,
     holding_off,
@@ -219,7 +223,10 @@ persist_fields!(Sequencer {
     abort_on,
     pi_slip,
     pi_th,
-    p_prev
+    p_prev,
+    slip_rate0,
+    t_on_end,
+    t_launch_prev
 });
 
 fn other(s: usize) -> usize {
@@ -259,6 +266,8 @@ impl Sequencer {
         self.t_kiss = -1.0;
         self.filling = true;
         self.filled = false;
+        let on = shaft_of(to).unwrap_or(1);
+        self.prefilled = c.p_meas[on] >= standby(&p.clutch[on]) - 0.1 * BAR;
         self.tau = 0.0;
         self.holding_off = false;
         self.tied = false;
@@ -372,6 +381,11 @@ impl Sequencer {
             Phase::Drive => {
                 let s = shaft_of(self.gear).unwrap_or(0);
                 o.p_set[s] = (self.p_prev[s] + p.dp_rate * h).min(hold[s]);
+                // the other clutch drains after a while at standby: with the film still
+                // squeezed from its last lock it would drag (tens of N·m at a high slip)
+                if self.t_phase > p.t_standby {
+                    o.p_set[other(s)] = 0.0;
+                }
                 o.scheduled = Some(s);
                 self.t_red = 0.0;
                 // back to launch control when the engine would be pulled below idle
@@ -569,7 +583,24 @@ impl Sequencer {
         o.slipping = true;
         // the on-coming fill runs in FILL and, for power-on downshifts, during INERTIA
         let mut p_on_fill = None;
-        if self.filling {
+        // power-on downshift: the on-coming clutch fills (and squeezes its film) only as the
+        // engine nears the new gear's speed; filled early it would drag at its kiss point
+        // against the engine for the whole inertia phase (a tie-up by the §6.1 rule)
+        let closing = c.dw_e - c.dw_sh[on];
+        let t_to_sync = if slip_on < 0.0 && closing > 1.0 {
+            -slip_on / closing
+        } else if slip_on < 0.0 {
+            f64::INFINITY
+        } else {
+            0.0
+        };
+        let fill_wait = self.filling
+            && self.kind == Kind::DownOn
+            && self.t_fill == 0.0
+            && t_to_sync > 1.5 * (p.t_fill + p.t_squeeze);
+        if fill_wait {
+            p_on_fill = Some(sb[on]);
+        } else if self.filling {
             self.t_fill += h;
             if self.t_kiss < 0.0 && fill_done(p, g_on, self.t_fill, c.p_meas[on]) {
                 self.t_kiss = 0.0;
@@ -582,12 +613,18 @@ impl Sequencer {
                 self.filling = false;
                 self.filled = true;
             } else {
+                // a pre-filled clutch skips the pulse (it would overshoot into capacity)
+                let t_fill = if self.prefilled {
+                    self.t_fill + p.t_fill_pulse
+                } else {
+                    self.t_fill
+                };
                 p_on_fill = Some(if self.t_kiss >= 0.0 {
                     g_on.p_kp + p.dp_squeeze
                 } else {
-                    fill_pressure(p, g_on, self.t_fill)
+                    fill_pressure(p, g_on, t_fill)
                 });
-                o.fill_pulse[on] = self.t_fill < p.t_fill_pulse;
+                o.fill_pulse[on] = t_fill < p.t_fill_pulse;
                 o.filling[on] = true;
             }
             if self.t_fill > p.t_fill_max {
