@@ -602,10 +602,22 @@ impl Sequencer {
             p_on_fill = Some(sb[on]);
         } else if self.filling {
             self.t_fill += h;
-            if self.t_kiss < 0.0 && fill_done(p, g_on, self.t_fill, c.p_meas[on]) {
+            // a power-on downshift strokes the piston to just short of contact while the
+            // engine is still below the new gear's speed (contact there would brake it
+            // against the off-going clutch); it squeezes once within dw_m of it
+            let touch = self.kind == Kind::DownOn && slip_on < -p.dw_m;
+            let p_touch = g_on.p_kp - 0.1 * BAR;
+            let kiss = if touch {
+                self.t_fill >= p.t_fill - 1e-9 && c.p_meas[on] >= p_touch - 0.1 * BAR
+            } else {
+                fill_done(p, g_on, self.t_fill, c.p_meas[on])
+            };
+            if self.t_kiss < 0.0 && kiss {
                 self.t_kiss = 0.0;
             }
-            if self.t_kiss >= 0.0 {
+            if self.t_kiss >= 0.0 && touch {
+                self.t_kiss = 0.0;
+            } else if self.t_kiss >= 0.0 {
                 // at the kiss point: squeeze the film into contact before the hand-over
                 self.t_kiss += h;
             }
@@ -621,6 +633,8 @@ impl Sequencer {
                 };
                 p_on_fill = Some(if self.t_kiss >= 0.0 {
                     g_on.p_kp + p.dp_squeeze
+                } else if touch && t_fill >= p.t_fill_pulse {
+                    p_touch
                 } else {
                     fill_pressure(p, g_on, t_fill)
                 });
