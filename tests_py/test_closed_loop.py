@@ -126,14 +126,12 @@ def test_drive_cycle_uses_every_gear_without_fault(cycle):
     assert after and after[0]["to"] < after[0]["from"], after[:2]
 
 
-@pytest.mark.xfail(reason="the power-off upshifts after the tip-out (2-3, 3-4) show opposed "
-                          "clutch torques for 20-60 ms (the §6.1 tie-up rule: the smaller above "
-                          "30 % of the larger): the off-going clutch, released with its film "
-                          "still squeezed, drags 11-30 N.m at -180 rad/s slip while the "
-                          "on-coming torque is small in the fill and near synchronisation",
-                   strict=True)
 def test_drive_cycle_shifts_without_clutch_tieup(cycle):
-    """§6.4 no tie-up: no shift of the drive cycle has opposed clutch torques (§6.1)."""
+    """§6.4 no tie-up: no shift of the drive cycle has opposed clutch torques (§6.1: the
+    smaller above 30 % of the larger for 20 ms) — among them the kickdown (the on-coming
+    clutch fills as the engine nears its new speed), the tip-out during a power-on
+    upshift's fill (it becomes a coast upshift) and the coast upshifts after it (no squeeze
+    against the locked off-going clutch, which drains once released)."""
     bad = [(s["from"], s["to"], s["faults"]) for s in shift_metrics(cycle) if s["tieup"]]
     assert not bad, bad
 

@@ -621,7 +621,15 @@ impl Sequencer {
                 // at the kiss point: squeeze the film into contact before the hand-over
                 self.t_kiss += h;
             }
-            if self.t_kiss >= p.t_squeeze - 1e-9 {
+            // a coast upshift does not squeeze: with the off-going clutch still locked on the
+            // engine's drag, the squeezed film's torque (tens of N.m at the upshift slip)
+            // would oppose it; the on-coming slip loop takes over from the kiss point
+            let t_squeeze = if self.kind == Kind::UpOff && self.from != 0 {
+                0.0
+            } else {
+                p.t_squeeze
+            };
+            if self.t_kiss >= t_squeeze - 1e-9 {
                 self.filling = false;
                 self.filled = true;
             } else {
@@ -649,6 +657,16 @@ impl Sequencer {
         }
         match self.phase {
             Phase::Fill => {
+                // a tip-out during the fill turns a power-on upshift into a coast upshift
+                // (and a tip-in the other way): the torque phase of a power-on upshift
+                // would hand a negative drum torque to the on-coming clutch
+                if self.from != 0 {
+                    if self.kind == Kind::UpOn && c.t_e < -p.t_pwr_on {
+                        self.kind = Kind::UpOff;
+                    } else if self.kind == Kind::UpOff && c.t_e > 3.0 * p.t_pwr_on {
+                        self.kind = Kind::UpOn;
+                    }
+                }
                 o.p_set[on] = p_on_fill.unwrap_or(g_on.p_kp);
                 // power-off downshift: the off-going clutch opens at once (the idle-speed
                 // loop holds the engine, which the on-coming clutch then pulls up); a coast
@@ -656,6 +674,9 @@ impl Sequencer {
                 // during the fill. Otherwise it holds k_hold T_in locked.
                 o.p_set[off] = if self.kind == Kind::DownOff || self.from == 0 {
                     sb[off]
+                } else if self.kind == Kind::UpOff {
+                    // coast: the off-going clutch carries the engine's drag (T_in < 0)
+                    g_off.pressure_for_locked(th_off, p.k_hold * t_in.abs())
                 } else {
                     g_off.pressure_for_locked(th_off, p.k_hold * t_in.max(0.0))
                 };
@@ -792,6 +813,11 @@ impl Sequencer {
                 let other_c = other(ctl);
                 o.p_set[other_c] = if self.kind == Kind::DownOn {
                     p_on_fill.unwrap_or(g_on.p_kp)
+                } else if self.kind == Kind::UpOff && self.from != 0 {
+                    // the released off-going clutch drains at once: at standby its film,
+                    // squeezed from the lock, drags against the on-coming clutch at the
+                    // full upshift slip
+                    0.0
                 } else {
                     sb[other_c]
                 };
