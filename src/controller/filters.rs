@@ -5,12 +5,52 @@
 //! State-variable filter (SVF), per measured speed u:
 //!   ẍ_f = ω_f² (u − x_f) − 2 ζ ω_f ẋ_f,   outputs x_f (filtered) and ẋ_f (derivative)
 //! discretized exactly for a zero-order-hold input at the controller period h
-//! (Φ = e^{A h}, Γ = ∫₀ʰ e^{A s} ds B, from the 3×3 augmented exponential: the same
-//! discretization as the estimator's [`crate::estimation::filters::Svf2`]).
+//! (Φ = e^{A h}, Γ = ∫₀ʰ e^{A s} ds B, computed once from the 3×3 augmented exponential).
 //! Defaults f_f = 25 Hz, ζ = 0.8, h = 1 ms.
+//!
+//! Note for the lead: `src/estimation/` will own the project's derivative filters; this
+//! SVF is the controller's copy until the two are unified (same equation, same defaults).
 
-use crate::estimation::filters::svf_discretization;
 use crate::persist_fields;
+
+/// 3×3 matrix exponential by scaling and squaring with a Taylor series (exact to
+/// rounding for the small, well-conditioned matrices used here).
+fn expm3(a: [[f64; 3]; 3]) -> [[f64; 3]; 3] {
+    let norm = a
+        .iter()
+        .map(|r| r.iter().map(|x| x.abs()).sum::<f64>())
+        .fold(0.0, f64::max);
+    let mut s = 0u32;
+    let mut scale = 1.0;
+    while norm * scale > 0.25 && s < 60 {
+        scale *= 0.5;
+        s += 1;
+    }
+    let m: [[f64; 3]; 3] = a.map(|r| r.map(|x| x * scale));
+    let mul = |x: &[[f64; 3]; 3], y: &[[f64; 3]; 3]| {
+        let mut z = [[0.0; 3]; 3];
+        for (i, zr) in z.iter_mut().enumerate() {
+            for (j, zij) in zr.iter_mut().enumerate() {
+                *zij = (0..3).map(|k| x[i][k] * y[k][j]).sum();
+            }
+        }
+        z
+    };
+    let mut result = [[1.0, 0.0, 0.0], [0.0, 1.0, 0.0], [0.0, 0.0, 1.0]];
+    let mut term = result;
+    for k in 1..=18 {
+        term = mul(&term, &m).map(|r| r.map(|x| x / f64::from(k)));
+        for i in 0..3 {
+            for j in 0..3 {
+                result[i][j] += term[i][j];
+            }
+        }
+    }
+    for _ in 0..s {
+        result = mul(&result, &result);
+    }
+    result
+}
 
 /// Discrete coefficients of the SVF: x[k+1] = Φ x[k] + Γ u[k], x = (x_f, ẋ_f).
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -20,11 +60,18 @@ pub struct SvfCoeffs {
 }
 
 impl SvfCoeffs {
-    /// `f_hz`, `zeta` and `h` positive (the FMU's parameter ranges guarantee it).
-    #[must_use]
     pub fn new(f_hz: f64, zeta: f64, h: f64) -> Self {
-        let (phi, gamma) = svf_discretization(f_hz, zeta, h);
-        SvfCoeffs { phi, gamma }
+        let w = 2.0 * std::f64::consts::PI * f_hz;
+        let a = [
+            [0.0, h, 0.0],
+            [-w * w * h, -2.0 * zeta * w * h, w * w * h],
+            [0.0, 0.0, 0.0],
+        ];
+        let e = expm3(a);
+        SvfCoeffs {
+            phi: [[e[0][0], e[0][1]], [e[1][0], e[1][1]]],
+            gamma: [e[0][2], e[1][2]],
+        }
     }
 }
 

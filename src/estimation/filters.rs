@@ -17,20 +17,6 @@ use nalgebra::{DMatrix, Matrix3};
 
 use super::EstimError;
 
-/// The exact zero-order-hold discretization `(A_d, B_d)` of the SVF at the period `h`
-/// (`f_hz`, `zeta`, `h` positive and finite; [`Svf2::new`] checks them): the exponential of
-/// the augmented `[[A, B], [0, 0]]·h`. The controller's speed filters use it too.
-#[must_use]
-pub fn svf_discretization(f_hz: f64, zeta: f64, h: f64) -> ([[f64; 2]; 2], [f64; 2]) {
-    let w = 2.0 * std::f64::consts::PI * f_hz;
-    let m = Matrix3::new(0.0, 1.0, 0.0, -w * w, -2.0 * zeta * w, w * w, 0.0, 0.0, 0.0) * h;
-    let e = m.exp();
-    (
-        [[e[(0, 0)], e[(0, 1)]], [e[(1, 0)], e[(1, 1)]]],
-        [e[(0, 2)], e[(1, 2)]],
-    )
-}
-
 /// Causal second-order state-variable filter with an exact ZOH discretization (§3.4).
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct Svf2 {
@@ -59,10 +45,13 @@ impl Svf2 {
                 "SVF needs f > 0, zeta > 0, h > 0 (got f = {f_hz}, zeta = {zeta}, h = {h})"
             )));
         }
-        let (ad, bd) = svf_discretization(f_hz, zeta, h);
+        let w = 2.0 * std::f64::consts::PI * f_hz;
+        // Augmented [[A, B], [0, 0]]·h; its exponential holds A_d and B_d.
+        let m = Matrix3::new(0.0, 1.0, 0.0, -w * w, -2.0 * zeta * w, w * w, 0.0, 0.0, 0.0) * h;
+        let e = m.exp();
         Ok(Svf2 {
-            ad,
-            bd,
+            ad: [[e[(0, 0)], e[(0, 1)]], [e[(1, 0)], e[(1, 1)]]],
+            bd: [e[(0, 2)], e[(1, 2)]],
             x: [0.0, 0.0],
         })
     }
