@@ -292,16 +292,19 @@ fn with_est_cfg(p: &Params, c: &[f64; EST_CFG_LEN]) -> Params {
     q
 }
 
-/// The `est_*` values of one clutch (§5.3): μ_s, μ_k, μ_v, reconstructed torque, surface
-/// temperature, valid (0/1), updates.
-type EstView = [f64; 7];
+/// The `est_*` values of one clutch (§5.3): the published μ_s, μ_k, μ_v (§4.6, at the
+/// estimated surface temperature), reconstructed torque, surface temperature, valid (0/1, the
+/// last window's acceptance), updates, status (§4.6), completed windows.
+type EstView = [f64; 9];
+const EST_VIEW_LEN: usize = 9;
 
 /// The estimator's latest values, or the nominal set until it has run.
 fn estimator_view(p: &Params, a: Option<&Adaptation>) -> [EstView; 2] {
-    std::array::from_fn(|k| match a.and_then(Adaptation::outputs) {
-        Some(o) => {
+    std::array::from_fn(|k| match a.and_then(|a| a.outputs().map(|o| (a, o))) {
+        Some((a, o)) => {
             let e = &o.clutch[k];
-            let th = e.theta_now();
+            let pb = a.published(k);
+            let th = pb.theta_now;
             [
                 th.mu_s,
                 th.mu_k,
@@ -310,11 +313,13 @@ fn estimator_view(p: &Params, a: Option<&Adaptation>) -> [EstView; 2] {
                 e.t_surf,
                 f64::from(u8::from(e.valid)),
                 e.updates as f64,
+                f64::from(pb.status as u8),
+                e.windows as f64,
             ]
         }
         None => {
             let th = &p.theta_nom[k];
-            [th.mu_s, th.mu_k, th.mu_v, 0.0, 0.0, 0.0, 0.0]
+            [th.mu_s, th.mu_k, th.mu_v, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0]
         }
     })
 }
@@ -326,6 +331,7 @@ struct EstVars {
     valid: usize,
     updates: usize,
     active: usize,
+    windows: usize,
 }
 
 const EST_VARS: [EstVars; 2] = [
@@ -340,6 +346,7 @@ const EST_VARS: [EstVars; 2] = [
         valid: b::est_valid_K1,
         updates: i::est_updates_K1,
         active: b::ctl_adapt_active_K1,
+        windows: i::est_windows_K1,
     },
     EstVars {
         reals: [
@@ -352,6 +359,7 @@ const EST_VARS: [EstVars; 2] = [
         valid: b::est_valid_K2,
         updates: i::est_updates_K2,
         active: b::ctl_adapt_active_K2,
+        windows: i::est_windows_K2,
     },
 ];
 
@@ -371,9 +379,24 @@ fn finite_or_zero(x: f64) -> f64 {
     }
 }
 
+/// A count as an Integer output (saturated at i32::MAX).
+fn count_i32(x: f64) -> i32 {
+    if x >= f64::from(i32::MAX) {
+        i32::MAX
+    } else {
+        x.max(0.0) as i32
+    }
+}
+
 /// Writes the `est_*` outputs and `ctl_adapt_active_K*`.
 fn write_estimator_outputs(v: &mut VarStore, view: &[EstView; 2], c: &Controller) {
+    put(
+        &mut v.int,
+        i::est_status,
+        count_i32(view[0][7].max(view[1][7])),
+    );
     for (k, (e, vars)) in view.iter().zip(&EST_VARS).enumerate() {
+        put(&mut v.int, vars.windows, count_i32(e[8]));
         for (&idx, &x) in vars.reals.iter().zip(e.iter()) {
             put(&mut v.real, idx, finite_or_zero(x));
         }
@@ -571,7 +594,7 @@ impl Model for ControllerFmu {
         let mut ctl = self.ctl.clone();
         ctl.load(&data)?;
         let est = rd.f64s_one_of(&[0, Adaptation::STATE_LEN])?;
-        let view = rd.f64s_exact(14)?;
+        let view = rd.f64s_exact(2 * EST_VIEW_LEN)?;
         let cfg = rd.f64s_exact(EST_CFG_LEN)?;
         let mut est_cfg = [0.0; EST_CFG_LEN];
         est_cfg.copy_from_slice(&cfg);
@@ -585,7 +608,8 @@ impl Model for ControllerFmu {
         self.adapt = None;
         self.pending_est = Some(est);
         self.est_cfg = est_cfg;
-        self.est_view = std::array::from_fn(|k| std::array::from_fn(|j| view[7 * k + j]));
+        self.est_view =
+            std::array::from_fn(|k| std::array::from_fn(|j| view[EST_VIEW_LEN * k + j]));
         self.ctl = ctl;
         self.initialized = initialized;
         self.t0 = t0;

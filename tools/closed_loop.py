@@ -19,7 +19,9 @@ outputs are read, exchanged, then both step; the controller has no direct feedth
 Scenario keys: "duration"; time series for any controller drv_* input and "veh_grade";
 "plant_start" / "controller_start" start values; "brake_torque_max" [N·m] for drv_brake = 1;
 "sensor_bias": {sensor: (t_from, bias)} adds a bias to what the controller reads and
-"sensor_hold": {sensor: (t_from, value)} holds it at a value (E13).
+"sensor_hold": {sensor: (t_from, value)} holds it at a value (E13);
+"plant_set": [(t, {name: value}), ...] sets plant (tunable) parameters at the first
+communication point at or after t (E9: the plant friction steps, estimation-and-control §5.4).
 The plant starts at CALIBRATED_PLANT (the reduced hydraulics DctController is calibrated
 on) unless "plant_start" overrides it: with the physical hydraulics (hyd_level = syn_level =
 1) the launch works, but the K2 fill of the 1-2 upshift times out and the 3rd-gear
@@ -174,6 +176,8 @@ def run_closed_loop(plant_fmu=PLANT_FMU, controller_fmu=CONTROLLER_FMU, scenario
     bias_of = dict(sc.get("sensor_bias") or {})
     # ... and {sensor name: (from time, value held)} (a stuck sensor)
     held_of = dict(sc.get("sensor_hold") or {})
+    # plant parameter changes at communication points: [(t, {name: value})], in time order
+    plant_sets = sorted(sc.get("plant_set") or [], key=lambda e: e[0])
     plant = _Fmu(plant_fmu, "plant", {**CALIBRATED_PLANT, **(sc.get("plant_start") or {})})
     ctl = _Fmu(controller_fmu, "controller", sc.get("controller_start"))
     try:
@@ -232,6 +236,8 @@ def run_closed_loop(plant_fmu=PLANT_FMU, controller_fmu=CONTROLLER_FMU, scenario
                         sensed[name] = value
                 ctl.set({**sensed, **d})
                 who = plant
+                while plant_sets and t >= plant_sets[0][0] - 1e-12:
+                    plant.set(plant_sets.pop(0)[1])
                 plant.set({**dict(zip(to_plant, cv[:len(to_plant)])), **plant_extra(t, d)})
                 if no_op_steps:
                     ctl.fmu.getRealStatus(2)

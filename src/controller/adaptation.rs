@@ -1,8 +1,12 @@
 //! Online friction estimation and the adaptation of the feedforward — estimation-and-control
-//! §3.8 (the run-time estimator of [`crate::estimation::online`]) and §4.6: once a clutch's
-//! estimate is accepted (`est_valid`, the excitation and conditioning tests of §3.9), the
-//! feedforward and the static friction model use it instead of the nominal set θ_nom;
-//! `ctl_adapt_enable = false` keeps θ_nom (the non-adaptive arm of the A/B experiments).
+//! §3.8 (the run-time estimator of [`crate::estimation::online`]) and §4.6: at the end of each
+//! engagement window (the end of a shift's slip phase) the estimate is published to the
+//! feedforward if that window's §3.9 acceptance holds (`est_valid`), rate-limited and with the
+//! slope-flip and degradation guards of [`crate::estimation::publish`]; between window ends,
+//! and after rejected windows, the last published set is held. Until a set is published the
+//! feedforward and the static friction model use θ_nom; `ctl_adapt_enable = false` keeps
+//! θ_nom throughout (the non-adaptive arm of the A/B experiments) while the estimator and the
+//! publication still run.
 //!
 //! The estimator sees only what the controller sees: the measured speeds and pressures,
 //! the manifold pressure (its own engine torque estimate) and its own spark command. It
@@ -13,6 +17,7 @@ use super::model::FrictionParams;
 use super::params::Params;
 use super::Sensors;
 use crate::estimation::online::{OnlineConfig, OnlineEstimator, OnlineInputs, OnlineOutputs};
+use crate::estimation::publish::{PublishConfig, Publisher, Status};
 use crate::estimation::stribeck::StribeckParams;
 
 /// The controller's friction set in the estimator's terms (κ_v = 1: nominal film model).
@@ -42,11 +47,26 @@ pub fn to_friction(s: &StribeckParams, nominal: &FrictionParams) -> FrictionPara
     }
 }
 
-/// The online estimator with the latest outputs.
+/// The published set of one clutch as the feedforward sees it.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Published {
+    /// the active set at the current estimated surface temperature (θ_nom if not adapted)
+    pub theta_now: StribeckParams,
+    /// a published estimate is in use
+    pub adapted: bool,
+    pub status: Status,
+    /// publications so far
+    pub publications: u64,
+}
+
+/// The online estimator, the §4.6 publication per clutch and the latest outputs.
 #[derive(Debug, Clone)]
 pub struct Adaptation {
     est: OnlineEstimator,
     out: Option<OnlineOutputs>,
+    publ: [Publisher; 2],
+    /// estimator window count at the last publication decision, per clutch
+    seen: [u64; 2],
 }
 
 impl Adaptation {
@@ -59,7 +79,13 @@ impl Adaptation {
             ..OnlineConfig::default()
         };
         let est = OnlineEstimator::new(cfg).map_err(|e| format!("online estimator: {e}"))?;
-        Ok(Adaptation { est, out: None })
+        let publ = std::array::from_fn(|k| Publisher::new(cfg.theta_nom[k], PublishConfig::default()));
+        Ok(Adaptation {
+            est,
+            out: None,
+            publ,
+            seen: [0; 2],
+        })
     }
 
     /// One control period: feeds the sensors and the last spark command to the estimator;
@@ -83,10 +109,37 @@ impl Adaptation {
             eng_spark_adv: spark_adv,
         });
         self.out = Some(out);
-        std::array::from_fn(|k| {
+        for k in 0..2 {
             let c = &out.clutch[k];
-            (enabled && c.valid).then(|| to_friction(&c.theta_now(), &p.theta_nom[k]))
+            if c.windows != self.seen[k] {
+                self.seen[k] = c.windows;
+                self.publ[k].window_end(&c.theta_ref, c.valid);
+            }
+        }
+        std::array::from_fn(|k| {
+            let pb = self.published(k);
+            (enabled && pb.adapted).then(|| to_friction(&pb.theta_now, &p.theta_nom[k]))
         })
+    }
+
+    /// The published set of clutch `k` (0 = K1) at the estimator's current surface
+    /// temperature (before the first tick: at the reference temperature).
+    #[must_use]
+    pub fn published(&self, k: usize) -> Published {
+        let pb = &self.publ[k];
+        let th = pb.active();
+        let f = self.out.as_ref().map_or(1.0, |o| o.clutch[k].temp_factor);
+        Published {
+            theta_now: StribeckParams {
+                mu_s: th.mu_s * f,
+                mu_k: th.mu_k * f,
+                mu_v: th.mu_v * f,
+                ..th
+            },
+            adapted: pb.adapted(),
+            status: pb.status(),
+            publications: pb.publications(),
+        }
     }
 
     /// The latest estimator outputs (none before the first tick).
@@ -96,15 +149,25 @@ impl Adaptation {
     }
 
     /// Number of values [`Adaptation::save`] writes.
-    pub const STATE_LEN: usize = OnlineEstimator::STATE_LEN;
+    pub const STATE_LEN: usize = OnlineEstimator::STATE_LEN + 2 * (Publisher::STATE_LEN + 1);
 
-    /// Serializes the estimator (the outputs are recomputed at the next tick).
+    /// Serializes the estimator and the publication (the outputs are recomputed at the next
+    /// tick).
     pub fn save(&self, out: &mut Vec<f64>) -> Result<(), String> {
         let start = out.len();
         out.resize(start + Self::STATE_LEN, 0.0);
+        let n = OnlineEstimator::STATE_LEN;
         self.est
-            .save(&mut out[start..])
-            .map_err(|e| format!("online estimator state: {e}"))
+            .save(&mut out[start..start + n])
+            .map_err(|e| format!("online estimator state: {e}"))?;
+        let mut i = start + n;
+        for k in 0..2 {
+            self.publ[k].save(&mut out[i..i + Publisher::STATE_LEN]);
+            i += Publisher::STATE_LEN;
+            out[i] = self.seen[k] as f64;
+            i += 1;
+        }
+        Ok(())
     }
 
     /// Restores [`Adaptation::save`].
@@ -116,9 +179,17 @@ impl Adaptation {
                 Self::STATE_LEN
             ));
         }
+        let n = OnlineEstimator::STATE_LEN;
         self.est
-            .restore(data)
+            .restore(&data[..n])
             .map_err(|e| format!("online estimator state: {e}"))?;
+        let mut i = n;
+        for k in 0..2 {
+            self.publ[k].restore(&data[i..i + Publisher::STATE_LEN]);
+            i += Publisher::STATE_LEN;
+            self.seen[k] = data[i].max(0.0) as u64;
+            i += 1;
+        }
         self.out = None;
         Ok(())
     }

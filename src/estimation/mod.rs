@@ -14,6 +14,7 @@
 //! - [`excitation`]: persistence-of-excitation gating, §3.9;
 //! - [`accuracy`]: the accuracy measures of §3.10;
 //! - [`log`]: a CSV log reader for the interface-named logs (`interface.md`);
+//! - [`publish`]: publication of the online estimate to the feedforward, §4.6;
 //! - [`offline`]: the offline pipeline (segmenting, viscous pass, Stribeck fit), §3.7.
 
 pub mod accuracy;
@@ -24,6 +25,7 @@ pub mod friction_model;
 pub mod log;
 pub mod offline;
 pub mod online;
+pub mod publish;
 pub mod rls;
 pub mod stribeck;
 pub mod torque;

@@ -113,6 +113,8 @@ pub struct ClutchEstimate {
     pub updates: u64,
     /// slip range `[min, max]` of the accepted samples [rad/s]
     pub slip_range: [f64; 2],
+    /// completed windows (each ran the §3.9 acceptance; `valid` is its result)
+    pub windows: u64,
 }
 
 impl ClutchEstimate {
@@ -164,6 +166,7 @@ struct ClutchState {
     valid: bool,
     cond: f64,
     torque: f64,
+    windows: u64,
 }
 
 /// The online estimator for both clutches.
@@ -230,6 +233,7 @@ impl OnlineEstimator {
                 valid: false,
                 cond: f64::INFINITY,
                 torque: 0.0,
+                windows: 0,
             });
         }
         let c1 = cs
@@ -446,6 +450,7 @@ impl OnlineEstimator {
         let pe = self.cfg.pe;
         let theta = self.theta_ref(k);
         let c = &mut self.c[k];
+        c.windows += 1;
         if c.n_eff < 1.0 {
             c.valid = false;
             return;
@@ -490,6 +495,7 @@ impl OnlineEstimator {
                 torque: c.torque,
                 updates: c.rls.updates(),
                 slip_range: [c.s_lo, c.s_hi],
+                windows: c.windows,
             }
         };
         OnlineOutputs {
@@ -504,7 +510,7 @@ impl OnlineEstimator {
     /// Number of `f64` in a serialized state.
     pub const STATE_LEN: usize = 3 * 2 + 3 + 1 + 2 * Self::CLUTCH_LEN;
     const CLUTCH_LEN: usize =
-        2 * 6 + 1 + 2 + Rls::<4>::STATE_LEN + 2 + 5 * MAX_PENDING + 16 + 1 + 5 + 2 + 2 + 3;
+        2 * 6 + 1 + 2 + Rls::<4>::STATE_LEN + 2 + 5 * MAX_PENDING + 16 + 1 + 5 + 2 + 2 + 3 + 1;
 
     /// Serializes the run-time state into `out` (`len ≥ STATE_LEN`); no allocation.
     pub fn save(&self, out: &mut [f64]) -> Result<(), EstimError> {
@@ -540,6 +546,7 @@ impl OnlineEstimator {
             w.put(&c.bins);
             w.put(&[c.s_lo, c.s_hi, c.res2, c.yabs]);
             w.put(&[if c.valid { 1.0 } else { 0.0 }, c.cond, c.torque]);
+            w.put(&[c.windows as f64]);
         }
         Ok(())
     }
@@ -590,6 +597,7 @@ impl OnlineEstimator {
             c.valid = r.get() != 0.0;
             c.cond = r.get();
             c.torque = r.get();
+            c.windows = r.get().max(0.0) as u64;
         }
         Ok(())
     }
