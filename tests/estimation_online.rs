@@ -163,3 +163,64 @@ fn rls_lambda_one_equals_batch_on_the_offline_samples() {
         );
     }
 }
+
+#[test]
+fn e9b_online_lambda_one_equals_batch_on_its_own_windows() {
+    // E9b on the online estimator itself: two launches of the twin back to back (the second
+    // with μ × 0.8, i.e. two windows and a step, as E9), replayed through OnlineEstimator with
+    // forgetting off (λ = 1, no jump reset, trace bound inactive, vague prior σ_0 = 1e2); the
+    // samples it gives its RLS (the causal gating, SVF filtering and settling of §3.8, tapped)
+    // are then fitted by the batch LS of §3.6/§3.7 with the same held shape: equal to 1e-6
+    // relative in every parameter.
+    let a = launch_twin(StribeckParams::healthy(), None);
+    let low = StribeckParams {
+        mu_s: 0.08,
+        mu_k: 0.10,
+        mu_v: 4e-5,
+        ..StribeckParams::healthy()
+    };
+    let b = launch_twin(low, None);
+    let cfg = OnlineConfig {
+        rls: RlsConfig {
+            lambda: 1.0,
+            sigma0: 1e2,
+            trace_max: 1e12,
+            jump_threshold: 1e300,
+            ..RlsConfig::default()
+        },
+        ..OnlineConfig::default()
+    };
+    let mut est = OnlineEstimator::new(cfg).unwrap();
+    let mut samples: Vec<([f64; 4], f64)> = Vec::new();
+    let mut out = None;
+    for tw in [&a, &b] {
+        let n = tw.rows.len();
+        let rows = (0..n).map(|i| inputs(tw, i)).chain((0..100).map(|_| {
+            let mut u = inputs(tw, n - 1);
+            u.dct_w_in1 = u.eng_speed;
+            u
+        }));
+        for u in rows {
+            out = Some(est.step_tapped(&u, &mut |k, phi, y| {
+                if k == 0 {
+                    samples.push((phi, y));
+                }
+            }));
+        }
+    }
+    let out = out.unwrap();
+    assert_eq!(out.clutch[0].windows, 2, "two windows");
+    assert!(samples.len() > 500, "{} samples", samples.len());
+    let n = samples.len();
+    let phi = nalgebra::DMatrix::from_fn(n, 4, |i, j| samples[i].0[j]);
+    let y = nalgebra::DVector::from_fn(n, |i, _| samples[i].1);
+    let bt = batch::solve(&phi, &y).unwrap();
+    let th = out.clutch[0].theta_ref.to_array();
+    for (j, t_batch) in bt.theta.iter().enumerate() {
+        let t_rls = th[j];
+        assert!(
+            ((t_rls - t_batch) / t_batch).abs() < 1e-6,
+            "{j}: online {t_rls} vs batch {t_batch}"
+        );
+    }
+}

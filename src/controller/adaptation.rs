@@ -79,7 +79,8 @@ impl Adaptation {
             ..OnlineConfig::default()
         };
         let est = OnlineEstimator::new(cfg).map_err(|e| format!("online estimator: {e}"))?;
-        let publ = std::array::from_fn(|k| Publisher::new(cfg.theta_nom[k], PublishConfig::default()));
+        let publ =
+            std::array::from_fn(|k| Publisher::new(cfg.theta_nom[k], PublishConfig::default()));
         Ok(Adaptation {
             est,
             out: None,

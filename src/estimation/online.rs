@@ -273,6 +273,17 @@ impl OnlineEstimator {
     /// One control period. Non-finite inputs: no update (the previous estimate is kept) and
     /// `valid = false` for both clutches.
     pub fn step(&mut self, u: &OnlineInputs) -> OnlineOutputs {
+        self.step_tapped(u, &mut |_, _, _| {})
+    }
+
+    /// [`OnlineEstimator::step`] that also passes every sample given to the RLS to `tap` as
+    /// `(clutch index, φ, y)` (unscaled, after filtering): the online windows' samples, for the
+    /// E9b comparison with a batch fit on the same data. Allocation-free itself.
+    pub fn step_tapped(
+        &mut self,
+        u: &OnlineInputs,
+        tap: &mut dyn FnMut(usize, [f64; 4], f64),
+    ) -> OnlineOutputs {
         let vals = [
             u.eng_speed,
             u.dct_w_in1,
@@ -393,11 +404,16 @@ impl OnlineEstimator {
                         if used == self.min_len {
                             for q in 0..self.c[k].n_pending {
                                 let r = self.c[k].pending[q];
-                                self.accept(k, [r[0], r[1], r[2], r[3]], r[4], s_f.abs());
+                                let phi = [r[0], r[1], r[2], r[3]];
+                                if self.accept(k, phi, r[4], s_f.abs()) {
+                                    tap(k, phi, r[4]);
+                                }
                             }
                             self.c[k].n_pending = 0;
                         }
-                        self.accept(k, phi_f, y, s_f.abs());
+                        if self.accept(k, phi_f, y, s_f.abs()) {
+                            tap(k, phi_f, y);
+                        }
                     }
                 }
             } else {
@@ -416,8 +432,9 @@ impl OnlineEstimator {
         out
     }
 
-    /// One accepted sample: RLS update and the §3.9 statistics.
-    fn accept(&mut self, k: usize, phi: [f64; 4], y: f64, s: f64) {
+    /// One accepted sample: RLS update and the §3.9 statistics (false: the RLS refused it,
+    /// non-finite).
+    fn accept(&mut self, k: usize, phi: [f64; 4], y: f64, s: f64) -> bool {
         let lam = self.cfg.rls.lambda;
         let sc = self.scale[k];
         let c = &mut self.c[k];
@@ -442,6 +459,9 @@ impl OnlineEstimator {
             c.s_hi = c.s_hi.max(s);
             c.res2 = c.res2 * lam + step.innovation * step.innovation;
             c.yabs = c.yabs * lam + y.abs();
+            true
+        } else {
+            false
         }
     }
 

@@ -179,7 +179,12 @@ impl Publisher {
             mu_k: lim(prev.mu_k, candidate.mu_k, c.step_rel, 0.0),
             w_st: lim(prev.w_st, candidate.w_st, c.step_rel_w_st, 0.0),
             delta: lim(prev.delta, candidate.delta, c.step_rel, 0.0),
-            mu_v: lim(prev.mu_v, candidate.mu_v, c.step_rel, prev.mu_k.abs() / c.s_ref),
+            mu_v: lim(
+                prev.mu_v,
+                candidate.mu_v,
+                c.step_rel,
+                prev.mu_k.abs() / c.s_ref,
+            ),
             kappa_v: lim(prev.kappa_v, candidate.kappa_v, c.step_rel, 0.0),
         }
     }
@@ -241,8 +246,8 @@ impl Publisher {
 
     /// Restores [`Publisher::save`].
     pub fn restore(&mut self, s: &[f64]) {
-        self.published = (s[0] != 0.0)
-            .then(|| StribeckParams::from_array([s[1], s[2], s[3], s[4], s[5], s[6]]));
+        self.published =
+            (s[0] != 0.0).then(|| StribeckParams::from_array([s[1], s[2], s[3], s[4], s[5], s[6]]));
         self.flip_pending = s[7].clamp(-1.0, 1.0) as i8;
         self.rejections = s[8].max(0.0) as u32;
         self.status = match s[9] as i32 {
@@ -284,10 +289,16 @@ mod tests {
         let mut p = Publisher::new(nom(), PublishConfig::default());
         assert_eq!(p.active(), nom());
         assert_eq!(p.status(), Status::Nominal);
-        assert_eq!(p.window_end(&scaled(&nom(), 0.95), false), Outcome::Rejected);
+        assert_eq!(
+            p.window_end(&scaled(&nom(), 0.95), false),
+            Outcome::Rejected
+        );
         assert_eq!(p.active(), nom());
         assert!(!p.adapted());
-        assert_eq!(p.window_end(&scaled(&nom(), 0.95), true), Outcome::Published);
+        assert_eq!(
+            p.window_end(&scaled(&nom(), 0.95), true),
+            Outcome::Published
+        );
         assert!(p.adapted());
         assert_eq!(p.status(), Status::Adapted);
         assert!((p.active().mu_k - 0.95 * nom().mu_k).abs() < 1e-15);
@@ -377,9 +388,16 @@ mod tests {
         let first_flip = outcomes.iter().position(|&o| o == Outcome::FlipHeld);
         let k = first_flip.expect("flip held once");
         assert_eq!(outcomes[k + 1], Outcome::Published, "{outcomes:?}");
-        assert_eq!(outcomes.iter().filter(|&&o| o == Outcome::FlipHeld).count(), 1);
+        assert_eq!(
+            outcomes.iter().filter(|&&o| o == Outcome::FlipHeld).count(),
+            1
+        );
         assert_eq!(slope_sign(&p.active(), 0.01), -1);
-        assert!((p.active().mu_s - falling.mu_s).abs() < 1e-12, "{:?}", p.active());
+        assert!(
+            (p.active().mu_s - falling.mu_s).abs() < 1e-12,
+            "{:?}",
+            p.active()
+        );
 
         // the flip guard also holds the initial learn
         let mut p = Publisher::new(n, PublishConfig::default());
@@ -419,7 +437,10 @@ mod tests {
         assert_eq!(p.status(), Status::Degraded);
         assert_eq!(p.active(), nom(), "fallback to θ_nom");
         assert_eq!(p.window_end(&nom(), false), Outcome::Rejected);
-        assert_eq!(p.window_end(&scaled(&nom(), 0.92), true), Outcome::Published);
+        assert_eq!(
+            p.window_end(&scaled(&nom(), 0.92), true),
+            Outcome::Published
+        );
         assert_eq!(p.status(), Status::Adapted);
         // without fallback the last good set stays in use
         let cfg = PublishConfig {

@@ -1,0 +1,125 @@
+"""Estimator experiments in closed loop (estimation-and-control.md §6.3 E8, E9) through the
+packed FMUs, shared by tests_py/test_estimation_experiments.py and the main job's report.
+
+E9: 10 repeated 1->2 / 2->1 cycles (forced shifts, drv_shift_force): a rolling start in 1st,
+1->2 power-on at 30 % pedal, a short brake, 2->1 coast downshift at pedal 0, 30 % pedal in 1st
+again. K2 slips in the 1->2 inertia phases, K1 in the launch and the 2->1 coast downshifts,
+so each cycle gives each clutch one engagement window. The plant friction (custom Stribeck set,
+clutch_friction_set = 2, both clutches) steps to 0.8 x (mu_s, mu_k, c_v together, §5.4) at a
+communication point after cycle 3.
+
+The estimate evaluated is the one the controller PUBLISHES (est_mu_s/k/v_Kx, §4.6: what the
+feedforward uses), read just after each of the clutch's window ends (est_windows_Kx), against
+the plant's Stribeck set at the plant's true surface temperature at that time (§3.10, the
+plant friction has the factor 1 + k_T (T_s - T_ref) that the estimator's family has too).
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from closed_loop import run_closed_loop
+
+HEALTHY = {"mu_s": 0.100, "mu_k": 0.125, "w_st": 8.0, "delta": 1.0, "c_v": 5e-5}
+K_T, T_REF = -1.0e-3, 353.0
+BOUNDS = {"mu_k": (0.02, 0.3), "mu_s": (0.02, 0.3), "mu_v": (-1e-3, 1e-3)}
+RECORD = ("clu1_mu_a", "clu2_mu_a", "clu1_T_surf", "clu2_T_surf")
+
+
+def plant_set(p, scale=1.0):
+    """Plant tunables of both clutches' custom Stribeck set `p` with mu_s, mu_k, c_v x scale."""
+    out = {}
+    for c in (1, 2):
+        out[f"clu{c}_mu_s"] = p["mu_s"] * scale
+        out[f"clu{c}_mu_k"] = p["mu_k"] * scale
+        out[f"clu{c}_c_v"] = p["c_v"] * scale
+        out[f"clu{c}_w_st"] = p["w_st"]
+        out[f"clu{c}_delta_st"] = p["delta"]
+    return out
+
+
+def cycles_scenario(n_cycles=10, t_first=2.3, t_up=1.0, t_down=2.3, pedal=0.3, brake=0.8):
+    """Forced 1->2 / 2->1 cycles; returns (scenario, [t of each cycle's 2->1 command])."""
+    force = [(0.0, 1)]
+    ped = [(0.0, 0.0), (1.0, 0.0), (1.001, pedal)]
+    br = [(0.0, 1.0), (0.9, 1.0), (1.0, 0.0)]
+    t = t_first
+    t_down_cmd = []
+    for _ in range(n_cycles):
+        force.append((t, 2))
+        tc = t + t_up  # coast from here
+        ped += [(tc, pedal), (tc + 0.2, 0.0)]
+        br += [(tc + 0.2, 0.0), (tc + 0.4, brake), (tc + 1.0, brake), (tc + 1.2, 0.0)]
+        force.append((tc + 1.2, 1))
+        t_down_cmd.append(tc + 1.2)
+        ped += [(t + t_up + t_down - 0.6, 0.0), (t + t_up + t_down - 0.4, pedal)]
+        t += t_up + t_down
+    sc = {"duration": t + 0.5, "drv_selector": [(0.0, 1)], "drv_brake": br,
+          "drv_pedal": ped, "drv_shift_force": force, "brake_torque_max": 1500.0}
+    return sc, t_down_cmd, t_first + (t_up + t_down) * np.arange(n_cycles)
+
+
+def e9_run(step_after_cycle=3, scale=0.8, truth=HEALTHY, controller_start=None, n_cycles=10):
+    """Runs E9; returns (log, t_step). The step is set 1.0 s after the 2->1 command of cycle
+    `step_after_cycle` (after that downshift has locked, before the next upshift)."""
+    sc, t_dn, _ = cycles_scenario(n_cycles)
+    t_step = t_dn[step_after_cycle - 1] + 0.8
+    sc["plant_start"] = {"clutch_friction_set": 2, **plant_set(truth)}
+    if scale != 1.0:
+        sc["plant_set"] = [(t_step, plant_set(truth, scale))]
+    sc["controller_start"] = dict(controller_start or {})
+    log = run_closed_loop(scenario=sc, record=RECORD)
+    return log, t_step
+
+
+def mu_curve(mu_s, mu_k, w_st, delta, mu_v, s):
+    s = np.abs(s)
+    return mu_k + (mu_s - mu_k) * np.exp(-(s / w_st) ** delta) + mu_v * s
+
+
+def window_table(log, clutch, t_step, truth=HEALTHY, scale=0.8, w_st=8.0, delta=1.0):
+    """One row per completed window of `clutch`: the published estimate just after it and
+    the §3.10 errors against the plant set in force at that time (true surface temperature).
+    e_mu over 100 log-spaced points in the window's observed slip range (s > 1 rad/s)."""
+    t = log["time"]
+    win = log[f"est_windows_K{clutch}"].astype(int)
+    ends = np.nonzero(np.diff(win) > 0)[0] + 1
+    slip = np.abs(log[f"clu{clutch}_slip"])
+    rows = []
+    prev_end = 0
+    for n, k in enumerate(ends):
+        # the window's slip range: the slipping samples since the previous window end
+        seg = slip[prev_end:k]
+        seg = seg[seg > 1.0]
+        s_hi = float(seg.max()) if seg.size else 10.0
+        prev_end = k
+        j = min(k + 1, len(t) - 1)
+        sc = scale if t[k] >= t_step else 1.0
+        f_t = 1.0 + K_T * (log[f"clu{clutch}_T_surf"][j] - T_REF)
+        mu_s_t, mu_k_t, mu_v_t = (truth["mu_s"] * sc * f_t, truth["mu_k"] * sc * f_t,
+                                  truth["c_v"] * sc * f_t)
+        est = {q: float(log[f"est_{q}_K{clutch}"][j]) for q in ("mu_s", "mu_k", "mu_v")}
+        sg = np.geomspace(1.0, max(s_hi, 10.0), 100)
+        mu_t = mu_curve(mu_s_t, mu_k_t, truth["w_st"], truth["delta"], mu_v_t, sg)
+        mu_h = mu_curve(est["mu_s"], est["mu_k"], w_st, delta, est["mu_v"], sg)
+        rows.append({
+            "n": n + 1, "t": float(t[k]), "after_step": bool(t[k] >= t_step),
+            "valid": bool(log[f"est_valid_K{clutch}"][j] > 0.5),
+            "active": bool(log[f"ctl_adapt_active_K{clutch}"][j] > 0.5),
+            **est, "mu_s_true": mu_s_t, "mu_k_true": mu_k_t, "mu_v_true": mu_v_t,
+            "s_max": s_hi,
+            "e_mu": float(np.sqrt(np.mean((mu_h - mu_t) ** 2)) / np.mean(mu_t)),
+            "e_mu_k": est["mu_k"] / mu_k_t - 1.0, "e_mu_s": est["mu_s"] / mu_s_t - 1.0,
+            "e_mu_v": abs(est["mu_v"] - mu_v_t),
+        })
+    return rows
+
+
+def published_out_of_bounds(log):
+    """Samples at which a published est_* value lies outside the §3.7 bounds."""
+    bad = 0
+    for c in (1, 2):
+        for q, (lo, hi) in BOUNDS.items():
+            x = log[f"est_{q}_K{c}"]
+            bad += int(np.sum(~np.isfinite(x) | (x < lo) | (x > hi)))
+    return bad
