@@ -3,7 +3,8 @@
 //!
 //! ```text
 //! dct-estimate LOG.csv --clutch 1|2 [--json OUT.json] [--w-in W]
-//!              [--derivative auto|sg|butter] [--sg-window N]
+//!              [--derivative auto|sg|butter] [--sg-window N] [--online]
+//!              [--j-e-scale X] [--t-e-scale X] [--road-load-scale X]
 //! ```
 //! `--derivative auto` (default) takes a cubic Savitzky–Golay window from the measured
 //! engine-speed noise σ̂ (11 + 80 σ̂ samples, odd, at most 51); `--sg-window N` forces a
@@ -12,6 +13,9 @@
 //! fused torque (default 1, see `estimation::offline`). `--online` replays the log through the
 //! controller's online estimator (`estimation::online`, SVF + RLS, defaults of §3.8) instead
 //! and reports its estimate after the last engagement window (and at every window end).
+//! `--j-e-scale`, `--t-e-scale`, `--road-load-scale` put a model error into the offline
+//! estimator's nominal model (E14): `J_e`, the engine torque estimate `T̂_e` and the road-load
+//! coefficients (rolling and aerodynamic) are multiplied by the factor (default 1).
 //!
 //! Reads a CSV log with interface names (extra columns ignored; only sensor signals are used),
 //! prints a summary and, with `--json`, writes the fitted parameters, standard errors, sample
@@ -32,7 +36,8 @@ use dct::estimation::stribeck::log_space;
 use serde_json::{json, Value};
 
 const USAGE: &str = "usage: dct-estimate LOG.csv --clutch 1|2 [--json OUT.json] [--w-in W] \
-                     [--derivative auto|sg|butter] [--sg-window N] [--online]";
+                     [--derivative auto|sg|butter] [--sg-window N] [--online] \
+                     [--j-e-scale X] [--t-e-scale X] [--road-load-scale X]";
 
 struct Args {
     log: PathBuf,
@@ -41,6 +46,10 @@ struct Args {
     w_in: f64,
     derivative: Option<OfflineDerivative>,
     online: bool,
+    /// E14 model errors in the estimator's nominal model: J_e, T̂_e, road load (c_rr, ρC_dA)
+    j_e_scale: f64,
+    t_e_scale: f64,
+    road_load_scale: f64,
 }
 
 fn parse_args(argv: &[String]) -> Result<Args, String> {
@@ -51,6 +60,7 @@ fn parse_args(argv: &[String]) -> Result<Args, String> {
     let mut deriv = "auto".to_string();
     let mut sg_window: Option<usize> = None;
     let mut online = false;
+    let mut scales = [1.0_f64; 3];
     let mut it = argv.iter();
     while let Some(a) = it.next() {
         let mut val = |name: &str| {
@@ -89,6 +99,21 @@ fn parse_args(argv: &[String]) -> Result<Args, String> {
                 );
             }
             "--online" => online = true,
+            o @ ("--j-e-scale" | "--t-e-scale" | "--road-load-scale") => {
+                let v = val(o)?;
+                let x = v
+                    .parse::<f64>()
+                    .map_err(|_| format!("{o}: not a number: `{v}`"))?;
+                if !(x.is_finite() && x > 0.0) {
+                    return Err(format!("{o} must be > 0, got {x}"));
+                }
+                let k = match o {
+                    "--j-e-scale" => 0,
+                    "--t-e-scale" => 1,
+                    _ => 2,
+                };
+                scales[k] = x;
+            }
             "-h" | "--help" => return Err(String::new()),
             s if s.starts_with("--") => return Err(format!("unknown option `{s}`")),
             s => {
@@ -124,6 +149,9 @@ fn parse_args(argv: &[String]) -> Result<Args, String> {
         w_in,
         derivative,
         online,
+        j_e_scale: scales[0],
+        t_e_scale: scales[1],
+        road_load_scale: scales[2],
     })
 }
 
@@ -391,6 +419,10 @@ fn main() -> ExitCode {
     let mut cfg = OfflineConfig::new(args.clutch);
     cfg.w_in = args.w_in;
     cfg.derivative = args.derivative;
+    cfg.driveline.j_e *= args.j_e_scale;
+    cfg.t_e_gain = args.t_e_scale;
+    cfg.driveline.c_rr *= args.road_load_scale;
+    cfg.driveline.rho_cd_a *= args.road_load_scale;
     let r = match estimate_log(&log, &cfg) {
         Ok(r) => r,
         Err(e) => {

@@ -69,6 +69,9 @@ pub struct OfflineConfig {
     pub theta_other: StribeckParams,
     /// points of `mu_vs_slip`
     pub n_curve: usize,
+    /// multiplicative error of the engine torque estimate `T̂_e` (1 = none; E14 model-error
+    /// sensitivity: 0.95 / 1.05)
+    pub t_e_gain: f64,
 }
 
 impl OfflineConfig {
@@ -91,6 +94,7 @@ impl OfflineConfig {
             driveline: DrivelineNominal::default(),
             theta_other: StribeckParams::healthy(),
             n_curve: 50,
+            t_e_gain: 1.0,
         }
     }
 }
@@ -344,7 +348,7 @@ fn estimate_with(
     for i in 0..n {
         let spark = sig.spark.as_ref().map_or(cfg.spark_default, |s| s[i]);
         let te = te_est.update(sig.p_man[i], sig.w_e[i], spark, h);
-        t_drive[i] = te - cfg.engine.pump_torque(sig.p_line[i], sig.w_e[i]);
+        t_drive[i] = cfg.t_e_gain * te - cfg.engine.pump_torque(sig.p_line[i], sig.w_e[i]);
     }
     // 2. film and surface-temperature models (causal), on the pressures smoothed by the same
     //    zero-phase filter (offline only: sensor noise would make the regime flicker)
