@@ -181,3 +181,60 @@ def test_e14_road_load_20_percent(cli, healthy_log, tmp_path, x):
 def test_e14_engine_inertia_10_percent(cli, healthy_log, tmp_path, x):
     m = e14(cli, healthy_log, tmp_path, "j-e-scale", x)
     assert m["e_curve"] <= 0.04, m
+
+
+# ---- E8: negative slope, mu_s = 1.15 mu_k (both clutches), slope sign (§3.10, §6.4) ---------
+
+@pytest.fixture(scope="module")
+def e8(plant_fmu_path, controller_fmu_path):
+    log = ee.e8_run()
+    assert log["_error"] is None, log["_error"]
+    assert int(log["ctl_fault"][-1]) == 0
+    return log
+
+
+def test_e8_online_detects_the_negative_slope(e8):
+    """Online (the published set): nominal (rising slope) until the slope flip is confirmed by
+    two consecutive accepted windows (§4.6), then 100 % sign agreement at 5/20/50 rad/s where
+    |dmu_true/ds| > 1e-4 s/rad, at every later window end, for both clutches, by the 3rd."""
+    for c in (1, 2):
+        rows = ee.window_table(e8, c, np.inf, truth=ee.E8_SET, scale=1.0)
+        assert len(rows) >= 4, (c, rows)
+        for r in rows[2:]:
+            signs = ee.slope_signs(r["mu_s"], r["mu_k"], 8.0, 1.0, r["mu_v"], ee.E8_SET)
+            assert len(signs) >= 2 and all(st == se for _, st, se in signs), (c, r, signs)
+            assert r["active"] and r["e_mu"] <= 0.05, (c, r)
+
+
+def test_e8_offline_detects_the_negative_slope(cli, e8, tmp_path):
+    """Offline (dct-estimate on the closed-loop log, K1: launch + four 2->1 coast downshifts):
+    100 % slope-sign agreement and e_mu within the clean tolerance. (K2 from the four 1->2
+    inertia phases alone is refused by the §3.9 checks, w_st on its bound: too few low-slip
+    samples; reported.)"""
+    import json
+    import subprocess
+
+    import estimation_logs
+
+    cols = [c for c in estimation_logs.SENSORS if c in e8]
+    csv, out = tmp_path / "e8.csv", tmp_path / "e8.json"
+    estimation_logs.write_csv({k: e8[k] for k in ["time", *cols]}, csv)
+    r = subprocess.run([str(cli), str(csv), "--clutch", "1", "--json", str(out)],
+                       capture_output=True, text=True)
+    assert r.returncode == 0, r.stderr
+    res = json.loads(out.read_text())
+    p = res["parameters"]
+    signs = ee.slope_signs(p["mu_s"], p["mu_k"], p["w_st"], p["delta"], p["mu_v"], ee.E8_SET)
+    assert len(signs) >= 2 and all(st == se for _, st, se in signs), (p, signs)
+    assert p["mu_s"] > p["mu_k"], p
+    # e_mu against the E8 set at the windows' mean surface temperature (as E3)
+    cloud = np.array(res["mu_samples"])
+    idx = np.searchsorted(e8["time"], cloud[:, 0] - 1e-9)
+    f_t = 1.0 + ee.K_T * (float(np.mean(e8["clu1_T_surf"][idx])) - ee.T_REF)
+    lo, hi = res["quality"]["slip_range"]
+    sg = np.geomspace(lo, hi, 100)
+    t = ee.E8_SET
+    mu_t = f_t * ee.mu_curve(t["mu_s"], t["mu_k"], t["w_st"], t["delta"], t["c_v"], sg)
+    mu_h = ee.mu_curve(p["mu_s"], p["mu_k"], p["w_st"], p["delta"], p["mu_v"], sg)
+    e_mu = float(np.sqrt(np.mean((mu_h - mu_t) ** 2)) / np.mean(mu_t))
+    assert e_mu <= 0.02, (e_mu, p)

@@ -123,3 +123,29 @@ def published_out_of_bounds(log):
             x = log[f"est_{q}_K{c}"]
             bad += int(np.sum(~np.isfinite(x) | (x < lo) | (x > hi)))
     return bad
+
+
+# ---- E8: negative slope (mu_s raised to 1.15 mu_k) -------------------------------------------
+E8_SET = dict(HEALTHY, mu_s=1.15 * HEALTHY["mu_k"])
+
+
+def e8_run(n_cycles=4, controller_start=None):
+    """The E9 cycles without a step, plant set E8_SET (both clutches) from the start."""
+    return e9_run(scale=1.0, truth=E8_SET, controller_start=controller_start, n_cycles=n_cycles)[0]
+
+
+def slope_signs(mu_s, mu_k, w_st, delta, mu_v, truth, speeds=(5.0, 20.0, 50.0), tol=1e-4):
+    """§3.10 slope-sign agreement at `speeds` where |dmu_true/ds| > tol: list of
+    (s, sign_true, sign_est)."""
+    ds = 1e-3
+    out = []
+    for s in speeds:
+        d_true = (mu_curve(truth["mu_s"], truth["mu_k"], truth["w_st"], truth["delta"],
+                           truth["c_v"], s + ds)
+                  - mu_curve(truth["mu_s"], truth["mu_k"], truth["w_st"], truth["delta"],
+                             truth["c_v"], s - ds)) / (2 * ds)
+        if abs(d_true) > tol:
+            d_hat = (mu_curve(mu_s, mu_k, w_st, delta, mu_v, s + ds)
+                     - mu_curve(mu_s, mu_k, w_st, delta, mu_v, s - ds)) / (2 * ds)
+            out.append((s, int(np.sign(d_true)), int(np.sign(d_hat))))
+    return out
