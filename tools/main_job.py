@@ -16,7 +16,10 @@ Scenarios (no controller yet: scripted inputs, as a test rig would drive the pla
   6. dist/DctDrive.ssp, the SSP wiring both FMUs by equal names;
   7. the online friction estimate against the plant's true friction after a launch
      (out/friction_estimate.png) and the adaptive against the non-adaptive controller with
-     the plant's friction lowered by 20 % (out/adaptation_ab.md, out/adaptation_ab.png).
+     the plant's friction lowered by 20 % (out/adaptation_ab.md, out/adaptation_ab.png);
+  8. E9, online estimation over 10 forced 1-2 / 2-1 cycles with the plant friction stepping
+     to 0.8 x after cycle 3: the published estimator parameters against the true values per
+     shift (out/e9_estimator_traces.png, out/e9_estimator_traces.md).
 """
 
 from __future__ import annotations
@@ -327,6 +330,65 @@ def friction_report() -> list[str]:
     return lines + [table]
 
 
+def e9_report() -> list[str]:
+    """E9: published μ_s, μ_k, μ_v per clutch after each of its window ends (shift number)
+    with the plant's true values, and e_μ (tools/estimation_experiments.py)."""
+    import estimation_experiments as ee
+
+    log, t_step = ee.e9_run()
+    if log["_error"] is not None:
+        return [f"E9: simulation failed: {log['_error']}"]
+    tables = {c: ee.window_table(log, c, t_step) for c in (1, 2)}
+    fig, ax = plt.subplots(4, 2, figsize=(11, 10), sharex="col")
+    md = ["# E9: online friction estimate per shift (estimation-and-control §6.3, §6.4)", "",
+          f"Plant friction (both clutches, mu_s, mu_k, c_v) x 0.8 at t = {t_step:.2f} s (after "
+          "cycle 3). Published set (§4.6) just after each window end of the clutch; true values "
+          "at the plant's surface temperature. Acceptance: within 3 shifts after the step "
+          "e_mu <= 5 % and mu_k +-5 %; before the step the clean tolerances x 1.5 "
+          "(e_mu <= 3 %, mu_k +-3 %, mu_s +-7.5 %, mu_v +-3e-5 s/rad).", ""]
+    lines = []
+    for c in (1, 2):
+        rows = tables[c]
+        n = [r["n"] for r in rows]
+        src = "launch + 2->1 coast downshifts" if c == 1 else "1->2 upshifts"
+        for a, (q, lab) in enumerate((("mu_s", "μ_s"), ("mu_k", "μ_k"), ("mu_v", "μ_v [s/rad]"))):
+            ax[a, c - 1].plot(n, [r[q] for r in rows], "o-", label="published estimate")
+            ax[a, c - 1].plot(n, [r[f"{q}_true"] for r in rows], "k--", label="plant (true)")
+            ax[a, c - 1].set_ylabel(lab)
+        ax[3, c - 1].plot(n, [100 * r["e_mu"] for r in rows], "o-", label="e_μ")
+        ax[3, c - 1].plot(n, [100 * abs(r["e_mu_k"]) for r in rows], "s-", label="|e_μk|")
+        ax[3, c - 1].axhline(5.0, color="r", lw=0.8)
+        ax[3, c - 1].set_ylabel("error [%]")
+        ax[3, c - 1].set_xlabel(f"K{c} window (shift) number")
+        ax[0, c - 1].set_title(f"K{c} ({src})")
+        n_step = next(r["n"] for r in rows if r["after_step"])
+        for a in range(4):
+            ax[a, c - 1].axvline(n_step - 0.5, color="grey", lw=0.8)
+        ax[0, c - 1].legend(fontsize="small")
+        ax[3, c - 1].legend(fontsize="small")
+        md += [f"## K{c} ({src})", "",
+               "| window | t [s] | after step | valid | mu_s | mu_s true | mu_k | mu_k true | "
+               "mu_v [s/rad] | mu_v true | e_mu [%] | e_mu_k [%] |",
+               "|---|---|---|---|---|---|---|---|---|---|---|---|"]
+        for r in rows:
+            md.append(f"| {r['n']} | {r['t']:.2f} | {r['after_step']} | {r['valid']} | "
+                      f"{r['mu_s']:.4f} | {r['mu_s_true']:.4f} | {r['mu_k']:.4f} | "
+                      f"{r['mu_k_true']:.4f} | {r['mu_v']:.2e} | {r['mu_v_true']:.2e} | "
+                      f"{100 * r['e_mu']:.2f} | {100 * r['e_mu_k']:.2f} |")
+        md.append("")
+        after = [r for r in rows if r["after_step"]]
+        lines.append(f"E9 K{c}: 3rd window after the step e_mu {100 * after[2]['e_mu']:.2f} %, "
+                     f"mu_k {100 * after[2]['e_mu_k']:+.2f} %")
+    md.append(f"Published values outside the physical bounds: {ee.published_out_of_bounds(log)} "
+              "samples.")
+    fig.suptitle("E9: published friction estimate per shift, plant μ × 0.8 after cycle 3")
+    fig.tight_layout()
+    fig.savefig(OUT / "e9_estimator_traces.png", dpi=110)
+    plt.close(fig)
+    (OUT / "e9_estimator_traces.md").write_text("\n".join(md) + "\n")
+    return lines
+
+
 def main() -> int:
     OUT.mkdir(exist_ok=True)
     runup = engine_runup()
@@ -358,6 +420,8 @@ def main() -> int:
     for line in reference_drives():
         print(line)
     for line in friction_report():
+        print(line)
+    for line in e9_report():
         print(line)
     print(f"SSP written: {ssp.write_ssp()}")
     print(f"results written to {OUT}")
