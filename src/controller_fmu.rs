@@ -147,6 +147,7 @@ fn params_from_store(v: &VarStore) -> Result<Params, String> {
     p.t_lock_ramp = re(v, r::ctl_t_lock_ramp);
     p.tp_shape = int(v, i::ctl_tp_shape);
     p.t_on_lead = re(v, r::ctl_t_on_lead);
+    p.t_off_shift = re(v, r::ctl_t_off_shift);
     p.t_squeeze = re(v, r::ctl_t_squeeze);
     p.dp_squeeze = re(v, r::ctl_dp_squeeze);
     p.kp_slip = re(v, r::ctl_Kp_slip);
@@ -158,6 +159,16 @@ fn params_from_store(v: &VarStore) -> Result<Params, String> {
     p.k_damp = re(v, r::ctl_K_damp);
     p.kp_idle = re(v, r::ctl_Kp_idle);
     p.ki_idle = re(v, r::ctl_Ki_idle);
+    p.fb_enable = v.boolean.get(b::ctl_fb_enable).copied().unwrap_or(true);
+    if !p.fb_enable {
+        // open-loop shift profiles (E2): the shift feedback loops off (§4.4)
+        p.kp_slip = 0.0;
+        p.ki_slip = 0.0;
+        p.kp_sp = 0.0;
+        p.kp_th = 0.0;
+        p.ki_th = 0.0;
+        p.k_damp = 0.0;
+    }
     p.alpha_idle = re(v, r::ctl_alpha_idle);
     p.spark_reserve_idle = re(v, r::ctl_spark_reserve);
     p.w_idle = re(v, r::ctl_n_idle);

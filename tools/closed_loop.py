@@ -363,8 +363,49 @@ def shift_metrics(log):
             m["D_excess"] = 0.0
         m["tieup_fault"] = bool(np.any(log["dct_tieup_fault"][k0:k_win_end] > 0.5))
         m["ctl_fault"] = int(log["ctl_fault"][k_win_end - 1])
+        m.update(_shift_metrics_more(log, k0, k_win_end, t_lock, on, tp, phase, tgt, gear))
         out.append(m)
     return out
+
+
+def _shift_metrics_more(log, k0, k_win_end, t_lock, on, tp, phase, tgt, gear):
+    """§6.1 energy, overshoot, post-lock oscillation, slip tracking and latency of one shift
+    (window [t_cmd, t_lock + 0.5 s]); E_* need the plant's clu*_P."""
+    t = log["time"]
+    dt = t[1] - t[0]
+    m = {}
+    off = 2 if on == 1 else 1
+    if f"clu{on}_P" in log and f"clu{off}_P" in log:
+        m["E_on"] = float(np.sum(np.abs(log[f"clu{on}_P"][k0:k_win_end])) * dt)
+        m["E_off"] = float(np.sum(np.abs(log[f"clu{off}_P"][k0:k_win_end])) * dt)
+        m["E"] = m["E_on"] + m["E_off"]
+    t_ax = log["dct_T_halfshaft"]
+    if t_lock is not None:
+        k_lock = int(np.searchsorted(t, t_lock - 1e-9))
+        post = (t >= t_lock + 0.3) & (t <= t_lock + 0.5)
+        t_post = float(np.mean(t_ax[post])) if post.any() else float("nan")
+        ip_lock = np.nonzero(np.isin(phase[k0:k_win_end], (3, 4)))[0] + k0
+        if ip_lock.size and abs(t_post) > 1.0:
+            m["O"] = float((t_ax[ip_lock].max() - t_post) / t_post)
+        win = (t >= t_lock) & (t <= t_lock + 0.5)
+        m["post_lock_p2p"] = float(np.ptp(t_ax[win])) if win.any() else float("nan")
+        m["post_lock_p2p_rel"] = (m["post_lock_p2p"] / abs(t_post) if abs(t_post) > 1.0
+                                  else float("nan"))
+        m["T_ax_post"] = t_post
+    ip = np.nonzero(phase[k0:k_win_end] == 3)[0] + k0
+    if ip.size:
+        w_on = log["dct_w_in1"] if on == 1 else log["dct_w_in2"]
+        e = (log["eng_speed"][ip] - w_on[ip]) - log["ctl_slip_ref"][ip]
+        d0 = abs(log["eng_speed"][ip[0]] - w_on[ip[0]])
+        m["e_rms"] = float(np.sqrt(np.mean(e ** 2)))
+        m["e_max"] = float(np.abs(e).max())
+        m["e_rms_rel"] = m["e_rms"] / d0 if d0 > 0 else float("nan")
+    # latency: from the request (ctl_gear_tgt leaves the current gear) to the start of the fill
+    k_req = k0
+    while k_req > 0 and tgt[k_req - 1] == tgt[k0] and tgt[k_req - 1] != gear[k_req - 1]:
+        k_req -= 1
+    m["t_lat"] = float(t[k0] - t[k_req])
+    return m
 
 
 def time_to_speed(log, v_kmh, t_from=0.0):

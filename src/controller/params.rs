@@ -67,6 +67,13 @@ pub struct Params {
     pub tp_shape: i32,
     /// Lead of the on-coming ramp over the off-going release in the torque phase [s] [R].
     pub t_on_lead: f64,
+    /// Shift of the off-going release in the power-on upshift torque phase [s]: > 0 late
+    /// (the torque phase lasts until the release ends), < 0 early (E2 (e)); 0 nominal.
+    pub t_off_shift: f64,
+    /// Shift feedback on (§4.4): slip and engine-speed loops, active damping, the torque-phase
+    /// flare reaction and tie-up guard. false: open-loop feedforward profiles (E2); the
+    /// pressure loops and the interlocks stay.
+    pub fb_enable: bool,
     /// Film squeeze at the end of the fill: duration [s] and pressure above P_kp [Pa] [R].
     pub t_squeeze: f64,
     pub dp_squeeze: f64,
@@ -186,6 +193,8 @@ impl Default for Params {
             gamma_tp: 0.0,
             tp_shape: 0,
             t_on_lead: 0.0,
+            t_off_shift: 0.0,
+            fb_enable: true,
             t_squeeze: 0.04,
             dp_squeeze: 0.4 * BAR,
             dw_lock: 2.0,

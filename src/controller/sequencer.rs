@@ -619,10 +619,21 @@ impl Sequencer {
                 }
             }
             Phase::Torque => {
-                let flare = self.kind == Kind::UpOn && slip_off > p.dw_flare;
+                let flare = p.fb_enable && self.kind == Kind::UpOn && slip_off > p.dw_flare;
                 let rate = if flare { 2.0 } else { 1.0 };
-                self.tau = (self.tau + rate * h / p.t_tp).min(1.0);
-                let sigma = torque_ramp(p.tp_shape, self.tau);
+                // a late off-going release (t_off_shift > 0, E2) extends the phase to its end
+                let up_on = self.kind == Kind::UpOn;
+                let tau_end = if up_on {
+                    1.0 + p.t_off_shift.max(0.0) / p.t_tp
+                } else {
+                    1.0
+                };
+                self.tau = (self.tau + rate * h / p.t_tp).min(tau_end);
+                let sigma = if up_on {
+                    torque_ramp(p.tp_shape, self.tau - p.t_off_shift / p.t_tp)
+                } else {
+                    torque_ramp(p.tp_shape, self.tau)
+                };
                 // the on-coming clutch leads by t_on_lead (its squeeze film delays the torque)
                 let sigma_on = torque_ramp(p.tp_shape, self.tau + p.t_on_lead / p.t_tp);
                 if self.kind == Kind::UpOn {
@@ -633,7 +644,7 @@ impl Sequencer {
                     // tie-up guard (§4.4 c): off-going torque from (2.6) with the on-coming
                     // torque of the measured pressure; negative beyond 10 % of T_in → release
                     let t_on_meas = g_on.capacity(th_on, c.p_meas[on], slip_on);
-                    if t_in - t_on_meas < -0.1 * t_in.abs() {
+                    if p.fb_enable && t_in - t_on_meas < -0.1 * t_in.abs() {
                         self.tied = true;
                     }
                     let hold_off = if self.tied {
@@ -658,7 +669,7 @@ impl Sequencer {
                     o.t_ff[on] = t_on;
                     o.t_ff[off] = c_off;
                     o.t_ax_ref = r_a * (t_in - t_on) + r_b * t_on;
-                    if self.tau >= 1.0 {
+                    if self.tau >= tau_end {
                         self.begin_inertia(p, c);
                     }
                 } else {
@@ -766,6 +777,8 @@ impl Sequencer {
                 }
                 let done = match self.kind {
                     Kind::DownOn => c.w_e - r_b * c.w_out_f > -p.dw_m && self.filled,
+                    // open loop (E2): the profile ends at t_ip and the lock-up ramp closes
+                    _ if !p.fb_enable && self.from != 0 => self.t_phase >= p.t_ip,
                     _ => self.lock_db.update(slip_on.abs() < p.dw_lock, h, 0.02),
                 };
                 if done {
