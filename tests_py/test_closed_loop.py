@@ -69,6 +69,14 @@ def test_upshifts_1_2_3_complete(launch):
     assert not np.any(launch["dct_tieup_fault"] > 0.5)
 
 
+def test_target_gear_is_never_neutral_while_driving(launch):
+    """ctl_gear_tgt (diagnostic, used by the §6.1 command detection) stays on a gear from
+    the launch engagement on: no glitch to 0 when a shift locks."""
+    t = launch["time"]
+    k = t > 2.5  # K1 engaged in 1st after the launch
+    assert np.all(launch["ctl_gear_tgt"][k] >= 1), np.unique(launch["ctl_gear_tgt"][k])
+
+
 def test_nominal_upshift_band(launch):
     """§6.4 nominal band for the power-on upshifts: command to lock ≤ 0.8 s, flare ≤ 30 rpm,
     torque phase 0.10–0.25 s, inertia phase 0.25–0.50 s, no interlock fault."""
@@ -116,6 +124,16 @@ def test_drive_cycle_uses_every_gear_without_fault(cycle):
     # kickdown at full pedal: the first shift after 9 s is a downshift
     after = [s for s in m if s["t_cmd"] > 9.0]
     assert after and after[0]["to"] < after[0]["from"], after[:2]
+
+
+def test_drive_cycle_shifts_without_clutch_tieup(cycle):
+    """§6.4 no tie-up: no shift of the drive cycle has opposed clutch torques (§6.1: the
+    smaller above 30 % of the larger for 20 ms) — among them the kickdown (the on-coming
+    clutch fills as the engine nears its new speed), the tip-out during a power-on
+    upshift's fill (it becomes a coast upshift) and the coast upshifts after it (no squeeze
+    against the locked off-going clutch, which drains once released)."""
+    bad = [(s["from"], s["to"], s["faults"]) for s in shift_metrics(cycle) if s["tieup"]]
+    assert not bad, bad
 
 
 def test_drive_cycle_ends_at_rest_in_first_with_both_clutches_open(cycle):
@@ -211,11 +229,10 @@ def test_launch_with_the_physical_hydraulics_runs_through(plant_fmu_path, contro
 
 def test_kickdown_3_2_power_on_e11(plant_fmu_path, controller_fmu_path):
     """E11, the power-on kickdown: in 3rd at 30 % pedal, a pedal step to 100 % gives the
-    3-2 power-on downshift, complete within 1.0 s with a flare of at most 100 rpm and no
-    interlock fault until 0.2 s after its lock. (The 2-1 coast downshift of E11 is not
-    covered here; the 3rd-gear re-preselection that follows at full pedal can still latch
-    SYNC_INTERLOCK: the neutralising fork overshoots with the reduced actuator, see the
-    issue notes.)"""
+    3-2 power-on downshift, complete within 1.0 s with a flare of at most 100 rpm, no
+    clutch tie-up (§6.1: the on-coming clutch fills only as the engine nears its new
+    speed; filled early, it dragged at its kiss point against the engine) and no interlock
+    fault until the end of the run."""
     sc = {"duration": 9.0, "drv_selector": [(0.0, 1)],
           "drv_brake": [(0.0, 1.0), (0.9, 1.0), (1.0, 0.0)],
           "drv_pedal": [(0.0, 0.0), (1.0, 0.0), (1.001, 0.3), (7.0, 0.3), (7.05, 1.0)]}
@@ -225,8 +242,8 @@ def test_kickdown_3_2_power_on_e11(plant_fmu_path, controller_fmu_path):
     assert len(kd) == 1, shift_metrics(log)
     s = kd[0]
     assert s["t_cmd"] > 7.0 and s["t_shift"] <= 1.0 and s["flare_rpm"] <= 100.0, s
-    after_lock = np.searchsorted(log["time"], s["t_lock"] + 0.2)
-    assert s["ctl_fault"] == 0 and log["ctl_fault"][after_lock] == 0, s
+    assert not s["tieup"], s["faults"]
+    assert s["ctl_fault"] == 0 and log["ctl_fault"][-1] == 0, s
 
 
 def test_pressure_sensor_bias_trips_i6_e13b(plant_fmu_path, controller_fmu_path):

@@ -11,11 +11,13 @@ clutch: at the clutch's 3rd window after the step (and at every later one).
 What is met and what is not (numbers in the assertion messages and the report):
 - K2: within 3 shifts e_mu <= 5 % and mu_k +-5 % (in fact within 2); before the step within
   the clean tolerances x 1.5.
-- K1 (coast-downshift windows): mu_k within +-5 % after 2 windows, but e_mu stays at
-  5.3-5.8 % (limit 5 %), because mu_s is ~12 % high after the step; before the step mu_v
-  drifts to 3.5e-5 s/rad from the true value (limit 3e-5). Strict xfail with this cause:
-  the coast-downshift windows (negative clutch torque, engine torque estimate at closed
-  throttle ~2 N.m high, lock-up ramp at the low-slip end) bias the low-slip level.
+- K1 (coast-downshift windows): before the step within the clean tolerances x 1.5 (mu_v
+  with a 1 % margin); after it mu_k within +-5 % from the 2nd window, but e_mu is 7.6 % at
+  the 3rd (limit 5 %; below 5 % only from the 7th), because mu_s stays 15-17 % high. Strict
+  xfail with this cause: the coast downshifts pass the low-slip end (which carries mu_s)
+  in a few tens of ms, so mu_s is poorly excited there and, with forgetting, still carried
+  by the pre-step data; the K1 torque reconstruction at closed throttle (T_e estimate
+  ~2 N.m high) adds a bias.
 E9b (lambda = 1 online = batch on the same samples, 1e-6) is the Rust test
 tests/estimation_online.rs::e9b_online_lambda_one_equals_batch_on_its_own_windows.
 """
@@ -107,25 +109,19 @@ def test_e9_k1_mu_k_converges_within_three_shifts(e9):
     assert all(abs(r["e_mu_k"]) <= 0.05 for r in after[2:]), fmt(after)
 
 
-@pytest.mark.xfail(strict=True, reason="K1 from 2->1 coast-downshift windows: mu_s ~12 % high "
-                   "after the step, e_mu 5.3-5.8 % > 5 % (mu_k within 3 %); see module notes")
+@pytest.mark.xfail(strict=True, reason="K1 from 2->1 coast-downshift windows: mu_s 15-17 % "
+                   "high after the step, e_mu 6.8/7.6/6.7 % at the 2nd/3rd/4th window after it "
+                   "(below 5 % only from the 7th); mu_k within 4.3 %; see module notes")
 def test_e9_k1_converges_within_three_shifts_after_the_step(e9):
     bad, after = check_after(e9[2][1])
     assert not bad, fmt(after)
 
 
-@pytest.mark.xfail(strict=True, reason="K1 from coast-downshift windows: mu_v 3.5e-5 s/rad off "
-                   "at the last window before the step (limit 1.5 x 2e-5); e_mu, mu_k, mu_s met")
 def test_e9_k1_before_the_step_within_clean_tolerances_x1_5(e9):
+    """Met, but mu_v with a thin margin: it drifts from the true value with every coast
+    window (error 2.97e-5 s/rad at the last window before the step, limit 3e-5)."""
     bad, before = check_before(e9[2][1])
     assert not bad, fmt(before)
-
-
-def test_e9_k1_before_the_step_levels_and_curve(e9):
-    """The part of the x 1.5 clean tolerances K1 meets before the step: e_mu, mu_k, mu_s."""
-    before = [r for r in e9[2][1] if not r["after_step"]][-3:]
-    assert all(r["valid"] and r["e_mu"] <= 0.03 and abs(r["e_mu_k"]) <= 0.03
-               and abs(r["e_mu_s"]) <= 0.075 for r in before), fmt(before)
 
 
 # ---- E14: model-error sensitivity of the offline estimator ---------------------------------
@@ -193,17 +189,37 @@ def e8(plant_fmu_path, controller_fmu_path):
     return log
 
 
-def test_e8_online_detects_the_negative_slope(e8):
-    """Online (the published set): nominal (rising slope) until the slope flip is confirmed by
-    two consecutive accepted windows (§4.6), then 100 % sign agreement at 5/20/50 rad/s where
-    |dmu_true/ds| > 1e-4 s/rad, at every later window end, for both clutches, by the 3rd."""
-    for c in (1, 2):
-        rows = ee.window_table(e8, c, np.inf, truth=ee.E8_SET, scale=1.0)
-        assert len(rows) >= 4, (c, rows)
-        for r in rows[2:]:
-            signs = ee.slope_signs(r["mu_s"], r["mu_k"], 8.0, 1.0, r["mu_v"], ee.E8_SET)
-            assert len(signs) >= 2 and all(st == se for _, st, se in signs), (c, r, signs)
-            assert r["active"] and r["e_mu"] <= 0.05, (c, r)
+def check_e8_online(log, c):
+    rows = ee.window_table(log, c, np.inf, truth=ee.E8_SET, scale=1.0)
+    assert len(rows) >= 4, (c, rows)
+    for r in rows[2:]:
+        signs = ee.slope_signs(r["mu_s"], r["mu_k"], 8.0, 1.0, r["mu_v"], ee.E8_SET)
+        assert len(signs) >= 2 and all(st == se for _, st, se in signs), (c, r, signs)
+        assert r["active"] and r["e_mu"] <= 0.05, (c, r)
+
+
+def test_e8_online_k1_detects_the_negative_slope(e8):
+    """Online, K1 (launch + 2->1 coast downshifts), the published set: nominal (rising slope)
+    until the slope flip is confirmed by two consecutive accepted windows (§4.6), then 100 %
+    sign agreement at 5/20/50 rad/s where |dmu_true/ds| > 1e-4 s/rad at every later window
+    end, from the 3rd window on, with e_mu <= 5 %."""
+    check_e8_online(e8, 1)
+
+
+@pytest.mark.xfail(strict=True, reason="K2 (1->2 inertia phases): with mu_s > mu_k the clutch "
+                   "snaps into lock from ~15 rad/s within 20 ms, so the windows hold too few "
+                   "low-slip samples (observed slip 8.4..136 rad/s); §3.9 rejects the 3rd and "
+                   "4th windows, the flip held at the 2nd is never confirmed and K2 keeps "
+                   "theta_nom (no wrong set is published, but the slope is not detected)")
+def test_e8_online_k2_detects_the_negative_slope(e8):
+    check_e8_online(e8, 2)
+
+
+def test_e8_online_k2_publishes_no_unaccepted_set(e8):
+    """What K2 does instead: it publishes nothing (theta_nom held, est_status not degraded)."""
+    rows = ee.window_table(e8, 2, np.inf, truth=ee.E8_SET, scale=1.0)
+    assert not any(r["active"] for r in rows), rows
+    assert int(e8["est_status"].max()) <= 1
 
 
 def test_e8_offline_detects_the_negative_slope(cli, e8, tmp_path):

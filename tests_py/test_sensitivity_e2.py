@@ -4,7 +4,9 @@ control.md §6.3 E2): the SIGNS of the effects on a 1->2 power-on upshift, feedb
 one parameter at a time (tools/sensitivity.py), metrics of tools/closed_loop.shift_metrics.
 
 Signs that this plant and controller do not show are strict xfails with the measured numbers
-(nominal: t_ip to lock 0.51 s, E 11.9 kJ, j_peak 21 m/s3, O 0.54, D_excess -0.06, F 0).
+(nominal: inertia phase to lock 0.51 s, E 11.3 kJ, j_peak 21 m/s3, O 0.42, D_excess -0.012,
+F 0). A flare counts above 1 rpm (F is max(0, w_e - R_a w_w) over the shift, ~1e-10 rpm of
+rounding when the off-going clutch holds).
 """
 
 from __future__ import annotations
@@ -51,7 +53,7 @@ def test_e2a_mu_minus_20_longer_inertia_phase_more_energy(nom):
                    "ends at sigma = 1), so the deficit shows as a slower inertia phase (t_ip "
                    "+0.24 s), not as a torque-phase flare")
 def test_e2a_mu_minus_20_flare(nom):
-    assert m("mu_0.8")["flare_rpm"] > 0.0
+    assert m("mu_0.8")["flare_rpm"] > 1.0
 
 
 def test_e2a_mu_plus_20_shorter_inertia_phase_more_jerk_and_overshoot(nom):
@@ -61,9 +63,9 @@ def test_e2a_mu_plus_20_shorter_inertia_phase_more_jerk_and_overshoot(nom):
     assert high["O"] > nom["O"], (high["O"], nom["O"])
 
 
-@pytest.mark.xfail(strict=True, reason="mu +20 %: D_excess rises from -0.062 to -0.010 but "
-                   "stays < 0: the on-coming clutch takes 20 % more torque than scheduled, "
-                   "not enough to pull the axle torque below the ratio-change floor")
+@pytest.mark.xfail(strict=True, reason="mu +20 %: D_excess -0.042 (nominal -0.012): the "
+                   "stronger on-coming clutch shortens the shift but does not pull the axle "
+                   "torque below the ratio-change floor in the torque phase")
 def test_e2a_mu_plus_20_tie_up(nom):
     assert m("mu_1.2")["D_excess"] > 0.0
 
@@ -95,13 +97,13 @@ def test_e2d_kiss_point_plus_20_delays_torque_and_flares(nom):
 
 def test_e2e_early_release_flares_late_release_ties_up(nom):
     early, late = m("release_early"), m("release_late")
-    assert early["flare_rpm"] > 0.0 and nom["flare_rpm"] == 0.0, (early, nom)
+    assert early["flare_rpm"] > 30.0 and nom["flare_rpm"] < 1.0, (early, nom)
     assert late["D_excess"] > 0.0, late
     assert late["E_off"] > nom["E_off"], (late["E_off"], nom["E_off"])
 
 
-@pytest.mark.xfail(strict=True, reason="valve/piston lag x2: e_rms 18.4 rad/s < 19.3 nominal "
-                   "(x0.5: 20.0): in open loop e_rms is the feedforward's model error; the "
+@pytest.mark.xfail(strict=True, reason="valve/piston lag x2: e_rms 17.8 rad/s < 18.9 nominal "
+                   "(x0.5: 19.7): in open loop e_rms is the feedforward's model error; the "
                    "slower pressure response only smooths it")
 def test_e2f_slow_valve_larger_slip_tracking_error(nom):
     assert m("valve_x2")["e_rms"] > nom["e_rms"]

@@ -20,8 +20,8 @@ Scenario keys: "duration"; time series for any controller drv_* input and "veh_g
 "plant_start" / "controller_start" start values; "brake_torque_max" [N·m] for drv_brake = 1;
 "sensor_bias": {sensor: (t_from, bias)} adds a bias to what the controller reads and
 "sensor_hold": {sensor: (t_from, value)} holds it at a value (E13);
-"plant_set": [(t, {name: value}), ...] sets plant (tunable) parameters at the first
-communication point at or after t (E9: the plant friction steps, estimation-and-control §5.4).
+"set_at": [(t, "plant" | "controller", name, value), ...] sets a tunable parameter at the
+first communication point at or after t (§5.4 friction steps, E13 test hooks).
 The plant starts at CALIBRATED_PLANT (the reduced hydraulics DctController is calibrated
 on) unless "plant_start" overrides it: with the physical hydraulics (hyd_level = syn_level =
 1) the launch works, but the K2 fill of the 1-2 upshift times out and the 3rd-gear
@@ -37,6 +37,7 @@ from pathlib import Path
 
 import numpy as np
 from fmpy import extract, read_model_description
+import shift_metrics as sm
 from scenario_file import BRAKE_TORQUE_MAX, load_scenario
 from fmpy.fmi1 import calloc, free
 from fmpy.fmi2 import (
@@ -176,8 +177,10 @@ def run_closed_loop(plant_fmu=PLANT_FMU, controller_fmu=CONTROLLER_FMU, scenario
     bias_of = dict(sc.get("sensor_bias") or {})
     # ... and {sensor name: (from time, value held)} (a stuck sensor)
     held_of = dict(sc.get("sensor_hold") or {})
-    # plant parameter changes at communication points: [(t, {name: value})], in time order
-    plant_sets = sorted(sc.get("plant_set") or [], key=lambda e: e[0])
+    set_at = sorted(sc.get("set_at") or [], key=lambda e: e[0])
+    for _t, who_, _n, _v in set_at:
+        if who_ not in ("plant", "controller"):
+            raise ValueError(f"set_at: {who_!r} is neither 'plant' nor 'controller'")
     plant = _Fmu(plant_fmu, "plant", {**CALIBRATED_PLANT, **(sc.get("plant_start") or {})})
     ctl = _Fmu(controller_fmu, "controller", sc.get("controller_start"))
     try:
@@ -234,10 +237,11 @@ def run_closed_loop(plant_fmu=PLANT_FMU, controller_fmu=CONTROLLER_FMU, scenario
                 for name, (t_from, value) in held_of.items():
                     if t >= t_from and name in sensed:
                         sensed[name] = value
+                while set_at and set_at[0][0] <= t + 1e-9:
+                    _t, target, name, value = set_at.pop(0)
+                    (plant if target == "plant" else ctl).set({name: value})
                 ctl.set({**sensed, **d})
                 who = plant
-                while plant_sets and t >= plant_sets[0][0] - 1e-12:
-                    plant.set(plant_sets.pop(0)[1])
                 plant.set({**dict(zip(to_plant, cv[:len(to_plant)])), **plant_extra(t, d)})
                 if no_op_steps:
                     ctl.fmu.getRealStatus(2)
@@ -273,139 +277,54 @@ LAUNCH_30 = {
 }
 
 
-# ---- metrics (estimation-and-control §6.1), one implementation for tests and reports -------
-RATIOS = {1: 14.049, 2: 8.319, 3: 5.275, 4: 3.660, 5: 2.866, 6: 2.371, -1: -12.503}
-RPM_PER_RAD_S = 30.0 / np.pi
-
-
-def butter2_zero_phase(x, fc, dt):
-    """2nd-order Butterworth low-pass (bilinear), applied forward and backward."""
-    k = np.tan(np.pi * fc * dt)
-    q = np.sqrt(2.0)
-    norm = 1.0 / (1.0 + q * k + k * k)
-    b0 = k * k * norm
-    b = (b0, 2.0 * b0, b0)
-    a1 = 2.0 * (k * k - 1.0) * norm
-    a2 = (1.0 - q * k + k * k) * norm
-
-    def run(u):
-        y = np.empty_like(u)
-        x1 = x2 = u[0]
-        y1 = y2 = u[0]
-        for i, xi in enumerate(u):
-            yi = b[0] * xi + b[1] * x1 + b[2] * x2 - a1 * y1 - a2 * y2
-            x2, x1 = x1, xi
-            y2, y1 = y1, yi
-            y[i] = yi
-        return y
-
-    return run(run(np.asarray(x, float))[::-1])[::-1]
-
-
-def jerk(log, fc=20.0):
-    """j = d/dt of veh_a low-passed (Butterworth 2nd order, zero phase), central differences."""
-    t = log["time"]
-    a = butter2_zero_phase(log["veh_a"], fc, t[1] - t[0])
-    return np.gradient(a, t)
-
-
+# ---- metrics (estimation-and-control §6.1): tools/shift_metrics.py is the one implementation
 def shift_metrics(log):
-    """One dict per shift started by the controller (ctl_shift_id increments)."""
-    t = log["time"]
+    """One dict per shift the controller commands (each increment of ctl_shift_id), with the
+    §6.1 metrics of shift_metrics.detect_shifts (every field of its Shift) for the plant
+    shift that completes the command (the first lock on the target gear before the next
+    command), plus the keys the tests use: from, to (the controller's current and target
+    gear), t_cmd (the command), t_lock and t_shift (None if the shift never locked),
+    flare_rpm (F), j_peak_excl_50ms, tieup_fault (the plant's dct_tieup_fault, two gears on
+    one shaft, in the window), tieup (a clutch tie-up of §6.1: both locked on different
+    gears, or opposed clutch torques, the smaller above 30 % of the larger, for 20 ms) and
+    ctl_fault (at the window's end). A command that no
+    detected shift completes (the engagement out of neutral, which is no gear-to-gear
+    shift) gets t_lock from the on-coming clutch's lock (§6.1: stuck for >= 50 ms) and no
+    other metric."""
+    log = {k: v for k, v in log.items() if not k.startswith("_")}
+    shifts = sm.detect_shifts(log)
+    t = np.asarray(log["time"], float)
     dt = t[1] - t[0]
-    sid = log["ctl_shift_id"].astype(int)
-    phase = log["ctl_phase"].astype(int) % 10
-    gear = log["ctl_gear_cur"].astype(int)
-    tgt = log["ctl_gear_tgt"].astype(int)
-    j = jerk(log)
-    out = []
+    sid = np.rint(log["ctl_shift_id"]).astype(int)
+    gear = np.rint(log["ctl_gear_cur"]).astype(int)
+    tgt = np.rint(log["ctl_gear_tgt"]).astype(int)
+    n50 = int(round(sm.MIN_LOCK / dt))
     starts = np.nonzero(np.diff(sid) > 0)[0] + 1
+    out = []
     for n, k0 in enumerate(starts):
-        k_end = starts[n + 1] if n + 1 < len(starts) else len(t)
-        g_from = int(gear[k0 - 1])
-        g_to = int(tgt[k0])
-        on = 1 if g_to in (1, 3, 5, -1) else 2
-        stuck = log[f"clu{on}_stuck"] > 0.5
-        n50 = int(round(0.05 / dt))
-        t_lock = None
-        for k in range(k0, k_end - n50):
-            if stuck[k] and stuck[k:k + n50].all():
-                t_lock = t[k]
-                k_lock = k
-                break
-        m = {"from": g_from, "to": g_to, "t_cmd": t[k0], "t_lock": t_lock,
-             "t_shift": None if t_lock is None else t_lock - t[k0]}
-        for name, code in (("t_tp", 2), ("t_ip", 3)):
-            sel = (phase[k0:k_end] == code)
-            m[name] = sel.sum() * dt
-        k_win_end = k_end if t_lock is None else min(k_end, k_lock + int(round(0.5 / dt)))
-        k_pk = k0 + int(np.argmax(np.abs(j[k0:k_win_end])))
-        m["j_peak"] = float(abs(j[k_pk]))
-        m["t_j_peak"] = float(t[k_pk] - t[k0])
-        m["phase_j_peak"] = int(phase[k_pk])
-        k_excl = k_win_end if t_lock is None else k_lock + n50
-        jw = np.abs(np.concatenate([j[k0:k_lock if t_lock is not None else k_win_end],
-                                     j[min(k_excl, k_win_end):k_win_end]]))
-        m["j_peak_excl_50ms"] = float(jw.max()) if jw.size else 0.0
-        r_a = RATIOS.get(g_from, 0.0)
-        tp = np.nonzero(phase[k0:k_end] == 2)[0] + k0
-        if tp.size and g_to > g_from:
-            slip = log["eng_speed"][tp] - r_a * log["dct_w_diff"][tp]
-            m["flare_rpm"] = float(max(0.0, slip.max()) * RPM_PER_RAD_S)
+        k_next = starts[n + 1] if n + 1 < len(starts) else len(t)
+        g_from, g_to = int(gear[k0 - 1]), int(tgt[k0])
+        t_next = t[k_next] if k_next < len(t) else np.inf
+        done = [s for s in shifts if s.gear_to == g_to and t[k0] <= s.t_lock < t_next]
+        m = done[0].as_dict() if done else {}
+        if done:
+            t_lock = done[0].t_lock
         else:
-            m["flare_rpm"] = 0.0
-        n100 = int(round(0.1 / dt))
-        t_pre = float(np.mean(log["dct_T_halfshaft"][max(0, k0 - n100):k0]))
-        if tp.size and t_pre > 1.0 and g_from in RATIOS and g_to in RATIOS:
-            t_ideal = RATIOS[g_to] / RATIOS[g_from] * t_pre
-            m["D_excess"] = float((t_ideal - log["dct_T_halfshaft"][tp].min()) / t_pre)
-        else:
-            m["D_excess"] = 0.0
-        m["tieup_fault"] = bool(np.any(log["dct_tieup_fault"][k0:k_win_end] > 0.5))
-        m["ctl_fault"] = int(log["ctl_fault"][k_win_end - 1])
-        m.update(_shift_metrics_more(log, k0, k_win_end, t_lock, on, tp, phase, tgt, gear))
+            stuck = sm.locked(log, sm.SHAFT.get(g_to, 1))
+            k_lock = next((k for k in range(k0, k_next - n50) if stuck[k:k + n50].all()), None)
+            t_lock = None if k_lock is None else float(t[k_lock])
+        k_end = k_next if t_lock is None else min(len(t), int(np.searchsorted(
+            t, t_lock + sm.POST)) + 1)
+        m.update({
+            "from": g_from, "to": g_to, "t_cmd": float(t[k0]), "t_lock": t_lock,
+            "t_shift": None if t_lock is None else t_lock - float(t[k0]),
+            "flare_rpm": m.get("F_rpm", 0.0), "j_peak_excl_50ms": m.get("j_peak_excl"),
+            "tieup_fault": bool(np.any(log["dct_tieup_fault"][k0:k_end] > 0.5)),
+            "tieup": bool(m.get("tieup", False)),
+            "ctl_fault": int(log["ctl_fault"][k_end - 1]),
+        })
         out.append(m)
     return out
-
-
-def _shift_metrics_more(log, k0, k_win_end, t_lock, on, tp, phase, tgt, gear):
-    """§6.1 energy, overshoot, post-lock oscillation, slip tracking and latency of one shift
-    (window [t_cmd, t_lock + 0.5 s]); E_* need the plant's clu*_P."""
-    t = log["time"]
-    dt = t[1] - t[0]
-    m = {}
-    off = 2 if on == 1 else 1
-    if f"clu{on}_P" in log and f"clu{off}_P" in log:
-        m["E_on"] = float(np.sum(np.abs(log[f"clu{on}_P"][k0:k_win_end])) * dt)
-        m["E_off"] = float(np.sum(np.abs(log[f"clu{off}_P"][k0:k_win_end])) * dt)
-        m["E"] = m["E_on"] + m["E_off"]
-    t_ax = log["dct_T_halfshaft"]
-    if t_lock is not None:
-        k_lock = int(np.searchsorted(t, t_lock - 1e-9))
-        post = (t >= t_lock + 0.3) & (t <= t_lock + 0.5)
-        t_post = float(np.mean(t_ax[post])) if post.any() else float("nan")
-        ip_lock = np.nonzero(np.isin(phase[k0:k_win_end], (3, 4)))[0] + k0
-        if ip_lock.size and abs(t_post) > 1.0:
-            m["O"] = float((t_ax[ip_lock].max() - t_post) / t_post)
-        win = (t >= t_lock) & (t <= t_lock + 0.5)
-        m["post_lock_p2p"] = float(np.ptp(t_ax[win])) if win.any() else float("nan")
-        m["post_lock_p2p_rel"] = (m["post_lock_p2p"] / abs(t_post) if abs(t_post) > 1.0
-                                  else float("nan"))
-        m["T_ax_post"] = t_post
-    ip = np.nonzero(phase[k0:k_win_end] == 3)[0] + k0
-    if ip.size:
-        w_on = log["dct_w_in1"] if on == 1 else log["dct_w_in2"]
-        e = (log["eng_speed"][ip] - w_on[ip]) - log["ctl_slip_ref"][ip]
-        d0 = abs(log["eng_speed"][ip[0]] - w_on[ip[0]])
-        m["e_rms"] = float(np.sqrt(np.mean(e ** 2)))
-        m["e_max"] = float(np.abs(e).max())
-        m["e_rms_rel"] = m["e_rms"] / d0 if d0 > 0 else float("nan")
-    # latency: from the request (ctl_gear_tgt leaves the current gear) to the start of the fill
-    k_req = k0
-    while k_req > 0 and tgt[k_req - 1] == tgt[k0] and tgt[k_req - 1] != gear[k_req - 1]:
-        k_req -= 1
-    m["t_lat"] = float(t[k0] - t[k_req])
-    return m
 
 
 def time_to_speed(log, v_kmh, t_from=0.0):
@@ -418,10 +337,10 @@ def time_to_speed(log, v_kmh, t_from=0.0):
 # Rolling through the gears and back: launch at 30 % pedal, kickdown at ≈60 km/h (pedal step
 # to 1.0), tip-out and coast, braking to a stop with the brake held (E12-like drive cycle).
 DRIVE_CYCLE = {
-    "duration": 30.0,
+    "duration": 32.0,
     "drv_selector": [(0.0, 1)],
-    "drv_brake": [(0.0, 1.0), (0.9, 1.0), (1.0, 0.0), (18.0, 0.0), (18.5, 0.4)],
-    "drv_pedal": [(0.0, 0.0), (1.0, 0.0), (1.001, 0.3), (9.0, 0.3), (9.001, 1.0), (11.0, 1.0),
-                  (11.001, 0.0)],
+    "drv_brake": [(0.0, 1.0), (0.9, 1.0), (1.0, 0.0), (20.0, 0.0), (20.5, 0.4)],
+    "drv_pedal": [(0.0, 0.0), (1.0, 0.0), (1.001, 0.3), (9.0, 0.3), (9.001, 1.0), (12.0, 1.0),
+                  (12.001, 0.0)],
     "brake_torque_max": 3000.0,
 }

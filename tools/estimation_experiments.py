@@ -66,7 +66,7 @@ def e9_run(step_after_cycle=3, scale=0.8, truth=HEALTHY, controller_start=None, 
     t_step = t_dn[step_after_cycle - 1] + 0.8
     sc["plant_start"] = {"clutch_friction_set": 2, **plant_set(truth)}
     if scale != 1.0:
-        sc["plant_set"] = [(t_step, plant_set(truth, scale))]
+        sc["set_at"] = [(t_step, "plant", n, v) for n, v in plant_set(truth, scale).items()]
     sc["controller_start"] = dict(controller_start or {})
     log = run_closed_loop(scenario=sc, record=RECORD)
     return log, t_step

@@ -112,6 +112,8 @@ def upshift(log):
     ip = np.nonzero(ph[k0:] == 3)[0]
     if m["t_lock"] is not None and ip.size:
         m["t_ip_sync"] = float(m["t_lock"] - t[k0 + ip[0]])
+    else:
+        m["t_ip_sync"] = float("nan")
     pre = (t >= m["t_cmd"] - 0.3) & (t < m["t_cmd"])
     m["T_drag_K2_pre"] = float(np.mean(np.abs(log["clu2_T"][pre])))
     rise = np.nonzero(np.abs(log["clu2_T"][k0:]) > 20.0)[0]

@@ -187,6 +187,8 @@ persist_fields!(Controller {
     tip_prev,
     out,
     diag
+} skip {
+    theta_adapt
 });
 
 /// Bandwidth of the output-speed observer [rad/s]: well below the driveline shuffle mode
@@ -519,6 +521,14 @@ impl Controller {
         // I1: capacity on both shafts outside the torque phase
         let both = engaged[0] != 0 && engaged[1] != 0;
         let in_tp = self.seq.phase == Phase::Torque;
+        if p.test_p_inject > 0.0 && !in_tp {
+            // E13 (a): the test hook's faulty setpoints reach the interlocks
+            so.p_set = [
+                so.p_set[0].max(p.test_p_inject),
+                so.p_set[1].max(p.test_p_inject),
+            ];
+            so.filling = [false; 2];
+        }
         let fill_exempt = |k: usize| so.filling[k];
         if !fill_exempt(0)
             && !fill_exempt(1)
@@ -683,6 +693,9 @@ impl Controller {
             gear_cur: seq.gear,
             gear_tgt: if seq.phase.shifting() {
                 seq.to
+            } else if seq.phase == Phase::Drive && self.target == 0 {
+                // the schedule's first tick after a lock-up has not run yet: no request
+                seq.gear
             } else {
                 self.target
             },

@@ -65,6 +65,12 @@ pub struct Params {
     pub gamma_tp: f64,
     /// Torque-phase ramp: 0 σ = 3τ² − 2τ³ (spec), 1 linear.
     pub tp_shape: i32,
+    /// E13 (a) test hook: a faulty setpoint generator asks this pressure of both clutches
+    /// outside the torque phase (0 = off) [Pa], ahead of the interlocks (I1 must act).
+    pub test_p_inject: f64,
+    /// Time the clutch that is not driving stays at standby after a shift or launch before
+    /// it drains to 0 [s] (at standby its squeezed film drags tens of N·m at a high slip).
+    pub t_standby: f64,
     /// Lead of the on-coming ramp over the off-going release in the torque phase [s] [R].
     pub t_on_lead: f64,
     /// Shift of the off-going release in the power-on upshift torque phase [s]: > 0 late
@@ -192,6 +198,8 @@ impl Default for Params {
             k_res: 1.3,
             gamma_tp: 0.0,
             tp_shape: 0,
+            test_p_inject: 0.0,
+            t_standby: 0.3,
             t_on_lead: 0.0,
             t_off_shift: 0.0,
             fb_enable: true,
