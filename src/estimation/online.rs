@@ -113,6 +113,8 @@ pub struct ClutchEstimate {
     pub updates: u64,
     /// slip range `[min, max]` of the accepted samples [rad/s]
     pub slip_range: [f64; 2],
+    /// completed windows (each ran the §3.9 acceptance; `valid` is its result)
+    pub windows: u64,
 }
 
 impl ClutchEstimate {
@@ -164,6 +166,7 @@ struct ClutchState {
     valid: bool,
     cond: f64,
     torque: f64,
+    windows: u64,
 }
 
 /// The online estimator for both clutches.
@@ -230,6 +233,7 @@ impl OnlineEstimator {
                 valid: false,
                 cond: f64::INFINITY,
                 torque: 0.0,
+                windows: 0,
             });
         }
         let c1 = cs
@@ -269,6 +273,17 @@ impl OnlineEstimator {
     /// One control period. Non-finite inputs: no update (the previous estimate is kept) and
     /// `valid = false` for both clutches.
     pub fn step(&mut self, u: &OnlineInputs) -> OnlineOutputs {
+        self.step_tapped(u, &mut |_, _, _| {})
+    }
+
+    /// [`OnlineEstimator::step`] that also passes every sample given to the RLS to `tap` as
+    /// `(clutch index, φ, y)` (unscaled, after filtering): the online windows' samples, for the
+    /// E9b comparison with a batch fit on the same data. Allocation-free itself.
+    pub fn step_tapped(
+        &mut self,
+        u: &OnlineInputs,
+        tap: &mut dyn FnMut(usize, [f64; 4], f64),
+    ) -> OnlineOutputs {
         let vals = [
             u.eng_speed,
             u.dct_w_in1,
@@ -389,11 +404,16 @@ impl OnlineEstimator {
                         if used == self.min_len {
                             for q in 0..self.c[k].n_pending {
                                 let r = self.c[k].pending[q];
-                                self.accept(k, [r[0], r[1], r[2], r[3]], r[4], s_f.abs());
+                                let phi = [r[0], r[1], r[2], r[3]];
+                                if self.accept(k, phi, r[4], s_f.abs()) {
+                                    tap(k, phi, r[4]);
+                                }
                             }
                             self.c[k].n_pending = 0;
                         }
-                        self.accept(k, phi_f, y, s_f.abs());
+                        if self.accept(k, phi_f, y, s_f.abs()) {
+                            tap(k, phi_f, y);
+                        }
                     }
                 }
             } else {
@@ -412,8 +432,9 @@ impl OnlineEstimator {
         out
     }
 
-    /// One accepted sample: RLS update and the §3.9 statistics.
-    fn accept(&mut self, k: usize, phi: [f64; 4], y: f64, s: f64) {
+    /// One accepted sample: RLS update and the §3.9 statistics (false: the RLS refused it,
+    /// non-finite).
+    fn accept(&mut self, k: usize, phi: [f64; 4], y: f64, s: f64) -> bool {
         let lam = self.cfg.rls.lambda;
         let sc = self.scale[k];
         let c = &mut self.c[k];
@@ -438,6 +459,9 @@ impl OnlineEstimator {
             c.s_hi = c.s_hi.max(s);
             c.res2 = c.res2 * lam + step.innovation * step.innovation;
             c.yabs = c.yabs * lam + y.abs();
+            true
+        } else {
+            false
         }
     }
 
@@ -446,6 +470,7 @@ impl OnlineEstimator {
         let pe = self.cfg.pe;
         let theta = self.theta_ref(k);
         let c = &mut self.c[k];
+        c.windows += 1;
         if c.n_eff < 1.0 {
             c.valid = false;
             return;
@@ -490,6 +515,7 @@ impl OnlineEstimator {
                 torque: c.torque,
                 updates: c.rls.updates(),
                 slip_range: [c.s_lo, c.s_hi],
+                windows: c.windows,
             }
         };
         OnlineOutputs {
@@ -504,7 +530,7 @@ impl OnlineEstimator {
     /// Number of `f64` in a serialized state.
     pub const STATE_LEN: usize = 3 * 2 + 3 + 1 + 2 * Self::CLUTCH_LEN;
     const CLUTCH_LEN: usize =
-        2 * 6 + 1 + 2 + Rls::<4>::STATE_LEN + 2 + 5 * MAX_PENDING + 16 + 1 + 5 + 2 + 2 + 3;
+        2 * 6 + 1 + 2 + Rls::<4>::STATE_LEN + 2 + 5 * MAX_PENDING + 16 + 1 + 5 + 2 + 2 + 3 + 1;
 
     /// Serializes the run-time state into `out` (`len ≥ STATE_LEN`); no allocation.
     pub fn save(&self, out: &mut [f64]) -> Result<(), EstimError> {
@@ -540,6 +566,7 @@ impl OnlineEstimator {
             w.put(&c.bins);
             w.put(&[c.s_lo, c.s_hi, c.res2, c.yabs]);
             w.put(&[if c.valid { 1.0 } else { 0.0 }, c.cond, c.torque]);
+            w.put(&[c.windows as f64]);
         }
         Ok(())
     }
@@ -590,6 +617,7 @@ impl OnlineEstimator {
             c.valid = r.get() != 0.0;
             c.cond = r.get();
             c.torque = r.get();
+            c.windows = r.get().max(0.0) as u64;
         }
         Ok(())
     }

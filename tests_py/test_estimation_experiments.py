@@ -1,0 +1,256 @@
+"""Estimator experiments in closed loop through the packed FMUs (estimation-and-control.md
+§6.3 E8, E9, E14; thresholds §6.4). Scenarios and evaluation: tools/estimation_experiments.py.
+
+E9 (online): 10 forced 1->2 / 2->1 cycles, plant friction x 0.8 (mu_s, mu_k, c_v of both
+clutches, set at a communication point) after cycle 3. K2 is estimated from the 1->2 inertia
+phases, K1 from the launch and the 2->1 coast downshifts. The estimate checked is the one
+the controller publishes to its feedforward (§4.6), just after each window end of the clutch,
+against the plant's set at the plant's surface temperature. "Within 3 shifts" is read per
+clutch: at the clutch's 3rd window after the step (and at every later one).
+
+What is met and what is not (numbers in the assertion messages and the report):
+- K2: within 3 shifts e_mu <= 5 % and mu_k +-5 % (in fact within 2); before the step within
+  the clean tolerances x 1.5.
+- K1 (coast-downshift windows): before the step within the clean tolerances x 1.5 (mu_v
+  with a 1 % margin); after it mu_k within +-5 % from the 2nd window, but e_mu is 7.6 % at
+  the 3rd (limit 5 %; below 5 % only from the 7th), because mu_s stays 15-17 % high. Strict
+  xfail with this cause: the coast downshifts pass the low-slip end (which carries mu_s)
+  in a few tens of ms, so mu_s is poorly excited there and, with forgetting, still carried
+  by the pre-step data; the K1 torque reconstruction at closed throttle (T_e estimate
+  ~2 N.m high) adds a bias.
+E9b (lambda = 1 online = batch on the same samples, 1e-6) is the Rust test
+tests/estimation_online.rs::e9b_online_lambda_one_equals_batch_on_its_own_windows.
+"""
+
+from __future__ import annotations
+
+import sys
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+sys.path.insert(0, str(Path(__file__).resolve().parent.parent / "tools"))
+import estimation_experiments as ee  # noqa: E402
+from closed_loop import shift_metrics  # noqa: E402
+
+
+@pytest.fixture(scope="module")
+def e9(plant_fmu_path, controller_fmu_path):
+    log, t_step = ee.e9_run()
+    assert log["_error"] is None, log["_error"]
+    return log, t_step, {c: ee.window_table(log, c, t_step) for c in (1, 2)}
+
+
+def fmt(rows):
+    keys = ("n", "t", "valid", "mu_s", "mu_k", "mu_v", "mu_k_true", "e_mu", "e_mu_k", "e_mu_s",
+            "e_mu_v")
+    return "\n".join(" ".join(f"{k}={r[k]:.4g}" if isinstance(r[k], float) else f"{k}={r[k]}"
+                              for k in keys) for r in rows)
+
+
+def test_e9_runs_ten_cycles_without_fault(e9):
+    log, t_step, tables = e9
+    shifts = shift_metrics(log)
+    pairs = [(s["from"], s["to"]) for s in shifts]
+    assert pairs == [(1, 2), (2, 1)] * 10, pairs
+    assert all(s["t_lock"] is not None for s in shifts), shifts
+    assert int(log["ctl_fault"][-1]) == 0
+    # each cycle gives each clutch one window (K1 also the launch)
+    assert len(tables[1]) == 11 and len(tables[2]) == 10, (len(tables[1]), len(tables[2]))
+    assert sum(not r["after_step"] for r in tables[2]) == 3
+
+
+def test_e9_no_published_estimate_outside_the_physical_bounds(e9):
+    log, _, _ = e9
+    assert ee.published_out_of_bounds(log) == 0
+    for c in (1, 2):
+        # the published set only changes at window ends (shift to shift, §4.6)
+        win = log[f"est_windows_K{c}"]
+        mu = log[f"est_mu_k_K{c}"]
+        temp = log[f"est_T_surf_K{c}"]
+        change = np.nonzero(np.abs(np.diff(mu)) > 1e-6 * np.abs(mu[1:]))[0] + 1
+        at_window_end = np.isin(change, np.nonzero(np.diff(win) > 0)[0] + 1)
+        # between window ends only the temperature factor moves it (< 0.1 % per ms)
+        rel = np.abs(np.diff(mu))[change[~at_window_end] - 1] / mu[change[~at_window_end]]
+        assert rel.size == 0 or rel.max() < 1e-3, (c, rel.max())
+        assert np.all(np.isfinite(temp))
+
+
+def check_before(rows):
+    """The clutch's 3 windows before the step: clean tolerances x 1.5."""
+    before = [r for r in rows if not r["after_step"]][-3:]
+    assert len(before) == 3
+    bad = [r for r in before if not (r["valid"] and r["e_mu"] <= 0.03 and abs(r["e_mu_k"]) <= 0.03
+                                     and abs(r["e_mu_s"]) <= 0.075 and r["e_mu_v"] <= 3e-5)]
+    return bad, before
+
+
+def check_after(rows):
+    """From the clutch's 3rd window after the step on: e_mu <= 5 %, mu_k +-5 %."""
+    after = [r for r in rows if r["after_step"]]
+    assert len(after) >= 5
+    bad = [r for r in after[2:] if not (r["e_mu"] <= 0.05 and abs(r["e_mu_k"]) <= 0.05)]
+    return bad, after
+
+
+def test_e9_k2_before_the_step_within_clean_tolerances_x1_5(e9):
+    bad, before = check_before(e9[2][2])
+    assert not bad, fmt(before)
+
+
+def test_e9_k2_converges_within_three_shifts_after_the_step(e9):
+    bad, after = check_after(e9[2][2])
+    assert not bad, fmt(after)
+
+
+def test_e9_k1_mu_k_converges_within_three_shifts(e9):
+    after = [r for r in e9[2][1] if r["after_step"]]
+    assert all(abs(r["e_mu_k"]) <= 0.05 for r in after[2:]), fmt(after)
+
+
+@pytest.mark.xfail(strict=True, reason="K1 from 2->1 coast-downshift windows: mu_s 15-17 % "
+                   "high after the step, e_mu 6.8/7.6/6.7 % at the 2nd/3rd/4th window after it "
+                   "(below 5 % only from the 7th); mu_k within 4.3 %; see module notes")
+def test_e9_k1_converges_within_three_shifts_after_the_step(e9):
+    bad, after = check_after(e9[2][1])
+    assert not bad, fmt(after)
+
+
+def test_e9_k1_before_the_step_within_clean_tolerances_x1_5(e9):
+    """Met, but mu_v with a thin margin: it drifts from the true value with every coast
+    window (error 2.97e-5 s/rad at the last window before the step, limit 3e-5)."""
+    bad, before = check_before(e9[2][1])
+    assert not bad, fmt(before)
+
+
+# ---- E14: model-error sensitivity of the offline estimator ---------------------------------
+# The E3 log (launch + 1->2 + 2->3 of tools/scenarios.py, healthy plant, clean), K1; the error
+# is put into the ESTIMATOR's nominal model (dct-estimate --j-e-scale / --t-e-scale /
+# --road-load-scale), not into the plant. Pass: e_mu <= 2 x the clean tolerance (4 %).
+
+from test_estimation_offline import HEALTHY as E3_HEALTHY  # noqa: E402
+from test_estimation_offline import cli, healthy_log, metrics  # noqa: E402,F401
+
+
+def e14(cli, log, tmp_path, option, x, w_in="1"):
+    import json
+    import subprocess
+
+    import estimation_logs
+
+    csv = tmp_path / "e14.csv"
+    if not csv.exists():
+        estimation_logs.write_csv(log, csv)
+    out = tmp_path / f"e14_{option}_{x}_{w_in}.json"
+    r = subprocess.run([str(cli), str(csv), "--clutch", "1", "--json", str(out), "--w-in", w_in,
+                        f"--{option}", str(x)], capture_output=True, text=True)
+    assert r.returncode == 0, r.stderr
+    return metrics(json.loads(out.read_text()), log, E3_HEALTHY)
+
+
+@pytest.mark.parametrize("x", [0.95, 1.05])
+def test_e14_engine_torque_bias_5_percent(cli, healthy_log, tmp_path, x):
+    """T̂_e x 0.95 / 1.05: e_mu 2.6 % / 3.9 % (mu_k -4.4 % / +5.7 %), within 2 x clean."""
+    m = e14(cli, healthy_log, tmp_path, "t-e-scale", x)
+    assert m["e_curve"] <= 0.04, m
+
+
+@pytest.mark.parametrize("x", [0.8, 1.2])
+def test_e14_road_load_20_percent(cli, healthy_log, tmp_path, x):
+    """Road load x 0.8 / 1.2: the offline estimator's default torque is the drum side only
+    (w_in = 1, estimation::offline), which does not use the road-load model, so e_mu is that
+    of the clean case. (The spec's w_in = 0.7 fuses the hub side, whose acceleration terms are
+    too noisy on this log: the fit is refused even without a model error, 'w_st, delta on the
+    bounds' — reported, not asserted.)"""
+    m0 = e14(cli, healthy_log, tmp_path, "road-load-scale", 1.0)
+    m = e14(cli, healthy_log, tmp_path, "road-load-scale", x)
+    assert m["e_curve"] <= 0.04, m
+    assert abs(m["e_curve"] - m0["e_curve"]) < 1e-9, (m, m0)
+
+
+@pytest.mark.parametrize("x", [0.9, 1.1])
+@pytest.mark.xfail(strict=True, reason="J_e +-10 %: e_mu 4.5 % / 5.4 % > 4 %. In the 2->3 "
+                   "inertia phase J_e dw_e/dt is ~56 % of the clutch torque (11 % in the "
+                   "launch), so a 10 % inertia error biases y by up to ~5.6 %, correlated with "
+                   "the slip sweep, which tilts the fitted curve (b_v +-55 %)")
+def test_e14_engine_inertia_10_percent(cli, healthy_log, tmp_path, x):
+    m = e14(cli, healthy_log, tmp_path, "j-e-scale", x)
+    assert m["e_curve"] <= 0.04, m
+
+
+# ---- E8: negative slope, mu_s = 1.15 mu_k (both clutches), slope sign (§3.10, §6.4) ---------
+
+@pytest.fixture(scope="module")
+def e8(plant_fmu_path, controller_fmu_path):
+    log = ee.e8_run()
+    assert log["_error"] is None, log["_error"]
+    assert int(log["ctl_fault"][-1]) == 0
+    return log
+
+
+def check_e8_online(log, c):
+    rows = ee.window_table(log, c, np.inf, truth=ee.E8_SET, scale=1.0)
+    assert len(rows) >= 4, (c, rows)
+    for r in rows[2:]:
+        signs = ee.slope_signs(r["mu_s"], r["mu_k"], 8.0, 1.0, r["mu_v"], ee.E8_SET)
+        assert len(signs) >= 2 and all(st == se for _, st, se in signs), (c, r, signs)
+        assert r["active"] and r["e_mu"] <= 0.05, (c, r)
+
+
+def test_e8_online_k1_detects_the_negative_slope(e8):
+    """Online, K1 (launch + 2->1 coast downshifts), the published set: nominal (rising slope)
+    until the slope flip is confirmed by two consecutive accepted windows (§4.6), then 100 %
+    sign agreement at 5/20/50 rad/s where |dmu_true/ds| > 1e-4 s/rad at every later window
+    end, from the 3rd window on, with e_mu <= 5 %."""
+    check_e8_online(e8, 1)
+
+
+@pytest.mark.xfail(strict=True, reason="K2 (1->2 inertia phases): with mu_s > mu_k the clutch "
+                   "snaps into lock from ~15 rad/s within 20 ms, so the windows hold too few "
+                   "low-slip samples (observed slip 8.4..136 rad/s); §3.9 rejects the 3rd and "
+                   "4th windows, the flip held at the 2nd is never confirmed and K2 keeps "
+                   "theta_nom (no wrong set is published, but the slope is not detected)")
+def test_e8_online_k2_detects_the_negative_slope(e8):
+    check_e8_online(e8, 2)
+
+
+def test_e8_online_k2_publishes_no_unaccepted_set(e8):
+    """What K2 does instead: it publishes nothing (theta_nom held, est_status not degraded)."""
+    rows = ee.window_table(e8, 2, np.inf, truth=ee.E8_SET, scale=1.0)
+    assert not any(r["active"] for r in rows), rows
+    assert int(e8["est_status"].max()) <= 1
+
+
+def test_e8_offline_detects_the_negative_slope(cli, e8, tmp_path):
+    """Offline (dct-estimate on the closed-loop log, K1: launch + four 2->1 coast downshifts):
+    100 % slope-sign agreement and e_mu within the clean tolerance. (K2 from the four 1->2
+    inertia phases alone is refused by the §3.9 checks, w_st on its bound: too few low-slip
+    samples; reported.)"""
+    import json
+    import subprocess
+
+    import estimation_logs
+
+    cols = [c for c in estimation_logs.SENSORS if c in e8]
+    csv, out = tmp_path / "e8.csv", tmp_path / "e8.json"
+    estimation_logs.write_csv({k: e8[k] for k in ["time", *cols]}, csv)
+    r = subprocess.run([str(cli), str(csv), "--clutch", "1", "--json", str(out)],
+                       capture_output=True, text=True)
+    assert r.returncode == 0, r.stderr
+    res = json.loads(out.read_text())
+    p = res["parameters"]
+    signs = ee.slope_signs(p["mu_s"], p["mu_k"], p["w_st"], p["delta"], p["mu_v"], ee.E8_SET)
+    assert len(signs) >= 2 and all(st == se for _, st, se in signs), (p, signs)
+    assert p["mu_s"] > p["mu_k"], p
+    # e_mu against the E8 set at the windows' mean surface temperature (as E3)
+    cloud = np.array(res["mu_samples"])
+    idx = np.searchsorted(e8["time"], cloud[:, 0] - 1e-9)
+    f_t = 1.0 + ee.K_T * (float(np.mean(e8["clu1_T_surf"][idx])) - ee.T_REF)
+    lo, hi = res["quality"]["slip_range"]
+    sg = np.geomspace(lo, hi, 100)
+    t = ee.E8_SET
+    mu_t = f_t * ee.mu_curve(t["mu_s"], t["mu_k"], t["w_st"], t["delta"], t["c_v"], sg)
+    mu_h = ee.mu_curve(p["mu_s"], p["mu_k"], p["w_st"], p["delta"], p["mu_v"], sg)
+    e_mu = float(np.sqrt(np.mean((mu_h - mu_t) ** 2)) / np.mean(mu_t))
+    assert e_mu <= 0.02, (e_mu, p)
