@@ -147,6 +147,7 @@ fn params_from_store(v: &VarStore) -> Result<Params, String> {
     p.t_lock_ramp = re(v, r::ctl_t_lock_ramp);
     p.tp_shape = int(v, i::ctl_tp_shape);
     p.test_p_inject = re(v, r::ctl_test_p_inject);
+    p.test_est_nan = v.boolean.get(b::ctl_test_est_nan).copied().unwrap_or(false);
     p.t_standby = re(v, r::ctl_t_standby);
     p.t_on_lead = re(v, r::ctl_t_on_lead);
     p.t_off_shift = re(v, r::ctl_t_off_shift);
@@ -560,6 +561,9 @@ impl Model for ControllerFmu {
         for _ in 0..n {
             if let Some(a) = self.adapt.as_mut() {
                 self.ctl.theta_adapt = a.tick(&p, &s, self.ctl.out.spark_adv, p.adapt_enable);
+                if a.i8_rejected() {
+                    self.ctl.fault |= crate::controller::interlocks::ESTIMATOR;
+                }
             }
             self.ctl.tick(&p, &s, &d);
         }

@@ -17,7 +17,7 @@ use super::model::FrictionParams;
 use super::params::Params;
 use super::Sensors;
 use crate::estimation::online::{OnlineConfig, OnlineEstimator, OnlineInputs, OnlineOutputs};
-use crate::estimation::publish::{PublishConfig, Publisher, Status};
+use crate::estimation::publish::{in_bounds, PublishConfig, Publisher, Status};
 use crate::estimation::stribeck::StribeckParams;
 
 /// The controller's friction set in the estimator's terms (κ_v = 1: nominal film model).
@@ -67,6 +67,9 @@ pub struct Adaptation {
     publ: [Publisher; 2],
     /// estimator window count at the last publication decision, per clutch
     seen: [u64; 2],
+    /// I8 (§4.9) in this tick: a window the §3.9 tests accepted ended with a set that is not
+    /// finite or outside the §3.7 bounds (rejected, the last good set kept)
+    i8_now: bool,
 }
 
 impl Adaptation {
@@ -86,6 +89,7 @@ impl Adaptation {
             out: None,
             publ,
             seen: [0; 2],
+            i8_now: false,
         })
     }
 
@@ -110,11 +114,22 @@ impl Adaptation {
             eng_spark_adv: spark_adv,
         });
         self.out = Some(out);
+        self.i8_now = false;
         for k in 0..2 {
             let c = &out.clutch[k];
             if c.windows != self.seen[k] {
                 self.seen[k] = c.windows;
-                self.publ[k].window_end(&c.theta_ref, c.valid);
+                // E13 (c) test hook: the estimator hands a NaN set to the publication
+                let candidate = if p.test_est_nan {
+                    StribeckParams {
+                        mu_k: f64::NAN,
+                        ..c.theta_ref
+                    }
+                } else {
+                    c.theta_ref
+                };
+                self.i8_now |= c.valid && !in_bounds(&candidate);
+                self.publ[k].window_end(&candidate, c.valid);
             }
         }
         std::array::from_fn(|k| {
@@ -141,6 +156,13 @@ impl Adaptation {
             status: pb.status(),
             publications: pb.publications(),
         }
+    }
+
+    /// I8 acted in the last tick (an accepted window's set was not finite or out of bounds,
+    /// so it was rejected and the last good set kept; `ctl_fault` bit ESTIMATOR).
+    #[must_use]
+    pub fn i8_rejected(&self) -> bool {
+        self.i8_now
     }
 
     /// The latest estimator outputs (none before the first tick).
@@ -192,6 +214,7 @@ impl Adaptation {
             i += 1;
         }
         self.out = None;
+        self.i8_now = false;
         Ok(())
     }
 }

@@ -8,6 +8,8 @@
 //!   I5  ω_e < 650 rpm with a clutch loaded → both clutches to standby
 //!   I6  |p_meas − P_cmd| > 3 bar for longer than 100 + 200 ms → SAFE
 //!   I7  phase timeouts (in the sequencer) → ABORT
+//!   I8  an estimate not finite or outside bounds → rejected, last good set kept, θ_nom after
+//!       5 rejections (`adaptation` / `estimation::publish`)
 //!   plus a sensor range check: a sensor at or beyond its declared range (the FMI layer
 //!   clamps out-of-range inputs onto it) or not finite → SAFE.
 //! `ctl_fault` latches the bits below.
@@ -24,6 +26,8 @@ pub const PRESSURE: i32 = 32;
 pub const TIMEOUT: i32 = 64;
 pub const FORK_TIMEOUT: i32 = 128;
 pub const SENSOR: i32 = 256;
+/// I8: an estimate that is not finite or outside the §3.7 bounds was rejected.
+pub const ESTIMATOR: i32 = 512;
 
 /// L1 + L2 for one clutch setpoint.
 #[must_use]

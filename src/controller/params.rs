@@ -68,6 +68,8 @@ pub struct Params {
     /// E13 (a) test hook: a faulty setpoint generator asks this pressure of both clutches
     /// outside the torque phase (0 = off) [Pa], ahead of the interlocks (I1 must act).
     pub test_p_inject: f64,
+    /// E13 (c) test hook: the online estimator's sets at window ends are NaN (I8 must act).
+    pub test_est_nan: bool,
     /// Time the clutch that is not driving stays at standby after a shift or launch before
     /// it drains to 0 [s] (at standby its squeezed film drags tens of N·m at a high slip).
     pub t_standby: f64,
@@ -199,6 +201,7 @@ impl Default for Params {
             gamma_tp: 0.0,
             tp_shape: 0,
             test_p_inject: 0.0,
+            test_est_nan: false,
             t_standby: 0.3,
             t_on_lead: 0.0,
             t_off_shift: 0.0,
