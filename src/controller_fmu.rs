@@ -74,15 +74,28 @@ fn params_from_store(v: &VarStore) -> Result<Params, String> {
     d.c_rr = re(v, r::ctl_C_rr);
     d.c_d = 1.0;
     d.a_f = re(v, r::ctl_CdA);
-    let clutch = |nf, rm, ap, kp| ClutchGeom {
+    let clutch = |nf, rm, ap, kp, cf| ClutchGeom {
         n_f: re(v, nf),
         r_m: re(v, rm),
         a_p: re(v, ap),
         p_kp: re(v, kp),
+        c_cf: re(v, cf),
     };
     p.clutch = [
-        clutch(r::ctl_n_f_K1, r::ctl_R_m_K1, r::ctl_A_p_K1, r::ctl_P_kp_K1),
-        clutch(r::ctl_n_f_K2, r::ctl_R_m_K2, r::ctl_A_p_K2, r::ctl_P_kp_K2),
+        clutch(
+            r::ctl_n_f_K1,
+            r::ctl_R_m_K1,
+            r::ctl_A_p_K1,
+            r::ctl_P_kp_K1,
+            r::ctl_c_cf_K1,
+        ),
+        clutch(
+            r::ctl_n_f_K2,
+            r::ctl_R_m_K2,
+            r::ctl_A_p_K2,
+            r::ctl_P_kp_K2,
+            r::ctl_c_cf_K2,
+        ),
     ];
     let theta = |k: [usize; 6]| FrictionParams {
         mu_s: re(v, k[0]),
@@ -145,6 +158,8 @@ fn params_from_store(v: &VarStore) -> Result<Params, String> {
     p.k_hold = re(v, r::ctl_k_hold);
     p.k_res = re(v, r::ctl_k_res);
     p.t_lock_ramp = re(v, r::ctl_t_lock_ramp);
+    p.lock_rate = re(v, r::ctl_lock_rate);
+    p.t_lock_tail = re(v, r::ctl_t_lock_tail);
     p.tp_shape = int(v, i::ctl_tp_shape);
     p.t_on_lead = re(v, r::ctl_t_on_lead);
     p.t_squeeze = re(v, r::ctl_t_squeeze);

@@ -355,10 +355,59 @@ def shift_metrics(log):
             m["D_excess"] = float((t_ideal - log["dct_T_halfshaft"][tp].min()) / t_pre)
         else:
             m["D_excess"] = 0.0
+        _quality(log, m, k0, k_win_end, None if t_lock is None else k_lock, phase, on, dt)
         m["tieup_fault"] = bool(np.any(log["dct_tieup_fault"][k0:k_win_end] > 0.5))
         m["ctl_fault"] = int(log["ctl_fault"][k_win_end - 1])
         out.append(m)
     return out
+
+
+def _quality(log, m, k0, k_win_end, k_lock, phase, on, dt):
+    """§6.1 overshoot, clutch energy, slip tracking, lock-up slip rate and post-lock
+    oscillation of one shift into `m` (NaN where the window or a phase is missing):
+    O = (max T_ax over [inertia start, t_lock + 0.3 s] − T_ax,post) / T_ax,post with T_ax,post
+    the mean over [t_lock + 0.3, t_lock + 0.5] s; E_k = ∫|T_k (ω_e − ω_in,k)| dt over the
+    window, E = E_on + E_off; e_rms = RMS(Δω_on − ctl_slip_ref) over the inertia phase
+    (ctl_phase 3), e_rms_rel = e_rms / Δω_0 with Δω_0 = |Δω_on| at the inertia start;
+    lock-up slip rate |Δω_on(t_lock) − Δω_on(t_lock − 20 ms)| / 20 ms; post-lock T_ax
+    peak-to-peak over [t_lock, t_lock + 0.5 s] (and relative to T_ax,post)."""
+    t = log["time"]
+    tax = log["dct_T_halfshaft"]
+    nan = float("nan")
+    we = log["eng_speed"]
+    slip_on = we - log[f"dct_w_in{on}"]
+    for k in ("O", "T_ax_post", "post_lock_p2p", "post_lock_p2p_rel", "e_rms", "e_rms_rel",
+              "e_max", "slip_rate_lock"):
+        m[k] = nan
+    energy = {}
+    for c in (1, 2):
+        pw = np.abs(log[f"clu{c}_T"][k0:k_win_end] * (we - log[f"dct_w_in{c}"])[k0:k_win_end])
+        energy[c] = float(np.trapezoid(pw, t[k0:k_win_end])) if pw.size > 1 else 0.0
+    m["E_on"], m["E_off"] = energy[on], energy[3 - on]
+    m["E"] = m["E_on"] + m["E_off"]
+    ip = np.nonzero(phase[k0:k_win_end] == 3)[0] + k0
+    if ip.size > 1 and "ctl_slip_ref" in log:
+        err = slip_on[ip] - log["ctl_slip_ref"][ip]
+        m["e_rms"] = float(np.sqrt(np.mean(err ** 2)))
+        m["e_max"] = float(np.max(np.abs(err)))
+        dw0 = abs(float(slip_on[ip[0]]))
+        if dw0 > 0.0:
+            m["e_rms_rel"] = m["e_rms"] / dw0
+    if k_lock is None:
+        return
+    n20 = int(round(0.02 / dt))
+    if k_lock - n20 >= 0:
+        m["slip_rate_lock"] = abs(float(slip_on[k_lock] - slip_on[k_lock - n20])) / (n20 * dt)
+    n300, n500 = int(round(0.3 / dt)), int(round(0.5 / dt))
+    if k_lock + n500 <= k_win_end:
+        t_post = float(np.mean(tax[k_lock + n300:k_lock + n500]))
+        m["T_ax_post"] = t_post
+        k_ip = int(ip[0]) if ip.size else k_lock
+        if t_post > 0.0:
+            m["O"] = float((tax[k_ip:k_lock + n300].max() - t_post) / t_post)
+        m["post_lock_p2p"] = float(np.ptp(tax[k_lock:k_lock + n500]))
+        if t_post > 0.0:
+            m["post_lock_p2p_rel"] = m["post_lock_p2p"] / t_post
 
 
 def time_to_speed(log, v_kmh, t_from=0.0):

@@ -10,7 +10,9 @@
 //!            point (K2's P_kp − 0.1 bar is even below its spring preload). During the stroke
 //!            the chamber reads the spring balance ≤ P_kp + 0.05 bar, so a reading above
 //!            P_kp + 0.1 bar means the piston is at the pack
-//!   torque:  σ = 3τ² − 2τ³, T_on* = σ(τ + t_lead/t_tp) T_in, C_off* = max((1 − σ) T_in k_m, 0)
+//!   torque:  σ = 3τ² − 2τ³ (or linear), T_on* = T_on0 + σ(τ + t_lead/t_tp)(T_in − T_on0),
+//!            C_off* = max((1 − σ)(T_in − T_on0) k_m, 0), T_on0 the on-coming torque at the
+//!            torque-phase start (kiss-point film shear and squeeze)
 //!            P_on = P_of(T_on*, |Δω_on|), P_off = P_of_lock(C_off*) (P_kp − 0.2 bar at σ = 1)
 //!   inertia: Δ = ω_e − R_b ω_w,  Δ*(t) = Δ_end + (Δ_0 − Δ_end) q(τ),  q = 1 − 10τ³ + 15τ⁴ − 6τ⁵
 //!            ω_e* = R_b ω_w + Δ*,  dω_e*/dt = R_b dω̂_w/dt + (Δ_0 − Δ_end) q'(τ)/t_ip
@@ -65,16 +67,18 @@ pub fn torque_phase(
     on: (&ClutchGeom, &FrictionParams),
     off: (&ClutchGeom, &FrictionParams),
     (sigma_on, sigma): (f64, f64),
-    t_in: f64,
+    (t_in, t_on0): (f64, f64),
     slip_on: f64,
     hold_off: Option<f64>,
 ) -> (f64, f64, f64, f64) {
     let t_in = t_in.max(0.0);
-    let t_on = sigma_on * t_in;
+    // the hand-over starts from what the on-coming clutch already carries
+    let t0 = t_on0.clamp(0.0, t_in);
+    let t_on = t0 + sigma_on * (t_in - t0);
     let p_on = on.0.pressure_for(on.1, t_on, slip_on);
     let c_off = match hold_off {
         Some(c) => c,
-        None => ((1.0 - sigma) * t_in * p.k_m).max(0.0),
+        None => ((1.0 - sigma) * (t_in - t0) * p.k_m).max(0.0),
     };
     let p_off = if (sigma >= 1.0 && hold_off.is_none()) || hold_off == Some(0.0) {
         off.0.p_kp - 0.2 * BAR
@@ -179,6 +183,36 @@ pub fn speed_ref(
     }
 }
 
+/// Lock-up tail of the power-on upshift slip reference [R]: the inertia-phase profile ends
+/// at Δ_c = v_c t_tail with the slip rate −v_c (the term v_c t_ip H1(1 − τ) adds that end
+/// slope with zero curvature at both ends and nothing at the phase start), then the slip
+/// closes along Δ* = Δ_c − v_c (t − t_ip) to 0. The clutch locks at the approach rate v_c
+/// (§6.4: ≤ 100 rad/s²) instead of at whatever rate the tracking error collapses with
+/// when the plant's clutch sticks. `r` is `speed_ref` with Δ_end = Δ_c at min(t, t_ip).
+#[must_use]
+pub fn with_lock_tail(r: SpeedRef, t: f64, t_ip: f64, (v_c, t_tail): (f64, f64)) -> SpeedRef {
+    if v_c <= 0.0 || t_tail <= 0.0 || t_ip <= 0.0 {
+        return r;
+    }
+    let w_out_term = r.w_e - r.slip;
+    let (slip, d_extra) = if t <= t_ip {
+        let (h, dh) = hermite_slope(1.0 - t / t_ip);
+        (r.slip + v_c * t_ip * h, -v_c * dh)
+    } else {
+        let s = v_c * t_tail - v_c * (t - t_ip);
+        if s > 0.0 {
+            (s, -v_c)
+        } else {
+            (0.0, 0.0)
+        }
+    };
+    SpeedRef {
+        slip,
+        w_e: w_out_term + slip,
+        dw_e: r.dw_e + d_extra,
+    }
+}
+
 /// Torque the speed-controlling clutch must transmit (drum → hub) for `dw_ref` (2.7),
 /// and its capacity for the slip direction `dir` (+1 drum leads, −1 hub leads).
 #[must_use]
@@ -202,8 +236,15 @@ mod tests {
         let (c, th) = k1();
         let t_in = 120.0;
         // start: off holds k_m T_in locked, on carries nothing (kiss point)
-        let (p_on, p_off, t_on, c_off) =
-            torque_phase(&p, (&c, &th), (&c, &th), (0.0, 0.0), t_in, 90.0, None);
+        let (p_on, p_off, t_on, c_off) = torque_phase(
+            &p,
+            (&c, &th),
+            (&c, &th),
+            (0.0, 0.0),
+            (t_in, 0.0),
+            90.0,
+            None,
+        );
         assert_eq!(t_on, 0.0);
         assert!((p_on - c.p_kp).abs() < 1e-9);
         assert!((c_off - 1.15 * t_in).abs() < 1e-12);
@@ -212,12 +253,19 @@ mod tests {
         let s = torque_ramp(0, 0.5);
         assert_eq!(torque_ramp(1, 0.25), 0.25);
         let (p_on, _, t_on, c_off) =
-            torque_phase(&p, (&c, &th), (&c, &th), (s, s), t_in, 90.0, None);
+            torque_phase(&p, (&c, &th), (&c, &th), (s, s), (t_in, 0.0), 90.0, None);
         assert!((t_on - 60.0).abs() < 1e-12 && (c_off - 0.5 * 1.15 * t_in).abs() < 1e-12);
         assert!((c.capacity(&th, p_on, 90.0) - 60.0).abs() < 1e-9);
         // end: off to P_kp − 0.2 bar
-        let (_, p_off, t_on, _) =
-            torque_phase(&p, (&c, &th), (&c, &th), (1.0, 1.0), t_in, 90.0, None);
+        let (_, p_off, t_on, _) = torque_phase(
+            &p,
+            (&c, &th),
+            (&c, &th),
+            (1.0, 1.0),
+            (t_in, 0.0),
+            90.0,
+            None,
+        );
         assert!((t_on - t_in).abs() < 1e-12 && (p_off - (c.p_kp - 0.2 * BAR)).abs() < 1e-9);
     }
 

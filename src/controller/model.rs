@@ -75,9 +75,30 @@ pub struct ClutchGeom {
     pub a_p: f64,
     /// Kiss-point pressure [Pa].
     pub p_kp: f64,
+    /// Centrifugal apply-force coefficient c_cf [N·s²/rad²]: the oil in the apply chamber
+    /// rotating with the drum adds F_cf = c_cf ω_e² to the piston force (plant-model §4.6,
+    /// c_cf = (1 − k_bal) π ρ [¼(r_po⁴ − r_pi⁴) − ½ r_0² (r_po² − r_pi²)]).
+    pub c_cf: f64,
 }
 
 impl ClutchGeom {
+    /// The clutch at drum speed `w_e`: the centrifugal force lowers the pressure at which
+    /// the pack starts to carry torque to P_kp − c_cf ω_e²/A_p (≈ 0.33 bar for K1 and
+    /// 0.19 bar for K2 at 2750 rpm). Used by the torque model; the fill (piston stroke to
+    /// the kiss point, sensed in the chamber) keeps P_kp.
+    #[must_use]
+    pub fn at_speed(&self, w_e: f64) -> ClutchGeom {
+        let dp = if self.a_p > 0.0 {
+            self.c_cf * w_e * w_e / self.a_p
+        } else {
+            0.0
+        };
+        ClutchGeom {
+            p_kp: (self.p_kp - dp).max(0.0),
+            ..*self
+        }
+    }
+
     /// Slipping torque magnitude at pressure `p` and slip `s` (2.3).
     #[must_use]
     pub fn capacity(&self, th: &FrictionParams, p: f64, s: f64) -> f64 {
@@ -216,6 +237,7 @@ mod tests {
             r_m: 0.0983,
             a_p: 6.0e-3,
             p_kp: 1.53e5,
+            c_cf: 2.347e-3,
         };
         let th = FrictionParams {
             b_v: 0.05,

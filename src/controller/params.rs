@@ -11,6 +11,18 @@ use super::model::{ClutchGeom, Driveline, FrictionParams};
 pub const PEDAL_BREAKS: [f64; 7] = [0.0, 0.1, 0.2, 0.3, 0.5, 0.75, 1.0];
 
 pub const BAR: f64 = 1e5;
+
+/// The plant's healthy contact friction (plant-model §4.6: μ_s 0.100, μ_k 0.125, ω_st 8 rad/s,
+/// δ 1, c_v 5e-5 s/rad at T_ref = 353 K) at the friction-surface temperature of the 30 %
+/// upshifts (365–380 K): × (1 + k_T (T_s − T_ref)) = × 0.983 with k_T = −1e-3 1/K.
+pub const THETA_SHIFT: FrictionParams = FrictionParams {
+    mu_s: 0.098,
+    mu_k: 0.123,
+    w_st: 8.0,
+    delta: 1.0,
+    mu_v: 4.9e-5,
+    b_v: 0.0,
+};
 pub const RPM: f64 = std::f64::consts::PI / 30.0;
 
 #[derive(Debug, Clone, PartialEq)]
@@ -72,6 +84,9 @@ pub struct Params {
     pub dp_squeeze: f64,
     pub dw_lock: f64,
     pub t_lock_ramp: f64,
+    /// Power-on upshift lock-up tail: slip approach rate v_c [rad/s²] and duration [s] [R].
+    pub lock_rate: f64,
+    pub t_lock_tail: f64,
     pub dw_m: f64,
     pub t_pwr_on: f64,
     pub t_e_max: f64,
@@ -128,27 +143,36 @@ impl Default for Params {
                     r_m: 0.0983,
                     a_p: 6.0e-3,
                     p_kp: 1.53 * BAR,
+                    // (1 − 0.9) π 823.7 kg/m³ (80 °C) × 9.069e-6 m⁴ (plant-model §4.6)
+                    c_cf: 2.347e-3,
                 },
                 ClutchGeom {
                     n_f: 10.0,
                     r_m: 0.0759,
                     a_p: 6.0e-3,
                     p_kp: 0.95 * BAR,
+                    // (1 − 0.9) π 823.7 kg/m³ × 5.287e-6 m⁴
+                    c_cf: 1.368e-3,
                 },
             ],
-            // θ_nom calibrated on the plant's derived effective μ at 6 bar, 80 °C
-            // (plant-model §4.6: K1 0.135/0.146/0.188, K2 0.132/0.139/0.167 at 50/100/300
-            // rad/s, viscous drag included): μ_k 0.125 and the slope in μ_v
+            // θ_nom: the plant's nominal contact friction (plant-model §4.6 healthy set:
+            // μ_s 0.100, μ_k 0.125, ω_st 8 rad/s, δ 1, c_v 5e-5 s/rad) and its film shear
+            // torque as b_v |Δω| (T_v of the engaged pack at 7-10 µm film and 80-100 °C
+            // surface: ≈ 0.17 N·m·s/rad for K1, 0.11 for K2, read from the plant's clu*_T_visc
+            // in the 30 % upshifts). The earlier set lumped the shear torque into the slope
+            // (μ_v 2.1e-4 / 1.4e-4 from the effective μ at 6 bar), which overstates it at low
+            // pressure, understates it at the torque-phase start and disagrees with the
+            // estimator's μ_v (contact slope; its film model carries the shear torque)
             adapt_enable: true,
             est_online: true,
             theta_nom: [
                 FrictionParams {
-                    mu_v: 2.1e-4,
-                    ..FrictionParams::default()
+                    b_v: 0.17,
+                    ..THETA_SHIFT
                 },
                 FrictionParams {
-                    mu_v: 1.4e-4,
-                    ..FrictionParams::default()
+                    b_v: 0.11,
+                    ..THETA_SHIFT
                 },
             ],
             engine: EngineModel::default(),
@@ -175,21 +199,23 @@ impl Default for Params {
             t_fill_pulse: 0.03,
             dp_fill: 1.5 * BAR,
             t_fill_max: 0.3,
-            t_tp: 0.15,
-            t_ip: 0.35,
-            ip_ramp: 0.0,
-            ip_axle_law: false,
+            t_tp: 0.20,
+            t_ip: 0.38,
+            ip_ramp: 0.3,
+            ip_axle_law: true,
             t_ip_max: 1.5,
             k_m: 1.15,
             k_hold: 1.3,
             k_res: 1.3,
             gamma_tp: 0.0,
-            tp_shape: 0,
-            t_on_lead: 0.0,
+            tp_shape: 1,
+            t_on_lead: 0.01,
             t_squeeze: 0.04,
             dp_squeeze: 0.4 * BAR,
             dw_lock: 2.0,
             t_lock_ramp: 0.15,
+            lock_rate: 40.0,
+            t_lock_tail: 0.025,
             dw_m: 2.0,
             t_pwr_on: 10.0,
             t_e_max: 180.0,

@@ -18,7 +18,7 @@
 use super::feedback::{spark_reduction, Pi};
 use super::feedforward::{
     controlling_torque, drum_torque, fill_done, fill_pressure, hold_pressure, speed_ref, standby,
-    torque_phase, torque_ramp,
+    torque_phase, torque_ramp, with_lock_tail,
 };
 use super::filters::Debounce;
 use super::launch::{self, LaunchMode};
@@ -166,6 +166,9 @@ pub struct Sequencer {
     pub slip_rate0: f64,
     /// On-coming torque at the end of the torque phase (T_in then).
     pub t_on_end: f64,
+    /// On-coming torque at the torque-phase start (the squeezed film and the shear torque at
+    /// the kiss point, from the measured pressure): the ramp starts there, not at 0.
+    pub t_on0: f64,
     pub delta_end: f64,
     pub c_off0: f64,
     pub p_lock0: f64,
@@ -202,6 +205,7 @@ persist_fields!(Sequencer {
     hold_off,
     holding_off,
     tied,
+    t_on0,
     delta0,
     delta_end,
     c_off0,
@@ -292,6 +296,9 @@ impl Sequencer {
         self.slip_rate0 = (p.driveline.ratio(self.from) - r_b) * c.dw_out;
         self.delta_end = if self.kind == Kind::DownOn {
             p.dw_m
+        } else if self.kind == Kind::UpOn && self.from != 0 {
+            // the lock-up tail starts at Δ_c = v_c t_tail
+            p.lock_rate * p.t_lock_tail
         } else {
             0.0
         };
@@ -561,6 +568,8 @@ impl Sequencer {
         let on = shaft_of(self.to).unwrap_or(1);
         let off = other(on);
         let (g_on, g_off) = (&p.clutch[on], &p.clutch[off]);
+        // torque model at the drum speed (centrifugal apply force); the fill keeps P_kp
+        let (m_on, m_off) = (g_on.at_speed(c.w_e), g_off.at_speed(c.w_e));
         let (th_on, th_off) = (&theta[on], &theta[off]);
         let r_a = p.driveline.ratio(self.from);
         let r_b = p.driveline.ratio(self.to);
@@ -606,15 +615,17 @@ impl Sequencer {
                 o.p_set[off] = if self.kind == Kind::DownOff || self.from == 0 {
                     sb[off]
                 } else {
-                    g_off.pressure_for_locked(th_off, p.k_hold * t_in.max(0.0))
+                    m_off.pressure_for_locked(th_off, p.k_hold * t_in.max(0.0))
                 };
                 o.scheduled = Some(off);
                 if self.filled {
                     if self.kind == Kind::UpOn {
                         self.tau = 0.0;
+                        self.t_on0 = m_on.capacity(th_on, c.p_meas[on], slip_on);
                         self.enter(Phase::Torque);
                     } else {
                         self.begin_inertia(p, c);
+                        o.slip_ref = self.delta0;
                     }
                 }
             }
@@ -632,7 +643,7 @@ impl Sequencer {
                     }
                     // tie-up guard (§4.4 c): off-going torque from (2.6) with the on-coming
                     // torque of the measured pressure; negative beyond 10 % of T_in → release
-                    let t_on_meas = g_on.capacity(th_on, c.p_meas[on], slip_on);
+                    let t_on_meas = m_on.capacity(th_on, c.p_meas[on], slip_on);
                     if t_in - t_on_meas < -0.1 * t_in.abs() {
                         self.tied = true;
                     }
@@ -645,10 +656,10 @@ impl Sequencer {
                     };
                     let (p_on, p_off, t_on, c_off) = torque_phase(
                         p,
-                        (g_on, th_on),
-                        (g_off, th_off),
+                        (&m_on, th_on),
+                        (&m_off, th_off),
                         (sigma_on, sigma),
-                        t_in,
+                        (t_in, self.t_on0),
                         slip_on,
                         hold_off,
                     );
@@ -660,16 +671,18 @@ impl Sequencer {
                     o.t_ax_ref = r_a * (t_in - t_on) + r_b * t_on;
                     if self.tau >= 1.0 {
                         self.begin_inertia(p, c);
+                        // the tick that enters INERTIA reports its reference (Δ* = Δ_0)
+                        o.slip_ref = self.delta0;
                     }
                 } else {
                     // power-on downshift hand-over: on takes σ T_in, off gives up its share
                     let t_on = sigma * t_in.max(0.0);
                     let c_off = (1.0 - sigma) * self.c_off0;
-                    o.p_set[on] = g_on.pressure_for(th_on, t_on, slip_on);
+                    o.p_set[on] = m_on.pressure_for(th_on, t_on, slip_on);
                     o.p_set[off] = if sigma >= 1.0 {
                         sb[off]
                     } else {
-                        g_off.pressure_for(th_off, c_off, slip_off)
+                        m_off.pressure_for(th_off, c_off, slip_off)
                     };
                     o.t_ff[on] = t_on;
                     o.t_ff[off] = c_off;
@@ -693,7 +706,7 @@ impl Sequencer {
                     Kind::DownOff => (on, -1.0),
                     _ => (on, 1.0),
                 };
-                let geom = &p.clutch[ctl];
+                let geom = &p.clutch[ctl].at_speed(c.w_e);
                 let th = &theta[ctl];
                 let slip_c = c.w_e - c.w_sh[ctl];
                 let r = speed_ref(
@@ -704,6 +717,11 @@ impl Sequencer {
                     c.w_out_f,
                     c.dw_out,
                 );
+                let r = if self.kind == Kind::UpOn && self.from != 0 {
+                    with_lock_tail(r, self.t_phase, p.t_ip, (p.lock_rate, p.t_lock_tail))
+                } else {
+                    r
+                };
                 o.w_e_ref = r.w_e;
                 o.slip_ref = r.slip;
                 // power-on upshift with the axle-torque law (§4.3): the on-coming torque
