@@ -200,7 +200,7 @@ impl Default for Params {
             dp_fill: 1.5 * BAR,
             t_fill_max: 0.3,
             t_tp: 0.20,
-            t_ip: 0.38,
+            t_ip: 0.35,
             ip_ramp: 0.3,
             ip_axle_law: true,
             t_ip_max: 1.5,

@@ -849,9 +849,12 @@ mod tests {
         s.start_shift(&p, &c, 2);
         assert_eq!((s.kind, s.phase), (Kind::UpOn, Phase::Fill));
         let o = s.tick(&p, &c, &th);
-        // fill pulse on K2, K1 holds k_hold T_in locked
+        // fill pulse on K2 (from the static kiss point), K1 holds k_hold T_in locked (its
+        // torque model at the drum speed: the centrifugal force lowers the kiss point)
         assert!((o.p_set[1] - (p.clutch[1].p_kp + p.dp_fill)).abs() < 1.0);
-        let hold = p.clutch[0].pressure_for_locked(&th[0], p.k_hold * 150.0);
+        let k1 = p.clutch[0].at_speed(c.w_e);
+        assert!(k1.p_kp < p.clutch[0].p_kp - 0.2 * BAR);
+        let hold = k1.pressure_for_locked(&th[0], p.k_hold * 150.0);
         assert!((o.p_set[0] - hold).abs() < 1.0);
         // the kiss point is reached after 70 ms; the film squeeze adds t_squeeze
         let mut n = 1;
@@ -865,13 +868,20 @@ mod tests {
         assert_eq!(s.phase, Phase::Torque);
         let t_fill = n as f64 * p.h;
         assert!((t_fill - (0.070 + p.t_squeeze)).abs() < 2.5e-3, "{t_fill}");
-        // half-way through the torque phase the on-coming clutch carries σ T_in
+        // the ramp starts from what K2 carries at the kiss point (squeeze and film shear);
+        // half-way through the torque phase it carries T_on0 + σ (T_in − T_on0)
+        let slip2 = c.w_e - c.w_sh[1];
+        let t_on0 = p.clutch[1]
+            .at_speed(c.w_e)
+            .capacity(&th[1], c.p_meas[1], slip2);
+        assert!(t_on0 > 5.0 && t_on0 < 40.0, "{t_on0}");
         let mut o = s.tick(&p, &c, &th);
         for _ in 1..(p.t_tp / p.h / 2.0) as usize {
             o = s.tick(&p, &c, &th);
         }
-        let sigma = torque_ramp(0, s.tau);
-        assert!((o.t_ff[1] - sigma * 150.0).abs() < 1e-6 && (sigma - 0.5).abs() < 0.02);
+        let sigma = torque_ramp(p.tp_shape, s.tau + p.t_on_lead / p.t_tp);
+        assert!((o.t_ff[1] - (t_on0 + sigma * (150.0 - t_on0))).abs() < 1e-6);
+        assert!((s.tau - 0.5).abs() < 0.02);
         while s.phase == Phase::Torque {
             s.tick(&p, &c, &th);
         }
