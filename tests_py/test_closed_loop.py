@@ -85,29 +85,19 @@ def _band(s):
     (j_peak is the full-window value: the 50 ms after t_lock are not excluded)."""
     return {"j_peak": (s["j_peak"], 10.0), "D_excess": (s["D_excess"], 0.10),
             "O": (s["O"], 0.15), "e_rms_rel": (s["e_rms_rel"], 0.05),
-            "post_lock_p2p_rel": (s["post_lock_p2p_rel"], 0.2)}
+            "post_lock_p2p_rel": (s["post_lock_p2p_rel"], 0.2),
+            "slip_rate_lock": (s["slip_rate_lock"], 100.0)}
 
 
 def test_nominal_upshift_quality_e1(launch):
     """E1 (1-2) and E10's 2-3 at 30 % pedal, §6.4 nominal band: jerk peak <= 10 m/s³ over the
     whole window [t_cmd, t_lock + 0.5 s], torque dip beyond the ratio change D_excess <= 0.10,
     overshoot O <= 0.15, slip tracking e_rms <= 0.05 Δω_0, post-lock T_ax peak-to-peak
-    <= 0.2 T_ax,post; the 2-3 also locks at a slip rate <= 100 rad/s²."""
+    <= 0.2 T_ax,post, lock-up slip rate <= 100 rad/s²."""
     m = shift_metrics(launch)[:2]
     for s in m:
         bad = {k: v for k, v in _band(s).items() if not v[0] <= v[1]}
         assert not bad, (s["from"], s["to"], bad)
-    assert m[1]["slip_rate_lock"] <= 100.0, m[1]
-
-
-@pytest.mark.xfail(reason="1-2 lock-up slip rate ≈ 143 rad/s² > 100: the spark retard saturates "
-                          "(≈ 77 N·m authority against ≈ 97 N·m of engine inertia torque at the "
-                          "plateau of the 1-2 speed profile), the slip loop's integrator takes "
-                          "the rest (+12 N·m of clutch torque) and still holds it when the spark "
-                          "authority returns at the end, so the slip closes at ≈ 120 rad/s² "
-                          "instead of the 40 rad/s² of the lock-up tail", strict=True)
-def test_nominal_upshift_lockup_slip_rate_1_2(launch):
-    assert shift_metrics(launch)[0]["slip_rate_lock"] <= 100.0
 
 
 @pytest.fixture(scope="module")
@@ -290,9 +280,8 @@ def test_upshifts_1_to_6_at_30_percent_pedal_e10(plant_fmu_path, controller_fmu_
     is commanded at the schedule's speed and
     stays in the §6.4 nominal band: command-to-lock <= 0.8 s, torque phase 0.10-0.25 s,
     inertia phase 0.25-0.50 s, flare <= 30 rpm, jerk peak <= 10 m/s³, D_excess <= 0.10,
-    O <= 0.15, e_rms <= 0.05 Δω_0, post-lock T_ax peak-to-peak <= 0.2 T_ax,post, without a
-    fault; 2-3 ... 5-6 lock at a slip rate <= 100 rad/s² (the 1-2 does not, see
-    test_nominal_upshift_lockup_slip_rate_1_2). (At 60 % pedal the 2-3 latches SYNC_INTERLOCK: the
+    O <= 0.15, e_rms <= 0.05 Δω_0, post-lock T_ax peak-to-peak <= 0.2 T_ax,post, lock-up
+    slip rate <= 100 rad/s², without a fault. (At 60 % pedal the 2-3 latches SYNC_INTERLOCK: the
     neutralising fork overshoots, see the issue notes.)"""
     sc = {"duration": 30.0, "drv_selector": [(0.0, 1)],
           "drv_brake": [(0.0, 1.0), (0.9, 1.0), (1.0, 0.0)],
@@ -306,8 +295,6 @@ def test_upshifts_1_to_6_at_30_percent_pedal_e10(plant_fmu_path, controller_fmu_
         assert 0.10 <= s["t_tp"] <= 0.25 and 0.25 <= s["t_ip"] <= 0.50, s
         bad = {k: v for k, v in _band(s).items() if not v[0] <= v[1]}
         assert not bad, (s["from"], s["to"], bad)
-    for s in shifts[1:]:
-        assert s["slip_rate_lock"] <= 100.0, s
     assert log["ctl_fault"].max() == 0
     # E12's threshold check for these upshifts: commanded at the §4.8 table's speeds for
     # 30 % pedal within +-1 km/h (100 ms persistence and the 0.2 s pedal filter included)

@@ -38,7 +38,7 @@ use model::{shaft_of, Gear};
 use params::{Params, BAR, RPM};
 use persist::{Cursor, Persist};
 use preselection::{gears_from_positions, next_preselection, ForkManager, Preselector};
-use schedule::{Schedule, ScheduleInputs};
+use schedule::{v_up, Schedule, ScheduleInputs};
 use sequencer::{Ctx, Phase, Sequencer};
 
 /// Sensor inputs (plant outputs of interface.md).
@@ -437,14 +437,16 @@ impl Controller {
             Phase::Drive => {
                 let g = self.seq.gear;
                 urgent.unwrap_or_else(|| {
-                    if self.t_since_complete >= 0.1 {
-                        next_preselection(
-                            p,
-                            g,
-                            p.driveline.vehicle_speed(s.w_out),
-                            p.driveline.r_w * self.svf[3].dx,
-                            pedal,
-                        )
+                    let v = p.driveline.vehicle_speed(s.w_out);
+                    if self.t_since_complete >= 0.1 && (1..6).contains(&g) && v > v_up(p, g, pedal)
+                    {
+                        // the schedule already calls for the upshift at this pedal: keep (or
+                        // get) the next gear up on the open shaft, not the pedal-0 downshift
+                        // guess of next_preselection (a tip-out above the upshift line
+                        // preselected 1st under the pending 2-3 and delayed it by 0.8 s)
+                        g + 1
+                    } else if self.t_since_complete >= 0.1 {
+                        next_preselection(p, g, v, p.driveline.r_w * self.svf[3].dx, pedal)
                     } else {
                         0
                     }

@@ -169,6 +169,10 @@ pub struct Sequencer {
     /// On-coming torque at the torque-phase start (the squeezed film and the shear torque at
     /// the kiss point, from the measured pressure): the ramp starts there, not at 0.
     pub t_on0: f64,
+    /// Share of the engine's inertia torque the spark takes in a power-on upshift's inertia
+    /// phase (axle-torque law): 1 if the retard authority covers the profile's peak, else
+    /// the ratio, the clutch takes the rest in feedforward.
+    pub spark_share: f64,
     pub delta_end: f64,
     pub c_off0: f64,
     pub p_lock0: f64,
@@ -206,6 +210,7 @@ persist_fields!(Sequencer {
     holding_off,
     tied,
     t_on0,
+    spark_share,
     delta0,
     delta_end,
     c_off0,
@@ -302,6 +307,22 @@ impl Sequencer {
         } else {
             0.0
         };
+        // spark share of the inertia torque: the peak of J_e |dω_e*/dt| over the profile
+        // against 90 % of the retard authority now (the clutch takes the rest, in proportion
+        // to the profile: smooth, and the slip loop's integrator does not wind up against
+        // a saturated spark)
+        let k_peak = if p.ip_ramp > 0.0 && p.ip_ramp < 0.5 {
+            1.0 / (1.0 - p.ip_ramp)
+        } else {
+            1.875
+        };
+        let peak = p.driveline.j_e
+            * ((self.delta0 - self.delta_end) * k_peak / p.t_ip.max(1e-3) - r_b * c.dw_out);
+        self.spark_share = if peak > 1e-6 {
+            (0.9 * c.t_red_max.max(0.0) / peak).clamp(0.0, 1.0)
+        } else {
+            1.0
+        };
         self.pi_slip.reset();
         self.enter(Phase::Inertia);
     }
@@ -325,7 +346,15 @@ impl Sequencer {
         self.t_phase += h;
         self.t_shift += h;
         let cl = &p.clutch;
-        let sb = [standby(&cl[0]), standby(&cl[1])];
+        // standby not above the kiss point at the drum speed: at high engine speed the
+        // centrifugal apply force alone presses a pack held at P_kp − 0.3 bar (K1 carried
+        // ≈ 40 N·m at 1.23 bar and 4200 rpm after the kickdown); below that speed the
+        // standby stays P_kp − 0.3 bar (the piston at its kiss point, the drag the online
+        // estimator's film model assumes for the open clutch)
+        let sb = [
+            standby(&cl[0]).min(cl[0].at_speed(c.w_e).p_kp),
+            standby(&cl[1]).min(cl[1].at_speed(c.w_e).p_kp),
+        ];
         let hold = [
             hold_pressure(p, &cl[0], &theta[0]),
             hold_pressure(p, &cl[1], &theta[1]),
@@ -675,9 +704,16 @@ impl Sequencer {
                         o.slip_ref = self.delta0;
                     }
                 } else {
-                    // power-on downshift hand-over: on takes σ T_in, off gives up its share
-                    let t_on = sigma * t_in.max(0.0);
-                    let c_off = (1.0 - sigma) * self.c_off0;
+                    // power-on downshift hand-over at the new gear's speed: the two clutches
+                    // together take the drum torque with the engine accelerating with the
+                    // output, T_sync = T̂_e − J_e R_b dω̂_w/dt; on takes σ T_sync, off the rest.
+                    // (Not the off-going capacity at the end of the inertia phase: that was
+                    // T̂_e − J_e dω_e*/dt with the engine still being pulled up, less than
+                    // T_sync, and the engine flared over the new gear at the hand-over once
+                    // the torque model included the centrifugal apply force.)
+                    let t_sync = (c.t_e - p.driveline.j_e * r_b * c.dw_out).max(0.0);
+                    let t_on = sigma * t_sync;
+                    let c_off = (1.0 - sigma) * t_sync;
                     o.p_set[on] = m_on.pressure_for(th_on, t_on, slip_on);
                     o.p_set[off] = if sigma >= 1.0 {
                         sb[off]
@@ -729,7 +765,9 @@ impl Sequencer {
                 // spark takes the engine's inertia torque; otherwise (2.7) with T̂_e
                 let axle_law = self.kind == Kind::UpOn && p.ip_axle_law && self.from != 0;
                 let tau_ip = (self.t_phase / p.t_ip).min(1.0);
-                let t_on_blend = self.t_on_end + (c.t_drv - self.t_on_end) * tau_ip;
+                let t_blend = self.t_on_end + (c.t_drv - self.t_on_end) * tau_ip;
+                let inertia = (-p.driveline.j_e * r.dw_e).max(0.0);
+                let t_on_blend = t_blend + (1.0 - self.spark_share) * inertia;
                 let (t_ff, _) = if axle_law {
                     (t_on_blend, t_on_blend.max(0.0))
                 } else {
@@ -889,7 +927,9 @@ mod tests {
         // inertia: the reference starts on the measured slip, off-going at standby
         let o = s.tick(&p, &c, &th);
         assert!((o.slip_ref - (240.0 - 8.319 * c.w_out)).abs() < 0.5);
-        assert!((o.p_set[0] - standby(&p.clutch[0])).abs() < 1e-9);
+        assert!(
+            (o.p_set[0] - standby(&p.clutch[0]).min(p.clutch[0].at_speed(c.w_e).p_kp)).abs() < 1e-9
+        );
         // slip closes: lock, then DRIVE in 2nd
         c.w_e = c.w_sh[1] + 0.5;
         for _ in 0..400 {
@@ -924,7 +964,10 @@ mod tests {
         s.start_shift(&p, &c, 2);
         assert_eq!(s.kind, Kind::DownOff);
         let o = s.tick(&p, &c, &th);
-        assert_eq!(o.p_set[0], standby(&p.clutch[0]));
+        assert_eq!(
+            o.p_set[0],
+            standby(&p.clutch[0]).min(p.clutch[0].at_speed(c.w_e).p_kp)
+        );
         assert!(o.p_set[1] > p.clutch[1].p_kp);
     }
 }
