@@ -410,6 +410,44 @@ def _quality(log, m, k0, k_win_end, k_lock, phase, on, dt):
             m["post_lock_p2p_rel"] = m["post_lock_p2p"] / t_post
 
 
+# ---- A/B rule for adaptive vs non-adaptive (estimation-and-control §6.4), one implementation
+# for the tests and the main job's report ----------------------------------------------------
+# The compared metrics and the floor of the relative change's denominator (a metric whose
+# non-adaptive value is below its floor, e.g. no flare at all, can neither improve nor worsen by
+# a relative amount; [R]: the spec gives no floors).
+AB_METRICS = {"e_rms": 0.5, "j_peak": 0.5, "dt_shift": 0.01, "slip_rate_lock": 5.0,
+              "flare_rpm": 1.0, "D_excess": 0.01}
+AB_IMPROVE, AB_WORSEN, AB_E_WORSEN, AB_T_NOMINAL = 0.20, 0.05, 0.10, 0.10
+
+
+def ab_rule(adaptive, non_adaptive, nominal):
+    """§6.4 A/B rule for one shift: `adaptive`, `non_adaptive` and `nominal` are shift_metrics
+    dicts of the same shift (the nominal one at nominal friction, the E1 reference). The
+    adaptive arm must improve at least three of e_rms, j_peak, |t_shift − t_shift,nominal|,
+    the lock-up slip rate, the flare F and D_excess by at least 20 % relative, worsen none of
+    them by more than 5 %, worsen the clutch energy E by at most 10 %, and have its t_shift
+    within 10 % of the nominal one. The relative change of a metric x is
+    (x_non − x_ad) / max(|x_non|, floor) (> 0: the adaptive arm is better). Returns
+    {"pass", "improved", "worsened", "rel": {metric: change}, "E_rel", "t_shift_rel"}."""
+    def value(m, k):
+        if k == "dt_shift":
+            return abs(m["t_shift"] - nominal["t_shift"])
+        return m[k]
+
+    rel = {}
+    for k, floor in AB_METRICS.items():
+        a, n = value(adaptive, k), value(non_adaptive, k)
+        rel[k] = (n - a) / max(abs(n), floor)
+    improved = [k for k, r in rel.items() if r >= AB_IMPROVE]
+    worsened = [k for k, r in rel.items() if r < -AB_WORSEN]
+    e_rel = (adaptive["E"] - non_adaptive["E"]) / non_adaptive["E"]
+    t_rel = abs(adaptive["t_shift"] - nominal["t_shift"]) / nominal["t_shift"]
+    ok = (len(improved) >= 3 and not worsened and e_rel <= AB_E_WORSEN
+          and t_rel <= AB_T_NOMINAL)
+    return {"pass": bool(ok), "improved": improved, "worsened": worsened, "rel": rel,
+            "E_rel": float(e_rel), "t_shift_rel": float(t_rel)}
+
+
 def time_to_speed(log, v_kmh, t_from=0.0):
     """First time after t_from at which veh_v reaches v_kmh, minus t_from (None if never)."""
     t = log["time"]
