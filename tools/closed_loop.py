@@ -448,6 +448,50 @@ def ab_rule(adaptive, non_adaptive, nominal):
             "E_rel": float(e_rel), "t_shift_rel": float(t_rel)}
 
 
+HEALTHY_FRICTION = {"mu_s": 0.100, "mu_k": 0.125, "c_v": 5e-5}  # plant-model §4.6
+
+
+def scaled_friction(scale):
+    """Plant start values: both clutches' custom Stribeck set (clutch_friction_set = 2) at
+    `scale` × the healthy set, μ_s, μ_k and c_v together (§5.4 "μ × 0.8")."""
+    sv = {"clutch_friction_set": 2}
+    for c in (1, 2):
+        for k, v in HEALTHY_FRICTION.items():
+            sv[f"clu{c}_{k}"] = v * scale
+    return sv
+
+
+def ab_scenario(n_warm=3, period=5.5):
+    """A/B protocol for the 30 % upshifts (E5–E7, E10's 2-3) [R]: `n_warm` warm-up cycles,
+    each a launch from rest at 30 % pedal with the 1-2 and 2-3 upshifts, then pedal 0 and
+    the brake (50 % of 3000 N·m) to a stop with the 3-2 / 2-1 downshifts, then the measured
+    launch with its 1-2 and 2-3. The online estimator sees both clutches slip under load in
+    every cycle (K1 in the launch and the 2-3, K2 in the 1-2), so it has converged on
+    `n_warm` prior shifts of each clutch when the measured shifts start. Both arms and the
+    nominal reference run this same scenario from the same initial state (deterministic
+    co-simulation), differing only in ctl_adapt_enable or the plant friction; the measured
+    shifts are the last 1-2 and 2-3 (`ab_shifts`)."""
+    pedal = [(0.0, 0.0), (1.0, 0.0), (1.001, 0.3)]
+    brake = [(0.0, 1.0), (0.9, 1.0), (1.0, 0.0)]
+    for k in range(n_warm):
+        t0 = 1.0 + k * period
+        pedal += [(t0 + 2.8, 0.3), (t0 + 2.801, 0.0), (t0 + period, 0.0),
+                  (t0 + period + 0.001, 0.3)]
+        brake += [(t0 + 2.8, 0.0), (t0 + 2.9, 0.5), (t0 + period - 0.1, 0.5),
+                  (t0 + period, 0.0)]
+    return {"duration": 1.0 + n_warm * period + 4.5, "drv_selector": [(0.0, 1)],
+            "brake_torque_max": 3000.0, "drv_pedal": pedal, "drv_brake": brake}
+
+
+def ab_shifts(log):
+    """The measured shifts of `ab_scenario`: {"1-2": metrics, "2-3": metrics} (the last ones)."""
+    out = {}
+    for s in shift_metrics(log):
+        if (s["from"], s["to"]) in ((1, 2), (2, 3)):
+            out[f"{s['from']}-{s['to']}"] = s
+    return out
+
+
 def time_to_speed(log, v_kmh, t_from=0.0):
     """First time after t_from at which veh_v reaches v_kmh, minus t_from (None if never)."""
     t = log["time"]
