@@ -37,8 +37,10 @@ from dctsim import DEG, KMH, Sim  # noqa: E402
 from scenarios import LAUNCH_UPSHIFT_CURRENTS, drive  # noqa: E402
 import shift_metrics  # noqa: E402
 import ssp  # noqa: E402
-from closed_loop import LAUNCH_30, run_closed_loop, scenario_from_file  # noqa: E402
-from closed_loop import shift_metrics as cl_shift_metrics  # noqa: E402
+from closed_loop import (  # noqa: E402
+    LAUNCH_30, ab_rule, ab_scenario, ab_shifts, run_closed_loop, scaled_friction,
+    scenario_from_file,
+)
 
 SCENARIOS = Path(__file__).resolve().parent.parent / "scenarios"
 
@@ -295,35 +297,65 @@ def friction_report() -> list[str]:
     fig.tight_layout()
     fig.savefig(OUT / "friction_estimate.png", dpi=110)
     plt.close(fig)
-    low = {"clutch_friction_set": 2}
-    for c in (1, 2):
-        low.update({f"clu{c}_mu_s": 0.080, f"clu{c}_mu_k": 0.100, f"clu{c}_c_v": 4e-5})
-    rows = ["| arm | shift | t_shift [s] | t_ip [s] | j_peak [m/s³] | flare [rpm] | fault |",
-            "|---|---|---|---|---|---|---|"]
+    # A/B rule (§6.4) on the warm-up protocol of closed_loop.ab_scenario, one implementation
+    # (closed_loop.ab_rule) shared with tests_py/test_adaptation.py
+    arms, logs = {}, {}
+    for key, scale, adapt in (("nominal", 1.0, True), ((0.8, True), 0.8, True),
+                              ((0.8, False), 0.8, False), ((1.2, True), 1.2, True),
+                              ((1.2, False), 1.2, False)):
+        log = run_closed_loop(scenario={**ab_scenario(3), "plant_start": scaled_friction(scale),
+                                        "controller_start": {"ctl_adapt_enable": adapt}})
+        logs[key], arms[key] = log, ab_shifts(log)
+    names = {"e_rms": "e_rms", "j_peak": "j_peak", "dt_shift": "Δt_shift to nominal",
+             "slip_rate_lock": "lock-up slip rate", "flare_rpm": "F", "D_excess": "D_excess"}
+    rows = ["| μ scale | shift | arm | t_shift [s] | e_rms [rad/s] | j_peak [m/s³] | "
+            "slip rate [rad/s²] | F [rpm] | D_excess | E [J] | fault |",
+            "|---|---|---|---|---|---|---|---|---|---|---|"]
+    verdicts = ["| μ scale | shift | improved ≥ 20 % | worsened > 5 % | E change | "
+                "Δt_shift to nominal / t_nom | A/B rule |", "|---|---|---|---|---|---|---|"]
+    for scale in (0.8, 1.2):
+        for sh in ("1-2", "2-3"):
+            for arm, key in (("nominal", "nominal"), ("adaptive", (scale, True)),
+                             ("non-adaptive", (scale, False))):
+                m = arms[key][sh]
+                rows.append(f"| {scale if arm != 'nominal' else 1.0} | {sh} | {arm} | "
+                            f"{m['t_shift']:.3f} | {m['e_rms']:.2f} | {m['j_peak']:.1f} | "
+                            f"{m['slip_rate_lock']:.0f} | {m['flare_rpm']:.1f} | "
+                            f"{m['D_excess']:.3f} | {m['E']:.0f} | {int(m['ctl_fault'])} |")
+            r = ab_rule(arms[(scale, True)][sh], arms[(scale, False)][sh], arms["nominal"][sh])
+            def changes(keys, r=r):
+                return ", ".join(f"{names[k]} {100 * r['rel'][k]:+.0f} %" for k in keys)
+            verdict = "pass" if r["pass"] else "FAIL"
+            verdicts.append(
+                f"| {scale} | {sh} | {changes(r['improved']) or '—'} | "
+                f"{changes(r['worsened']) or '—'} | {100 * r['E_rel']:+.1f} % | "
+                f"{100 * r['t_shift_rel']:.1f} % | {verdict} |")
     fig, ax = plt.subplots(2, 1, figsize=(9, 7), sharex=True)
-    for name, sc in (("nominal friction, adaptive", {}),
-                     ("0.8 x friction, non-adaptive",
-                      {"plant_start": low, "controller_start": {"ctl_adapt_enable": False}}),
-                     ("0.8 x friction, adaptive", {"plant_start": low})):
-        log = run_closed_loop(scenario={**LAUNCH_30, "duration": 9.0, **sc})
-        for s in cl_shift_metrics(log)[:3]:
-            rows.append(f"| {name} | {int(s['from'])}→{int(s['to'])} | {s['t_shift']:.3f} | "
-                        f"{s['t_ip']:.3f} | {s['j_peak']:.1f} | {s['flare_rpm']:.1f} | "
-                        f"{int(s['ctl_fault'])} |")
-        ax[0].plot(log["time"], log["eng_speed"] * 30 / math.pi, label=name)
-        ax[1].plot(log["time"], log["veh_a"], label=name)
+    for key, name in (("nominal", "nominal friction, adaptive"),
+                      ((0.8, False), "0.8 x friction, non-adaptive"),
+                      ((0.8, True), "0.8 x friction, adaptive")):
+        log = logs[key]
+        k = log["time"] >= arms["nominal"]["1-2"]["t_cmd"] - 2.0
+        ax[0].plot(log["time"][k], log["eng_speed"][k] * 30 / math.pi, label=name)
+        ax[1].plot(log["time"][k], log["veh_a"][k], label=name)
     ax[0].set_ylabel("engine speed [rpm]")
     ax[1].set_ylabel("vehicle accel. [m/s²]")
     ax[1].set_xlabel("time [s]")
     ax[0].legend(fontsize="small")
-    fig.suptitle("Adaptive against non-adaptive feedforward (launch at 30 %, 1-2, 2-3, 3-4)")
+    fig.suptitle("Adaptive against non-adaptive feedforward (measured launch after 3 warm-up "
+                 "cycles)")
     fig.tight_layout()
     fig.savefig(OUT / "adaptation_ab.png", dpi=110)
     plt.close(fig)
-    table = "\n".join(rows)
+    table = "\n".join(rows) + "\n\n" + "\n".join(verdicts)
     (OUT / "adaptation_ab.md").write_text(
-        "# Adaptive vs non-adaptive upshifts (estimation-and-control §6.3 E5/E6/E10)\n\n"
-        + table + "\n")
+        "# Adaptive vs non-adaptive upshifts (estimation-and-control §6.3 E5–E7, E10; §6.4 "
+        "A/B rule)\n\nProtocol (closed_loop.ab_scenario): three warm-up cycles (launch at "
+        "30 % pedal, 1-2, 2-3, brake to a stop), then the measured launch with its 1-2 and "
+        "2-3; both arms and the nominal reference run the same scenario from the same initial "
+        "state and differ only in ctl_adapt_enable or the plant friction (μ_s, μ_k, c_v "
+        "scaled together). Rule: closed_loop.ab_rule (relative changes against the "
+        "non-adaptive arm, floors in closed_loop.AB_METRICS).\n\n" + table + "\n")
     return lines + [table]
 
 
