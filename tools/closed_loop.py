@@ -321,9 +321,93 @@ def shift_metrics(log):
             "flare_rpm": m.get("F_rpm", 0.0), "j_peak_excl_50ms": m.get("j_peak_excl"),
             "tieup_fault": bool(np.any(log["dct_tieup_fault"][k0:k_end] > 0.5)),
             "tieup": bool(m.get("tieup", False)),
+            "post_lock_p2p_rel": (m["post_lock_p2p"] / m["T_ax_post"]
+                                  if done and m["T_ax_post"] else float("nan")),
             "ctl_fault": int(log["ctl_fault"][k_end - 1]),
         })
         out.append(m)
+    return out
+
+
+# ---- A/B rule for adaptive vs non-adaptive (estimation-and-control §6.4), one implementation
+# for the tests and the main job's report ----------------------------------------------------
+# The compared metrics and the floor of the relative change's denominator (a metric whose
+# non-adaptive value is below its floor, e.g. no flare at all, can neither improve nor worsen by
+# a relative amount; [R]: the spec gives no floors).
+AB_METRICS = {"e_rms": 0.5, "j_peak": 0.5, "dt_shift": 0.01, "slip_rate_lock": 5.0,
+              "flare_rpm": 1.0, "D_excess": 0.01}
+AB_IMPROVE, AB_WORSEN, AB_E_WORSEN, AB_T_NOMINAL = 0.20, 0.05, 0.10, 0.10
+
+
+def ab_rule(adaptive, non_adaptive, nominal):
+    """§6.4 A/B rule for one shift: `adaptive`, `non_adaptive` and `nominal` are shift_metrics
+    dicts of the same shift (the nominal one at nominal friction, the E1 reference). The
+    adaptive arm must improve at least three of e_rms, j_peak, |t_shift − t_shift,nominal|,
+    the lock-up slip rate, the flare F and D_excess by at least 20 % relative, worsen none of
+    them by more than 5 %, worsen the clutch energy E by at most 10 %, and have its t_shift
+    within 10 % of the nominal one. The relative change of a metric x is
+    (x_non − x_ad) / max(|x_non|, floor) (> 0: the adaptive arm is better). Returns
+    {"pass", "improved", "worsened", "rel": {metric: change}, "E_rel", "t_shift_rel"}."""
+    def value(m, k):
+        if k == "dt_shift":
+            return abs(m["t_shift"] - nominal["t_shift"])
+        return m[k]
+
+    rel = {}
+    for k, floor in AB_METRICS.items():
+        a, n = value(adaptive, k), value(non_adaptive, k)
+        rel[k] = (n - a) / max(abs(n), floor)
+    improved = [k for k, r in rel.items() if r >= AB_IMPROVE]
+    worsened = [k for k, r in rel.items() if r < -AB_WORSEN]
+    e_rel = (adaptive["E"] - non_adaptive["E"]) / non_adaptive["E"]
+    t_rel = abs(adaptive["t_shift"] - nominal["t_shift"]) / nominal["t_shift"]
+    ok = (len(improved) >= 3 and not worsened and e_rel <= AB_E_WORSEN
+          and t_rel <= AB_T_NOMINAL)
+    return {"pass": bool(ok), "improved": improved, "worsened": worsened, "rel": rel,
+            "E_rel": float(e_rel), "t_shift_rel": float(t_rel)}
+
+
+HEALTHY_FRICTION = {"mu_s": 0.100, "mu_k": 0.125, "c_v": 5e-5}  # plant-model §4.6
+
+
+def scaled_friction(scale):
+    """Plant start values: both clutches' custom Stribeck set (clutch_friction_set = 2) at
+    `scale` × the healthy set, μ_s, μ_k and c_v together (§5.4 "μ × 0.8")."""
+    sv = {"clutch_friction_set": 2}
+    for c in (1, 2):
+        for k, v in HEALTHY_FRICTION.items():
+            sv[f"clu{c}_{k}"] = v * scale
+    return sv
+
+
+def ab_scenario(n_warm=3, period=5.5):
+    """A/B protocol for the 30 % upshifts (E5–E7, E10's 2-3) [R]: `n_warm` warm-up cycles,
+    each a launch from rest at 30 % pedal with the 1-2 and 2-3 upshifts, then pedal 0 and
+    the brake (50 % of 3000 N·m) to a stop with the 3-2 / 2-1 downshifts, then the measured
+    launch with its 1-2 and 2-3. The online estimator sees both clutches slip under load in
+    every cycle (K1 in the launch and the 2-3, K2 in the 1-2), so it has converged on
+    `n_warm` prior shifts of each clutch when the measured shifts start. Both arms and the
+    nominal reference run this same scenario from the same initial state (deterministic
+    co-simulation), differing only in ctl_adapt_enable or the plant friction; the measured
+    shifts are the last 1-2 and 2-3 (`ab_shifts`)."""
+    pedal = [(0.0, 0.0), (1.0, 0.0), (1.001, 0.3)]
+    brake = [(0.0, 1.0), (0.9, 1.0), (1.0, 0.0)]
+    for k in range(n_warm):
+        t0 = 1.0 + k * period
+        pedal += [(t0 + 2.8, 0.3), (t0 + 2.801, 0.0), (t0 + period, 0.0),
+                  (t0 + period + 0.001, 0.3)]
+        brake += [(t0 + 2.8, 0.0), (t0 + 2.9, 0.5), (t0 + period - 0.1, 0.5),
+                  (t0 + period, 0.0)]
+    return {"duration": 1.0 + n_warm * period + 4.5, "drv_selector": [(0.0, 1)],
+            "brake_torque_max": 3000.0, "drv_pedal": pedal, "drv_brake": brake}
+
+
+def ab_shifts(log):
+    """The measured shifts of `ab_scenario`: {"1-2": metrics, "2-3": metrics} (the last ones)."""
+    out = {}
+    for s in shift_metrics(log):
+        if (s["from"], s["to"]) in ((1, 2), (2, 3)):
+            out[f"{s['from']}-{s['to']}"] = s
     return out
 
 

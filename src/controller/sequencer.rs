@@ -18,7 +18,7 @@
 use super::feedback::{spark_reduction, Pi};
 use super::feedforward::{
     controlling_torque, drum_torque, fill_done, fill_pressure, hold_pressure, speed_ref, standby,
-    torque_phase, torque_ramp,
+    torque_phase, torque_ramp, with_lock_tail,
 };
 use super::filters::Debounce;
 use super::launch::{self, LaunchMode};
@@ -169,6 +169,13 @@ pub struct Sequencer {
     pub slip_rate0: f64,
     /// On-coming torque at the end of the torque phase (T_in then).
     pub t_on_end: f64,
+    /// On-coming torque at the torque-phase start (the squeezed film and the shear torque at
+    /// the kiss point, from the measured pressure): the ramp starts there, not at 0.
+    pub t_on0: f64,
+    /// Share of the engine's inertia torque the spark takes in a power-on upshift's inertia
+    /// phase (axle-torque law): 1 if the retard authority covers the profile's peak, else
+    /// the ratio, the clutch takes the rest in feedforward.
+    pub spark_share: f64,
     pub delta_end: f64,
     pub c_off0: f64,
     pub p_lock0: f64,
@@ -206,6 +213,8 @@ persist_fields!(Sequencer {
     hold_off,
     holding_off,
     tied,
+    t_on0,
+    spark_share,
     delta0,
     delta_end,
     c_off0,
@@ -301,8 +310,27 @@ impl Sequencer {
         self.slip_rate0 = (p.driveline.ratio(self.from) - r_b) * c.dw_out;
         self.delta_end = if self.kind == Kind::DownOn {
             p.dw_m
+        } else if self.kind == Kind::UpOn && self.from != 0 {
+            // the lock-up tail starts at Δ_c = v_c t_tail
+            p.lock_rate * p.t_lock_tail
         } else {
             0.0
+        };
+        // spark share of the inertia torque: the peak of J_e |dω_e*/dt| over the profile
+        // against 90 % of the retard authority now (the clutch takes the rest, in proportion
+        // to the profile: smooth, and the slip loop's integrator does not wind up against
+        // a saturated spark)
+        let k_peak = if p.ip_ramp > 0.0 && p.ip_ramp < 0.5 {
+            1.0 / (1.0 - p.ip_ramp)
+        } else {
+            1.875
+        };
+        let peak = p.driveline.j_e
+            * ((self.delta0 - self.delta_end) * k_peak / p.t_ip.max(1e-3) - r_b * c.dw_out);
+        self.spark_share = if peak > 1e-6 {
+            (0.9 * c.t_red_max.max(0.0) / peak).clamp(0.0, 1.0)
+        } else {
+            1.0
         };
         self.pi_slip.reset();
         self.enter(Phase::Inertia);
@@ -327,7 +355,15 @@ impl Sequencer {
         self.t_phase += h;
         self.t_shift += h;
         let cl = &p.clutch;
-        let sb = [standby(&cl[0]), standby(&cl[1])];
+        // standby not above the kiss point at the drum speed: at high engine speed the
+        // centrifugal apply force alone presses a pack held at P_kp − 0.3 bar (K1 carried
+        // ≈ 40 N·m at 1.23 bar and 4200 rpm after the kickdown); below that speed the
+        // standby stays P_kp − 0.3 bar (the piston at its kiss point, the drag the online
+        // estimator's film model assumes for the open clutch)
+        let sb = [
+            standby(&cl[0]).min(cl[0].at_speed(c.w_e).p_kp),
+            standby(&cl[1]).min(cl[1].at_speed(c.w_e).p_kp),
+        ];
         let hold = [
             hold_pressure(p, &cl[0], &theta[0]),
             hold_pressure(p, &cl[1], &theta[1]),
@@ -575,6 +611,8 @@ impl Sequencer {
         let on = shaft_of(self.to).unwrap_or(1);
         let off = other(on);
         let (g_on, g_off) = (&p.clutch[on], &p.clutch[off]);
+        // torque model at the drum speed (centrifugal apply force); the fill keeps P_kp
+        let (m_on, m_off) = (g_on.at_speed(c.w_e), g_off.at_speed(c.w_e));
         let (th_on, th_off) = (&theta[on], &theta[off]);
         let r_a = p.driveline.ratio(self.from);
         let r_b = p.driveline.ratio(self.to);
@@ -602,11 +640,15 @@ impl Sequencer {
             p_on_fill = Some(sb[on]);
         } else if self.filling {
             self.t_fill += h;
-            // a power-on downshift strokes the piston to just short of contact while the
-            // engine is still below the new gear's speed (contact there would brake it
-            // against the off-going clutch); it squeezes once within dw_m of it
-            let touch = self.kind == Kind::DownOn && slip_on < -p.dw_m;
-            let p_touch = g_on.p_kp - 0.1 * BAR;
+            // a power-on downshift strokes the piston to the pack and holds it there at the
+            // kiss point of the current drum speed (with the centrifugal apply force; below
+            // it the return spring would retract the piston again) while the engine is
+            // still below the new gear's speed: a squeeze or contact there would brake it
+            // against the off-going clutch; the squeeze starts so that it ends (with the
+            // valve's lag, 20 ms) as the engine reaches that speed
+            let touch =
+                self.kind == Kind::DownOn && slip_on < -p.dw_m && t_to_sync > p.t_squeeze + 0.02;
+            let p_touch = g_on.p_kp;
             let kiss = if touch {
                 self.t_fill >= p.t_fill - 1e-9 && c.p_meas[on] >= p_touch - 0.1 * BAR
             } else {
@@ -639,7 +681,9 @@ impl Sequencer {
                 } else {
                     self.t_fill
                 };
-                p_on_fill = Some(if self.t_kiss >= 0.0 {
+                p_on_fill = Some(if self.t_kiss >= 0.0 && touch {
+                    p_touch
+                } else if self.t_kiss >= 0.0 {
                     g_on.p_kp + p.dp_squeeze
                 } else if touch && t_fill >= p.t_fill_pulse {
                     p_touch
@@ -676,17 +720,19 @@ impl Sequencer {
                     sb[off]
                 } else if self.kind == Kind::UpOff {
                     // coast: the off-going clutch carries the engine's drag (T_in < 0)
-                    g_off.pressure_for_locked(th_off, p.k_hold * t_in.abs())
+                    m_off.pressure_for_locked(th_off, p.k_hold * t_in.abs())
                 } else {
-                    g_off.pressure_for_locked(th_off, p.k_hold * t_in.max(0.0))
+                    m_off.pressure_for_locked(th_off, p.k_hold * t_in.max(0.0))
                 };
                 o.scheduled = Some(off);
                 if self.filled {
                     if self.kind == Kind::UpOn {
                         self.tau = 0.0;
+                        self.t_on0 = m_on.capacity(th_on, c.p_meas[on], slip_on);
                         self.enter(Phase::Torque);
                     } else {
                         self.begin_inertia(p, c);
+                        o.slip_ref = self.delta0;
                     }
                 }
             }
@@ -715,7 +761,7 @@ impl Sequencer {
                     }
                     // tie-up guard (§4.4 c): off-going torque from (2.6) with the on-coming
                     // torque of the measured pressure; negative beyond 10 % of T_in → release
-                    let t_on_meas = g_on.capacity(th_on, c.p_meas[on], slip_on);
+                    let t_on_meas = m_on.capacity(th_on, c.p_meas[on], slip_on);
                     if p.fb_enable && t_in - t_on_meas < -0.1 * t_in.abs() {
                         self.tied = true;
                     }
@@ -728,10 +774,10 @@ impl Sequencer {
                     };
                     let (p_on, p_off, t_on, c_off) = torque_phase(
                         p,
-                        (g_on, th_on),
-                        (g_off, th_off),
+                        (&m_on, th_on),
+                        (&m_off, th_off),
                         (sigma_on, sigma),
-                        t_in,
+                        (t_in, self.t_on0),
                         slip_on,
                         hold_off,
                     );
@@ -743,16 +789,29 @@ impl Sequencer {
                     o.t_ax_ref = r_a * (t_in - t_on) + r_b * t_on;
                     if self.tau >= tau_end {
                         self.begin_inertia(p, c);
+                        // the tick that enters INERTIA reports its reference (Δ* = Δ_0)
+                        o.slip_ref = self.delta0;
                     }
                 } else {
-                    // power-on downshift hand-over: on takes σ T_in, off gives up its share
-                    let t_on = sigma * t_in.max(0.0);
-                    let c_off = (1.0 - sigma) * self.c_off0;
-                    o.p_set[on] = g_on.pressure_for(th_on, t_on, slip_on);
+                    // power-on downshift hand-over at the new gear's speed: the two clutches
+                    // together take the drum torque with the engine accelerating with the
+                    // output, T_sync = T̂_e − J_e R_b dω̂_w/dt; on takes σ T_sync, off the rest.
+                    // (Not the off-going capacity at the end of the inertia phase: that was
+                    // T̂_e − J_e dω_e*/dt with the engine still being pulled up, less than
+                    // T_sync, and the engine flared over the new gear at the hand-over once
+                    // the torque model included the centrifugal apply force.)
+                    let t_sync = (c.t_e - p.driveline.j_e * r_b * c.dw_out).max(0.0);
+                    let t_on = sigma * t_sync;
+                    let c_off = (1.0 - sigma) * t_sync;
+                    // (not below the squeeze pressure it entered with: dropping to the
+                    // torque-free kiss point would let the engine flare over the new gear)
+                    o.p_set[on] = m_on
+                        .pressure_for(th_on, t_on, slip_on)
+                        .max(g_on.p_kp + p.dp_squeeze);
                     o.p_set[off] = if sigma >= 1.0 {
                         sb[off]
                     } else {
-                        g_off.pressure_for(th_off, c_off, slip_off)
+                        m_off.pressure_for(th_off, c_off, slip_off)
                     };
                     o.t_ff[on] = t_on;
                     o.t_ff[off] = c_off;
@@ -776,7 +835,7 @@ impl Sequencer {
                     Kind::DownOff => (on, -1.0),
                     _ => (on, 1.0),
                 };
-                let geom = &p.clutch[ctl];
+                let geom = &p.clutch[ctl].at_speed(c.w_e);
                 let th = &theta[ctl];
                 let slip_c = c.w_e - c.w_sh[ctl];
                 let r = speed_ref(
@@ -787,6 +846,11 @@ impl Sequencer {
                     c.w_out_f,
                     c.dw_out,
                 );
+                let r = if self.kind == Kind::UpOn && self.from != 0 {
+                    with_lock_tail(r, self.t_phase, p.t_ip, (p.lock_rate, p.t_lock_tail))
+                } else {
+                    r
+                };
                 o.w_e_ref = r.w_e;
                 o.slip_ref = r.slip;
                 // power-on upshift with the axle-torque law (§4.3): the on-coming torque
@@ -794,7 +858,9 @@ impl Sequencer {
                 // spark takes the engine's inertia torque; otherwise (2.7) with T̂_e
                 let axle_law = self.kind == Kind::UpOn && p.ip_axle_law && self.from != 0;
                 let tau_ip = (self.t_phase / p.t_ip).min(1.0);
-                let t_on_blend = self.t_on_end + (c.t_drv - self.t_on_end) * tau_ip;
+                let t_blend = self.t_on_end + (c.t_drv - self.t_on_end) * tau_ip;
+                let inertia = (-p.driveline.j_e * r.dw_e).max(0.0);
+                let t_on_blend = t_blend + (1.0 - self.spark_share) * inertia;
                 let (t_ff, _) = if axle_law {
                     (t_on_blend, t_on_blend.max(0.0))
                 } else {
@@ -856,6 +922,10 @@ impl Sequencer {
                     Kind::DownOn => c.w_e - r_b * c.w_out_f > -p.dw_m && self.filled,
                     // open loop (E2): the profile ends at t_ip and the lock-up ramp closes
                     _ if !p.fb_enable && self.from != 0 => self.t_phase >= p.t_ip,
+                    // a tip-in during a coast downshift drives the engine past the new gear's
+                    // speed, where the on-coming clutch (acting to pull the engine up) would
+                    // only let go: it closes instead (lock-up ramp), catching the engine
+                    Kind::DownOff if self.from != 0 && slip_on > p.dw_flare => true,
                     _ => self.lock_db.update(slip_on.abs() < p.dw_lock, h, 0.02),
                 };
                 if done {
@@ -921,9 +991,12 @@ mod tests {
         s.start_shift(&p, &c, 2);
         assert_eq!((s.kind, s.phase), (Kind::UpOn, Phase::Fill));
         let o = s.tick(&p, &c, &th);
-        // fill pulse on K2, K1 holds k_hold T_in locked
+        // fill pulse on K2 (from the static kiss point), K1 holds k_hold T_in locked (its
+        // torque model at the drum speed: the centrifugal force lowers the kiss point)
         assert!((o.p_set[1] - (p.clutch[1].p_kp + p.dp_fill)).abs() < 1.0);
-        let hold = p.clutch[0].pressure_for_locked(&th[0], p.k_hold * 150.0);
+        let k1 = p.clutch[0].at_speed(c.w_e);
+        assert!(k1.p_kp < p.clutch[0].p_kp - 0.2 * BAR);
+        let hold = k1.pressure_for_locked(&th[0], p.k_hold * 150.0);
         assert!((o.p_set[0] - hold).abs() < 1.0);
         // the kiss point is reached after 70 ms; the film squeeze adds t_squeeze
         let mut n = 1;
@@ -937,13 +1010,20 @@ mod tests {
         assert_eq!(s.phase, Phase::Torque);
         let t_fill = n as f64 * p.h;
         assert!((t_fill - (0.070 + p.t_squeeze)).abs() < 2.5e-3, "{t_fill}");
-        // half-way through the torque phase the on-coming clutch carries σ T_in
+        // the ramp starts from what K2 carries at the kiss point (squeeze and film shear);
+        // half-way through the torque phase it carries T_on0 + σ (T_in − T_on0)
+        let slip2 = c.w_e - c.w_sh[1];
+        let t_on0 = p.clutch[1]
+            .at_speed(c.w_e)
+            .capacity(&th[1], c.p_meas[1], slip2);
+        assert!(t_on0 > 5.0 && t_on0 < 40.0, "{t_on0}");
         let mut o = s.tick(&p, &c, &th);
         for _ in 1..(p.t_tp / p.h / 2.0) as usize {
             o = s.tick(&p, &c, &th);
         }
-        let sigma = torque_ramp(0, s.tau);
-        assert!((o.t_ff[1] - sigma * 150.0).abs() < 1e-6 && (sigma - 0.5).abs() < 0.02);
+        let sigma = torque_ramp(p.tp_shape, s.tau + p.t_on_lead / p.t_tp);
+        assert!((o.t_ff[1] - (t_on0 + sigma * (150.0 - t_on0))).abs() < 1e-6);
+        assert!((s.tau - 0.5).abs() < 0.02);
         while s.phase == Phase::Torque {
             s.tick(&p, &c, &th);
         }
@@ -951,7 +1031,9 @@ mod tests {
         // inertia: the reference starts on the measured slip, off-going at standby
         let o = s.tick(&p, &c, &th);
         assert!((o.slip_ref - (240.0 - 8.319 * c.w_out)).abs() < 0.5);
-        assert!((o.p_set[0] - standby(&p.clutch[0])).abs() < 1e-9);
+        assert!(
+            (o.p_set[0] - standby(&p.clutch[0]).min(p.clutch[0].at_speed(c.w_e).p_kp)).abs() < 1e-9
+        );
         // slip closes: lock, then DRIVE in 2nd
         c.w_e = c.w_sh[1] + 0.5;
         for _ in 0..400 {
@@ -986,7 +1068,10 @@ mod tests {
         s.start_shift(&p, &c, 2);
         assert_eq!(s.kind, Kind::DownOff);
         let o = s.tick(&p, &c, &th);
-        assert_eq!(o.p_set[0], standby(&p.clutch[0]));
+        assert_eq!(
+            o.p_set[0],
+            standby(&p.clutch[0]).min(p.clutch[0].at_speed(c.w_e).p_kp)
+        );
         assert!(o.p_set[1] > p.clutch[1].p_kp);
     }
 }
