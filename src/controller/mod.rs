@@ -481,7 +481,12 @@ impl Controller {
                 }
             }
         }
-        let ev = self.forks.tick(p, &s.x_fork, open);
+        let cmd_open = [
+            self.p_cmd[0] <= standby(&p.clutch[0]) + 1.0,
+            self.p_cmd[1] <= standby(&p.clutch[1]) + 1.0,
+        ];
+        let sensor_open = [s.p_c[0] < p.clutch[0].p_kp, s.p_c[1] < p.clutch[1].p_kp];
+        let ev = self.forks.tick(p, &s.x_fork, cmd_open, sensor_open, s.p_line);
         if ev.interlock {
             self.fault |= interlocks::SYNC_INTERLOCK;
         }

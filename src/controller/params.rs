@@ -13,6 +13,60 @@ pub const PEDAL_BREAKS: [f64; 7] = [0.0, 0.1, 0.2, 0.3, 0.5, 0.75, 1.0];
 pub const BAR: f64 = 1e5;
 pub const RPM: f64 = std::f64::consts::PI / 30.0;
 
+/// Calibration of the fork position servo (preselection.rs, [`super::preselection::ForkServo`]):
+/// the gear actuator's nominal detent and friction (plant-model §6.3 values), the approach
+/// speed profile, the velocity loop and the clutch-release confirmation before a fork moves.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct ForkServoParams {
+    /// Approach speed limit [m/s].
+    pub v_max: f64,
+    /// Braking deceleration of the speed profile `v_ref = √(2·a_dec·|e|)` [m/s²].
+    pub a_dec: f64,
+    /// Velocity loop: proportional gain [1/(m/s)] (duty per speed error), integral gain
+    /// [1/m], integral limit [-], lead on the acceleration estimate [s].
+    pub k_v: f64,
+    pub k_i: f64,
+    pub i_max: f64,
+    pub t_lead: f64,
+    /// Time constant of the speed and acceleration estimates from the position sensor [s].
+    pub t_v: f64,
+    /// Feedforward: detent peak force [N] and period [m] (`F_det = −F_d·sin(2πx/s)` for
+    /// |x| ≤ s), Coulomb friction [N], piston area [m²] (available force `A_g·p_line`).
+    pub f_det: f64,
+    pub s_det: f64,
+    pub f_coulomb: f64,
+    pub a_g: f64,
+    /// Fork speed below which a fork inside the neutral band counts as settled [m/s].
+    pub v_settled: f64,
+    /// The clutch of the shaft must read open (setpoint and sensor, I3) for this long before
+    /// a fork moves [s].
+    pub t_released: f64,
+    /// Sensor side of I3 during a fork move: a reading at or above P_kp inhibits the fork
+    /// (valves off) and is a violation once it persists for this long [s].
+    pub t_i3: f64,
+}
+
+impl Default for ForkServoParams {
+    fn default() -> Self {
+        ForkServoParams {
+            v_max: 0.1,
+            a_dec: 20.0,
+            k_v: 1.0,
+            k_i: 5.0,
+            i_max: 0.5,
+            t_lead: 0.02,
+            t_v: 2.0e-3,
+            f_det: 60.0,
+            s_det: 8.0e-3,
+            f_coulomb: 20.0,
+            a_g: 3.0e-4,
+            v_settled: 0.05,
+            t_released: 0.03,
+            t_i3: 0.1,
+        }
+    }
+}
+
 #[derive(Debug, Clone, PartialEq)]
 pub struct Params {
     pub driveline: Driveline,
@@ -45,6 +99,9 @@ pub struct Params {
     pub t_fork_timeout: f64,
     pub t_mux: f64,
     pub p_sync: f64,
+    /// Closed-loop fork position servo of the neutral moves (calibration of the gear
+    /// actuators; not exposed as FMU parameters).
+    pub fork_servo: ForkServoParams,
     // feedforward (§4.3)
     pub t_fill: f64,
     pub t_fill_pulse: f64,
@@ -171,6 +228,7 @@ impl Default for Params {
             t_fork_timeout: 0.5,
             t_mux: 0.03,
             p_sync: 15.0 * BAR,
+            fork_servo: ForkServoParams::default(),
             t_fill: 0.06,
             t_fill_pulse: 0.03,
             dp_fill: 1.5 * BAR,

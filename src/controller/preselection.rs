@@ -15,7 +15,7 @@
 
 use super::filters::Debounce;
 use super::model::{shaft_of, Gear, REVERSE};
-use super::params::Params;
+use super::params::{ForkServoParams, Params};
 use super::schedule::{v_dn, v_up};
 use crate::{persist_enum, persist_fields};
 
@@ -93,13 +93,123 @@ pub enum ForkStep {
     MuxWait,
     Moving,
     Settling,
+    /// Waiting for the shaft's clutch to read drained before the first fork action.
+    Release,
 }
 persist_enum!(ForkStep {
     ForkStep::Idle,
     ForkStep::MuxWait,
     ForkStep::Moving,
-    ForkStep::Settling
+    ForkStep::Settling,
+    ForkStep::Release
 });
+
+/// Closed-loop position servo of one fork on its travel sensor, driving the two on/off
+/// valves of the fork (push / counter-push on the same multiplexer position):
+/// * speed and acceleration estimated from the sampled position (first-order filters);
+/// * approach speed profile `v_ref = sign(e)·min(v_max, √(2·a_dec·(|e| − ½w)))` toward the
+///   target inside a window of half-width w;
+/// * velocity loop with a lead on the acceleration estimate (the actuator force lags) and a
+///   feedforward of the nominal detent and Coulomb friction over the available force
+///   `A_g·p_line`: duty `u = k_v·(v_ref − v̂ − t_lead·â) + I + u_ff ∈ [−1, 1]` (the integral
+///   with anti-windup covers detent/friction mismatch);
+/// * a three-level first-order ΣΔ modulator turns u into push (+1), off (0) or counter-push
+///   (−1) at the 1 ms period: a fork faster than its profile gets counter pulses, i.e. it is
+///   braked by the opposite chamber before it reaches the opposite gear's ring;
+/// * inside the window the valves are off (the detent holds the fork); the servo resumes if
+///   the fork leaves twice the window.
+#[derive(Debug, Clone, Copy, PartialEq, Default)]
+pub struct ForkServo {
+    pub x_prev: f64,
+    pub v: f64,
+    pub a: f64,
+    pub i: f64,
+    pub acc: f64,
+    pub out: f64,
+    pub hold: bool,
+    pub started: bool,
+}
+persist_fields!(ForkServo {
+    x_prev,
+    v,
+    a,
+    i,
+    acc,
+    out,
+    hold,
+    started
+});
+
+impl ForkServo {
+    /// Updates the speed/acceleration estimates from the position `x` [m].
+    pub fn observe(&mut self, sp: &ForkServoParams, h: f64, x: f64) {
+        if !self.started {
+            *self = ForkServo {
+                x_prev: x,
+                started: true,
+                ..ForkServo::default()
+            };
+            return;
+        }
+        let al = h / (sp.t_v + h);
+        let v_raw = (x - self.x_prev) / h;
+        self.x_prev = x;
+        let v_new = self.v + al * (v_raw - self.v);
+        self.a += al * ((v_new - self.v) / h - self.a);
+        self.v = v_new;
+    }
+
+    /// Valve demand toward `target` [m] with the window half-width `win` [m]: +1 push in +x,
+    /// −1 push in −x, 0 off. `p_line` [Pa] sets the available force.
+    pub fn command(
+        &mut self,
+        sp: &ForkServoParams,
+        h: f64,
+        x: f64,
+        target: f64,
+        win: f64,
+        p_line: f64,
+    ) -> f64 {
+        let e = target - x;
+        if self.hold && e.abs() > 2.0 * win {
+            self.hold = false;
+        }
+        if !self.hold && e.abs() < win {
+            self.hold = true;
+        }
+        if self.hold {
+            self.i = 0.0;
+            self.acc = 0.0;
+            self.out = 0.0;
+            return 0.0;
+        }
+        let mag = (e.abs() - 0.5 * win).max(0.0);
+        let v_ref = (2.0 * sp.a_dec * mag).sqrt().min(sp.v_max).copysign(e);
+        let ev = v_ref - (self.v + sp.t_lead * self.a);
+        let f_det = if x.abs() <= sp.s_det {
+            -sp.f_det * (2.0 * std::f64::consts::PI * x / sp.s_det).sin()
+        } else {
+            0.0
+        };
+        let f_avail = (sp.a_g * p_line).max(sp.a_g * 1.0e5);
+        let u_ff = (sp.f_coulomb.copysign(v_ref) - f_det) / f_avail;
+        let u = sp.k_v * ev + self.i + u_ff;
+        let windup = (u >= 1.0 && ev > 0.0) || (u <= -1.0 && ev < 0.0);
+        if !windup {
+            self.i = (self.i + sp.k_i * ev * h).clamp(-sp.i_max, sp.i_max);
+        }
+        let u = u.clamp(-1.0, 1.0);
+        self.acc += u - self.out;
+        self.out = if self.acc >= 0.5 {
+            1.0
+        } else if self.acc <= -0.5 {
+            -1.0
+        } else {
+            0.0
+        };
+        self.out
+    }
+}
 
 /// Result flags of one fork-manager tick.
 #[derive(Debug, Clone, Copy, PartialEq, Default)]
@@ -127,6 +237,11 @@ pub struct ForkManager {
     pub confirm: Debounce,
     /// Shifts into gear k (1…6, index 0 = R) inhibited after a failed preselection.
     pub inhibit: [bool; 7],
+    /// Position servo of the neutral moves and the clutch-release confirmation.
+    pub servo: ForkServo,
+    pub released: Debounce,
+    /// Time the running move has been inhibited by the sensor side of I3 [s].
+    pub t_pause: f64,
 }
 persist_fields!(ForkManager {
     step,
@@ -141,7 +256,10 @@ persist_fields!(ForkManager {
     mux,
     valves,
     confirm,
-    inhibit
+    inhibit,
+    servo,
+    released,
+    t_pause
 });
 
 fn inhibit_index(g: Gear) -> usize {
@@ -176,11 +294,14 @@ impl ForkManager {
     }
 
     fn start_move_planning(&mut self) {
-        self.step = ForkStep::Moving;
+        self.step = ForkStep::Release;
         self.fork = -1;
         self.t_move = 0.0;
         self.t_step = 0.0;
         self.confirm = Debounce::default();
+        self.released = Debounce::default();
+        self.servo = ForkServo::default();
+        self.t_pause = 0.0;
     }
 
     fn stop(&mut self) {
@@ -220,35 +341,65 @@ impl ForkManager {
         Some((tf, tside, false))
     }
 
-    /// One controller period. `shaft_open[s]` is interlock I3 for shaft s.
-    pub fn tick(&mut self, p: &Params, x: &[f64; 4], shaft_open: [bool; 2]) -> ForkEvents {
+    /// One controller period. Interlock I3 for shaft s: `cmd_open[s]` (the clutch setpoint
+    /// of shaft s at most P_kp − 0.3 bar) and `sensor_open[s]` (its pressure sensor below
+    /// P_kp); `p_line` [Pa] the measured line pressure.
+    pub fn tick(
+        &mut self,
+        p: &Params,
+        x: &[f64; 4],
+        cmd_open: [bool; 2],
+        sensor_open: [bool; 2],
+        p_line: f64,
+    ) -> ForkEvents {
         let mut ev = ForkEvents::default();
         if self.step == ForkStep::Idle {
             self.valves = [false; 4];
             return ev;
         }
         let s = usize::try_from(self.shaft).unwrap_or(0).min(1);
-        if !shaft_open[s] {
+        let sp = p.fork_servo;
+        if self.step == ForkStep::Release {
+            // §4.7: confirm the clutch open (setpoint and sensor) before a fork moves
+            self.valves = [false; 4];
+            self.t_move += p.h;
+            let open = cmd_open[s] && sensor_open[s];
+            if self.released.update(open, p.h, sp.t_released) {
+                self.step = ForkStep::Moving;
+                self.t_move = 0.0;
+                self.t_step = 0.0;
+                return ev;
+            }
+            if self.t_move > p.t_fork_timeout {
+                self.on_timeout(&mut ev);
+            }
+            return ev;
+        }
+        if !cmd_open[s] {
             ev.interlock = true;
             self.stop();
             return ev;
         }
+        if !sensor_open[s] {
+            // I3 on the sensor: the fork is inhibited (valves off) while the clutch reads
+            // P_kp or more; only a reading that persists for t_i3 is a violation. A piston
+            // that retracts past the kiss point reads its spring-balance pressure (with the
+            // seal friction, ≈ 0.05 bar above the kiss-point pressure) for ≈ 40 ms while it
+            // drains, without any capacity (the clutch pack is open).
+            self.valves = [false; 4];
+            self.t_pause += p.h;
+            self.servo = ForkServo::default();
+            if self.t_pause > sp.t_i3 {
+                ev.interlock = true;
+                self.stop();
+            }
+            return ev;
+        }
+        self.t_pause = 0.0;
         self.t_move += p.h;
         self.t_step += p.h;
         if self.t_move > p.t_fork_timeout {
-            self.retries += 1;
-            if self.retries > 1 {
-                if let Some(slot) = self.inhibit.get_mut(inhibit_index(self.target)) {
-                    *slot = true;
-                }
-                ev.timeout = true;
-                self.stop();
-            } else {
-                let r = self.retries;
-                self.start_move_planning();
-                self.retries = r;
-                self.valves = [false; 4];
-            }
+            self.on_timeout(&mut ev);
             return ev;
         }
         if self.step == ForkStep::Settling {
@@ -287,26 +438,37 @@ impl ForkManager {
             return ev;
         }
         if self.fork != f as i32 || self.neutralising != neutralising {
+            // a new move: its own confirmation time (§4.7: each confirmation 500 ms)
             self.fork = f as i32;
             self.dir = dir;
             self.neutralising = neutralising;
             self.confirm = Debounce::default();
+            self.servo = ForkServo::default();
+            self.t_move = 0.0;
         }
+        self.servo.observe(&sp, p.h, x[f]);
         let mut valves = [false; 4];
-        if neutralising {
-            // push out of the gear; release inside the release band, then settle on
-            // the neutral detent (SF5N: to its neutral stop)
-            let from_side = -dir;
-            let still_in = if f == 2 {
-                x[f] > -p.x_engaged
-            } else {
-                from_side * x[f] > p.x_release
-            };
-            if still_in {
+        if neutralising && f == 2 {
+            // SF5N: push to its neutral stop, then settle there
+            if x[f] > -p.x_engaged {
                 valves[k] = true;
             } else {
                 self.step = ForkStep::Settling;
                 self.confirm = Debounce::default();
+            }
+        } else if neutralising {
+            // closed-loop move to the neutral detent; neutral is declared after the fork has
+            // stayed inside the neutral band, slow, with the valves off, for t_confirm
+            let u = self
+                .servo
+                .command(&sp, p.h, x[f], 0.0, p.x_neutral, p_line);
+            let settled = self.servo.hold && self.servo.v.abs() < sp.v_settled;
+            if self.confirm.update(settled, p.h, p.t_confirm) {
+                self.step = ForkStep::Moving;
+                self.fork = -1;
+                self.confirm = Debounce::default();
+            } else if u != 0.0 {
+                valves[valve_for(f, u.signum()).0] = true;
             }
         } else {
             let engaged = dir * x[f] >= p.x_engaged;
@@ -318,6 +480,23 @@ impl ForkManager {
         }
         self.valves = valves;
         ev
+    }
+
+    /// A confirmation not reached in time: retry the request once, then inhibit the gear.
+    fn on_timeout(&mut self, ev: &mut ForkEvents) {
+        self.retries += 1;
+        if self.retries > 1 {
+            if let Some(slot) = self.inhibit.get_mut(inhibit_index(self.target)) {
+                *slot = true;
+            }
+            ev.timeout = true;
+            self.stop();
+        } else {
+            let r = self.retries;
+            self.start_move_planning();
+            self.retries = r;
+            self.valves = [false; 4];
+        }
     }
 }
 
@@ -409,7 +588,7 @@ mod tests {
     /// (enough to check the sequencing, not the plant's fork dynamics).
     fn simulate(fm: &mut ForkManager, p: &Params, x: &mut [f64; 4], open: bool, n: usize) {
         for _ in 0..n {
-            fm.tick(p, x, [open, open]);
+            fm.tick(p, x, [open, open], [open, open], 15e5);
             let mux = fm.mux;
             for (f, xf) in x.iter_mut().enumerate() {
                 let mut dir = 0.0;
@@ -462,13 +641,24 @@ mod tests {
         let mut fm = ForkManager::default();
         let x = [0.0; 4];
         fm.request(1);
-        let ev = fm.tick(&p, &x, [false, true]);
+        // a shaft whose clutch does not read drained: the fork waits (no move, no fault)
+        for _ in 0..100 {
+            let ev = fm.tick(&p, &x, [false, true], [false, true], 15e5);
+            assert!(!ev.interlock && !ev.timeout && fm.valves == [false; 4]);
+        }
+        // drained: the move starts; the clutch closing under a moving fork trips I3
+        for _ in 0..40 {
+            fm.tick(&p, &x, [true, true], [true, true], 15e5);
+        }
+        assert_eq!(fm.step, ForkStep::Moving);
+        assert!(fm.valves.iter().any(|v| *v));
+        let ev = fm.tick(&p, &x, [false, true], [false, true], 15e5);
         assert!(ev.interlock && !fm.busy());
         // fork that never moves: timeout, retry, inhibit
         fm.request(1);
         let mut timeouts = 0;
         for _ in 0..1200 {
-            if fm.tick(&p, &x, [true, true]).timeout {
+            if fm.tick(&p, &x, [true, true], [true, true], 15e5).timeout {
                 timeouts += 1;
             }
         }
