@@ -368,6 +368,20 @@ def time_to_speed(log, v_kmh, t_from=0.0):
     return None if k.size == 0 else float(t[k[0]] - t_from)
 
 
+def rolling_start(v_kmh=15.0, gear=1, preselect=2, p_clutch=6.0e5):
+    """plant_start values of the rolling start of estimation-and-control §6.2: the plant in
+    `gear` at `v_kmh` with `preselect` engaged on the other shaft (plant-model §8 init_mode 1)
+    and the gear's clutch applied at `p_clutch` [Pa] through its valve current (the plant
+    then starts with the engine locked to that shaft). DctController takes such a start over
+    in DRIVE(gear) from the measured pressure, without an engagement."""
+    odd = gear in (1, 3, 5, -1)
+    # valve characteristic of the reduced hydraulics (the controller's calibration, §5.2):
+    # i = i0 + p / gain with i0 = 0.15 A, gain = 12.5 bar/A
+    current = 0.15 + p_clutch / 12.5e5
+    return {"init_mode": 1, "init_gear": gear, "init_preselect": preselect,
+            "init_speed": v_kmh / 3.6, ("hyd_i_N215" if odd else "hyd_i_N216"): current}
+
+
 # Rolling through the gears and back: launch at 30 % pedal, kickdown at ≈60 km/h (pedal step
 # to 1.0), tip-out and coast, braking to a stop with the brake held (E12-like drive cycle).
 DRIVE_CYCLE = {

@@ -258,6 +258,14 @@ impl Controller {
             valves: [false; 4],
             mux: false,
         };
+        // bumpless start: the clutch setpoints begin at the measured pressures (a plant
+        // started in gear with its clutch applied, the rolling start of §6.2, is taken over
+        // without a pressure step; at rest both read 0)
+        for k in 0..2 {
+            if s.p_c[k].is_finite() {
+                self.p_cmd[k] = s.p_c[k].clamp(0.0, p.p_max);
+            }
+        }
         self.diag.phase = Phase::Neutral.code();
         self.started = true;
     }
@@ -486,7 +494,9 @@ impl Controller {
             self.p_cmd[1] <= standby(&p.clutch[1]) + 1.0,
         ];
         let sensor_open = [s.p_c[0] < p.clutch[0].p_kp, s.p_c[1] < p.clutch[1].p_kp];
-        let ev = self.forks.tick(p, &s.x_fork, cmd_open, sensor_open, s.p_line);
+        let ev = self
+            .forks
+            .tick(p, &s.x_fork, cmd_open, sensor_open, s.p_line);
         if ev.interlock {
             self.fault |= interlocks::SYNC_INTERLOCK;
         }

@@ -459,9 +459,7 @@ impl ForkManager {
         } else if neutralising {
             // closed-loop move to the neutral detent; neutral is declared after the fork has
             // stayed inside the neutral band, slow, with the valves off, for t_confirm
-            let u = self
-                .servo
-                .command(&sp, p.h, x[f], 0.0, p.x_neutral, p_line);
+            let u = self.servo.command(&sp, p.h, x[f], 0.0, p.x_neutral, p_line);
             let settled = self.servo.hold && self.servo.v.abs() < sp.v_settled;
             if self.confirm.update(settled, p.h, p.t_confirm) {
                 self.step = ForkStep::Moving;

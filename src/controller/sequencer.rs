@@ -351,8 +351,19 @@ impl Sequencer {
                     while g < 6 && p.driveline.vehicle_speed(c.w_out) > v_up(p, g, c.pedal) {
                         g += 1;
                     }
-                    if shaft_of(g).is_some_and(|sh| c.engaged[sh] == g) {
-                        self.start_engagement(p, c, g);
+                    if let Some(sh) = shaft_of(g).filter(|&sh| c.engaged[sh] == g) {
+                        if (c.w_e - c.w_sh[sh]).abs() < p.dw_lock
+                            && c.p_meas[sh] > cl[sh].p_kp + 0.3 * BAR
+                        {
+                            // already driving in g, its clutch applied and locked (the
+                            // rolling start of §6.2): take over in DRIVE(g) from the
+                            // measured pressure, without an engagement
+                            self.gear = g;
+                            self.p_prev[sh] = c.p_meas[sh];
+                            self.enter(Phase::Drive);
+                        } else {
+                            self.start_engagement(p, c, g);
+                        }
                     }
                 }
             }
