@@ -36,6 +36,8 @@ pub struct ForkServoParams {
     pub s_det: f64,
     pub f_coulomb: f64,
     pub a_g: f64,
+    /// Counter-pushing only for a fork faster than its speed profile by this much [m/s].
+    pub v_brake: f64,
     /// Fork speed below which a fork inside the neutral band counts as settled [m/s].
     pub v_settled: f64,
     /// The clutch of the shaft must read open (setpoint and sensor, I3) for this long before
@@ -52,14 +54,15 @@ impl Default for ForkServoParams {
             v_max: 0.1,
             a_dec: 20.0,
             k_v: 1.0,
-            k_i: 5.0,
+            k_i: 40.0,
             i_max: 0.5,
             t_lead: 0.02,
-            t_v: 2.0e-3,
+            t_v: 0.004,
             f_det: 60.0,
             s_det: 8.0e-3,
             f_coulomb: 20.0,
             a_g: 3.0e-4,
+            v_brake: 0.05,
             v_settled: 0.05,
             t_released: 0.03,
             t_i3: 0.1,

@@ -111,11 +111,16 @@ persist_enum!(ForkStep {
 ///   target inside a window of half-width w;
 /// * velocity loop with a lead on the acceleration estimate (the actuator force lags) and a
 ///   feedforward of the nominal detent and Coulomb friction over the available force
-///   `A_g·p_line`: duty `u = k_v·(v_ref − v̂ − t_lead·â) + I + u_ff ∈ [−1, 1]` (the integral
-///   with anti-windup covers detent/friction mismatch);
-/// * a three-level first-order ΣΔ modulator turns u into push (+1), off (0) or counter-push
-///   (−1) at the 1 ms period: a fork faster than its profile gets counter pulses, i.e. it is
-///   braked by the opposite chamber before it reaches the opposite gear's ring;
+///   `A_g·p_line`: duty `u = k_v·(v_ref − v̂ − t_lead·â) + I + u_ff ∈ [−1, 1]`; the integral
+///   (anti-windup, dropped whenever the fork runs ahead of its profile) supplies the push of
+///   a slow actuator (the flow-limited physical one, ≈ 0.13 m/s) and covers detent/friction
+///   mismatch;
+/// * counter-push demands count only for a fork faster than its profile by more than
+///   `v_brake`: then it is braked by the opposite chamber before it reaches the opposite
+///   gear's ring (the reduced actuator's 20 ms force lag and the detent's pull-in drive the
+///   fork to ≈ 0.5–1.3 m/s past the detent hill otherwise);
+/// * a first-order ΣΔ modulator, unipolar per sign of the demand, turns u into push (+1),
+///   off (0) or counter-push (−1) pulses at the 1 ms period;
 /// * inside the window the valves are off (the detent holds the fork); the servo resumes if
 ///   the fork leaves twice the window.
 #[derive(Debug, Clone, Copy, PartialEq, Default)]
@@ -193,16 +198,37 @@ impl ForkServo {
         };
         let f_avail = (sp.a_g * p_line).max(sp.a_g * 1.0e5);
         let u_ff = (sp.f_coulomb.copysign(v_ref) - f_det) / f_avail;
+        // the integral supplies the push a slow actuator needs (the physical one is
+        // flow-limited; friction and detent mismatch); it is dropped as soon as the fork
+        // runs ahead of its profile, so that it never adds to an overspeed
+        let dir = e.signum();
+        if dir * ev < 0.0 && dir * self.i > 0.0 {
+            self.i = 0.0;
+        }
         let u = sp.k_v * ev + self.i + u_ff;
         let windup = (u >= 1.0 && ev > 0.0) || (u <= -1.0 && ev < 0.0);
         if !windup {
             self.i = (self.i + sp.k_i * ev * h).clamp(-sp.i_max, sp.i_max);
         }
+        // counter-pushing (braking) only for a fork that runs faster than its profile by
+        // more than v_brake: a slow actuator (the flow-limited physical one) is not held
+        // back by alternating chambers
+        let u = if dir * u < 0.0 && dir * self.v - v_ref.abs() < sp.v_brake {
+            0.0
+        } else {
+            u
+        };
         let u = u.clamp(-1.0, 1.0);
+        // unipolar per sign of the demand: a small push demand gives push pulses and pauses,
+        // never alternating push / counter-push pulses (the residue is dropped when the
+        // demand changes sign)
+        if u * self.acc < 0.0 {
+            self.acc = 0.0;
+        }
         self.acc += u - self.out;
-        self.out = if self.acc >= 0.5 {
+        self.out = if u > 0.0 && self.acc >= 0.5 {
             1.0
-        } else if self.acc <= -0.5 {
+        } else if u < 0.0 && self.acc <= -0.5 {
             -1.0
         } else {
             0.0
@@ -665,6 +691,98 @@ mod tests {
         assert!(!fm.busy());
         fm.request(1);
         assert!(!fm.busy(), "inhibited gear is not requested again");
+    }
+
+    /// Neutral move of one fork from a gear (x0) with the servo at 1 ms against a fork model
+    /// of plant-model §6.3: 0.6 kg, 60 N·s/m, 20 N Coulomb, 60 N detent with 8 mm period,
+    /// end stops at ±8.5 mm, a synchronizer ring blocking at 3 mm on the far side. `lag`:
+    /// the reduced actuator (450 N per valve behind a 20 ms lag); otherwise a flow-limited
+    /// actuator (the fork speed follows the valve at ≤ 0.13 m/s with a 5 ms lag). Returns
+    /// (time to the neutral confirmation or None, furthest travel past neutral [m]).
+    fn neutral_move(x0: f64, lag: bool) -> (Option<f64>, f64) {
+        let p = Params::default();
+        let sp = p.fork_servo;
+        let (m, b, fc, fd, s4, xs, s1) = (0.6, 60.0, 20.0, 60.0, 8e-3, 8.5e-3, 3e-3);
+        let (mut x, mut v, mut f) = (x0, 0.0_f64, 0.0_f64);
+        let mut servo = ForkServo::default();
+        let mut confirm = Debounce::default();
+        let mut u = 0.0;
+        let mut past = 0.0_f64;
+        let dt = 1e-5;
+        for k in 0..600 {
+            servo.observe(&sp, p.h, x);
+            let cmd = servo.command(&sp, p.h, x, 0.0, p.x_neutral, 15e5);
+            let settled = servo.hold && servo.v.abs() < sp.v_settled;
+            if confirm.update(settled, p.h, p.t_confirm) {
+                return (Some(k as f64 * p.h), past);
+            }
+            for _ in 0..100 {
+                if lag {
+                    f += dt * (u * 450.0 - f) / 0.02;
+                    let det = if x.abs() <= s4 {
+                        -fd * (2.0 * std::f64::consts::PI * x / s4).sin()
+                    } else {
+                        0.0
+                    };
+                    let ff = f + det - b * v - fc * (v / 1e-3).tanh();
+                    v += dt * ff / m;
+                } else {
+                    v += dt * (u * 0.13 - v) / 0.005;
+                }
+                x += v * dt;
+                if x.abs() >= xs {
+                    x = xs.copysign(x);
+                    v = 0.0;
+                }
+                if -x0.signum() * x >= s1 {
+                    x = -s1 * x0.signum();
+                    v = 0.0;
+                }
+                past = past.max(-x0.signum() * x);
+            }
+            u = cmd;
+        }
+        (None, past)
+    }
+
+    #[test]
+    fn servo_neutralises_without_reaching_the_opposite_ring() {
+        for x0 in [-8.5e-3, 8.5e-3, -8.0e-3] {
+            // reduced actuator: within 150 ms, inside the neutral band (the old push-and-
+            // release left this fork on the opposite ring at 3 mm)
+            let (t, past) = neutral_move(x0, true);
+            assert!(t.is_some_and(|t| t < 0.15), "{x0}: {t:?}");
+            assert!(past < 1.0e-3, "{x0}: {past}");
+            // flow-limited actuator: within 250 ms
+            let (t, past) = neutral_move(x0, false);
+            assert!(t.is_some_and(|t| t < 0.25), "{x0}: {t:?}");
+            assert!(past < 1.0e-3, "{x0}: {past}");
+        }
+    }
+
+    #[test]
+    fn sensor_reading_of_a_retracting_piston_pauses_the_fork_and_a_persistent_one_trips_i3() {
+        let p = Params::default();
+        let mut fm = ForkManager::default();
+        let x = [0.0; 4];
+        fm.request(1);
+        for _ in 0..40 {
+            fm.tick(&p, &x, [true, true], [true, true], 15e5);
+        }
+        assert_eq!(fm.step, ForkStep::Moving);
+        // 60 ms of a sensor reading at or above P_kp: valves off, no fault, then it resumes
+        for _ in 0..60 {
+            let ev = fm.tick(&p, &x, [true, true], [false, true], 15e5);
+            assert!(!ev.interlock && fm.valves == [false; 4] && fm.busy());
+        }
+        fm.tick(&p, &x, [true, true], [true, true], 15e5);
+        assert!(fm.valves.iter().any(|v| *v));
+        // a reading that persists beyond t_i3 is an I3 violation
+        let mut tripped = false;
+        for _ in 0..150 {
+            tripped |= fm.tick(&p, &x, [true, true], [false, true], 15e5).interlock;
+        }
+        assert!(tripped && !fm.busy());
     }
 
     #[test]
