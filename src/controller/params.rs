@@ -64,7 +64,7 @@ impl Default for ForkServoParams {
             a_g: 3.0e-4,
             v_brake: 0.05,
             v_settled: 0.05,
-            t_released: 0.03,
+            t_released: 0.02,
             t_i3: 0.1,
         }
     }
