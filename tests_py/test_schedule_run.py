@@ -284,3 +284,33 @@ def test_reference_drive_fork_neutralisations_stay_in_the_neutral_band(reference
     "4-5 and 5-6 upshifts (about 60 ms each): a sequencer overlap, not a fork issue"))
 def test_reference_drive_has_no_clutch_tieup(reference_drive):
     assert [f for f in detect_faults(_arrays(reference_drive)) if f.kind == "tieup"] == []
+
+
+def test_reference_drive_at_the_physical_synchronizer_actuation(plant_fmu_path,
+                                                                controller_fmu_path):
+    """The reference drive with the hydraulic gear actuators (syn_level 1: chambers, on/off
+    valves, multiplexer; the fork is flow-limited to about 0.13 m/s): the same fork servo
+    neutralises every fork inside the neutral band within 0.3 s, every shift locks, 0 faults
+    and no fork motion on a loaded shaft."""
+    sc = scenario_from_file(ROOT / "scenarios" / "reference_drive.csv")
+    log = run_closed_loop(plant_fmu_path, controller_fmu_path,
+                          {**sc, "plant_start": {"syn_level": 1}})
+    assert log["_error"] is None, log["_error"]
+    shifts = shift_metrics(log)
+    assert len(shifts) >= 12, [(s["from"], s["to"]) for s in shifts]
+    for s in shifts:
+        assert s["t_lock"] is not None, s
+    assert log["ctl_fault"].max() == 0
+    assert interlock_faults(log) == []
+    assert_neutral_moves_stay_in_the_band(log)
+    t = log["time"]
+    for f in ("SF13", "SF24", "SF6R"):
+        x = log[f"act_x_{f}"]
+        left = np.nonzero((np.abs(x[:-1]) >= X_ENGAGED) & (np.abs(x[1:]) < X_ENGAGED))[0] + 1
+        for k in left:
+            # a neutralisation (not a move through neutral into the other gear)
+            ahead = x[k:k + 400]
+            if np.any(np.sign(ahead[np.abs(ahead) >= X_ENGAGED]) != np.sign(x[k - 1])):
+                continue
+            inside = np.nonzero(np.abs(ahead) < X_NEUTRAL)[0]
+            assert inside.size and inside[0] * (t[1] - t[0]) <= 0.3, (f, t[k])
