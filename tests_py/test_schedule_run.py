@@ -225,11 +225,13 @@ def test_e12_kickdown_skips_from_5th_to_the_full_pedal_gear(e12):
 
 
 @pytest.mark.xfail(strict=True, reason=(
-    "after the 5-2 kickdown the engine runs at about 6300 rpm in 2nd before the 2-3; the 3rd "
-    "preselection synchronises, but SF13 dog-clashes at s3 = 6 mm: the open K1's drag at "
-    "about 230 rad/s slip pulls shaft 1 off the synchronised speed between the cone release "
-    "and the dog contact, the fork is held at the dog (FORK_TIMEOUT, 128) and the engine "
-    "overspeeds (I4, 8); no fork re-synchronisation on a dog clash yet"))
+    "plant clutch drag: after the 5-2 kickdown (engine about 6100-6300 rpm in 2nd) the 3rd "
+    "preselection synchronises shaft 1, but the released K1 (0 bar, piston still at the kiss "
+    "point after the kickdown) drags it with 14.7 N.m at 231 rad/s slip: during the 3 ms from "
+    "the cone release to the dog contact the slip grows to 3.5 rad/s > 3 rad/s (dog clash), "
+    "and the dog-chamfer torque at the full 450 N fork force, 10.2 N.m, cannot turn the "
+    "shaft against that drag, so a re-synchronisation would clash again; FORK_TIMEOUT (128), "
+    "then the engine overspeeds in 2nd (I4, 8)"))
 def test_e12_whole_run_coast_down_and_zero_faults(e12):
     """E12 as a whole: after the kickdown every shift uses a preselected gear, the coast-down
     at pedal 0 downshifts at the table's pedal-0 speeds within 1 km/h down to 20 km/h, no
