@@ -15,7 +15,7 @@
 
 use super::filters::Debounce;
 use super::model::{shaft_of, Gear, REVERSE};
-use super::params::Params;
+use super::params::{ForkServoParams, Params};
 use super::schedule::{v_dn, v_up};
 use crate::{persist_enum, persist_fields};
 
@@ -93,13 +93,149 @@ pub enum ForkStep {
     MuxWait,
     Moving,
     Settling,
+    /// Waiting for the shaft's clutch to read drained before the first fork action.
+    Release,
 }
 persist_enum!(ForkStep {
     ForkStep::Idle,
     ForkStep::MuxWait,
     ForkStep::Moving,
-    ForkStep::Settling
+    ForkStep::Settling,
+    ForkStep::Release
 });
+
+/// Closed-loop position servo of one fork on its travel sensor, driving the two on/off
+/// valves of the fork (push / counter-push on the same multiplexer position):
+/// * speed and acceleration estimated from the sampled position (first-order filters);
+/// * approach speed profile `v_ref = sign(e)·min(v_max, √(2·a_dec·(|e| − ½w)))` toward the
+///   target inside a window of half-width w;
+/// * velocity loop with a lead on the acceleration estimate (the actuator force lags) and a
+///   feedforward of the nominal detent and Coulomb friction over the available force
+///   `A_g·p_line`: duty `u = k_v·(v_ref − v̂ − t_lead·â) + I + u_ff ∈ [−1, 1]`; the integral
+///   (anti-windup, dropped whenever the fork runs ahead of its profile) supplies the push of
+///   a slow actuator (the flow-limited physical one, ≈ 0.13 m/s) and covers detent/friction
+///   mismatch;
+/// * counter-push demands count only for a fork faster than its profile by more than
+///   `v_brake`: then it is braked by the opposite chamber before it reaches the opposite
+///   gear's ring (the reduced actuator's 20 ms force lag and the detent's pull-in drive the
+///   fork to ≈ 0.5–1.3 m/s past the detent hill otherwise);
+/// * a first-order ΣΔ modulator, unipolar per sign of the demand, turns u into push (+1),
+///   off (0) or counter-push (−1) pulses at the 1 ms period;
+/// * inside the window the valves are off (the detent holds the fork); the servo resumes if
+///   the fork leaves twice the window.
+#[derive(Debug, Clone, Copy, PartialEq, Default)]
+pub struct ForkServo {
+    pub x_prev: f64,
+    pub v: f64,
+    pub a: f64,
+    pub i: f64,
+    pub acc: f64,
+    pub out: f64,
+    pub hold: bool,
+    pub started: bool,
+}
+persist_fields!(ForkServo {
+    x_prev,
+    v,
+    a,
+    i,
+    acc,
+    out,
+    hold,
+    started
+});
+
+impl ForkServo {
+    /// Updates the speed/acceleration estimates from the position `x` [m].
+    pub fn observe(&mut self, sp: &ForkServoParams, h: f64, x: f64) {
+        if !self.started {
+            *self = ForkServo {
+                x_prev: x,
+                started: true,
+                ..ForkServo::default()
+            };
+            return;
+        }
+        let al = h / (sp.t_v + h);
+        let v_raw = (x - self.x_prev) / h;
+        self.x_prev = x;
+        let v_new = self.v + al * (v_raw - self.v);
+        self.a += al * ((v_new - self.v) / h - self.a);
+        self.v = v_new;
+    }
+
+    /// Valve demand toward `target` [m] with the window half-width `win` [m]: +1 push in +x,
+    /// −1 push in −x, 0 off. `p_line` [Pa] sets the available force.
+    pub fn command(
+        &mut self,
+        sp: &ForkServoParams,
+        h: f64,
+        x: f64,
+        target: f64,
+        win: f64,
+        p_line: f64,
+    ) -> f64 {
+        let e = target - x;
+        if self.hold && e.abs() > 2.0 * win {
+            self.hold = false;
+        }
+        if !self.hold && e.abs() < win {
+            self.hold = true;
+        }
+        if self.hold {
+            self.i = 0.0;
+            self.acc = 0.0;
+            self.out = 0.0;
+            return 0.0;
+        }
+        let mag = (e.abs() - 0.5 * win).max(0.0);
+        let v_ref = (2.0 * sp.a_dec * mag).sqrt().min(sp.v_max).copysign(e);
+        let ev = v_ref - (self.v + sp.t_lead * self.a);
+        let f_det = if x.abs() <= sp.s_det {
+            -sp.f_det * (2.0 * std::f64::consts::PI * x / sp.s_det).sin()
+        } else {
+            0.0
+        };
+        let f_avail = (sp.a_g * p_line).max(sp.a_g * 1.0e5);
+        let u_ff = (sp.f_coulomb.copysign(v_ref) - f_det) / f_avail;
+        // the integral supplies the push a slow actuator needs (the physical one is
+        // flow-limited; friction and detent mismatch); it is dropped as soon as the fork
+        // runs ahead of its profile, so that it never adds to an overspeed
+        let dir = e.signum();
+        if dir * ev < 0.0 && dir * self.i > 0.0 {
+            self.i = 0.0;
+        }
+        let u = sp.k_v * ev + self.i + u_ff;
+        let windup = (u >= 1.0 && ev > 0.0) || (u <= -1.0 && ev < 0.0);
+        if !windup {
+            self.i = (self.i + sp.k_i * ev * h).clamp(-sp.i_max, sp.i_max);
+        }
+        // counter-pushing (braking) only for a fork that runs faster than its profile by
+        // more than v_brake: a slow actuator (the flow-limited physical one) is not held
+        // back by alternating chambers
+        let u = if dir * u < 0.0 && dir * self.v - v_ref.abs() < sp.v_brake {
+            0.0
+        } else {
+            u
+        };
+        let u = u.clamp(-1.0, 1.0);
+        // unipolar per sign of the demand: a small push demand gives push pulses and pauses,
+        // never alternating push / counter-push pulses (the residue is dropped when the
+        // demand changes sign)
+        if u * self.acc < 0.0 {
+            self.acc = 0.0;
+        }
+        self.acc += u - self.out;
+        self.out = if u > 0.0 && self.acc >= 0.5 {
+            1.0
+        } else if u < 0.0 && self.acc <= -0.5 {
+            -1.0
+        } else {
+            0.0
+        };
+        self.out
+    }
+}
 
 /// Result flags of one fork-manager tick.
 #[derive(Debug, Clone, Copy, PartialEq, Default)]
@@ -127,6 +263,11 @@ pub struct ForkManager {
     pub confirm: Debounce,
     /// Shifts into gear k (1…6, index 0 = R) inhibited after a failed preselection.
     pub inhibit: [bool; 7],
+    /// Position servo of the neutral moves and the clutch-release confirmation.
+    pub servo: ForkServo,
+    pub released: Debounce,
+    /// Time the running move has been inhibited by the sensor side of I3 [s].
+    pub t_pause: f64,
 }
 persist_fields!(ForkManager {
     step,
@@ -141,7 +282,10 @@ persist_fields!(ForkManager {
     mux,
     valves,
     confirm,
-    inhibit
+    inhibit,
+    servo,
+    released,
+    t_pause
 });
 
 fn inhibit_index(g: Gear) -> usize {
@@ -176,11 +320,14 @@ impl ForkManager {
     }
 
     fn start_move_planning(&mut self) {
-        self.step = ForkStep::Moving;
+        self.step = ForkStep::Release;
         self.fork = -1;
         self.t_move = 0.0;
         self.t_step = 0.0;
         self.confirm = Debounce::default();
+        self.released = Debounce::default();
+        self.servo = ForkServo::default();
+        self.t_pause = 0.0;
     }
 
     fn stop(&mut self) {
@@ -220,35 +367,65 @@ impl ForkManager {
         Some((tf, tside, false))
     }
 
-    /// One controller period. `shaft_open[s]` is interlock I3 for shaft s.
-    pub fn tick(&mut self, p: &Params, x: &[f64; 4], shaft_open: [bool; 2]) -> ForkEvents {
+    /// One controller period. Interlock I3 for shaft s: `cmd_open[s]` (the clutch setpoint
+    /// of shaft s at most P_kp − 0.3 bar) and `sensor_open[s]` (its pressure sensor below
+    /// P_kp); `p_line` [Pa] the measured line pressure.
+    pub fn tick(
+        &mut self,
+        p: &Params,
+        x: &[f64; 4],
+        cmd_open: [bool; 2],
+        sensor_open: [bool; 2],
+        p_line: f64,
+    ) -> ForkEvents {
         let mut ev = ForkEvents::default();
         if self.step == ForkStep::Idle {
             self.valves = [false; 4];
             return ev;
         }
         let s = usize::try_from(self.shaft).unwrap_or(0).min(1);
-        if !shaft_open[s] {
+        let sp = p.fork_servo;
+        if self.step == ForkStep::Release {
+            // §4.7: confirm the clutch open (setpoint and sensor) before a fork moves
+            self.valves = [false; 4];
+            self.t_move += p.h;
+            let open = cmd_open[s] && sensor_open[s];
+            if self.released.update(open, p.h, sp.t_released) {
+                self.step = ForkStep::Moving;
+                self.t_move = 0.0;
+                self.t_step = 0.0;
+                return ev;
+            }
+            if self.t_move > p.t_fork_timeout {
+                self.on_timeout(&mut ev);
+            }
+            return ev;
+        }
+        if !cmd_open[s] {
             ev.interlock = true;
             self.stop();
             return ev;
         }
+        if !sensor_open[s] {
+            // I3 on the sensor: the fork is inhibited (valves off) while the clutch reads
+            // P_kp or more; only a reading that persists for t_i3 is a violation. A piston
+            // that retracts past the kiss point reads its spring-balance pressure (with the
+            // seal friction, ≈ 0.05 bar above the kiss-point pressure) for ≈ 40 ms while it
+            // drains, without any capacity (the clutch pack is open).
+            self.valves = [false; 4];
+            self.t_pause += p.h;
+            self.servo = ForkServo::default();
+            if self.t_pause > sp.t_i3 {
+                ev.interlock = true;
+                self.stop();
+            }
+            return ev;
+        }
+        self.t_pause = 0.0;
         self.t_move += p.h;
         self.t_step += p.h;
         if self.t_move > p.t_fork_timeout {
-            self.retries += 1;
-            if self.retries > 1 {
-                if let Some(slot) = self.inhibit.get_mut(inhibit_index(self.target)) {
-                    *slot = true;
-                }
-                ev.timeout = true;
-                self.stop();
-            } else {
-                let r = self.retries;
-                self.start_move_planning();
-                self.retries = r;
-                self.valves = [false; 4];
-            }
+            self.on_timeout(&mut ev);
             return ev;
         }
         if self.step == ForkStep::Settling {
@@ -287,26 +464,35 @@ impl ForkManager {
             return ev;
         }
         if self.fork != f as i32 || self.neutralising != neutralising {
+            // a new move: its own confirmation time (§4.7: each confirmation 500 ms)
             self.fork = f as i32;
             self.dir = dir;
             self.neutralising = neutralising;
             self.confirm = Debounce::default();
+            self.servo = ForkServo::default();
+            self.t_move = 0.0;
         }
+        self.servo.observe(&sp, p.h, x[f]);
         let mut valves = [false; 4];
-        if neutralising {
-            // push out of the gear; release inside the release band, then settle on
-            // the neutral detent (SF5N: to its neutral stop)
-            let from_side = -dir;
-            let still_in = if f == 2 {
-                x[f] > -p.x_engaged
-            } else {
-                from_side * x[f] > p.x_release
-            };
-            if still_in {
+        if neutralising && f == 2 {
+            // SF5N: push to its neutral stop, then settle there
+            if x[f] > -p.x_engaged {
                 valves[k] = true;
             } else {
                 self.step = ForkStep::Settling;
                 self.confirm = Debounce::default();
+            }
+        } else if neutralising {
+            // closed-loop move to the neutral detent; neutral is declared after the fork has
+            // stayed inside the neutral band, slow, with the valves off, for t_confirm
+            let u = self.servo.command(&sp, p.h, x[f], 0.0, p.x_neutral, p_line);
+            let settled = self.servo.hold && self.servo.v.abs() < sp.v_settled;
+            if self.confirm.update(settled, p.h, p.t_confirm) {
+                self.step = ForkStep::Moving;
+                self.fork = -1;
+                self.confirm = Debounce::default();
+            } else if u != 0.0 {
+                valves[valve_for(f, u.signum()).0] = true;
             }
         } else {
             let engaged = dir * x[f] >= p.x_engaged;
@@ -318,6 +504,23 @@ impl ForkManager {
         }
         self.valves = valves;
         ev
+    }
+
+    /// A confirmation not reached in time: retry the request once, then inhibit the gear.
+    fn on_timeout(&mut self, ev: &mut ForkEvents) {
+        self.retries += 1;
+        if self.retries > 1 {
+            if let Some(slot) = self.inhibit.get_mut(inhibit_index(self.target)) {
+                *slot = true;
+            }
+            ev.timeout = true;
+            self.stop();
+        } else {
+            let r = self.retries;
+            self.start_move_planning();
+            self.retries = r;
+            self.valves = [false; 4];
+        }
     }
 }
 
@@ -409,7 +612,7 @@ mod tests {
     /// (enough to check the sequencing, not the plant's fork dynamics).
     fn simulate(fm: &mut ForkManager, p: &Params, x: &mut [f64; 4], open: bool, n: usize) {
         for _ in 0..n {
-            fm.tick(p, x, [open, open]);
+            fm.tick(p, x, [open, open], [open, open], 15e5);
             let mux = fm.mux;
             for (f, xf) in x.iter_mut().enumerate() {
                 let mut dir = 0.0;
@@ -462,13 +665,24 @@ mod tests {
         let mut fm = ForkManager::default();
         let x = [0.0; 4];
         fm.request(1);
-        let ev = fm.tick(&p, &x, [false, true]);
+        // a shaft whose clutch does not read drained: the fork waits (no move, no fault)
+        for _ in 0..100 {
+            let ev = fm.tick(&p, &x, [false, true], [false, true], 15e5);
+            assert!(!ev.interlock && !ev.timeout && fm.valves == [false; 4]);
+        }
+        // drained: the move starts; the clutch closing under a moving fork trips I3
+        for _ in 0..40 {
+            fm.tick(&p, &x, [true, true], [true, true], 15e5);
+        }
+        assert_eq!(fm.step, ForkStep::Moving);
+        assert!(fm.valves.iter().any(|v| *v));
+        let ev = fm.tick(&p, &x, [false, true], [false, true], 15e5);
         assert!(ev.interlock && !fm.busy());
         // fork that never moves: timeout, retry, inhibit
         fm.request(1);
         let mut timeouts = 0;
         for _ in 0..1200 {
-            if fm.tick(&p, &x, [true, true]).timeout {
+            if fm.tick(&p, &x, [true, true], [true, true], 15e5).timeout {
                 timeouts += 1;
             }
         }
@@ -477,6 +691,98 @@ mod tests {
         assert!(!fm.busy());
         fm.request(1);
         assert!(!fm.busy(), "inhibited gear is not requested again");
+    }
+
+    /// Neutral move of one fork from a gear (x0) with the servo at 1 ms against a fork model
+    /// of plant-model §6.3: 0.6 kg, 60 N·s/m, 20 N Coulomb, 60 N detent with 8 mm period,
+    /// end stops at ±8.5 mm, a synchronizer ring blocking at 3 mm on the far side. `lag`:
+    /// the reduced actuator (450 N per valve behind a 20 ms lag); otherwise a flow-limited
+    /// actuator (the fork speed follows the valve at ≤ 0.13 m/s with a 5 ms lag). Returns
+    /// (time to the neutral confirmation or None, furthest travel past neutral [m]).
+    fn neutral_move(x0: f64, lag: bool) -> (Option<f64>, f64) {
+        let p = Params::default();
+        let sp = p.fork_servo;
+        let (m, b, fc, fd, s4, xs, s1) = (0.6, 60.0, 20.0, 60.0, 8e-3, 8.5e-3, 3e-3);
+        let (mut x, mut v, mut f) = (x0, 0.0_f64, 0.0_f64);
+        let mut servo = ForkServo::default();
+        let mut confirm = Debounce::default();
+        let mut u = 0.0;
+        let mut past = 0.0_f64;
+        let dt = 1e-5;
+        for k in 0..600 {
+            servo.observe(&sp, p.h, x);
+            let cmd = servo.command(&sp, p.h, x, 0.0, p.x_neutral, 15e5);
+            let settled = servo.hold && servo.v.abs() < sp.v_settled;
+            if confirm.update(settled, p.h, p.t_confirm) {
+                return (Some(k as f64 * p.h), past);
+            }
+            for _ in 0..100 {
+                if lag {
+                    f += dt * (u * 450.0 - f) / 0.02;
+                    let det = if x.abs() <= s4 {
+                        -fd * (2.0 * std::f64::consts::PI * x / s4).sin()
+                    } else {
+                        0.0
+                    };
+                    let ff = f + det - b * v - fc * (v / 1e-3).tanh();
+                    v += dt * ff / m;
+                } else {
+                    v += dt * (u * 0.13 - v) / 0.005;
+                }
+                x += v * dt;
+                if x.abs() >= xs {
+                    x = xs.copysign(x);
+                    v = 0.0;
+                }
+                if -x0.signum() * x >= s1 {
+                    x = -s1 * x0.signum();
+                    v = 0.0;
+                }
+                past = past.max(-x0.signum() * x);
+            }
+            u = cmd;
+        }
+        (None, past)
+    }
+
+    #[test]
+    fn servo_neutralises_without_reaching_the_opposite_ring() {
+        for x0 in [-8.5e-3, 8.5e-3, -8.0e-3] {
+            // reduced actuator: within 150 ms, inside the neutral band (the old push-and-
+            // release left this fork on the opposite ring at 3 mm)
+            let (t, past) = neutral_move(x0, true);
+            assert!(t.is_some_and(|t| t < 0.15), "{x0}: {t:?}");
+            assert!(past < 1.0e-3, "{x0}: {past}");
+            // flow-limited actuator: within 250 ms
+            let (t, past) = neutral_move(x0, false);
+            assert!(t.is_some_and(|t| t < 0.25), "{x0}: {t:?}");
+            assert!(past < 1.0e-3, "{x0}: {past}");
+        }
+    }
+
+    #[test]
+    fn sensor_reading_of_a_retracting_piston_pauses_the_fork_and_a_persistent_one_trips_i3() {
+        let p = Params::default();
+        let mut fm = ForkManager::default();
+        let x = [0.0; 4];
+        fm.request(1);
+        for _ in 0..40 {
+            fm.tick(&p, &x, [true, true], [true, true], 15e5);
+        }
+        assert_eq!(fm.step, ForkStep::Moving);
+        // 60 ms of a sensor reading at or above P_kp: valves off, no fault, then it resumes
+        for _ in 0..60 {
+            let ev = fm.tick(&p, &x, [true, true], [false, true], 15e5);
+            assert!(!ev.interlock && fm.valves == [false; 4] && fm.busy());
+        }
+        fm.tick(&p, &x, [true, true], [true, true], 15e5);
+        assert!(fm.valves.iter().any(|v| *v));
+        // a reading that persists beyond t_i3 is an I3 violation
+        let mut tripped = false;
+        for _ in 0..150 {
+            tripped |= fm.tick(&p, &x, [true, true], [false, true], 15e5).interlock;
+        }
+        assert!(tripped && !fm.busy());
     }
 
     #[test]
