@@ -206,20 +206,8 @@ def test_e8_online_k1_detects_the_negative_slope(e8):
     check_e8_online(e8, 1)
 
 
-@pytest.mark.xfail(strict=True, reason="K2 (1->2 inertia phases): with mu_s > mu_k the clutch "
-                   "snaps into lock from ~15 rad/s within 20 ms, so the windows hold too few "
-                   "low-slip samples (observed slip 8.4..136 rad/s); §3.9 rejects the 3rd and "
-                   "4th windows, the flip held at the 2nd is never confirmed and K2 keeps "
-                   "theta_nom (no wrong set is published, but the slope is not detected)")
 def test_e8_online_k2_detects_the_negative_slope(e8):
     check_e8_online(e8, 2)
-
-
-def test_e8_online_k2_publishes_no_unaccepted_set(e8):
-    """What K2 does instead: it publishes nothing (theta_nom held, est_status not degraded)."""
-    rows = ee.window_table(e8, 2, np.inf, truth=ee.E8_SET, scale=1.0)
-    assert not any(r["active"] for r in rows), rows
-    assert int(e8["est_status"].max()) <= 1
 
 
 def test_e8_offline_detects_the_negative_slope(cli, e8, tmp_path):

@@ -48,12 +48,10 @@ def test_e2a_mu_minus_20_longer_inertia_phase_more_energy(nom):
     assert low["E"] > 1.05 * nom["E"], (low["E"], nom["E"])
 
 
-@pytest.mark.xfail(strict=True, reason="mu -20 %: F = 0 rpm. K1 stays stuck through the "
-                   "whole torque phase (it carries K2's 20 % torque deficit until its release "
-                   "ends at sigma = 1), so the deficit shows as a slower inertia phase (t_ip "
-                   "+0.24 s), not as a torque-phase flare")
 def test_e2a_mu_minus_20_flare(nom):
-    assert m("mu_0.8")["flare_rpm"] > 1.0
+    """μ −20 %: flare risk at the end of the torque phase (the weaker on-coming clutch
+    cannot take the engine torque when the off-going one lets go)."""
+    assert m("mu_0.8")["flare_rpm"] > max(1.0, nom["flare_rpm"]), (m("mu_0.8"), nom)
 
 
 def test_e2a_mu_plus_20_shorter_inertia_phase_more_jerk_and_overshoot(nom):
@@ -63,11 +61,10 @@ def test_e2a_mu_plus_20_shorter_inertia_phase_more_jerk_and_overshoot(nom):
     assert high["O"] > nom["O"], (high["O"], nom["O"])
 
 
-@pytest.mark.xfail(strict=True, reason="mu +20 %: D_excess -0.042 (nominal -0.012): the "
-                   "stronger on-coming clutch shortens the shift but does not pull the axle "
-                   "torque below the ratio-change floor in the torque phase")
 def test_e2a_mu_plus_20_tie_up(nom):
-    assert m("mu_1.2")["D_excess"] > 0.0
+    """μ +20 %: D_excess > 0 (the stronger on-coming clutch pulls the axle torque below the
+    ratio-change floor in the torque phase: a tie-up tendency)."""
+    assert m("mu_1.2")["D_excess"] > max(0.0, nom["D_excess"]), (m("mu_1.2"), nom)
 
 
 def test_e2b_negative_slope_larger_post_lock_oscillation(nom):
