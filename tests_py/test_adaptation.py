@@ -25,19 +25,6 @@ from closed_loop import (  # noqa: E402
 )
 from main_job import stribeck  # noqa: E402
 
-NOMINAL = {"mu_s": 0.100, "mu_k": 0.125, "c_v": 5e-5}  # the plant's healthy set
-
-
-def scaled_plant(scale: float) -> dict:
-    """Plant start values: both clutches' custom Stribeck set at `scale` x healthy (μ_s, μ_k
-    and c_v together, §5.4)."""
-    sv = {"clutch_friction_set": 2}
-    for c in (1, 2):
-        for k, v in NOMINAL.items():
-            sv[f"clu{c}_{k}"] = v * scale
-    return sv
-
-
 def launch(plant=None, adapt=True, duration=9.0):
     log = run_closed_loop(scenario={**LAUNCH_30, "duration": duration,
                                     "plant_start": plant or {},
@@ -102,7 +89,7 @@ def test_adaptive_upshifts_at_reduced_friction(nominal, plant_fmu_path, controll
         return {f"{int(s['from'])}-{int(s['to'])}": s for s in shifts}
 
     ref = by_name(shift_metrics(nominal)[:3])
-    low = scaled_plant(0.8)
+    low = scaled_friction(0.8)
     arms = {adapt: by_name(shift_metrics(launch(low, adapt))[:3]) for adapt in (False, True)}
     flared = [k for k in ("2-3", "3-4") if arms[False][k]["flare_rpm"] > 30.0]
     assert flared, arms[False]

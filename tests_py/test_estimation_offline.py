@@ -37,12 +37,13 @@ import pytest
 REPO = Path(__file__).resolve().parent.parent
 sys.path.insert(0, str(REPO / "tools"))
 import estimation_logs  # noqa: E402
+from closed_loop import HEALTHY_FRICTION  # noqa: E402
 
 CLI = REPO / "target" / "release" / "dct-estimate"
 RPM = math.pi / 30.0
 
 # plant-model §4.6 Stribeck sets (K1) and temperature law
-HEALTHY = dict(mu_s=0.100, mu_k=0.125, w_st=8.0, delta=1.0, c_v=5e-5)
+HEALTHY = HEALTHY_FRICTION
 AGED = dict(HEALTHY, mu_s=0.135, mu_k=0.115)
 K_T, T_REF = -1.0e-3, 353.0
 

@@ -367,17 +367,29 @@ def ab_rule(adaptive, non_adaptive, nominal):
             "E_rel": float(e_rel), "t_shift_rel": float(t_rel)}
 
 
-HEALTHY_FRICTION = {"mu_s": 0.100, "mu_k": 0.125, "c_v": 5e-5}  # plant-model §4.6
+# the plant's healthy Stribeck set (plant-model §4.6); every test and report takes it from here
+HEALTHY_FRICTION = {"mu_s": 0.100, "mu_k": 0.125, "w_st": 8.0, "delta": 1.0, "c_v": 5e-5}
 
 
-def scaled_friction(scale):
-    """Plant start values: both clutches' custom Stribeck set (clutch_friction_set = 2) at
-    `scale` × the healthy set, μ_s, μ_k and c_v together (§5.4 "μ × 0.8")."""
-    sv = {"clutch_friction_set": 2}
+def friction_values(p=None, scale=1.0):
+    """Plant tunables of both clutches' custom Stribeck set `p` (default the healthy set) with
+    μ_s, μ_k and c_v × `scale` (§5.4 "μ × 0.8"); for start values add clutch_friction_set = 2
+    (`scaled_friction`), at a communication point set these through "set_at"."""
+    p = HEALTHY_FRICTION if p is None else p
+    out = {}
     for c in (1, 2):
-        for k, v in HEALTHY_FRICTION.items():
-            sv[f"clu{c}_{k}"] = v * scale
-    return sv
+        out[f"clu{c}_mu_s"] = p["mu_s"] * scale
+        out[f"clu{c}_mu_k"] = p["mu_k"] * scale
+        out[f"clu{c}_c_v"] = p["c_v"] * scale
+        out[f"clu{c}_w_st"] = p["w_st"]
+        out[f"clu{c}_delta_st"] = p["delta"]
+    return out
+
+
+def scaled_friction(scale, p=None):
+    """Plant start values: the custom friction set (clutch_friction_set = 2) of
+    `friction_values(p, scale)`."""
+    return {"clutch_friction_set": 2, **friction_values(p, scale)}
 
 
 def ab_scenario(n_warm=3, period=5.5):

@@ -18,24 +18,13 @@ from __future__ import annotations
 
 import numpy as np
 
-from closed_loop import run_closed_loop
+from closed_loop import HEALTHY_FRICTION, friction_values, run_closed_loop
 
-HEALTHY = {"mu_s": 0.100, "mu_k": 0.125, "w_st": 8.0, "delta": 1.0, "c_v": 5e-5}
+HEALTHY = HEALTHY_FRICTION
+plant_set = friction_values
 K_T, T_REF = -1.0e-3, 353.0
 BOUNDS = {"mu_k": (0.02, 0.3), "mu_s": (0.02, 0.3), "mu_v": (-1e-3, 1e-3)}
 RECORD = ("clu1_mu_a", "clu2_mu_a", "clu1_T_surf", "clu2_T_surf")
-
-
-def plant_set(p, scale=1.0):
-    """Plant tunables of both clutches' custom Stribeck set `p` with mu_s, mu_k, c_v x scale."""
-    out = {}
-    for c in (1, 2):
-        out[f"clu{c}_mu_s"] = p["mu_s"] * scale
-        out[f"clu{c}_mu_k"] = p["mu_k"] * scale
-        out[f"clu{c}_c_v"] = p["c_v"] * scale
-        out[f"clu{c}_w_st"] = p["w_st"]
-        out[f"clu{c}_delta_st"] = p["delta"]
-    return out
 
 
 def cycles_scenario(n_cycles=10, t_first=2.3, t_up=1.0, t_down=2.3, pedal=0.3, brake=0.8):

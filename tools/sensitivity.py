@@ -13,11 +13,11 @@ from __future__ import annotations
 
 import math
 
-from closed_loop import run_closed_loop, shift_metrics
+from closed_loop import HEALTHY_FRICTION, run_closed_loop, scaled_friction, shift_metrics
 
 ROLLING = {"init_mode": 1, "init_gear": 1, "init_preselect": 2, "init_speed": 15.0 / 3.6}
 T_FORCE = 1.3
-HEALTHY = {"mu_s": 0.100, "mu_k": 0.125, "w_st": 8.0, "delta": 1.0, "c_v": 5e-5}
+HEALTHY = HEALTHY_FRICTION
 # Walther law of the plant oil (plant-model §4.6): log10 log10(nu + 0.7) = A - B log10 T
 A_W, B_W, T_OP = 7.9319, 3.1044, 353.0
 
@@ -25,13 +25,10 @@ A_W, B_W, T_OP = 7.9319, 3.1044, 353.0
 def friction(mu_s_over_mu_k=None, scale=1.0):
     """Plant start values: both clutches' custom Stribeck set (healthy shape) with mu_s, mu_k,
     c_v x scale, or mu_s = ratio x mu_k."""
-    out = {"clutch_friction_set": 2}
-    for c in (1, 2):
-        mu_k = HEALTHY["mu_k"] * scale
-        mu_s = HEALTHY["mu_s"] * scale if mu_s_over_mu_k is None else mu_s_over_mu_k * mu_k
-        out.update({f"clu{c}_mu_s": mu_s, f"clu{c}_mu_k": mu_k,
-                    f"clu{c}_c_v": HEALTHY["c_v"] * scale})
-    return out
+    p = dict(HEALTHY)
+    if mu_s_over_mu_k is not None:
+        p["mu_s"] = mu_s_over_mu_k * HEALTHY["mu_k"]
+    return scaled_friction(scale, p)
 
 
 def walther_a_for(scale, t=T_OP):
