@@ -298,8 +298,7 @@ def test_upshifts_1_to_6_at_30_percent_pedal_e10(plant_fmu_path, controller_fmu_
     stays in the §6.4 nominal band: command-to-lock <= 0.8 s, torque phase 0.10-0.25 s,
     inertia phase 0.25-0.50 s, flare <= 30 rpm, jerk peak <= 10 m/s³, D_excess <= 0.10,
     O <= 0.15, e_rms <= 0.05 Δω_0, post-lock T_ax peak-to-peak <= 0.2 T_ax,post, lock-up
-    slip rate <= 100 rad/s², without a fault. (At 60 % pedal the 2-3 latches SYNC_INTERLOCK: the
-    neutralising fork overshoots, see the issue notes.)"""
+    slip rate <= 100 rad/s², without a fault. (60 % pedal: test_schedule_run.py.)"""
     sc = {"duration": 30.0, "drv_selector": [(0.0, 1)],
           "drv_brake": [(0.0, 1.0), (0.9, 1.0), (1.0, 0.0)],
           "drv_pedal": [(0.0, 0.0), (1.0, 0.0), (1.001, 0.3)]}

@@ -23,9 +23,11 @@ Scenario keys: "duration"; time series for any controller drv_* input and "veh_g
 "set_at": [(t, "plant" | "controller", name, value), ...] sets a tunable parameter at the
 first communication point at or after t (§5.4 friction steps, E13 test hooks).
 The plant starts at CALIBRATED_PLANT (the reduced hydraulics DctController is calibrated
-on) unless "plant_start" overrides it: with the physical hydraulics (hyd_level = syn_level =
-1) the launch works, but the K2 fill of the 1-2 upshift times out and the 3rd-gear
-preselection clashes against K1's drag at its kiss hold (calibration still open).
+on) unless "plant_start" overrides it: with the physical synchronizer actuation (syn_level =
+1) the reference drive runs fault-free; with the physical clutch hydraulics (hyd_level = 1)
+the launch runs, but the first fill of each upshift times out (the K2 fill hold reads 0.8
+bar against its 1.1 bar command: the pressure-to-current map is the reduced valve's) and
+the retry completes (calibration still open).
 Returns {name: numpy array} for "time", every wired signal, every ctl_*/est_* output and
 the plant ground truth listed in PLANT_TRUTH.
 """
