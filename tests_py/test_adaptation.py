@@ -137,21 +137,24 @@ def test_ab_adaptive_improves_e6_e10_e7(ab_arms, scale, shift):
 
 @pytest.mark.xfail(reason="the §6.4 rule 'none worsens by more than 5 %' fails at μ × 0.8: the "
                           "non-adaptive arm's under-filled on-coming clutch locks slowly "
-                          "(lock-up slip rate ≈ 40 / 22 rad/s² at 1-2 / 2-3 against 82 / 50 "
-                          "adaptive, 107 / 45 nominal) and its flare unloads the half-shaft "
-                          "(D_excess −0.07 / −0.04 against +0.01 / +0.03): both 'worsen' "
-                          "relative to a degraded arm while staying inside the nominal band",
+                          "(lock-up slip rate 37 / 23 rad/s² at 1-2 / 2-3 against 82 / 45 "
+                          "adaptive, 105 / 39 nominal) and its flare (56 / 51 rpm) unloads the "
+                          "half-shaft (D_excess −0.08 / −0.10 against +0.01 / +0.04): both "
+                          "'worsen' relative to a degraded arm while staying inside the band",
                    strict=True)
 @pytest.mark.parametrize("shift", ["1-2", "2-3"])
 def test_ab_rule_full_at_reduced_friction(ab_arms, shift):
     assert _rule(ab_arms, 0.8, shift)["pass"]
 
 
-@pytest.mark.xfail(reason="E7 1-2 at μ × 1.2: the online K2 estimate is not accepted "
-                          "(est_valid_K2 stays 0 through the warm-up although μ_k ≈ 0.147 is "
-                          "right), so both arms use θ_nom and are identical; at the 2-3 the "
-                          "adaptive arm flares 3.5 rpm against 0 (a 'worsening' below any "
-                          "physical resolution)", strict=True)
+@pytest.mark.xfail(reason="E7 at μ × 1.2: at the 1-2 the arms nearly coincide (the K2 estimate "
+                          "is not accepted in the warm-up; only Δt_shift improves, e_rms 25.7 "
+                          "vs 23.3 rad/s worsens); at the 2-3 the adaptive arm is worse: e_rms "
+                          "17.8 vs 3.0 rad/s and a 24 rpm flare against 0. All four K2 windows "
+                          "(1-2 inertia phases) are rejected by §3.9 at μ × 1.2, so the 2-3 hands "
+                          "over from K2 on θ_nom (μ 20 % low) to an adapted K1 (3 % high in its "
+                          "inertia phase): the two clutch models disagree, where the non-adaptive "
+                          "arm's errors are the same on both clutches", strict=True)
 @pytest.mark.parametrize("shift", ["1-2", "2-3"])
 def test_ab_rule_full_at_raised_friction(ab_arms, shift):
     assert _rule(ab_arms, 1.2, shift)["pass"]
