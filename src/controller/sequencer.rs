@@ -428,8 +428,9 @@ impl Sequencer {
             Phase::Drive => {
                 let s = shaft_of(self.gear).unwrap_or(0);
                 o.p_set[s] = (self.p_prev[s] + p.dp_rate * h).min(hold[s]);
-                // the other clutch drains after a while at standby: with the film still
-                // squeezed from its last lock it would drag (tens of N·m at a high slip)
+                // the other clutch drains ctl_t_standby (default 0) after the shift: at
+                // standby its film, still squeezed from its last lock, drags tens of N·m at
+                // a high slip
                 if self.t_phase > p.t_standby {
                     o.p_set[other(s)] = 0.0;
                 }
@@ -652,11 +653,12 @@ impl Sequencer {
         } else if self.filling {
             self.t_fill += h;
             // a power-on downshift strokes the piston to the pack and holds it there at the
-            // kiss point of the current drum speed (with the centrifugal apply force; below
-            // it the return spring would retract the piston again) while the engine is
-            // still below the new gear's speed: a squeeze or contact there would brake it
-            // against the off-going clutch; the squeeze starts so that it ends (with the
-            // valve's lag, 20 ms) as the engine reaches that speed
+            // static kiss point (a hold below it lets the return spring retract the piston:
+            // the reduced plant's K2 did at the speed-corrected kiss point, and the squeeze
+            // then had to re-stroke it while the engine flared; at drum speed the centrifugal
+            // force adds a small apply force) while the engine is still below the new
+            // gear's speed, where a squeeze would brake it against the off-going clutch; the
+            // squeeze starts so that it ends (with the valve's lag, 20 ms) at that speed
             let touch =
                 self.kind == Kind::DownOn && slip_on < -p.dw_m && t_to_sync > p.t_squeeze + 0.02;
             let p_touch = g_on.p_kp;
