@@ -32,7 +32,7 @@ import pytest
 
 sys.path.insert(0, str(Path(__file__).resolve().parent.parent / "tools"))
 import estimation_experiments as ee  # noqa: E402
-from closed_loop import shift_metrics  # noqa: E402
+from closed_loop import HEALTHY_FRICTION, shift_metrics  # noqa: E402
 
 
 @pytest.fixture(scope="module")
@@ -138,7 +138,6 @@ def test_e9_k1_before_the_step_within_clean_tolerances_x1_5(e9):
 # is put into the ESTIMATOR's nominal model (dct-estimate --j-e-scale / --t-e-scale /
 # --road-load-scale), not into the plant. Pass: e_mu <= 2 x the clean tolerance (4 %).
 
-from test_estimation_offline import HEALTHY as E3_HEALTHY  # noqa: E402
 from test_estimation_offline import cli, healthy_log, metrics  # noqa: E402,F401
 
 
@@ -155,7 +154,7 @@ def e14(cli, log, tmp_path, option, x, w_in="1"):
     r = subprocess.run([str(cli), str(csv), "--clutch", "1", "--json", str(out), "--w-in", w_in,
                         f"--{option}", str(x)], capture_output=True, text=True)
     assert r.returncode == 0, r.stderr
-    return metrics(json.loads(out.read_text()), log, E3_HEALTHY)
+    return metrics(json.loads(out.read_text()), log, HEALTHY_FRICTION)
 
 
 @pytest.mark.parametrize("x", [0.95, 1.05])

@@ -43,8 +43,7 @@ CLI = REPO / "target" / "release" / "dct-estimate"
 RPM = math.pi / 30.0
 
 # plant-model §4.6 Stribeck sets (K1) and temperature law
-HEALTHY = HEALTHY_FRICTION
-AGED = dict(HEALTHY, mu_s=0.135, mu_k=0.115)
+AGED = dict(HEALTHY_FRICTION, mu_s=0.135, mu_k=0.115)
 K_T, T_REF = -1.0e-3, 353.0
 
 
@@ -153,7 +152,7 @@ def test_e3_clean_healthy(cli, healthy_log, tmp_path):
     res = run_cli(cli, healthy_log, tmp_path, "clean")
     assert res["accepted"] and res["clutch"] == 1
     assert len(res["windows"]) == 2  # the launch and the 2->3 upshift
-    check_clean(metrics(res, healthy_log, HEALTHY))
+    check_clean(metrics(res, healthy_log, HEALTHY_FRICTION))
 
 
 def test_e3_clean_aged_negative_slope(cli, aged_log, tmp_path):
@@ -168,7 +167,7 @@ def test_e4_noisy_ten_seeds(cli, healthy_log, tmp_path):
     for seed in range(1, 11):
         noisy = estimation_logs.add_noise(healthy_log, seed=seed, speed_sigma=0.5,
                                           speed_quant=RPM, pressure_sigma=0.05e5)
-        ms.append(metrics(run_cli(cli, noisy, tmp_path, f"noisy{seed}"), healthy_log, HEALTHY))
+        ms.append(metrics(run_cli(cli, noisy, tmp_path, f"noisy{seed}"), healthy_log, HEALTHY_FRICTION))
     table = "\n".join(f"seed {i + 1}: " + ", ".join(f"{k}={v:.4g}" if isinstance(v, float) else f"{k}={v}"
                                                     for k, v in m.items()) for i, m in enumerate(ms))
     for key, tol in (("e_curve", 0.04), ("e_cloud", 0.04), ("mu_k", 0.04), ("mu_s", 0.10),
@@ -239,11 +238,11 @@ def test_online_healthy_clean_and_noisy(cli, healthy_log, tmp_path):
     """Healthy plant (θ_nom = truth, so this checks that the online estimate stays put): clean
     within the clean tolerances × 1.5 (E9 before the step); E4 noise, 10 seeds, within the
     online tolerances (e_μ ≤ 5 %, μ_k ±5 %)."""
-    m = online_metrics(run_online(cli, healthy_log, tmp_path, "online_clean"), healthy_log, HEALTHY)
+    m = online_metrics(run_online(cli, healthy_log, tmp_path, "online_clean"), healthy_log, HEALTHY_FRICTION)
     assert m["e_curve"] <= 0.03 and abs(m["mu_k"]) <= 0.03 and abs(m["mu_s"]) <= 0.075, m
     for seed in range(1, 11):
         noisy = estimation_logs.add_noise(healthy_log, seed=seed, speed_sigma=0.5,
                                           speed_quant=RPM, pressure_sigma=0.05e5)
         m = online_metrics(run_online(cli, noisy, tmp_path, f"online_noisy{seed}"), healthy_log,
-                           HEALTHY)
+                           HEALTHY_FRICTION)
         assert m["e_curve"] <= 0.05 and abs(m["mu_k"]) <= 0.05, (seed, m)

@@ -18,10 +18,8 @@ from __future__ import annotations
 
 import numpy as np
 
-from closed_loop import HEALTHY_FRICTION, friction_values, run_closed_loop
+from closed_loop import HEALTHY_FRICTION, friction_values, run_closed_loop, scaled_friction
 
-HEALTHY = HEALTHY_FRICTION
-plant_set = friction_values
 K_T, T_REF = -1.0e-3, 353.0
 BOUNDS = {"mu_k": (0.02, 0.3), "mu_s": (0.02, 0.3), "mu_v": (-1e-3, 1e-3)}
 RECORD = ("clu1_mu_a", "clu2_mu_a", "clu1_T_surf", "clu2_T_surf")
@@ -48,14 +46,14 @@ def cycles_scenario(n_cycles=10, t_first=2.3, t_up=1.0, t_down=2.3, pedal=0.3, b
     return sc, t_down_cmd, t_first + (t_up + t_down) * np.arange(n_cycles)
 
 
-def e9_run(step_after_cycle=3, scale=0.8, truth=HEALTHY, controller_start=None, n_cycles=10):
+def e9_run(step_after_cycle=3, scale=0.8, truth=HEALTHY_FRICTION, controller_start=None, n_cycles=10):
     """Runs E9; returns (log, t_step). The step is set 1.0 s after the 2->1 command of cycle
     `step_after_cycle` (after that downshift has locked, before the next upshift)."""
     sc, t_dn, _ = cycles_scenario(n_cycles)
     t_step = t_dn[step_after_cycle - 1] + 0.8
-    sc["plant_start"] = {"clutch_friction_set": 2, **plant_set(truth)}
+    sc["plant_start"] = scaled_friction(1.0, truth)
     if scale != 1.0:
-        sc["set_at"] = [(t_step, "plant", n, v) for n, v in plant_set(truth, scale).items()]
+        sc["set_at"] = [(t_step, "plant", n, v) for n, v in friction_values(truth, scale).items()]
     sc["controller_start"] = dict(controller_start or {})
     log = run_closed_loop(scenario=sc, record=RECORD)
     return log, t_step
@@ -66,7 +64,7 @@ def mu_curve(mu_s, mu_k, w_st, delta, mu_v, s):
     return mu_k + (mu_s - mu_k) * np.exp(-(s / w_st) ** delta) + mu_v * s
 
 
-def window_table(log, clutch, t_step, truth=HEALTHY, scale=0.8, w_st=8.0, delta=1.0):
+def window_table(log, clutch, t_step, truth=HEALTHY_FRICTION, scale=0.8, w_st=8.0, delta=1.0):
     """One row per completed window of `clutch`: the published estimate just after it and
     the §3.10 errors against the plant set in force at that time (true surface temperature).
     e_mu over 100 log-spaced points in the window's observed slip range (s > 1 rad/s)."""
@@ -115,7 +113,7 @@ def published_out_of_bounds(log):
 
 
 # ---- E8: negative slope (mu_s raised to 1.15 mu_k) -------------------------------------------
-E8_SET = dict(HEALTHY, mu_s=1.15 * HEALTHY["mu_k"])
+E8_SET = dict(HEALTHY_FRICTION, mu_s=1.15 * HEALTHY_FRICTION["mu_k"])
 
 
 def e8_run(n_cycles=4, controller_start=None):

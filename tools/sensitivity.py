@@ -17,7 +17,6 @@ from closed_loop import HEALTHY_FRICTION, run_closed_loop, scaled_friction, shif
 
 ROLLING = {"init_mode": 1, "init_gear": 1, "init_preselect": 2, "init_speed": 15.0 / 3.6}
 T_FORCE = 1.3
-HEALTHY = HEALTHY_FRICTION
 # Walther law of the plant oil (plant-model §4.6): log10 log10(nu + 0.7) = A - B log10 T
 A_W, B_W, T_OP = 7.9319, 3.1044, 353.0
 
@@ -25,9 +24,9 @@ A_W, B_W, T_OP = 7.9319, 3.1044, 353.0
 def friction(mu_s_over_mu_k=None, scale=1.0):
     """Plant start values: both clutches' custom Stribeck set (healthy shape) with mu_s, mu_k,
     c_v x scale, or mu_s = ratio x mu_k."""
-    p = dict(HEALTHY)
+    p = dict(HEALTHY_FRICTION)
     if mu_s_over_mu_k is not None:
-        p["mu_s"] = mu_s_over_mu_k * HEALTHY["mu_k"]
+        p["mu_s"] = mu_s_over_mu_k * HEALTHY_FRICTION["mu_k"]
     return scaled_friction(scale, p)
 
 
