@@ -38,7 +38,7 @@ use model::{shaft_of, Gear};
 use params::{Params, BAR, RPM};
 use persist::{Cursor, Persist};
 use preselection::{gears_from_positions, next_preselection, ForkManager, Preselector};
-use schedule::{v_up, Schedule, ScheduleInputs};
+use schedule::{Schedule, ScheduleInputs};
 use sequencer::{Ctx, Phase, Sequencer};
 
 /// Sensor inputs (plant outputs of interface.md).
@@ -440,22 +440,19 @@ impl Controller {
             }
         }
         // preselection on the open shaft
-        let shaft_open =
-            |k: usize| self.p_cmd[k] <= standby(&p.clutch[k]) + 1.0 && s.p_c[k] < p.clutch[k].p_kp;
-        let open = [shaft_open(0), shaft_open(1)];
+        // a shaft is open when its clutch is commanded to standby or below and reads below
+        // the kiss point
+        let cmd_open = [
+            self.p_cmd[0] <= standby(&p.clutch[0]) + 1.0,
+            self.p_cmd[1] <= standby(&p.clutch[1]) + 1.0,
+        ];
+        let sensor_open = [s.p_c[0] < p.clutch[0].p_kp, s.p_c[1] < p.clutch[1].p_kp];
         let want = match self.seq.phase {
             Phase::Drive => {
                 let g = self.seq.gear;
                 urgent.unwrap_or_else(|| {
                     let v = p.driveline.vehicle_speed(s.w_out);
-                    if self.t_since_complete >= 0.1 && (1..6).contains(&g) && v > v_up(p, g, pedal)
-                    {
-                        // the schedule already calls for the upshift at this pedal: keep (or
-                        // get) the next gear up on the open shaft, not the pedal-0 downshift
-                        // guess of next_preselection (a tip-out above the upshift line
-                        // preselected 1st under the pending 2-3 and delayed it by 0.8 s)
-                        g + 1
-                    } else if self.t_since_complete >= 0.1 {
+                    if self.t_since_complete >= 0.1 {
                         next_preselection(p, g, v, p.driveline.r_w * self.svf[3].dx, pedal)
                     } else {
                         0
@@ -487,17 +484,12 @@ impl Controller {
                     engaged[sb],
                     urgent.is_some() || self.seq.phase != Phase::Drive,
                 ) {
-                    if open[sb] {
+                    if cmd_open[sb] && sensor_open[sb] {
                         self.forks.request(g);
                     }
                 }
             }
         }
-        let cmd_open = [
-            self.p_cmd[0] <= standby(&p.clutch[0]) + 1.0,
-            self.p_cmd[1] <= standby(&p.clutch[1]) + 1.0,
-        ];
-        let sensor_open = [s.p_c[0] < p.clutch[0].p_kp, s.p_c[1] < p.clutch[1].p_kp];
         let ev = self
             .forks
             .tick(p, &s.x_fork, cmd_open, sensor_open, s.p_line);

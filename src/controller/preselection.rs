@@ -524,7 +524,8 @@ impl ForkManager {
     }
 }
 
-/// Wanted preselection on the open shaft after a completed shift into `g` (§4.7).
+/// Wanted preselection on the open shaft after a completed shift into `g` (§4.7); above the
+/// schedule's upshift line at this pedal always the next gear up.
 #[must_use]
 pub fn next_preselection(p: &Params, g: Gear, v: f64, dv: f64, pedal: f64) -> Gear {
     match g {
@@ -532,6 +533,10 @@ pub fn next_preselection(p: &Params, g: Gear, v: f64, dv: f64, pedal: f64) -> Ge
         0 => 1,
         1 => 2,
         6 => 5,
+        // the schedule already calls for the upshift at this pedal: keep (or get) the next
+        // gear up, not the §4.7 guess below (a tip-out above the upshift line preselected
+        // 1st under the pending 2-3 and delayed it by 0.8 s)
+        _ if v > v_up(p, g, pedal) => g + 1,
         _ => {
             let v_mid = 0.5 * (v_dn(p, g, pedal) + v_up(p, g, pedal));
             if v >= v_mid && dv >= -0.2 && pedal >= 0.05 {
@@ -794,6 +799,8 @@ mod tests {
         assert_eq!(next_preselection(&p, 2, 30.0 / 3.6, 1.0, 0.3), 3);
         // decelerating hard → 1st
         assert_eq!(next_preselection(&p, 2, 30.0 / 3.6, -1.0, 0.3), 1);
+        // above the 2-3 line at 30 % (32.3 km/h) the next gear up, even decelerating
+        assert_eq!(next_preselection(&p, 2, 40.0 / 3.6, -1.0, 0.3), 3);
         let mut ps = Preselector {
             t_since_action: [1.0; 2],
             ..Preselector::default()
