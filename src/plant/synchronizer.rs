@@ -45,7 +45,7 @@
 //!   (**dog lock**: the integrator adds the constraint and applies the impulsive projection).
 //! * `DogClash`: f ≤ 0 → `FreeFlight`; |Δω| ≤ Δω_dog → `DogContact`.
 //! * `Engaged`: leaves below s3 → `FreeFlight` (**dog unlock**, lock removed, g_s → N);
-//!   |v| < v_stick and |f| ≤ F_dog with F_dog > 0 → `EngagedStuck`, reset v = 0.
+//!   |v| < v_stick and |f| ≤ F_dog − f_stick → `EngagedStuck`, reset v = 0.
 //! * `EngagedStuck`: |f| > F_dog → `Engaged`.
 //!
 //! Switching functions ([`side_switching`], 3 per side; unused slots are 1.0): every phase
@@ -62,6 +62,13 @@
 //! * Dog-flank friction is Karnopp-like (stiction band `v_stick`, hard sign while sliding):
 //!   a loaded dog is not pulled out by a force below F_dog (no creep), as the spec's
 //!   "resisted by F_dog" requires. It also acts when pushing further in (flanks slide).
+//!   The stick and release thresholds differ by a small numerical band `f_stick` (re-stick
+//!   at |f| ≤ F_dog − f_stick, release at |f| > F_dog), and the transition decides both at
+//!   the middle of the band (|f| against F_dog − f_stick/2, |v| against 2·v_stick), so that
+//!   the decision at a located crossing cannot fall on the wrong side by the locator's
+//!   tolerance. Without the band an engaged fork resting at |f| ≈ F_dog (a preselected,
+//!   nearly unloaded dog whose torque drifts through μ_dog·|T_dog|/R_dog = |f|) fired the
+//!   stick event without sticking, thousands of times per step.
 //! * A clash (T_idx > T_cone) lets the sleeve pass the ring without synchronising; the
 //!   dog check at s3 then decides. With the default parameters it never occurs.
 //! * All forces/torques are saturated to ±f64::MAX so that finite inputs give finite results.
@@ -114,6 +121,9 @@ pub struct SyncParams {
     pub v_eps: f64,
     /// Stiction band of the dog-flank friction [m/s] (numerical, not in the spec).
     pub v_stick: f64,
+    /// Force band between re-stick and release of the dog-flank friction [N] (numerical,
+    /// not in the spec; module doc).
+    pub f_stick: f64,
 }
 
 impl Default for SyncParams {
@@ -137,6 +147,7 @@ impl Default for SyncParams {
             eps_s: 0.2e-3,
             v_eps: 1.0e-3,
             v_stick: 1.0e-4,
+            f_stick: 0.02,
         }
     }
 }
@@ -170,7 +181,8 @@ impl SyncParams {
         require_positive("r_dog", self.r_dog)?;
         require_non_negative("mu_dog", self.mu_dog)?;
         require_positive("v_eps", self.v_eps)?;
-        require_positive("v_stick", self.v_stick)
+        require_positive("v_stick", self.v_stick)?;
+        require_positive("f_stick", self.f_stick)
     }
 
     /// Travel at which the dog locks (P4 entry) s4 − ε_s [m].
@@ -568,15 +580,14 @@ pub fn side_step(
             let f_dog = dog_release_force(p, k.t_dog);
             if leaves_below(k, p.s3) {
                 Some(SideStep::to(Phase::FreeFlight))
-            } else if k.v.abs() < p.v_stick && k.f.abs() <= f_dog && f_dog > 0.0 {
+            } else if k.v.abs() < 2.0 * p.v_stick && k.f.abs() <= f_dog - 0.5 * p.f_stick {
                 Some(SideStep::to(Phase::EngagedStuck).stop_at(k.s))
             } else {
                 None
             }
         }
-        Phase::EngagedStuck => {
-            (k.f.abs() > dog_release_force(p, k.t_dog)).then(|| SideStep::to(Phase::Engaged))
-        }
+        Phase::EngagedStuck => (k.f.abs() > dog_release_force(p, k.t_dog) - 0.5 * p.f_stick)
+            .then(|| SideStep::to(Phase::Engaged)),
     }
 }
 
@@ -610,7 +621,7 @@ pub fn leave_gap(s: f64, b: f64, f: f64) -> f64 {
 /// | `FreeFlight` | L(s2) | A(s3) | – |
 /// | `DogContact` | L(s3) | A(s4 − ε_s) | – |
 /// | `DogClash` | f | \|Δω\| − Δω_dog | – |
-/// | `Engaged` | L(s3) | \|v\| − v_stick | F_dog − \|f\| |
+/// | `Engaged` | L(s3) | \|v\| − v_stick | F_dog − f_stick − \|f\| |
 /// | `EngagedStuck` | F_dog − \|f\| | – | – |
 ///
 /// with the approach function `A(b) = (b − s) + w·max(0, −f)` and the leave function
@@ -663,7 +674,7 @@ pub fn side_switching(
         Phase::Engaged => {
             g[0] = leave_gap(s, p.s3, f);
             g[1] = saturate(k.v).abs() - p.v_stick;
-            g[2] = dog_release_force(p, k.t_dog) - f.abs();
+            g[2] = dog_release_force(p, k.t_dog) - p.f_stick - f.abs();
         }
         Phase::EngagedStuck => g[0] = dog_release_force(p, k.t_dog) - f.abs(),
     }
@@ -1093,6 +1104,42 @@ mod tests {
         // unloaded dog at rest: no stiction mode
         let rest = kin(8.0e-3, 0.0, 0.0, 0.0);
         assert_eq!(side_step(&p, Some(&c), Phase::Engaged, &rest), None);
+    }
+
+    #[test]
+    fn dog_stick_and_release_are_separated_by_the_force_band() {
+        // A preselected, nearly unloaded dog: T_dog = 0.12 N·m gives F_dog = 0.27 N, the
+        // size of the residual fork force. At the located crossing of either threshold the
+        // transition decides the way the crossing asked for, whatever the locator's error,
+        // and the new phase's own switching function starts well away from zero.
+        let p = SyncParams::default();
+        let c = cone(Gear::Sixth);
+        let t_dog = 0.12;
+        let f_dog = dog_release_force(&p, t_dog);
+        let at = |f: f64| SideKinematics {
+            t_dog,
+            ..kin(7.994e-3, 0.0, f, 0.0)
+        };
+        for err in [-1e-7, 0.0, 1e-7] {
+            // sliding at rest, the force falls to the re-stick threshold: stuck
+            let k = at(f_dog - p.f_stick + err);
+            assert!(side_switching(&p, Some(&c), Phase::Engaged, &k)[2].abs() < 2e-7);
+            let st = side_step(&p, Some(&c), Phase::Engaged, &k);
+            assert_eq!(st.map(|s| s.phase), Some(Phase::EngagedStuck));
+            let g = side_switching(&p, Some(&c), Phase::EngagedStuck, &k)[0];
+            assert!(g > 0.9 * p.f_stick);
+            assert_eq!(side_step(&p, Some(&c), Phase::EngagedStuck, &k), None);
+            // stuck, the force rises to F_dog: released, and the re-stick function of
+            // `Engaged` is a full band below zero (no event at the same point again)
+            let k = at(f_dog + err);
+            let st = side_step(&p, Some(&c), Phase::EngagedStuck, &k);
+            assert_eq!(st.map(|s| s.phase), Some(Phase::Engaged));
+            assert_eq!(side_step(&p, Some(&c), Phase::Engaged, &k), None);
+            let g = side_switching(&p, Some(&c), Phase::Engaged, &k)[2];
+            assert!(g < -0.9 * p.f_stick);
+        }
+        // the band is far below the loaded dog's holding force (F_dog = 667 N at 300 N·m)
+        assert!(p.f_stick < 1e-4 * dog_release_force(&p, 300.0));
     }
 
     #[test]
