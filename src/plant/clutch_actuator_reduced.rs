@@ -6,7 +6,11 @@
 //! * **Fill** (`x_p < x_kiss`): the chamber pressure is the spring-balance pressure
 //!   `p_fill(x_p) = (F_rs(x_p) + F_seal)/A_p` and the piston is flow-limited,
 //!   `A_p·ẋ_p = +C_d·A_max·sqrt(2·max(0, p_L − p_fill)/ρ)` if `p_c,cmd > p_fill`, else
-//!   `−C_d·A_max·sqrt(2·p_fill/ρ)` (drain). ρ = ρ(T_oil).
+//!   `−C_d·A_max·sqrt(2·p_drain/ρ)` (drain) with `p_drain = (F_rs(x_p) − F_seal)/A_p`: the
+//!   spring pushes the oil out against the seal friction, and a draining chamber reports
+//!   p_drain, below the kiss-point pressure (the spec's reduced model has `+F_seal` in both
+//!   directions, physically wrong for the drain; the physical level has the minus).
+//!   ρ = ρ(T_oil).
 //! * **Closed** (after the kiss point): `p̈_c + 2ζ_c·ω_c·ṗ_c + ω_c²·p_c = ω_c²·min(p_c,cmd, p_L)`.
 //!   With `clutch_level = 1` the piston follows the film/asperity force balance of the clutch
 //!   model with this p_c ([`ReducedDerivatives::d_x_p`] = `None`); with `clutch_level = 0`
@@ -167,6 +171,17 @@ pub fn fill_pressure(cp: &ClutchParams, x_p: f64) -> f64 {
     (return_spring_force(cp, x_p) + cp.f_seal) / cp.a_p
 }
 
+/// Chamber pressure of the moving piston in the Fill phase at the valve opening `y`
+/// ([`fill_opening`]): `(F_rs(x_p) + y·F_seal)/A_p`. Stroking (y = 1) the seal friction adds
+/// to the spring (p_fill); draining (y = −1) the spring pushes the oil out against the seal
+/// friction, so the chamber is at `(F_rs − F_seal)/A_p`, below the kiss-point pressure. (The
+/// spec's reduced model used `(F_rs + F_seal)/A_p` in both directions: a retracting piston
+/// then read above P_kp, which no physical chamber does; the physical level has the minus.)
+#[must_use]
+pub fn moving_pressure(cp: &ClutchParams, x_p: f64, y: f64) -> f64 {
+    ((return_spring_force(cp, x_p) + y.clamp(-1.0, 1.0) * cp.f_seal) / cp.a_p).max(0.0)
+}
+
 /// Closed-phase target max(min(p_c,cmd, p_L), p_min) [Pa].
 #[must_use]
 pub fn pressure_target(ap: &ReducedActuatorParams, p_cmd: f64, p_l: f64) -> f64 {
@@ -203,7 +218,7 @@ pub fn fill_rate(
     let dp = if y > 0.0 {
         (p_l - p_fill).max(0.0)
     } else {
-        p_fill.max(0.0)
+        moving_pressure(cp, x_p, -1.0)
     };
     let rate = y * ap.c_d * ap.a_max * (2.0 * dp / rho).sqrt() / cp.a_p;
     if x_p <= 0.0 && rate < 0.0 {
@@ -339,9 +354,12 @@ pub fn evaluate(
     match s.phase {
         ReducedPhase::Fill => {
             let rate = fill_rate(ap, cp, x_p, u.p_cmd, u.p_l, density(fluid, u.t_oil));
-            let resting = x_p <= 0.0 && fill_opening(ap, u.p_cmd, p_fill) <= 0.0;
+            let y = fill_opening(ap, u.p_cmd, p_fill);
+            let resting = x_p <= 0.0 && y <= 0.0;
             let p_c = if resting {
                 clamp(p_target, ap.p_min, p_fill)
+            } else if y < 0.0 {
+                moving_pressure(cp, x_p, y)
             } else {
                 p_fill
             };
@@ -484,7 +502,7 @@ mod tests {
         let ap = ReducedActuatorParams::default();
         for cp in [ClutchParams::k1(), ClutchParams::k2()] {
             let k = 0.7 * 3.0e-6 / cp.a_p;
-            let c = 2.0 * (cp.f_rs0 + cp.f_seal) / (cp.a_p * rho);
+            let c = 2.0 * (cp.f_rs0 - cp.f_seal) / (cp.a_p * rho);
             let d = 2.0 * cp.k_rs / (cp.a_p * rho);
             let closed = 2.0 * ((c + d * cp.x_kiss).sqrt() - c.sqrt()) / (d * k);
             let t = stroke_time(&cp, &u(0.0, 15.0 * BAR), cp.x_kiss, 0.0, false);
@@ -661,7 +679,10 @@ mod tests {
         assert_eq!(fill_opening(&bb, pf, pf), -1.0);
         let full = 0.7 * 3.0e-6 * (2.0 * (15.0 * BAR - pf) / rho).sqrt() / cp.a_p;
         assert!(rel(fill_rate(&bb, &cp, 0.5e-3, pf + 1.0, 15.0 * BAR, rho), full) < 1e-12);
-        let drain = -0.7 * 3.0e-6 * (2.0 * pf / rho).sqrt() / cp.a_p;
+        // the drain is driven by the spring against the seal friction
+        let pd = (return_spring_force(&cp, 0.5e-3) - cp.f_seal) / cp.a_p;
+        assert!((moving_pressure(&cp, 0.5e-3, -1.0) - pd).abs() < 1e-9 && pd < pf);
+        let drain = -0.7 * 3.0e-6 * (2.0 * pd / rho).sqrt() / cp.a_p;
         assert!(rel(fill_rate(&bb, &cp, 0.5e-3, 0.0, 15.0 * BAR, rho), drain) < 1e-12);
         // No flow when the line pressure cannot lift the piston.
         assert_eq!(fill_rate(&ap, &cp, 0.5e-3, 10.0 * BAR, 1.0 * BAR, rho), 0.0);
