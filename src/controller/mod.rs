@@ -155,7 +155,9 @@ pub struct Controller {
     pub fault: i32,
     pub i6: [Debounce; 2],
     pub target: Gear,
-    pub t_since_complete: f64,
+    /// Time since the last shift stopped using the other shaft: since its lock began (or
+    /// since an abort ended) [s]; the §4.7 settle before the next preselection.
+    pub t_settle: f64,
     pub last_shift_id: i32,
     pub tip_prev: i32,
     pub out: Commands,
@@ -182,7 +184,7 @@ persist_fields!(Controller {
     fault,
     i6,
     target,
-    t_since_complete,
+    t_settle,
     last_shift_id,
     tip_prev,
     out,
@@ -407,9 +409,15 @@ impl Controller {
         if self.seq.shift_id != self.last_shift_id && self.seq.phase == Phase::Drive {
             self.last_shift_id = self.seq.shift_id;
             self.sched.shift_completed();
-            self.t_since_complete = 0.0;
         }
-        self.t_since_complete += h;
+        self.t_settle = if matches!(
+            self.seq.phase,
+            Phase::Fill | Phase::Torque | Phase::Inertia | Phase::Abort
+        ) {
+            0.0
+        } else {
+            self.t_settle + h
+        };
 
         // shift start or preselection demand
         let mut urgent = None;
@@ -447,18 +455,22 @@ impl Controller {
             self.p_cmd[1] <= standby(&p.clutch[1]) + 1.0,
         ];
         let sensor_open = [s.p_c[0] < p.clutch[0].p_kp, s.p_c[1] < p.clutch[1].p_kp];
+        // §4.7: the preselection for the new gear is decided at the lock plus 100 ms settle
+        // (during the lock ramp the new gear drives already and the other clutch is released)
+        let driving = if self.seq.phase == Phase::Lock {
+            self.seq.to
+        } else {
+            self.seq.gear
+        };
         let want = match self.seq.phase {
-            Phase::Drive => {
-                let g = self.seq.gear;
-                urgent.unwrap_or_else(|| {
-                    let v = p.driveline.vehicle_speed(s.w_out);
-                    if self.t_since_complete >= 0.1 {
-                        next_preselection(p, g, v, p.driveline.r_w * self.svf[3].dx, pedal)
-                    } else {
-                        0
-                    }
-                })
-            }
+            Phase::Drive | Phase::Lock => urgent.unwrap_or_else(|| {
+                let v = p.driveline.vehicle_speed(s.w_out);
+                if self.t_settle >= 0.1 - 1e-9 {
+                    next_preselection(p, driving, v, p.driveline.r_w * self.svf[3].dx, pedal)
+                } else {
+                    0
+                }
+            }),
             Phase::Launch | Phase::Neutral => {
                 // at rest: launch gear on shaft 1 first, then 2nd on shaft 2
                 let lg = if d.selector < 0 { model::REVERSE } else { 1 };
@@ -476,13 +488,14 @@ impl Controller {
             _ => 0,
         };
         if let Some(sb) = shaft_of(want) {
-            let busy_shaft = self.seq.phase == Phase::Drive && shaft_of(self.seq.gear) == Some(sb);
+            let busy_shaft = matches!(self.seq.phase, Phase::Drive | Phase::Lock)
+                && shaft_of(driving) == Some(sb);
             if !busy_shaft {
                 if let Some(g) = self.presel.update(
                     p,
                     want,
                     engaged[sb],
-                    urgent.is_some() || self.seq.phase != Phase::Drive,
+                    urgent.is_some() || !matches!(self.seq.phase, Phase::Drive | Phase::Lock),
                 ) {
                     if cmd_open[sb] && sensor_open[sb] {
                         self.forks.request(g);

@@ -1008,7 +1008,8 @@ mod tests {
         // torque model at the drum speed: the centrifugal force lowers the kiss point)
         assert!((o.p_set[1] - (p.clutch[1].p_kp + p.dp_fill)).abs() < 1.0);
         let k1 = p.clutch[0].at_speed(c.w_e);
-        assert!(k1.p_kp < p.clutch[0].p_kp - 0.2 * BAR);
+        let dp_cf = p.clutch[0].c_cf * c.w_e * c.w_e / p.clutch[0].a_p;
+        assert!(dp_cf > 0.01 * BAR && (k1.p_kp - (p.clutch[0].p_kp - dp_cf)).abs() < 1e-9);
         let hold = k1.pressure_for_locked(&th[0], p.k_hold * 150.0);
         assert!((o.p_set[0] - hold).abs() < 1.0);
         // the kiss point is reached after 70 ms; the film squeeze adds t_squeeze
