@@ -100,7 +100,7 @@ def test_static_clutch_torque_check5(clutch, a_p, f_rs0, k_rs, r_pi, r_po):
     x_p = res[k + "x_p"][-1]
     t_oil = 353.15
     rho = 860 * (1 - 6.5e-4 * (t_oil - 288.15))
-    f_cf = (1 - 0.9) * math.pi * rho * w_e**2 * (
+    f_cf = (1 - 0.96) * math.pi * rho * w_e**2 * (
         0.25 * (r_po**4 - r_pi**4) - 0.5 * 0.040**2 * (r_po**2 - r_pi**2))
     f_app = res[f"hyd_p_c{clutch}"][-1] * a_p + f_cf - (f_rs0 + k_rs * x_p)
     assert res[k + "F_a"][-1] == pytest.approx(f_app, rel=1e-3)
@@ -376,8 +376,13 @@ def test_shift_state_restore_and_step_independence_check28():
     n = min(len(a["time"]), len(b["time"]))
     assert np.allclose(a["time"][:n], b["time"][:n])
     for k in ("eng_speed", "E_clutch2"):
+        # the scripted inputs are sampled at the communication points, so the two runs see
+        # them up to one coarse step (1 ms) apart: allow that time shift on the steepest
+        # part (the K2 contact rise, ~4 kJ/s) on top of 0.2 % of the signal
         scale = np.abs(a[k][:n]).max()
-        assert np.abs(a[k][:n] - b[k][:n]).max() < 2e-3 * scale, k
+        slope = np.abs(np.diff(a[k][:n]) / np.diff(a["time"][:n])).max()
+        assert np.abs(a[k][:n] - b[k][:n]).max() < 2e-3 * scale + 1e-3 * slope, k
+        assert abs(a[k][n - 1] - b[k][n - 1]) < 2e-3 * scale, k
 
 
 def test_synchronisation_time_check20():

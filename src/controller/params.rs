@@ -218,17 +218,17 @@ impl Default for Params {
                     r_m: 0.0983,
                     a_p: 6.0e-3,
                     p_kp: 1.53 * BAR,
-                    // (1 − 0.97) π 823.7 kg/m³ (80 °C) × 9.069e-6 m⁴ (plant-model §4.6
-                    // geometry, k_bal 0.97 as in the plant)
-                    c_cf: 7.040e-4,
+                    // (1 − 0.96) π 823.7 kg/m³ (80 °C) × 9.069e-6 m⁴ (plant-model §4.6
+                    // geometry, k_bal 0.96 as in the plant)
+                    c_cf: 9.387e-4,
                 },
                 ClutchGeom {
                     n_f: 10.0,
                     r_m: 0.0759,
                     a_p: 6.0e-3,
                     p_kp: 0.95 * BAR,
-                    // (1 − 0.97) π 823.7 kg/m³ × 5.287e-6 m⁴
-                    c_cf: 4.104e-4,
+                    // (1 − 0.96) π 823.7 kg/m³ × 5.287e-6 m⁴
+                    c_cf: 5.473e-4,
                 },
             ],
             // θ_nom: the plant's nominal contact friction (plant-model §4.6 healthy set:

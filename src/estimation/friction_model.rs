@@ -88,7 +88,7 @@ impl ClutchNominal {
             r_pi: 0.101,
             r_po: 0.110,
             r_0: 0.040,
-            k_bal: 0.97,
+            k_bal: 0.96,
             f_rs0: 800.0,
             k_rs: 1.0e5,
             x_kiss: 1.2e-3,

@@ -228,11 +228,12 @@ pub struct ClutchParams {
     pub r_po: f64,
     /// Apply-chamber oil inlet (free-surface) radius r_0 [m].
     pub r_0: f64,
-    /// Centrifugal compensation k_bal (1 = full balance chamber) [-]. Default 0.97, not the
+    /// Centrifugal compensation k_bal (1 = full balance chamber) [-]. Default 0.96, not the
     /// spec's 0.9: with 0.9 the residual apply force passes the return-spring preload at
     /// 5490 rpm (K1) / 5730 rpm (K2), so a released clutch closed to its kiss point by itself
-    /// above about 5800 rpm and dragged 15 N·m; with 0.97 it does so only above 10 000 rpm
-    /// (the preload is 2.4 times the residual at the 6500 rpm overspeed limit).
+    /// above about 6100 rpm and dragged 15-40 N·m; with 0.96 it does so only above 9600 rpm
+    /// (at the 6500 rpm overspeed limit the residual is 54 % of the K1, 51 % of the K2
+    /// preload).
     pub k_bal: f64,
     /// Return-spring preload F_rs0 [N].
     pub f_rs0: f64,
@@ -311,7 +312,7 @@ impl ClutchParams {
             r_pi: 0.1010,
             r_po: 0.110,
             r_0: 0.040,
-            k_bal: 0.97,
+            k_bal: 0.96,
             f_rs0: 800.0,
             k_rs: 1.0e5,
             x_kiss: 1.2e-3,
@@ -1580,7 +1581,7 @@ mod tests {
         let w = 600.0;
         let geo = 0.25 * (0.110f64.powi(4) - 0.101f64.powi(4))
             - 0.5 * 0.04 * 0.04 * (0.110 * 0.110 - 0.101 * 0.101);
-        let expect = (1.0 - 0.97) * PI * rho * w * w * geo;
+        let expect = (1.0 - 0.96) * PI * rho * w * w * geo;
         assert!(rel(centrifugal_force(&p, w, rho), expect) < 1e-12);
         assert!(rel(centrifugal_force(&p, -w, rho), expect) < 1e-12);
         let full = ClutchParams { k_bal: 1.0, ..p };
@@ -1990,20 +1991,20 @@ mod tests {
 
     #[test]
     fn centrifugal_self_apply_at_high_drum_speed() {
-        // With k_bal = 0.97 and r_0 = 0.04 m the centrifugal force alone strokes an unpressurised
+        // With k_bal = 0.96 and r_0 = 0.04 m the centrifugal force alone strokes an unpressurised
         // piston to the kiss point above ω_e = sqrt((F_rs0 + k_rs·x_kiss + F_seal)/c):
-        // ≈ 1162 rad/s (11 100 rpm) for K1 and ≈ 1204 rad/s (11 500 rpm) for K2 at 80 °C,
-        // far above the 6500 rpm overspeed limit (with the spec's 0.9: 6080 / 6300 rpm, so a
+        // ≈ 1006 rad/s (9610 rpm) for K1 and ≈ 1043 rad/s (9960 rpm) for K2 at 80 °C, far
+        // above the 6500 rpm overspeed limit (with the spec's 0.9: 6080 / 6300 rpm, so a
         // released clutch closed by itself in a kickdown); at 6500 rpm the residual force is
-        // less than half the return-spring preload.
+        // at most 55 % of the return-spring preload.
         let t = tables();
         let rho = density(&FluidParams::default(), T80);
         let w_max = 6500.0 * PI / 30.0;
-        for (p, w_kiss) in [(ClutchParams::k1(), 1161.7), (ClutchParams::k2(), 1204.0)] {
+        for (p, w_kiss) in [(ClutchParams::k1(), 1006.1), (ClutchParams::k2(), 1042.8)] {
             let c = centrifugal_force(&p, 1.0, rho);
             let w = ((p.f_rs0 + p.k_rs * p.x_kiss + p.f_seal) / c).sqrt();
             assert!((w - w_kiss).abs() < 1.0, "{w}");
-            assert!(centrifugal_force(&p, w_max, rho) < 0.5 * p.f_rs0);
+            assert!(centrifugal_force(&p, w_max, rho) < 0.55 * p.f_rs0);
             let below = film_equilibrium(&p, &t, 0.0, centrifugal_force(&p, 0.95 * w, rho));
             assert!(below.x_p < p.x_kiss && below.f_a == 0.0);
             let above = film_equilibrium(&p, &t, 0.0, centrifugal_force(&p, 1.07 * w, rho));
