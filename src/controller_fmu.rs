@@ -168,6 +168,7 @@ fn params_from_store(v: &VarStore) -> Result<Params, String> {
     p.t_off_shift = re(v, r::ctl_t_off_shift);
     p.t_squeeze = re(v, r::ctl_t_squeeze);
     p.dp_squeeze = re(v, r::ctl_dp_squeeze);
+    p.dp_squeeze_dn = re(v, r::ctl_dp_squeeze_dn);
     p.kp_slip = re(v, r::ctl_Kp_slip);
     p.ki_slip = re(v, r::ctl_Ki_slip);
     p.kp_sp = re(v, r::ctl_Kp_sp);

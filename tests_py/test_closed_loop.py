@@ -241,16 +241,17 @@ def test_kickdown_3_2_power_on_e11(plant_fmu_path, controller_fmu_path):
     3-2 power-on downshift, complete within 1.0 s with a flare of at most 100 rpm, no
     clutch tie-up (§6.1: the on-coming clutch fills only as the engine nears its new
     speed; filled early, it dragged at its kiss point against the engine) and no interlock
-    fault until the end of the run."""
-    sc = {"duration": 9.0, "drv_selector": [(0.0, 1)],
+    fault until the end of the run. The step comes at 6.5 s, midway between the 2-3 lock
+    (4.7 s) and the 3-4 line (51 km/h, reached at 7.0 s)."""
+    sc = {"duration": 8.5, "drv_selector": [(0.0, 1)],
           "drv_brake": [(0.0, 1.0), (0.9, 1.0), (1.0, 0.0)],
-          "drv_pedal": [(0.0, 0.0), (1.0, 0.0), (1.001, 0.3), (7.0, 0.3), (7.05, 1.0)]}
+          "drv_pedal": [(0.0, 0.0), (1.0, 0.0), (1.001, 0.3), (6.5, 0.3), (6.55, 1.0)]}
     log = run_closed_loop(plant_fmu_path, controller_fmu_path, sc)
     assert log["_error"] is None, log["_error"]
     kd = [s for s in shift_metrics(log) if (s["from"], s["to"]) == (3, 2)]
     assert len(kd) == 1, shift_metrics(log)
     s = kd[0]
-    assert s["t_cmd"] > 7.0 and s["t_shift"] <= 1.0 and s["flare_rpm"] <= 100.0, s
+    assert s["t_cmd"] > 6.5 and s["t_shift"] <= 1.0 and s["flare_rpm"] <= 100.0, s
     assert not s["tieup"], s["faults"]
     assert s["ctl_fault"] == 0 and log["ctl_fault"][-1] == 0, s
 

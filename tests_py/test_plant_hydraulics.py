@@ -315,8 +315,12 @@ def test_scripted_upshift_through_the_currents(upshift_through_currents):
     assert s1[before].all() and s2[after].all()
     assert np.allclose(r["eng_speed"][before], RATIO_1 * r["dct_w_diff"][before], atol=0.1)
     assert np.allclose(r["eng_speed"][after], RATIO_2 * r["dct_w_diff"][after], atol=0.1)
-    k = int(np.argmax(~s1 & (t > 2.7)))  # K1 breaks away when capacity < transmitted
-    assert abs(r["clu1_T"][k - 1]) == pytest.approx(r["clu1_T_max"][k - 1], rel=0.02)
+    # K1 breaks away when its falling capacity passes the transmitted torque: stuck within
+    # its capacity at the last stuck sample, the capacity one step later below that torque
+    # (the break lies between the samples; 1 % slack for the torque's own change)
+    k = int(np.argmax(~s1 & (t > 2.7)))
+    t_stuck, cap = abs(r["clu1_T"][k - 1]), r["clu1_T_max"]
+    assert t_stuck <= cap[k - 1] * (1 + 1e-9) and cap[k] <= 1.01 * t_stuck, (t_stuck, cap[k - 1:k + 1])
     assert r["dct_gear_1"][-1] == 1 and r["dct_gear_2"][-1] == 2
     assert abs(r["veh_v"][-1]) < 1e-3
 

@@ -157,6 +157,10 @@ pub struct Params {
     /// Film squeeze at the end of the fill: duration [s] and pressure above P_kp [Pa] [R].
     pub t_squeeze: f64,
     pub dp_squeeze: f64,
+    /// The squeeze pressure above P_kp of a power-on downshift [Pa] [R]: its on-coming clutch
+    /// has to carry the engine at the synchronisation without a torque ramp before it (0.4 bar
+    /// let the engine flare 118 rpm over the new gear in the 3-2 kickdown, 0.7 bar 16 rpm).
+    pub dp_squeeze_dn: f64,
     pub dw_lock: f64,
     pub t_lock_ramp: f64,
     /// Power-on upshift lock-up tail: slip approach rate v_c [rad/s²] and duration [s] [R].
@@ -276,7 +280,10 @@ impl Default for Params {
             t_fill_pulse: 0.03,
             dp_fill: 1.5 * BAR,
             t_fill_max: 0.3,
-            t_tp: 0.20,
+            // 0.21 s: the 1-2 torque phase's axle-torque drop (≈2 m/s² at 30 % pedal) over
+            // 0.20 s peaked at 10.03 m/s³ jerk once the clutches' centrifugal compensation
+            // became 0.96
+            t_tp: 0.21,
             t_ip: 0.36,
             ip_ramp: 0.3,
             ip_axle_law: true,
@@ -294,6 +301,7 @@ impl Default for Params {
             fb_enable: true,
             t_squeeze: 0.04,
             dp_squeeze: 0.4 * BAR,
+            dp_squeeze_dn: 0.7 * BAR,
             dw_lock: 2.0,
             t_lock_ramp: 0.15,
             lock_rate: 25.0,
@@ -319,7 +327,9 @@ impl Default for Params {
             n_launch0: 1000.0 * RPM,
             n_launch_slope: 2000.0 * RPM,
             t_launch_ramp: 0.3,
-            dw_close: 30.0,
+            // 22 rad/s: the launch lock-up slip rate 80 rad/s² (30: 102 with the driveline's
+            // shuffle near the lock)
+            dw_close: 22.0,
             t_close: 0.3,
             k_rb: 500.0,
             dt_launch: 1000.0,

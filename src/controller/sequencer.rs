@@ -697,7 +697,7 @@ impl Sequencer {
                 p_on_fill = Some(if self.t_kiss >= 0.0 && touch {
                     p_touch
                 } else if self.t_kiss >= 0.0 {
-                    g_on.p_kp + p.dp_squeeze
+                    g_on.p_kp + squeeze_dp(p, self.kind)
                 } else if touch && t_fill >= p.t_fill_pulse {
                     p_touch
                 } else {
@@ -820,7 +820,7 @@ impl Sequencer {
                     // torque-free kiss point would let the engine flare over the new gear)
                     o.p_set[on] = m_on
                         .pressure_for(th_on, t_on, slip_on)
-                        .max(g_on.p_kp + p.dp_squeeze);
+                        .max(g_on.p_kp + squeeze_dp(p, self.kind));
                     o.p_set[off] = if sigma >= 1.0 {
                         sb[off]
                     } else {
@@ -964,6 +964,15 @@ impl Sequencer {
         self.abort_on = to_on;
         self.filling = false;
         self.enter(Phase::Abort);
+    }
+}
+
+/// Squeeze pressure above the kiss point for a shift of `kind` [Pa].
+fn squeeze_dp(p: &Params, kind: Kind) -> f64 {
+    if kind == Kind::DownOn {
+        p.dp_squeeze_dn
+    } else {
+        p.dp_squeeze
     }
 }
 

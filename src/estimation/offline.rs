@@ -602,6 +602,13 @@ fn estimate_with(
             None => return Err(e),
         },
     };
+    if !fit.active[5] {
+        notes.push(format!(
+            "δ not determined by the data (the free fit ended on its bound); held at the grid \
+             value {}",
+            fit.params.delta
+        ));
+    }
     let at_bounds = fit.at_bounds();
     if !at_bounds.is_empty() {
         return Err(EstimError::Excitation(format!(

@@ -111,6 +111,9 @@ pub struct FitConfig {
     pub lm_max_iter: usize,
     /// use the reduced model (μ_v held at 0) regardless of the conditioning
     pub force_reduced: bool,
+    /// hold δ at the grid's best value (set by [`fit`] itself when the free δ ends on a
+    /// bound: the data do not determine the shape exponent, §3.9)
+    pub hold_delta: bool,
 }
 
 impl Default for FitConfig {
@@ -122,6 +125,7 @@ impl Default for FitConfig {
             kappa_v_fixed: None,
             lm_max_iter: 200,
             force_reduced: false,
+            hold_delta: false,
         }
     }
 }
@@ -290,6 +294,9 @@ pub fn fit(samples: &[FrictionSample], cfg: &FitConfig) -> Result<FitResult, Est
     if kv.is_some() {
         active[3] = false;
     }
+    if cfg.hold_delta {
+        active[5] = false;
+    }
     for i in 0..6 {
         p[i] = p[i].clamp(LOWER[i], UPPER[i]);
     }
@@ -350,6 +357,16 @@ pub fn fit(samples: &[FrictionSample], cfg: &FitConfig) -> Result<FitResult, Est
             ..cfg.clone()
         };
         return fit(samples, &cfg_r);
+    }
+    // δ on its bound: the shape exponent is not determined by the data (§3.9: poorly excited
+    // shape parameters are reported, the curve criterion decides) -> hold it at the grid's
+    // δ ∈ {1, 2} and refit the rest
+    if !cfg.hold_delta && (p[5] <= LOWER[5] || p[5] >= UPPER[5]) {
+        let cfg_d = FitConfig {
+            hold_delta: true,
+            ..cfg.clone()
+        };
+        return fit(samples, &cfg_d);
     }
     // standard errors at the solution: σ̂² (JᵀJ)⁻¹ over the active parameters
     let mut jtj = DMatrix::<f64>::zeros(a, a);
@@ -422,6 +439,31 @@ mod tests {
             let num = (p.mu(s + ds) - p.mu(s - ds)) / (2.0 * ds);
             assert!((p.dmu_ds(s) - num).abs() < 1e-8);
         }
+    }
+
+    #[test]
+    fn delta_on_its_bound_is_held_at_the_grid_value() {
+        // a shape steeper than the δ box allows (δ = 4 > 3): the free exponent ends on its
+        // bound, so the fit holds δ at the grid's best value and refits the rest (§3.9:
+        // reported, not refused); the curve still follows the data
+        let truth = StribeckParams {
+            mu_s: 0.10,
+            mu_k: 0.125,
+            w_st: 8.0,
+            delta: 4.0,
+            mu_v: 5e-5,
+            kappa_v: 1.0,
+        };
+        let samples = synth(&truth, 0.0, 1);
+        let r = fit(&samples, &FitConfig::default()).unwrap();
+        assert!(!r.active[5] && r.std_err[5].is_nan(), "{r:?}");
+        assert!(r.params.delta == 1.0 || r.params.delta == 2.0, "{r:?}");
+        assert!(r.at_bounds().is_empty(), "{r:?}");
+        let e = samples
+            .iter()
+            .map(|x| (r.params.mu(x.s) - truth.mu(x.s)) / truth.mu(x.s))
+            .fold(0.0_f64, |a, v| a.max(v.abs()));
+        assert!(e < 0.05, "{e}");
     }
 
     #[test]
