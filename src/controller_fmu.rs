@@ -169,6 +169,8 @@ fn params_from_store(v: &VarStore) -> Result<Params, String> {
     p.t_squeeze = re(v, r::ctl_t_squeeze);
     p.dp_squeeze = re(v, r::ctl_dp_squeeze);
     p.dp_squeeze_dn = re(v, r::ctl_dp_squeeze_dn);
+    p.j_tp = re(v, r::ctl_j_tp);
+    p.t_tp_min = re(v, r::ctl_t_tp_min);
     p.kp_slip = re(v, r::ctl_Kp_slip);
     p.ki_slip = re(v, r::ctl_Ki_slip);
     p.kp_sp = re(v, r::ctl_Kp_sp);

@@ -123,6 +123,10 @@ pub struct Params {
     pub dp_fill: f64,
     pub t_fill_max: f64,
     pub t_tp: f64,
+    /// Design jerk of a power-on upshift's torque phase [m/s³] and the shortest torque phase
+    /// [s] ([`super::sequencer::torque_phase_duration`]; `t_tp` is then the longest).
+    pub j_tp: f64,
+    pub t_tp_min: f64,
     pub t_ip: f64,
     /// Inertia-phase speed profile: 0 the spec's quintic, r ∈ (0, 0.5) plateau of the
     /// deceleration with ramps of width r [R].
@@ -280,10 +284,13 @@ impl Default for Params {
             t_fill_pulse: 0.03,
             dp_fill: 1.5 * BAR,
             t_fill_max: 0.3,
-            // 0.21 s: the 1-2 torque phase's axle-torque drop (≈2 m/s² at 30 % pedal) over
-            // 0.20 s peaked at 10.03 m/s³ jerk once the clutches' centrifugal compensation
-            // became 0.96
-            t_tp: 0.21,
+            // the longest torque phase; with j_tp (7.5 m/s³ in the model: the measured peak is
+            // ≈1.2 times Δa/t_tp) the 1-2 at 30 % pedal takes ≈0.22 s, jerk 9.3 m/s³ (over a
+            // fixed 0.20 s it peaked at 10.03 m/s³ once the clutches' centrifugal compensation
+            // became 0.96), the small steps 3-4 … 5-6 0.15 s
+            t_tp: 0.24,
+            j_tp: 7.5,
+            t_tp_min: 0.15,
             t_ip: 0.36,
             ip_ramp: 0.3,
             ip_axle_law: true,

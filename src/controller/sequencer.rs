@@ -195,6 +195,8 @@ pub struct Sequencer {
     pub p_prev: [f64; 2],
     /// Launch clutch torque command of the previous tick (rate limit, model acceleration).
     pub t_launch_prev: f64,
+    /// Torque-phase duration of the current shift [s] ([`torque_phase_duration`]).
+    pub t_tp: f64,
 }
 persist_fields!(Sequencer {
     phase,
@@ -235,7 +237,8 @@ persist_fields!(Sequencer {
     p_prev,
     slip_rate0,
     t_on_end,
-    t_launch_prev
+    t_launch_prev,
+    t_tp
 });
 
 fn other(s: usize) -> usize {
@@ -741,6 +744,7 @@ impl Sequencer {
                 if self.filled {
                     if self.kind == Kind::UpOn {
                         self.tau = 0.0;
+                        self.t_tp = torque_phase_duration(p, self.from, self.to, t_in);
                         self.t_on0 = m_on.capacity(th_on, c.p_meas[on], slip_on);
                         self.enter(Phase::Torque);
                     } else {
@@ -755,18 +759,18 @@ impl Sequencer {
                 // a late off-going release (t_off_shift > 0, E2) extends the phase to its end
                 let up_on = self.kind == Kind::UpOn;
                 let tau_end = if up_on {
-                    1.0 + p.t_off_shift.max(0.0) / p.t_tp
+                    1.0 + p.t_off_shift.max(0.0) / self.t_tp
                 } else {
                     1.0
                 };
-                self.tau = (self.tau + rate * h / p.t_tp).min(tau_end);
+                self.tau = (self.tau + rate * h / self.t_tp).min(tau_end);
                 let sigma = if up_on {
-                    torque_ramp(p.tp_shape, self.tau - p.t_off_shift / p.t_tp)
+                    torque_ramp(p.tp_shape, self.tau - p.t_off_shift / self.t_tp)
                 } else {
                     torque_ramp(p.tp_shape, self.tau)
                 };
                 // the on-coming clutch leads by t_on_lead (its squeeze film delays the torque)
-                let sigma_on = torque_ramp(p.tp_shape, self.tau + p.t_on_lead / p.t_tp);
+                let sigma_on = torque_ramp(p.tp_shape, self.tau + p.t_on_lead / self.t_tp);
                 if self.kind == Kind::UpOn {
                     if flare && !self.holding_off {
                         self.holding_off = true;
@@ -835,7 +839,7 @@ impl Sequencer {
                     }
                 }
                 o.scheduled = Some(on);
-                if self.t_phase > 2.0 * p.t_tp {
+                if self.t_phase > 2.0 * self.t_tp {
                     o.timeout = true;
                     self.abort(true);
                 }
@@ -967,6 +971,22 @@ impl Sequencer {
     }
 }
 
+/// Duration of a power-on upshift's torque phase [s]: the hand-over lowers the axle torque
+/// by T_in (R_from − R_to), the vehicle's acceleration by Δa = T_in (R_from − R_to)/(r_w m);
+/// the linear ramp's jerk Δa/t_tp is held at the design jerk `j_tp` within
+/// [`t_tp_min`, `t_tp`] (a fixed `t_tp` when `j_tp` = 0). At 30 % pedal the 1-2 (Δa ≈ 2 m/s²)
+/// takes about 0.22 s, the 3-4 and above the minimum.
+#[must_use]
+pub fn torque_phase_duration(p: &Params, from: Gear, to: Gear, t_in: f64) -> f64 {
+    let d = &p.driveline;
+    let dr = (d.ratio(from).abs() - d.ratio(to).abs()).max(0.0);
+    if !(p.j_tp > 0.0) || !(d.r_w * d.m > 0.0) {
+        return p.t_tp;
+    }
+    let da = t_in.max(0.0) * dr / (d.r_w * d.m);
+    (da / p.j_tp).clamp(p.t_tp_min.min(p.t_tp), p.t_tp)
+}
+
 /// Squeeze pressure above the kiss point for a shift of `kind` [Pa].
 fn squeeze_dp(p: &Params, kind: Kind) -> f64 {
     if kind == Kind::DownOn {
@@ -1041,10 +1061,12 @@ mod tests {
             .capacity(&th[1], c.p_meas[1], slip2);
         assert!(t_on0 > 5.0 && t_on0 < 40.0, "{t_on0}");
         let mut o = s.tick(&p, &c, &th);
-        for _ in 1..(p.t_tp / p.h / 2.0) as usize {
+        let t_tp = torque_phase_duration(&p, 1, 2, 150.0);
+        assert!(t_tp > p.t_tp_min && t_tp < p.t_tp, "{t_tp}");
+        for _ in 1..(t_tp / p.h / 2.0) as usize {
             o = s.tick(&p, &c, &th);
         }
-        let sigma = torque_ramp(p.tp_shape, s.tau + p.t_on_lead / p.t_tp);
+        let sigma = torque_ramp(p.tp_shape, s.tau + p.t_on_lead / t_tp);
         assert!((o.t_ff[1] - (t_on0 + sigma * (150.0 - t_on0))).abs() < 1e-6);
         assert!((s.tau - 0.5).abs() < 0.02);
         while s.phase == Phase::Torque {
