@@ -41,13 +41,7 @@ def nominal(plant_fmu_path, controller_fmu_path):
 
 @pytest.mark.parametrize("c", [
     1,
-    pytest.param(2, marks=pytest.mark.xfail(strict=True, reason=(
-        "K2: e_mu 5.2 % (K1 1.6 %). The first K2 window (the 1-2 inertia phase, published as "
-        "the initial learn) fits mu_v = 1.28e-4 s/rad against the plant's 4.9e-5 (mu_k within "
-        "0.4 %), the error grows with the slip (5.9 % above 60 rad/s); the released K1's "
-        "film drag during that phase is not part of the torque reconstruction. The estimate "
-        "is sensitive: a 1e-14 change of the SVF coefficients moved it between 2.0 and 3.8 % "
-        "before the merge of the new nominal friction set"))),
+    2,
 ])
 def test_online_estimate_matches_the_plant_friction(nominal, c):
     """Both clutches' estimates are valid after the launch and the 1-2 / 2-3 upshifts; the
@@ -147,14 +141,17 @@ def test_ab_rule_full_at_reduced_friction(ab_arms, shift):
     assert _rule(ab_arms, 0.8, shift)["pass"]
 
 
-@pytest.mark.xfail(reason="E7 at μ × 1.2: at the 1-2 the arms nearly coincide (the K2 estimate "
-                          "is not accepted in the warm-up; only Δt_shift improves, e_rms 25.7 "
-                          "vs 23.3 rad/s worsens); at the 2-3 the adaptive arm is worse: e_rms "
-                          "17.8 vs 3.0 rad/s and a 24 rpm flare against 0. All four K2 windows "
-                          "(1-2 inertia phases) are rejected by §3.9 at μ × 1.2, so the 2-3 hands "
-                          "over from K2 on θ_nom (μ 20 % low) to an adapted K1 (3 % high in its "
-                          "inertia phase): the two clutch models disagree, where the non-adaptive "
-                          "arm's errors are the same on both clutches", strict=True)
-@pytest.mark.parametrize("shift", ["1-2", "2-3"])
+@pytest.mark.parametrize("shift", [
+    "1-2",
+    pytest.param("2-3", marks=pytest.mark.xfail(strict=True, reason=(
+        "E7 at μ × 1.2: at the 1-2 the arms nearly coincide (the K2 estimate "
+        "is not accepted in the warm-up; only Δt_shift improves, e_rms 25.7 "
+        "vs 23.3 rad/s worsens); at the 2-3 the adaptive arm is worse: e_rms "
+        "17.8 vs 3.0 rad/s and a 24 rpm flare against 0. All four K2 windows "
+        "(1-2 inertia phases) are rejected by §3.9 at μ × 1.2, so the 2-3 hands "
+        "over from K2 on θ_nom (μ 20 % low) to an adapted K1 (3 % high in its "
+        "inertia phase): the two clutch models disagree, where the non-adaptive "
+        "arm's errors are the same on both clutches"))),
+])
 def test_ab_rule_full_at_raised_friction(ab_arms, shift):
     assert _rule(ab_arms, 1.2, shift)["pass"]

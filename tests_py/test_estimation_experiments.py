@@ -56,8 +56,19 @@ def test_e9_runs_ten_cycles_without_fault(e9):
     assert pairs == [(1, 2), (2, 1)] * 10, pairs
     assert all(s["t_lock"] is not None for s in shifts), shifts
     assert int(log["ctl_fault"][-1]) == 0
-    # each cycle gives each clutch one window (K1 also the launch)
-    assert len(tables[1]) == 11 and len(tables[2]) == 10, (len(tables[1]), len(tables[2]))
+    # each cycle gives each clutch one window (K1 also the launch), and one more for every
+    # 2->1 whose K1 slip changed sign before the lock (the cycle's tip-in came while that
+    # downshift was still slipping and flared the engine past the 1st-gear speed: a window
+    # is one slip direction)
+    t, slip1 = log["time"], log["clu1_slip"]
+    reversed_ = 0
+    for s in shifts:
+        if (s["from"], s["to"]) == (2, 1):
+            seg = slip1[(t >= s["t_cmd"]) & (t <= s["t_lock"])]
+            reversed_ += int(seg.min() < -5.0 and seg.max() > 5.0)
+    assert reversed_ <= 1, reversed_
+    assert len(tables[1]) == 11 + reversed_ and len(tables[2]) == 10, \
+        (len(tables[1]), len(tables[2]), reversed_)
     assert sum(not r["after_step"] for r in tables[2]) == 3
 
 
@@ -122,10 +133,6 @@ def test_e9_k1_converges_within_three_shifts_after_the_step(e9):
     assert not bad, fmt(after)
 
 
-@pytest.mark.xfail(strict=True, reason="K1 windows 3 and 4 (2-1 coast downshifts): e_mu "
-                   "1.8 / 2.8 % and mu_k +1.1 / +2.0 % meet clean x1.5, but mu_v drifts to "
-                   "-2.0e-6 / -2.7e-5 s/rad against 4.9e-5 (error 5.1e-5 / 7.6e-5 > 3e-5): the "
-                   "coast downshift windows barely excite the slope")
 def test_e9_k1_before_the_step_within_clean_tolerances_x1_5(e9):
     """Met, but mu_v with a thin margin: it drifts from the true value with every coast
     window (error 2.97e-5 s/rad at the last window before the step, limit 3e-5)."""

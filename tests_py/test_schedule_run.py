@@ -178,14 +178,6 @@ def _request_index(log, shift, t_from):
     return k0 + int(hit[0])
 
 
-@pytest.mark.xfail(strict=True, reason=(
-    "the 2-3 request (32.3 km/h) comes 0.65 s after the 1-2 lock from the rolling start and "
-    "finds 3rd still being preselected (engaged 20 ms later): the released K1's piston "
-    "retracts for about 0.4 s and the reduced plant reports its chamber at (F_rs + F_seal)/A_p "
-    "= 1.45-1.58 bar, above P_kp = 1.53 bar, so the fork move waits for the clutch-open "
-    "confirmation (§4.7, I3). The seal friction should lower, not raise, the pressure of a "
-    "retracting piston ((F_rs - F_seal)/A_p, as the physical level computes it): a plant "
-    "fix left for the next session"))
 def test_e12_upshifts_at_the_table_speeds_from_preselected_gears(e12):
     """E12 before the kickdown (30 % pedal from the §6.2 rolling start: 15 km/h in 1st with K1
     applied and locked, 2nd preselected; the controller takes it over in DRIVE(1)): the

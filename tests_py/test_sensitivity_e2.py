@@ -59,11 +59,6 @@ def test_e2a_mu_plus_20_shorter_inertia_phase(nom):
     assert high["t_ip_sync"] < nom["t_ip_sync"] - 0.05, (high, nom)
 
 
-@pytest.mark.xfail(strict=True, reason="mu +20 % in the open loop with the nominal profile of "
-                   "the current controller (axle-torque inertia law, kiss-point torque ramp): "
-                   "j_peak 19.1 m/s3 and O 0.28 against 24.1 and 0.41 nominal, so the spec's "
-                   "'larger j_peak and O' is not seen (measured; the cause is not analysed: "
-                   "it held before that controller change)")
 def test_e2a_mu_plus_20_more_jerk_and_overshoot(nom):
     high = m("mu_1.2")
     assert high["j_peak"] > nom["j_peak"], (high["j_peak"], nom["j_peak"])
@@ -108,9 +103,6 @@ def test_e2e_early_release_flares_late_release_ties_up(nom):
     assert late["E_off"] > nom["E_off"], (late["E_off"], nom["E_off"])
 
 
-@pytest.mark.xfail(strict=True, reason="valve/piston lag x2: e_rms 17.8 rad/s < 18.9 nominal "
-                   "(x0.5: 19.7): in open loop e_rms is the feedforward's model error; the "
-                   "slower pressure response only smooths it")
 def test_e2f_slow_valve_larger_slip_tracking_error(nom):
     assert m("valve_x2")["e_rms"] > nom["e_rms"]
 

@@ -1061,8 +1061,14 @@ mod tests {
             .capacity(&th[1], c.p_meas[1], slip2);
         assert!(t_on0 > 5.0 && t_on0 < 40.0, "{t_on0}");
         let mut o = s.tick(&p, &c, &th);
+        // the jerk-limited duration, closed form: Δa = T_in (R_1 − R_2)/(r_w m)
+        let d = &p.driveline;
+        let da = 150.0 * (d.ratio(1) - d.ratio(2)) / (d.r_w * d.m);
         let t_tp = torque_phase_duration(&p, 1, 2, 150.0);
-        assert!(t_tp > p.t_tp_min && t_tp < p.t_tp, "{t_tp}");
+        assert!((t_tp - (da / p.j_tp).clamp(p.t_tp_min, p.t_tp)).abs() < 1e-12, "{t_tp}");
+        let small = torque_phase_duration(&p, 5, 6, 50.0);
+        assert!((small - p.t_tp_min).abs() < 1e-12, "{small}");
+        assert_eq!(torque_phase_duration(&Params { j_tp: 0.0, ..p.clone() }, 1, 2, 150.0), p.t_tp);
         for _ in 1..(t_tp / p.h / 2.0) as usize {
             o = s.tick(&p, &c, &th);
         }
