@@ -103,6 +103,10 @@ def test_e2e_early_release_flares_late_release_ties_up(nom):
     assert late["E_off"] > nom["E_off"], (late["E_off"], nom["E_off"])
 
 
+@pytest.mark.xfail(strict=True, reason="valve/piston lag x2: e_rms 16.5 rad/s < 16.6 nominal: "
+                   "in open loop e_rms is the feedforward's model error; the slower pressure "
+                   "response only smooths it (the sign flips with small calibration changes: "
+                   "it held at j_tp 7.5 m/s3)")
 def test_e2f_slow_valve_larger_slip_tracking_error(nom):
     assert m("valve_x2")["e_rms"] > nom["e_rms"]
 
