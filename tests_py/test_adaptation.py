@@ -136,11 +136,13 @@ def test_ab_adaptive_improves_e6_e10_e7(ab_arms, scale, shift):
 
 
 @pytest.mark.xfail(reason="the §6.4 rule 'none worsens by more than 5 %' fails at μ × 0.8: the "
-                          "non-adaptive arm's under-filled on-coming clutch locks slowly "
-                          "(lock-up slip rate 37 / 23 rad/s² at 1-2 / 2-3 against 82 / 45 "
-                          "adaptive, 105 / 39 nominal) and its flare (56 / 51 rpm) unloads the "
-                          "half-shaft (D_excess −0.08 / −0.10 against +0.01 / +0.04): both "
-                          "'worsen' relative to a degraded arm while staying inside the band",
+                          "adaptive arm is clearly better (F 0 vs 95 / 66 rpm, t_shift 0.75 / "
+                          "0.68 vs 0.82 / 0.84 s, e_rms 2.2 / 0.9 vs 6.0 / 5.0 rad/s at 1-2 / "
+                          "2-3), but the non-adaptive arm's under-filled on-coming clutch locks "
+                          "slowly (lock-up slip rate 41 / 22 rad/s² against 61 / 47 adaptive) "
+                          "and its flare unloads the half-shaft (D_excess −0.086 / −0.061 "
+                          "against +0.008 / +0.037): both 'worsen' relative to a degraded arm "
+                          "while staying inside the band",
                    strict=True)
 @pytest.mark.parametrize("shift", ["1-2", "2-3"])
 def test_ab_rule_full_at_reduced_friction(ab_arms, shift):
@@ -150,14 +152,10 @@ def test_ab_rule_full_at_reduced_friction(ab_arms, shift):
 @pytest.mark.parametrize("shift", [
     "1-2",
     pytest.param("2-3", marks=pytest.mark.xfail(strict=True, reason=(
-        "E7 at μ × 1.2: at the 1-2 the arms nearly coincide (the K2 estimate "
-        "is not accepted in the warm-up; only Δt_shift improves, e_rms 25.7 "
-        "vs 23.3 rad/s worsens); at the 2-3 the adaptive arm is worse: e_rms "
-        "17.8 vs 3.0 rad/s and a 24 rpm flare against 0. All four K2 windows "
-        "(1-2 inertia phases) are rejected by §3.9 at μ × 1.2, so the 2-3 hands "
-        "over from K2 on θ_nom (μ 20 % low) to an adapted K1 (3 % high in its "
-        "inertia phase): the two clutch models disagree, where the non-adaptive "
-        "arm's errors are the same on both clutches"))),
+        "E7 at μ × 1.2, 2-3: the adaptive arm improves e_rms 0.83 vs 13.2 rad/s, j_peak 8.0 "
+        "vs 19.2 m/s³, the lock-up slip rate 40 vs 141 rad/s² and Δt_shift to nominal, but "
+        "its flare is 0.9 rpm against 0.0: under the relative rule with the 1 rpm floor "
+        "(closed_loop.AB_METRICS) that counts as 91 % worse (the 1-2 at μ × 1.2 passes)"))),
 ])
 def test_ab_rule_full_at_raised_friction(ab_arms, shift):
     assert _rule(ab_arms, 1.2, shift)["pass"]

@@ -104,11 +104,11 @@ def check_after(rows):
     return bad, after
 
 
-@pytest.mark.xfail(strict=True, reason="K2's first window (the 1-2 inertia phase of cycle "
-                   "1, published as the initial learn): mu_v 1.27e-4 s/rad against 4.9e-5 "
-                   "(error 7.8e-5 > 3e-5), e_mu 4.4 % > 3 %, mu_s +6.1 %; windows 2 and 3 "
-                   "meet e_mu and mu_k but not mu_v (4.4e-5, 4.9e-5 off: mu_v near 0); the "
-                   "same first-window bias as test_adaptation's K2 xfail")
+@pytest.mark.xfail(strict=True, reason="K2's windows 1-3 (the 1-2 inertia phases of cycles "
+                   "1-3): e_mu 2.7 / 2.5 / 3.0 % meet clean x1.5 (3 %), but mu_k +3.2 / +3.2 / "
+                   "+2.8 % (3 %) and mu_v -2.9e-5 / -9.6e-6 / +1.2e-5 s/rad against 4.9e-5 "
+                   "(errors 7.8e-5 / 5.8e-5 / 3.6e-5 > 3e-5): the 1-2 windows trade mu_v "
+                   "against mu_k; the same bias as test_adaptation's K2 xfail")
 def test_e9_k2_before_the_step_within_clean_tolerances_x1_5(e9):
     bad, before = check_before(e9[2][2])
     assert not bad, fmt(before)
@@ -124,9 +124,10 @@ def test_e9_k1_mu_k_converges_within_three_shifts(e9):
     assert all(abs(r["e_mu_k"]) <= 0.05 for r in after[2:]), fmt(after)
 
 
-@pytest.mark.xfail(strict=True, reason="K1 from 2->1 coast-downshift windows: mu_s 15-17 % "
-                   "high after the step, e_mu 6.8/7.6/6.7 % at the 2nd/3rd/4th window after it "
-                   "(below 5 % only from the 7th); mu_k within 4.3 %; see module notes")
+@pytest.mark.xfail(strict=True, reason="K1 from 2->1 coast-downshift windows: e_mu 19 / 19 / "
+                   "19 / 24 / 30 % at the windows after the step, mu_s 37-82 % high (the "
+                   "coast downshifts pass the low-slip end quickly); mu_k within 1.1 % from "
+                   "the 3rd window after the step; see module notes")
 def test_e9_k1_converges_within_three_shifts_after_the_step(e9):
     bad, after = check_after(e9[2][1])
     assert not bad, fmt(after)
@@ -184,10 +185,10 @@ def test_e14_road_load_20_percent(cli, healthy_log, tmp_path, x):
 
 
 @pytest.mark.parametrize("x", [0.9, 1.1])
-@pytest.mark.xfail(strict=True, reason="J_e +-10 %: e_mu 4.5 % / 5.4 % > 4 %. In the 2->3 "
+@pytest.mark.xfail(strict=True, reason="J_e +-10 %: e_mu 4.7 % / 5.1 % > 4 %. In the 2->3 "
                    "inertia phase J_e dw_e/dt is ~56 % of the clutch torque (11 % in the "
                    "launch), so a 10 % inertia error biases y by up to ~5.6 %, correlated with "
-                   "the slip sweep, which tilts the fitted curve (b_v +-55 %)")
+                   "the slip sweep, which tilts the fitted curve")
 def test_e14_engine_inertia_10_percent(cli, healthy_log, tmp_path, x):
     m = e14(cli, healthy_log, tmp_path, "j-e-scale", x)
     assert m["e_curve"] <= 0.04, m

@@ -84,7 +84,7 @@ def test_e2c_higher_viscosity_more_drag(nom):
 
 
 @pytest.mark.xfail(strict=True, reason="viscosity +30 %: the K2 torque exceeds 20 N.m 4 ms "
-                   "LATER (0.148 vs 0.144 s after the command): the thicker squeeze film delays "
+                   "LATER (0.164 vs 0.160 s after the command): the thicker squeeze film delays "
                    "contact more than the larger viscous torque advances the rise")
 def test_e2c_higher_viscosity_earlier_torque_rise(nom):
     assert m("visc_1.3")["t_K2_torque"] < nom["t_K2_torque"]
