@@ -980,7 +980,9 @@ impl Sequencer {
 pub fn torque_phase_duration(p: &Params, from: Gear, to: Gear, t_in: f64) -> f64 {
     let d = &p.driveline;
     let dr = (d.ratio(from).abs() - d.ratio(to).abs()).max(0.0);
-    if !(p.j_tp > 0.0) || !(d.r_w * d.m > 0.0) {
+    // (NaN-safe: a NaN design jerk or mass falls back to the fixed duration)
+    let usable = |x: f64| x.is_finite() && x > 0.0;
+    if !usable(p.j_tp) || !usable(d.r_w * d.m) {
         return p.t_tp;
     }
     let da = t_in.max(0.0) * dr / (d.r_w * d.m);
@@ -1065,10 +1067,24 @@ mod tests {
         let d = &p.driveline;
         let da = 150.0 * (d.ratio(1) - d.ratio(2)) / (d.r_w * d.m);
         let t_tp = torque_phase_duration(&p, 1, 2, 150.0);
-        assert!((t_tp - (da / p.j_tp).clamp(p.t_tp_min, p.t_tp)).abs() < 1e-12, "{t_tp}");
+        assert!(
+            (t_tp - (da / p.j_tp).clamp(p.t_tp_min, p.t_tp)).abs() < 1e-12,
+            "{t_tp}"
+        );
         let small = torque_phase_duration(&p, 5, 6, 50.0);
         assert!((small - p.t_tp_min).abs() < 1e-12, "{small}");
-        assert_eq!(torque_phase_duration(&Params { j_tp: 0.0, ..p.clone() }, 1, 2, 150.0), p.t_tp);
+        assert_eq!(
+            torque_phase_duration(
+                &Params {
+                    j_tp: 0.0,
+                    ..p.clone()
+                },
+                1,
+                2,
+                150.0
+            ),
+            p.t_tp
+        );
         for _ in 1..(t_tp / p.h / 2.0) as usize {
             o = s.tick(&p, &c, &th);
         }
