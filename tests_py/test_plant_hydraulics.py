@@ -357,9 +357,9 @@ def test_reduced_hydraulics_follow_the_physical_ones():
     about 0.7 bar, K2 undershoots by about 0.6 bar, which the reduced closed-chamber lag does
     not model), so that segment is compared from 100 ms after the kiss; and the release to
     0 A strokes the piston back (the physical return runs at (F_rs - F_seal - damping)/A_p,
-    the reduced drain at the spec's p_fill = (F_rs + F_seal)/A_p), so there both only have
-    to be empty (below 0.3 bar) within 0.6 s (the return stroke is flow-limited: 0.2-0.4 s
-    in both)."""
+    the reduced drain at (F_rs - F_seal)/A_p without the damping and valve dynamics), so
+    there both only have to be empty (below 0.3 bar) within 0.6 s (the return stroke is
+    flow-limited: 0.2-0.4 s in both)."""
     schedule = [(0.0, 0.0), (0.2, 1.0), (0.245, 0.45), (0.6, 0.75), (0.9, 1.0), (1.2, 0.5),
                 (1.5, 0.3), (1.8, 0.0), (2.4, 0.0)]
     runs = {}
