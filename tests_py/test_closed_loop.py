@@ -14,7 +14,8 @@ import pytest
 
 sys.path.insert(0, str(Path(__file__).resolve().parent.parent / "tools"))
 from closed_loop import (  # noqa: E402
-    DRIVE_CYCLE, LAUNCH_30, run_closed_loop, shift_metrics, time_to_speed,
+    DRIVE_CYCLE, LAUNCH_30, PHYSICAL_CLUTCH_CALIBRATION, run_closed_loop, shift_metrics,
+    time_to_speed,
 )
 
 RPM = np.pi / 30.0
@@ -223,10 +224,10 @@ def test_rolling_engagement_from_neutral(plant_fmu_path, controller_fmu_path):
 
 def test_launch_with_the_physical_hydraulics_runs_through(plant_fmu_path, controller_fmu_path):
     """The launch at 30 % pedal with the plant's physical hydraulics (hyd_level = syn_level
-    = 1; the controller is calibrated on the reduced ones): K1 slipping under slip control at
-    its Karnopp band made the plant's event loop chatter (more than 10000 mode switches in
-    one step at t = 1.614 s) until the chattering guard held the clutch slipping for the rest
-    of the step. The run must complete, the engine keep running and the car move off."""
+    = 1) and the controller's reduced calibration: K1 slipping under slip control at its
+    Karnopp band made the plant's event loop chatter (more than 10000 mode switches in one
+    step at t = 1.614 s) until the chattering guard held the clutch slipping for the rest of
+    the step. The run must complete, the engine keep running and the car move off."""
     log = run_closed_loop(plant_fmu_path, controller_fmu_path,
                           {**LAUNCH_30, "duration": 3.0,
                            "plant_start": {"hyd_level": 1, "syn_level": 1}})
@@ -234,6 +235,26 @@ def test_launch_with_the_physical_hydraulics_runs_through(plant_fmu_path, contro
     assert np.all(log["eng_running"] > 0.5)
     assert np.min(log["eng_speed"]) > 650 * RPM
     assert log["veh_v"][-1] > 3.0
+
+
+def test_upshifts_on_the_physical_hydraulics_with_their_fill_calibration(plant_fmu_path,
+                                                                         controller_fmu_path):
+    """With the physical clutch hydraulics and gear actuation (hyd_level = syn_level = 1) and
+    the controller's fill calibration for them (closed_loop.PHYSICAL_CLUTCH_CALIBRATION), the
+    30 % launch shifts 1-2, 2-3, 3-4 and each locks on its gear without a fault or tie-up
+    (with the reduced calibration every fill timed out). Shift quality is not calibrated on
+    this level (the 2-3 / 3-4 jerk is above 100 m/s3) and is not asserted."""
+    log = run_closed_loop(plant_fmu_path, controller_fmu_path,
+                          {**LAUNCH_30, "duration": 8.0,
+                           "plant_start": {"hyd_level": 1, "syn_level": 1},
+                           "controller_start": PHYSICAL_CLUTCH_CALIBRATION})
+    assert log["_error"] is None, (log["_error"], log["_logs"]["plant"][-3:])
+    shifts = shift_metrics(log)
+    assert [(s["from"], s["to"]) for s in shifts] == [(1, 2), (2, 3), (3, 4)], shifts
+    for s in shifts:
+        assert s["t_lock"] is not None and s["t_shift"] <= 1.0 and not s["tieup"], s
+    assert log["ctl_fault"].max() == 0
+    assert not log["dct_tieup_fault"].any()
 
 
 def test_kickdown_3_2_power_on_e11(plant_fmu_path, controller_fmu_path):

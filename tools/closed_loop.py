@@ -24,10 +24,10 @@ Scenario keys: "duration"; time series for any controller drv_* input and "veh_g
 first communication point at or after t (§5.4 friction steps, E13 test hooks).
 The plant starts at CALIBRATED_PLANT (the reduced hydraulics DctController is calibrated
 on) unless "plant_start" overrides it: with the physical synchronizer actuation (syn_level =
-1) the reference drive runs fault-free; with the physical clutch hydraulics (hyd_level = 1)
-the launch runs, but the first fill of each upshift times out (the K2 fill hold reads 0.8
-bar against its 1.1 bar command: the pressure-to-current map is the reduced valve's) and
-the retry completes (calibration still open).
+1) the reference drive runs fault-free; the physical clutch hydraulics (hyd_level = 1) need
+the controller's fill calibration PHYSICAL_CLUTCH_CALIBRATION as "controller_start" (with
+the reduced calibration the proportional valve, nearly closed at a hold just above the
+spring-balance pressure, strokes the piston at 3 mm/s and every fill times out).
 Returns {name: numpy array} for "time", every wired signal, every ctl_*/est_* output and
 the plant ground truth listed in PLANT_TRUTH.
 """
@@ -66,6 +66,12 @@ def scenario_from_file(path) -> dict:
 
 # the plant fidelity DctController is calibrated on (see the module docstring)
 CALIBRATED_PLANT = {"hyd_level": 0, "syn_level": 0}
+# the controller's fill calibration for the physical clutch hydraulics (hyd_level = 1): the
+# N215/N216 spool opens in proportion to the pressure error, so the fill pulse has to
+# command well above the chamber's spring-balance pressure for long enough to stroke the
+# piston to the pack (6 bar over P_kp for 60 ms); the rest of the calibration (shift quality)
+# is the reduced one's
+PHYSICAL_CLUTCH_CALIBRATION = {"ctl_dp_fill": 6.0e5, "ctl_t_fill_pulse": 0.06}
 
 PLANT_TRUTH = (
     "veh_v", "veh_a", "veh_x", "dct_gear_1", "dct_gear_2", "clu1_stuck", "clu2_stuck",
