@@ -233,15 +233,6 @@ def test_e12_kickdown_skips_from_5th_to_the_full_pedal_gear(e12):
                              for k_, v in _arrays(log).items()}) == []
 
 
-@pytest.mark.xfail(strict=True, reason=(
-    "the 3-4 coast upshift after the tip-out (pedal 1 -> 0 at 16.0 s, 92 km/h in 3rd, 0.26 s "
-    "after the 2-3 lock) is requested at 16.4 s with 2nd still engaged on shaft 2: at full "
-    "pedal §4.7 keeps g-1 = 2 preselected (v < v_mid(3, 1.0)), the tip-out turns the wish to "
-    "4th only 0.4 s before the request, so the shift re-preselects (4th engaged at 16.5 s) "
-    "instead of starting from a preselected gear. The rest of the run (kickdown, 2-3 from a "
-    "preselected 3rd, coast-down) has 0 faults. (Until this session: FORK_TIMEOUT after the "
-    "kickdown from the released K1 closing by itself above 6000 rpm, fixed by the plant's "
-    "centrifugal compensation 0.96.)"))
 def test_e12_whole_run_coast_down_and_zero_faults(e12):
     """E12 as a whole: after the kickdown every shift uses a preselected gear, the coast-down
     at pedal 0 downshifts at the table's pedal-0 speeds within 1 km/h down to 20 km/h, no

@@ -37,7 +37,9 @@ use filters::{rate_limit, Debounce, OutputObserver, Svf, SvfCoeffs};
 use model::{shaft_of, Gear};
 use params::{Params, BAR, RPM};
 use persist::{Cursor, Persist};
-use preselection::{gears_from_positions, next_preselection, ForkManager, Preselector};
+use preselection::{
+    gears_from_positions, next_preselection, upshift_pending, ForkManager, Preselector,
+};
 use schedule::{Schedule, ScheduleInputs};
 use sequencer::{Ctx, Phase, Sequencer};
 
@@ -462,10 +464,14 @@ impl Controller {
         } else {
             self.seq.gear
         };
+        let mut pending = false;
         let want = match self.seq.phase {
             Phase::Drive | Phase::Lock => urgent.unwrap_or_else(|| {
                 let v = p.driveline.vehicle_speed(s.w_out);
                 if self.t_settle >= 0.1 - 1e-9 {
+                    // a pending upshift (e.g. after a tip-out) preselects without the
+                    // persistence: its request comes before 300 ms are over
+                    pending = upshift_pending(p, driving, v, pedal);
                     next_preselection(p, driving, v, p.driveline.r_w * self.svf[3].dx, pedal)
                 } else {
                     0
@@ -495,7 +501,9 @@ impl Controller {
                     p,
                     want,
                     engaged[sb],
-                    urgent.is_some() || !matches!(self.seq.phase, Phase::Drive | Phase::Lock),
+                    urgent.is_some()
+                        || pending
+                        || !matches!(self.seq.phase, Phase::Drive | Phase::Lock),
                 ) {
                     if cmd_open[sb] && sensor_open[sb] {
                         self.forks.request(g);

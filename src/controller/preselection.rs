@@ -524,8 +524,16 @@ impl ForkManager {
     }
 }
 
+/// In gear `g` the schedule's upshift line at this pedal is already passed: the upshift is
+/// pending (its request follows after the schedule's debounce and anti-hunting times), so
+/// its preselection is not a §4.7 guess and skips the 300 ms persistence.
+#[must_use]
+pub fn upshift_pending(p: &Params, g: Gear, v: f64, pedal: f64) -> bool {
+    (1..=5).contains(&g) && v > v_up(p, g, pedal)
+}
+
 /// Wanted preselection on the open shaft after a completed shift into `g` (§4.7); above the
-/// schedule's upshift line at this pedal always the next gear up.
+/// schedule's upshift line at this pedal ([`upshift_pending`]) always the next gear up.
 #[must_use]
 pub fn next_preselection(p: &Params, g: Gear, v: f64, dv: f64, pedal: f64) -> Gear {
     match g {
@@ -536,7 +544,7 @@ pub fn next_preselection(p: &Params, g: Gear, v: f64, dv: f64, pedal: f64) -> Ge
         // the schedule already calls for the upshift at this pedal: keep (or get) the next
         // gear up, not the §4.7 guess below (a tip-out above the upshift line preselected
         // 1st under the pending 2-3 and delayed it by 0.8 s)
-        _ if v > v_up(p, g, pedal) => g + 1,
+        _ if upshift_pending(p, g, v, pedal) => g + 1,
         _ => {
             let v_mid = 0.5 * (v_dn(p, g, pedal) + v_up(p, g, pedal));
             if v >= v_mid && dv >= -0.2 && pedal >= 0.05 {
@@ -799,8 +807,16 @@ mod tests {
         assert_eq!(next_preselection(&p, 2, 30.0 / 3.6, 1.0, 0.3), 3);
         // decelerating hard → 1st
         assert_eq!(next_preselection(&p, 2, 30.0 / 3.6, -1.0, 0.3), 1);
-        // above the 2-3 line at 30 % (32.3 km/h) the next gear up, even decelerating
+        // above the 2-3 line at 30 % (32.3 km/h) the next gear up, even decelerating: the
+        // upshift is pending (no persistence for its preselection)
         assert_eq!(next_preselection(&p, 2, 40.0 / 3.6, -1.0, 0.3), 3);
+        assert!(
+            upshift_pending(&p, 2, 40.0 / 3.6, 0.3) && !upshift_pending(&p, 2, 30.0 / 3.6, 0.3)
+        );
+        assert!(
+            !upshift_pending(&p, 6, 250.0 / 3.6, 0.0),
+            "no upshift from 6th"
+        );
         let mut ps = Preselector {
             t_since_action: [1.0; 2],
             ..Preselector::default()
