@@ -754,23 +754,25 @@ impl Sequencer {
                 }
             }
             Phase::Torque => {
+                // set at the phase's entry (a restored pre-entry state has 0: one period)
+                let t_tp = self.t_tp.max(h);
                 let flare = p.fb_enable && self.kind == Kind::UpOn && slip_off > p.dw_flare;
                 let rate = if flare { 2.0 } else { 1.0 };
                 // a late off-going release (t_off_shift > 0, E2) extends the phase to its end
                 let up_on = self.kind == Kind::UpOn;
                 let tau_end = if up_on {
-                    1.0 + p.t_off_shift.max(0.0) / self.t_tp
+                    1.0 + p.t_off_shift.max(0.0) / t_tp
                 } else {
                     1.0
                 };
-                self.tau = (self.tau + rate * h / self.t_tp).min(tau_end);
+                self.tau = (self.tau + rate * h / t_tp).min(tau_end);
                 let sigma = if up_on {
-                    torque_ramp(p.tp_shape, self.tau - p.t_off_shift / self.t_tp)
+                    torque_ramp(p.tp_shape, self.tau - p.t_off_shift / t_tp)
                 } else {
                     torque_ramp(p.tp_shape, self.tau)
                 };
                 // the on-coming clutch leads by t_on_lead (its squeeze film delays the torque)
-                let sigma_on = torque_ramp(p.tp_shape, self.tau + p.t_on_lead / self.t_tp);
+                let sigma_on = torque_ramp(p.tp_shape, self.tau + p.t_on_lead / t_tp);
                 if self.kind == Kind::UpOn {
                     if flare && !self.holding_off {
                         self.holding_off = true;
@@ -839,7 +841,7 @@ impl Sequencer {
                     }
                 }
                 o.scheduled = Some(on);
-                if self.t_phase > 2.0 * self.t_tp {
+                if self.t_phase > 2.0 * t_tp {
                     o.timeout = true;
                     self.abort(true);
                 }
@@ -949,6 +951,9 @@ impl Sequencer {
                     if self.kind == Kind::DownOn {
                         self.c_off0 = cap;
                         self.tau = 0.0;
+                        // the hand-over at the synchronisation takes the shortest torque
+                        // phase: the engine runs up against the released off-going clutch
+                        self.t_tp = p.t_tp_min.min(p.t_tp);
                         self.enter(Phase::Torque);
                     } else {
                         let pon = o.p_set[on];
@@ -1107,6 +1112,49 @@ mod tests {
             s.tick(&p, &c, &th);
         }
         assert_eq!((s.phase, s.gear), (Phase::Drive, 2));
+    }
+
+    #[test]
+    fn power_on_downshift_hands_over_in_the_shortest_torque_phase() {
+        // a sequencer in a power-on 3-2's inertia phase at the synchronisation, never through
+        // an upshift before (its torque-phase duration still the default 0): the hand-over
+        // takes t_tp_min and ends within it
+        let p = Params::default();
+        let th = p.theta_nom;
+        let w_out = 400.0 / 8.319;
+        let c = Ctx {
+            w_e: 400.0,
+            w_sh: [5.275 * w_out, 400.0],
+            w_out,
+            w_out_f: w_out,
+            p_meas: [3.0 * BAR, 2.0 * BAR],
+            t_e: 200.0,
+            t_drv: 200.0,
+            pedal: 1.0,
+            selector: 1,
+            engaged: [3, 2],
+            ..Ctx::default()
+        };
+        let mut s = Sequencer {
+            phase: Phase::Inertia,
+            kind: Kind::DownOn,
+            gear: 3,
+            from: 3,
+            to: 2,
+            filled: true,
+            ..Sequencer::default()
+        };
+        assert_eq!(s.t_tp, 0.0);
+        s.tick(&p, &c, &th);
+        assert_eq!((s.phase, s.t_tp), (Phase::Torque, p.t_tp_min));
+        let mut n = 0;
+        while s.phase == Phase::Torque && n < 1000 {
+            let o = s.tick(&p, &c, &th);
+            assert!(o.p_set.iter().all(|x| x.is_finite()));
+            n += 1;
+        }
+        assert_eq!(s.phase, Phase::Lock);
+        assert!((n as f64 * p.h - p.t_tp_min).abs() <= 2.0 * p.h, "{n}");
     }
 
     #[test]
