@@ -242,8 +242,9 @@ def test_upshifts_on_the_physical_hydraulics_with_their_fill_calibration(plant_f
     """With the physical clutch hydraulics and gear actuation (hyd_level = syn_level = 1) and
     the controller's fill calibration for them (closed_loop.PHYSICAL_CLUTCH_CALIBRATION), the
     30 % launch shifts 1-2, 2-3, 3-4 and each locks on its gear without a fault or tie-up
-    (with the reduced calibration every fill timed out). Shift quality is not calibrated on
-    this level (the 2-3 / 3-4 jerk is above 100 m/s3) and is not asserted."""
+    (with the reduced calibration every fill timed out). The §6.4 band is not met on this
+    level (jerk 28.6 / 18.5 / 16.5 m/s3); the 40 m/s3 bound only guards against the
+    inertia-phase limit cycle of the reduced level's shuffle damping (143 m/s3)."""
     log = run_closed_loop(plant_fmu_path, controller_fmu_path,
                           {**LAUNCH_30, "duration": 8.0,
                            "plant_start": {"hyd_level": 1, "syn_level": 1},
@@ -253,6 +254,7 @@ def test_upshifts_on_the_physical_hydraulics_with_their_fill_calibration(plant_f
     assert [(s["from"], s["to"]) for s in shifts] == [(1, 2), (2, 3), (3, 4)], shifts
     for s in shifts:
         assert s["t_lock"] is not None and s["t_shift"] <= 1.0 and not s["tieup"], s
+        assert s["j_peak"] <= 40.0, s
     assert log["ctl_fault"].max() == 0
     assert not log["dct_tieup_fault"].any()
 
