@@ -169,6 +169,7 @@ fn params_from_store(v: &VarStore) -> Result<Params, String> {
     p.t_squeeze = re(v, r::ctl_t_squeeze);
     p.dp_squeeze = re(v, r::ctl_dp_squeeze);
     p.dp_squeeze_dn = re(v, r::ctl_dp_squeeze_dn);
+    p.dp_fill_hold = re(v, r::ctl_dp_fill_hold);
     p.j_tp = re(v, r::ctl_j_tp);
     p.t_tp_min = re(v, r::ctl_t_tp_min);
     p.kp_slip = re(v, r::ctl_Kp_slip);

@@ -17,7 +17,8 @@ import pytest
 ROOT = Path(__file__).resolve().parent.parent
 sys.path.insert(0, str(ROOT / "tools"))
 from closed_loop import (  # noqa: E402
-    rolling_start, run_closed_loop, scenario_from_file, shift_metrics,
+    PHYSICAL_CLUTCH_CALIBRATION, rolling_start, run_closed_loop, scenario_from_file,
+    shift_metrics,
 )
 from shift_metrics import RATIOS, detect_faults  # noqa: E402
 
@@ -286,6 +287,25 @@ def test_reference_drive_has_no_clutch_tieup(reference_drive):
     of the larger, for 20 ms) finds none in the whole reference drive, kickdown and coast
     upshifts included."""
     assert [f for f in detect_faults(_arrays(reference_drive)) if f.kind == "tieup"] == []
+
+
+def test_reference_drive_on_the_physical_hydraulics(plant_fmu_path, controller_fmu_path):
+    """The reference drive with both physical hydraulic levels (hyd_level = syn_level = 1:
+    line regulator, N215/N216 valves and chambers, on/off valves, multiplexer, gear-actuator
+    chambers) and the controller's calibration for them (closed_loop.
+    PHYSICAL_CLUTCH_CALIBRATION): every shift locks, ctl_fault stays 0, no tie-up."""
+    sc = scenario_from_file(ROOT / "scenarios" / "reference_drive.csv")
+    log = run_closed_loop(plant_fmu_path, controller_fmu_path,
+                          {**sc, "plant_start": {"hyd_level": 1, "syn_level": 1},
+                           "controller_start": PHYSICAL_CLUTCH_CALIBRATION})
+    assert log["_error"] is None, log["_error"]
+    shifts = shift_metrics(log)
+    assert len(shifts) >= 12, [(s["from"], s["to"]) for s in shifts]
+    for s in shifts:
+        assert s["t_lock"] is not None and s["ctl_fault"] == 0, s
+    assert log["ctl_fault"].max() == 0
+    assert not log["dct_tieup_fault"].any()
+    assert interlock_faults(log) == []
 
 
 def test_reference_drive_at_the_physical_synchronizer_actuation(plant_fmu_path,

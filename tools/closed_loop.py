@@ -69,13 +69,15 @@ CALIBRATED_PLANT = {"hyd_level": 0, "syn_level": 0}
 # the controller's fill calibration for the physical clutch hydraulics (hyd_level = 1): the
 # N215/N216 spool opens in proportion to the pressure error, so the fill pulse has to
 # command well above the chamber's spring-balance pressure for long enough to stroke the
-# piston to the pack (6 bar over P_kp for 60 ms); the active shuffle damping through the
-# slipping clutch is lower (K_damp 50: at the reduced level's 130 it drove the slower
-# physical pressure loop into a 20 Hz limit cycle in the inertia phase, 2-3 / 3-4 jerk
-# 143 / 78-140 m/s3); the rest is the reduced calibration (1-2 / 2-3 / 3-4 jerk 28.6 / 18.5 /
-# 16.5 m/s3: the §6.4 band is not met on this level)
+# piston to the pack (6 bar over P_kp for 60 ms), and the hold after it 0.3 bar over P_kp
+# (at 0.15 bar a fill at the 5 bar line pressure of a light-load 5-6 read 0.95-1.03 bar for
+# 0.3 s, short of the kiss-point confirmation, and timed out once); the active shuffle
+# damping through the slipping clutch is lower (K_damp 50: at the reduced level's 130 it
+# drove the slower physical pressure loop into a 20 Hz limit cycle in the inertia phase,
+# 2-3 / 3-4 jerk 143 / 78-140 m/s3); the rest is the reduced calibration (1-2 / 2-3 / 3-4
+# jerk 28 / 18.6 / 16.6 m/s3: the §6.4 band is not met on this level)
 PHYSICAL_CLUTCH_CALIBRATION = {"ctl_dp_fill": 6.0e5, "ctl_t_fill_pulse": 0.06,
-                               "ctl_K_damp": 50.0}
+                               "ctl_dp_fill_hold": 0.3e5, "ctl_K_damp": 50.0}
 
 PLANT_TRUTH = (
     "veh_v", "veh_a", "veh_x", "dct_gear_1", "dct_gear_2", "clu1_stuck", "clu2_stuck",

@@ -37,7 +37,7 @@ pub fn fill_pressure(p: &Params, c: &ClutchGeom, t: f64) -> f64 {
     if t < p.t_fill_pulse {
         c.p_kp + p.dp_fill
     } else {
-        c.p_kp + 0.15 * BAR
+        c.p_kp + p.dp_fill_hold
     }
 }
 
@@ -323,6 +323,7 @@ mod tests {
         let (c, th) = k1();
         assert_eq!(fill_pressure(&p, &c, 0.0), c.p_kp + 1.5 * BAR);
         assert_eq!(fill_pressure(&p, &c, 0.05), c.p_kp + 0.15 * BAR);
+        assert_eq!(p.dp_fill_hold, 0.15 * BAR);
         // the stroke reads the spring balance (≤ P_kp + F_seal/A_p = P_kp + 0.05 bar for K1)
         assert!(!fill_done(&p, &c, 0.07, c.p_kp + 0.05 * BAR));
         assert!(fill_done(&p, &c, 0.07, c.p_kp + 0.12 * BAR));

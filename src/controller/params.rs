@@ -121,6 +121,8 @@ pub struct Params {
     pub t_fill: f64,
     pub t_fill_pulse: f64,
     pub dp_fill: f64,
+    /// Fill hold above P_kp after the pulse, until the kiss point is confirmed [Pa].
+    pub dp_fill_hold: f64,
     pub t_fill_max: f64,
     pub t_tp: f64,
     /// Design jerk of a power-on upshift's torque phase [m/s³] and the shortest torque phase
@@ -283,6 +285,7 @@ impl Default for Params {
             t_fill: 0.06,
             t_fill_pulse: 0.03,
             dp_fill: 1.5 * BAR,
+            dp_fill_hold: 0.15 * BAR,
             t_fill_max: 0.3,
             // the longest torque phase; with j_tp (8 m/s³ in the model: the measured peak is
             // ≈1.2 times Δa/t_tp) the 1-2 at 30 % pedal takes ≈0.21 s, jerk 9.75 m/s³ and
