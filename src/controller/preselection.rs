@@ -408,10 +408,10 @@ impl ForkManager {
         }
         if !sensor_open[s] {
             // I3 on the sensor: the fork is inhibited (valves off) while the clutch reads
-            // P_kp or more; only a reading that persists for t_i3 is a violation. A piston
-            // that retracts past the kiss point reads its spring-balance pressure (with the
-            // seal friction, ≈ 0.05 bar above the kiss-point pressure) for ≈ 40 ms while it
-            // drains, without any capacity (the clutch pack is open).
+            // P_kp or more; only a reading that persists for t_i3 is a violation (a debounce
+            // against momentary readings of a chamber without capacity; it was introduced
+            // when the reduced plant's retracting piston read (F_rs + F_seal)/A_p, above
+            // P_kp, for the whole drain: both hydraulic levels now read below P_kp there)
             self.valves = [false; 4];
             self.t_pause += p.h;
             self.servo = ForkServo::default();
