@@ -360,9 +360,10 @@ impl Sequencer {
         let cl = &p.clutch;
         // standby not above the kiss point at the drum speed: at high engine speed the
         // centrifugal apply force alone presses a pack held at P_kp − 0.3 bar (K1 carried
-        // ≈ 40 N·m at 1.23 bar and 4200 rpm after the kickdown); below that speed the
-        // standby stays P_kp − 0.3 bar (the piston at its kiss point, the drag the online
-        // estimator's film model assumes for the open clutch)
+        // ≈ 40 N·m at 1.23 bar and 4200 rpm after a kickdown with the spec's k_bal 0.9; with
+        // the plant's 0.96 the kiss point drops by 0.3 bar above 4200 / 5500 rpm for K1 /
+        // K2); below that speed the standby stays P_kp − 0.3 bar (the piston at its kiss
+        // point, the drag the online estimator's film model assumes for the open clutch)
         let sb = [
             standby(&cl[0]).min(cl[0].at_speed(c.w_e).p_kp),
             standby(&cl[1]).min(cl[1].at_speed(c.w_e).p_kp),
