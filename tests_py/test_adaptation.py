@@ -23,13 +23,13 @@ sys.path.insert(0, str(Path(__file__).resolve().parent.parent / "tools"))
 from closed_loop import (  # noqa: E402
     LAUNCH_30, ab_rule, ab_scenario, ab_shifts, run_closed_loop, scaled_friction, shift_metrics,
 )
-from main_job import stribeck  # noqa: E402
+from estimation_experiments import RECORD, final_estimate_error  # noqa: E402
 
 def launch(plant=None, adapt=True, duration=9.0):
     log = run_closed_loop(scenario={**LAUNCH_30, "duration": duration,
                                     "plant_start": plant or {},
                                     "controller_start": {"ctl_adapt_enable": adapt}},
-                          record=("clu1_mu_a", "clu2_mu_a", "clu1_slip", "clu2_slip"))
+                          record=(*RECORD, "clu1_slip", "clu2_slip"))
     assert log["_error"] is None, log["_error"]
     return log
 
@@ -42,28 +42,30 @@ def nominal(plant_fmu_path, controller_fmu_path):
 @pytest.mark.parametrize("c", [
     1,
     pytest.param(2, marks=pytest.mark.xfail(strict=True, reason=(
-        "K2: e_mu 5.2 % (K1 below 3 %) from the first K2 window (the 1-2 inertia phase, "
-        "published as the initial learn): its mu_v comes out 2-3 times the plant's 4.9e-5 "
-        "s/rad, the error grows with the slip; the released K1's film drag during that phase "
-        "is not part of the torque reconstruction. The estimate is chaotic in small changes: "
-        "it passed (e_mu < 3 %) with the torque-phase design jerk at 7.5 m/s3, fails at 8.0, "
-        "and a 1e-14 change of the SVF coefficients moved it between 2.0 and 3.8 % before"))),
+        "K2: e_mu 4.2 % (K1 0.04 %): its mu_v comes out 8.5e-5 against the plant's 4.9e-5 "
+        "s/rad (the error grows with the slip). The K2 windows (1-2 and 3-4 inertia phases) "
+        "cannot separate mu_v F s from the viscous kappa_v g s: F and g both rise as the film "
+        "thins, a plain LS on the first window's samples gives mu_v = 8.0e-5 / kappa_v = 0.13 "
+        "with the estimator's y and -3.3e-4 / 5.5 with the plant's true torque; the RLS prior "
+        "holds them only partly. (The released K1's drag is also over-estimated there, up to "
+        "8 N.m: the estimator's retracting piston stalls at the seal-friction edge of its force "
+        "balance; removing that, branch wip/centrifugal-fill-and-open-pack-stroke, leaves "
+        "e_mu at 4.1 %.) The estimate is chaotic in small changes: it passed (< 3 %) with the "
+        "torque-phase design jerk at 7.5 m/s3"))),
 ])
 def test_online_estimate_matches_the_plant_friction(nominal, c):
     """Both clutches' estimates are valid after the launch and the 1-2 / 2-3 upshifts; the
     estimated friction curve (final levels, nominal shape) matches the plant's true contact
-    friction coefficient clu*_mu_a wherever the clutch slipped under load, within 3 % RMS."""
+    friction coefficient clu*_mu_a wherever the clutch slipped under load, within 3 % RMS, at
+    the same surface temperature (estimation_experiments.final_estimate_error: the published
+    set carries the estimator's temperature at the end of the run, up to 30 K below the
+    surface's in the shifts, which alone made up to 2.7 % of e_mu before)."""
     log = nominal
     assert log[f"est_valid_K{c}"][-1] > 0.5, c
     assert log[f"est_updates_K{c}"][-1] > 100, c
-    slip = log[f"clu{c}_slip"]
-    loaded = (np.abs(slip) > 2.0) & (np.abs(log[f"clu{c}_T"]) > 30.0)
+    e_mu, loaded, theta = final_estimate_error(log, c)
     assert loaded.sum() > 100, c
-    mu_est = stribeck(log[f"est_mu_s_K{c}"][-1], log[f"est_mu_k_K{c}"][-1],
-                      log[f"est_mu_v_K{c}"][-1], slip[loaded])
-    mu_true = log[f"clu{c}_mu_a"][loaded]
-    e_mu = np.sqrt(np.mean(((mu_est - mu_true) / mu_true) ** 2))
-    assert e_mu < 0.03, (c, e_mu)
+    assert e_mu < 0.03, (c, e_mu, theta)
 
 
 def test_adaptation_switch(nominal, plant_fmu_path, controller_fmu_path):

@@ -64,6 +64,28 @@ def mu_curve(mu_s, mu_k, w_st, delta, mu_v, s):
     return mu_k + (mu_s - mu_k) * np.exp(-(s / w_st) ** delta) + mu_v * s
 
 
+LOADED_SLIP, LOADED_TORQUE = 2.0, 30.0
+
+
+def final_estimate_error(log, clutch, w_st=8.0, delta=1.0):
+    """The run's last published estimate of `clutch` against the plant's true contact friction
+    coefficient clu*_mu_a wherever the clutch slipped under load (|slip| > 2 rad/s,
+    |T| > 30 N.m); the log needs RECORD. Compared at the same surface temperature (§3.10): the
+    published set carries the factor 1 + k_T (T̂_s − T_ref) of the estimator's last sample
+    (est_T_surf); it is moved to the plant's surface temperature of each loaded sample (the
+    plant's mu_a has its own factor). Returns (e_mu, loaded mask, the estimate at T_ref
+    (mu_s, mu_k, mu_v))."""
+    slip = log[f"clu{clutch}_slip"]
+    loaded = (np.abs(slip) > LOADED_SLIP) & (np.abs(log[f"clu{clutch}_T"]) > LOADED_TORQUE)
+    f_pub = 1.0 + K_T * (log[f"est_T_surf_K{clutch}"][-1] - T_REF)
+    theta = tuple(float(log[f"est_{q}_K{clutch}"][-1]) / f_pub for q in ("mu_s", "mu_k", "mu_v"))
+    f_true = 1.0 + K_T * (log[f"clu{clutch}_T_surf"][loaded] - T_REF)
+    mu_est = mu_curve(theta[0], theta[1], w_st, delta, theta[2], slip[loaded]) * f_true
+    mu_true = log[f"clu{clutch}_mu_a"][loaded]
+    e_mu = float(np.sqrt(np.mean(((mu_est - mu_true) / mu_true) ** 2))) if loaded.any() else np.inf
+    return e_mu, loaded, theta
+
+
 def window_table(log, clutch, t_step, truth=HEALTHY_FRICTION, scale=0.8, w_st=8.0, delta=1.0):
     """One row per completed window of `clutch`: the published estimate just after it and
     the §3.10 errors against the plant set in force at that time (true surface temperature).

@@ -42,6 +42,7 @@ from fmpy import read_model_description  # noqa: E402
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 from dctsim import DEG, KMH, Sim  # noqa: E402
 from scenarios import LAUNCH_UPSHIFT_CURRENTS, drive  # noqa: E402
+import estimation_experiments as ee  # noqa: E402
 import shift_metrics  # noqa: E402
 import ssp  # noqa: E402
 from closed_loop import (  # noqa: E402
@@ -317,7 +318,7 @@ def stribeck(mu_s, mu_k, mu_v, w, w_st=8.0, delta=1.0):
 def friction_report() -> list[str]:
     """Online estimate vs the plant's true μ after a nominal launch; adaptive vs
     non-adaptive at 0.8 x friction."""
-    rec = ("clu1_mu_a", "clu2_mu_a", "clu1_slip", "clu2_slip")
+    rec = (*ee.RECORD, "clu1_slip", "clu2_slip")
     base = run_closed_loop(scenario={**LAUNCH_30, "duration": 9.0}, record=rec)
     fig, ax = plt.subplots(1, 2, figsize=(11, 4.5))
     lines = []
@@ -335,9 +336,10 @@ def friction_report() -> list[str]:
         ax[c - 1].set_xlabel("slip [rad/s]")
         ax[c - 1].set_ylabel("friction coefficient")
         ax[c - 1].legend(fontsize="small")
-        e = np.sqrt(np.mean(((stribeck(*theta, slip[loaded]) - mu[loaded]) / mu[loaded]) ** 2))
+        e, _, _ = ee.final_estimate_error(base, c)
         lines.append(f"K{c}: online estimate valid {bool(base[f'est_valid_K{c}'][-1])}, "
-                     f"RMS error against the true friction {100 * e:.2f} %")
+                     f"RMS error against the true friction at the surface temperature "
+                     f"{100 * e:.2f} %")
     fig.suptitle("Online wet-clutch friction estimate after a launch and two upshifts")
     fig.tight_layout()
     fig.savefig(OUT / "friction_estimate.png", dpi=110)
@@ -407,8 +409,6 @@ def friction_report() -> list[str]:
 def e9_report() -> list[str]:
     """E9: published μ_s, μ_k, μ_v per clutch after each of its window ends (shift number)
     with the plant's true values, and e_μ (tools/estimation_experiments.py)."""
-    import estimation_experiments as ee
-
     log, t_step = ee.e9_run()
     if log["_error"] is not None:
         return [f"E9: simulation failed: {log['_error']}"]
