@@ -58,8 +58,8 @@ def test_online_estimate_matches_the_plant_friction(nominal, c):
     estimated friction curve (final levels, nominal shape) matches the plant's true contact
     friction coefficient clu*_mu_a wherever the clutch slipped under load, within 3 % RMS, at
     the same surface temperature (estimation_experiments.final_estimate_error: the published
-    set carries the estimator's temperature at the end of the run, up to 30 K below the
-    surface's in the shifts, which alone made up to 2.7 % of e_mu before)."""
+    set carries the estimator's temperature at the end of the run, up to 22 K below the
+    surface's in the shifts: a 2.2 % factor, which made K1's e_mu 1.3 % instead of 0.04 %)."""
     log = nominal
     assert log[f"est_valid_K{c}"][-1] > 0.5, c
     assert log[f"est_updates_K{c}"][-1] > 100, c
