@@ -171,7 +171,7 @@ fn e9b_online_lambda_one_equals_batch_on_its_own_windows() {
     // forgetting off (λ = 1, no jump reset, trace bound inactive, vague prior σ_0 = 1e2); the
     // samples it gives its RLS (the causal gating, SVF filtering and settling of §3.8, tapped)
     // are then fitted by the batch LS of §3.6/§3.7 with the same held shape: equal to 1e-6
-    // relative in every parameter.
+    // relative in every parameter (μ_v relative to its nominal size, see below).
     let a = launch_twin(StribeckParams::healthy(), None);
     let low = StribeckParams {
         mu_s: 0.08,
@@ -216,10 +216,14 @@ fn e9b_online_lambda_one_equals_batch_on_its_own_windows() {
     let y = nalgebra::DVector::from_fn(n, |i, _| samples[i].1);
     let bt = batch::solve(&phi, &y).unwrap();
     let th = out.clutch[0].theta_ref.to_array();
+    // relative to the parameter, or to its nominal size where the fitted value is near zero
+    // (μ_v: §3.10 takes its error absolute; here it fits to −1e-5 s/rad)
+    let nominal = StribeckParams::healthy().to_array();
     for (j, t_batch) in bt.theta.iter().enumerate() {
         let t_rls = th[j];
+        let size = t_batch.abs().max(nominal[j].abs());
         assert!(
-            ((t_rls - t_batch) / t_batch).abs() < 1e-6,
+            ((t_rls - t_batch) / size).abs() < 1e-6,
             "{j}: online {t_rls} vs batch {t_batch}"
         );
     }

@@ -39,20 +39,7 @@ def nominal(plant_fmu_path, controller_fmu_path):
     return launch()
 
 
-@pytest.mark.parametrize("c", [
-    1,
-    pytest.param(2, marks=pytest.mark.xfail(strict=True, reason=(
-        "K2: e_mu 4.2 % (K1 0.04 %): its mu_v comes out 8.5e-5 against the plant's 4.9e-5 "
-        "s/rad (the error grows with the slip). The K2 windows (1-2 and 3-4 inertia phases) "
-        "cannot separate mu_v F s from the viscous kappa_v g s: F and g both rise as the film "
-        "thins, a plain LS on the first window's samples gives mu_v = 8.0e-5 / kappa_v = 0.13 "
-        "with the estimator's y and -3.3e-4 / 5.5 with the plant's true torque; the RLS prior "
-        "holds them only partly. (The released K1's drag is also over-estimated there, up to "
-        "8 N.m: the estimator's retracting piston stalls at the seal-friction edge of its force "
-        "balance; removing that, branch wip/centrifugal-fill-and-open-pack-stroke, leaves "
-        "e_mu at 4.1 %.) The estimate is chaotic in small changes: it passed (< 3 %) with the "
-        "torque-phase design jerk at 7.5 m/s3"))),
-])
+@pytest.mark.parametrize("c", [1, 2])
 def test_online_estimate_matches_the_plant_friction(nominal, c):
     """Both clutches' estimates are valid after the launch and the 1-2 / 2-3 upshifts; the
     estimated friction curve (final levels, nominal shape) matches the plant's true contact

@@ -104,11 +104,6 @@ def check_after(rows):
     return bad, after
 
 
-@pytest.mark.xfail(strict=True, reason="K2's windows 1-3 (the 1-2 inertia phases of cycles "
-                   "1-3): e_mu 2.7 / 2.5 / 3.0 % meet clean x1.5 (3 %), but mu_k +3.2 / +3.2 / "
-                   "+2.8 % (3 %) and mu_v -2.9e-5 / -9.6e-6 / +1.2e-5 s/rad against 4.9e-5 "
-                   "(errors 7.8e-5 / 5.8e-5 / 3.6e-5 > 3e-5): the 1-2 windows trade mu_v "
-                   "against mu_k; the same bias as test_adaptation's K2 xfail")
 def test_e9_k2_before_the_step_within_clean_tolerances_x1_5(e9):
     bad, before = check_before(e9[2][2])
     assert not bad, fmt(before)

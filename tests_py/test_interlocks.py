@@ -15,6 +15,7 @@ import pytest
 
 sys.path.insert(0, str(Path(__file__).resolve().parent.parent / "tools"))
 from closed_loop import LAUNCH_30, run_closed_loop  # noqa: E402
+from estimation_experiments import K_T, T_REF  # noqa: E402
 
 BAR = 1e5
 RPM = np.pi / 30.0
@@ -107,9 +108,13 @@ def test_e13c_i8_rejects_nan_estimates_within_one_period_and_keeps_the_last_set(
     # the first rejection: the bit is set in the row of the window end, not before
     k0 = min(window_ends(nan, c, T_NAN)[0] for c in (1, 2))
     assert int(nan["ctl_fault"][k0 - 1]) == 0 and int(nan["ctl_fault"][k0]) == ESTIMATOR
-    # the reference run publishes at K1's 2-3 window (a visible step of the set)
+    # the reference run publishes at K1's 2-3 window: a step of the set at the reference
+    # temperature (the published values without the estimator's temperature factor, which
+    # moves them between window ends), against rounding-level changes the row before
     k = window_ends(ref, 1, T_NAN)[0]
-    assert abs(ref["est_mu_k_K1"][k] - ref["est_mu_k_K1"][k - 1]) > 1e-3 * ref["est_mu_k_K1"][k]
+    mu_ref = ref["est_mu_k_K1"] / (1.0 + K_T * (ref["est_T_surf_K1"] - T_REF))
+    assert abs(mu_ref[k] - mu_ref[k - 1]) > 1e-5 * mu_ref[k], (mu_ref[k - 1], mu_ref[k])
+    assert abs(mu_ref[k - 1] - mu_ref[k - 2]) < 1e-9 * mu_ref[k]
     for n in ("est_mu_s_K1", "est_mu_k_K1", "est_mu_v_K1", "est_mu_s_K2", "est_mu_k_K2",
               "est_mu_v_K2"):
         assert np.all(np.isfinite(nan[n])), n

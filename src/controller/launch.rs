@@ -77,8 +77,9 @@ mod tests {
         assert!((w0 - 750.0 * RPM).abs() < 1e-9 && d0 == 0.0);
         let (w1, d1) = slip_reference(&p, 750.0 * RPM, 0.3, 0.3);
         assert!((w1 - 1600.0 * RPM).abs() < 1e-9 && d1.abs() < 1e-12);
-        let (s, ds) = close_reference(&p, 30.0, 0.15);
-        assert!((s - 15.0).abs() < 1e-9 && (ds + 1.875 * 30.0 / 0.3).abs() < 1e-9);
+        // half-way through the quintic close: half the slip, the quintic's peak rate 15/8
+        let (s, ds) = close_reference(&p, 30.0, 0.5 * p.t_close);
+        assert!((s - 15.0).abs() < 1e-9 && (ds + 1.875 * 30.0 / p.t_close).abs() < 1e-9);
         assert_eq!(creep_torque(&p, 0.0, 0.25), 10.0);
         assert_eq!(creep_torque(&p, 0.0, 2.0), 20.0);
         assert_eq!(rollback_torque(&p, -0.01, 1.0), 5.0);

@@ -531,7 +531,10 @@ impl Controller {
             self.fault |= interlocks::TIMEOUT;
         }
         let kp = [p.clutch[0].p_kp, p.clutch[1].p_kp];
-        let sb = [standby(&p.clutch[0]), standby(&p.clutch[1])];
+        let sb = [
+            standby(&p.clutch[0].at_speed(s.w_e)),
+            standby(&p.clutch[1].at_speed(s.w_e)),
+        ];
         // I3: no apply on a shaft without a confirmed gear
         for k in 0..2 {
             if engaged[k] == 0 && so.p_set[k] > kp[k] && !so.fill_pulse[k] {

@@ -341,7 +341,9 @@ impl Default for Params {
             // 22 rad/s: the launch lock-up slip rate 80 rad/s² (30: 102 with the driveline's
             // shuffle near the lock)
             dw_close: 22.0,
-            t_close: 0.3,
+            // 0.4 s: the lock-up slip rate 83 rad/s² (0.3 s: 110 once the plant's fill reading
+            // had the centrifugal force and the standby followed the kiss point at speed)
+            t_close: 0.4,
             k_rb: 500.0,
             dt_launch: 1000.0,
             n_up: rpm([1600.0, 1800.0, 2000.0, 2300.0, 3000.0, 4200.0, 6000.0]),

@@ -279,7 +279,7 @@ impl Sequencer {
         self.filling = true;
         self.filled = false;
         let on = shaft_of(to).unwrap_or(1);
-        self.prefilled = c.p_meas[on] >= standby(&p.clutch[on]) - 0.1 * BAR;
+        self.prefilled = c.p_meas[on] >= standby(&p.clutch[on].at_speed(c.w_e)) - 0.1 * BAR;
         self.tau = 0.0;
         self.holding_off = false;
         self.tied = false;
@@ -358,15 +358,15 @@ impl Sequencer {
         self.t_phase += h;
         self.t_shift += h;
         let cl = &p.clutch;
-        // standby not above the kiss point at the drum speed: at high engine speed the
-        // centrifugal apply force alone presses a pack held at P_kp − 0.3 bar (K1 carried
-        // ≈ 40 N·m at 1.23 bar and 4200 rpm after a kickdown with the spec's k_bal 0.9; with
-        // the plant's 0.96 the kiss point drops by 0.3 bar above 4200 / 5500 rpm for K1 /
-        // K2); below that speed the standby stays P_kp − 0.3 bar (the piston at its kiss
-        // point, the drag the online estimator's film model assumes for the open clutch)
+        // standby 0.3 bar below the kiss point at the drum speed: the centrifugal apply
+        // force lowers the pressure that holds the piston at its kiss point by c_cf ω_e²/A_p
+        // (K1 0.16 bar at 3000 rpm, 0.63 bar at 6000 rpm), so a standby at the static
+        // P_kp − 0.3 bar strokes the piston into the pack at high engine speed (K1 dragged
+        // 11 N·m in neutral at 5000 rpm once the plant's fill reading had the centrifugal
+        // force too; 15-40 N·m after a kickdown with the spec's k_bal 0.9)
         let sb = [
-            standby(&cl[0]).min(cl[0].at_speed(c.w_e).p_kp),
-            standby(&cl[1]).min(cl[1].at_speed(c.w_e).p_kp),
+            standby(&cl[0].at_speed(c.w_e)),
+            standby(&cl[1].at_speed(c.w_e)),
         ];
         let hold = [
             hold_pressure(p, &cl[0], &theta[0]),
@@ -510,7 +510,10 @@ impl Sequencer {
         let geom = &p.clutch[s];
         let th = &theta[s];
         let dir = if lg == REVERSE { -1.0 } else { 1.0 };
-        o.p_set = [standby(&p.clutch[0]), standby(&p.clutch[1])];
+        o.p_set = [
+            standby(&p.clutch[0].at_speed(c.w_e)),
+            standby(&p.clutch[1].at_speed(c.w_e)),
+        ];
         self.t_red = 0.0;
         if c.engaged[s] != lg {
             // launch gear not engaged yet: keep its clutch open (I3) until the fork confirms
@@ -1104,9 +1107,7 @@ mod tests {
         // inertia: the reference starts on the measured slip, off-going at standby
         let o = s.tick(&p, &c, &th);
         assert!((o.slip_ref - (240.0 - 8.319 * c.w_out)).abs() < 0.5);
-        assert!(
-            (o.p_set[0] - standby(&p.clutch[0]).min(p.clutch[0].at_speed(c.w_e).p_kp)).abs() < 1e-9
-        );
+        assert!((o.p_set[0] - standby(&p.clutch[0].at_speed(c.w_e))).abs() < 1e-9);
         // slip closes: lock, then DRIVE in 2nd
         c.w_e = c.w_sh[1] + 0.5;
         for _ in 0..400 {
@@ -1184,10 +1185,7 @@ mod tests {
         s.start_shift(&p, &c, 2);
         assert_eq!(s.kind, Kind::DownOff);
         let o = s.tick(&p, &c, &th);
-        assert_eq!(
-            o.p_set[0],
-            standby(&p.clutch[0]).min(p.clutch[0].at_speed(c.w_e).p_kp)
-        );
+        assert_eq!(o.p_set[0], standby(&p.clutch[0].at_speed(c.w_e)));
         assert!(o.p_set[1] > p.clutch[1].p_kp);
     }
 }

@@ -9,6 +9,15 @@
 //! * lumped contact law `F_c(h) = K_c ((h_c − h)/h_c)^m` for `h < h_c` (power law fitted once to
 //!   the plant's Greenwood–Williamson law: K1 `K_c` = 9786 N, `h_c` = 41.3 µm, `m` = 8.02;
 //!   K2 6893 N, 39.5 µm, 7.46; 1–2 % in `h` over 100…6000 N);
+//! * open pack (`x_p < x_kiss`, `h > h_kiss`): the stroke is flow-limited as in the plant's
+//!   actuation (plant-model §6.2): `A_p ẋ_p = u C_d A_max √(2 Δp/ρ)`, `Δp = p_L − p` filling,
+//!   `p` draining, with the valve opening inferred from the measured chamber pressure,
+//!   `u = clamp(F_a/F_seal, −1, 1)` (a moving piston's chamber reads `(F_rs ± F_seal − F_cf)/A_p`,
+//!   so `F_a = ±F_seal` at full opening). [R: a force balance cannot be used there: the reading
+//!   of a draining chamber is the seal-friction edge of the balance at any speed, and the
+//!   estimator's retracting piston stalled just above the kiss point while the plant's drained
+//!   at 6 mm/s; the released clutch's drag was then over-estimated 3-4 times (8 N·m).]
+//!   An explicit step, clamped at `h_kiss` (in the pack the force balance takes over);
 //! * squeeze film, engagement direction: `F_a − F_c = F_h (+ seal)`, `−ḣ = ẋ_p/N_s`,
 //!   `ẋ_p = dz(F_a − F_c, F_seal)/(b_p + C_sq(h)/N_s)`,
 //!   `C_sq = 3π μ_oil G_a/(2 k_g [φ_x h³ + 12 Φ d_l])` — the spec's
@@ -75,6 +84,9 @@ pub struct ClutchNominal {
     /// (plant-model §4.6: `μ_a = μ(ω)·[1 + k_T (T_s − T_ref)]`)
     pub k_t: f64,
     pub t_ref: f64,
+    /// valve flow area `C_d A_max` of the clutch pressure valve [m²] (plant-model §6.2 reduced
+    /// actuation: 0.70 × 3.0e-6): the open-pack stroke is flow-limited (see [`FilmModel`])
+    pub a_flow: f64,
 }
 
 impl ClutchNominal {
@@ -112,6 +124,7 @@ impl ClutchNominal {
             g_0: 20.0,
             k_t: -1.0e-3,
             t_ref: 353.0,
+            a_flow: 0.70 * 3.0e-6,
         }
     }
     /// K2 (inner, even gears).
@@ -305,14 +318,29 @@ impl FilmModel {
         dz / (c.b_p + c_sq / c.n_s)
     }
 
-    /// Advances the film by `dt` with pressure `p` [Pa], drum speed `w_e` and film temperature
-    /// `t_film` [K] (the estimated surface temperature; the sump temperature without a thermal
-    /// model) held (backward Euler); returns the forces and regime at the new state.
-    pub fn step(&mut self, p: f64, w_e: f64, t_film: f64, dt: f64) -> FilmOutput {
+    /// Open-pack piston rate ẋ_p [m/s] (flow-limited, module doc) at separation `h`.
+    fn open_pack_rate(&self, h: f64, p: f64, p_line: f64, w_e: f64, rho: f64) -> f64 {
+        let c = &self.nominal;
+        let u = (c.applied_force(p, w_e, rho, h) / c.f_seal).clamp(-1.0, 1.0);
+        let dp = if u > 0.0 { p_line - p } else { p };
+        u * c.a_flow * (2.0 * dp.max(0.0) / rho).sqrt() / c.a_p
+    }
+
+    /// Advances the film by `dt` with pressure `p` [Pa], line pressure `p_line` [Pa], drum
+    /// speed `w_e` and film temperature `t_film` [K] (the estimated surface temperature; the
+    /// sump temperature without a thermal model) held; returns the forces and regime at the
+    /// new state. Open pack: explicit flow-limited stroke; in the pack: backward Euler.
+    pub fn step(&mut self, p: f64, p_line: f64, w_e: f64, t_film: f64, dt: f64) -> FilmOutput {
         let (mu_oil, rho) = oil_viscosity(t_film);
         let (lo0, hi0) = (self.h_min, self.nominal.h_open());
         let h_old = self.h.clamp(lo0, hi0);
         let n_s = self.nominal.n_s;
+        let h_kiss = self.nominal.h_kiss;
+        if h_old > h_kiss {
+            let v = self.open_pack_rate(h_old, p, p_line, w_e, rho);
+            self.h = (h_old - dt * v / n_s).clamp(h_kiss, hi0);
+            return self.output(p, w_e, rho);
+        }
         // residual r(h) = h − h_old + dt ẋ_p(h)/N_s; bracket on [h_min, h_open]
         let r = |h: f64| h - h_old + dt * self.piston_velocity(h, p, w_e, mu_oil, rho) / n_s;
         let (r_lo, r_hi) = (r(lo0), r(hi0));
@@ -337,9 +365,10 @@ impl FilmModel {
     }
 
     /// Quasi-static equilibrium (film settled, `F_c = F_a − F_seal` in the apply direction).
-    pub fn settle(&mut self, p: f64, w_e: f64, t_film: f64) -> FilmOutput {
+    /// `p_line` feeds the open-pack stroke.
+    pub fn settle(&mut self, p: f64, p_line: f64, w_e: f64, t_film: f64) -> FilmOutput {
         for _ in 0..2000 {
-            self.step(p, w_e, t_film, 1e-3);
+            self.step(p, p_line, w_e, t_film, 1e-3);
         }
         let (_, rho) = oil_viscosity(t_film);
         self.output(p, w_e, rho)
@@ -405,7 +434,7 @@ mod tests {
         // power-law fit here is within a few %). K_bal effect neglected there: use ω_e = 0.
         for (p_bar, h_want) in [(5.0, 7.4e-6), (10.0, 3.3e-6)] {
             let mut f = FilmModel::new(ClutchNominal::k1());
-            let o = f.settle(p_bar * 1e5, 0.0, 353.15);
+            let o = f.settle(p_bar * 1e5, 20e5, 0.0, 353.15);
             assert!((o.h / h_want - 1.0).abs() < 0.06, "{p_bar} bar: h {}", o.h);
             assert_eq!(o.regime, Regime::Contact);
             // settled: F_c = F_a − F_seal (seal holds the rest) within the seal band
@@ -439,7 +468,7 @@ mod tests {
     #[test]
     fn released_pack_stays_open_and_squeeze_regime() {
         let mut f = FilmModel::new(ClutchNominal::k1());
-        let o = f.step(0.5e5, 200.0, 353.15, 1e-3);
+        let o = f.step(0.5e5, 15e5, 200.0, 353.15, 1e-3);
         assert_eq!(o.regime, Regime::Squeeze);
         assert!((o.h - ClutchNominal::k1().h_open()).abs() < 1e-12);
     }
@@ -449,16 +478,75 @@ mod tests {
         // squeeze delay: right after a step to 6 bar the film is still thick (squeeze regime),
         // and within 200 ms the contact regime is reached.
         let mut f = FilmModel::new(ClutchNominal::k1());
-        let first = f.step(6e5, 150.0, 353.15, 1e-3);
+        let first = f.step(6e5, 15e5, 150.0, 353.15, 1e-3);
         assert_ne!(first.regime, Regime::Contact);
         let mut t_contact = None;
         for k in 1..400 {
-            let o = f.step(6e5, 150.0, 353.15, 1e-3);
+            let o = f.step(6e5, 15e5, 150.0, 353.15, 1e-3);
             if o.regime == Regime::Contact && t_contact.is_none() {
                 t_contact = Some(k);
             }
         }
         let t = t_contact.expect("contact reached");
         assert!(t > 2 && t < 200, "contact after {t} ms");
+    }
+
+    #[test]
+    fn open_pack_stroke_follows_the_flow_limited_actuation() {
+        // The plant's reduced actuation (plant-model §6.2) drains an open pack at
+        // A_p ẋ = −C_d A_max √(2 p_d/ρ) with the chamber at p_d = (F_rs(x) − F_seal − F_cf)/A_p:
+        // from x_kiss to the stop in t = 2(√(c + d x_kiss) − √c)/(d K), K = C_d A_max/A_p,
+        // c = 2(F_rs0 − F_seal − F_cf)/(A_p ρ), d = 2 k_rs/(A_p ρ). Fed that chamber pressure,
+        // the estimator's piston drains with it (it stalled at the seal-friction edge of a force
+        // balance before); fed the stroking pressure (F_rs + F_seal − F_cf)/A_p it fills with it.
+        let t_oil = 353.15;
+        let (_, rho) = oil_viscosity(t_oil);
+        for (c, w_e) in [(ClutchNominal::k1(), 300.0), (ClutchNominal::k2(), 300.0)] {
+            let f_cf = c.centrifugal_force(w_e, rho);
+            assert!(f_cf > 10.0);
+            let k = c.a_flow / c.a_p;
+            let cc = 2.0 * (c.f_rs0 - c.f_seal - f_cf) / (c.a_p * rho);
+            let d = 2.0 * c.k_rs / (c.a_p * rho);
+            let t_closed = 2.0 * ((cc + d * c.x_kiss).sqrt() - cc.sqrt()) / (d * k);
+            let x_true = |t: f64| {
+                // √(c + d x) falls linearly at d K/2
+                let r = (cc + d * c.x_kiss).sqrt() - 0.5 * d * k * t;
+                ((r * r - cc) / d).max(0.0)
+            };
+            let mut f = FilmModel::new(c);
+            f.set_state(c.h_kiss + 1e-12);
+            let dt = 1e-4;
+            let n = (1.2 * t_closed / dt) as usize;
+            let mut t_stop = None;
+            for i in 0..n {
+                let t = i as f64 * dt;
+                let x = x_true(t);
+                let p_d = (c.f_rs0 + c.k_rs * x - c.f_seal - f_cf) / c.a_p;
+                let o = f.step(p_d, 15e5, w_e, t_oil, dt);
+                let x_est = c.n_s * (c.h_open() - o.h);
+                assert!(
+                    (x_est - x_true(t + dt)).abs() < 0.01 * c.x_kiss,
+                    "{t}: {x_est}"
+                );
+                if x_est < 1e-9 && t_stop.is_none() {
+                    t_stop = Some(t + dt);
+                }
+            }
+            let t_stop = t_stop.expect("drained");
+            assert!(
+                (t_stop / t_closed - 1.0).abs() < 0.02,
+                "{t_stop} vs {t_closed}"
+            );
+            // filling from the stop at the stroking pressure and a 15 bar line
+            let mut f = FilmModel::new(c);
+            let mut x = 0.0;
+            for _ in 0..2000 {
+                let p_f = (c.f_rs0 + c.k_rs * x + c.f_seal - f_cf) / c.a_p;
+                x = (x + dt * k * (2.0 * (15e5 - p_f) / rho).sqrt()).min(c.x_kiss);
+                let o = f.step(p_f, 15e5, w_e, t_oil, dt);
+                let x_est = c.n_s * (c.h_open() - o.h);
+                assert!((x_est - x).abs() < 0.01 * c.x_kiss, "{x_est} vs {x}");
+            }
+        }
     }
 }

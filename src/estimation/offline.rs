@@ -364,7 +364,7 @@ fn estimate_with(
         let mut thermal = ThermalModel::new(cl[c], sig.t_oil[0]);
         for i in 0..n {
             let t_s = thermal.temps[0];
-            let o = film.step(p_sm[c][i], sig.w_e[i], t_s, h);
+            let o = film.step(p_sm[c][i], sig.p_line[i], sig.w_e[i], t_s, h);
             fc[c][i] = o.f_contact;
             regime[c][i] = o.regime;
             hh[c][i] = o.h;

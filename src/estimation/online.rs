@@ -333,7 +333,7 @@ impl OnlineEstimator {
             let theta = self.theta_ref(k);
             let c = &mut self.c[k];
             let t_s = c.thermal.temps[0];
-            let o = c.film.step(p[k], u.eng_speed, t_s, h);
+            let o = c.film.step(p[k], u.hyd_p_line, u.eng_speed, t_s, h);
             let (mu_oil, _) = oil_viscosity(t_s);
             let s = u.eng_speed - w[k];
             slip[k] = s;

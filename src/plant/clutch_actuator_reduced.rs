@@ -4,13 +4,16 @@
 //!
 //! Two phases ([`ReducedPhase`], a discrete state latched by the integrator):
 //! * **Fill** (`x_p < x_kiss`): the chamber pressure is the spring-balance pressure
-//!   `p_fill(x_p) = (F_rs(x_p) + F_seal)/A_p` and the piston is flow-limited,
+//!   `p_fill(x_p) = (F_rs(x_p) + F_seal − F_cf)/A_p` and the piston is flow-limited,
 //!   `A_p·ẋ_p = +C_d·A_max·sqrt(2·max(0, p_L − p_fill)/ρ)` if `p_c,cmd > p_fill`, else
-//!   `−C_d·A_max·sqrt(2·p_drain/ρ)` (drain) with `p_drain = (F_rs(x_p) − F_seal)/A_p`: the
-//!   spring pushes the oil out against the seal friction, and a draining chamber reports
+//!   `−C_d·A_max·sqrt(2·p_drain/ρ)` (drain) with `p_drain = (F_rs(x_p) − F_seal − F_cf)/A_p`:
+//!   the spring pushes the oil out against the seal friction, and a draining chamber reports
 //!   p_drain, below the kiss-point pressure (the spec's reduced model has `+F_seal` in both
 //!   directions, physically wrong for the drain; the physical level has the minus).
-//!   ρ = ρ(T_oil).
+//!   `F_cf(ω_e)` is the centrifugal apply-chamber force of the clutch model
+//!   ([`ReducedInputs::f_cf`]; the spec's reduced model leaves it out, so its Fill reading was
+//!   F_cf/A_p above the pressure at which the clutch model's own force balance holds the same
+//!   piston, 0.16 bar for K1 at 3000 rpm). ρ = ρ(T_oil).
 //! * **Closed** (after the kiss point): `p̈_c + 2ζ_c·ω_c·ṗ_c + ω_c²·p_c = ω_c²·min(p_c,cmd, p_L)`.
 //!   With `clutch_level = 1` the piston follows the film/asperity force balance of the clutch
 //!   model with this p_c ([`ReducedDerivatives::d_x_p`] = `None`); with `clutch_level = 0`
@@ -38,9 +41,11 @@
 //!   bang-bang law when `p_c,cmd` lies between p_fill(0) and p_fill(x_kiss) (the piston then
 //!   settles where p_fill(x_p) = p_c,cmd, time constant ≈ 6 ms for K1 at 15 bar).
 //!   `dp_band = 0` restores the spec law exactly (drain when `p_c,cmd ≤ p_fill`).
-//! * Released stop: no drain below x_p = 0; a released piston resting on its stop with a drain
-//!   command reports `p_c = clamp(p_target, p_min, p_fill(0))` instead of p_fill(0) ≈ 1.4 bar
-//!   (a drained chamber reads ≈ 0 bar); the dynamics are unaffected.
+//! * Released stop: the drain rate is scaled by [`stop_cushion`] (to zero over the last
+//!   [`X_STOP_CUSHION`] = 1 µm of travel), so the piston comes to rest on the stop without an
+//!   event; a released piston resting on its stop with a drain command reports
+//!   `p_c = clamp(p_target, p_min, p_fill(0))` instead of p_fill(0) ≈ 1.4 bar (a drained
+//!   chamber reads ≈ 0 bar), blended from p_drain over the cushion.
 //! * Target `p_target = max(min(p_c,cmd, p_L), p_min)` and the reported Closed-phase p_c are
 //!   floored at the cavitation floor p_min (spec §1).
 
@@ -136,6 +141,10 @@ pub struct ReducedInputs {
     pub p_l: f64,
     /// Oil temperature for ρ [K].
     pub t_oil: f64,
+    /// Centrifugal apply-chamber force F_cf(ω_e) of the clutch [N] (`clutch::centrifugal_force`):
+    /// the rotating oil's pressure head helps the moving piston in the Fill phase as it does in
+    /// the clutch model's force balance.
+    pub f_cf: f64,
 }
 
 /// Derivatives of the reduced actuator.
@@ -165,21 +174,26 @@ pub struct ReducedOutputs {
     pub switching: f64,
 }
 
-/// Fill pressure p_fill(x_p) = (F_rs(x_p) + F_seal)/A_p [Pa].
+/// Fill pressure p_fill(x_p) = (F_rs(x_p) + F_seal − F_cf)/A_p [Pa] with the centrifugal
+/// apply-chamber force `f_cf` [N].
 #[must_use]
-pub fn fill_pressure(cp: &ClutchParams, x_p: f64) -> f64 {
-    (return_spring_force(cp, x_p) + cp.f_seal) / cp.a_p
+pub fn fill_pressure(cp: &ClutchParams, x_p: f64, f_cf: f64) -> f64 {
+    (return_spring_force(cp, x_p) + cp.f_seal - f_cf) / cp.a_p
 }
 
 /// Chamber pressure of the moving piston in the Fill phase at the valve opening `y`
-/// ([`fill_opening`]): `(F_rs(x_p) + y·F_seal)/A_p`. Stroking (y = 1) the seal friction adds
-/// to the spring (p_fill); draining (y = −1) the spring pushes the oil out against the seal
-/// friction, so the chamber is at `(F_rs − F_seal)/A_p`, below the kiss-point pressure. (The
-/// spec's reduced model used `(F_rs + F_seal)/A_p` in both directions: a retracting piston
-/// then read above P_kp, which no physical chamber does; the physical level has the minus.)
+/// ([`fill_opening`]): `(F_rs(x_p) + y·F_seal − F_cf)/A_p`. Stroking (y = 1) the seal friction
+/// adds to the spring (p_fill); draining (y = −1) the spring pushes the oil out against the
+/// seal friction, so the chamber is at `(F_rs − F_seal − F_cf)/A_p`, below the kiss-point
+/// pressure. (The spec's reduced model used `(F_rs + F_seal)/A_p` in both directions: a
+/// retracting piston then read above P_kp, which no physical chamber does; the physical level
+/// has the minus. It also leaves out the centrifugal force `f_cf`, which the clutch model's
+/// force balance beyond the kiss point has: the Fill-phase reading was F_cf/A_p above the
+/// pressure at which the same piston balances (0.16 bar for K1 at 3000 rpm), and a draining
+/// piston read as one held at its kiss point.)
 #[must_use]
-pub fn moving_pressure(cp: &ClutchParams, x_p: f64, y: f64) -> f64 {
-    ((return_spring_force(cp, x_p) + y.clamp(-1.0, 1.0) * cp.f_seal) / cp.a_p).max(0.0)
+pub fn moving_pressure(cp: &ClutchParams, x_p: f64, y: f64, f_cf: f64) -> f64 {
+    ((return_spring_force(cp, x_p) + y.clamp(-1.0, 1.0) * cp.f_seal - f_cf) / cp.a_p).max(0.0)
 }
 
 /// Closed-phase target max(min(p_c,cmd, p_L), p_min) [Pa].
@@ -209,23 +223,38 @@ pub fn fill_rate(
     p_cmd: f64,
     p_l: f64,
     rho: f64,
+    f_cf: f64,
 ) -> f64 {
     if !is_positive(rho) || !is_positive(cp.a_p) {
         return 0.0;
     }
-    let p_fill = fill_pressure(cp, x_p);
+    let p_fill = fill_pressure(cp, x_p, f_cf);
     let y = fill_opening(ap, p_cmd, p_fill);
     let dp = if y > 0.0 {
         (p_l - p_fill).max(0.0)
     } else {
-        moving_pressure(cp, x_p, -1.0)
+        moving_pressure(cp, x_p, -1.0, f_cf)
     };
     let rate = y * ap.c_d * ap.a_max * (2.0 * dp / rho).sqrt() / cp.a_p;
-    if x_p <= 0.0 && rate < 0.0 {
-        0.0
+    if rate < 0.0 {
+        rate * stop_cushion(x_p)
     } else {
         rate
     }
+}
+
+/// Travel over which a draining piston comes to rest on its released stop [m].
+pub const X_STOP_CUSHION: f64 = 1e-6;
+
+/// Drain-rate factor `clamp(x_p/X_STOP_CUSHION, 0, 1)`: the drain slows to rest on the
+/// released stop over the last micrometre (time constant X_STOP_CUSHION/|ẋ_p| ≈ 0.2 ms) instead
+/// of stopping there discontinuously. [R: with the stop as a discontinuity the integrator had
+/// to locate x_p = 0 by an event, and a piston held by the command band at an equilibrium
+/// x* ≈ 0 (a standby command equal to p_fill(0), which the centrifugal force lowers as the
+/// engine revs) crossed x_p = 0 back and forth at one instant: 10000 events, fmi2DoStep error.]
+#[must_use]
+pub fn stop_cushion(x_p: f64) -> f64 {
+    clamp(x_p / X_STOP_CUSHION, 0.0, 1.0)
 }
 
 /// Phase switching function (sign convention in the module doc).
@@ -241,7 +270,7 @@ pub fn switching_function(
     match (s.phase, level) {
         (ReducedPhase::Fill, _) | (ReducedPhase::Closed, ClutchLevel::Film) => x_p - cp.x_kiss,
         (ReducedPhase::Closed, ClutchLevel::Simplified) => {
-            s.p_c.max(pressure_target(ap, u.p_cmd, u.p_l)) - fill_pressure(cp, cp.x_kiss)
+            s.p_c.max(pressure_target(ap, u.p_cmd, u.p_l)) - fill_pressure(cp, cp.x_kiss, u.f_cf)
         }
     }
 }
@@ -261,7 +290,7 @@ pub fn phase_for(
 ) -> ReducedPhase {
     match s.phase {
         ReducedPhase::Fill => {
-            let rate = fill_rate(ap, cp, x_p, u.p_cmd, u.p_l, density(fluid, u.t_oil));
+            let rate = fill_rate(ap, cp, x_p, u.p_cmd, u.p_l, density(fluid, u.t_oil), u.f_cf);
             if x_p >= cp.x_kiss && rate > 0.0 {
                 ReducedPhase::Closed
             } else {
@@ -305,10 +334,10 @@ pub fn handover(
         ReducedPhase::Closed => x_p.max(cp.x_kiss),
         ReducedPhase::Fill => x_p.min(cp.x_kiss),
     };
-    let rate = fill_rate(ap, cp, x, u.p_cmd, u.p_l, density(fluid, u.t_oil));
+    let rate = fill_rate(ap, cp, x, u.p_cmd, u.p_l, density(fluid, u.t_oil), u.f_cf);
     Handover {
         state: ReducedState {
-            p_c: fill_pressure(cp, x),
+            p_c: fill_pressure(cp, x, u.f_cf),
             v_c: cp.k_rs / cp.a_p * rate,
             phase: new_phase,
         },
@@ -348,18 +377,18 @@ pub fn evaluate(
     s: &ReducedState,
     u: &ReducedInputs,
 ) -> (ReducedDerivatives, ReducedOutputs) {
-    let p_fill = fill_pressure(cp, x_p);
+    let p_fill = fill_pressure(cp, x_p, u.f_cf);
     let p_target = pressure_target(ap, u.p_cmd, u.p_l);
     let switching = switching_function(ap, cp, level, x_p, s, u);
     match s.phase {
         ReducedPhase::Fill => {
-            let rate = fill_rate(ap, cp, x_p, u.p_cmd, u.p_l, density(fluid, u.t_oil));
+            let rate = fill_rate(ap, cp, x_p, u.p_cmd, u.p_l, density(fluid, u.t_oil), u.f_cf);
             let y = fill_opening(ap, u.p_cmd, p_fill);
-            let resting = x_p <= 0.0 && y <= 0.0;
-            let p_c = if resting {
-                clamp(p_target, ap.p_min, p_fill)
-            } else if y < 0.0 {
-                moving_pressure(cp, x_p, y)
+            // draining onto the stop, the reading goes over to the drained chamber's (the
+            // command, between p_min and p_fill) as the piston comes to rest
+            let p_c = if y <= 0.0 {
+                let rest = clamp(p_target, ap.p_min, p_fill);
+                rest + (moving_pressure(cp, x_p, y, u.f_cf) - rest) * stop_cushion(x_p)
             } else {
                 p_fill
             };
@@ -421,6 +450,7 @@ mod tests {
             p_cmd,
             p_l,
             t_oil: T80,
+            f_cf: 0.0,
         }
     }
 
@@ -490,26 +520,47 @@ mod tests {
         }
         // Fill-phase pressure of K1 ≈ 1.38 … 1.58 bar (spec §6.2: ≈ 1.4–1.9 bar).
         let k1 = ClutchParams::k1();
-        assert!((fill_pressure(&k1, 0.0) / BAR - 1.3833).abs() < 1e-3);
-        assert!((fill_pressure(&k1, k1.x_kiss) / BAR - 1.5833).abs() < 1e-3);
+        assert!((fill_pressure(&k1, 0.0, 0.0) / BAR - 1.3833).abs() < 1e-3);
+        assert!((fill_pressure(&k1, k1.x_kiss, 0.0) / BAR - 1.5833).abs() < 1e-3);
     }
 
     #[test]
     fn drain_time_matches_closed_form() {
-        // A_p ẋ = −K' sqrt(c + d x): t = 2(√(c + d x_kiss) − √c)/(d K).
+        // A_p ẋ = −K' sqrt(c + d x) down to the stop cushion x_c:
+        // t = 2(√(c + d x_kiss) − √(c + d x_c))/(d K); inside it the drain slows to rest.
         let fluid = FluidParams::default();
         let rho = density(&fluid, T80);
         let ap = ReducedActuatorParams::default();
+        let x_c = X_STOP_CUSHION;
         for cp in [ClutchParams::k1(), ClutchParams::k2()] {
             let k = 0.7 * 3.0e-6 / cp.a_p;
             let c = 2.0 * (cp.f_rs0 - cp.f_seal) / (cp.a_p * rho);
             let d = 2.0 * cp.k_rs / (cp.a_p * rho);
-            let closed = 2.0 * ((c + d * cp.x_kiss).sqrt() - c.sqrt()) / (d * k);
-            let t = stroke_time(&cp, &u(0.0, 15.0 * BAR), cp.x_kiss, 0.0, false);
+            let closed = 2.0 * ((c + d * cp.x_kiss).sqrt() - (c + d * x_c).sqrt()) / (d * k);
+            let t = stroke_time(&cp, &u(0.0, 15.0 * BAR), cp.x_kiss, x_c, false);
             assert!(rel(t, closed) < 1e-5, "{t} vs {closed}");
+            // half-way into the cushion: half the drain rate, the reading half-way from the
+            // drain pressure to the drained chamber's 0 bar
+            let s_half = ReducedState {
+                p_c: 0.0,
+                v_c: 0.0,
+                phase: ReducedPhase::Fill,
+            };
+            let (dh, oh) = evaluate(
+                &ap,
+                &cp,
+                &fluid,
+                ClutchLevel::Film,
+                0.5 * x_c,
+                &s_half,
+                &u(0.0, 15e5),
+            );
+            let full = -k * (2.0 * moving_pressure(&cp, 0.5 * x_c, -1.0, 0.0) / rho).sqrt();
+            assert!(rel(dh.d_x_p.unwrap_or(0.0), 0.5 * full) < 1e-12);
+            assert!(rel(oh.p_c, 0.5 * moving_pressure(&cp, 0.5 * x_c, -1.0, 0.0)) < 1e-12);
             // Resting on the released stop: no drain below 0, drained pressure reported.
             let s = ReducedState {
-                p_c: fill_pressure(&cp, 0.0),
+                p_c: fill_pressure(&cp, 0.0, 0.0),
                 v_c: 0.0,
                 phase: ReducedPhase::Fill,
             };
@@ -584,7 +635,7 @@ mod tests {
         let eps = 1e-9;
         let x_before = cp.x_kiss - eps;
         let fill = handover(&ap, &cp, &fluid, ReducedPhase::Fill, x_before, &inp).state;
-        assert_eq!(fill.p_c, fill_pressure(&cp, x_before));
+        assert_eq!(fill.p_c, fill_pressure(&cp, x_before, 0.0));
         for level in [ClutchLevel::Film, ClutchLevel::Simplified] {
             let (d_fill, o_fill) = evaluate(&ap, &cp, &fluid, level, x_before, &fill, &inp);
             assert_eq!(
@@ -611,7 +662,7 @@ mod tests {
         }
         // Level 0: Closed → Fill when pressure and target are below the kiss pressure.
         let low = u(0.5 * BAR, 15.0 * BAR);
-        let p_k = fill_pressure(&cp, cp.x_kiss);
+        let p_k = fill_pressure(&cp, cp.x_kiss, 0.0);
         let closed = ReducedState {
             p_c: p_k - 1.0,
             v_c: -1e5,
@@ -648,7 +699,7 @@ mod tests {
         // Initial states.
         let s0 = initial_state(&ap, &cp, &fluid, 0.0, 0.0, &inp);
         assert_eq!(s0.phase, ReducedPhase::Fill);
-        assert_eq!(s0.p_c, fill_pressure(&cp, 0.0));
+        assert_eq!(s0.p_c, fill_pressure(&cp, 0.0, 0.0));
         let s1 = initial_state(&ap, &cp, &fluid, 1.5e-3, 6.0 * BAR, &inp);
         assert_eq!(
             (s1.phase, s1.p_c, s1.v_c),
@@ -665,7 +716,7 @@ mod tests {
         // A hold command inside the fill band: piston settles where p_fill(x) = p_cmd.
         let p_cmd = 1.5 * BAR;
         let x_star = (p_cmd * cp.a_p - cp.f_rs0 - cp.f_seal) / cp.k_rs;
-        let f = |x: &[f64; 1]| [fill_rate(&ap, &cp, x[0], p_cmd, 15.0 * BAR, rho)];
+        let f = |x: &[f64; 1]| [fill_rate(&ap, &cp, x[0], p_cmd, 15.0 * BAR, rho, 0.0)];
         let mut x = [0.0];
         for _ in 0..50_000 {
             x = rk4(&f, &x, 1e-5);
@@ -674,18 +725,44 @@ mod tests {
         assert!(x[0] < cp.x_kiss);
         // Spec bang-bang law with dp_band = 0.
         let bb = ReducedActuatorParams { dp_band: 0.0, ..ap };
-        let pf = fill_pressure(&cp, 0.5e-3);
+        let pf = fill_pressure(&cp, 0.5e-3, 0.0);
         assert_eq!(fill_opening(&bb, pf + 1.0, pf), 1.0);
         assert_eq!(fill_opening(&bb, pf, pf), -1.0);
         let full = 0.7 * 3.0e-6 * (2.0 * (15.0 * BAR - pf) / rho).sqrt() / cp.a_p;
-        assert!(rel(fill_rate(&bb, &cp, 0.5e-3, pf + 1.0, 15.0 * BAR, rho), full) < 1e-12);
+        assert!(
+            rel(
+                fill_rate(&bb, &cp, 0.5e-3, pf + 1.0, 15.0 * BAR, rho, 0.0),
+                full
+            ) < 1e-12
+        );
         // the drain is driven by the spring against the seal friction
         let pd = (return_spring_force(&cp, 0.5e-3) - cp.f_seal) / cp.a_p;
-        assert!((moving_pressure(&cp, 0.5e-3, -1.0) - pd).abs() < 1e-9 && pd < pf);
+        assert!((moving_pressure(&cp, 0.5e-3, -1.0, 0.0) - pd).abs() < 1e-9 && pd < pf);
         let drain = -0.7 * 3.0e-6 * (2.0 * pd / rho).sqrt() / cp.a_p;
-        assert!(rel(fill_rate(&bb, &cp, 0.5e-3, 0.0, 15.0 * BAR, rho), drain) < 1e-12);
+        assert!(
+            rel(
+                fill_rate(&bb, &cp, 0.5e-3, 0.0, 15.0 * BAR, rho, 0.0),
+                drain
+            ) < 1e-12
+        );
         // No flow when the line pressure cannot lift the piston.
-        assert_eq!(fill_rate(&ap, &cp, 0.5e-3, 10.0 * BAR, 1.0 * BAR, rho), 0.0);
+        assert_eq!(
+            fill_rate(&ap, &cp, 0.5e-3, 10.0 * BAR, 1.0 * BAR, rho, 0.0),
+            0.0
+        );
+        // With the drum turning, the chamber of the moving piston balances the centrifugal
+        // apply force too: the clutch model's net apply force at the Fill-phase reading is
+        // ±F_seal at any F_cf (at 3000 rpm K1's F_cf = 95 N, 0.16 bar of reading).
+        let f_cf = super::super::clutch::centrifugal_force(&cp, 314.16, rho);
+        assert!((f_cf - 95.0).abs() < 5.0, "{f_cf}");
+        for x in [0.0, 0.5e-3, cp.x_kiss] {
+            let net = |p_c: f64| super::super::clutch::applied_force(&cp, p_c, f_cf, x);
+            assert!((net(fill_pressure(&cp, x, f_cf)) - cp.f_seal).abs() < 1e-9);
+            assert!((net(moving_pressure(&cp, x, -1.0, f_cf)) + cp.f_seal).abs() < 1e-9);
+        }
+        let slow = fill_rate(&bb, &cp, 0.5e-3, 0.0, 15.0 * BAR, rho, f_cf);
+        let pd_cf = pd - f_cf / cp.a_p;
+        assert!(rel(slow, -0.7 * 3.0e-6 * (2.0 * pd_cf / rho).sqrt() / cp.a_p) < 1e-12);
     }
 
     #[test]
@@ -786,7 +863,12 @@ mod tests {
                                         v_c: -p_l,
                                         phase,
                                     };
-                                    let inp = ReducedInputs { p_cmd, p_l, t_oil };
+                                    let inp = ReducedInputs {
+                                        p_cmd,
+                                        p_l,
+                                        t_oil,
+                                        f_cf: 0.0,
+                                    };
                                     let (d, o) = evaluate(&ap, &cp, &fluid, level, x_p, &s, &inp);
                                     let all = [
                                         d.d_p_c,

@@ -360,6 +360,7 @@ fn initial_state(
             p_cmd,
             p_l: p_line,
             t_oil: p.init_t_oil,
+            f_cf: clutch::centrifugal_force(cp, w_e, rho),
         };
         let st = actuator::initial_state(&p.valves.actuator, cp, &p.fluid, x_p, p_c0, &ain);
         x[sx::PC[c]] = st.p_c;

@@ -324,6 +324,9 @@ pub struct Eval {
     pub eng_t_static: f64,
     /// Actuator phase switching functions.
     pub actuator_switching: [f64; 2],
+    /// The clutches' lower-stop event functions (x_p; 1 in the reduced actuation's Fill
+    /// phase, whose rate law brings the piston to rest on the stop).
+    pub lower_stop: [f64; 2],
     /// Synchronizer slip and idler torque of gears 1..6, R (Gear::index order).
     pub syn_dw: [f64; 7],
     pub syn_t: [f64; 7],
@@ -566,6 +569,7 @@ impl PlantSystem<'_> {
                     p_cmd: super::clutch_command(p, u, c),
                     p_l: p_line,
                     t_oil,
+                    f_cf: clutch::centrifugal_force(cp, w_e, rho),
                 };
                 let act_state = ReducedState {
                     p_c: x[sx::PC[c]],
@@ -629,11 +633,19 @@ impl PlantSystem<'_> {
                     q_consumers += r.q_in;
                 }
                 e.actuator_switching[c] = 1.0;
+                e.lower_stop[c] = co.switching.lower_stop;
             } else if let Some((ad, ao)) = reduced {
                 dx[sx::XP[c]] = ad.d_x_p.unwrap_or(cd.d_x_p);
                 dx[sx::PC[c]] = ad.d_p_c;
                 dx[sx::VC[c]] = ad.d_v_c;
                 e.actuator_switching[c] = ao.switching;
+                // the Fill phase brings the piston to rest on its stop by its own rate law
+                // (clutch_actuator_reduced::stop_cushion): no stop event there
+                e.lower_stop[c] = if modes.actuator[c] == ReducedPhase::Fill {
+                    1.0
+                } else {
+                    co.switching.lower_stop
+                };
             }
             e.p_c[c] = p_c;
             e.i_valve[c] = if p.hyd_full {
@@ -1141,10 +1153,20 @@ impl PlantSystem<'_> {
             for c in 0..2 {
                 let cp = &p.clutches[c];
                 let p_cmd = super::clutch_command(p, self.u, c);
+                let w_e = if p.prescribe_speeds {
+                    self.u.tst_w_e
+                } else {
+                    x[sx::W_E]
+                };
                 let ain = ReducedInputs {
                     p_cmd,
                     p_l: e0.p_line,
                     t_oil: x[sx::T_OIL],
+                    f_cf: clutch::centrifugal_force(
+                        cp,
+                        w_e,
+                        fluid::density(&p.fluid, x[sx::T_OIL]),
+                    ),
                 };
                 let st = ReducedState {
                     p_c: x[sx::PC[c]],
@@ -1377,7 +1399,7 @@ impl PlantSystem<'_> {
                 }
             }
             g[k + 2] = e.actuator_switching[c];
-            g[k + 3] = co.switching.lower_stop;
+            g[k + 3] = e.lower_stop[c];
             g[k + 4] = co.switching.upper_stop;
         }
         for k in 0..4 {

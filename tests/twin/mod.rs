@@ -94,7 +94,7 @@ pub fn launch_twin(theta: StribeckParams, noise: Option<(f64, f64, u64)>) -> Twi
         // advance one period: engine torque and film held over the period
         let t_e = eng.update(p_man, w_e, spark, h);
         let t_p = e.pump_torque(p_line, w_e);
-        let o = film.step(p, w_e, thermal.temps[0], h);
+        let o = film.step(p, p_line, w_e, thermal.temps[0], h);
         let (mu_oil, _) = oil_viscosity(thermal.temps[0]);
         let mut p_fric = 0.0;
         let sub = 20;
