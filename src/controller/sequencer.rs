@@ -669,8 +669,11 @@ impl Sequencer {
             let touch =
                 self.kind == Kind::DownOn && slip_on < -p.dw_m && t_to_sync > p.t_squeeze + 0.02;
             let p_touch = g_on.p_kp;
+            // the stroking chamber reads (F_rs + F_seal − F_cf)/A_p, at the kiss point
+            // P_kp(ω_e) + F_seal/A_p: at drum speed that is below P_kp − 0.1 bar
+            let p_touched = (p_touch - 0.1 * BAR).min(g_on.at_speed(c.w_e).p_kp + 0.03 * BAR);
             let kiss = if touch {
-                self.t_fill >= p.t_fill - 1e-9 && c.p_meas[on] >= p_touch - 0.1 * BAR
+                self.t_fill >= p.t_fill - 1e-9 && c.p_meas[on] >= p_touched
             } else {
                 fill_done(p, g_on, self.t_fill, c.p_meas[on])
             };
@@ -1157,6 +1160,49 @@ mod tests {
         }
         assert_eq!(s.phase, Phase::Lock);
         assert!((n as f64 * p.h - p.t_tp_min).abs() <= 2.0 * p.h, "{n}");
+    }
+
+    #[test]
+    fn power_on_downshift_confirms_the_touch_at_the_kiss_point_at_drum_speed() {
+        // 4→3 at 5000 rpm: K1 fills in the inertia phase. Its stroking chamber reads
+        // (F_rs + F_seal − F_cf)/A_p, at the kiss point P_kp(ω_e) + F_seal/A_p, which at this
+        // speed is ~0.5 bar below P_kp: the touch is confirmed from P_kp(ω_e) + 0.03 bar
+        let p = Params::default();
+        let th = p.theta_nom;
+        let w_e = 524.0;
+        let p_kp_w = p.clutch[0].at_speed(w_e).p_kp;
+        assert!(p_kp_w + 0.05 * BAR < p.clutch[0].p_kp - 0.1 * BAR);
+        let confirmed = |p_meas: f64| {
+            let c = Ctx {
+                w_e,
+                dw_e: 200.0,
+                w_sh: [w_e + 20.0, w_e],
+                w_out: 50.0,
+                w_out_f: 50.0,
+                p_meas: [p_meas, 8.0 * BAR],
+                t_e: 250.0,
+                t_drv: 250.0,
+                pedal: 1.0,
+                selector: 1,
+                engaged: [3, 4],
+                ..Ctx::default()
+            };
+            let mut s = Sequencer {
+                phase: Phase::Inertia,
+                kind: Kind::DownOn,
+                gear: 4,
+                from: 4,
+                to: 3,
+                filling: true,
+                t_fill: p.t_fill,
+                t_kiss: -1.0,
+                ..Sequencer::default()
+            };
+            s.tick(&p, &c, &th);
+            s.t_kiss >= 0.0
+        };
+        assert!(confirmed(p_kp_w + 0.05 * BAR));
+        assert!(!confirmed(p_kp_w));
     }
 
     #[test]
