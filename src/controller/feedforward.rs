@@ -53,6 +53,16 @@ pub fn standby(c: &ClutchGeom) -> f64 {
     (c.p_kp - 0.3 * BAR).max(0.0)
 }
 
+/// Standby pressures of both clutches at drum speed `w_e`: 0.3 bar below the kiss point at
+/// that speed ([`ClutchGeom::at_speed`]; the centrifugal force lowers it).
+#[must_use]
+pub fn standby_at(p: &Params, w_e: f64) -> [f64; 2] {
+    [
+        standby(&p.clutch[0].at_speed(w_e)),
+        standby(&p.clutch[1].at_speed(w_e)),
+    ]
+}
+
 /// Hold pressure of a locked clutch.
 #[must_use]
 pub fn hold_pressure(p: &Params, c: &ClutchGeom, th: &FrictionParams) -> f64 {

@@ -32,7 +32,7 @@ pub mod sequencer;
 use crate::persist_fields;
 use calibration::{clutch_current, cooling_current, line_current, PressureLoop};
 use feedback::Pi;
-use feedforward::standby;
+use feedforward::{standby, standby_at};
 use filters::{rate_limit, Debounce, OutputObserver, Svf, SvfCoeffs};
 use model::{shaft_of, Gear};
 use params::{Params, BAR, RPM};
@@ -531,10 +531,7 @@ impl Controller {
             self.fault |= interlocks::TIMEOUT;
         }
         let kp = [p.clutch[0].p_kp, p.clutch[1].p_kp];
-        let sb = [
-            standby(&p.clutch[0].at_speed(s.w_e)),
-            standby(&p.clutch[1].at_speed(s.w_e)),
-        ];
+        let sb = standby_at(p, s.w_e);
         // I3: no apply on a shaft without a confirmed gear
         for k in 0..2 {
             if engaged[k] == 0 && so.p_set[k] > kp[k] && !so.fill_pulse[k] {

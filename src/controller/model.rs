@@ -84,8 +84,9 @@ pub struct ClutchGeom {
 impl ClutchGeom {
     /// The clutch at drum speed `w_e`: the centrifugal force lowers the pressure at which
     /// the pack starts to carry torque to P_kp − c_cf ω_e²/A_p (≈ 0.13 bar for K1 and
-    /// 0.08 bar for K2 at 2750 rpm). Used by the torque model; the fill (piston stroke to
-    /// the kiss point, sensed in the chamber) keeps P_kp.
+    /// 0.08 bar for K2 at 2750 rpm). Used by the torque model, the standby
+    /// ([`super::feedforward::standby_at`]) and a power-on downshift's touch confirmation;
+    /// the upshift fill (P_kp + hold, confirmed at P_kp + 0.1 bar) keeps P_kp.
     #[must_use]
     pub fn at_speed(&self, w_e: f64) -> ClutchGeom {
         let dp = if self.a_p > 0.0 {

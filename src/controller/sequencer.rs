@@ -17,8 +17,8 @@
 
 use super::feedback::{spark_reduction, Pi};
 use super::feedforward::{
-    controlling_torque, drum_torque, fill_done, fill_pressure, hold_pressure, speed_ref, standby,
-    torque_phase, torque_ramp, with_lock_tail,
+    controlling_torque, drum_torque, fill_done, fill_pressure, hold_pressure, speed_ref,
+    standby_at, torque_phase, torque_ramp, with_lock_tail,
 };
 use super::filters::Debounce;
 use super::launch::{self, LaunchMode};
@@ -279,7 +279,7 @@ impl Sequencer {
         self.filling = true;
         self.filled = false;
         let on = shaft_of(to).unwrap_or(1);
-        self.prefilled = c.p_meas[on] >= standby(&p.clutch[on].at_speed(c.w_e)) - 0.1 * BAR;
+        self.prefilled = c.p_meas[on] >= standby_at(p, c.w_e)[on] - 0.1 * BAR;
         self.tau = 0.0;
         self.holding_off = false;
         self.tied = false;
@@ -364,10 +364,7 @@ impl Sequencer {
         // P_kp − 0.3 bar strokes the piston into the pack at high engine speed (K1 dragged
         // 11 N·m in neutral at 5000 rpm once the plant's fill reading had the centrifugal
         // force too; 15-40 N·m after a kickdown with the spec's k_bal 0.9)
-        let sb = [
-            standby(&cl[0].at_speed(c.w_e)),
-            standby(&cl[1].at_speed(c.w_e)),
-        ];
+        let sb = standby_at(p, c.w_e);
         let hold = [
             hold_pressure(p, &cl[0], &theta[0]),
             hold_pressure(p, &cl[1], &theta[1]),
@@ -510,10 +507,6 @@ impl Sequencer {
         let geom = &p.clutch[s];
         let th = &theta[s];
         let dir = if lg == REVERSE { -1.0 } else { 1.0 };
-        o.p_set = [
-            standby(&p.clutch[0].at_speed(c.w_e)),
-            standby(&p.clutch[1].at_speed(c.w_e)),
-        ];
         self.t_red = 0.0;
         if c.engaged[s] != lg {
             // launch gear not engaged yet: keep its clutch open (I3) until the fork confirms
@@ -1110,7 +1103,7 @@ mod tests {
         // inertia: the reference starts on the measured slip, off-going at standby
         let o = s.tick(&p, &c, &th);
         assert!((o.slip_ref - (240.0 - 8.319 * c.w_out)).abs() < 0.5);
-        assert!((o.p_set[0] - standby(&p.clutch[0].at_speed(c.w_e))).abs() < 1e-9);
+        assert!((o.p_set[0] - standby_at(&p, c.w_e)[0]).abs() < 1e-9);
         // slip closes: lock, then DRIVE in 2nd
         c.w_e = c.w_sh[1] + 0.5;
         for _ in 0..400 {
@@ -1231,7 +1224,7 @@ mod tests {
         s.start_shift(&p, &c, 2);
         assert_eq!(s.kind, Kind::DownOff);
         let o = s.tick(&p, &c, &th);
-        assert_eq!(o.p_set[0], standby(&p.clutch[0].at_speed(c.w_e)));
+        assert_eq!(o.p_set[0], standby_at(&p, c.w_e)[0]);
         assert!(o.p_set[1] > p.clutch[1].p_kp);
     }
 }

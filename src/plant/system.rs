@@ -324,9 +324,6 @@ pub struct Eval {
     pub eng_t_static: f64,
     /// Actuator phase switching functions.
     pub actuator_switching: [f64; 2],
-    /// The clutches' lower-stop event functions (x_p; 1 in the reduced actuation's Fill
-    /// phase, whose rate law brings the piston to rest on the stop).
-    pub lower_stop: [f64; 2],
     /// Synchronizer slip and idler torque of gears 1..6, R (Gear::index order).
     pub syn_dw: [f64; 7],
     pub syn_t: [f64; 7],
@@ -633,19 +630,11 @@ impl PlantSystem<'_> {
                     q_consumers += r.q_in;
                 }
                 e.actuator_switching[c] = 1.0;
-                e.lower_stop[c] = co.switching.lower_stop;
             } else if let Some((ad, ao)) = reduced {
                 dx[sx::XP[c]] = ad.d_x_p.unwrap_or(cd.d_x_p);
                 dx[sx::PC[c]] = ad.d_p_c;
                 dx[sx::VC[c]] = ad.d_v_c;
                 e.actuator_switching[c] = ao.switching;
-                // the Fill phase brings the piston to rest on its stop by its own rate law
-                // (clutch_actuator_reduced::stop_cushion): no stop event there
-                e.lower_stop[c] = if modes.actuator[c] == ReducedPhase::Fill {
-                    1.0
-                } else {
-                    co.switching.lower_stop
-                };
             }
             e.p_c[c] = p_c;
             e.i_valve[c] = if p.hyd_full {
@@ -1399,7 +1388,11 @@ impl PlantSystem<'_> {
                 }
             }
             g[k + 2] = e.actuator_switching[c];
-            g[k + 3] = e.lower_stop[c];
+            // the reduced actuation's Fill phase brings the piston to rest on its stop by its
+            // own rate law (clutch_actuator_reduced::stop_cushion): no stop event there
+            if p.hyd_full || self.modes.actuator[c] != ReducedPhase::Fill {
+                g[k + 3] = co.switching.lower_stop;
+            }
             g[k + 4] = co.switching.upper_stop;
         }
         for k in 0..4 {
