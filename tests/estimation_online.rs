@@ -89,6 +89,48 @@ fn short_window_is_not_accepted() {
 }
 
 #[test]
+fn a_window_above_the_stribeck_region_keeps_the_curve_shape() {
+    // §3.6 reduced model per window: the launch cut where the slip is still above
+    // 3 ω_st = 24 rad/s (then locked): no sample in the Stribeck region, so μ_s moves with
+    // μ_k at the nominal ratio μ_s/μ_k = 0.8 (the free fit would have nothing to take the
+    // aged μ_s = 0.135 from), while μ_k comes from the data; reported as reduced.
+    let mut tw = launch_twin(aged(), None);
+    let slip = |r: &Vec<f64>| r[tw.col("eng_speed")] - r[tw.col("dct_w_in1")];
+    let cut = tw
+        .rows
+        .iter()
+        .enumerate()
+        .skip(300)
+        .find(|(_, r)| slip(r) < 30.0)
+        .map(|(i, _)| i)
+        .unwrap();
+    tw.rows.truncate(cut);
+    let mut est = OnlineEstimator::new(OnlineConfig::default()).unwrap();
+    let (_, out) = run(&mut est, &tw);
+    let k1 = out.clutch[0];
+    assert_eq!(k1.windows, 1);
+    assert!(k1.updates > 200, "updates {}", k1.updates);
+    assert!(k1.reduced[0], "{:?}", k1.reduced);
+    let th = k1.theta_ref;
+    let nom = StribeckParams::healthy();
+    assert!(
+        (th.mu_s / th.mu_k - nom.mu_s / nom.mu_k).abs() < 1e-9,
+        "{th:?}"
+    );
+    assert!((th.mu_k / 0.115 - 1.0).abs() < 0.02, "{th:?}");
+    // the same data with the per-window choice off: μ_s is whatever the residual pushes
+    let free = OnlineConfig {
+        stribeck_min_samples: 0,
+        vif_max: f64::INFINITY,
+        ..OnlineConfig::default()
+    };
+    let mut est = OnlineEstimator::new(free).unwrap();
+    let (_, out) = run(&mut est, &tw);
+    assert_eq!(out.clutch[0].reduced, [false, false]);
+    assert!((out.clutch[0].theta_ref.mu_s - th.mu_s).abs() > 1e-6);
+}
+
+#[test]
 fn save_restore_continues_bit_identically_and_nan_is_rejected() {
     let tw = launch_twin(StribeckParams::healthy(), None);
     let mut a = OnlineEstimator::new(OnlineConfig::default()).unwrap();
@@ -170,8 +212,10 @@ fn e9b_online_lambda_one_equals_batch_on_its_own_windows() {
     // with μ × 0.8, i.e. two windows and a step, as E9), replayed through OnlineEstimator with
     // forgetting off (λ = 1, no jump reset, trace bound inactive, vague prior σ_0 = 1e2); the
     // samples it gives its RLS (the causal gating, SVF filtering and settling of §3.8, tapped)
-    // are then fitted by the batch LS of §3.6/§3.7 with the same held shape: equal to 1e-6
-    // relative in every parameter (μ_v relative to its nominal size, see below).
+    // are then fitted window by window by least squares in information form with the same
+    // held shape and, per window, the §3.6 model the estimator reports (`reduced`: μ_s / μ_v
+    // tied to μ_k at their ratios at the window start, a KKT solve): equal to 1e-6 relative in
+    // every parameter (μ_v relative to its nominal size, see below).
     let a = launch_twin(StribeckParams::healthy(), None);
     let low = StribeckParams {
         mu_s: 0.08,
@@ -180,10 +224,11 @@ fn e9b_online_lambda_one_equals_batch_on_its_own_windows() {
         ..StribeckParams::healthy()
     };
     let b = launch_twin(low, None);
+    let sigma0 = 1e2;
     let cfg = OnlineConfig {
         rls: RlsConfig {
             lambda: 1.0,
-            sigma0: 1e2,
+            sigma0,
             trace_max: 1e12,
             jump_threshold: 1e300,
             ..RlsConfig::default()
@@ -191,7 +236,9 @@ fn e9b_online_lambda_one_equals_batch_on_its_own_windows() {
         ..OnlineConfig::default()
     };
     let mut est = OnlineEstimator::new(cfg).unwrap();
-    let mut samples: Vec<([f64; 4], f64)> = Vec::new();
+    // samples per window, and the model each window end reports
+    let mut windows: Vec<Vec<([f64; 4], f64)>> = vec![Vec::new()];
+    let mut reduced = Vec::new();
     let mut out = None;
     for tw in [&a, &b] {
         let n = tw.rows.len();
@@ -201,26 +248,65 @@ fn e9b_online_lambda_one_equals_batch_on_its_own_windows() {
             u
         }));
         for u in rows {
-            out = Some(est.step_tapped(&u, &mut |k, phi, y| {
+            let cur = windows.last_mut().unwrap();
+            let o = est.step_tapped(&u, &mut |k, phi, y| {
                 if k == 0 {
-                    samples.push((phi, y));
+                    cur.push((phi, y));
                 }
-            }));
+            });
+            if o.clutch[0].windows > reduced.len() as u64 {
+                reduced.push(o.clutch[0].reduced);
+                windows.push(Vec::new());
+            }
+            out = Some(o);
         }
     }
     let out = out.unwrap();
     assert_eq!(out.clutch[0].windows, 2, "two windows");
-    assert!(samples.len() > 500, "{} samples", samples.len());
-    let n = samples.len();
-    let phi = nalgebra::DMatrix::from_fn(n, 4, |i, j| samples[i].0[j]);
-    let y = nalgebra::DVector::from_fn(n, |i, _| samples[i].1);
-    let bt = batch::solve(&phi, &y).unwrap();
+    windows.pop();
+    assert!(windows.iter().all(|w| w.len() > 250), "samples per window");
+    // the twin's launches are the low-slip sweep of a launch (μ_s determined) with F tied to
+    // s (the F·s column's variance inflation above 10: μ_v tied to μ_k), so the constrained
+    // path is what is compared
+    assert!(
+        reduced.iter().all(|r| !r[0]) && reduced.iter().any(|r| r[1]),
+        "{reduced:?}"
+    );
+    // the batch side, scaled by the nominal magnitudes (conditioning only)
+    let nominal = StribeckParams::healthy().to_array();
+    let sc = nominal.map(|v| v.abs().max(1e-5));
+    let mut theta = nalgebra::DVector::from_fn(4, |j, _| nominal[j] / sc[j]);
+    let mut info = nalgebra::DMatrix::<f64>::identity(4, 4) / (sigma0 * sigma0);
+    for (w, red) in windows.iter().zip(&reduced) {
+        let n = w.len();
+        let phi = nalgebra::DMatrix::from_fn(n, 4, |i, j| w[i].0[j] * sc[j]);
+        let y = nalgebra::DVector::from_fn(n, |i, _| w[i].1);
+        let a_full = &info + phi.transpose() * &phi;
+        let rhs = &info * &theta + phi.transpose() * &y;
+        let tied: Vec<usize> = [1, 2].into_iter().filter(|&p| red[p - 1]).collect();
+        let q = tied.len();
+        let mut kkt = nalgebra::DMatrix::zeros(4 + q, 4 + q);
+        kkt.view_mut((0, 0), (4, 4)).copy_from(&a_full);
+        let mut r = nalgebra::DVector::zeros(4 + q);
+        r.rows_mut(0, 4).copy_from(&rhs);
+        for (m, &p) in tied.iter().enumerate() {
+            // Δθ_p = (θ_p/θ_0) Δθ_0 in original units, i.e. c = −(θ_p/θ_0) e_0 + e_p
+            let ratio = theta[p] * sc[p] / (theta[0] * sc[0]);
+            let mut c = nalgebra::DVector::zeros(4);
+            c[0] = -ratio * sc[0];
+            c[p] = sc[p];
+            kkt.view_mut((0, 4 + m), (4, 1)).copy_from(&c);
+            kkt.view_mut((4 + m, 0), (1, 4)).copy_from(&c.transpose());
+            r[4 + m] = c.dot(&theta);
+        }
+        theta = kkt.lu().solve(&r).unwrap().rows(0, 4).into_owned();
+        info = a_full;
+    }
     let th = out.clutch[0].theta_ref.to_array();
     // relative to the parameter, or to its nominal size where the fitted value is near zero
-    // (μ_v: §3.10 takes its error absolute; here it fits to −1e-5 s/rad)
-    let nominal = StribeckParams::healthy().to_array();
-    for (j, t_batch) in bt.theta.iter().enumerate() {
-        let t_rls = th[j];
+    // (μ_v: §3.10 takes its error absolute)
+    for j in 0..4 {
+        let (t_rls, t_batch) = (th[j], theta[j] * sc[j]);
         let size = t_batch.abs().max(nominal[j].abs());
         assert!(
             ((t_rls - t_batch) / size).abs() < 1e-6,

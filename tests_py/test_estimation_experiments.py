@@ -11,13 +11,14 @@ clutch: at the clutch's 3rd window after the step (and at every later one).
 What is met and what is not (numbers in the assertion messages and the report):
 - K2: within 3 shifts e_mu <= 5 % and mu_k +-5 % (in fact within 2); before the step within
   the clean tolerances x 1.5.
-- K1 (coast-downshift windows): before the step within the clean tolerances x 1.5 (mu_v
-  with a 1 % margin); after it mu_k within +-5 % from the 2nd window, but e_mu is 7.6 % at
-  the 3rd (limit 5 %; below 5 % only from the 7th), because mu_s stays 15-17 % high. Strict
-  xfail with this cause: the coast downshifts pass the low-slip end (which carries mu_s)
-  in a few tens of ms, so mu_s is poorly excited there and, with forgetting, still carried
-  by the pre-step data; the K1 torque reconstruction at closed throttle (T_e estimate
-  ~2 N.m high) adds a bias.
+- K1 (launch + 2->1 coast-downshift windows): before the step within the clean tolerances
+  x 1.5; after it within 3 shifts (e_mu 1.0 %, mu_k +0.9 % from the 2nd window on). The
+  coast windows after the step end at 40-50 rad/s of slip (the cycle's tip-in comes before
+  the lock), above the Stribeck region (3 w_st = 24 rad/s): they hold no information on
+  mu_s, which the free fit had let drift 37-82 % high on the reconstruction's residual
+  (e_mu 19-30 %). The online estimator's per-window model choice (§3.6 reduced model,
+  estimation::online::OnlineConfig::stribeck_min_samples / vif_max) ties mu_s (and mu_v,
+  collinear with the viscous column in every window here) to mu_k in such windows.
 E9b (lambda = 1 online = batch on the same samples, 1e-6) is the Rust test
 tests/estimation_online.rs::e9b_online_lambda_one_equals_batch_on_its_own_windows.
 """
@@ -114,23 +115,14 @@ def test_e9_k2_converges_within_three_shifts_after_the_step(e9):
     assert not bad, fmt(after)
 
 
-def test_e9_k1_mu_k_converges_within_three_shifts(e9):
-    after = [r for r in e9[2][1] if r["after_step"]]
-    assert all(abs(r["e_mu_k"]) <= 0.05 for r in after[2:]), fmt(after)
-
-
-@pytest.mark.xfail(strict=True, reason="K1 from 2->1 coast-downshift windows: e_mu 19 / 19 / "
-                   "19 / 24 / 30 % at the windows after the step, mu_s 37-82 % high (the "
-                   "coast downshifts pass the low-slip end quickly); mu_k within 1.1 % from "
-                   "the 3rd window after the step; see module notes")
 def test_e9_k1_converges_within_three_shifts_after_the_step(e9):
     bad, after = check_after(e9[2][1])
     assert not bad, fmt(after)
 
 
 def test_e9_k1_before_the_step_within_clean_tolerances_x1_5(e9):
-    """Met, but mu_v with a thin margin: it drifts from the true value with every coast
-    window (error 2.97e-5 s/rad at the last window before the step, limit 3e-5)."""
+    """(mu_v drifted by up to 3e-5 s/rad over the coast windows while each window moved it;
+    tied to mu_k there now, its error is below 1e-6.)"""
     bad, before = check_before(e9[2][1])
     assert not bad, fmt(before)
 

@@ -20,17 +20,26 @@
 //!    skipped (filter memory of pre-window data); samples are held in a fixed buffer until the
 //!    window is `min_window` long, then passed to the RLS ([`Rls`], λ forgetting, Joseph form,
 //!    trace bound, jump reset); no update — and no forgetting — outside windows.
-//! 5. At the end of each window the §3.9 checks run on the accumulated (exponentially
+//! 5. §3.6 reduced model, chosen per window at its end on the window's own samples [R]: a
+//!    window that does not reach the Stribeck region (fewer than `stribeck_min_samples`
+//!    samples with `(s/ω_st)^δ ≤ 3`) cannot determine μ_s, one whose `F·s` column is
+//!    explained by the others (variance inflation > `vif_max`) cannot determine μ_v. Three
+//!    companions of the RLS estimate ([`Constrained`]: μ_s, μ_v or both tied to μ_k at their
+//!    ratios at the window start) run through every window with the conditional gain of the
+//!    same P; the window end adopts the one its data allow. A free fit had let the undetermined
+//!    parameter absorb the reconstruction's residual: μ_s 37-82 % high from coast downshifts
+//!    that end at 40 rad/s of slip (E9).
+//! 6. At the end of each window the §3.9 checks run on the accumulated (exponentially
 //!    forgotten) statistics: slip-bin coverage, `λ_min`/condition of the scaled information
 //!    matrix, residual RMS ≤ 5 % of mean |y|, and the physical bounds. `valid` is latched
 //!    until the next window end.
 
-use nalgebra::{Matrix4, SymmetricEigen};
+use nalgebra::{Matrix4, SMatrix, SymmetricEigen};
 
 use super::excitation::PeConfig;
 use super::filters::Svf2;
 use super::friction_model::{oil_viscosity, ClutchNominal, FilmModel, Regime, ThermalModel};
-use super::rls::{Rls, RlsConfig};
+use super::rls::{Constrained, Rls, RlsConfig};
 use super::stribeck::{log_space, regressor, FrictionSample, StribeckParams, LOWER, UPPER};
 use super::torque::{EngineNominal, EngineTorqueEstimator};
 use super::EstimError;
@@ -57,6 +66,14 @@ pub struct OnlineConfig {
     pub j_e: f64,
     pub engine: EngineNominal,
     pub pe: PeConfig,
+    /// §3.6 reduced model per window [R]: μ_s is determined by a window only where it
+    /// reaches the Stribeck region, at least this many samples with `(s/ω_st)^δ ≤ 3`
+    /// (`E = exp(−(s/ω_st)^δ) ≥ e⁻³`; §3.9 asks 20 samples per slip bin); μ_v only where the
+    /// `F·s` column is not explained by the others, variance inflation `VIF ≤ vif_max` over
+    /// the window. Otherwise the window keeps the curve's shape: the parameter moves with
+    /// μ_k (its ratio to μ_k held).
+    pub stribeck_min_samples: usize,
+    pub vif_max: f64,
 }
 
 impl Default for OnlineConfig {
@@ -74,6 +91,8 @@ impl Default for OnlineConfig {
             j_e: 0.20,
             engine: EngineNominal::default(),
             pe: PeConfig::default(),
+            stribeck_min_samples: 20,
+            vif_max: 10.0,
         }
     }
 }
@@ -115,6 +134,9 @@ pub struct ClutchEstimate {
     pub slip_range: [f64; 2],
     /// completed windows (each ran the §3.9 acceptance; `valid` is its result)
     pub windows: u64,
+    /// §3.6 reduced model at the last window end: `[μ_s, μ_v]` not determined by the window
+    /// and moved with μ_k instead (`OnlineConfig::stribeck_min_samples`, `vif_max`)
+    pub reduced: [bool; 2],
 }
 
 impl ClutchEstimate {
@@ -151,6 +173,15 @@ struct ClutchState {
     film: FilmModel,
     thermal: ThermalModel,
     rls: Rls<4>,
+    /// the window's reduced-model companions (§3.6), tied: μ_s, μ_v, both
+    alt: [Constrained<4>; 3],
+    alt_res2: [f64; 3],
+    /// this window's own statistics for the model choice: scaled information (no
+    /// forgetting), samples in the Stribeck region and all samples
+    win_info: Matrix4<f64>,
+    win_st: f64,
+    win_n: f64,
+    reduced: [bool; 2],
     run: usize,
     pending: [[f64; 5]; MAX_PENDING],
     n_pending: usize,
@@ -167,6 +198,36 @@ struct ClutchState {
     cond: f64,
     torque: f64,
     windows: u64,
+}
+
+impl ClutchState {
+    /// Starts a window's model choice: the companions from the current estimate, tying
+    /// μ_s, μ_v or both to μ_k at their present ratios (held where μ_k is not positive), and
+    /// cleared window statistics.
+    fn arm_window(&mut self) {
+        let th = self.rls.theta();
+        let tie = |j: usize| {
+            let mut v = nalgebra::Vector4::zeros();
+            v[j] = 1.0;
+            if th[0] > 1e-6 {
+                v[0] = -th[j] / th[0];
+            }
+            v
+        };
+        let (ts, tv) = (tie(1), tie(2));
+        let z = nalgebra::Vector4::zeros();
+        let pairs = [(ts, z), (tv, z), (ts, tv)];
+        for (a, (c0, c1)) in self.alt.iter_mut().zip(pairs) {
+            let mut c = SMatrix::<f64, 4, 2>::zeros();
+            c.set_column(0, &c0);
+            c.set_column(1, &c1);
+            *a = self.rls.companion(c);
+        }
+        self.alt_res2 = [self.res2; 3];
+        self.win_info = Matrix4::zeros();
+        self.win_st = 0.0;
+        self.win_n = 0.0;
+    }
 }
 
 /// The online estimator for both clutches.
@@ -220,6 +281,12 @@ impl OnlineEstimator {
                 film: FilmModel::new(nominal[k]),
                 thermal: ThermalModel::new(nominal[k], 353.0),
                 rls: Rls::new([t.mu_k, t.mu_s, t.mu_v, t.kappa_v], scale[k], cfg.rls)?,
+                alt: [Rls::<4>::new([0.0; 4], [1.0; 4], cfg.rls)?.companion(SMatrix::zeros()); 3],
+                alt_res2: [0.0; 3],
+                win_info: Matrix4::zeros(),
+                win_st: 0.0,
+                win_n: 0.0,
+                reduced: [false; 2],
                 run: 0,
                 pending: [[0.0; 5]; MAX_PENDING],
                 n_pending: 0,
@@ -242,6 +309,9 @@ impl OnlineEstimator {
         let c0 = cs
             .pop()
             .ok_or_else(|| EstimError::Config("internal".into()))?;
+        let (mut c0, mut c1) = (c0, c1);
+        c0.arm_window();
+        c1.arm_window();
         let e = log_space(cfg.pe.s_min, cfg.pe.s_max, 6);
         Ok(OnlineEstimator {
             cfg,
@@ -438,6 +508,11 @@ impl OnlineEstimator {
         let lam = self.cfg.rls.lambda;
         let sc = self.scale[k];
         let c = &mut self.c[k];
+        // the companions first: their gains use P before this sample
+        let mut e_alt = [0.0; 3];
+        for (a, e) in c.alt.iter_mut().zip(e_alt.iter_mut()) {
+            *e = c.rls.update_companion(a, &phi, y).unwrap_or(0.0);
+        }
         if let Some(step) = c.rls.update(&phi, y) {
             let ps = nalgebra::Vector4::new(
                 phi[0] * sc[0],
@@ -446,6 +521,16 @@ impl OnlineEstimator {
                 phi[3] * sc[3],
             );
             c.info = c.info * lam + ps * ps.transpose();
+            c.win_info += ps * ps.transpose();
+            // in the Stribeck region: E = F·E / (F(1 − E) + F·E) ≥ e⁻³ (filtered columns)
+            let f = phi[0] + phi[1];
+            if f.abs() > 0.0 && phi[1] / f >= (-3.0f64).exp() {
+                c.win_st += 1.0;
+            }
+            c.win_n += 1.0;
+            for (r, e) in c.alt_res2.iter_mut().zip(e_alt) {
+                *r = *r * lam + e * e;
+            }
             c.n_eff = c.n_eff * lam + 1.0;
             for b in c.bins.iter_mut() {
                 *b *= lam;
@@ -468,9 +553,11 @@ impl OnlineEstimator {
     /// §3.9 acceptance on the accumulated statistics (at the end of a window).
     fn end_of_window(&mut self, k: usize) {
         let pe = self.cfg.pe;
+        self.choose_model(k);
         let theta = self.theta_ref(k);
         let c = &mut self.c[k];
         c.windows += 1;
+        c.arm_window();
         if c.n_eff < 1.0 {
             c.valid = false;
             return;
@@ -501,6 +588,33 @@ impl OnlineEstimator {
             && in_bounds;
     }
 
+    /// §3.6 model choice at a window end on the window's own samples: μ_s is kept free when
+    /// the window reaches the Stribeck region (`stribeck_min_samples`), μ_v when its
+    /// column's variance inflation on the others is ≤ `vif_max`; otherwise the estimate is
+    /// that of the companion run through the window with those parameters tied to μ_k.
+    fn choose_model(&mut self, k: usize) {
+        let (n_st, vif_max) = (self.cfg.stribeck_min_samples as f64, self.cfg.vif_max);
+        let c = &mut self.c[k];
+        if c.win_n < 1.0 {
+            return;
+        }
+        let free_s = c.win_st >= n_st;
+        let w = c.win_info;
+        let vif = w
+            .try_inverse()
+            .map_or(f64::INFINITY, |wi| w[(2, 2)] * wi[(2, 2)]);
+        let free_v = vif.is_finite() && vif >= 1.0 - 1e-9 && vif <= vif_max;
+        c.reduced = [!free_s, !free_v];
+        let a = match (free_s, free_v) {
+            (true, true) => return,
+            (false, true) => 0,
+            (true, false) => 1,
+            (false, false) => 2,
+        };
+        c.rls.adopt(&c.alt[a]);
+        c.res2 = c.alt_res2[a];
+    }
+
     fn outputs(&self, t_e: f64) -> OnlineOutputs {
         let mk = |k: usize| {
             let c = &self.c[k];
@@ -516,6 +630,7 @@ impl OnlineEstimator {
                 updates: c.rls.updates(),
                 slip_range: [c.s_lo, c.s_hi],
                 windows: c.windows,
+                reduced: c.reduced,
             }
         };
         OnlineOutputs {
@@ -529,8 +644,22 @@ impl OnlineEstimator {
 
     /// Number of `f64` in a serialized state.
     pub const STATE_LEN: usize = 3 * 2 + 3 + 1 + 2 * Self::CLUTCH_LEN;
-    const CLUTCH_LEN: usize =
-        2 * 6 + 1 + 2 + Rls::<4>::STATE_LEN + 2 + 5 * MAX_PENDING + 16 + 1 + 5 + 2 + 2 + 3 + 1;
+    const CLUTCH_LEN: usize = 2 * 6
+        + 1
+        + 2
+        + Rls::<4>::STATE_LEN
+        + 2
+        + 5 * MAX_PENDING
+        + 16
+        + 1
+        + 5
+        + 2
+        + 2
+        + 3
+        + 1
+        + Self::MODEL_CHOICE_LEN;
+    /// companions, their residuals, the window statistics and the reduced flags
+    const MODEL_CHOICE_LEN: usize = 3 * Constrained::<4>::STATE_LEN + 3 + 16 + 2 + 2;
 
     /// Serializes the run-time state into `out` (`len ≥ STATE_LEN`); no allocation.
     pub fn save(&self, out: &mut [f64]) -> Result<(), EstimError> {
@@ -567,6 +696,15 @@ impl OnlineEstimator {
             w.put(&[c.s_lo, c.s_hi, c.res2, c.yabs]);
             w.put(&[if c.valid { 1.0 } else { 0.0 }, c.cond, c.torque]);
             w.put(&[c.windows as f64]);
+            for a in &c.alt {
+                let n = Constrained::<4>::STATE_LEN;
+                a.save(&mut w.out[w.i..w.i + n]);
+                w.i += n;
+            }
+            w.put(&c.alt_res2);
+            w.put(c.win_info.as_slice());
+            w.put(&[c.win_st, c.win_n]);
+            w.put(&c.reduced.map(|b| if b { 1.0 } else { 0.0 }));
         }
         Ok(())
     }
@@ -618,6 +756,20 @@ impl OnlineEstimator {
             c.cond = r.get();
             c.torque = r.get();
             c.windows = r.get().max(0.0) as u64;
+            for a in &mut c.alt {
+                let n = Constrained::<4>::STATE_LEN;
+                a.restore(&r.s[r.i..r.i + n])?;
+                r.i += n;
+            }
+            for v in &mut c.alt_res2 {
+                *v = r.get();
+            }
+            for v in c.win_info.as_mut_slice() {
+                *v = r.get();
+            }
+            c.win_st = r.get();
+            c.win_n = r.get();
+            c.reduced = [r.get() != 0.0, r.get() != 0.0];
         }
         Ok(())
     }

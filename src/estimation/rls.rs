@@ -211,6 +211,105 @@ impl<const N: usize> Rls<N> {
     pub fn set_theta(&mut self, theta: [f64; N]) {
         self.theta_s = SVector::from(theta).component_div(&self.scale);
     }
+
+    /// A constrained companion of the current estimate (§3.6 reduced model), starting at
+    /// θ with the linear constraints `cᵀ (θ − θ_now) = 0` on its moves; `c` holds up to two
+    /// constraint directions in original units (zero columns: unused).
+    pub fn companion(&self, c: SMatrix<f64, N, 2>) -> Constrained<N> {
+        // original → scaled: cᵀ Δθ = cᵀ (Δθ_s ⊙ scale) = (c ⊙ scale)ᵀ Δθ_s
+        let mut cs = c;
+        for j in 0..2 {
+            for i in 0..N {
+                cs[(i, j)] *= self.scale[i];
+            }
+            let n = cs.column(j).norm();
+            if n > 0.0 {
+                cs.set_column(j, &(cs.column(j) / n));
+            }
+        }
+        Constrained {
+            c: cs,
+            theta_s: self.theta_s,
+        }
+    }
+
+    /// Updates the companion `alt` with the sample `(φ, y)`, **before** [`Rls::update`] takes
+    /// the same sample: the gain is that of the current P conditioned on the constraints,
+    /// `P_c = P − P C (Cᵀ P C)⁻¹ Cᵀ P`, `K = P_c φ/(λ + φᵀ P_c φ)`, so `Cᵀ K = 0` and the
+    /// companion moves only along the allowed directions. With P itself updated by the full
+    /// information (`update`), this is exactly the recursive least squares of the constrained
+    /// problem (prior `(θ_0, P_0)` restricted to the constraint plane: the α-space covariance
+    /// `(Tᵀ P⁻¹ T)⁻¹` for a basis T of it maps to `P_c`). Returns the companion's a-priori
+    /// innovation (None: non-finite input, nothing changed).
+    pub fn update_companion(
+        &self,
+        alt: &mut Constrained<N>,
+        phi: &[f64; N],
+        y: f64,
+    ) -> Option<f64> {
+        if !y.is_finite() || phi.iter().any(|v| !v.is_finite()) {
+            return None;
+        }
+        let phis = SVector::<f64, N>::from(*phi).component_mul(&self.scale);
+        let e = y - phis.dot(&alt.theta_s);
+        let pc = self.p * alt.c;
+        let mut m = alt.c.transpose() * pc;
+        for j in 0..2 {
+            if alt.c.column(j).norm() == 0.0 {
+                m[(j, j)] = 1.0;
+            }
+        }
+        let m_inv = m.try_inverse()?;
+        let u = pc.transpose() * phis;
+        let pphi = self.p * phis - pc * (m_inv * u);
+        let denom = self.cfg.lambda + phis.dot(&pphi);
+        if denom.is_nan() || denom <= 0.0 {
+            return None;
+        }
+        alt.theta_s += pphi * (e / denom);
+        Some(e)
+    }
+
+    /// Adopts a companion's estimate (at a window end).
+    pub fn adopt(&mut self, alt: &Constrained<N>) {
+        self.theta_s = alt.theta_s;
+    }
+
+    /// Current estimate of a companion in original units.
+    pub fn theta_of(&self, alt: &Constrained<N>) -> [f64; N] {
+        alt.theta_s.component_mul(&self.scale).into()
+    }
+}
+
+/// An estimate restricted to a constraint plane, run alongside an [`Rls`] through a window
+/// (scaled units; `c` has unit-norm constraint columns, zero columns unused).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Constrained<const N: usize> {
+    pub c: SMatrix<f64, N, 2>,
+    pub theta_s: SVector<f64, N>,
+}
+
+impl<const N: usize> Constrained<N> {
+    /// Length of the serialized state.
+    pub const STATE_LEN: usize = 3 * N;
+
+    /// Writes (C, θ_s) into `out` (`len ≥ STATE_LEN`).
+    pub fn save(&self, out: &mut [f64]) {
+        out[..2 * N].copy_from_slice(self.c.as_slice());
+        out[2 * N..3 * N].copy_from_slice(self.theta_s.as_slice());
+    }
+
+    /// Restores what [`Constrained::save`] wrote.
+    pub fn restore(&mut self, s: &[f64]) -> Result<(), EstimError> {
+        if s.len() < Self::STATE_LEN || s[..Self::STATE_LEN].iter().any(|v| !v.is_finite()) {
+            return Err(EstimError::Config("invalid constrained RLS state".into()));
+        }
+        self.c.as_mut_slice().copy_from_slice(&s[..2 * N]);
+        self.theta_s
+            .as_mut_slice()
+            .copy_from_slice(&s[2 * N..3 * N]);
+        Ok(())
+    }
 }
 
 #[cfg(test)]
@@ -267,6 +366,110 @@ mod tests {
                 th[j]
             );
         }
+    }
+
+    #[test]
+    fn companions_are_the_constrained_least_squares_window_by_window() {
+        // λ = 1: window 1 through a companion tying θ_1 to θ_0 (θ_1 = r θ_0, r its ratio at
+        // the window start) and holding θ_2, adopted at its end; window 2 free. Equal to the
+        // sequential constrained LS in information form: window 1 the KKT solution of
+        // min |θ − θ0|²_{P0⁻¹} + |y1 − Φ1 θ|² with Cᵀ(θ − θ0) = 0, then
+        // (R1 + Φ2ᵀΦ2) θ2 = R1 θ1 + Φ2ᵀ y2 with the full information R1 = P0⁻¹ + Φ1ᵀΦ1.
+        let truth = [0.125, 0.1, 0.3];
+        let theta0 = [0.11, 0.12, 0.4];
+        let scale = [0.1, 0.1, 0.5];
+        let cfg = RlsConfig {
+            lambda: 1.0,
+            jump_threshold: 1e300,
+            trace_max: 1e12,
+            ..RlsConfig::default()
+        };
+        let mut r = Rls::new(theta0, scale, cfg).unwrap();
+        let ratio = theta0[1] / theta0[0];
+        let mut c = SMatrix::<f64, 3, 2>::zeros();
+        c[(0, 0)] = -ratio;
+        c[(1, 0)] = 1.0;
+        c[(2, 1)] = 1.0;
+        let mut alt = r.companion(c);
+        let mut g = Gauss::new(5);
+        let sample = |i: usize, g: &mut Gauss| {
+            let p = regs(i);
+            (
+                p,
+                p.iter().zip(&truth).map(|(a, b)| a * b).sum::<f64>() + 2.0 * g.next(),
+            )
+        };
+        let (n1, n2) = (400, 600);
+        let mut phi1 = DMatrix::zeros(n1, 3);
+        let mut y1 = DVector::zeros(n1);
+        for i in 0..n1 {
+            let (p, y) = sample(i, &mut g);
+            r.update_companion(&mut alt, &p, y).unwrap();
+            r.update(&p, y).unwrap();
+            for j in 0..3 {
+                phi1[(i, j)] = p[j] * scale[j];
+            }
+            y1[i] = y;
+        }
+        let th_alt = r.theta_of(&alt);
+        // on the constraint plane
+        assert!((th_alt[1] - ratio * th_alt[0]).abs() < 1e-12 && th_alt[2] == theta0[2]);
+        r.adopt(&alt);
+        let mut phi2 = DMatrix::zeros(n2, 3);
+        let mut y2 = DVector::zeros(n2);
+        for i in 0..n2 {
+            let (p, y) = sample(n1 + i, &mut g);
+            r.update(&p, y).unwrap();
+            for j in 0..3 {
+                phi2[(i, j)] = p[j] * scale[j];
+            }
+            y2[i] = y;
+        }
+        // the reference, scaled units
+        let th0 = DVector::from_fn(3, |j, _| theta0[j] / scale[j]);
+        let p0inv = DMatrix::<f64>::identity(3, 3) / (0.3 * 0.3);
+        let cs = DMatrix::from_fn(3, 2, |i, j| c[(i, j)] * scale[i]);
+        let a = phi1.transpose() * &phi1 + &p0inv;
+        let b = phi1.transpose() * &y1 + &p0inv * &th0;
+        let mut kkt = DMatrix::zeros(5, 5);
+        kkt.view_mut((0, 0), (3, 3)).copy_from(&a);
+        kkt.view_mut((0, 3), (3, 2)).copy_from(&cs);
+        kkt.view_mut((3, 0), (2, 3)).copy_from(&cs.transpose());
+        let mut rhs = DVector::zeros(5);
+        rhs.rows_mut(0, 3).copy_from(&b);
+        rhs.rows_mut(3, 2).copy_from(&(cs.transpose() * &th0));
+        let th1 = kkt.lu().solve(&rhs).unwrap().rows(0, 3).into_owned();
+        for j in 0..3 {
+            let want = th1[j] * scale[j];
+            assert!(
+                ((th_alt[j] - want) / want).abs() < 1e-9,
+                "window 1, {j}: {th_alt:?} vs {want}"
+            );
+        }
+        let r1 = a;
+        let th2 = (&r1 + phi2.transpose() * &phi2)
+            .lu()
+            .solve(&(&r1 * th1 + phi2.transpose() * &y2))
+            .unwrap();
+        let th = r.theta();
+        for j in 0..3 {
+            let want = th2[j] * scale[j];
+            assert!(
+                ((th[j] - want) / want).abs() < 1e-9,
+                "window 2, {j}: {th:?} vs {want}"
+            );
+        }
+        // the tie held θ_1/θ_0 through window 1 while the free estimate of window 2 moved it
+        assert!((th[1] / th[0] - ratio).abs() > 1e-3);
+        assert!(r
+            .update_companion(&mut alt, &[f64::NAN, 0.0, 0.0], 1.0)
+            .is_none());
+        let mut buf = [0.0; Constrained::<3>::STATE_LEN];
+        alt.save(&mut buf);
+        let mut back = r.companion(SMatrix::zeros());
+        back.restore(&buf).unwrap();
+        assert_eq!(back, alt);
+        assert!(back.restore(&[f64::NAN; 9]).is_err());
     }
 
     #[test]
