@@ -63,6 +63,15 @@ pub fn standby_at(p: &Params, w_e: f64) -> [f64; 2] {
     ]
 }
 
+/// Kiss points of both clutches at drum speed `w_e` ([`ClutchGeom::at_speed`]).
+#[must_use]
+pub fn kiss_points_at(p: &Params, w_e: f64) -> [f64; 2] {
+    [
+        p.clutch[0].at_speed(w_e).p_kp,
+        p.clutch[1].at_speed(w_e).p_kp,
+    ]
+}
+
 /// Hold pressure of a locked clutch.
 #[must_use]
 pub fn hold_pressure(p: &Params, c: &ClutchGeom, th: &FrictionParams) -> f64 {

@@ -32,7 +32,7 @@ pub mod sequencer;
 use crate::persist_fields;
 use calibration::{clutch_current, cooling_current, line_current, PressureLoop};
 use feedback::Pi;
-use feedforward::{standby, standby_at};
+use feedforward::standby_at;
 use filters::{rate_limit, Debounce, OutputObserver, Svf, SvfCoeffs};
 use model::{shaft_of, Gear};
 use params::{Params, BAR, RPM};
@@ -450,13 +450,7 @@ impl Controller {
             }
         }
         // preselection on the open shaft
-        // a shaft is open when its clutch is commanded to standby or below and reads below
-        // the kiss point
-        let cmd_open = [
-            self.p_cmd[0] <= standby(&p.clutch[0]) + 1.0,
-            self.p_cmd[1] <= standby(&p.clutch[1]) + 1.0,
-        ];
-        let sensor_open = [s.p_c[0] < p.clutch[0].p_kp, s.p_c[1] < p.clutch[1].p_kp];
+        let (cmd_open, sensor_open) = preselection::shaft_open(p, s.w_e, self.p_cmd, s.p_c);
         // §4.7: the preselection for the new gear is decided at the lock plus 100 ms settle
         // (during the lock ramp the new gear drives already and the other clutch is released)
         let driving = if self.seq.phase == Phase::Lock {

@@ -19,6 +19,23 @@ use super::params::{ForkServoParams, Params};
 use super::schedule::{v_dn, v_up};
 use crate::{persist_enum, persist_fields};
 
+/// Which shafts are open for a fork move: (commanded open, reads open) per clutch. A clutch
+/// counts as commanded open at least 0.2 bar below its kiss point at the drum speed `w_e`
+/// (the standby is 0.3 bar below it; the 0.1 bar between covers that kiss point's change
+/// with the engine speed over a period, ~0.01 bar per rad/s), and as reading open below
+/// that kiss point. (With the static P_kp, a command or a reading up to `c_cf ω_e²/A_p`
+/// above the kiss point counted as open — 0.6 bar for K1 at 6000 rpm: a pack carrying
+/// torque under a moving fork.)
+#[must_use]
+pub fn shaft_open(p: &Params, w_e: f64, p_cmd: [f64; 2], p_c: [f64; 2]) -> ([bool; 2], [bool; 2]) {
+    let kp = super::feedforward::kiss_points_at(p, w_e);
+    let bar = super::params::BAR;
+    (
+        [0, 1].map(|k| p_cmd[k] <= (kp[k] - 0.2 * bar).max(0.0)),
+        [0, 1].map(|k| p_c[k] < kp[k]),
+    )
+}
+
 /// (fork, side) of a gear; side +1 / −1.
 #[must_use]
 pub fn fork_of(g: Gear) -> Option<(usize, f64)> {
@@ -607,6 +624,48 @@ mod tests {
         assert_eq!(g, [REVERSE, 0]);
         let (_, d) = gears_from_positions(&p, &[8e-3, 0.0, 8e-3, 0.0]);
         assert!(d, "1st and 5th together on shaft 1");
+    }
+
+    #[test]
+    fn a_shaft_is_open_below_the_kiss_point_at_drum_speed() {
+        use crate::controller::feedforward::standby_at;
+        use crate::controller::params::{BAR, RPM};
+        let p = Params::default();
+        for rpm in [750.0, 3000.0, 6000.0] {
+            let w = rpm * RPM;
+            let kp = [0, 1].map(|k| p.clutch[k].at_speed(w).p_kp);
+            // the standby command (0.3 bar below the kiss point at speed) and a chamber read
+            // just below that kiss point: open
+            let sb = standby_at(&p, w);
+            let below = [kp[0] - 0.01 * BAR, kp[1] - 0.01 * BAR];
+            assert_eq!(
+                shaft_open(&p, w, sb, below),
+                ([true; 2], [true; 2]),
+                "{rpm}"
+            );
+            // the command one period of engine acceleration (5 rad/s) later: still open
+            let sb_later = standby_at(&p, w + 5.0);
+            assert_eq!(
+                shaft_open(&p, w + 5.0, sb, below).0,
+                [true; 2],
+                "{sb_later:?}"
+            );
+            // the pack at its kiss point at speed, or commanded to it: not open
+            assert_eq!(shaft_open(&p, w, kp, kp), ([false; 2], [false; 2]), "{rpm}");
+        }
+        // at 6000 rpm K1's kiss point is 0.6 bar below the static one: the static standby
+        // (P_kp − 0.3 bar) and a reading 0.1 bar below P_kp are inside the pack
+        let w = 6000.0 * RPM;
+        let k1 = p.clutch[0];
+        assert!(k1.p_kp - k1.at_speed(w).p_kp > 0.5 * BAR);
+        let (cmd, read) = shaft_open(
+            &p,
+            w,
+            [k1.p_kp - 0.3 * BAR, 0.0],
+            [k1.p_kp - 0.1 * BAR, 0.0],
+        );
+        assert_eq!((cmd[0], read[0]), (false, false));
+        assert_eq!((cmd[1], read[1]), (true, true));
     }
 
     #[test]
