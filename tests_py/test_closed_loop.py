@@ -243,10 +243,13 @@ def test_upshifts_on_the_physical_hydraulics_with_their_fill_calibration(plant_f
     the controller's fill calibration for them (closed_loop.PHYSICAL_CLUTCH_CALIBRATION), the
     30 % launch shifts 1-2, 2-3, 3-4 and each locks on its gear without a fault or tie-up
     (with the reduced calibration every fill timed out). The §6.4 band is not met on this
-    level (jerk 28.6 / 18.5 / 16.5 m/s3); the 40 m/s3 bound only guards against the
-    inertia-phase limit cycle of the reduced level's shuffle damping (143 m/s3)."""
+    level (jerk 23.2 / 19.2 / 17.2 m/s3); the 40 m/s3 bound only guards against the
+    inertia-phase limit cycle of the reduced level's shuffle damping (143 m/s3). The 1-2
+    comes at the schedule's 19 km/h (the launch lock seen on the measured clutch slip; it
+    was seen 0.7 s late on the observed output speed, the 1-2 then at 27.5 km/h), so the
+    3-4 locks at 7.7 s: 8.5 s covers its window (lock + 0.5 s)."""
     log = run_closed_loop(plant_fmu_path, controller_fmu_path,
-                          {**LAUNCH_30, "duration": 8.0,
+                          {**LAUNCH_30, "duration": 8.5,
                            "plant_start": {"hyd_level": 1, "syn_level": 1},
                            "controller_start": PHYSICAL_CLUTCH_CALIBRATION})
     assert log["_error"] is None, (log["_error"], log["_logs"]["plant"][-3:])

@@ -592,12 +592,13 @@ impl Sequencer {
                 o.p_set[s] = geom.pressure_for(th, t_cmd, slip_f);
                 o.p_fb[s] = o.p_set[s] - p_ff;
                 o.slipping = true;
-                if next == LaunchMode::Close
-                    && self.lock_db.update(
-                        slip.abs() < p.dw_lock && slip_f.abs() < p.dw_lock,
-                        h,
-                        0.02,
-                    )
+                // locked: the measured clutch slip (engine against input shaft, no
+                // compliance between them) inside ±dw_lock for 20 ms. (Not also the slip
+                // against the observed output speed: the observer lags the accelerating
+                // vehicle once the clutch sticks, by several rad/s at the engine, and the
+                // lock was then seen 22-89 ms after the clutch had stuck at pedal 0.25-0.4,
+                // 0.7 s on the physical hydraulics, where the 1-2 then came at 27.5 km/h.)
+                if next == LaunchMode::Close && self.lock_db.update(slip.abs() < p.dw_lock, h, 0.02)
                 {
                     self.kind = Kind::Launch;
                     self.from = lg;
@@ -1110,6 +1111,45 @@ mod tests {
             s.tick(&p, &c, &th);
         }
         assert_eq!((s.phase, s.gear), (Phase::Drive, 2));
+    }
+
+    #[test]
+    fn launch_lock_is_seen_on_the_measured_clutch_slip() {
+        // closing the launch: the clutch has stuck (engine = input shaft) while the output
+        // observer still lags the accelerating vehicle by 6 rad/s at the engine
+        let p = Params::default();
+        let th = p.theta_nom;
+        let r_g = p.driveline.ratio(1);
+        let mut s = Sequencer {
+            phase: Phase::Launch,
+            gear: 1,
+            launch_mode: LaunchMode::Close,
+            slip0: 20.0,
+            t_launch: 1.0,
+            ..Sequencer::default()
+        };
+        let c = Ctx {
+            w_e: 200.0,
+            w_sh: [200.0, 200.0 * 8.319 / r_g],
+            w_out: 200.0 / r_g,
+            w_out_f: 194.0 / r_g,
+            dw_out: 100.0 / r_g,
+            p_meas: [5.0 * BAR, 0.0],
+            t_e: 150.0,
+            t_drv: 150.0,
+            pedal: 0.3,
+            selector: 1,
+            engaged: [1, 2],
+            ..Ctx::default()
+        };
+        let mut n = 0;
+        while s.phase == Phase::Launch && n < 100 {
+            s.tick(&p, &c, &th);
+            n += 1;
+        }
+        // the 20 ms debounce and one period
+        assert_eq!(s.phase, Phase::Lock, "after {n} periods");
+        assert!(n <= 22, "{n} periods");
     }
 
     #[test]
