@@ -281,7 +281,7 @@ impl OnlineEstimator {
                 film: FilmModel::new(nominal[k]),
                 thermal: ThermalModel::new(nominal[k], 353.0),
                 rls: Rls::new([t.mu_k, t.mu_s, t.mu_v, t.kappa_v], scale[k], cfg.rls)?,
-                alt: [Rls::<4>::new([0.0; 4], [1.0; 4], cfg.rls)?.companion(SMatrix::zeros()); 3],
+                alt: [Constrained::zeros(); 3],
                 alt_res2: [0.0; 3],
                 win_info: Matrix4::zeros(),
                 win_st: 0.0,
@@ -603,6 +603,7 @@ impl OnlineEstimator {
         let vif = w
             .try_inverse()
             .map_or(f64::INFINITY, |wi| w[(2, 2)] * wi[(2, 2)]);
+        // (VIF ≥ 1 in exact arithmetic: below it only from a numerically singular matrix)
         let free_v = vif.is_finite() && vif >= 1.0 - 1e-9 && vif <= vif_max;
         c.reduced = [!free_s, !free_v];
         let a = match (free_s, free_v) {

@@ -293,6 +293,15 @@ impl<const N: usize> Constrained<N> {
     /// Length of the serialized state.
     pub const STATE_LEN: usize = 3 * N;
 
+    /// No constraint, θ_s = 0 (a placeholder until [`Rls::companion`] arms it).
+    #[must_use]
+    pub fn zeros() -> Self {
+        Constrained {
+            c: SMatrix::zeros(),
+            theta_s: SVector::zeros(),
+        }
+    }
+
     /// Writes (C, θ_s) into `out` (`len ≥ STATE_LEN`).
     pub fn save(&self, out: &mut [f64]) {
         out[..2 * N].copy_from_slice(self.c.as_slice());
@@ -466,7 +475,7 @@ mod tests {
             .is_none());
         let mut buf = [0.0; Constrained::<3>::STATE_LEN];
         alt.save(&mut buf);
-        let mut back = r.companion(SMatrix::zeros());
+        let mut back = Constrained::zeros();
         back.restore(&buf).unwrap();
         assert_eq!(back, alt);
         assert!(back.restore(&[f64::NAN; 9]).is_err());
