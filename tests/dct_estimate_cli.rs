@@ -432,6 +432,14 @@ fn online_replay_converges_on_the_aged_twin() {
         j["parameters"]
     );
     assert_eq!(j["mu_vs_slip"].as_array().unwrap().len(), 50);
+    // the §3.6 model of the window: the launch reaches the Stribeck region (μ_s free), its
+    // contact force follows the slip (μ_v tied to μ_k, the F·s column's VIF above 10)
+    assert_eq!(
+        j["reduced"],
+        serde_json::json!({"mu_s": false, "mu_v": true})
+    );
+    assert_eq!(j["windows"][0]["reduced"], j["reduced"]);
+    assert!(r.stdout.contains("mu_v moved with mu_k"), "{}", r.stdout);
     // clutch 2 never engages: a clear error, no JSON
     let out2 = tmp("online_k2.json");
     let r = run(&[

@@ -314,7 +314,8 @@ fn online_json(r: &Replay, last: &WindowEnd, args: &Args) -> Value {
             let q = w.estimate.theta_now();
             json!({"t": num(w.t), "mu_s": num(q.mu_s), "mu_k": num(q.mu_k), "mu_v": num(q.mu_v),
                    "kappa_v": num(q.kappa_v), "valid": w.estimate.valid, "updates": w.estimate.updates,
-                   "cond": num(w.estimate.cond), "t_surf_est": num(w.estimate.t_surf)})
+                   "cond": num(w.estimate.cond), "t_surf_est": num(w.estimate.t_surf),
+                   "reduced": {"mu_s": w.estimate.reduced[0], "mu_v": w.estimate.reduced[1]}})
         })
         .collect();
     json!({
@@ -329,6 +330,7 @@ fn online_json(r: &Replay, last: &WindowEnd, args: &Args) -> Value {
             "mu_v": num(p.mu_v), "kappa_v": num(p.kappa_v)
         },
         "held_shape": true,
+        "reduced": {"mu_s": c.reduced[0], "mu_v": c.reduced[1]},
         "t_surf_est": num(c.t_surf),
         "n_samples": c.updates,
         "quality": {"cond": num(c.cond), "slip_range": [num(lo), num(hi)]},
@@ -381,6 +383,17 @@ fn run_online(log: &Log, args: &Args) -> ExitCode {
         last.estimate.t_surf - 273.15,
         last.t
     );
+    let tied: Vec<&str> = [("mu_s", 0), ("mu_v", 1)]
+        .iter()
+        .filter(|(_, i)| last.estimate.reduced[*i])
+        .map(|(n, _)| *n)
+        .collect();
+    if !tied.is_empty() {
+        println!(
+            "  reduced model in the last window: {} moved with mu_k (not determined by it)",
+            tied.join(", ")
+        );
+    }
     if let Some(out) = &args.json {
         let text = match serde_json::to_string_pretty(&online_json(&r, &last, args)) {
             Ok(t) => t,
