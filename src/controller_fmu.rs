@@ -327,9 +327,10 @@ fn with_est_cfg(p: &Params, c: &[f64; EST_CFG_LEN]) -> Params {
 
 /// The `est_*` values of one clutch (§5.3): the published μ_s, μ_k, μ_v (§4.6, at the
 /// estimated surface temperature), reconstructed torque, surface temperature, valid (0/1, the
-/// last window's acceptance), updates, status (§4.6), completed windows.
-type EstView = [f64; 9];
-const EST_VIEW_LEN: usize = 9;
+/// last window's acceptance), updates, status (§4.6), completed windows, the last window's
+/// reduced model (bit 0 μ_s, bit 1 μ_v tied to μ_k, §3.6).
+type EstView = [f64; 10];
+const EST_VIEW_LEN: usize = 10;
 
 /// The estimator's latest values, or the nominal set until it has run.
 fn estimator_view(p: &Params, a: Option<&Adaptation>) -> [EstView; 2] {
@@ -348,23 +349,25 @@ fn estimator_view(p: &Params, a: Option<&Adaptation>) -> [EstView; 2] {
                 e.updates as f64,
                 f64::from(pb.status as u8),
                 e.windows as f64,
+                f64::from(u8::from(e.reduced[0]) + 2 * u8::from(e.reduced[1])),
             ]
         }
         None => {
             let th = &p.theta_nom[k];
-            [th.mu_s, th.mu_k, th.mu_v, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0]
+            [th.mu_s, th.mu_k, th.mu_v, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0]
         }
     })
 }
 
 /// Value references of one clutch's `est_*` outputs: the reals of [`EstView`] 0..5, then
-/// `est_valid`, `est_updates`, `ctl_adapt_active`.
+/// `est_valid`, `est_updates`, `ctl_adapt_active`, `est_windows`, `est_reduced`.
 struct EstVars {
     reals: [usize; 5],
     valid: usize,
     updates: usize,
     active: usize,
     windows: usize,
+    reduced: usize,
 }
 
 const EST_VARS: [EstVars; 2] = [
@@ -380,6 +383,7 @@ const EST_VARS: [EstVars; 2] = [
         updates: i::est_updates_K1,
         active: b::ctl_adapt_active_K1,
         windows: i::est_windows_K1,
+        reduced: i::est_reduced_K1,
     },
     EstVars {
         reals: [
@@ -393,6 +397,7 @@ const EST_VARS: [EstVars; 2] = [
         updates: i::est_updates_K2,
         active: b::ctl_adapt_active_K2,
         windows: i::est_windows_K2,
+        reduced: i::est_reduced_K2,
     },
 ];
 
@@ -430,6 +435,7 @@ fn write_estimator_outputs(v: &mut VarStore, view: &[EstView; 2], c: &Controller
     );
     for (k, (e, vars)) in view.iter().zip(&EST_VARS).enumerate() {
         put(&mut v.int, vars.windows, count_i32(e[8]));
+        put(&mut v.int, vars.reduced, count_i32(e[9]));
         for (&idx, &x) in vars.reals.iter().zip(e.iter()) {
             put(&mut v.real, idx, finite_or_zero(x));
         }

@@ -88,6 +88,27 @@ def test_e9_no_published_estimate_outside_the_physical_bounds(e9):
         assert np.all(np.isfinite(temp))
 
 
+def test_e9_reduced_model_per_window(e9):
+    """est_reduced_Kx (§3.6, the model of the clutch's last window, bit 0 mu_s / bit 1 mu_v
+    tied to mu_k): the K1 coast windows after the step stay above the Stribeck region
+    (3 w_st = 24 rad/s of slip) and tie mu_s; the launch and the K2 1-2 inertia phases reach
+    it and keep mu_s free; mu_v is tied in every window (its F.s column is collinear with the
+    viscous one: variance inflation > 10)."""
+    log, t_step, _ = e9
+    for c in (1, 2):
+        win = log[f"est_windows_K{c}"].astype(int)
+        ends = np.nonzero(np.diff(win) > 0)[0] + 1
+        red = log[f"est_reduced_K{c}"].astype(int)[ends]
+        t_end = log["time"][ends]
+        assert len(ends) >= 10 and np.all(red & 2), (c, red)
+        if c == 1:
+            # the launch, then the coast windows: mu_s tied in every one after the step
+            assert not red[0] & 1, red
+            assert np.all(red[t_end > t_step] & 1), (red, t_end)
+        else:
+            assert not np.any(red & 1), red
+
+
 def check_before(rows):
     """The clutch's 3 windows before the step: clean tolerances x 1.5."""
     before = [r for r in rows if not r["after_step"]][-3:]
