@@ -594,10 +594,12 @@ impl Sequencer {
                 o.slipping = true;
                 // locked: the measured clutch slip (engine against input shaft, no
                 // compliance between them) inside ±dw_lock for 20 ms. (Not also the slip
-                // against the observed output speed: the observer lags the accelerating
-                // vehicle once the clutch sticks, by several rad/s at the engine, and the
-                // lock was then seen 22-89 ms after the clutch had stuck at pedal 0.25-0.4,
-                // 0.7 s on the physical hydraulics, where the 1-2 then came at 27.5 km/h.)
+                // against the observed output speed: in a launch the observer's speed is off
+                // the measured one by several rad/s at the engine once the clutch sticks —
+                // the tyre slip, up to 16 % at 30 % pedal, is not in its rigid model — and
+                // the lock was then seen 22-89 ms after the clutch had stuck at pedal
+                // 0.25-0.4, 0.7 s on the physical hydraulics, where the 1-2 then came at
+                // 27.5 km/h.)
                 if next == LaunchMode::Close && self.lock_db.update(slip.abs() < p.dw_lock, h, 0.02)
                 {
                     self.kind = Kind::Launch;
@@ -1116,7 +1118,7 @@ mod tests {
     #[test]
     fn launch_lock_is_seen_on_the_measured_clutch_slip() {
         // closing the launch: the clutch has stuck (engine = input shaft) while the output
-        // observer still lags the accelerating vehicle by 6 rad/s at the engine
+        // observer is 6 rad/s (at the engine) off the measured output speed
         let p = Params::default();
         let th = p.theta_nom;
         let r_g = p.driveline.ratio(1);
