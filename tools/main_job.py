@@ -46,8 +46,8 @@ import estimation_experiments as ee  # noqa: E402
 import shift_metrics  # noqa: E402
 import ssp  # noqa: E402
 from closed_loop import (  # noqa: E402
-    LAUNCH_30, ab_rule, ab_scenario, ab_shifts, run_closed_loop, scaled_friction,
-    scenario_from_file,
+    HEALTHY_FRICTION, LAUNCH_30, ab_rule, ab_scenario, ab_shifts, run_closed_loop,
+    scaled_friction, scenario_from_file,
 )
 
 SCENARIOS = Path(__file__).resolve().parent.parent / "scenarios"
@@ -308,13 +308,6 @@ def reference_drives() -> list[str]:
     return lines
 
 
-def stribeck(mu_s, mu_k, mu_v, w, w_st=8.0, delta=1.0):
-    """Stribeck friction coefficient at slip `w` (plant-model §4.6, without the temperature
-    factor; the shape ω_st, δ of the nominal set the online estimator holds)."""
-    w = np.abs(w)
-    return mu_k + (mu_s - mu_k) * np.exp(-(w / w_st) ** delta) + mu_v * w
-
-
 def friction_report() -> list[str]:
     """Online estimate vs the plant's true μ after a nominal launch; adaptive vs
     non-adaptive at 0.8 x friction."""
@@ -327,8 +320,11 @@ def friction_report() -> list[str]:
         loaded = (np.abs(slip) > 0.5) & (np.abs(base[f"clu{c}_T"]) > 30.0)
         w = np.linspace(0.0, max(1.0, np.abs(slip[loaded]).max()), 100)
         theta = tuple(base[f"est_{k}_K{c}"][-1] for k in ("mu_s", "mu_k", "mu_v"))
-        est = stribeck(*theta, w)
-        nom = stribeck(0.100, 0.125, 5e-5, w)
+        # the Stribeck curve without the temperature factor, with the shape (ω_st, δ) of the
+        # nominal set that the online estimator holds
+        h = HEALTHY_FRICTION
+        est = ee.mu_curve(theta[0], theta[1], h["w_st"], h["delta"], theta[2], w)
+        nom = ee.mu_curve(h["mu_s"], h["mu_k"], h["w_st"], h["delta"], h["c_v"], w)
         ax[c - 1].plot(np.abs(slip[loaded]), mu[loaded], ".", ms=2, label="plant clu_mu_a (true)")
         ax[c - 1].plot(w, est, label="online estimate (end of run)")
         ax[c - 1].plot(w, nom, "--", label="nominal set (feedforward before)")

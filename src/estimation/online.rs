@@ -520,8 +520,9 @@ impl OnlineEstimator {
                 phi[2] * sc[2],
                 phi[3] * sc[3],
             );
-            c.info = c.info * lam + ps * ps.transpose();
-            c.win_info += ps * ps.transpose();
+            let pp = ps * ps.transpose();
+            c.info = c.info * lam + pp;
+            c.win_info += pp;
             // in the Stribeck region: E = F·E / (F(1 − E) + F·E) ≥ e⁻³ (filtered columns)
             let f = phi[0] + phi[1];
             if f.abs() > 0.0 && phi[1] / f >= (-3.0f64).exp() {

@@ -401,6 +401,26 @@ impl PlantSystem<'_> {
         self.p.clutch_level
     }
 
+    /// Engine (drum) speed at state `x`; the prescribed one in the test mode.
+    fn engine_speed(&self, x: &[f64]) -> f64 {
+        if self.p.prescribe_speeds {
+            self.u.tst_w_e
+        } else {
+            x[sx::W_E]
+        }
+    }
+
+    /// Inputs of clutch `c`'s reduced actuation at drum speed `w_e`, line pressure `p_l`, oil
+    /// temperature `t_oil` and oil density `rho` (for the centrifugal apply force).
+    fn reduced_inputs(&self, c: usize, w_e: f64, p_l: f64, t_oil: f64, rho: f64) -> ReducedInputs {
+        ReducedInputs {
+            p_cmd: super::clutch_command(self.p, self.u, c),
+            p_l,
+            t_oil,
+            f_cf: clutch::centrifugal_force(&self.p.clutches[c], w_e, rho),
+        }
+    }
+
     /// Evaluates the whole plant at state `x`; writes the derivatives into `dx`.
     pub fn evaluate(&self, x: &[f64], dx: &mut [f64]) -> Eval {
         let (e, _) = self.evaluate_with(x, dx, self.modes);
@@ -453,11 +473,7 @@ impl PlantSystem<'_> {
         dx[..sx::N].fill(0.0);
 
         // ---- engine (§3) ----
-        let w_e = if p.prescribe_speeds {
-            u.tst_w_e
-        } else {
-            x[sx::W_E]
-        };
+        let w_e = self.engine_speed(x);
         let eng_state = EngineState {
             throttle_angle: x[sx::THROTTLE],
             p_man: x[sx::P_MAN],
@@ -562,12 +578,7 @@ impl PlantSystem<'_> {
             let cp = &p.clutches[c];
             // the reduced clutch actuation (hyd_level = 0); the physical valve follows below
             let reduced = (!p.hyd_full).then(|| {
-                let act_in = ReducedInputs {
-                    p_cmd: super::clutch_command(p, u, c),
-                    p_l: p_line,
-                    t_oil,
-                    f_cf: clutch::centrifugal_force(cp, w_e, rho),
-                };
+                let act_in = self.reduced_inputs(c, w_e, p_line, t_oil, rho);
                 let act_state = ReducedState {
                     p_c: x[sx::PC[c]],
                     v_c: x[sx::VC[c]],
@@ -1139,24 +1150,11 @@ impl PlantSystem<'_> {
         // actuator phases (reduced clutch actuation only)
         if !p.hyd_full {
             let (e0, _) = self.evaluate_with(x, &mut scratch, self.modes);
+            let (w_e, t_oil) = (self.engine_speed(x), x[sx::T_OIL]);
+            let rho = fluid::density(&p.fluid, t_oil);
             for c in 0..2 {
                 let cp = &p.clutches[c];
-                let p_cmd = super::clutch_command(p, self.u, c);
-                let w_e = if p.prescribe_speeds {
-                    self.u.tst_w_e
-                } else {
-                    x[sx::W_E]
-                };
-                let ain = ReducedInputs {
-                    p_cmd,
-                    p_l: e0.p_line,
-                    t_oil: x[sx::T_OIL],
-                    f_cf: clutch::centrifugal_force(
-                        cp,
-                        w_e,
-                        fluid::density(&p.fluid, x[sx::T_OIL]),
-                    ),
-                };
+                let ain = self.reduced_inputs(c, w_e, e0.p_line, t_oil, rho);
                 let st = ReducedState {
                     p_c: x[sx::PC[c]],
                     v_c: x[sx::VC[c]],
@@ -1187,11 +1185,7 @@ impl PlantSystem<'_> {
                 }
             }
         }
-        let w_e = if p.prescribe_speeds {
-            self.u.tst_w_e
-        } else {
-            x[sx::W_E]
-        };
+        let w_e = self.engine_speed(x);
         self.modes.running = self.modes.running && (p.prescribe_speeds || w_e >= p.engine.w_stall);
 
         // Karnopp selection: candidates are every element inside its band
