@@ -124,16 +124,15 @@ def test_ab_adaptive_improves_e6_e10_e7(ab_arms, scale, shift):
     assert r["E_rel"] <= 0.10 and r["t_shift_rel"] <= 0.10, r
 
 
-@pytest.mark.xfail(reason="the §6.4 rule 'none worsens by more than 5 %' fails at μ × 0.8: the "
-                          "adaptive arm is clearly better (F 0 vs 95 / 66 rpm, t_shift 0.75 / "
-                          "0.68 vs 0.82 / 0.84 s, e_rms 2.2 / 0.9 vs 6.0 / 5.0 rad/s at 1-2 / "
-                          "2-3), but the non-adaptive arm's under-filled on-coming clutch locks "
-                          "slowly (lock-up slip rate 41 / 22 rad/s² against 61 / 47 adaptive) "
-                          "and its flare unloads the half-shaft (D_excess −0.086 / −0.061 "
-                          "against +0.008 / +0.037): both 'worsen' relative to a degraded arm "
-                          "while staying inside the band",
-                   strict=True)
-@pytest.mark.parametrize("shift", ["1-2", "2-3"])
+@pytest.mark.parametrize("shift", [
+    "1-2",
+    pytest.param("2-3", marks=pytest.mark.xfail(strict=True, reason=(
+        "E10's 2-3 at μ × 0.8: the adaptive arm improves e_rms 0.87 vs 4.8 rad/s, j_peak 8.6 "
+        "vs 16.0 m/s³, Δt_shift, F 0 vs 64 rpm and |D_excess| 0.034 vs 0.061, but locks at "
+        "40 rad/s² against the non-adaptive arm's 23: that arm's weak clutch creeps in under "
+        "the Lock-phase ramp, while the adaptive one enters the Lock phase with ~1 rad/s of "
+        "slip left and the ramp's pressure rise closes it (both far inside the 100 band)"))),
+])
 def test_ab_rule_full_at_reduced_friction(ab_arms, shift):
     assert _rule(ab_arms, 0.8, shift)["pass"]
 
@@ -141,10 +140,28 @@ def test_ab_rule_full_at_reduced_friction(ab_arms, shift):
 @pytest.mark.parametrize("shift", [
     "1-2",
     pytest.param("2-3", marks=pytest.mark.xfail(strict=True, reason=(
-        "E7 at μ × 1.2, 2-3: the adaptive arm improves e_rms 0.83 vs 13.2 rad/s, j_peak 8.0 "
-        "vs 19.2 m/s³, the lock-up slip rate 40 vs 141 rad/s² and Δt_shift to nominal, but "
-        "its flare is 0.9 rpm against 0.0: under the relative rule with the 1 rpm floor "
-        "(closed_loop.AB_METRICS) that counts as 91 % worse (the 1-2 at μ × 1.2 passes)"))),
+        "E7 at μ × 1.2, 2-3: the adaptive arm improves e_rms 0.87 vs 13.3 rad/s, j_peak 7.8 "
+        "vs 19.9 m/s³, the lock-up slip rate 43 vs 150 rad/s², Δt_shift and |D_excess|, but "
+        "its flare is 0.9 rpm against 0.0 (as the nominal arm's: an off-going micro-slip at "
+        "the torque-phase start, whose capacity assumes the on-coming torque the static model "
+        "gives at the fill-end pressure, ahead of the squeeze film): under the relative rule "
+        "with the 1 rpm floor (closed_loop.AB_METRICS) that counts as ~90 % worse"))),
 ])
 def test_ab_rule_full_at_raised_friction(ab_arms, shift):
     assert _rule(ab_arms, 1.2, shift)["pass"]
+
+
+def test_ab_rule_compares_d_excess_by_its_distance_from_zero():
+    """closed_loop.ab_rule, no FMU: a negative D_excess (the torque phase ended with the
+    off-going clutch still carrying torque) is not a smaller dip: the arm nearer to the ratio
+    floor (D_excess = 0) is the better one, whichever side the other arm is on."""
+    base = {"e_rms": 1.0, "j_peak": 9.0, "t_shift": 0.70, "slip_rate_lock": 30.0,
+            "flare_rpm": 0.0, "E": 5000.0}
+    nominal = {**base, "D_excess": 0.0}
+    ad = {**base, "D_excess": 0.01}
+    for d_non in (-0.10, 0.10):
+        r = ab_rule(ad, {**base, "D_excess": d_non}, nominal)
+        assert r["rel"]["D_excess"] == pytest.approx(0.9), (d_non, r)
+        assert "D_excess" in r["improved"] and not r["worsened"], (d_non, r)
+    r = ab_rule({**base, "D_excess": -0.10}, {**base, "D_excess": 0.01}, nominal)
+    assert r["worsened"] == ["D_excess"], r

@@ -361,10 +361,18 @@ def ab_rule(adaptive, non_adaptive, nominal):
     them by more than 5 %, worsen the clutch energy E by at most 10 %, and have its t_shift
     within 10 % of the nominal one. The relative change of a metric x is
     (x_non − x_ad) / max(|x_non|, floor) (> 0: the adaptive arm is better). Returns
-    {"pass", "improved", "worsened", "rel": {metric: change}, "E_rel", "t_shift_rel"}."""
+    {"pass", "improved", "worsened", "rel": {metric: change}, "E_rel", "t_shift_rel"}.
+
+    D_excess is compared by its distance from the ideal 0 [R]: the axle torque of a complete
+    hand-over falls to the ratio floor T_ideal (D_excess = 0); above 0 the clutches tie up,
+    below 0 the torque phase ended with the off-going clutch still carrying torque (the axle
+    torque never reached the floor: the dip and the flare follow in the inertia phase), which
+    the signed value would count as an improvement."""
     def value(m, k):
         if k == "dt_shift":
             return abs(m["t_shift"] - nominal["t_shift"])
+        if k == "D_excess":
+            return abs(m[k])
         return m[k]
 
     rel = {}

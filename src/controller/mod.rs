@@ -331,8 +331,11 @@ impl Controller {
         let t_red_max = t_ig * (1.0 - p.engine.spark_efficiency(p.spark_retard_max));
         let pedal = d.pedal.clamp(0.0, 1.0);
         // output acceleration of the simplified model (2.2) from the estimated clutch
-        // torques: static model on the measured pressures for a slipping clutch, the drum
-        // balance T_in − T_other for a locked one
+        // torques: static model on the measured pressures for a slipping clutch, with the
+        // friction set the feedforward uses (θ̂ once adapted: with θ_nom under a friction
+        // change the observer's ω̂_out ran ahead of the output during the inertia phase and
+        // the slip loop tracked that, locking late and fast), the drum balance T_in − T_other
+        // for a locked one
         let a_model = {
             let t_in = t_e - p.driveline.j_e * self.svf[0].dx;
             let slip = [s.w_e - s.w_in[0], s.w_e - s.w_in[1]];
@@ -343,8 +346,8 @@ impl Controller {
                     continue;
                 }
                 if slip[k].abs() > 2.0 {
-                    tk[k] = slip[k].signum()
-                        * p.clutch[k].capacity(&p.theta_nom[k], s.p_c[k], slip[k].abs());
+                    let th = self.theta_adapt[k].unwrap_or(p.theta_nom[k]);
+                    tk[k] = slip[k].signum() * p.clutch[k].capacity(&th, s.p_c[k], slip[k].abs());
                 } else if s.p_c[k] > p.clutch[k].p_kp {
                     locked[k] = true;
                 }

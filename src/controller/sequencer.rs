@@ -882,7 +882,11 @@ impl Sequencer {
                 let tau_ip = (self.t_phase / p.t_ip).min(1.0);
                 let t_blend = self.t_on_end + (c.t_drv - self.t_on_end) * tau_ip;
                 let inertia = (-p.driveline.j_e * r.dw_e).max(0.0);
-                let t_on_blend = t_blend + (1.0 - self.spark_share) * inertia;
+                // the spark can only take torque away: where the reference has the engine
+                // accelerate (the phase start, the lock-up tail) by more than T_drv − T_on
+                // allows, the clutch gives way to (2.7) with the engine at MBT
+                let t_on_blend = (t_blend + (1.0 - self.spark_share) * inertia)
+                    .min(c.t_drv - p.driveline.j_e * r.dw_e);
                 let (t_ff, _) = if axle_law {
                     (t_on_blend, t_on_blend.max(0.0))
                 } else {
@@ -1113,6 +1117,51 @@ mod tests {
             s.tick(&p, &c, &th);
         }
         assert_eq!((s.phase, s.gear), (Phase::Drive, 2));
+    }
+
+    #[test]
+    fn inertia_phase_clutch_gives_way_where_the_spark_cannot_add_torque() {
+        // 1-2 power-on upshift with the vehicle accelerating (R_2 dω_w/dt = 100 rad/s²):
+        // near the phase end the reference has the engine accelerate, the spark has no
+        // authority left (it only retards), so the on-coming clutch must leave the engine
+        // T_drv − T_on = J_e dω_e*/dt, (2.7) with the engine at MBT
+        let p = Params::default();
+        let th = p.theta_nom;
+        let mut s = Sequencer {
+            phase: Phase::Drive,
+            gear: 1,
+            ..Sequencer::default()
+        };
+        let mut c = ctx_in_first();
+        c.dw_out = 100.0 / p.driveline.ratio(2);
+        s.start_shift(&p, &c, 2);
+        c.p_meas[1] = p.clutch[1].p_kp + 0.15 * BAR;
+        while s.phase != Phase::Inertia {
+            s.tick(&p, &c, &th);
+        }
+        let (mut capped, mut prev) = (0, None::<f64>);
+        while s.t_phase < p.t_ip - 2.0 * p.h {
+            let o = s.tick(&p, &c, &th);
+            if let Some(w_prev) = prev {
+                // dω_e*/dt from the reference (ω̂_w held: only the slip reference moves)
+                let dw_ref = p.driveline.ratio(2) * c.dw_out + (o.w_e_ref - w_prev) / p.h;
+                let limit = c.t_drv - p.driveline.j_e * dw_ref;
+                // (1 N·m: the backward difference of the reference lags its curvature)
+                assert!(
+                    o.t_ff[1] <= limit + 1.0,
+                    "{} {} {}",
+                    s.t_phase,
+                    o.t_ff[1],
+                    limit
+                );
+                if dw_ref > 0.0 && (o.t_ff[1] - limit).abs() < 1.0 {
+                    capped += 1;
+                }
+            }
+            prev = Some(o.w_e_ref);
+        }
+        // the lock-up tail (the last ~15 % of the phase) has the engine accelerating
+        assert!(capped as f64 * p.h > 0.03, "{capped}");
     }
 
     #[test]

@@ -96,3 +96,34 @@ fn saved_state_continues_bit_identically() {
     assert_eq!(a.save(), b.save());
     assert!(b.load(&snap[..snap.len() - 1]).is_err());
 }
+
+#[test]
+fn output_observer_predicts_with_the_adapted_friction_set() {
+    // launch in 1st with K1 slipping at 3 bar: the observer's model acceleration is the
+    // clutch torque of the static model over the output inertia; with the adapted set at
+    // μ × 0.8 it predicts less output acceleration than with θ_nom (the feedforward's set:
+    // with θ_nom after a friction drop ω̂_out ran ahead of the output)
+    let p = Params::default();
+    let mut s = sensors_idle();
+    s.p_c = [3.0 * BAR, 0.0];
+    let d = Driver {
+        pedal: 0.3,
+        selector: 1,
+        ..Driver::default()
+    };
+    let mut nominal = Controller::new();
+    nominal.initialize(&p, &s);
+    let mut adapted = nominal.clone();
+    let mut th = p.theta_nom[0];
+    th.mu_s *= 0.8;
+    th.mu_k *= 0.8;
+    th.mu_v *= 0.8;
+    adapted.theta_adapt[0] = Some(th);
+    for _ in 0..50 {
+        nominal.tick(&p, &s, &d);
+        adapted.theta_adapt[0] = Some(th);
+        adapted.tick(&p, &s, &d);
+    }
+    let (wn, wa) = (nominal.obs.w, adapted.obs.w);
+    assert!(wn > 0.0 && wa > 0.0 && wa < 0.99 * wn, "{wn} {wa}");
+}
