@@ -398,7 +398,8 @@ def friction_report() -> list[str]:
         "2-3; both arms and the nominal reference run the same scenario from the same initial "
         "state and differ only in ctl_adapt_enable or the plant friction (μ_s, μ_k, c_v "
         "scaled together). Rule: closed_loop.ab_rule (relative changes against the "
-        "non-adaptive arm, floors in closed_loop.AB_METRICS).\n\n" + table + "\n")
+        "non-adaptive arm, floors in closed_loop.AB_METRICS; D_excess by its distance from "
+        "the ideal 0, since below 0 the hand-over is incomplete).\n\n" + table + "\n")
     return lines + [table]
 
 
