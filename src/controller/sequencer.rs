@@ -1034,17 +1034,23 @@ mod tests {
         }
     }
 
-    #[test]
-    fn power_on_upshift_runs_fill_torque_inertia_lock() {
-        let p = Params::default();
-        let th = p.theta_nom;
+    /// Driving in 1st (`c`), the 1-2 commanded.
+    fn shifting_to_second(p: &Params, c: &Ctx) -> Sequencer {
         let mut s = Sequencer {
             phase: Phase::Drive,
             gear: 1,
             ..Sequencer::default()
         };
+        s.start_shift(p, c, 2);
+        s
+    }
+
+    #[test]
+    fn power_on_upshift_runs_fill_torque_inertia_lock() {
+        let p = Params::default();
+        let th = p.theta_nom;
         let mut c = ctx_in_first();
-        s.start_shift(&p, &c, 2);
+        let mut s = shifting_to_second(&p, &c);
         assert_eq!((s.kind, s.phase), (Kind::UpOn, Phase::Fill));
         let o = s.tick(&p, &c, &th);
         // fill pulse on K2 (from the static kiss point), K1 holds k_hold T_in locked (its
@@ -1127,14 +1133,9 @@ mod tests {
         // T_drv − T_on = J_e dω_e*/dt, (2.7) with the engine at MBT
         let p = Params::default();
         let th = p.theta_nom;
-        let mut s = Sequencer {
-            phase: Phase::Drive,
-            gear: 1,
-            ..Sequencer::default()
-        };
         let mut c = ctx_in_first();
         c.dw_out = 100.0 / p.driveline.ratio(2);
-        s.start_shift(&p, &c, 2);
+        let mut s = shifting_to_second(&p, &c);
         c.p_meas[1] = p.clutch[1].p_kp + 0.15 * BAR;
         while s.phase != Phase::Inertia {
             s.tick(&p, &c, &th);
