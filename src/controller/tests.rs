@@ -118,10 +118,10 @@ fn output_observer_predicts_with_the_adapted_friction_set() {
     th.mu_s *= 0.8;
     th.mu_k *= 0.8;
     th.mu_v *= 0.8;
+    // (set by the FMU layer from the estimator; the tick only reads it)
     adapted.theta_adapt[0] = Some(th);
     for _ in 0..50 {
         nominal.tick(&p, &s, &d);
-        adapted.theta_adapt[0] = Some(th);
         adapted.tick(&p, &s, &d);
     }
     let (wn, wa) = (nominal.obs.w, adapted.obs.w);
