@@ -127,9 +127,9 @@ def test_ab_adaptive_improves_e6_e10_e7(ab_arms, scale, shift):
 @pytest.mark.parametrize("shift", [
     "1-2",
     pytest.param("2-3", marks=pytest.mark.xfail(strict=True, reason=(
-        "E10's 2-3 at μ × 0.8: the adaptive arm improves e_rms 0.87 vs 4.8 rad/s, j_peak 8.6 "
-        "vs 16.0 m/s³, Δt_shift, F 0 vs 64 rpm and |D_excess| 0.034 vs 0.061, but locks at "
-        "40 rad/s² against the non-adaptive arm's 23: that arm's weak clutch creeps in under "
+        "E10's 2-3 at μ × 0.8: the adaptive arm improves e_rms 1.0 vs 40 rad/s, j_peak 8.7 "
+        "vs 14.6 m/s³, Δt_shift, F 0 vs 84 rpm and |D_excess| 0.033 vs 0.33, but locks at "
+        "40 rad/s² against the non-adaptive arm's 21: that arm's weak clutch creeps in under "
         "the Lock-phase ramp, while the adaptive one enters the Lock phase with ~1 rad/s of "
         "slip left and the ramp's pressure rise closes it (both far inside the 100 band)"))),
 ])
@@ -137,16 +137,7 @@ def test_ab_rule_full_at_reduced_friction(ab_arms, shift):
     assert _rule(ab_arms, 0.8, shift)["pass"]
 
 
-@pytest.mark.parametrize("shift", [
-    "1-2",
-    pytest.param("2-3", marks=pytest.mark.xfail(strict=True, reason=(
-        "E7 at μ × 1.2, 2-3: the adaptive arm improves e_rms 0.87 vs 13.3 rad/s, j_peak 7.8 "
-        "vs 19.9 m/s³, the lock-up slip rate 43 vs 150 rad/s², Δt_shift and |D_excess|, but "
-        "its flare is 0.9 rpm against 0.0 (as the nominal arm's: an off-going micro-slip at "
-        "the torque-phase start, whose capacity assumes the on-coming torque the static model "
-        "gives at the fill-end pressure, ahead of the squeeze film): under the relative rule "
-        "with the 1 rpm floor (closed_loop.AB_METRICS) that counts as ~90 % worse"))),
-])
+@pytest.mark.parametrize("shift", ["1-2", "2-3"])
 def test_ab_rule_full_at_raised_friction(ab_arms, shift):
     assert _rule(ab_arms, 1.2, shift)["pass"]
 

@@ -11,8 +11,13 @@
 //!            the chamber reads the spring balance ≤ P_kp + 0.05 bar, so a reading above
 //!            P_kp + 0.1 bar means the piston is at the pack
 //!   torque:  σ = 3τ² − 2τ³ (or linear), T_on* = T_on0 + σ(τ + t_lead/t_tp)(T_in − T_on0),
-//!            C_off* = max((1 − σ)(T_in − T_on0) k_m, 0), T_on0 the on-coming torque at the
-//!            torque-phase start (kiss-point film shear and squeeze)
+//!            C_off* = max((1 − σ) T_in k_m, 0) (the spec's form), T_on0 the on-coming torque
+//!            at the torque-phase start (kiss-point film shear and squeeze) from the static
+//!            model at the measured pressure. [R] note: C_off* = (1 − σ)(T_in − T_on0) k_m,
+//!            used before, trusted that T_on0: at the fill end the squeeze film still holds the
+//!            on-coming torque well below it (2-3 at 30 %: 11 against 45 N·m), the off-going
+//!            capacity stepped down by k_m T_on0 and slipped ~30 ms into the phase (flare
+//!            0.9 rpm, 0.3-1.3 rad/s)
 //!            P_on = P_of(T_on*, |Δω_on|), P_off = P_of_lock(C_off*) (P_kp − 0.2 bar at σ = 1)
 //!   inertia: Δ = ω_e − R_b ω_w,  Δ*(t) = Δ_end + (Δ_0 − Δ_end) q(τ),  q = 1 − 10τ³ + 15τ⁴ − 6τ⁵
 //!            ω_e* = R_b ω_w + Δ*,  dω_e*/dt = R_b dω̂_w/dt + (Δ_0 − Δ_end) q'(τ)/t_ip
@@ -97,7 +102,7 @@ pub fn torque_phase(
     let p_on = on.0.pressure_for(on.1, t_on, slip_on);
     let c_off = match hold_off {
         Some(c) => c,
-        None => ((1.0 - sigma) * (t_in - t0) * p.k_m).max(0.0),
+        None => ((1.0 - sigma) * t_in * p.k_m).max(0.0),
     };
     let p_off = if (sigma >= 1.0 && hold_off.is_none()) || hold_off == Some(0.0) {
         off.0.p_kp - 0.2 * BAR
@@ -275,6 +280,12 @@ mod tests {
             torque_phase(&p, (&c, &th), (&c, &th), (s, s), (t_in, 0.0), 90.0, None);
         assert!((t_on - 60.0).abs() < 1e-12 && (c_off - 0.5 * 1.15 * t_in).abs() < 1e-12);
         assert!((c.capacity(&th, p_on, 90.0) - 60.0).abs() < 1e-9);
+        // an on-coming clutch that carries T_on0 = 30 N·m at the start (by the static model):
+        // its ramp starts there, the off-going capacity keeps the margin on the whole T_in
+        let (_, _, t_on, c_off) =
+            torque_phase(&p, (&c, &th), (&c, &th), (s, s), (t_in, 30.0), 90.0, None);
+        assert!((t_on - (30.0 + 0.5 * 90.0)).abs() < 1e-12, "{t_on}");
+        assert!((c_off - 0.5 * 1.15 * t_in).abs() < 1e-12, "{c_off}");
         // end: off to P_kp − 0.2 bar
         let (_, p_off, t_on, _) = torque_phase(
             &p,
