@@ -193,7 +193,7 @@ def test_e14_road_load_20_percent(cli, healthy_log, tmp_path, x):
 
 
 @pytest.mark.parametrize("x", [0.9, 1.1])
-@pytest.mark.xfail(strict=True, reason="J_e +-10 %: e_mu 4.7 % / 5.1 % > 4 %. In the 2->3 "
+@pytest.mark.xfail(strict=True, reason="J_e +-10 %: e_mu 4.8 % / 4.8 % > 4 %. In the 2->3 "
                    "inertia phase J_e dw_e/dt is ~56 % of the clutch torque (11 % in the "
                    "launch), so a 10 % inertia error biases y by up to ~5.6 %, correlated with "
                    "the slip sweep, which tilts the fitted curve")
