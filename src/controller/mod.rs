@@ -336,6 +336,11 @@ impl Controller {
         // change the observer's ω̂_out ran ahead of the output during the inertia phase and
         // the slip loop tracked that, locking late and fast), the drum balance T_in − T_other
         // for a locked one
+        // the friction set of the feedforward (and of the observer's torque model below)
+        let theta = [
+            self.theta_adapt[0].unwrap_or(p.theta_nom[0]),
+            self.theta_adapt[1].unwrap_or(p.theta_nom[1]),
+        ];
         let a_model = {
             let t_in = t_e - p.driveline.j_e * self.svf[0].dx;
             let slip = [s.w_e - s.w_in[0], s.w_e - s.w_in[1]];
@@ -346,8 +351,8 @@ impl Controller {
                     continue;
                 }
                 if slip[k].abs() > 2.0 {
-                    let th = self.theta_adapt[k].unwrap_or(p.theta_nom[k]);
-                    tk[k] = slip[k].signum() * p.clutch[k].capacity(&th, s.p_c[k], slip[k].abs());
+                    tk[k] =
+                        slip[k].signum() * p.clutch[k].capacity(&theta[k], s.p_c[k], slip[k].abs());
                 } else if s.p_c[k] > p.clutch[k].p_kp {
                     locked[k] = true;
                 }
@@ -519,10 +524,6 @@ impl Controller {
         }
 
         // sequencer
-        let theta = [
-            self.theta_adapt[0].unwrap_or(p.theta_nom[0]),
-            self.theta_adapt[1].unwrap_or(p.theta_nom[1]),
-        ];
         let mut so = self.seq.tick(p, &ctx, &theta);
         if so.timeout {
             self.fault |= interlocks::TIMEOUT;
