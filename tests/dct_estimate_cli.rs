@@ -152,6 +152,37 @@ fn clean_twin_recovers_known_healthy_parameters() {
 }
 
 #[test]
+fn launch_alone_does_not_identify_the_engine_inertia() {
+    // one launch: the engine accelerates throughout, its acceleration is not separable from the
+    // friction columns (the joint regressor fails the PE check), so J_e stays nominal and the
+    // JSON and the summary say why; `--nominal-j-e` gives the same parameters
+    let tw = launch_twin(StribeckParams::healthy(), None);
+    let log = tw.write("inertia.csv");
+    let out = tmp("inertia.json");
+    let j = estimate_json(&log, &out);
+    let inertia = &j["engine_inertia"];
+    assert_eq!(inertia["estimated"], false, "{inertia}");
+    assert_eq!(inertia["j_e"].as_f64(), Some(0.20), "{inertia}");
+    let notes = j["notes"].to_string();
+    assert!(notes.contains("J_e held at the nominal"), "{notes}");
+    let out2 = tmp("inertia_nominal.json");
+    let r = run(&[
+        log.to_str().unwrap(),
+        "--clutch",
+        "1",
+        "--nominal-j-e",
+        "--json",
+        out2.to_str().unwrap(),
+    ]);
+    assert_eq!(r.code, 0, "{}", r.stderr);
+    assert!(r.stdout.contains("mu_k"), "{}", r.stdout);
+    let j2: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(&out2).unwrap()).unwrap();
+    assert_eq!(j2["parameters"], j["parameters"]);
+    assert!(!j2["notes"].to_string().contains("J_e"), "{}", j2["notes"]);
+}
+
+#[test]
 fn clean_twin_recovers_aged_negative_slope() {
     let aged = StribeckParams {
         mu_s: 0.135,

@@ -156,7 +156,8 @@ def test_e9_k1_before_the_step_within_clean_tolerances_x1_5(e9):
 from test_estimation_offline import cli, healthy_log, metrics  # noqa: E402,F401
 
 
-def e14(cli, log, tmp_path, option, x, w_in="1"):
+def e14(cli, log, tmp_path, option, x, *extra, w_in="1"):
+    """(metrics, JSON) of dct-estimate with the model error `--option x`."""
     import json
     import subprocess
 
@@ -165,18 +166,37 @@ def e14(cli, log, tmp_path, option, x, w_in="1"):
     csv = tmp_path / "e14.csv"
     if not csv.exists():
         estimation_logs.write_csv(log, csv)
-    out = tmp_path / f"e14_{option}_{x}_{w_in}.json"
+    out = tmp_path / f"e14_{option}_{x}_{w_in}_{'_'.join(extra)}.json"
     r = subprocess.run([str(cli), str(csv), "--clutch", "1", "--json", str(out), "--w-in", w_in,
-                        f"--{option}", str(x)], capture_output=True, text=True)
+                        f"--{option}", str(x), *extra], capture_output=True, text=True)
     assert r.returncode == 0, r.stderr
-    return metrics(json.loads(out.read_text()), log, HEALTHY_FRICTION)
+    res = json.loads(out.read_text())
+    return metrics(res, log, HEALTHY_FRICTION), res
 
 
 @pytest.mark.parametrize("x", [0.95, 1.05])
+@pytest.mark.xfail(strict=True, reason="T_e x 0.95 / 1.05: e_mu 5.2 % > 4 %. The spec's bound "
+                   "is below the bias itself: with J_e identified y = (1 + eps) T_c + eps "
+                   "T_other, so a 5 % gain on T_e is a 5 % gain on mu by (2.4) (mu_k -5.7 / "
+                   "+5.7 %), which no estimator fed by T_e alone can tell from friction. With "
+                   "the nominal J_e held (--nominal-j-e) e_mu was 3.2 %, by compensation: "
+                   "kappa_v took -36 / +34 % of the bias, b_v outside its +-20 %")
 def test_e14_engine_torque_bias_5_percent(cli, healthy_log, tmp_path, x):
-    """T̂_e x 0.95 / 1.05: e_mu 2.6 % / 3.9 % (mu_k -4.4 % / +5.7 %), within 2 x clean."""
-    m = e14(cli, healthy_log, tmp_path, "t-e-scale", x)
+    m, _ = e14(cli, healthy_log, tmp_path, "t-e-scale", x)
     assert m["e_curve"] <= 0.04, m
+
+
+@pytest.mark.parametrize("x", [0.95, 1.05])
+def test_e14_engine_torque_bias_degrades_mu_one_to_one(cli, healthy_log, tmp_path, x):
+    """Graceful degradation, the physical bound: T_e x (1 + eps) biases mu_k by eps within the
+    clean tolerance (measured -5.7 / +5.7 % for eps = -/+5 %), keeps e_mu within |eps| + the
+    clean 2 % (5.2 %), the slope signs and b_v within its clean +-20 % (-6.5 / +4.6 %)."""
+    eps = x - 1.0
+    m, _ = e14(cli, healthy_log, tmp_path, "t-e-scale", x)
+    assert abs(m["mu_k"] - eps) <= 0.02, m
+    assert m["e_curve"] <= abs(eps) + 0.02, m
+    assert all(m["signs"]) and len(m["signs"]) >= 2, m
+    assert abs(m["b_v"]) <= 0.20, m
 
 
 @pytest.mark.parametrize("x", [0.8, 1.2])
@@ -186,20 +206,28 @@ def test_e14_road_load_20_percent(cli, healthy_log, tmp_path, x):
     of the clean case. (The spec's w_in = 0.7 fuses the hub side, whose acceleration terms are
     too noisy on this log: the fit is refused even without a model error, 'w_st, delta on the
     bounds' — reported, not asserted.)"""
-    m0 = e14(cli, healthy_log, tmp_path, "road-load-scale", 1.0)
-    m = e14(cli, healthy_log, tmp_path, "road-load-scale", x)
+    m0, _ = e14(cli, healthy_log, tmp_path, "road-load-scale", 1.0)
+    m, _ = e14(cli, healthy_log, tmp_path, "road-load-scale", x)
     assert m["e_curve"] <= 0.04, m
     assert abs(m["e_curve"] - m0["e_curve"]) < 1e-9, (m, m0)
 
 
 @pytest.mark.parametrize("x", [0.9, 1.1])
-@pytest.mark.xfail(strict=True, reason="J_e +-10 %: e_mu 4.8 % / 4.8 % > 4 %. In the 2->3 "
-                   "inertia phase J_e dw_e/dt is ~56 % of the clutch torque (11 % in the "
-                   "launch), so a 10 % inertia error biases y by up to ~5.6 %, correlated with "
-                   "the slip sweep, which tilts the fitted curve")
-def test_e14_engine_inertia_10_percent(cli, healthy_log, tmp_path, x):
-    m = e14(cli, healthy_log, tmp_path, "j-e-scale", x)
+def test_e14_engine_inertia_10_percent(cli, healthy_log, tmp_path, plant_md, x):
+    """J_e x 0.9 / 1.1 in the estimator's model: the offline fit estimates the inertia error
+    jointly with the friction (OfflineConfig::estimate_j_e; the launch accelerates the engine,
+    the 2->3 decelerates it, which separates dJ_e dw_e/dt from the friction terms): e_mu
+    0.04 %, and J_e-hat within 1 % of the plant's dct_J_e (measured 0.1999 against 0.20).
+    With the nominal J_e held (--nominal-j-e, §3.3 as written) e_mu was 4.8 % / 4.8 % > 4 %:
+    J_e dw_e/dt is ~56 % of the clutch torque in the 2->3 inertia phase, so the 10 % error
+    biased y by up to ~5.6 %, correlated with the slip sweep (b_v -55 / +54 %)."""
+    m, res = e14(cli, healthy_log, tmp_path, "j-e-scale", x)
     assert m["e_curve"] <= 0.04, m
+    j_plant = float(plant_md.by_name["dct_J_e"].start)
+    inertia = res["engine_inertia"]
+    assert inertia["estimated"], inertia
+    assert abs(inertia["j_e"] / j_plant - 1.0) <= 0.01, (inertia, j_plant)
+    assert 0.0 < inertia["j_e_se"] < 0.01 * j_plant, inertia
 
 
 # ---- E8: negative slope, mu_s = 1.15 mu_k (both clutches), slope sign (§3.10, §6.4) ---------

@@ -4,7 +4,7 @@
 //! ```text
 //! dct-estimate LOG.csv --clutch 1|2 [--json OUT.json] [--w-in W]
 //!              [--derivative auto|sg|butter] [--sg-window N] [--online]
-//!              [--j-e-scale X] [--t-e-scale X] [--road-load-scale X]
+//!              [--j-e-scale X] [--t-e-scale X] [--road-load-scale X] [--nominal-j-e]
 //! ```
 //! `--derivative auto` (default) takes a cubic Savitzky–Golay window from the measured
 //! engine-speed noise σ̂ (11 + 80 σ̂ samples, odd, at most 51); `--sg-window N` forces a
@@ -16,6 +16,9 @@
 //! `--j-e-scale`, `--t-e-scale`, `--road-load-scale` put a model error into the offline
 //! estimator's nominal model (E14): `J_e`, the engine torque estimate `T̂_e` and the road-load
 //! coefficients (rolling and aerodynamic) are multiplied by the factor (default 1).
+//! The offline fit estimates the engine-inertia error jointly with the friction
+//! (`OfflineConfig::estimate_j_e`, reported as `engine_inertia`); `--nominal-j-e` holds `J_e`
+//! at the nominal value instead (§3.3 as written).
 //!
 //! Reads a CSV log with interface names (extra columns ignored; only sensor signals are used),
 //! prints a summary and, with `--json`, writes the fitted parameters, standard errors, sample
@@ -37,7 +40,7 @@ use serde_json::{json, Value};
 
 const USAGE: &str = "usage: dct-estimate LOG.csv --clutch 1|2 [--json OUT.json] [--w-in W] \
                      [--derivative auto|sg|butter] [--sg-window N] [--online] \
-                     [--j-e-scale X] [--t-e-scale X] [--road-load-scale X]";
+                     [--j-e-scale X] [--t-e-scale X] [--road-load-scale X] [--nominal-j-e]";
 
 struct Args {
     log: PathBuf,
@@ -50,6 +53,8 @@ struct Args {
     j_e_scale: f64,
     t_e_scale: f64,
     road_load_scale: f64,
+    /// hold J_e at the nominal value (no joint inertia estimate)
+    nominal_j_e: bool,
 }
 
 fn parse_args(argv: &[String]) -> Result<Args, String> {
@@ -60,6 +65,7 @@ fn parse_args(argv: &[String]) -> Result<Args, String> {
     let mut deriv = "auto".to_string();
     let mut sg_window: Option<usize> = None;
     let mut online = false;
+    let mut nominal_j_e = false;
     let mut scales = [1.0_f64; 3];
     let mut it = argv.iter();
     while let Some(a) = it.next() {
@@ -99,6 +105,7 @@ fn parse_args(argv: &[String]) -> Result<Args, String> {
                 );
             }
             "--online" => online = true,
+            "--nominal-j-e" => nominal_j_e = true,
             o @ ("--j-e-scale" | "--t-e-scale" | "--road-load-scale") => {
                 let v = val(o)?;
                 let x = v
@@ -152,6 +159,7 @@ fn parse_args(argv: &[String]) -> Result<Args, String> {
         j_e_scale: scales[0],
         t_e_scale: scales[1],
         road_load_scale: scales[2],
+        nominal_j_e,
     })
 }
 
@@ -198,6 +206,10 @@ fn to_json(r: &OfflineResult, args: &Args) -> Value {
             "mu_s": num(r.fit.params.mu_s), "mu_k": num(r.fit.params.mu_k), "mu_v": num(r.fit.params.mu_v),
             "k_T": num(dct::estimation::friction_model::ClutchNominal::for_clutch(r.clutch).map_or(f64::NAN, |c| c.k_t)),
             "T_ref": num(dct::estimation::friction_model::ClutchNominal::for_clutch(r.clutch).map_or(f64::NAN, |c| c.t_ref))
+        },
+        "engine_inertia": {
+            "estimated": r.fit.extra.is_some(), "j_e": num(r.j_e.0), "j_e_se": num(r.j_e.1),
+            "units": "kg.m^2"
         },
         "reduced": r.fit.reduced,
         "kappa_v_held": r.kappa_v_held,
@@ -434,6 +446,7 @@ fn main() -> ExitCode {
     cfg.derivative = args.derivative;
     cfg.driveline.j_e *= args.j_e_scale;
     cfg.t_e_gain = args.t_e_scale;
+    cfg.estimate_j_e = !args.nominal_j_e;
     cfg.driveline.c_rr *= args.road_load_scale;
     cfg.driveline.rho_cd_a *= args.road_load_scale;
     let r = match estimate_log(&log, &cfg) {

@@ -124,6 +124,32 @@ pub fn solve(phi: &DMatrix<f64>, y: &DVector<f64>) -> Result<LsResult, EstimErro
 }
 
 /// The columns of `phi` listed in `keep` (the reduced model drops columns).
+/// Variance inflation of a mean or regression coefficient by the serial correlation of the
+/// residuals `r`: `1 + 2 Σ_k ρ(k)`, summed over the initial positive sequence of the sample
+/// autocorrelation `ρ` (Geyer's truncation); at least 1. White residuals give 1; residuals of
+/// smoothed noise (a window of `N` samples) about `N`.
+pub fn variance_inflation(r: &[f64]) -> f64 {
+    let n = r.len();
+    if n < 3 {
+        return 1.0;
+    }
+    let mean = r.iter().sum::<f64>() / n as f64;
+    let c0: f64 = r.iter().map(|v| (v - mean).powi(2)).sum();
+    if c0 <= 0.0 {
+        return 1.0;
+    }
+    let mut vif = 1.0;
+    for k in 1..n / 2 {
+        let ck: f64 = (0..n - k).map(|i| (r[i] - mean) * (r[i + k] - mean)).sum();
+        let rho = ck / c0;
+        if rho <= 0.0 {
+            break;
+        }
+        vif += 2.0 * rho;
+    }
+    vif.max(1.0)
+}
+
 pub fn select_columns(phi: &DMatrix<f64>, keep: &[usize]) -> DMatrix<f64> {
     DMatrix::from_fn(phi.nrows(), keep.len(), |i, j| phi[(i, keep[j])])
 }
@@ -132,6 +158,24 @@ pub fn select_columns(phi: &DMatrix<f64>, keep: &[usize]) -> DMatrix<f64> {
 mod tests {
     use super::*;
     use crate::estimation::test_util::Gauss;
+
+    #[test]
+    fn variance_inflation_of_white_and_smoothed_noise() {
+        // white noise: 1; a moving average of N white samples: ρ(k) = 1 − k/N, so
+        // 1 + 2 Σ_{k<N} (1 − k/N) = N
+        let mut g = Gauss::new(11);
+        let white: Vec<f64> = (0..100_000).map(|_| g.next()).collect();
+        let v1 = variance_inflation(&white);
+        assert!((v1 - 1.0).abs() < 0.05, "{v1}");
+        let n = 21;
+        let ma: Vec<f64> = white
+            .windows(n)
+            .map(|w| w.iter().sum::<f64>() / n as f64)
+            .collect();
+        let v21 = variance_inflation(&ma);
+        assert!((v21 / n as f64 - 1.0).abs() < 0.1, "{v21}");
+        assert_eq!(variance_inflation(&[1.0, 1.0, 1.0]), 1.0);
+    }
 
     #[test]
     fn exact_recovery_on_clean_data() {

@@ -192,6 +192,7 @@ mod tests {
             f: f(s),
             g: 0.3,
             y: 100.0,
+            a: 0.0,
         })
         .collect()
     }

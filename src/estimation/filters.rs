@@ -308,6 +308,16 @@ impl OfflineDerivative {
     pub fn smooth(&self, x: &[f64], h: f64) -> Result<Vec<f64>, EstimError> {
         Ok(self.apply(x, h)?.0)
     }
+    /// White-noise gain of the derivative: the standard deviation of the derivative per unit
+    /// standard deviation of white noise on the input [1/s] (the 2-norm of the filter's
+    /// impulse response, taken away from the record's ends).
+    pub fn derivative_noise_gain(&self, h: f64) -> Result<f64, EstimError> {
+        let n = 4001;
+        let mut x = vec![0.0; n];
+        x[n / 2] = 1.0;
+        let (_, d) = self.apply(&x, h)?;
+        Ok(d.iter().map(|v| v * v).sum::<f64>().sqrt())
+    }
 }
 
 /// Solves a small dense least-squares problem `min |A c − b|` (helper for tests).
@@ -320,6 +330,28 @@ fn lstsq(a: DMatrix<f64>, b: nalgebra::DVector<f64>) -> nalgebra::DVector<f64> {
 mod tests {
     use super::*;
     use crate::estimation::test_util::Gauss;
+
+    #[test]
+    fn derivative_noise_gain_is_the_std_of_the_derivative_of_white_noise() {
+        // cubic SG, N = 51, h = 1 ms: the closed form sqrt(sum c_k^2) of the first-derivative
+        // coefficients; and the sample std of the derivative of a long white sequence
+        let d = OfflineDerivative::SavitzkyGolay {
+            window: 51,
+            order: 3,
+        };
+        let g = d.derivative_noise_gain(1e-3).unwrap();
+        let m = 25i32;
+        let a = DMatrix::from_fn(51, 4, |i, j| ((i as i32 - m) as f64 * 1e-3).powi(j as i32));
+        let pinv = (a.transpose() * &a).try_inverse().unwrap() * a.transpose();
+        let closed = pinv.row(1).iter().map(|c| c * c).sum::<f64>().sqrt();
+        assert!((g / closed - 1.0).abs() < 1e-9, "{g} vs {closed}");
+        let mut rng = Gauss::new(4);
+        let x: Vec<f64> = (0..200_000).map(|_| rng.next()).collect();
+        let (_, dx) = d.apply(&x, 1e-3).unwrap();
+        let inner = &dx[100..dx.len() - 100];
+        let sd = (inner.iter().map(|v| v * v).sum::<f64>() / inner.len() as f64).sqrt();
+        assert!((sd / g - 1.0).abs() < 0.01, "{sd} vs {g}");
+    }
 
     #[test]
     fn svf_dc_gain_and_ramp_derivative() {

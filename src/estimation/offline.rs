@@ -21,6 +21,10 @@
 //!    engaged, from the speed ratio), runs ≥ 100 ms.
 //! 6. Viscous pass on squeeze-regime samples (`κ_v`), Stribeck fit ([`stribeck::fit`]) on the
 //!    contact samples, PE acceptance ([`excitation::check`]).
+//! 7. With [`OfflineConfig::estimate_j_e`] the fit carries one more linear term, the engine
+//!    inertia error `ΔJ_e` on the acceleration column (corrected for the derivative's noise,
+//!    [`FitConfig::extra_eiv`]); it is kept where the joint regressor passes PE and `ΔJ_e` is
+//!    significant, else the estimate is repeated with the nominal `J_e` ([`estimate`]).
 
 use super::excitation::{self, PeConfig, PeReport};
 use super::filters::OfflineDerivative;
@@ -72,6 +76,19 @@ pub struct OfflineConfig {
     /// multiplicative error of the engine torque estimate `T̂_e` (1 = none; E14 model-error
     /// sensitivity: 0.95 / 1.05)
     pub t_e_gain: f64,
+    /// fit the engine-inertia error `ΔJ_e` jointly with the friction (the extra linear term of
+    /// [`stribeck::fit`], regressor `w_in dω̂_e/dt` sign-corrected) [R, beyond §3.3, which
+    /// takes the nominal `J_e`: an inertia error biases `y` by `ΔJ_e dω̂_e/dt`, up to ~56 % of
+    /// the clutch torque in a 2→3 inertia phase, correlated with the slip sweep; the launch
+    /// (engine accelerating) and the upshift (decelerating) separate it from the friction
+    /// terms]. `false`: the nominal `J_e` as §3.3 writes. The correction is kept only where it
+    /// is significant ([`Self::j_e_t_min`]); else the nominal `J_e` is used and a note says so
+    pub estimate_j_e: bool,
+    /// significance of the inertia correction: `|ΔJ_e| ≥ t_min σ_eff`, with `σ_eff` the
+    /// standard error inflated by the residuals' serial correlation
+    /// ([`batch::variance_inflation`]) [R: 3; measured |t| ≤ 0.8 on the ten E4 noise seeds
+    /// and 2.6 on the clean E3 logs (ΔJ_e −0.07 %), ≈ 400 with a 10 % inertia error]
+    pub j_e_t_min: f64,
 }
 
 impl OfflineConfig {
@@ -95,6 +112,8 @@ impl OfflineConfig {
             theta_other: StribeckParams::healthy(),
             n_curve: 50,
             t_e_gain: 1.0,
+            estimate_j_e: true,
+            j_e_t_min: 3.0,
         }
     }
 }
@@ -217,6 +236,9 @@ pub struct OfflineResult {
     pub mu_vs_slip: Vec<(f64, f64)>,
     pub gate: GateStats,
     pub w_in: f64,
+    /// the engine inertia used: `(Ĵ_e, 1-σ)` when estimated (`estimate_j_e`), else the nominal
+    /// value and NaN [kg·m²]
+    pub j_e: (f64, f64),
     /// the derivative method used and the measured engine-speed noise level [rad/s]
     pub derivative: OfflineDerivative,
     pub speed_noise: f64,
@@ -267,7 +289,33 @@ pub fn auto_derivative(sigma: f64, cfg: &OfflineConfig) -> OfflineDerivative {
 /// Offline estimation for `cfg.clutch` from the signals. The surface-temperature model is
 /// driven by the clutch power computed with the nominal friction first; the fit is then
 /// repeated once with the power from the fitted friction (deterministic fixed-point step).
+///
+/// With [`OfflineConfig::estimate_j_e`] the inertia is estimated only where the data identify
+/// it: if the joint fit is refused (the acceleration column not persistently exciting, its
+/// noise dominating, a parameter on a bound), the estimate is repeated with the nominal `J_e`
+/// and a note says why.
 pub fn estimate(sig: &Signals, cfg: &OfflineConfig) -> Result<OfflineResult, EstimError> {
+    if cfg.estimate_j_e {
+        match estimate_fixed_point(sig, cfg) {
+            Ok(r) => return Ok(r),
+            Err(e) => {
+                let nominal = OfflineConfig {
+                    estimate_j_e: false,
+                    ..cfg.clone()
+                };
+                let mut r = estimate_fixed_point(sig, &nominal)?;
+                r.notes.push(format!(
+                    "J_e held at the nominal {} kg.m^2 (joint inertia fit: {e})",
+                    cfg.driveline.j_e
+                ));
+                return Ok(r);
+            }
+        }
+    }
+    estimate_fixed_point(sig, cfg)
+}
+
+fn estimate_fixed_point(sig: &Signals, cfg: &OfflineConfig) -> Result<OfflineResult, EstimError> {
     let first = estimate_with(sig, cfg, cfg.theta_other)?;
     let theta = first.fit.params;
     match estimate_with(sig, cfg, theta) {
@@ -501,6 +549,12 @@ fn estimate_with(
                 f,
                 g: g_k,
                 y: y * slip_k.signum(),
+                // y = F μ + κ_v g s + ΔJ_e a: the drum side's share of −(J_e − Ĵ_e) dω_e/dt
+                a: if cfg.estimate_j_e {
+                    cfg.w_in * dwe[q] * slip_k.signum()
+                } else {
+                    0.0
+                },
             });
             let p_ok = pk[q] > pkp[ik] + cfg.dp_min;
             let s_ok = s > cfg.s_min;
@@ -561,7 +615,7 @@ fn estimate_with(
             }
         }
     }
-    let samples: Vec<FrictionSample> = contact.iter().map(|c| c.1).collect();
+    let mut samples: Vec<FrictionSample> = contact.iter().map(|c| c.1).collect();
     let sample_times: Vec<f64> = contact.iter().map(|c| sig.t[c.0]).collect();
     // coverage first: a clear error before any fitting
     let cov = excitation::Coverage::of(&samples, &cfg.pe);
@@ -585,7 +639,15 @@ fn estimate_with(
     };
     // Stribeck fit (κ_v estimated; held at the viscous-pass value if that fails)
     let mut kappa_v_held = false;
-    let fit = match stribeck::fit(&samples, &cfg.fit) {
+    // the acceleration column's noise: the measured engine-speed noise through the derivative
+    // filter (σ_a = gain σ̂), which also enters y as −J_e n_a (errors in variables)
+    let var_a = (cfg.w_in * derivative.derivative_noise_gain(h)? * speed_noise).powi(2);
+    let fit_cfg = FitConfig {
+        extra_linear: cfg.estimate_j_e,
+        extra_eiv: cfg.estimate_j_e.then_some((var_a, cfg.driveline.j_e)),
+        ..cfg.fit.clone()
+    };
+    let fit = match stribeck::fit(&samples, &fit_cfg) {
         Ok(f) => f,
         Err(e) => match kappa_v_squeeze {
             Some((kv, _)) => {
@@ -595,7 +657,7 @@ fn estimate_with(
                 ));
                 let fc2 = FitConfig {
                     kappa_v_fixed: Some(kv),
-                    ..cfg.fit.clone()
+                    ..fit_cfg.clone()
                 };
                 stribeck::fit(&samples, &fc2)?
             }
@@ -616,6 +678,38 @@ fn estimate_with(
             at_bounds.join(", ")
         )));
     }
+    // the inertia correction: the samples' y from here on (μ cloud, PE residual) with Ĵ_e
+    let j_e = match fit.extra {
+        Some((dj, se)) => {
+            let fpp = fit.params;
+            let resid: Vec<f64> = samples
+                .iter()
+                .map(|x| x.y - x.f * fpp.mu(x.s) - fpp.kappa_v * x.g * x.s - dj * x.a)
+                .collect();
+            // the standard error inflated by the residuals' serial correlation (the derivative
+            // and smoothing windows make neighbouring residuals alike)
+            let se_eff = se * batch::variance_inflation(&resid).sqrt();
+            let significant = dj.abs() >= cfg.j_e_t_min * se_eff; // false for NaN
+            if !significant {
+                return Err(EstimError::Excitation(format!(
+                    "the inertia correction ΔJ_e = {dj:.5} ± {se_eff:.5} kg.m^2 is not \
+                     significant (|t| < {})",
+                    cfg.j_e_t_min
+                )));
+            }
+            for x in samples.iter_mut() {
+                x.y -= dj * x.a;
+            }
+            notes.push(format!(
+                "J_e estimated jointly: {:.5} ± {:.5} kg.m^2 (nominal {:.5})",
+                cfg.driveline.j_e + dj,
+                se_eff,
+                cfg.driveline.j_e
+            ));
+            (cfg.driveline.j_e + dj, se_eff)
+        }
+        None => (cfg.driveline.j_e, f64::NAN),
+    };
     // PE on the final shape with the chosen columns
     let fp = fit.params;
     let mut cols = vec![0usize, 1];
@@ -625,9 +719,15 @@ fn estimate_with(
     if !kappa_v_held {
         cols.push(3);
     }
-    let phi = nalgebra::DMatrix::from_fn(samples.len(), cols.len(), |i, j| {
-        stribeck::regressor(&samples[i], fp.w_st, fp.delta)[cols[j]]
-    });
+    let m = cols.len();
+    let phi =
+        nalgebra::DMatrix::from_fn(samples.len(), m + fit.extra.is_some() as usize, |i, j| {
+            if j < m {
+                stribeck::regressor(&samples[i], fp.w_st, fp.delta)[cols[j]]
+            } else {
+                samples[i].a
+            }
+        });
     let (lmin, lmax, _) = batch::scaled_information_extremes(&phi)?;
     let pe = excitation::check(
         &samples,
@@ -688,6 +788,7 @@ fn estimate_with(
         mu_vs_slip,
         gate,
         w_in: cfg.w_in,
+        j_e,
         derivative,
         speed_noise,
         notes,

@@ -415,6 +415,7 @@ impl OnlineEstimator {
                 f,
                 g,
                 y: 0.0,
+                a: 0.0,
             };
             let r = regressor(&x, theta.w_st, theta.delta);
             let sg = s.signum();

@@ -10,6 +10,9 @@
 //! point, then bounded Levenberg–Marquardt on all parameters from the grid minimum
 //! (`0.02 ≤ μ_k, μ_s ≤ 0.3`, `0.1 ≤ ω_st ≤ 100`, `0.5 ≤ δ ≤ 3`, `|μ_v| ≤ 1e-3 s/rad`).
 //! Reduced model (§3.6): when the scaled information matrix has `κ > κ_max`, `μ_v` is held at 0.
+//! Optionally ([`FitConfig::extra_linear`]) one more linear term `c a_i` is fitted jointly
+//! (the offline estimator's engine-inertia correction, `a_i` the sign-corrected engine
+//! acceleration, `c = ΔJ_e`).
 //! Deterministic: no random restarts.
 
 use nalgebra::{DMatrix, DVector};
@@ -91,6 +94,8 @@ pub struct FrictionSample {
     pub g: f64,
     /// torque magnitude (sign-corrected `y`) [N·m]
     pub y: f64,
+    /// extra linear regressor of [`FitConfig::extra_linear`] (0 where unused)
+    pub a: f64,
 }
 
 /// Regressor `φ = [F(1 − E), F E, F s, g s]` for fixed shape `(ω_st, δ)`.
@@ -114,6 +119,16 @@ pub struct FitConfig {
     /// hold δ at the grid's best value (set by [`fit`] itself when the free δ ends on a
     /// bound: the data do not determine the shape exponent, §3.9)
     pub hold_delta: bool,
+    /// also fit the coefficient `c` of the samples' extra regressor `a` (unbounded):
+    /// `y = F μ(s) + κ_v g s + c a`
+    pub extra_linear: bool,
+    /// errors in the extra regressor: `(σ_a², c_0)` when `a` carries zero-mean noise `n_a` of
+    /// variance `σ_a²` that also enters `y` as `−c_0 n_a` (an acceleration estimated from a
+    /// noisy speed, `y` built with the nominal inertia `c_0`). Least squares would bias `c`
+    /// towards `−c_0 σ_a² / var(a)`; the fit minimises the corrected cost
+    /// `Σ r² − n σ_a² (c_0 + c)²` instead, whose stationary point is unbiased (corrected least
+    /// squares for known noise variance)
+    pub extra_eiv: Option<(f64, f64)>,
 }
 
 impl Default for FitConfig {
@@ -126,6 +141,8 @@ impl Default for FitConfig {
             lm_max_iter: 200,
             force_reduced: false,
             hold_delta: false,
+            extra_linear: false,
+            extra_eiv: None,
         }
     }
 }
@@ -177,18 +194,28 @@ pub struct FitResult {
     pub lm_iterations: usize,
     /// which of `[μ_k, μ_s, μ_v, κ_v, ω_st, δ]` were estimated
     pub active: [bool; 6],
+    /// `(c, 1-σ)` of the extra linear term when [`FitConfig::extra_linear`]
+    pub extra: Option<(f64, f64)>,
 }
 
+/// Linear LS at a fixed shape; `cols` index the regressor [`regressor`], `extra` appends the
+/// samples' `a` as the last column.
 fn linear_at(
     samples: &[FrictionSample],
     w_st: f64,
     delta: f64,
     cols: &[usize],
     kv_fixed: Option<f64>,
+    extra: bool,
 ) -> Result<LsResult, EstimError> {
     let n = samples.len();
-    let phi = DMatrix::from_fn(n, cols.len(), |i, j| {
-        regressor(&samples[i], w_st, delta)[cols[j]]
+    let m = cols.len();
+    let phi = DMatrix::from_fn(n, m + extra as usize, |i, j| {
+        if j < m {
+            regressor(&samples[i], w_st, delta)[cols[j]]
+        } else {
+            samples[i].a
+        }
     });
     let y = DVector::from_fn(n, |i, _| {
         let x = &samples[i];
@@ -197,12 +224,18 @@ fn linear_at(
     batch::solve(&phi, &y)
 }
 
-fn model(p: &[f64; 6], x: &FrictionSample) -> f64 {
-    let sp = StribeckParams::from_array(*p);
-    x.f * sp.mu(x.s) + p[3] * x.g * x.s
+/// Parameters of the LM: `[μ_k, μ_s, μ_v, κ_v, ω_st, δ, c]` (`c` of the extra term).
+type P7 = [f64; 7];
+
+fn stribeck_part(p: &P7) -> StribeckParams {
+    StribeckParams::from_array([p[0], p[1], p[2], p[3], p[4], p[5]])
 }
 
-fn jac_row(p: &[f64; 6], x: &FrictionSample) -> [f64; 6] {
+fn model(p: &P7, x: &FrictionSample) -> f64 {
+    x.f * stribeck_part(p).mu(x.s) + p[3] * x.g * x.s + p[6] * x.a
+}
+
+fn jac_row(p: &P7, x: &FrictionSample) -> P7 {
     let (w, d) = (p[4], p[5]);
     let q = (x.s / w).powf(d);
     let e = (-q).exp();
@@ -220,10 +253,11 @@ fn jac_row(p: &[f64; 6], x: &FrictionSample) -> [f64; 6] {
         x.g * x.s,
         x.f * dmu * de_dw,
         x.f * dmu * de_dd,
+        x.a,
     ]
 }
 
-fn cost(p: &[f64; 6], samples: &[FrictionSample]) -> f64 {
+fn cost(p: &P7, samples: &[FrictionSample]) -> f64 {
     samples.iter().map(|x| (x.y - model(p, x)).powi(2)).sum()
 }
 
@@ -252,7 +286,7 @@ pub fn fit(samples: &[FrictionSample], cfg: &FitConfig) -> Result<FitResult, Est
         let mut last_err = None;
         for &d in &cfg.deltas {
             for &w in &cfg.w_st_grid {
-                match linear_at(samples, w, d, cols, kv) {
+                match linear_at(samples, w, d, cols, kv, cfg.extra_linear) {
                     Ok(r) => {
                         if best.as_ref().map_or(true, |b| r.rss < b.0.rss) {
                             best = Some((r, w, d));
@@ -282,11 +316,15 @@ pub fn fit(samples: &[FrictionSample], cfg: &FitConfig) -> Result<FitResult, Est
     }
     // initial parameter vector from the grid LS
     let cols = if reduced { &reduced_cols } else { &full };
-    let mut p = [0.0, 0.0, 0.0, kv.unwrap_or(0.0), w0, d0];
+    let mut p: P7 = [0.0, 0.0, 0.0, kv.unwrap_or(0.0), w0, d0, 0.0];
     for (j, &c) in cols.iter().enumerate() {
         p[c] = ls.theta[j];
     }
-    let mut active = [true; 6];
+    if cfg.extra_linear {
+        p[6] = ls.theta[cols.len()];
+    }
+    let mut active = [true; 7];
+    active[6] = cfg.extra_linear;
     if reduced {
         active[2] = false;
         p[2] = 0.0;
@@ -300,19 +338,30 @@ pub fn fit(samples: &[FrictionSample], cfg: &FitConfig) -> Result<FitResult, Est
     for i in 0..6 {
         p[i] = p[i].clamp(LOWER[i], UPPER[i]);
     }
-    // bounded Levenberg–Marquardt (Marquardt diagonal scaling, projection onto the box)
-    let idx: Vec<usize> = (0..6).filter(|&i| active[i]).collect();
+    // bounded Levenberg–Marquardt (Marquardt diagonal scaling, projection onto the box; the
+    // extra coefficient is unbounded)
+    let bound = |i: usize, v: f64| {
+        if i < 6 {
+            v.clamp(LOWER[i], UPPER[i])
+        } else {
+            v
+        }
+    };
+    let idx: Vec<usize> = (0..7).filter(|&i| active[i]).collect();
     let a = idx.len();
-    let mut c0 = cost(&p, samples);
-    let mut lambda = 1e-3;
-    let mut iters = 0;
-    for it in 0..cfg.lm_max_iter {
-        iters = it + 1;
+    // the errors-in-variables correction of the extra term: n σ_a² and c_0
+    let eiv = match (cfg.extra_linear, cfg.extra_eiv) {
+        (true, Some((var_a, c_0))) => Some((n as f64 * var_a, c_0)),
+        _ => None,
+    };
+    let cost_c = |p: &P7| cost(p, samples) - eiv.map_or(0.0, |(nv, c_0)| nv * (c_0 + p[6]).powi(2));
+    // Gauss–Newton normal equations (JᵀJ, Jᵀr) of the corrected cost
+    let normal = |p: &P7| {
         let mut jtj = DMatrix::<f64>::zeros(a, a);
         let mut jtr = DVector::<f64>::zeros(a);
         for x in samples {
-            let jr = jac_row(&p, x);
-            let r = x.y - model(&p, x);
+            let jr = jac_row(p, x);
+            let r = x.y - model(p, x);
             for (u, &iu) in idx.iter().enumerate() {
                 jtr[u] += jr[iu] * r;
                 for (v, &iv) in idx.iter().enumerate() {
@@ -320,6 +369,27 @@ pub fn fit(samples: &[FrictionSample], cfg: &FitConfig) -> Result<FitResult, Est
                 }
             }
         }
+        if let Some((nv, c_0)) = eiv {
+            let u = a - 1; // the extra coefficient is the last active parameter
+            jtj[(u, u)] -= nv;
+            jtr[u] += nv * (c_0 + p[6]);
+        }
+        (jtj, jtr)
+    };
+    if let Some((nv, _)) = eiv {
+        let saa: f64 = samples.iter().map(|x| x.a * x.a).sum();
+        if saa <= 2.0 * nv {
+            return Err(EstimError::Excitation(format!(
+                "the extra regressor is dominated by its noise (Σa² = {saa:.3e}, n σ_a² = {nv:.3e})"
+            )));
+        }
+    }
+    let mut c0 = cost_c(&p);
+    let mut lambda = 1e-3;
+    let mut iters = 0;
+    for it in 0..cfg.lm_max_iter {
+        iters = it + 1;
+        let (jtj, jtr) = normal(&p);
         let mut improved = false;
         for _ in 0..30 {
             let mut m = jtj.clone();
@@ -332,9 +402,9 @@ pub fn fit(samples: &[FrictionSample], cfg: &FitConfig) -> Result<FitResult, Est
             };
             let mut pn = p;
             for (u, &iu) in idx.iter().enumerate() {
-                pn[iu] = (p[iu] + step[u]).clamp(LOWER[iu], UPPER[iu]);
+                pn[iu] = bound(iu, p[iu] + step[u]);
             }
-            let c1 = cost(&pn, samples);
+            let c1 = cost_c(&pn);
             if c1 < c0 {
                 let rel = (c0 - c1) / c0.max(1e-300);
                 p = pn;
@@ -368,37 +438,36 @@ pub fn fit(samples: &[FrictionSample], cfg: &FitConfig) -> Result<FitResult, Est
         };
         return fit(samples, &cfg_d);
     }
-    // standard errors at the solution: σ̂² (JᵀJ)⁻¹ over the active parameters
-    let mut jtj = DMatrix::<f64>::zeros(a, a);
-    for x in samples {
-        let jr = jac_row(&p, x);
-        for (u, &iu) in idx.iter().enumerate() {
-            for (v, &iv) in idx.iter().enumerate() {
-                jtj[(u, v)] += jr[iu] * jr[iv];
-            }
-        }
-    }
+    // standard errors at the solution: σ̂² (JᵀJ)⁻¹ over the active parameters (σ̂² from the
+    // raw residual, which carries the regressor noise too)
+    let (jtj, _) = normal(&p);
+    let rss = cost(&p, samples);
     let dof = (n.saturating_sub(a)).max(1) as f64;
-    let sigma2 = c0 / dof;
-    let mut std_err = [f64::NAN; 6];
+    let sigma2 = rss / dof;
+    let mut se7 = [f64::NAN; 7];
     let dscale = DVector::from_fn(a, |u, _| jtj[(u, u)].sqrt().max(1e-300));
     let scaled = DMatrix::from_fn(a, a, |u, v| jtj[(u, v)] / (dscale[u] * dscale[v]));
     if let Some(inv) = scaled.try_inverse() {
         for (u, &iu) in idx.iter().enumerate() {
             let var = sigma2 * inv[(u, u)] / (dscale[u] * dscale[u]);
-            std_err[iu] = if var >= 0.0 { var.sqrt() } else { f64::NAN };
+            se7[iu] = if var >= 0.0 { var.sqrt() } else { f64::NAN };
         }
     }
+    let mut std_err = [f64::NAN; 6];
+    std_err.copy_from_slice(&se7[..6]);
     Ok(FitResult {
-        params: StribeckParams::from_array(p),
+        params: stribeck_part(&p),
         std_err,
         reduced,
         grid_ls: ls,
         grid_best: (w0, d0),
-        resid_rms: (c0 / n as f64).sqrt(),
+        resid_rms: (rss / n as f64).sqrt(),
         n,
         lm_iterations: iters,
-        active,
+        active: [
+            active[0], active[1], active[2], active[3], active[4], active[5],
+        ],
+        extra: cfg.extra_linear.then_some((p[6], se7[6])),
     })
 }
 
@@ -424,6 +493,7 @@ mod tests {
                     f,
                     g: gv,
                     y: y0 + noise * g.next(),
+                    a: 0.0,
                 }
             })
             .collect()
@@ -520,6 +590,57 @@ mod tests {
     }
 
     #[test]
+    fn extra_linear_term_is_fitted_jointly() {
+        // an inertia-like error: y carries c·a with a an acceleration that is positive in the
+        // first half (a launch) and negative in the second (an upshift), c = 0.02 kg·m²
+        let truth = StribeckParams::healthy();
+        let mut x = synth(&truth, 0.5, 3);
+        let n = x.len();
+        for (i, xi) in x.iter_mut().enumerate() {
+            xi.a = if i < n / 2 {
+                150.0 + 50.0 * (i as f64 * 0.05).sin()
+            } else {
+                -400.0 - 80.0 * (i as f64 * 0.03).cos()
+            };
+            xi.y += 0.02 * xi.a;
+        }
+        // ignored: the term biases the friction fit
+        let plain = fit(&x, &FitConfig::default()).unwrap();
+        assert!(plain.extra.is_none());
+        let e_plain = (plain.params.mu_k / truth.mu_k - 1.0).abs();
+        assert!(e_plain > 0.02, "{:?}", plain.params);
+        // fitted: c recovered within its 4σ, the friction within the clean tolerances
+        let cfg = FitConfig {
+            extra_linear: true,
+            ..FitConfig::default()
+        };
+        let r = fit(&x, &cfg).unwrap();
+        let (c, se) = r.extra.unwrap();
+        assert!(se > 0.0 && (c - 0.02).abs() < 4.0 * se, "c {c} ± {se}");
+        assert!((c - 0.02).abs() < 1e-3, "c {c}");
+        assert!(
+            (r.params.mu_k / truth.mu_k - 1.0).abs() < 0.005,
+            "{:?}",
+            r.params
+        );
+        assert!(
+            (r.params.mu_s / truth.mu_s - 1.0).abs() < 0.02,
+            "{:?}",
+            r.params
+        );
+        // without the term in the data, c ≈ 0 and the friction is unchanged
+        let clean = synth(&truth, 0.5, 3);
+        let mut clean_a = clean.clone();
+        for (xi, xa) in clean_a.iter_mut().zip(&x) {
+            xi.a = xa.a;
+        }
+        let r0 = fit(&clean_a, &cfg).unwrap();
+        let r1 = fit(&clean, &FitConfig::default()).unwrap();
+        assert!(r0.extra.unwrap().0.abs() < 4.0 * r0.extra.unwrap().1);
+        assert!((r0.params.mu_k / r1.params.mu_k - 1.0).abs() < 1e-3);
+    }
+
+    #[test]
     fn deterministic() {
         let truth = StribeckParams::healthy();
         let x = synth(&truth, 1.0, 9);
@@ -541,6 +662,7 @@ mod tests {
                     f,
                     g: gv,
                     y: f * truth.mu(s) + gv * s,
+                    a: 0.0,
                 }
             })
             .collect();
