@@ -154,12 +154,14 @@ fn params_from_store(v: &VarStore) -> Result<Params, String> {
         m => return Err(format!("ctl_est_mode = {m} is not 0 or 1")),
     };
     p.t_ip_max = re(v, r::ctl_t_ip_max);
+    p.t_ip_stretch = re(v, r::ctl_t_ip_stretch);
     p.k_m = re(v, r::ctl_k_m);
     p.k_hold = re(v, r::ctl_k_hold);
     p.k_res = re(v, r::ctl_k_res);
     p.t_lock_ramp = re(v, r::ctl_t_lock_ramp);
     p.lock_rate = re(v, r::ctl_lock_rate);
     p.t_lock_tail = re(v, r::ctl_t_lock_tail);
+    p.k_lock_rate = re(v, r::ctl_k_lock_rate);
     p.tp_shape = int(v, i::ctl_tp_shape);
     p.test_p_inject = re(v, r::ctl_test_p_inject);
     p.test_est_nan = v.boolean.get(b::ctl_test_est_nan).copied().unwrap_or(false);
@@ -190,6 +192,7 @@ fn params_from_store(v: &VarStore) -> Result<Params, String> {
         p.kp_th = 0.0;
         p.ki_th = 0.0;
         p.k_damp = 0.0;
+        p.k_lock_rate = 0.0;
     }
     p.alpha_idle = re(v, r::ctl_alpha_idle);
     p.spark_reserve_idle = re(v, r::ctl_spark_reserve);

@@ -7,8 +7,8 @@ estimate becomes valid during the launch and matches the plant's true contact fr
 with the plant's friction lowered by 20 % the adaptive controller ends the 2-3 and 3-4
 upshifts without flare and closer to the nominal shift time than the non-adaptive one; and
 the §6.4 A/B rule (closed_loop.ab_rule) on the warm-up protocol closed_loop.ab_scenario
-(three launch / 1-2 / 2-3 / stop cycles, then the measured launch): what holds is asserted,
-what does not is a strict xfail with its cause.
+(three launch / 1-2 / 2-3 / stop cycles, then the measured launch), in full for the 1-2 and
+the 2-3 at μ × 0.8 and × 1.2.
 """
 
 from __future__ import annotations
@@ -124,16 +124,12 @@ def test_ab_adaptive_improves_e6_e10_e7(ab_arms, scale, shift):
     assert r["E_rel"] <= 0.10 and r["t_shift_rel"] <= 0.10, r
 
 
-@pytest.mark.parametrize("shift", [
-    "1-2",
-    pytest.param("2-3", marks=pytest.mark.xfail(strict=True, reason=(
-        "E10's 2-3 at μ × 0.8: the adaptive arm improves e_rms 1.0 vs 40 rad/s, j_peak 8.7 "
-        "vs 14.6 m/s³, Δt_shift, F 0 vs 84 rpm and |D_excess| 0.033 vs 0.33, but locks at "
-        "40 rad/s² against the non-adaptive arm's 21: that arm's weak clutch creeps in under "
-        "the Lock-phase ramp, while the adaptive one enters the Lock phase with ~1 rad/s of "
-        "slip left and the ramp's pressure rise closes it (both far inside the 100 band)"))),
-])
+@pytest.mark.parametrize("shift", ["1-2", "2-3"])
 def test_ab_rule_full_at_reduced_friction(ab_arms, shift):
+    """E6 / E10's 2-3 at μ × 0.8, the full §6.4 rule. The 2-3 needs the lock-up tail run to
+    its end with the slip-rate feedback (sequencer): the adaptive arm locks at 14 rad/s²
+    against the non-adaptive arm's creeping 22 (it locked at 40 when the Lock-phase ramp
+    closed its last ~1 rad/s of slip)."""
     assert _rule(ab_arms, 0.8, shift)["pass"]
 
 

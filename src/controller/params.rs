@@ -137,6 +137,16 @@ pub struct Params {
     /// driver's torque, spark takes the inertia torque) instead of (2.7) with T̂_e.
     pub ip_axle_law: bool,
     pub t_ip_max: f64,
+    /// Longest planned inertia phase of a power-on upshift [s] [R]: §4.3 lets the phase
+    /// stretch where the inertia torque exceeds the spark authority (the clutch takes the
+    /// rest, which overshoots the axle torque); the plan is the duration at which 90 % of the
+    /// authority covers the profile's peak, within [`Self::t_ip`, `Self::t_ip_stretch`]. The
+    /// 1-2 at 30 % pedal would need 0.41 s; 0.37 s takes its overshoot O from 0.153 to 0.138
+    /// (t_shift 0.74 s); a longer plan raises its lock-up slip rate (the clutch's share of the
+    /// inertia torque, falling with the deceleration, is what eases the engine onto the
+    /// shaft's acceleration at the lock): 0.36 / 0.37 / 0.38 / 0.40 s give O 0.153 / 0.138 /
+    /// 0.124 / 0.098 and 9 / 61 / 84 / 102 rad/s².
+    pub t_ip_stretch: f64,
     pub k_m: f64,
     pub k_hold: f64,
     pub k_res: f64,
@@ -169,9 +179,14 @@ pub struct Params {
     pub dp_squeeze_dn: f64,
     pub dw_lock: f64,
     pub t_lock_ramp: f64,
-    /// Power-on upshift lock-up tail: slip approach rate v_c [rad/s²] and duration [s] [R].
+    /// Power-on upshift lock-up tail: slip approach rate v_c [rad/s²] and duration [s] [R];
+    /// the inertia phase ends after the tail.
     pub lock_rate: f64,
     pub t_lock_tail: f64,
+    /// Slip-rate feedback in the lock-up tail, `ΔT = k_r J_e (dΔω/dt + v_c)` [R]: the slip
+    /// error there is a fraction of a rad/s, too small for the slip PI to correct a
+    /// torque-model error of a few N·m, which closes the slip faster than the tail's rate.
+    pub k_lock_rate: f64,
     pub dw_m: f64,
     pub t_pwr_on: f64,
     pub t_e_max: f64,
@@ -299,6 +314,7 @@ impl Default for Params {
             ip_ramp: 0.3,
             ip_axle_law: true,
             t_ip_max: 1.5,
+            t_ip_stretch: 0.37,
             k_m: 1.15,
             k_hold: 1.3,
             k_res: 1.3,
@@ -315,8 +331,9 @@ impl Default for Params {
             dp_squeeze_dn: 0.7 * BAR,
             dw_lock: 2.0,
             t_lock_ramp: 0.15,
-            lock_rate: 25.0,
-            t_lock_tail: 0.04,
+            lock_rate: 15.0,
+            t_lock_tail: 0.0667,
+            k_lock_rate: 1.0,
             dw_m: 2.0,
             t_pwr_on: 10.0,
             t_e_max: 180.0,

@@ -176,6 +176,9 @@ pub struct Sequencer {
     /// phase (axle-torque law): 1 if the retard authority covers the profile's peak, else
     /// the ratio, the clutch takes the rest in feedforward.
     pub spark_share: f64,
+    /// planned inertia-phase duration of the current shift [s]: `Params::t_ip`, stretched on
+    /// a power-on upshift up to `Params::t_ip_stretch`
+    pub t_ip: f64,
     pub delta_end: f64,
     pub c_off0: f64,
     pub p_lock0: f64,
@@ -188,6 +191,8 @@ pub struct Sequencer {
     pub creep0: f64,
     pub creep_t: f64,
     pub lock_db: Debounce,
+    /// the on-coming clutch has stuck (|Δω| < `STUCK_SLIP`) in the lock-up tail
+    pub stick_db: Debounce,
     pub shift_id: i32,
     pub abort_on: bool,
     pub pi_slip: Pi,
@@ -217,6 +222,7 @@ persist_fields!(Sequencer {
     tied,
     t_on0,
     spark_share,
+    t_ip,
     delta0,
     delta_end,
     c_off0,
@@ -230,6 +236,7 @@ persist_fields!(Sequencer {
     creep0,
     creep_t,
     lock_db,
+    stick_db,
     shift_id,
     abort_on,
     pi_slip,
@@ -241,6 +248,10 @@ persist_fields!(Sequencer {
     t_tp
 });
 
+/// Slip below which the on-coming clutch counts as stuck in the lock-up tail [rad/s] [R]
+/// (the lock-up ramp may start at once: there is no slip left for it to close).
+const STUCK_SLIP: f64 = 0.2;
+
 fn other(s: usize) -> usize {
     1 - s.min(1)
 }
@@ -250,6 +261,7 @@ impl Sequencer {
         self.phase = phase;
         self.t_phase = 0.0;
         self.lock_db = Debounce::default();
+        self.stick_db = Debounce::default();
     }
 
     /// Enters SAFE (both clutches open) until the selector goes to N.
@@ -328,8 +340,22 @@ impl Sequencer {
         } else {
             1.875
         };
+        // planned duration (§4.3: the phase may stretch where the inertia torque exceeds the
+        // spark authority): the duration at which 90 % of the retard authority covers the
+        // peak J_e (Δ k_peak / t − R_b dω_w/dt), within [t_ip, t_ip_stretch]
+        let cover = 0.9 * c.t_red_max.max(0.0) / p.driveline.j_e + r_b * c.dw_out;
+        let t_cover = if cover > 1e-9 {
+            (self.delta0 - self.delta_end).abs() * k_peak / cover
+        } else {
+            f64::INFINITY
+        };
+        self.t_ip = if self.kind == Kind::UpOn && self.from != 0 {
+            t_cover.clamp(p.t_ip, p.t_ip_stretch.max(p.t_ip))
+        } else {
+            p.t_ip
+        };
         let peak = p.driveline.j_e
-            * ((self.delta0 - self.delta_end) * k_peak / p.t_ip.max(1e-3) - r_b * c.dw_out);
+            * ((self.delta0 - self.delta_end) * k_peak / self.t_ip.max(1e-3) - r_b * c.dw_out);
         self.spark_share = if peak > 1e-6 {
             (0.9 * c.t_red_max.max(0.0) / peak).clamp(0.0, 1.0)
         } else {
@@ -863,13 +889,13 @@ impl Sequencer {
                 let r = speed_ref(
                     (self.delta0, self.slip_rate0),
                     self.delta_end,
-                    (self.t_phase.min(p.t_ip), p.t_ip, p.ip_ramp),
+                    (self.t_phase.min(self.t_ip), self.t_ip, p.ip_ramp),
                     r_b,
                     c.w_out_f,
                     c.dw_out,
                 );
                 let r = if self.kind == Kind::UpOn && self.from != 0 {
-                    with_lock_tail(r, self.t_phase, p.t_ip, (p.lock_rate, p.t_lock_tail))
+                    with_lock_tail(r, self.t_phase, self.t_ip, (p.lock_rate, p.t_lock_tail))
                 } else {
                     r
                 };
@@ -879,7 +905,7 @@ impl Sequencer {
                 // blends from its torque-phase end value to the driver's torque and the
                 // spark takes the engine's inertia torque; otherwise (2.7) with T̂_e
                 let axle_law = self.kind == Kind::UpOn && p.ip_axle_law && self.from != 0;
-                let tau_ip = (self.t_phase / p.t_ip).min(1.0);
+                let tau_ip = (self.t_phase / self.t_ip).min(1.0);
                 let t_blend = self.t_on_end + (c.t_drv - self.t_on_end) * tau_ip;
                 let inertia = (-p.driveline.j_e * r.dw_e).max(0.0);
                 // the spark can only take torque away: where the reference has the engine
@@ -900,7 +926,14 @@ impl Sequencer {
                         .update(p.kp_slip, p.ki_slip, c.w_e - r.w_e, -300.0, 300.0, h, sat);
                 // active shuffle damping through the slipping clutch: ΔT = −(c_d/R) (ω_w − ω̂_w)
                 let r_c = if ctl == on { r_b } else { r_a };
-                let damp = -p.k_damp / r_c.abs().max(1.0) * (c.w_out - c.w_out_f);
+                let mut damp = -p.k_damp / r_c.abs().max(1.0) * (c.w_out - c.w_out_f);
+                // lock-up tail of a power-on upshift: slip-rate feedback against the tail's
+                // approach rate (the slip error is too small there for the PI)
+                let tail = self.kind == Kind::UpOn && self.from != 0 && self.t_phase > self.t_ip;
+                if tail && r.slip > 0.0 {
+                    let slip_rate = c.dw_e - c.dw_sh[ctl];
+                    damp += p.k_lock_rate * p.driveline.j_e * (slip_rate + p.lock_rate);
+                }
                 let (t_cmd, cap) = if axle_law {
                     let t = t_on_blend + fb + damp;
                     (t, t.max(0.0))
@@ -947,11 +980,24 @@ impl Sequencer {
                 let done = match self.kind {
                     Kind::DownOn => c.w_e - r_b * c.w_out_f > -p.dw_m && self.filled,
                     // open loop (E2): the profile ends at t_ip and the lock-up ramp closes
-                    _ if !p.fb_enable && self.from != 0 => self.t_phase >= p.t_ip,
+                    _ if !p.fb_enable && self.from != 0 => self.t_phase >= self.t_ip,
                     // a tip-in during a coast downshift drives the engine past the new gear's
                     // speed, where the on-coming clutch (acting to pull the engine up) would
                     // only let go: it closes instead (lock-up ramp), catching the engine
                     Kind::DownOff if self.from != 0 && slip_on > p.dw_flare => true,
+                    // power-on upshift: the lock-up tail runs to its end before the lock-up
+                    // ramp (which would close the last rad/s open loop, at 40-60 rad/s²),
+                    // unless the clutch has stuck already
+                    Kind::UpOn if self.from != 0 => {
+                        let near = self.lock_db.update(slip_on.abs() < p.dw_lock, h, 0.02);
+                        let stuck = self.stick_db.update(slip_on.abs() < STUCK_SLIP, h, 0.02);
+                        let t_tail = if p.lock_rate > 0.0 {
+                            p.t_lock_tail
+                        } else {
+                            0.0
+                        };
+                        stuck || near && self.t_phase >= self.t_ip + t_tail
+                    }
                     _ => self.lock_db.update(slip_on.abs() < p.dw_lock, h, 0.02),
                 };
                 if done {
@@ -1117,12 +1163,136 @@ mod tests {
         let o = s.tick(&p, &c, &th);
         assert!((o.slip_ref - (240.0 - 8.319 * c.w_out)).abs() < 0.5);
         assert!((o.p_set[0] - standby_at(&p, c.w_e)[0]).abs() < 1e-9);
-        // slip closes: lock, then DRIVE in 2nd
+        // slip closes at once: the inertia phase still runs the lock-up tail to its end
+        // (t_ip + t_tail), then the lock-up ramp, then DRIVE in 2nd
         c.w_e = c.w_sh[1] + 0.5;
-        for _ in 0..400 {
+        let mut n_ip = 1;
+        while s.phase == Phase::Inertia && n_ip < 2000 {
+            s.tick(&p, &c, &th);
+            n_ip += 1;
+        }
+        assert_eq!(s.phase, Phase::Lock);
+        let t_run = n_ip as f64 * p.h;
+        assert!(
+            (t_run - (s.t_ip + p.t_lock_tail)).abs() < 2.5e-3,
+            "{t_run} vs {}",
+            s.t_ip + p.t_lock_tail
+        );
+        for _ in 0..(p.t_lock_ramp / p.h).round() as usize + 2 {
             s.tick(&p, &c, &th);
         }
         assert_eq!((s.phase, s.gear), (Phase::Drive, 2));
+    }
+
+    #[test]
+    fn inertia_phase_plan_stretches_where_the_spark_cannot_take_the_inertia_torque() {
+        // the planned duration covers the profile's peak inertia torque with 90 % of the
+        // retard authority, t = |Δ_0 − Δ_end| k_peak / (0.9 T_red,max / J_e + R_b dω_w/dt),
+        // within [t_ip, t_ip_stretch]
+        let p = Params::default();
+        let th = p.theta_nom;
+        let k_peak = 1.0 / (1.0 - p.ip_ramp);
+        let r_b = p.driveline.ratio(2);
+        for (t_red_max, dw_out) in [(60.0, 0.0), (200.0, 0.0), (95.0, 8.0), (1e4, 0.0)] {
+            let mut c = ctx_in_first();
+            c.t_red_max = t_red_max;
+            c.dw_out = dw_out;
+            let mut s = shifting_to_second(&p, &c);
+            c.p_meas[1] = p.clutch[1].p_kp + 0.15 * BAR;
+            while s.phase != Phase::Inertia {
+                s.tick(&p, &c, &th);
+            }
+            let delta0 = c.w_e - r_b * c.w_out_f;
+            let t_cover = (delta0 - p.lock_rate * p.t_lock_tail) * k_peak
+                / (0.9 * t_red_max / p.driveline.j_e + r_b * dw_out);
+            let expect = t_cover.clamp(p.t_ip, p.t_ip_stretch);
+            assert!(
+                (s.t_ip - expect).abs() < 1e-9,
+                "{t_red_max}: {} vs {expect}",
+                s.t_ip
+            );
+            // the spark share follows the plan: 1 where the authority covers the peak
+            let peak = p.driveline.j_e * ((delta0 - s.delta_end) * k_peak / s.t_ip - r_b * dw_out);
+            let share = (0.9 * t_red_max / peak).clamp(0.0, 1.0);
+            assert!((s.spark_share - share).abs() < 1e-9, "{}", s.spark_share);
+        }
+        // the three regimes occur: held at t_ip, stretched inside the band, capped
+        let plan = |t_red_max: f64| {
+            let mut c = ctx_in_first();
+            c.t_red_max = t_red_max;
+            let mut s = shifting_to_second(&p, &c);
+            c.p_meas[1] = p.clutch[1].p_kp + 0.15 * BAR;
+            while s.phase != Phase::Inertia {
+                s.tick(&p, &c, &th);
+            }
+            s.t_ip
+        };
+        assert_eq!(plan(1e4), p.t_ip);
+        assert_eq!(plan(60.0), p.t_ip_stretch);
+        let mid = plan(84.0);
+        assert!(mid > p.t_ip && mid < p.t_ip_stretch, "{mid}");
+    }
+
+    #[test]
+    fn stuck_on_coming_clutch_ends_the_inertia_phase_without_waiting_for_the_tail() {
+        // the slip closes early and the clutch sticks (|Δω| < STUCK_SLIP): the lock-up ramp
+        // starts after the 20 ms debounce, not at t_ip + t_tail (it has nothing to close)
+        let p = Params::default();
+        let th = p.theta_nom;
+        let mut c = ctx_in_first();
+        let mut s = shifting_to_second(&p, &c);
+        c.p_meas[1] = p.clutch[1].p_kp + 0.15 * BAR;
+        while s.phase != Phase::Inertia {
+            s.tick(&p, &c, &th);
+        }
+        for _ in 0..50 {
+            s.tick(&p, &c, &th);
+        }
+        c.w_e = c.w_sh[1] + 0.5 * STUCK_SLIP;
+        let mut n = 0;
+        while s.phase == Phase::Inertia && n < 1000 {
+            s.tick(&p, &c, &th);
+            n += 1;
+        }
+        assert_eq!(s.phase, Phase::Lock);
+        assert!((n as f64 * p.h - 0.02).abs() < 1.5e-3, "{n}");
+        assert!(0.05 + n as f64 * p.h < s.t_ip);
+    }
+
+    #[test]
+    fn lock_up_tail_feeds_back_the_slip_rate() {
+        // in the lock-up tail (t_ip < t < t_ip + t_tail) a slip closing faster than the tail's
+        // rate v_c lowers the on-coming clutch's command by k_r J_e (dΔω/dt + v_c); at the
+        // tail's own rate it adds nothing. Two sequencers, the same history, differing only
+        // in the measured slip rate during the tail.
+        let p = Params::default();
+        let th = p.theta_nom;
+        let mut c = ctx_in_first();
+        let mut a = shifting_to_second(&p, &c);
+        c.p_meas[1] = p.clutch[1].p_kp + 0.15 * BAR;
+        while a.phase != Phase::Inertia {
+            a.tick(&p, &c, &th);
+        }
+        while a.t_phase < a.t_ip + 0.5 * p.t_lock_tail {
+            a.tick(&p, &c, &th);
+        }
+        let mut b = a;
+        let mut c_on_rate = c;
+        c_on_rate.dw_sh[1] = c.dw_e + p.lock_rate; // dΔω/dt = −v_c
+        let mut c_fast = c;
+        c_fast.dw_sh[1] = c.dw_e + p.lock_rate + 40.0; // 40 rad/s² faster
+        let oa = a.tick(&p, &c_on_rate, &th);
+        let ob = b.tick(&p, &c_fast, &th);
+        assert_eq!(a.phase, Phase::Inertia);
+        assert!(oa.slip_ref > 0.0, "{}", oa.slip_ref);
+        let g = p.clutch[1].at_speed(c.w_e);
+        let slip = c.w_e - c.w_sh[1];
+        let t_a = g.capacity(&th[1], oa.p_set[1], slip);
+        let t_b = g.capacity(&th[1], ob.p_set[1], slip);
+        let expect = p.k_lock_rate * p.driveline.j_e * 40.0;
+        assert!(expect > 1.0);
+        assert!((t_a - t_b - expect).abs() < 1e-6, "{t_a} {t_b} {expect}");
+        assert_eq!(oa.t_ff[1], ob.t_ff[1]);
     }
 
     #[test]
