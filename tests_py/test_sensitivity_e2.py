@@ -4,7 +4,7 @@ control.md §6.3 E2): the SIGNS of the effects on a 1->2 power-on upshift, feedb
 one parameter at a time (tools/sensitivity.py), metrics of tools/closed_loop.shift_metrics.
 
 Signs that this plant and controller do not show are strict xfails with the measured numbers
-(nominal: inertia phase to lock 0.47 s, E 8.2 kJ, j_peak 19 m/s3, O 0.31, D_excess +0.020,
+(nominal: inertia phase to lock 0.48 s, E 8.3 kJ, j_peak 18 m/s3, O 0.32, D_excess +0.020,
 F 0). A flare counts above 1 rpm (F is max(0, w_e - R_a w_w) over the shift, ~1e-10 rpm of
 rounding when the off-going clutch holds).
 """
@@ -73,14 +73,14 @@ def test_e2a_mu_plus_20_tie_up(nom):
 
 def test_e2b_flat_or_negative_slope_larger_post_lock_oscillation(nom):
     """The slope's damping: a flat or negative μ(slip) slope leaves a larger post-lock
-    oscillation than the positive one (+17 % / +14 %: 438 / 428 against 375 N.m)."""
+    oscillation than the positive one (+17 % / +15 %: 452 / 443 against 386 N.m)."""
     pos, flat, neg = m("slope_positive"), m("slope_flat"), m("slope_negative")
     assert flat["post_lock_p2p"] > 1.1 * pos["post_lock_p2p"], (pos, flat)
     assert neg["post_lock_p2p"] > 1.1 * pos["post_lock_p2p"], (pos, neg)
 
 
 @pytest.mark.xfail(strict=True, reason="negative slope against flat: post-lock peak-to-peak "
-                   "428 against 438 N.m (positive 375): since the plant's fill reading has the "
+                   "443 against 452 N.m (positive 386): since the plant's fill reading has the "
                    "centrifugal force (and the standby follows the kiss point at speed) the "
                    "flat slope rings as much; the spec's ordering negative > flat and the +20 % over the positive "
                    "slope held before (by a few %)")
@@ -126,15 +126,15 @@ def test_e2e_early_release_flares_late_release_ties_up(nom):
     assert late["E"] > 1.05 * nom["E"], (late["E"], nom["E"])
 
 
-@pytest.mark.xfail(strict=True, reason="late release: E_off 267.3 J against 268.3 nominal "
-                   "(E 9334 against 8198 J): the off-going clutch held locked 50 ms longer "
+@pytest.mark.xfail(strict=True, reason="late release: E_off 267.8 J against 268.9 nominal "
+                   "(E 9437 against 8296 J): the off-going clutch held locked 50 ms longer "
                    "does not slip longer; the tie-up energy is the on-coming clutch's. It held "
                    "before by less than 1 %")
 def test_e2e_late_release_higher_off_going_energy(nom):
     assert m("release_late")["E_off"] > nom["E_off"], (m("release_late")["E_off"], nom["E_off"])
 
 
-@pytest.mark.xfail(strict=True, reason="valve/piston lag x2: e_rms 11.51 rad/s < 11.52 nominal: "
+@pytest.mark.xfail(strict=True, reason="valve/piston lag x2: e_rms 11.81 rad/s < 11.89 nominal: "
                    "in open loop e_rms is the feedforward's model error; the slower pressure "
                    "response only smooths it (the sign flips with small calibration changes: "
                    "it held at j_tp 7.5 m/s3)")
