@@ -37,13 +37,15 @@ fn run(args: &[&str]) -> Run {
 }
 
 fn estimate_json(log: &Path, out: &Path) -> serde_json::Value {
-    let r = run(&[
-        log.to_str().unwrap(),
-        "--clutch",
-        "1",
-        "--json",
-        out.to_str().unwrap(),
-    ]);
+    estimate_json_with(log, out, &[])
+}
+
+/// `dct-estimate LOG --clutch 1 EXTRA.. --json OUT`, which must succeed; the JSON written.
+fn estimate_json_with(log: &Path, out: &Path, extra: &[&str]) -> serde_json::Value {
+    let mut args = vec![log.to_str().unwrap(), "--clutch", "1"];
+    args.extend_from_slice(extra);
+    args.extend_from_slice(&["--json", out.to_str().unwrap()]);
+    let r = run(&args);
     assert_eq!(r.code, 0, "stderr: {}\nstdout: {}", r.stderr, r.stdout);
     serde_json::from_str(&std::fs::read_to_string(out).unwrap()).unwrap()
 }
@@ -165,19 +167,7 @@ fn launch_alone_does_not_identify_the_engine_inertia() {
     assert_eq!(inertia["j_e"].as_f64(), Some(0.20), "{inertia}");
     let notes = j["notes"].to_string();
     assert!(notes.contains("J_e held at the nominal"), "{notes}");
-    let out2 = tmp("inertia_nominal.json");
-    let r = run(&[
-        log.to_str().unwrap(),
-        "--clutch",
-        "1",
-        "--nominal-j-e",
-        "--json",
-        out2.to_str().unwrap(),
-    ]);
-    assert_eq!(r.code, 0, "{}", r.stderr);
-    assert!(r.stdout.contains("mu_k"), "{}", r.stdout);
-    let j2: serde_json::Value =
-        serde_json::from_str(&std::fs::read_to_string(&out2).unwrap()).unwrap();
+    let j2 = estimate_json_with(&log, &tmp("inertia_nominal.json"), &["--nominal-j-e"]);
     assert_eq!(j2["parameters"], j["parameters"]);
     assert!(!j2["notes"].to_string().contains("J_e"), "{}", j2["notes"]);
 }

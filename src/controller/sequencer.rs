@@ -1091,6 +1091,18 @@ mod tests {
         s
     }
 
+    /// The 1-2 of `shifting_to_second` run to the start of its inertia phase (the K2 fill
+    /// confirmed at once); returns the sequencer and the context with the confirmed pressure.
+    fn in_inertia_phase(p: &Params, c: &Ctx) -> (Sequencer, Ctx) {
+        let mut c = *c;
+        let mut s = shifting_to_second(p, &c);
+        c.p_meas[1] = p.clutch[1].p_kp + 0.15 * BAR;
+        while s.phase != Phase::Inertia {
+            s.tick(p, &c, &p.theta_nom);
+        }
+        (s, c)
+    }
+
     #[test]
     fn power_on_upshift_runs_fill_torque_inertia_lock() {
         let p = Params::default();
@@ -1190,18 +1202,13 @@ mod tests {
         // retard authority, t = |Δ_0 − Δ_end| k_peak / (0.9 T_red,max / J_e + R_b dω_w/dt),
         // within [t_ip, t_ip_stretch]
         let p = Params::default();
-        let th = p.theta_nom;
         let k_peak = 1.0 / (1.0 - p.ip_ramp);
         let r_b = p.driveline.ratio(2);
         for (t_red_max, dw_out) in [(60.0, 0.0), (200.0, 0.0), (95.0, 8.0), (1e4, 0.0)] {
             let mut c = ctx_in_first();
             c.t_red_max = t_red_max;
             c.dw_out = dw_out;
-            let mut s = shifting_to_second(&p, &c);
-            c.p_meas[1] = p.clutch[1].p_kp + 0.15 * BAR;
-            while s.phase != Phase::Inertia {
-                s.tick(&p, &c, &th);
-            }
+            let (s, c) = in_inertia_phase(&p, &c);
             let delta0 = c.w_e - r_b * c.w_out_f;
             let t_cover = (delta0 - p.lock_rate * p.t_lock_tail) * k_peak
                 / (0.9 * t_red_max / p.driveline.j_e + r_b * dw_out);
@@ -1220,12 +1227,7 @@ mod tests {
         let plan = |t_red_max: f64| {
             let mut c = ctx_in_first();
             c.t_red_max = t_red_max;
-            let mut s = shifting_to_second(&p, &c);
-            c.p_meas[1] = p.clutch[1].p_kp + 0.15 * BAR;
-            while s.phase != Phase::Inertia {
-                s.tick(&p, &c, &th);
-            }
-            s.t_ip
+            in_inertia_phase(&p, &c).0.t_ip
         };
         assert_eq!(plan(1e4), p.t_ip);
         assert_eq!(plan(60.0), p.t_ip_stretch);
@@ -1239,12 +1241,7 @@ mod tests {
         // starts after the 20 ms debounce, not at t_ip + t_tail (it has nothing to close)
         let p = Params::default();
         let th = p.theta_nom;
-        let mut c = ctx_in_first();
-        let mut s = shifting_to_second(&p, &c);
-        c.p_meas[1] = p.clutch[1].p_kp + 0.15 * BAR;
-        while s.phase != Phase::Inertia {
-            s.tick(&p, &c, &th);
-        }
+        let (mut s, mut c) = in_inertia_phase(&p, &ctx_in_first());
         for _ in 0..50 {
             s.tick(&p, &c, &th);
         }
@@ -1267,12 +1264,7 @@ mod tests {
         // in the measured slip rate during the tail.
         let p = Params::default();
         let th = p.theta_nom;
-        let mut c = ctx_in_first();
-        let mut a = shifting_to_second(&p, &c);
-        c.p_meas[1] = p.clutch[1].p_kp + 0.15 * BAR;
-        while a.phase != Phase::Inertia {
-            a.tick(&p, &c, &th);
-        }
+        let (mut a, c) = in_inertia_phase(&p, &ctx_in_first());
         while a.t_phase < a.t_ip + 0.5 * p.t_lock_tail {
             a.tick(&p, &c, &th);
         }
