@@ -176,32 +176,21 @@ def e4_seeds(cli, healthy_log, tmp_path_factory):
     return ms, table
 
 
-@pytest.mark.xfail(strict=True, reason="mu_s on the worst seed (seed 2): -10.4 % against the "
-                   "noisy +-10 % (median 1.9 %): mu_s trades with w_st (-24 %, within its "
-                   "+-60 %) at the low-slip end; e_curve on that seed 0.54 %. Within the "
-                   "tolerance before the estimator's open-pack stroke became flow-limited "
-                   "(its valve opening is inferred from the pressure within the 0.05 bar seal "
-                   "band, which the 0.05 bar sensor noise fills: the likely cause)")
-def test_e4_noisy_mu_s_worst_seed(e4_seeds):
-    ms, table = e4_seeds
-    assert np.max(np.abs([m["mu_s"] for m in ms])) <= 0.10, f"mu_s worst seed\n{table}"
-
-
 def test_e4_noisy_ten_seeds(e4_seeds):
-    """Noisy tolerances (2 x clean) on the median over seeds and on the worst seed; mu_s on
-    the worst seed is the strict xfail above."""
+    """Noisy tolerances (2 x clean) on the median over seeds and on the worst seed (mu_s worst
+    6.8 % with the automatic window N = 55 at the measured 0.507 rad/s; it was -10.4 % at the
+    former cap N = 51, estimation::offline)."""
     ms, table = e4_seeds
     for key, tol in (("e_curve", 0.04), ("e_cloud", 0.04), ("mu_k", 0.04), ("mu_s", 0.10),
                      ("w_st", 0.60), ("b_v", 0.40), ("nrmse", 0.10)):
         vals = np.abs([m[key] for m in ms])
         assert np.median(vals) <= tol, f"{key} median\n{table}"
-        if key != "mu_s":
-            assert np.max(vals) <= tol, f"{key} worst seed\n{table}"
+        assert np.max(vals) <= tol, f"{key} worst seed\n{table}"
     mu_v = np.array([0.0 if m["reduced"] else m["mu_v"] for m in ms])
     assert np.median(mu_v) <= 4e-5, f"mu_v median\n{table}"
     # worst seed: the noisy tolerance (4e-5 s/rad) is not met on every seed; what is achieved
-    # (μ_v trades with μ_k and κ_v when the speed noise is large) is asserted instead: 7.3e-5
-    # on seed 1 since the plant's centrifugal compensation became 0.96 (5.5e-5 before).
+    # (μ_v trades with μ_k and κ_v when the speed noise is large) is asserted instead: 6.5e-5
+    # with N = 55 (7.3e-5 at N = 51; 20 further seeds reach 9.8e-5).
     assert np.max(mu_v) <= 8e-5, f"mu_v worst seed\n{table}"
     assert all(all(m["signs"]) for m in ms), table
 

@@ -7,7 +7,7 @@
 //!              [--j-e-scale X] [--t-e-scale X] [--road-load-scale X] [--nominal-j-e]
 //! ```
 //! `--derivative auto` (default) takes a cubic Savitzky–Golay window from the measured
-//! engine-speed noise σ̂ (11 + 80 σ̂ samples, odd, at most 51); `--sg-window N` forces a
+//! engine-speed noise σ̂ (11 + 86 σ̂ samples, odd, at most 61); `--sg-window N` forces a
 //! window (`--derivative sg` alone: the §3.4 default 31), `--derivative butter` the 25 Hz
 //! zero-phase Butterworth with central differences. `--w-in` is the drum-side weight of the
 //! fused torque (default 1, see `estimation::offline`). `--online` replays the log through the

@@ -51,7 +51,11 @@ pub struct OfflineConfig {
     /// at 200–550 rad/s², over `N h` × slip rate ≈ 8 rad/s of slip at N = 31 — the size of
     /// ω_st — which biased ω_st by +60 % on the aged set; at the E4 noise (σ = 0.5 rad/s) 31
     /// samples leave ≈ 25 rad/s² RMS acceleration noise and μ_s errors up to −40 % on single
-    /// seeds. N = 11 noise-free and 51 at σ = 0.5 rad/s keep both within the §6.4 tolerances]
+    /// seeds. N = 11 noise-free and 55 at the E4 noise (σ̂ = 0.507 rad/s with the 1 rpm
+    /// quantization) keep both within the §6.4 tolerances: the earlier 11 + 80 σ̂ capped at 51
+    /// sat on the edge (E4 seeds 1-10: μ_s worst −10.4 %; 20 further seeds 11-30: μ_s 10.2 %,
+    /// μ_k 5.4 %), N = 55 gives 6.8 % on seeds 1-10 and 6.6 % / 3.9 % on seeds 11-30, and
+    /// N = 53-63 all stay inside on seeds 1-10 (μ_s worst 6.8-8.4 %, μ_v median ≤ 3.9e-5)]
     pub window_min: usize,
     pub window_per_noise: f64,
     pub window_max: usize,
@@ -86,7 +90,7 @@ pub struct OfflineConfig {
     pub estimate_j_e: bool,
     /// significance of the inertia correction: `|ΔJ_e| ≥ t_min σ_eff`, with `σ_eff` the
     /// standard error inflated by the residuals' serial correlation
-    /// ([`batch::variance_inflation`]) [R: 3; measured |t| ≤ 0.8 on the ten E4 noise seeds
+    /// ([`batch::variance_inflation`]) [R: 3; measured |t| ≤ 0.82 on the ten E4 noise seeds
     /// and 2.6 on the clean E3 logs (ΔJ_e −0.07 %), ≈ 400 with a 10 % inertia error]
     pub j_e_t_min: f64,
 }
@@ -98,8 +102,8 @@ impl OfflineConfig {
             w_in: 1.0,
             derivative: None,
             window_min: 11,
-            window_per_noise: 80.0,
-            window_max: 51,
+            window_per_noise: 86.0,
+            window_max: 61,
             dp_min: 0.3e5,
             s_min: 1.0,
             min_window: 0.1,
@@ -822,12 +826,12 @@ mod tests {
             }
             OfflineDerivative::Butterworth { .. } => 0,
         };
-        // N = 11 + 80 σ, odd, ≤ 51
+        // N = 11 + 86 σ, odd, ≤ 61
         assert_eq!(w(0.0), 11);
-        assert_eq!(w(0.1), 19);
-        assert_eq!(w(0.25), 31);
-        assert_eq!(w(0.5), 51);
-        assert_eq!(w(3.0), 51);
+        assert_eq!(w(0.1), 21);
+        assert_eq!(w(0.25), 33);
+        assert_eq!(w(0.507), 55);
+        assert_eq!(w(3.0), 61);
     }
 
     #[test]
