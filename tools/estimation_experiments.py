@@ -158,3 +158,64 @@ def slope_signs(mu_s, mu_k, w_st, delta, mu_v, truth, speeds=(5.0, 20.0, 50.0), 
                      - mu_curve(mu_s, mu_k, w_st, delta, mu_v, s - ds)) / (2 * ds)
             out.append((s, int(np.sign(d_true)), int(np.sign(d_hat))))
     return out
+
+
+# plant-model §4.6 Stribeck sets (K1) and temperature law
+AGED = dict(HEALTHY_FRICTION, mu_s=0.135, mu_k=0.115)
+
+
+def mu_set(p, s, t_surf):
+    s = np.abs(s)
+    base = p["mu_k"] + (p["mu_s"] - p["mu_k"]) * np.exp(-(s / p["w_st"]) ** p["delta"]) + p["c_v"] * s
+    return base * (1.0 + K_T * (t_surf - T_REF))
+
+
+def mu_fit(par, s):
+    return par["mu_k"] + (par["mu_s"] - par["mu_k"]) * np.exp(-(s / par["w_st"]) ** par["delta"]) \
+        + par["mu_v"] * s
+
+
+def offline_metrics(res, truth_log, truth_set):
+    """§3.10 measures of one offline estimate (the `dct-estimate` JSON `res`, clutch K1)
+    against the plant's truth in `truth_log` and the Stribeck set `truth_set`."""
+    par = res["parameters"]
+    cloud = np.array(res["mu_samples"])  # time, slip, mu, y
+    t = truth_log["time"]
+    idx = np.searchsorted(t, cloud[:, 0] - 1e-9)
+    assert np.allclose(t[idx], cloud[:, 0], atol=1e-9)
+    s_true = np.abs(truth_log["clu1_slip"][idx])
+    mu_true = truth_log["clu1_mu_a"][idx]
+    t_surf = float(np.mean(truth_log["clu1_T_surf"][idx]))
+    curve = np.array(res["mu_vs_slip"])
+    assert curve.shape == (50, 2)
+    # mu_vs_slip against the true clu1_mu_a vs clu1_slip (log-slip interpolation)
+    mu_hat = np.interp(np.log(s_true), np.log(curve[:, 0]), curve[:, 1])
+    e_cloud = np.sqrt(np.mean((mu_hat - mu_true) ** 2)) / np.mean(mu_true)
+    # e_μ of §3.10: 100 log-spaced points over the observed slip range, true set at mean T_s
+    lo, hi = res["quality"]["slip_range"]
+    sg = np.geomspace(lo, hi, 100)
+    mu_t = mu_set(truth_set, sg, t_surf)
+    e_curve = np.sqrt(np.mean((mu_fit(par, sg) - mu_t) ** 2)) / np.mean(mu_t)
+    f_t = 1.0 + K_T * (t_surf - T_REF)
+    ds = 1e-3
+    signs = []
+    for s in (5.0, 20.0, 50.0):
+        d_true = (mu_set(truth_set, s + ds, t_surf) - mu_set(truth_set, s - ds, t_surf)) / (2 * ds)
+        if abs(d_true) > 1e-4:
+            d_hat = (mu_fit(par, s + ds) - mu_fit(par, s - ds)) / (2 * ds)
+            signs.append(bool(np.sign(d_hat) == np.sign(d_true)))
+    b_v_true = float(np.median(truth_log["clu1_T_visc"][idx] / np.maximum(s_true, 1e-6)))
+    y = cloud[:, 3]
+    t_cl = np.abs(truth_log["clu1_T"][idx])
+    return dict(
+        e_cloud=e_cloud, e_curve=e_curve,
+        mu_k=par["mu_k"] / (truth_set["mu_k"] * f_t) - 1.0,
+        mu_s=par["mu_s"] / (truth_set["mu_s"] * f_t) - 1.0,
+        w_st=par["w_st"] / truth_set["w_st"] - 1.0,
+        mu_v=abs(par["mu_v"] - truth_set["c_v"] * f_t),
+        reduced=res["reduced"],
+        b_v=par["b_v"] / b_v_true - 1.0,
+        signs=signs,
+        nrmse=float(np.sqrt(np.mean((y - t_cl) ** 2)) / np.sqrt(np.mean(t_cl ** 2))),
+        n=res["n_samples"],
+    )

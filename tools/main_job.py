@@ -19,7 +19,10 @@ Scenarios (no controller yet: scripted inputs, as a test rig would drive the pla
      the plant's friction lowered by 20 % (out/adaptation_ab.md, out/adaptation_ab.png);
   8. E9, online estimation over 10 forced 1-2 / 2-1 cycles with the plant friction stepping
      to 0.8 x after cycle 3: the published estimator parameters against the true values per
-     shift (out/e9_estimator_traces.png, out/e9_estimator_traces.md).
+     shift (out/e9_estimator_traces.png, out/e9_estimator_traces.md);
+  9. the offline estimator (dct-estimate) on the E3 log, clean, with E4 sensor noise and with
+     the E14 model errors, against the plant's true friction (out/offline_estimate.md,
+     out/offline_estimate.png).
 """
 
 from __future__ import annotations
@@ -403,6 +406,89 @@ def friction_report() -> list[str]:
     return lines + [table]
 
 
+CLI = Path(__file__).resolve().parent.parent / "target" / "release" / "dct-estimate"
+
+
+def offline_report() -> list[str]:
+    """The offline estimator (`dct-estimate`) on the E3 log (tools/scenarios.py launch + 1-2 +
+    2-3, healthy plant), clean, with the E4 sensor noise (seed 1) and with the E14 model
+    errors put into the estimator's nominal model; the §3.10 measures against the plant's
+    truth (estimation_experiments.offline_metrics), out/offline_estimate.md and
+    out/offline_estimate.png."""
+    import tempfile
+
+    import estimation_logs
+
+    log = estimation_logs.simulate()
+    noisy = estimation_logs.add_noise(log, seed=1, speed_sigma=0.5, speed_quant=math.pi / 30.0,
+                                      pressure_sigma=0.05e5)
+    cases = [("E3 clean", "clean", []), ("E4 sensor noise (seed 1)", "noisy", []),
+             ("E14 J_e x 0.9", "clean", ["--j-e-scale", "0.9"]),
+             ("E14 J_e x 1.1", "clean", ["--j-e-scale", "1.1"]),
+             ("E14 J_e x 0.9, nominal J_e held (--nominal-j-e)", "clean",
+              ["--j-e-scale", "0.9", "--nominal-j-e"]),
+             ("E14 T_e x 0.95", "clean", ["--t-e-scale", "0.95"]),
+             ("E14 T_e x 1.05", "clean", ["--t-e-scale", "1.05"]),
+             ("E14 road load x 0.8", "clean", ["--road-load-scale", "0.8"]),
+             ("E14 road load x 1.2", "clean", ["--road-load-scale", "1.2"])]
+    rows, fits = [], {}
+    with tempfile.TemporaryDirectory() as tmp:
+        csvs = {"clean": Path(tmp) / "e3.csv", "noisy": Path(tmp) / "e4.csv"}
+        estimation_logs.write_csv(log, csvs["clean"])
+        estimation_logs.write_csv(noisy, csvs["noisy"])
+        for name, which, extra in cases:
+            out = Path(tmp) / "res.json"
+            r = subprocess.run([str(CLI), str(csvs[which]), "--clutch", "1", "--json", str(out),
+                                *extra], capture_output=True, text=True)
+            if r.returncode != 0:
+                rows.append(f"| {name} | refused: {r.stderr.strip()} | | | | | | |")
+                continue
+            res = json.loads(out.read_text())
+            m = ee.offline_metrics(res, log, HEALTHY_FRICTION)
+            fits[name] = res
+            inertia = res["engine_inertia"]
+            j_e = f"{inertia['j_e']:.4f}" + (" (estimated)" if inertia["estimated"] else "")
+            rows.append(f"| {name} | {100 * m['e_curve']:.2f} | {100 * m['mu_k']:+.2f} | "
+                        f"{100 * m['mu_s']:+.2f} | {100 * m['w_st']:+.1f} | {100 * m['b_v']:+.1f} | "
+                        f"{100 * m['nrmse']:.2f} | {j_e} |")
+    table = "\n".join([
+        "| case | e_μ [%] | μ_k [%] | μ_s [%] | ω_st [%] | b_v [%] | torque NRMSE [%] | J_e [kg·m²] |",
+        "|---|---|---|---|---|---|---|---|", *rows])
+    (OUT / "offline_estimate.md").write_text(
+        "# Offline friction estimate (dct-estimate, K1) against the plant's truth\n\n"
+        "Log: the launch + 1-2 + 2-3 of tools/scenarios.py on the healthy plant. Errors are "
+        "relative to the plant's Stribeck set at the windows' mean surface temperature "
+        "(estimation-and-control §3.10); §6.4 clean tolerances e_μ 2 %, μ_k 2 %, μ_s 5 %, "
+        "ω_st 30 %, b_v 20 % (noisy: doubled; E14: e_μ within 2 x clean). A T_e gain error "
+        "of ε is an ε error on μ by (2.4): the E14 T_e rows show the physical 1:1 "
+        "degradation.\n\n" + table + "\n")
+    fig, ax = plt.subplots(figsize=(8, 5))
+    clean = fits.get("E3 clean")
+    if clean is not None:
+        cloud = np.array(clean["mu_samples"])
+        ax.plot(cloud[:, 1], cloud[:, 2], ".", ms=2, color="0.7", label="μ samples (clean log)")
+        idx = np.searchsorted(log["time"], cloud[:, 0] - 1e-9)
+        t_surf = float(np.mean(log["clu1_T_surf"][idx]))
+        lo, hi = clean["quality"]["slip_range"]
+        sg = np.geomspace(lo, hi, 200)
+        ax.plot(sg, ee.mu_set(HEALTHY_FRICTION, sg, t_surf), "k", lw=2,
+                label="plant's true set at the mean surface temperature")
+    for name, res in fits.items():
+        if name.startswith("E14 road"):
+            continue
+        curve = np.array(res["mu_vs_slip"])
+        ax.plot(curve[:, 0], curve[:, 1], "--" if "nominal" in name else "-", lw=1, label=name)
+    ax.set_xscale("log")
+    ax.set_xlabel("slip [rad/s]")
+    ax.set_ylabel("friction coefficient")
+    ax.set_title("Offline estimate (dct-estimate, K1): fitted μ(slip) against the truth")
+    ax.legend(fontsize="x-small")
+    fig.tight_layout()
+    fig.savefig(OUT / "offline_estimate.png", dpi=110)
+    plt.close(fig)
+    return ["offline estimate (out/offline_estimate.md):", table]
+
+
 def e9_report() -> list[str]:
     """E9: published μ_s, μ_k, μ_v per clutch after each of its window ends (shift number)
     with the plant's true values, and e_μ (tools/estimation_experiments.py)."""
@@ -493,6 +579,8 @@ def main() -> int:
     for line in friction_report():
         print(line)
     for line in e9_report():
+        print(line)
+    for line in offline_report():
         print(line)
     print(f"SSP written: {ssp.write_ssp()}")
     print(f"results written to {OUT}")
