@@ -165,14 +165,14 @@ AGED = dict(HEALTHY_FRICTION, mu_s=0.135, mu_k=0.115)
 
 
 def mu_set(p, s, t_surf):
-    s = np.abs(s)
-    base = p["mu_k"] + (p["mu_s"] - p["mu_k"]) * np.exp(-(s / p["w_st"]) ** p["delta"]) + p["c_v"] * s
+    """The plant's μ for the set `p` (plant-model names, `c_v`) at surface temperature `t_surf`."""
+    base = mu_curve(p["mu_s"], p["mu_k"], p["w_st"], p["delta"], p["c_v"], s)
     return base * (1.0 + K_T * (t_surf - T_REF))
 
 
 def mu_fit(par, s):
-    return par["mu_k"] + (par["mu_s"] - par["mu_k"]) * np.exp(-(s / par["w_st"]) ** par["delta"]) \
-        + par["mu_v"] * s
+    """The fitted curve of a `dct-estimate` JSON's `parameters`."""
+    return mu_curve(par["mu_s"], par["mu_k"], par["w_st"], par["delta"], par["mu_v"], s)
 
 
 def offline_metrics(res, truth_log, truth_set):
