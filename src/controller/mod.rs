@@ -330,17 +330,17 @@ impl Controller {
         let t_ig = p.engine.indicated_mbt(s.p_man, s.w_e);
         let t_red_max = t_ig * (1.0 - p.engine.spark_efficiency(p.spark_retard_max));
         let pedal = d.pedal.clamp(0.0, 1.0);
-        // output acceleration of the simplified model (2.2) from the estimated clutch
-        // torques: static model on the measured pressures for a slipping clutch, with the
-        // friction set the feedforward uses (θ̂ once adapted: with θ_nom under a friction
-        // change the observer's ω̂_out ran ahead of the output during the inertia phase and
-        // the slip loop tracked that, locking late and fast), the drum balance T_in − T_other
-        // for a locked one
-        // the friction set of the feedforward (and of the observer's torque model below)
+        // the friction set of the feedforward (θ̂ once adapted), also the observer's below
         let theta = [
             self.theta_adapt[0].unwrap_or(p.theta_nom[0]),
             self.theta_adapt[1].unwrap_or(p.theta_nom[1]),
         ];
+        // output acceleration of the simplified model (2.2) from the estimated clutch
+        // torques: static model on the measured pressures for a slipping clutch, with the
+        // friction set the feedforward uses (with θ_nom under a friction change the
+        // observer's ω̂_out ran ahead of the output during the inertia phase and the slip
+        // loop tracked that, locking late and fast), the drum balance T_in − T_other for a
+        // locked one
         let a_model = {
             let t_in = t_e - p.driveline.j_e * self.svf[0].dx;
             let slip = [s.w_e - s.w_in[0], s.w_e - s.w_in[1]];

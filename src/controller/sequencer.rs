@@ -257,6 +257,12 @@ fn other(s: usize) -> usize {
 }
 
 impl Sequencer {
+    /// A power-on upshift between two gears (not an engagement from neutral): the shift
+    /// with the lock-up tail, the stretchable inertia phase and the axle-torque law.
+    fn power_on_upshift(&self) -> bool {
+        self.kind == Kind::UpOn && self.from != 0
+    }
+
     fn enter(&mut self, phase: Phase) {
         self.phase = phase;
         self.t_phase = 0.0;
@@ -325,7 +331,7 @@ impl Sequencer {
         self.slip_rate0 = (p.driveline.ratio(self.from) - r_b) * c.dw_out;
         self.delta_end = if self.kind == Kind::DownOn {
             p.dw_m
-        } else if self.kind == Kind::UpOn && self.from != 0 {
+        } else if self.power_on_upshift() {
             // the lock-up tail starts at Δ_c = v_c t_tail
             p.lock_rate * p.t_lock_tail
         } else {
@@ -343,13 +349,14 @@ impl Sequencer {
         // planned duration (§4.3: the phase may stretch where the inertia torque exceeds the
         // spark authority): the duration at which 90 % of the retard authority covers the
         // peak J_e (Δ k_peak / t − R_b dω_w/dt), within [t_ip, t_ip_stretch]
-        let cover = 0.9 * c.t_red_max.max(0.0) / p.driveline.j_e + r_b * c.dw_out;
+        let authority = 0.9 * c.t_red_max.max(0.0);
+        let cover = authority / p.driveline.j_e + r_b * c.dw_out;
         let t_cover = if cover > 1e-9 {
             (self.delta0 - self.delta_end).abs() * k_peak / cover
         } else {
             f64::INFINITY
         };
-        self.t_ip = if self.kind == Kind::UpOn && self.from != 0 {
+        self.t_ip = if self.power_on_upshift() {
             t_cover.clamp(p.t_ip, p.t_ip_stretch.max(p.t_ip))
         } else {
             p.t_ip
@@ -357,7 +364,7 @@ impl Sequencer {
         let peak = p.driveline.j_e
             * ((self.delta0 - self.delta_end) * k_peak / self.t_ip.max(1e-3) - r_b * c.dw_out);
         self.spark_share = if peak > 1e-6 {
-            (0.9 * c.t_red_max.max(0.0) / peak).clamp(0.0, 1.0)
+            (authority / peak).clamp(0.0, 1.0)
         } else {
             1.0
         };
@@ -894,7 +901,7 @@ impl Sequencer {
                     c.w_out_f,
                     c.dw_out,
                 );
-                let r = if self.kind == Kind::UpOn && self.from != 0 {
+                let r = if self.power_on_upshift() {
                     with_lock_tail(r, self.t_phase, self.t_ip, (p.lock_rate, p.t_lock_tail))
                 } else {
                     r
@@ -904,7 +911,7 @@ impl Sequencer {
                 // power-on upshift with the axle-torque law (§4.3): the on-coming torque
                 // blends from its torque-phase end value to the driver's torque and the
                 // spark takes the engine's inertia torque; otherwise (2.7) with T̂_e
-                let axle_law = self.kind == Kind::UpOn && p.ip_axle_law && self.from != 0;
+                let axle_law = self.power_on_upshift() && p.ip_axle_law;
                 let tau_ip = (self.t_phase / self.t_ip).min(1.0);
                 let t_blend = self.t_on_end + (c.t_drv - self.t_on_end) * tau_ip;
                 let inertia = (-p.driveline.j_e * r.dw_e).max(0.0);
@@ -929,7 +936,7 @@ impl Sequencer {
                 let mut damp = -p.k_damp / r_c.abs().max(1.0) * (c.w_out - c.w_out_f);
                 // lock-up tail of a power-on upshift: slip-rate feedback against the tail's
                 // approach rate (the slip error is too small there for the PI)
-                let tail = self.kind == Kind::UpOn && self.from != 0 && self.t_phase > self.t_ip;
+                let tail = self.power_on_upshift() && self.t_phase > self.t_ip;
                 if tail && r.slip > 0.0 {
                     let slip_rate = c.dw_e - c.dw_sh[ctl];
                     damp += p.k_lock_rate * p.driveline.j_e * (slip_rate + p.lock_rate);
@@ -988,7 +995,7 @@ impl Sequencer {
                     // power-on upshift: the lock-up tail runs to its end before the lock-up
                     // ramp (which would close the last rad/s open loop, at 40-60 rad/s²),
                     // unless the clutch has stuck already
-                    Kind::UpOn if self.from != 0 => {
+                    _ if self.power_on_upshift() => {
                         let near = self.lock_db.update(slip_on.abs() < p.dw_lock, h, 0.02);
                         let stuck = self.stick_db.update(slip_on.abs() < STUCK_SLIP, h, 0.02);
                         let t_tail = if p.lock_rate > 0.0 {

@@ -685,11 +685,7 @@ fn estimate_with(
     // the inertia correction: the samples' y from here on (μ cloud, PE residual) with Ĵ_e
     let j_e = match fit.extra {
         Some((dj, se)) => {
-            let fpp = fit.params;
-            let resid: Vec<f64> = samples
-                .iter()
-                .map(|x| x.y - x.f * fpp.mu(x.s) - fpp.kappa_v * x.g * x.s - dj * x.a)
-                .collect();
+            let resid: Vec<f64> = samples.iter().map(|x| x.y - fit.predict(x)).collect();
             // the standard error inflated by the residuals' serial correlation (the derivative
             // and smoothing windows make neighbouring residuals alike)
             let se_eff = se * batch::variance_inflation(&resid).sqrt();
@@ -723,15 +719,7 @@ fn estimate_with(
     if !kappa_v_held {
         cols.push(3);
     }
-    let m = cols.len();
-    let phi =
-        nalgebra::DMatrix::from_fn(samples.len(), m + fit.extra.is_some() as usize, |i, j| {
-            if j < m {
-                stribeck::regressor(&samples[i], fp.w_st, fp.delta)[cols[j]]
-            } else {
-                samples[i].a
-            }
-        });
+    let phi = stribeck::design_matrix(&samples, fp.w_st, fp.delta, &cols, fit.extra.is_some());
     let (lmin, lmax, _) = batch::scaled_information_extremes(&phi)?;
     let pe = excitation::check(
         &samples,

@@ -165,6 +165,12 @@ pub const UPPER: [f64; 6] = [0.3, 0.3, 1e-3, 10.0, 100.0, 3.0];
 pub const NAMES: [&str; 6] = ["mu_k", "mu_s", "mu_v", "kappa_v", "w_st", "delta"];
 
 impl FitResult {
+    /// The fitted sample model `F μ(s) + κ_v g s + c a` (the extra term where fitted).
+    pub fn predict(&self, x: &FrictionSample) -> f64 {
+        let a = self.params.to_array();
+        let c = self.extra.map_or(0.0, |e| e.0);
+        model(&[a[0], a[1], a[2], a[3], a[4], a[5], c], x)
+    }
     /// Active (estimated) parameters that ended on a bound of [`LOWER`]/[`UPPER`]: the data
     /// did not determine them.
     pub fn at_bounds(&self) -> Vec<&'static str> {
@@ -198,8 +204,26 @@ pub struct FitResult {
     pub extra: Option<(f64, f64)>,
 }
 
-/// Linear LS at a fixed shape; `cols` index the regressor [`regressor`], `extra` appends the
-/// samples' `a` as the last column.
+/// Regressor matrix at a fixed shape: the columns `cols` of [`regressor`], and with `extra`
+/// the samples' extra regressor `a` as the last column.
+pub fn design_matrix(
+    samples: &[FrictionSample],
+    w_st: f64,
+    delta: f64,
+    cols: &[usize],
+    extra: bool,
+) -> DMatrix<f64> {
+    let m = cols.len();
+    DMatrix::from_fn(samples.len(), m + extra as usize, |i, j| {
+        if j < m {
+            regressor(&samples[i], w_st, delta)[cols[j]]
+        } else {
+            samples[i].a
+        }
+    })
+}
+
+/// Linear LS at a fixed shape ([`design_matrix`]).
 fn linear_at(
     samples: &[FrictionSample],
     w_st: f64,
@@ -209,14 +233,7 @@ fn linear_at(
     extra: bool,
 ) -> Result<LsResult, EstimError> {
     let n = samples.len();
-    let m = cols.len();
-    let phi = DMatrix::from_fn(n, m + extra as usize, |i, j| {
-        if j < m {
-            regressor(&samples[i], w_st, delta)[cols[j]]
-        } else {
-            samples[i].a
-        }
-    });
+    let phi = design_matrix(samples, w_st, delta, cols, extra);
     let y = DVector::from_fn(n, |i, _| {
         let x = &samples[i];
         x.y - kv_fixed.map_or(0.0, |k| k * x.g * x.s)
