@@ -80,6 +80,7 @@ fn params_from_store(v: &VarStore) -> Result<Params, String> {
         a_p: re(v, ap),
         p_kp: re(v, kp),
         c_cf: re(v, cf),
+        t_pulse: re(v, r::ctl_t_fill_pulse),
     };
     p.clutch = [
         clutch(
@@ -141,13 +142,13 @@ fn params_from_store(v: &VarStore) -> Result<Params, String> {
     p.x_release = re(v, r::ctl_x_release);
     p.t_fork_timeout = re(v, r::ctl_t_fork_timeout);
     p.t_fill = re(v, r::ctl_t_fill);
-    p.t_fill_pulse = re(v, r::ctl_t_fill_pulse);
     p.dp_fill = re(v, r::ctl_dp_fill);
     p.t_tp = re(v, r::ctl_t_tp);
     p.t_ip = re(v, r::ctl_t_ip);
     p.ip_ramp = re(v, r::ctl_ip_ramp);
     p.ip_axle_law = v.boolean.get(b::ctl_ip_axle_law).copied().unwrap_or(false);
     p.adapt_enable = v.boolean.get(b::ctl_adapt_enable).copied().unwrap_or(true);
+    p.fill_adapt.enable = v.boolean.get(b::ctl_fill_adapt).copied().unwrap_or(true);
     p.est_online = match int(v, i::ctl_est_mode) {
         0 => false,
         1 => true,
@@ -483,6 +484,10 @@ fn write_outputs(v: &mut VarStore, c: &Controller) {
         (r::est_acc_in1, dg.acc_in[0]),
         (r::est_acc_in2, dg.acc_in[1]),
         (r::est_acc_out, dg.acc_out),
+        (r::ctl_P_kp_hat_K1, dg.kp_hat[0]),
+        (r::ctl_P_kp_hat_K2, dg.kp_hat[1]),
+        (r::ctl_t_pulse_K1, dg.t_pulse[0]),
+        (r::ctl_t_pulse_K2, dg.t_pulse[1]),
     ];
     for (k, x) in reals {
         put(&mut v.real, k, finite_or_zero(x));
@@ -496,6 +501,22 @@ fn write_outputs(v: &mut VarStore, c: &Controller) {
         (i::ctl_gear_sh1, dg.gear_sh[0]),
         (i::ctl_gear_sh2, dg.gear_sh[1]),
         (i::ctl_fault, dg.fault),
+        (
+            i::ctl_fill_learned_K1,
+            count_i32(f64::from(dg.fill_learned[0])),
+        ),
+        (
+            i::ctl_fill_learned_K2,
+            count_i32(f64::from(dg.fill_learned[1])),
+        ),
+        (
+            i::ctl_fill_rejected_K1,
+            count_i32(f64::from(dg.fill_rejected[0])),
+        ),
+        (
+            i::ctl_fill_rejected_K2,
+            count_i32(f64::from(dg.fill_rejected[1])),
+        ),
     ];
     for (k, x) in ints {
         put(&mut v.int, k, x);

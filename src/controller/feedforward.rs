@@ -39,7 +39,7 @@ pub fn drum_torque(t_e: f64, j_e: f64, dw_e: f64) -> f64 {
 /// Fill command of the on-coming clutch at time `t` since fill start.
 #[must_use]
 pub fn fill_pressure(p: &Params, c: &ClutchGeom, t: f64) -> f64 {
-    if t < p.t_fill_pulse {
+    if t < c.t_pulse {
         c.p_kp + p.dp_fill
     } else {
         c.p_kp + p.dp_fill_hold

@@ -29,11 +29,14 @@ pub const SENSOR: i32 = 256;
 /// I8: an estimate that is not finite or outside the §3.7 bounds was rejected.
 pub const ESTIMATOR: i32 = 512;
 
-/// L1 + L2 for one clutch setpoint.
+/// L1 + L2 for one clutch setpoint. The fill profile (`fill`: the pulse, its end onto the
+/// hold, the hold and the squeeze) and a release to standby are not rate-limited (§4.9 L2);
+/// at 150 bar/s the fall from a 6 bar pulse onto the hold took 38 ms, a pulse 20 ms longer
+/// than planned that landed the piston at the pulse pressure.
 #[must_use]
-pub fn limit_clutch(p: &Params, prev: f64, target: f64, standby: f64, unlimited_rise: bool) -> f64 {
+pub fn limit_clutch(p: &Params, prev: f64, target: f64, standby: f64, fill: bool) -> f64 {
     let t = target.clamp(0.0, p.p_max);
-    if (unlimited_rise && t >= prev) || t <= standby {
+    if fill || t <= standby {
         t
     } else {
         rate_limit(prev, t, p.dp_rate, p.h)
@@ -79,10 +82,14 @@ mod tests {
         // L2: 150 bar/s → 0.15 bar per 1 ms tick
         let v = limit_clutch(&p, 2.0 * BAR, 8.0 * BAR, 1.2 * BAR, false);
         assert!((v - 2.15 * BAR).abs() < 1e-6);
-        // fill pulse rises at once; release to standby at once
+        // fill pulse rises at once and ends onto the hold at once; release to standby at once
         assert_eq!(
             limit_clutch(&p, 1.0 * BAR, 3.0 * BAR, 1.2 * BAR, true),
             3.0 * BAR
+        );
+        assert_eq!(
+            limit_clutch(&p, 7.5 * BAR, 1.8 * BAR, 1.2 * BAR, true),
+            1.8 * BAR
         );
         assert_eq!(
             limit_clutch(&p, 6.0 * BAR, 1.0 * BAR, 1.2 * BAR, false),

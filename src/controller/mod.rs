@@ -19,6 +19,7 @@ pub mod calibration;
 pub mod engine_model;
 pub mod feedback;
 pub mod feedforward;
+pub mod fill_adapt;
 pub mod filters;
 pub mod interlocks;
 pub mod launch;
@@ -113,6 +114,12 @@ pub struct Diagnostics {
     pub acc_in: [f64; 2],
     pub acc_out: f64,
     pub v_veh: f64,
+    /// Learned kiss points (static) and fill pulses at the oil temperature, and the fills
+    /// learned from / rejected per clutch (§4.11).
+    pub kp_hat: [f64; 2],
+    pub t_pulse: [f64; 2],
+    pub fill_learned: [u32; 2],
+    pub fill_rejected: [u32; 2],
 }
 persist_fields!(Diagnostics {
     gear_cur,
@@ -135,7 +142,11 @@ persist_fields!(Diagnostics {
     acc_eng,
     acc_in,
     acc_out,
-    v_veh
+    v_veh,
+    kp_hat,
+    t_pulse,
+    fill_learned,
+    fill_rejected
 });
 
 #[derive(Debug, Clone, PartialEq, Default)]
@@ -164,6 +175,9 @@ pub struct Controller {
     pub tip_prev: i32,
     pub out: Commands,
     pub diag: Diagnostics,
+    /// Fill and kiss-point adaptation (§4.11): the learned tables and the running fill
+    /// observations (FMU state).
+    pub fill: fill_adapt::FillAdapt,
     /// Friction set per clutch from the online estimator (§4.6; `None`: θ_nom). Set by the
     /// caller before each tick from [`adaptation::Adaptation::tick`]; not part of the saved
     /// state (the estimator's state is, and it recomputes this every tick).
@@ -190,7 +204,8 @@ persist_fields!(Controller {
     last_shift_id,
     tip_prev,
     out,
-    diag
+    diag,
+    fill
 } skip {
     theta_adapt
 });
@@ -288,9 +303,13 @@ impl Controller {
         n.saturating_sub(self.ticks)
     }
 
-    /// One 1 ms controller period.
+    /// One 1 ms controller period with the calibration `p_cal`: the sequencer, the limits and
+    /// the maps use it with the learned kiss points and fill pulses at the oil temperature
+    /// ([`fill_adapt::FillAdapt::apply`]).
     #[allow(clippy::too_many_lines)]
-    pub fn tick(&mut self, p: &Params, s: &Sensors, d: &Driver) {
+    pub fn tick(&mut self, p_cal: &Params, s: &Sensors, d: &Driver) {
+        let p_eff = self.fill.apply(p_cal, s.oil_t);
+        let p = &p_eff;
         let h = p.h;
         self.ticks += 1;
         let sensors_ok = finite_sensors(s) && !s.range_fault;
@@ -595,7 +614,22 @@ impl Controller {
         // L1/L2 and the pressure loops (§5.2)
         for (k, sbk) in sb.iter().enumerate() {
             self.p_cmd[k] =
-                interlocks::limit_clutch(p, self.p_cmd[k], so.p_set[k], *sbk, so.fill_pulse[k]);
+                interlocks::limit_clutch(p, self.p_cmd[k], so.p_set[k], *sbk, so.filling[k]);
+        }
+        // §4.11: each fill's knee on the pressure sensor teaches the kiss point and the pulse
+        for k in 0..2 {
+            let _ = self.fill.observe(
+                p_cal,
+                k,
+                &fill_adapt::FillTick {
+                    pulse: so.fill_pulse[k],
+                    filling: so.filling[k],
+                    failed: so.timeout,
+                    p_meas: s.p_c[k],
+                    w_e: s.w_e,
+                    oil_t: s.oil_t,
+                },
+            );
         }
         // I6: pressure tracking
         for k in 0..2 {
@@ -746,6 +780,10 @@ impl Controller {
             acc_in: [self.svf[1].dx, self.svf[2].dx],
             acc_out: self.svf[3].dx,
             v_veh: p.driveline.vehicle_speed(s.w_out),
+            kp_hat: [p.clutch[0].p_kp, p.clutch[1].p_kp],
+            t_pulse: [p.clutch[0].t_pulse, p.clutch[1].t_pulse],
+            fill_learned: self.fill.clutch.map(|c| c.accepted),
+            fill_rejected: self.fill.clutch.map(|c| c.rejected),
         };
     }
 }

@@ -79,6 +79,9 @@ pub struct ClutchGeom {
     /// rotating with the drum adds F_cf = c_cf ω_e² to the piston force (plant-model §4.6,
     /// c_cf = (1 − k_bal) π ρ [¼(r_po⁴ − r_pi⁴) − ½ r_0² (r_po² − r_pi²)]).
     pub c_cf: f64,
+    /// Fill pulse length of this clutch [s] (nominal `ctl_t_fill_pulse`, then learned:
+    /// [`super::fill_adapt`]).
+    pub t_pulse: f64,
 }
 
 impl ClutchGeom {
@@ -239,6 +242,7 @@ mod tests {
             a_p: 6.0e-3,
             p_kp: 1.53e5,
             c_cf: 2.347e-3,
+            t_pulse: 0.06,
         };
         let th = FrictionParams {
             b_v: 0.05,

@@ -5,6 +5,7 @@
 //! struct from the variable store at every step.
 
 use super::engine_model::EngineModel;
+use super::fill_adapt::FillAdaptParams;
 use super::model::{ClutchGeom, Driveline, FrictionParams};
 
 /// Pedal breakpoints of the schedule tables `n_up`, `n_dn` (§4.8).
@@ -24,6 +25,10 @@ pub const THETA_SHIFT: FrictionParams = FrictionParams {
     b_v: 0.0,
 };
 pub const RPM: f64 = std::f64::consts::PI / 30.0;
+
+/// Nominal fill pulse of both clutches [s] (`ctl_t_fill_pulse`; the start of the learned
+/// tables of [`super::fill_adapt`]).
+pub const T_FILL_PULSE: f64 = 0.06;
 
 /// Calibration of the fork position servo (preselection.rs, [`super::preselection::ForkServo`]):
 /// the gear actuator's nominal detent and friction (plant-model §6.3 values), the approach
@@ -119,11 +124,12 @@ pub struct Params {
     pub fork_servo: ForkServoParams,
     // feedforward (§4.3)
     pub t_fill: f64,
-    pub t_fill_pulse: f64,
     pub dp_fill: f64,
     /// Fill hold above P_kp after the pulse, until the kiss point is confirmed [Pa].
     pub dp_fill_hold: f64,
     pub t_fill_max: f64,
+    /// Fill and kiss-point adaptation (§4.11).
+    pub fill_adapt: FillAdaptParams,
     pub t_tp: f64,
     /// Design jerk of a power-on upshift's torque phase [m/s³] and the shortest torque phase
     /// [s] ([`super::sequencer::torque_phase_duration`]; `t_tp` is then the longest).
@@ -246,6 +252,7 @@ impl Default for Params {
                     // (1 − 0.96) π 823.7 kg/m³ (80 °C) × 9.069e-6 m⁴ (plant-model §4.6
                     // geometry, k_bal 0.96 as in the plant)
                     c_cf: 9.387e-4,
+                    t_pulse: T_FILL_PULSE,
                 },
                 ClutchGeom {
                     n_f: 10.0,
@@ -254,6 +261,7 @@ impl Default for Params {
                     p_kp: 0.95 * BAR,
                     // (1 − 0.96) π 823.7 kg/m³ × 5.287e-6 m⁴
                     c_cf: 5.473e-4,
+                    t_pulse: T_FILL_PULSE,
                 },
             ],
             // θ_nom: the plant's nominal contact friction (plant-model §4.6 healthy set:
@@ -298,10 +306,10 @@ impl Default for Params {
             p_sync: 15.0 * BAR,
             fork_servo: ForkServoParams::default(),
             t_fill: 0.06,
-            t_fill_pulse: 0.03,
-            dp_fill: 1.5 * BAR,
-            dp_fill_hold: 0.15 * BAR,
+            dp_fill: 6.0 * BAR,
+            dp_fill_hold: 0.3 * BAR,
             t_fill_max: 0.3,
+            fill_adapt: FillAdaptParams::default(),
             // the longest torque phase; with j_tp (8 m/s³ in the model: the measured peak is
             // ≈1.2 times Δa/t_tp) the 1-2 at 30 % pedal takes ≈0.21 s, jerk 9.75 m/s³ and
             // overshoot O 0.14 (a longer phase lowers the jerk but raises O: 9.25 / 0.151 at

@@ -252,6 +252,12 @@ persist_fields!(Sequencer {
 /// (the lock-up ramp may start at once: there is no slip left for it to close).
 const STUCK_SLIP: f64 = 0.2;
 
+/// The squeeze is complete when the on-coming clutch's sensor reads this share of its
+/// squeeze pressure above the kiss point [-] [R] (a chamber still squeezing the film reads
+/// 0.15-0.2 bar over the kiss point at a squeeze command 0.4 bar over it; a regulated one may
+/// sit 0.1 bar below its command with the pressure loop's correction of another level).
+const SQUEEZE_SHARE: f64 = 0.6;
+
 fn other(s: usize) -> usize {
     1 - s.min(1)
 }
@@ -709,12 +715,6 @@ impl Sequencer {
             if self.t_kiss < 0.0 && kiss {
                 self.t_kiss = 0.0;
             }
-            if self.t_kiss >= 0.0 && touch {
-                self.t_kiss = 0.0;
-            } else if self.t_kiss >= 0.0 {
-                // at the kiss point: squeeze the film into contact before the hand-over
-                self.t_kiss += h;
-            }
             // a coast upshift does not squeeze: with the off-going clutch still locked on the
             // engine's drag, the squeezed film's torque (tens of N.m at the upshift slip)
             // would oppose it; the on-coming slip loop takes over from the kiss point
@@ -723,13 +723,26 @@ impl Sequencer {
             } else {
                 p.t_squeeze
             };
-            if self.t_kiss >= t_squeeze - 1e-9 {
+            // the squeeze lasts t_squeeze with the sensor at its pressure: the chamber
+            // regulated and the film closing under it (on the physical hydraulics the open
+            // pack's squeeze film holds the chamber 0.2-0.3 bar below the command for 50-80 ms
+            // after the landing, with the clutch carrying a few N.m; a torque phase started
+            // then found its on-coming torque late and catching up steeply)
+            let squeezed = t_squeeze == 0.0
+                || c.p_meas[on] >= g_on.p_kp + SQUEEZE_SHARE * squeeze_dp(p, self.kind);
+            if self.t_kiss >= 0.0 && touch {
+                self.t_kiss = 0.0;
+            } else if self.t_kiss >= 0.0 && squeezed {
+                // at the kiss point: squeeze the film into contact before the hand-over
+                self.t_kiss += h;
+            }
+            if self.t_kiss >= t_squeeze - 1e-9 && squeezed {
                 self.filling = false;
                 self.filled = true;
             } else {
                 // a pre-filled clutch skips the pulse (it would overshoot into capacity)
                 let t_fill = if self.prefilled {
-                    self.t_fill + p.t_fill_pulse
+                    self.t_fill + g_on.t_pulse
                 } else {
                     self.t_fill
                 };
@@ -737,12 +750,12 @@ impl Sequencer {
                     p_touch
                 } else if self.t_kiss >= 0.0 {
                     g_on.p_kp + squeeze_dp(p, self.kind)
-                } else if touch && t_fill >= p.t_fill_pulse {
+                } else if touch && t_fill >= g_on.t_pulse {
                     p_touch
                 } else {
                     fill_pressure(p, g_on, t_fill)
                 });
-                o.fill_pulse[on] = t_fill < p.t_fill_pulse;
+                o.fill_pulse[on] = t_fill < g_on.t_pulse;
                 o.filling[on] = true;
             }
             if self.t_fill > p.t_fill_max {
@@ -781,7 +794,12 @@ impl Sequencer {
                     if self.kind == Kind::UpOn {
                         self.tau = 0.0;
                         self.t_tp = torque_phase_duration(p, self.from, self.to, t_in);
-                        self.t_on0 = m_on.capacity(th_on, c.p_meas[on], slip_on);
+                        // what the on-coming clutch carries at the start: the shear torque of
+                        // its film (the static model at the squeeze pressure would count the
+                        // film's load as contact: on the physical hydraulics it said 45-60
+                        // N.m where the clutch carried 15, and the ramp from there had the
+                        // clutch catch up steeply as the film closed)
+                        self.t_on0 = th_on.b_v * slip_on.abs();
                         self.enter(Phase::Torque);
                     } else {
                         self.begin_inertia(p, c);
@@ -837,7 +855,9 @@ impl Sequencer {
                         hold_off,
                     );
                     o.p_set = [0.0; 2];
-                    o.p_set[on] = p_on;
+                    // not below the squeeze pressure the fill ended with: the film closes
+                    // under it while the ramp's pressure rises past it
+                    o.p_set[on] = p_on.max(g_on.p_kp + squeeze_dp(p, self.kind));
                     o.p_set[off] = p_off;
                     o.t_ff[on] = t_on;
                     o.t_ff[off] = c_off;
@@ -956,10 +976,12 @@ impl Sequencer {
                 let other_c = other(ctl);
                 o.p_set[other_c] = if self.kind == Kind::DownOn {
                     p_on_fill.unwrap_or(g_on.p_kp)
-                } else if self.kind == Kind::UpOff && self.from != 0 {
-                    // the released off-going clutch drains at once: at standby its film,
-                    // squeezed from the lock, drags against the on-coming clutch at the
-                    // full upshift slip
+                } else if matches!(self.kind, Kind::UpOff | Kind::UpOn) && self.from != 0 {
+                    // the released off-going clutch of an upshift drains at once: at standby
+                    // its film, squeezed from the lock, drags against the on-coming clutch at
+                    // the full upshift slip (on the physical hydraulics the proportional
+                    // valve's exhaust, barely open at standby, retracted K1 over 0.6 s and
+                    // its drag of -15 N.m at the phase start gave a jerk pair of -12/+15 m/s3)
                     0.0
                 } else {
                     sb[other_c]

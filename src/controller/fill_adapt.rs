@@ -1,0 +1,407 @@
+//! Fill and kiss-point adaptation (estimation-and-control §4.11): per clutch, the controller
+//! learns where the piston meets the pack (the kiss-point pressure P̂_kp) and how long the
+//! fill pulse has to be (t̂_pulse) from every fill that starts with the clutch released, each
+//! as a table over the oil temperature (nodes [`T_NODES`], linear between, held outside).
+//!
+//! What a fill shows on the clutch pressure sensor (both hydraulic levels of the plant, any
+//! unit): while the piston strokes, the valve is open and the chamber reads the piston's force
+//! balance `(F_rs(x_p) + F_seal − F_cf)/A_p` (+ the squeeze-film drag of the open pack), a
+//! plateau that rises only with the return spring; when the piston lands on the pack the
+//! chamber turns stiff and the pressure leaves the plateau toward the command at a rate many
+//! times the stroke's. That knee is the torque onset: its pressure (corrected by the
+//! centrifugal force `c_cf ω_e²/A_p` to the static value) is the measured kiss point, its time
+//! after the fill command says whether the fill pulse was too short (a knee late after the
+//! pulse: under-fill) or too long (a knee while the pulse still runs: over-fill, the pressure
+//! then rises toward the pulse pressure and the clutch takes torque early).
+//!
+//! Update per accepted engagement, on the two table nodes around the oil temperature with
+//! their interpolation weights: `x ← x + clamp(g·(x_meas − x), ±step)` with the forgetting
+//! gain `g` ([`FillAdaptParams::gain`]), steps ≤ `dp_kp_step` on P̂_kp and ≤ `fill_step` (relative)
+//! on t̂_pulse; the target of the pulse is a knee `t_land` after the pulse end (the last part of
+//! the stroke at the hold pressure). Rejection as I8 does for the friction set: a measured kiss
+//! point outside the physical bounds, or an innovation beyond `n_sigma` standard deviations of
+//! the innovations so far (floored), is rejected and the table kept, unless the previous
+//! engagement was an outlier on the same side (then it is a change of the unit, not noise, and
+//! both are learned with the bounded step); a fill without a knee (timed out, or aborted) is
+//! an under-fill: the pulse lengthens by one step. `n_fallback` rejections in a row reset the
+//! clutch's tables to the nominal calibration.
+//!
+//! The learned values replace the nominal ones everywhere the controller uses them (fill pulse,
+//! hold, kiss confirmation, standby, the torque model's P_kp): [`FillAdapt::apply`].
+
+use super::params::{Params, BAR};
+use crate::persist_fields;
+
+/// Oil-temperature nodes of the learned tables [K] (20 / 50 / 80 / 110 °C).
+pub const T_NODES: [f64; 4] = [293.15, 323.15, 353.15, 383.15];
+
+/// Calibration of the adaptation.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct FillAdaptParams {
+    /// Learning on (`ctl_fill_adapt`); off, the nominal calibration is used and kept.
+    pub enable: bool,
+    /// Fraction of the measured error taken per engagement (forgetting gain) [-].
+    pub gain: f64,
+    /// Largest change of P̂_kp per engagement [Pa].
+    pub dp_kp_step: f64,
+    /// Largest relative change of t̂_pulse per engagement [-].
+    pub fill_step: f64,
+    /// Target: the knee this long after the end of the pulse [s].
+    pub t_land: f64,
+    /// Physical bounds of the learned kiss point [Pa] and pulse [s].
+    pub kp_min: f64,
+    pub kp_max: f64,
+    pub t_pulse_min: f64,
+    pub t_pulse_max: f64,
+    /// Knee: pressure rise rate over [`KNEE_WINDOW`] ticks that marks the landing [Pa/s].
+    pub r_knee: f64,
+    /// Outlier band in standard deviations of the innovations, and its floors (P̂_kp [Pa],
+    /// t̂_pulse relative [-]).
+    pub n_sigma: f64,
+    pub sigma_kp_min: f64,
+    pub sigma_fill_min: f64,
+    /// Rejections in a row that reset the clutch to the nominal calibration.
+    pub n_fallback: u32,
+}
+
+impl Default for FillAdaptParams {
+    fn default() -> Self {
+        FillAdaptParams {
+            enable: true,
+            gain: 0.7,
+            dp_kp_step: 0.05 * BAR,
+            fill_step: 0.10,
+            t_land: 0.015,
+            kp_min: 0.3 * BAR,
+            kp_max: 3.0 * BAR,
+            t_pulse_min: 0.01,
+            t_pulse_max: 0.25,
+            r_knee: 6.0 * BAR,
+            n_sigma: 3.0,
+            sigma_kp_min: 0.05 * BAR,
+            sigma_fill_min: 0.15,
+            n_fallback: 5,
+        }
+    }
+}
+
+/// Ticks over which the knee's rise rate is taken (and the plateau value read before it).
+pub const KNEE_WINDOW: usize = 4;
+
+/// Interpolation of a table over [`T_NODES`] at `t`: (lower node, weight of the upper one).
+#[must_use]
+pub fn node_weights(t: f64) -> (usize, f64) {
+    let n = T_NODES.len();
+    if !(t > T_NODES[0]) {
+        return (0, 0.0);
+    }
+    if t >= T_NODES[n - 1] {
+        return (n - 2, 1.0);
+    }
+    let i = T_NODES.windows(2).position(|w| t < w[1]).unwrap_or(n - 2);
+    (i, (t - T_NODES[i]) / (T_NODES[i + 1] - T_NODES[i]))
+}
+
+/// Value of a table at oil temperature `t`.
+#[must_use]
+pub fn table_at(v: &[f64; 4], t: f64) -> f64 {
+    let (i, w) = node_weights(t);
+    v[i] * (1.0 - w) + v[i + 1] * w
+}
+
+/// Moves a table's value at `t` by `dx`: the two nodes around `t` in proportion to their
+/// interpolation weights (the least change of the nodes that moves the value by `dx`).
+fn table_move(v: &mut [f64; 4], t: f64, dx: f64) {
+    let (i, w) = node_weights(t);
+    let norm = (1.0 - w) * (1.0 - w) + w * w;
+    v[i] += dx * (1.0 - w) / norm;
+    v[i + 1] += dx * w / norm;
+}
+
+/// What the sequencer and the limits did to one clutch in this tick.
+#[derive(Debug, Clone, Copy, PartialEq, Default)]
+pub struct FillTick {
+    /// The fill pulse runs.
+    pub pulse: bool,
+    /// The clutch is filling (pulse or hold, until the sequencer confirms the kiss point).
+    pub filling: bool,
+    /// The sequencer gave up on this fill (timeout, abort).
+    pub failed: bool,
+    /// Measured clutch pressure [Pa].
+    pub p_meas: f64,
+    /// Drum speed [rad/s] and oil temperature [K].
+    pub w_e: f64,
+    pub oil_t: f64,
+}
+
+/// The running observation of one fill.
+#[derive(Debug, Clone, Copy, PartialEq, Default)]
+struct FillObs {
+    active: bool,
+    /// Time since the pulse began [s].
+    t: f64,
+    /// The pulse this fill was given [s] and the kiss point (static) it assumed [Pa].
+    t_pulse: f64,
+    kp: f64,
+    /// Oil temperature at the start [K].
+    oil_t: f64,
+    /// The plateau has been reached (the chamber's initial jump is over).
+    plateau: bool,
+    /// Last pressures, newest at [0] [Pa].
+    hist: [f64; KNEE_WINDOW + 1],
+    /// Knee time [s] and the static kiss point read at it [Pa] (< 0 before).
+    t_knee: f64,
+    kp_meas: f64,
+}
+persist_fields!(FillObs {
+    active,
+    t,
+    t_pulse,
+    kp,
+    oil_t,
+    plateau,
+    hist,
+    t_knee,
+    kp_meas
+});
+
+/// Learned state of one clutch.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct ClutchFill {
+    /// Kiss-point offset from the nominal P_kp per temperature node [Pa].
+    pub dkp: [f64; 4],
+    /// Fill-pulse factor on the nominal pulse per node [-].
+    pub kpulse: [f64; 4],
+    /// Engagements learned from, rejected in a row, rejected in all, nominal resets.
+    pub accepted: u32,
+    pub rejected_run: u32,
+    pub rejected: u32,
+    pub resets: u32,
+    /// Innovation variances of the kiss point [Pa²] and of the pulse (relative) [-], and
+    /// the sign of the last outlier (0 none).
+    pub var_kp: f64,
+    pub var_pulse: f64,
+    pub outlier: i32,
+    /// Last measured static kiss point [Pa] and knee time [s] (diagnostics; 0 none yet).
+    pub kp_last: f64,
+    pub t_knee_last: f64,
+    obs: FillObs,
+}
+persist_fields!(ClutchFill {
+    dkp,
+    kpulse,
+    accepted,
+    rejected_run,
+    rejected,
+    resets,
+    var_kp,
+    var_pulse,
+    outlier,
+    kp_last,
+    t_knee_last,
+    obs
+});
+
+impl Default for ClutchFill {
+    /// The nominal calibration, nothing learned.
+    fn default() -> Self {
+        ClutchFill {
+            dkp: [0.0; 4],
+            kpulse: [1.0; 4],
+            accepted: 0,
+            rejected_run: 0,
+            rejected: 0,
+            resets: 0,
+            var_kp: 0.0,
+            var_pulse: 0.0,
+            outlier: 0,
+            kp_last: 0.0,
+            t_knee_last: 0.0,
+            obs: FillObs::default(),
+        }
+    }
+}
+
+impl ClutchFill {
+    fn reset_nominal(&mut self) {
+        *self = ClutchFill {
+            accepted: self.accepted,
+            rejected: self.rejected,
+            resets: self.resets + 1,
+            ..ClutchFill::default()
+        };
+    }
+}
+
+/// Fill and kiss-point adaptation of both clutches.
+#[derive(Debug, Clone, Copy, PartialEq, Default)]
+pub struct FillAdapt {
+    pub clutch: [ClutchFill; 2],
+}
+persist_fields!(FillAdapt { clutch });
+
+/// Outcome of an engagement's learning step.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Learned {
+    Accepted,
+    Rejected,
+    /// No knee: the fill timed out or was aborted; the pulse lengthened.
+    UnderFill,
+}
+
+impl FillAdapt {
+    /// Learned static kiss point of clutch `k` at oil temperature `t` [Pa].
+    #[must_use]
+    pub fn kiss_point(&self, p: &Params, k: usize, t: f64) -> f64 {
+        (p.clutch[k].p_kp + table_at(&self.clutch[k].dkp, t))
+            .clamp(p.fill_adapt.kp_min, p.fill_adapt.kp_max)
+    }
+
+    /// Learned fill pulse of clutch `k` at oil temperature `t` [s].
+    #[must_use]
+    pub fn pulse(&self, p: &Params, k: usize, t: f64) -> f64 {
+        (p.clutch[k].t_pulse * table_at(&self.clutch[k].kpulse, t))
+            .clamp(p.fill_adapt.t_pulse_min, p.fill_adapt.t_pulse_max)
+    }
+
+    /// The parameters with the learned kiss points and fill pulses at oil temperature `t` (the
+    /// nominal ones while learning is off).
+    #[must_use]
+    pub fn apply(&self, p: &Params, t: f64) -> Params {
+        let mut q = p.clone();
+        if p.fill_adapt.enable {
+            for k in 0..2 {
+                q.clutch[k].p_kp = self.kiss_point(p, k, t);
+                q.clutch[k].t_pulse = self.pulse(p, k, t);
+            }
+        }
+        q
+    }
+
+    /// Observes clutch `k` in one tick (`p` the nominal parameters); returns the learning step
+    /// taken when a fill ended in this tick.
+    pub fn observe(&mut self, p: &Params, k: usize, u: &FillTick) -> Option<Learned> {
+        let ap = &p.fill_adapt;
+        if !ap.enable {
+            self.clutch[k].obs.active = false;
+            return None;
+        }
+        let kp_static = self.kiss_point(p, k, u.oil_t);
+        let pulse = self.pulse(p, k, u.oil_t);
+        let geom = &p.clutch[k];
+        let dp_cf = if geom.a_p > 0.0 {
+            geom.c_cf * u.w_e * u.w_e / geom.a_p
+        } else {
+            0.0
+        };
+        let c = &mut self.clutch[k];
+        let o = &mut c.obs;
+        if !o.active {
+            // a fill from a released clutch: the pulse starts with the piston retracted (the
+            // chamber below the kiss point at speed by more than the stroke's spring rise)
+            if u.pulse && u.filling && u.p_meas < kp_static - dp_cf - 0.2 * BAR {
+                *o = FillObs {
+                    active: true,
+                    t: 0.0,
+                    t_pulse: pulse,
+                    kp: kp_static,
+                    oil_t: u.oil_t,
+                    plateau: false,
+                    hist: [u.p_meas; KNEE_WINDOW + 1],
+                    t_knee: -1.0,
+                    kp_meas: 0.0,
+                };
+            }
+            return None;
+        }
+        o.t += p.h;
+        o.hist.rotate_right(1);
+        o.hist[0] = u.p_meas;
+        let rate = (o.hist[0] - o.hist[KNEE_WINDOW]) / (KNEE_WINDOW as f64 * p.h);
+        if o.t_knee < 0.0 {
+            if !o.plateau {
+                // the chamber's dead volume fills first (a jump to the stroke pressure)
+                o.plateau = o.t > 0.005 && rate.abs() < 0.5 * ap.r_knee && u.p_meas > 0.1 * BAR;
+            } else if rate > ap.r_knee {
+                o.t_knee = o.t - 0.5 * KNEE_WINDOW as f64 * p.h;
+                o.kp_meas = o.hist[KNEE_WINDOW] + dp_cf;
+            }
+        }
+        if u.filling && !u.failed {
+            return None;
+        }
+        // the fill ended (kiss confirmed by the sequencer, or given up): learn
+        o.active = false;
+        let obs = *o;
+        if obs.t_knee < 0.0 {
+            if u.failed || obs.t > obs.t_pulse + 0.1 {
+                let f = table_at(&c.kpulse, obs.oil_t);
+                table_move(&mut c.kpulse, obs.oil_t, ap.fill_step * f);
+                return Some(Learned::UnderFill);
+            }
+            return None;
+        }
+        c.t_knee_last = obs.t_knee;
+        c.kp_last = obs.kp_meas;
+        // innovations
+        let e_kp = obs.kp_meas - obs.kp;
+        let t_want = (obs.t_knee - ap.t_land).clamp(ap.t_pulse_min, ap.t_pulse_max);
+        let e_pulse = (t_want - obs.t_pulse) / obs.t_pulse.max(1e-6);
+        let s_kp = c.var_kp.sqrt().max(ap.sigma_kp_min);
+        let s_pulse = c.var_pulse.sqrt().max(ap.sigma_fill_min);
+        let outside = !(ap.kp_min..=ap.kp_max).contains(&obs.kp_meas);
+        let side = if e_kp.abs() > ap.n_sigma * s_kp {
+            e_kp.signum() as i32
+        } else if e_pulse.abs() > ap.n_sigma * s_pulse {
+            2 * e_pulse.signum() as i32
+        } else {
+            0
+        };
+        let confirmed = side != 0 && side == c.outlier;
+        if outside || (side != 0 && !confirmed) {
+            c.outlier = if outside { 0 } else { side };
+            c.rejected += 1;
+            c.rejected_run += 1;
+            if c.rejected_run >= ap.n_fallback {
+                c.reset_nominal();
+            }
+            return Some(Learned::Rejected);
+        }
+        c.outlier = 0;
+        c.rejected_run = 0;
+        c.accepted += 1;
+        let dkp = (ap.gain * e_kp).clamp(-ap.dp_kp_step, ap.dp_kp_step);
+        table_move(&mut c.dkp, obs.oil_t, dkp);
+        let f = table_at(&c.kpulse, obs.oil_t);
+        table_move(
+            &mut c.kpulse,
+            obs.oil_t,
+            (ap.gain * e_pulse).clamp(-ap.fill_step, ap.fill_step) * f,
+        );
+        // innovation variances (EWMA), for the outlier band of the next engagements
+        c.var_kp = 0.7 * c.var_kp + 0.3 * e_kp * e_kp;
+        c.var_pulse = 0.7 * c.var_pulse + 0.3 * e_pulse * e_pulse;
+        Some(Learned::Accepted)
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn tables_interpolate_and_hold_outside() {
+        let v = [1.0, 2.0, 4.0, 8.0];
+        assert_eq!(table_at(&v, 250.0), 1.0);
+        assert_eq!(table_at(&v, 400.0), 8.0);
+        assert!((table_at(&v, 338.15) - 3.0).abs() < 1e-12);
+        let mut w = [0.0; 4];
+        table_move(&mut w, 338.15, 1.0);
+        assert!((w[1] - 1.0).abs() < 1e-12 && (w[2] - 1.0).abs() < 1e-12);
+        assert!((table_at(&w, 338.15) - 1.0).abs() < 1e-12);
+        let mut w = [0.0; 4];
+        table_move(&mut w, 333.15, 0.3);
+        assert!((table_at(&w, 333.15) - 0.3).abs() < 1e-12);
+        assert!(w[0] == 0.0 && w[3] == 0.0 && w[2] > w[1]);
+    }
+}
