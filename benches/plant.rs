@@ -6,7 +6,7 @@ use std::time::Instant;
 
 use dct::fmi2::instance::fresh_store;
 use dct::fmi2::model::{InstantiateContext, ModelLog, VarStore};
-use dct::models::plant_vars::{i, r, VARIABLES};
+use dct::fmus::plant_vars::{i, r, VARIABLES};
 
 struct Case {
     name: &'static str,
@@ -32,7 +32,7 @@ fn seconds_per_simulated_second(case: &Case, sim_seconds: f64) -> (f64, i32, i32
         instance_name: "bench",
         resource_dir: None,
     };
-    let mut model = dct::plant::create(&ctx).expect("create");
+    let mut model = dct::fmus::plant::create(&ctx).expect("create");
     let mut log = ModelLog::default();
     model.initialize(&mut v, 0.0, &mut log).expect("initialize");
     let h = 1e-3;

@@ -6,7 +6,7 @@
 use dct::fmi2::ffi::*;
 use dct::fmi2::types::*;
 use dct::fmi2::vars::{Causality, Initial, Start, VarDef, VarType};
-use dct::models::{self, plant_vars};
+use dct::fmus::{self, plant_vars};
 use std::ffi::{c_void, CStr, CString};
 use std::ptr::{null, null_mut};
 use std::sync::Mutex;
@@ -63,7 +63,7 @@ impl Slave {
         let cap = Box::<Capture>::default();
         let cb = callbacks(&cap);
         let name = CString::new(name).unwrap();
-        let guid = CString::new(models::PLANT.guid).unwrap();
+        let guid = CString::new(fmus::PLANT.guid).unwrap();
         let res = CString::new("file:///tmp/dct%20test/resources").unwrap();
         let c = unsafe {
             fmi2Instantiate(
@@ -177,12 +177,12 @@ fn c_type_layout_matches_fmi2_headers() {
 fn generated_table_is_consistent_with_xml() {
     let xml = plant_vars::MODEL_DESCRIPTION_XML;
     assert!(xml.contains(&format!("guid=\"{}\"", plant_vars::GUID)));
-    assert_eq!(models::PLANT.guid, plant_vars::GUID);
+    assert_eq!(fmus::PLANT.guid, plant_vars::GUID);
     assert_eq!(
-        models::find_by_guid(plant_vars::GUID).map(|m| m.model_identifier),
+        fmus::find_by_guid(plant_vars::GUID).map(|m| m.model_identifier),
         Some("DctPlant")
     );
-    assert!(models::find_by_guid("{nope}").is_none());
+    assert!(fmus::find_by_guid("{nope}").is_none());
     let g = plant_vars::GUID;
     assert!(g.len() == 38 && g.starts_with('{') && g.ends_with('}'));
     let mut pos = 0;

@@ -8,7 +8,7 @@ use common::allocs;
 use dct::fmi2::ffi::*;
 use dct::fmi2::types::*;
 use dct::fmi2::vars::{Causality, VarType};
-use dct::models::{self, plant_vars};
+use dct::fmus::{self, plant_vars};
 use std::ffi::CString;
 use std::ptr::null_mut;
 
@@ -22,7 +22,7 @@ fn do_step_get_set_do_not_allocate() {
         componentEnvironment: null_mut(),
     };
     let name = CString::new("noalloc").unwrap();
-    let guid = CString::new(models::PLANT.guid).unwrap();
+    let guid = CString::new(fmus::PLANT.guid).unwrap();
     let c =
         unsafe { fmi2Instantiate(name.as_ptr(), 1, guid.as_ptr(), std::ptr::null(), &cb, 0, 0) };
     assert!(!c.is_null());

@@ -8,7 +8,7 @@
 //! fmu-md --state-format              layout of serialized FMU states
 //! ```
 
-use dct::models;
+use dct::fmus;
 use std::io::Write;
 use std::process::ExitCode;
 
@@ -18,17 +18,17 @@ const USAGE: &str =
 fn main() -> ExitCode {
     let args: Vec<String> = std::env::args().skip(1).collect();
     let lookup = |id: &str| {
-        models::find_by_identifier(id).ok_or_else(|| {
-            let known: Vec<&str> = models::MODELS.iter().map(|m| m.model_identifier).collect();
+        fmus::find_by_identifier(id).ok_or_else(|| {
+            let known: Vec<&str> = fmus::MODELS.iter().map(|m| m.model_identifier).collect();
             format!(
-                "fmu-md: no model with modelIdentifier {id:?} is registered in src/models.rs (known: {})",
+                "fmu-md: no model with modelIdentifier {id:?} is registered in src/fmus/mod.rs (known: {})",
                 known.join(", ")
             )
         })
     };
     let out: Result<String, String> = match args.iter().map(String::as_str).collect::<Vec<_>>()[..]
     {
-        ["--list"] => Ok(models::MODELS
+        ["--list"] => Ok(fmus::MODELS
             .iter()
             .map(|m| format!("{}\n", m.model_identifier))
             .collect()),

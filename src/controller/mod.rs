@@ -1,6 +1,6 @@
 //! DctController: the integrated transmission controller (estimation-and-control §4, §5).
 //!
-//! Pure controller code, independent of the FMI layer and of the plant: `src/controller_fmu.rs`
+//! Pure controller code, independent of the FMI layer and of the plant: `src/fmus/controller.rs`
 //! binds it to the variable store. One file per concern:
 //! - [`filters`]: SVF speeds/accelerations (§3.4), low-pass, rate limits, ramps;
 //! - [`model`]: simplified powertrain and static friction model (§2), friction seam θ;

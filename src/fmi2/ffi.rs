@@ -252,7 +252,7 @@ pub unsafe extern "C" fn fmi2Instantiate(
 /// cross-talk between the FMUs of one process, MI-02); under any other name (`libdct.so`
 /// in the build tree) it serves all models.
 fn models_of_this_library() -> Vec<&'static ModelInfo> {
-    let all = crate::models::MODELS;
+    let all = crate::fmus::MODELS;
     let stem = own_library_stem();
     let own: Vec<&'static ModelInfo> = all
         .iter()

@@ -1,6 +1,6 @@
 //! Generic FMI 2.0 Co-Simulation layer: the C ABI, the state machine, the variable store,
 //! logging and FMU state. It knows "a model with value references and a do_step"
-//! ([`model::Model`]) and nothing about gearboxes; `crate::models` registers the models.
+//! ([`model::Model`]) and nothing about gearboxes; `crate::fmus` registers the models.
 //!
 //! Layout (after the Reference FMUs' `fmi2Functions.c` / `cosimulation.c`):
 //! - [`types`]: the FMI 2 C types, size-checked;

@@ -20,7 +20,7 @@ pub struct VarStore {
     pub boolean: Vec<bool>,
 }
 
-/// Static description of a model, registered once (see `crate::models`).
+/// Static description of a model, registered once (see `crate::fmus`).
 pub struct ModelInfo {
     /// `modelIdentifier`, also the shared-library name inside the FMU.
     pub model_identifier: &'static str,

@@ -226,6 +226,17 @@ pub struct PlantInputs {
     pub q_test: f64,
 }
 
+/// Pressure command of clutch `c` from the inputs (plant-model §6.2 reduced option).
+pub(crate) fn clutch_command(p: &PlantParams, u: &PlantInputs, c: usize) -> f64 {
+    if !u.safety_open[c] {
+        0.0
+    } else if p.valves.pressure_commands {
+        u.p_clutch_cmd[c]
+    } else {
+        p.valves.pressure_for_current(u.i_clutch[c])
+    }
+}
+
 /// Latched state of one clutch's Karnopp element.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub struct ClutchMode {
@@ -414,7 +425,7 @@ impl PlantSystem<'_> {
     /// temperature `t_oil` and oil density `rho` (for the centrifugal apply force).
     fn reduced_inputs(&self, c: usize, w_e: f64, p_l: f64, t_oil: f64, rho: f64) -> ReducedInputs {
         ReducedInputs {
-            p_cmd: super::clutch_command(self.p, self.u, c),
+            p_cmd: clutch_command(self.p, self.u, c),
             p_l,
             t_oil,
             f_cf: clutch::centrifugal_force(&self.p.clutches[c], w_e, rho),

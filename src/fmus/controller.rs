@@ -9,6 +9,7 @@
 //! declared range is therefore treated as a range fault: the controller goes SAFE (both
 //! clutch currents 0, fork valves off, throttle at idle).
 
+use super::controller_vars::{b, i, r, VARIABLES};
 use crate::controller::adaptation::Adaptation;
 use crate::controller::model::{ClutchGeom, FrictionParams};
 use crate::controller::params::Params;
@@ -17,9 +18,8 @@ use crate::fmi2::model::{
     InstantiateContext, Model, ModelError, ModelLog, StateReader, StateWriter, StepEnd, VarStore,
 };
 use crate::fmi2::vars::Causality;
-use crate::models::controller_vars::{b, i, r, VARIABLES};
 
-/// Creates a controller instance (registered in `crate::models`).
+/// Creates a controller instance (registered in `crate::fmus`).
 pub fn create(_ctx: &InstantiateContext) -> Result<Box<dyn Model>, String> {
     Ok(Box::new(ControllerFmu::default()))
 }

@@ -3,7 +3,7 @@
 
 use super::*;
 use crate::fmi2::instance::fresh_store;
-use crate::models::plant_vars::VARIABLES;
+use crate::fmus::plant_vars::VARIABLES;
 
 /// A variable store with the defaults and these values. The mechanics tests below were
 /// written for the reduced actuation: `hyd_level` and `syn_level` are 0 unless `ints` sets
