@@ -7,6 +7,11 @@
 //! Pressure loop: an integral correction Δp = K_i ∫(p_cmd − p_meas) dt added to the
 //! setpoint before the map, limited to ±Δp_max; it integrates and acts only while the loop
 //! is active (clutch filled and applied, error below 1 bar) and is kept, unused, otherwise.
+//! Valve-gain adaptation (§4.11, the valve of a unit off its nominal characteristic): while
+//! the loop is active and settled above 2 bar, the correction is moved into a learned gain
+//! factor γ of the map (`p_map = (p_set + Δp)/γ`, γ → p_set/(p_set + Δp) at
+//! [`GAIN_RATE`], the current unchanged by the move), so a gain error of the valve is
+//! corrected at every pressure, the fill's open-loop pulse and hold included.
 
 use super::params::{Params, BAR};
 use crate::persist_fields;
@@ -34,25 +39,61 @@ pub fn cooling_current(frac: f64) -> f64 {
     (0.1 + 0.8 * frac.clamp(0.0, 1.0)).clamp(0.0, 1.0)
 }
 
-/// Integral pressure correction of one pressure channel.
-#[derive(Debug, Clone, Copy, PartialEq, Default)]
+/// Rate at which the pressure loop's correction moves into the learned valve gain [1/s].
+pub const GAIN_RATE: f64 = 2.0;
+/// Bounds of the learned valve gain factor [-].
+pub const GAIN_RANGE: (f64, f64) = (0.7, 1.3);
+
+/// Integral pressure correction of one pressure channel and its learned valve gain.
+#[derive(Debug, Clone, Copy, PartialEq)]
 pub struct PressureLoop {
     pub corr: f64,
+    /// Learned gain factor γ of the valve characteristic [-] (1: nominal).
+    pub gain: f64,
 }
-persist_fields!(PressureLoop { corr });
+persist_fields!(PressureLoop { corr, gain });
+
+impl Default for PressureLoop {
+    fn default() -> Self {
+        PressureLoop {
+            corr: 0.0,
+            gain: 1.0,
+        }
+    }
+}
 
 impl PressureLoop {
     /// Updates with setpoint and measurement; `active` false freezes the integrator.
     /// Returns the corrected setpoint.
     pub fn update(&mut self, p: &Params, p_set: f64, p_meas: f64, active: bool) -> f64 {
-        let e = p_set - p_meas;
         if !active {
             return p_set;
         }
+        let e = p_set - p_meas;
         if e.abs() < 1.0 * BAR {
             self.corr = (self.corr + p.ki_press * e * p.h).clamp(-p.dp_corr_max, p.dp_corr_max);
         }
         p_set + self.corr
+    }
+
+    /// [`Self::update`] of a clutch channel with the valve-gain adaptation: returns the
+    /// setpoint to map, `(p_set + Δp)/γ` (`p_set/γ` while inactive).
+    pub fn update_clutch(&mut self, p: &Params, p_set: f64, p_meas: f64, active: bool) -> f64 {
+        let gain = if self.gain > 0.0 { self.gain } else { 1.0 };
+        if !active {
+            return p_set / gain;
+        }
+        let map = self.update(p, p_set, p_meas, true) / gain;
+        let e = p_set - p_meas;
+        if e.abs() < 0.1 * BAR && p_set > 2.0 * BAR && p_set + self.corr > 0.0 {
+            let target = p_set / (p_set + self.corr);
+            let g = (gain * (1.0 + GAIN_RATE * p.h * (target - 1.0)))
+                .clamp(GAIN_RANGE.0, GAIN_RANGE.1);
+            self.gain = g;
+            // the same current: (p_set + corr')/g = (p_set + corr)/gain
+            self.corr = map * g - p_set;
+        }
+        map
     }
 }
 
@@ -90,13 +131,15 @@ mod tests {
         let set = 5.0 * BAR;
         let mut meas = 0.9 * set;
         for _ in 0..5000 {
-            let cmd = lp.update(&p, set, meas, true);
+            let cmd = lp.update_clutch(&p, set, meas, true);
             meas = 0.9 * cmd;
         }
         assert!((meas - set).abs() < 1e-3 * BAR, "{meas}");
-        // inactive: kept but not applied
+        // the gain error has moved into the learned gain: γ = 0.9, no correction left
+        assert!((lp.gain - 0.9).abs() < 1e-3 && lp.corr.abs() < 1e-3 * BAR, "{lp:?}");
+        // inactive: the correction kept but not applied, the learned gain applied
         let c = lp.corr;
-        assert_eq!(lp.update(&p, set, 0.0, false), set);
+        assert!((lp.update_clutch(&p, set, 0.0, false) - set / lp.gain).abs() < 1e-9);
         assert_eq!(lp.corr, c);
     }
 }

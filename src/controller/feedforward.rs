@@ -46,10 +46,15 @@ pub fn fill_pressure(p: &Params, c: &ClutchGeom, t: f64) -> f64 {
     }
 }
 
-/// Fill complete: minimum time elapsed and the sensor at the kiss point.
+/// Fill complete (the piston on the pack): minimum time elapsed, the pulse over for 10 ms and
+/// the sensor `dp_land` over the kiss point, on its way to the hold (which is higher, so
+/// that the proportional valve stays open while the piston strokes). (Not the kiss point plus
+/// 0.1 bar: a stroking piston reads its spring balance plus the drag of the open pack's
+/// squeeze film, on the physical hydraulics 0.2-0.3 bar over the kiss point at the stroke's
+/// flow, and the coast 5-4 started its inertia phase 0.1 s before the landing.)
 #[must_use]
 pub fn fill_done(p: &Params, c: &ClutchGeom, t: f64, p_meas: f64) -> bool {
-    t >= p.t_fill - 1e-9 && p_meas >= c.p_kp + 0.1 * BAR
+    t >= p.t_fill.max(c.t_pulse + 0.01) - 1e-9 && p_meas >= c.p_kp + p.dp_land
 }
 
 /// Standby pressure (clutch open, piston released): P_kp − 0.3 bar.

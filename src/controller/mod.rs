@@ -120,6 +120,8 @@ pub struct Diagnostics {
     pub t_pulse: [f64; 2],
     pub fill_learned: [u32; 2],
     pub fill_rejected: [u32; 2],
+    /// Learned valve gain factors of N215/N216 (§4.11, [`calibration::PressureLoop`]).
+    pub valve_gain: [f64; 2],
 }
 persist_fields!(Diagnostics {
     gear_cur,
@@ -146,7 +148,8 @@ persist_fields!(Diagnostics {
     kp_hat,
     t_pulse,
     fill_learned,
-    fill_rejected
+    fill_rejected,
+    valve_gain
 });
 
 #[derive(Debug, Clone, PartialEq, Default)]
@@ -645,9 +648,12 @@ impl Controller {
         }
         let mut i_cl = [0.0; 2];
         for k in 0..2 {
+            // (not during the fill: its profile is open loop through the map, with the learned
+            // valve gain; a correction learned at the locked hold, 0.13 bar low, kept a
+            // reduced-level fill 0.1 bar under its hold for 0.1 s)
             let filled =
-                s.p_c[k] >= kp[k] && self.p_cmd[k] > kp[k] + 0.3 * BAR && !so.fill_pulse[k];
-            let set = self.ploop[k].update(p, self.p_cmd[k], s.p_c[k], filled);
+                s.p_c[k] >= kp[k] && self.p_cmd[k] > kp[k] + 0.3 * BAR && !so.filling[k];
+            let set = self.ploop[k].update_clutch(p, self.p_cmd[k], s.p_c[k], filled);
             i_cl[k] = if self.p_cmd[k] <= 0.0 {
                 0.0
             } else {
@@ -784,6 +790,7 @@ impl Controller {
             t_pulse: [p.clutch[0].t_pulse, p.clutch[1].t_pulse],
             fill_learned: self.fill.clutch.map(|c| c.accepted),
             fill_rejected: self.fill.clutch.map(|c| c.rejected),
+            valve_gain: [self.ploop[0].gain, self.ploop[1].gain],
         };
     }
 }

@@ -28,7 +28,7 @@ pub const RPM: f64 = std::f64::consts::PI / 30.0;
 
 /// Nominal fill pulse of both clutches [s] (`ctl_t_fill_pulse`; the start of the learned
 /// tables of [`super::fill_adapt`]).
-pub const T_FILL_PULSE: f64 = 0.06;
+pub const T_FILL_PULSE: f64 = 0.08;
 
 /// Calibration of the fork position servo (preselection.rs, [`super::preselection::ForkServo`]):
 /// the gear actuator's nominal detent and friction (plant-model §6.3 values), the approach
@@ -127,6 +127,8 @@ pub struct Params {
     pub dp_fill: f64,
     /// Fill hold above P_kp after the pulse, until the kiss point is confirmed [Pa].
     pub dp_fill_hold: f64,
+    /// The landing on the pack is confirmed at this pressure above P_kp [Pa] ([`super::feedforward::fill_done`]).
+    pub dp_land: f64,
     pub t_fill_max: f64,
     /// Fill and kiss-point adaptation (§4.11).
     pub fill_adapt: FillAdaptParams,
@@ -183,6 +185,10 @@ pub struct Params {
     /// has to carry the engine at the synchronisation without a torque ramp before it (0.4 bar
     /// let the engine flare 118 rpm over the new gear in the 3-2 kickdown, 0.7 bar 16 rpm).
     pub dp_squeeze_dn: f64,
+    /// The squeeze pressure above P_kp [Pa] and its duration [s] of a power-off downshift [R]:
+    /// its on-coming clutch pulls the engine up from the fill on, so its film closes gently.
+    pub dp_squeeze_off: f64,
+    pub t_squeeze_off: f64,
     pub dw_lock: f64,
     pub t_lock_ramp: f64,
     /// Power-on upshift lock-up tail: slip approach rate v_c [rad/s²] and duration [s] [R];
@@ -307,7 +313,8 @@ impl Default for Params {
             fork_servo: ForkServoParams::default(),
             t_fill: 0.06,
             dp_fill: 6.0 * BAR,
-            dp_fill_hold: 0.3 * BAR,
+            dp_fill_hold: 1.0 * BAR,
+            dp_land: 0.35 * BAR,
             t_fill_max: 0.3,
             fill_adapt: FillAdaptParams::default(),
             // the longest torque phase; with j_tp (8 m/s³ in the model: the measured peak is
@@ -335,8 +342,10 @@ impl Default for Params {
             t_off_shift: 0.0,
             fb_enable: true,
             t_squeeze: 0.04,
-            dp_squeeze: 0.4 * BAR,
+            dp_squeeze: 0.6 * BAR,
             dp_squeeze_dn: 0.7 * BAR,
+            dp_squeeze_off: 0.3 * BAR,
+            t_squeeze_off: 0.06,
             dw_lock: 2.0,
             t_lock_ramp: 0.15,
             lock_rate: 15.0,
@@ -351,7 +360,7 @@ impl Default for Params {
             kp_th: 0.002,
             ki_th: 0.01,
             dw_flare: 3.0,
-            k_damp: 130.0,
+            k_damp: 50.0,
             kp_idle: 0.0015,
             ki_idle: 0.002,
             alpha_idle: 0.026,

@@ -202,6 +202,9 @@ pub struct Sequencer {
     pub t_launch_prev: f64,
     /// Torque-phase duration of the current shift [s] ([`torque_phase_duration`]).
     pub t_tp: f64,
+    /// Drum torque T̂_e − J_e dω̂_e/dt when a power-off downshift's on-coming clutch landed
+    /// [N·m]: its touch (the torque onset) is a fall of the drum torque from there.
+    pub t_in_touch: f64,
 }
 persist_fields!(Sequencer {
     phase,
@@ -245,12 +248,20 @@ persist_fields!(Sequencer {
     slip_rate0,
     t_on_end,
     t_launch_prev,
-    t_tp
+    t_tp,
+    t_in_touch
 });
 
 /// Slip below which the on-coming clutch counts as stuck in the lock-up tail [rad/s] [R]
 /// (the lock-up ramp may start at once: there is no slip left for it to close).
 const STUCK_SLIP: f64 = 0.2;
+
+/// Touch of a power-off downshift's on-coming clutch [R]: after the landing its pressure rises
+/// from P_kp + dp_squeeze_off at this rate [Pa/s] until the drum torque has fallen by
+/// [`T_TOUCH`] [N·m] (the clutch pulls the engine), at most to P_kp + [`DP_TOUCH_MAX`] [Pa].
+const R_TOUCH: f64 = 2.0 * BAR;
+const T_TOUCH: f64 = 6.0;
+const DP_TOUCH_MAX: f64 = 1.0 * BAR;
 
 /// The squeeze is complete when the on-coming clutch's sensor reads this share of its
 /// squeeze pressure above the kiss point [-] [R] (a chamber still squeezing the film reads
@@ -714,14 +725,29 @@ impl Sequencer {
             };
             if self.t_kiss < 0.0 && kiss {
                 self.t_kiss = 0.0;
+                self.t_in_touch = t_in;
             }
+            // a power-off downshift's on-coming clutch touches when it pulls the engine: the
+            // torque onset on the speeds (the film closes under the pressure after a delay the
+            // controller cannot see; a slip loop started before it wound up and the film
+            // closed under its command, -75 N.m for -30 asked in a 4-3)
+            let coast_down = self.kind == Kind::DownOff && self.from != 0;
+            let touched = coast_down
+                && self.t_kiss >= 0.0
+                && (self.t_in_touch - t_in >= T_TOUCH
+                    || self.t_kiss >= p.t_squeeze_off + DP_TOUCH_MAX / R_TOUCH);
             // a coast upshift does not squeeze: with the off-going clutch still locked on the
             // engine's drag, the squeezed film's torque (tens of N.m at the upshift slip)
-            // would oppose it; the on-coming slip loop takes over from the kiss point
-            let t_squeeze = if self.kind == Kind::UpOff && self.from != 0 {
-                0.0
-            } else {
-                p.t_squeeze
+            // would oppose it; the on-coming slip loop takes over from the kiss point. A
+            // coast downshift squeezes gently (dp_squeeze_off, t_squeeze_off): the film
+            // closing under the upshifts' squeeze pulled the engine with -35 N.m at once (its
+            // slip loop asked -25), and unsqueezed the film closed under the slip loop's
+            // wound-up command 0.15 s into the inertia phase (-75 N.m for -30 asked, a 4-3
+            // jerk of 38 m/s3)
+            let t_squeeze = match self.kind {
+                Kind::UpOff if self.from != 0 => 0.0,
+                Kind::DownOff if self.from != 0 => p.t_squeeze_off,
+                _ => p.t_squeeze,
             };
             // the squeeze lasts t_squeeze with the sensor at its pressure: the chamber
             // regulated and the film closing under it (on the physical hydraulics the open
@@ -732,11 +758,16 @@ impl Sequencer {
                 || c.p_meas[on] >= g_on.p_kp + SQUEEZE_SHARE * squeeze_dp(p, self.kind);
             if self.t_kiss >= 0.0 && touch {
                 self.t_kiss = 0.0;
-            } else if self.t_kiss >= 0.0 && squeezed {
+            } else if self.t_kiss >= 0.0 && (squeezed || coast_down) {
                 // at the kiss point: squeeze the film into contact before the hand-over
                 self.t_kiss += h;
             }
-            if self.t_kiss >= t_squeeze - 1e-9 && squeezed {
+            let done = if coast_down {
+                touched
+            } else {
+                self.t_kiss >= t_squeeze - 1e-9 && squeezed
+            };
+            if done {
                 self.filling = false;
                 self.filled = true;
             } else {
@@ -748,6 +779,8 @@ impl Sequencer {
                 };
                 p_on_fill = Some(if self.t_kiss >= 0.0 && touch {
                     p_touch
+                } else if self.t_kiss >= 0.0 && coast_down {
+                    g_on.p_kp + squeeze_dp(p, self.kind) + (R_TOUCH * self.t_kiss).min(DP_TOUCH_MAX)
                 } else if self.t_kiss >= 0.0 {
                     g_on.p_kp + squeeze_dp(p, self.kind)
                 } else if touch && t_fill >= g_on.t_pulse {
@@ -946,6 +979,11 @@ impl Sequencer {
                     controlling_torque(c.t_e, p.driveline.j_e, r.dw_e, 0.0, dir)
                 };
                 let p_ff = geom.pressure_for(th, (dir * t_ff).max(0.0), slip_c);
+                if self.kind == Kind::DownOff && self.from != 0 && self.t_phase <= h + 1e-12 {
+                    // bumpless from the touch: the slip loop starts with the torque the
+                    // clutch carries (the drum torque), not from the feedforward alone
+                    self.pi_slip.integ = t_in - t_ff;
+                }
                 let sat = self.p_prev[ctl] >= p.p_max - 1.0
                     || dir * t_ff <= 0.0 && dir * (c.w_e - r.w_e) < 0.0;
                 let fb =
@@ -1078,10 +1116,10 @@ pub fn torque_phase_duration(p: &Params, from: Gear, to: Gear, t_in: f64) -> f64
 
 /// Squeeze pressure above the kiss point for a shift of `kind` [Pa].
 fn squeeze_dp(p: &Params, kind: Kind) -> f64 {
-    if kind == Kind::DownOn {
-        p.dp_squeeze_dn
-    } else {
-        p.dp_squeeze
+    match kind {
+        Kind::DownOn => p.dp_squeeze_dn,
+        Kind::DownOff => p.dp_squeeze_off,
+        _ => p.dp_squeeze,
     }
 }
 

@@ -172,7 +172,10 @@ fn params_from_store(v: &VarStore) -> Result<Params, String> {
     p.t_squeeze = re(v, r::ctl_t_squeeze);
     p.dp_squeeze = re(v, r::ctl_dp_squeeze);
     p.dp_squeeze_dn = re(v, r::ctl_dp_squeeze_dn);
+    p.dp_squeeze_off = re(v, r::ctl_dp_squeeze_off);
+    p.t_squeeze_off = re(v, r::ctl_t_squeeze_off);
     p.dp_fill_hold = re(v, r::ctl_dp_fill_hold);
+    p.dp_land = re(v, r::ctl_dp_land);
     p.j_tp = re(v, r::ctl_j_tp);
     p.t_tp_min = re(v, r::ctl_t_tp_min);
     p.kp_slip = re(v, r::ctl_Kp_slip);
@@ -488,6 +491,8 @@ fn write_outputs(v: &mut VarStore, c: &Controller) {
         (r::ctl_P_kp_hat_K2, dg.kp_hat[1]),
         (r::ctl_t_pulse_K1, dg.t_pulse[0]),
         (r::ctl_t_pulse_K2, dg.t_pulse[1]),
+        (r::ctl_valve_gain_K1, dg.valve_gain[0]),
+        (r::ctl_valve_gain_K2, dg.valve_gain[1]),
     ];
     for (k, x) in reals {
         put(&mut v.real, k, finite_or_zero(x));
