@@ -356,13 +356,17 @@ mod tests {
     fn fill_and_hold() {
         let p = Params::default();
         let (c, th) = k1();
-        assert_eq!(fill_pressure(&p, &c, 0.0), c.p_kp + 1.5 * BAR);
-        assert_eq!(fill_pressure(&p, &c, 0.05), c.p_kp + 0.15 * BAR);
-        assert_eq!(p.dp_fill_hold, 0.15 * BAR);
+        // the pulse, then the hold over the landing pressure (the valve stays open)
+        assert_eq!(fill_pressure(&p, &c, 0.0), c.p_kp + p.dp_fill);
+        assert_eq!(fill_pressure(&p, &c, c.t_pulse), c.p_kp + p.dp_fill_hold);
+        assert!(p.dp_fill_hold > p.dp_land);
         // the stroke reads the spring balance (≤ P_kp + F_seal/A_p = P_kp + 0.05 bar for K1)
-        assert!(!fill_done(&p, &c, 0.07, c.p_kp + 0.05 * BAR));
-        assert!(fill_done(&p, &c, 0.07, c.p_kp + 0.12 * BAR));
-        assert!(!fill_done(&p, &c, 0.03, c.p_kp + 0.12 * BAR));
+        // plus the film drag: not landed below dp_land, nor during the pulse and 10 ms after
+        let after = c.t_pulse + 0.011;
+        assert!(!fill_done(&p, &c, after, c.p_kp + 0.05 * BAR));
+        assert!(!fill_done(&p, &c, after, c.p_kp + p.dp_land - 0.01 * BAR));
+        assert!(fill_done(&p, &c, after, c.p_kp + p.dp_land + 0.01 * BAR));
+        assert!(!fill_done(&p, &c, c.t_pulse, c.p_kp + p.dp_fill));
         // P_hold holds 1.3 × 180 N·m at μ_s
         let ph = hold_pressure(&p, &c, &th);
         assert!((c.capacity_locked(&th, ph) - 234.0).abs() < 1e-9);

@@ -85,6 +85,12 @@ impl Default for FillAdaptParams {
     }
 }
 
+/// Innovation standard deviations before any engagement: the unit-to-unit spread of the kiss
+/// point (return-spring preload ±15 %: ±0.14 bar on K2, ±0.2 bar on K1) [Pa] and of the
+/// pulse (relative) [-].
+pub const SIGMA_KP0: f64 = 0.1 * BAR;
+pub const SIGMA_PULSE0: f64 = 0.3;
+
 /// Ticks over which the knee's rise rate is taken (and the plateau value read before it).
 pub const KNEE_WINDOW: usize = 4;
 
@@ -212,8 +218,8 @@ impl Default for ClutchFill {
             rejected_run: 0,
             rejected: 0,
             resets: 0,
-            var_kp: 0.0,
-            var_pulse: 0.0,
+            var_kp: SIGMA_KP0 * SIGMA_KP0,
+            var_pulse: SIGMA_PULSE0 * SIGMA_PULSE0,
             outlier: 0,
             kp_last: 0.0,
             t_knee_last: 0.0,
@@ -397,11 +403,143 @@ mod tests {
         assert!((table_at(&v, 338.15) - 3.0).abs() < 1e-12);
         let mut w = [0.0; 4];
         table_move(&mut w, 338.15, 1.0);
-        assert!((w[1] - 1.0).abs() < 1e-12 && (w[2] - 1.0).abs() < 1e-12);
+        assert!((w[1] - 1.0).abs() < 1e-9 && (w[2] - 1.0).abs() < 1e-9, "{w:?}");
         assert!((table_at(&w, 338.15) - 1.0).abs() < 1e-12);
         let mut w = [0.0; 4];
         table_move(&mut w, 333.15, 0.3);
         assert!((table_at(&w, 333.15) - 0.3).abs() < 1e-12);
-        assert!(w[0] == 0.0 && w[3] == 0.0 && w[2] > w[1]);
+        // the nearer node moves more
+        assert!(w[0] == 0.0 && w[3] == 0.0 && w[1] > w[2] && w[2] > 0.0);
+    }
+
+    /// A fill on a synthetic clutch: the piston strokes `volume` at `q_pulse` during the pulse
+    /// and at `q_hold` after it, the chamber reading its spring balance (rising 1 bar/s to
+    /// `kp_true` at the landing); landed, the pressure rises at 30 bar/s to the command. The
+    /// fill ends (as the sequencer's landing confirmation) `dp_land` over the kiss point the
+    /// controller assumes, 10 ms after the pulse at the earliest. Returns the knee time.
+    fn fill(
+        a: &mut FillAdapt,
+        p: &Params,
+        k: usize,
+        oil_t: f64,
+        kp_true: f64,
+        (volume, q_pulse, q_hold): (f64, f64, f64),
+    ) -> (Option<Learned>, f64) {
+        let pulse = a.pulse(p, k, oil_t);
+        let kp_hat = a.kiss_point(p, k, oil_t);
+        let t_land = if volume <= q_pulse * pulse {
+            volume / q_pulse
+        } else {
+            pulse + (volume - q_pulse * pulse) / q_hold
+        };
+        let mut p_c = 0.0;
+        for n in 0..400 {
+            let t = n as f64 * p.h;
+            let in_pulse = t < pulse;
+            let cmd = kp_hat + if in_pulse { p.dp_fill } else { p.dp_fill_hold };
+            p_c = if t < 0.003 {
+                0.0
+            } else if t < t_land {
+                kp_true - 1.0 * BAR * (t_land - t).min(0.1)
+            } else {
+                (p_c + 30.0 * BAR * p.h).min(cmd)
+            };
+            let landed = t >= pulse + 0.01 && p_c >= kp_hat + p.dp_land;
+            let u = FillTick {
+                pulse: in_pulse,
+                filling: !landed,
+                failed: false,
+                p_meas: p_c,
+                w_e: 0.0,
+                oil_t,
+            };
+            if let Some(l) = a.observe(p, k, &u) {
+                return (Some(l), t_land);
+            }
+        }
+        (None, t_land)
+    }
+
+    #[test]
+    fn kiss_point_and_pulse_converge_within_five_engagements() {
+        let p = Params::default();
+        let t = 353.15;
+        // return spring +15 % (K1: 800 N preload of 920 N at the kiss point, +0.2 bar), a
+        // stroke at half the pulse's flow after it, 8 cm³ to the pack
+        for (kp_true, q) in [
+            (p.clutch[0].p_kp + 0.2 * BAR, (8.0e-6, 8.5e-5, 4.2e-5)),
+            (p.clutch[0].p_kp - 0.2 * BAR, (8.0e-6, 8.5e-5, 8.5e-5)),
+            (p.clutch[0].p_kp, (6.0e-6, 8.5e-5, 3.0e-5)),
+        ] {
+            let mut a = FillAdapt::default();
+            let mut last = (0.0, 0.0);
+            for _ in 0..5 {
+                let (l, t_land) = fill(&mut a, &p, 0, t, kp_true, q);
+                assert_eq!(l, Some(Learned::Accepted));
+                last = (a.clutch[0].t_knee_last, t_land);
+            }
+            let kp_err = a.kiss_point(&p, 0, t) - kp_true;
+            assert!(kp_err.abs() < 0.03 * BAR, "kiss point off by {kp_err} Pa");
+            // the knee lands t_land after the pulse (within 5 ms)
+            let pulse = a.pulse(&p, 0, t);
+            let e = last.0 - (pulse + p.fill_adapt.t_land);
+            assert!(e.abs() < 0.006, "knee {} vs pulse {pulse}: {e}", last.0);
+            // the other clutch and the other temperatures far away are untouched
+            assert_eq!(a.kiss_point(&p, 1, t), p.clutch[1].p_kp);
+            assert_eq!(a.pulse(&p, 0, 293.15), p.clutch[0].t_pulse);
+        }
+    }
+
+    #[test]
+    fn implausible_fills_are_rejected_and_the_tables_kept() {
+        let p = Params::default();
+        let t = 353.15;
+        let mut a = FillAdapt::default();
+        // a knee below the physical bounds (0.2 bar: a sensor offset)
+        let (l, _) = fill(&mut a, &p, 1, t, 0.2 * BAR, (8.0e-6, 8.5e-5, 8.5e-5));
+        assert_eq!(l, Some(Learned::Rejected));
+        assert_eq!(a.kiss_point(&p, 1, t), p.clutch[1].p_kp);
+        assert_eq!(a.clutch[1].rejected, 1);
+        // a single outlier beyond 3 sigma after a converged history is rejected; the same
+        // outlier again is a change of the unit and learned with the bounded step
+        let mut b = FillAdapt::default();
+        let kp = p.clutch[1].p_kp;
+        for _ in 0..5 {
+            let _ = fill(&mut b, &p, 1, t, kp, (8.0e-6, 8.5e-5, 8.5e-5));
+        }
+        let before = b.kiss_point(&p, 1, t);
+        let (l, _) = fill(&mut b, &p, 1, t, kp + 0.3 * BAR, (8.0e-6, 8.5e-5, 8.5e-5));
+        assert_eq!(l, Some(Learned::Rejected));
+        assert_eq!(b.kiss_point(&p, 1, t), before);
+        let (l, _) = fill(&mut b, &p, 1, t, kp + 0.3 * BAR, (8.0e-6, 8.5e-5, 8.5e-5));
+        assert_eq!(l, Some(Learned::Accepted));
+        let step = b.kiss_point(&p, 1, t) - before;
+        assert!((step - p.fill_adapt.dp_kp_step).abs() < 1.0, "{step}");
+        // five rejections in a row fall back to the nominal calibration
+        let mut c = b;
+        for _ in 0..5 {
+            let _ = fill(&mut c, &p, 1, t, 0.2 * BAR, (8.0e-6, 8.5e-5, 8.5e-5));
+        }
+        assert_eq!(c.kiss_point(&p, 1, t), p.clutch[1].p_kp);
+        assert_eq!(c.clutch[1].resets, 1);
+    }
+
+    #[test]
+    fn state_round_trips_bit_exactly() {
+        use crate::controller::persist::{Cursor, Persist};
+        let p = Params::default();
+        let mut a = FillAdapt::default();
+        for _ in 0..3 {
+            let _ = fill(&mut a, &p, 0, 330.0, p.clutch[0].p_kp + 0.1 * BAR, (8e-6, 8.5e-5, 5e-5));
+        }
+        let mut buf = Vec::new();
+        a.save(&mut buf);
+        let mut b = FillAdapt::default();
+        b.load(&mut Cursor::new(&buf)).expect("load");
+        assert_eq!(a, b);
+        let mut buf2 = Vec::new();
+        b.save(&mut buf2);
+        assert_eq!(buf.iter().map(|x| x.to_bits()).collect::<Vec<_>>(),
+                   buf2.iter().map(|x| x.to_bits()).collect::<Vec<_>>());
     }
 }

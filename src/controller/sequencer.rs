@@ -1158,15 +1158,23 @@ mod tests {
         s
     }
 
+    /// K2's sensor landed and squeezed: over the landing and the squeeze confirmations.
+    fn k2_squeezed(p: &Params) -> f64 {
+        p.clutch[1].p_kp + p.dp_land.max(SQUEEZE_SHARE * p.dp_squeeze) + 0.02 * BAR
+    }
+
     /// The 1-2 of `shifting_to_second` run to the start of its inertia phase (the K2 fill
-    /// confirmed at once); returns the sequencer and the context with the confirmed pressure.
+    /// landed and squeezed at once); returns the sequencer and the context with that pressure.
     fn in_inertia_phase(p: &Params, c: &Ctx) -> (Sequencer, Ctx) {
         let mut c = *c;
         let mut s = shifting_to_second(p, &c);
-        c.p_meas[1] = p.clutch[1].p_kp + 0.15 * BAR;
-        while s.phase != Phase::Inertia {
+        c.p_meas[1] = k2_squeezed(p);
+        let mut n = 0;
+        while s.phase != Phase::Inertia && n < 5000 {
             s.tick(p, &c, &p.theta_nom);
+            n += 1;
         }
+        assert_eq!(s.phase, Phase::Inertia, "the 1-2 never reached its inertia phase");
         (s, c)
     }
 
@@ -1186,25 +1194,29 @@ mod tests {
         assert!(dp_cf > 0.01 * BAR && (k1.p_kp - (p.clutch[0].p_kp - dp_cf)).abs() < 1e-9);
         let hold = k1.pressure_for_locked(&th[0], p.k_hold * 150.0);
         assert!((o.p_set[0] - hold).abs() < 1.0);
-        // the kiss point is reached after 70 ms; the film squeeze adds t_squeeze
+        // the landing is read 120 ms in (after the pulse), the squeeze adds t_squeeze with
+        // the sensor at its pressure; a reading over the kiss point during the pulse is not
+        // the landing (a stroking piston's film drag)
         let mut n = 1;
+        c.p_meas[1] = p.clutch[1].p_kp + 0.5 * BAR;
         while s.phase == Phase::Fill && n < 1000 {
-            if n == 70 {
-                c.p_meas[1] = p.clutch[1].p_kp + 0.15 * BAR;
+            if n == 20 {
+                c.p_meas[1] = p.clutch[1].p_kp;
+            }
+            if n == 120 {
+                c.p_meas[1] = k2_squeezed(&p);
             }
             s.tick(&p, &c, &th);
             n += 1;
         }
         assert_eq!(s.phase, Phase::Torque);
         let t_fill = n as f64 * p.h;
-        assert!((t_fill - (0.070 + p.t_squeeze)).abs() < 2.5e-3, "{t_fill}");
-        // the ramp starts from what K2 carries at the kiss point (squeeze and film shear);
+        assert!((t_fill - (0.120 + p.t_squeeze)).abs() < 2.5e-3, "{t_fill}");
+        // the ramp starts from what K2's film carries at the slip (the shear torque b_v Δω):
         // half-way through the torque phase it carries T_on0 + σ (T_in − T_on0)
         let slip2 = c.w_e - c.w_sh[1];
-        let t_on0 = p.clutch[1]
-            .at_speed(c.w_e)
-            .capacity(&th[1], c.p_meas[1], slip2);
-        assert!(t_on0 > 5.0 && t_on0 < 40.0, "{t_on0}");
+        let t_on0 = th[1].b_v * slip2.abs();
+        assert!((s.t_on0 - t_on0).abs() < 1e-9 && t_on0 > 5.0, "{t_on0}");
         let mut o = s.tick(&p, &c, &th);
         // the jerk-limited duration, closed form: Δa = T_in (R_1 − R_2)/(r_w m)
         let d = &p.driveline;
@@ -1234,14 +1246,16 @@ mod tests {
         let sigma = torque_ramp(p.tp_shape, s.tau + p.t_on_lead / t_tp);
         assert!((o.t_ff[1] - (t_on0 + sigma * (150.0 - t_on0))).abs() < 1e-6);
         assert!((s.tau - 0.5).abs() < 0.02);
-        while s.phase == Phase::Torque {
+        let mut n_tp = 0;
+        while s.phase == Phase::Torque && n_tp < 1000 {
             s.tick(&p, &c, &th);
+            n_tp += 1;
         }
         assert_eq!(s.phase, Phase::Inertia);
-        // inertia: the reference starts on the measured slip, off-going at standby
+        // inertia: the reference starts on the measured slip, the off-going clutch drained
         let o = s.tick(&p, &c, &th);
         assert!((o.slip_ref - (240.0 - 8.319 * c.w_out)).abs() < 0.5);
-        assert!((o.p_set[0] - standby_at(&p, c.w_e)[0]).abs() < 1e-9);
+        assert_eq!(o.p_set[0], 0.0);
         // slip closes at once: the inertia phase still runs the lock-up tail to its end
         // (t_ip + t_tail), then the lock-up ramp, then DRIVE in 2nd
         c.w_e = c.w_sh[1] + 0.5;
