@@ -175,17 +175,17 @@ def mu_fit(par, s):
     return mu_curve(par["mu_s"], par["mu_k"], par["w_st"], par["delta"], par["mu_v"], s)
 
 
-def offline_metrics(res, truth_log, truth_set):
-    """§3.10 measures of one offline estimate (the `dct-estimate` JSON `res`, clutch K1)
+def offline_metrics(res, truth_log, truth_set, clutch=1):
+    """§3.10 measures of one offline estimate (the `dct-estimate` JSON `res` of `clutch`)
     against the plant's truth in `truth_log` and the Stribeck set `truth_set`."""
     par = res["parameters"]
     cloud = np.array(res["mu_samples"])  # time, slip, mu, y
     t = truth_log["time"]
     idx = np.searchsorted(t, cloud[:, 0] - 1e-9)
     assert np.allclose(t[idx], cloud[:, 0], atol=1e-9)
-    s_true = np.abs(truth_log["clu1_slip"][idx])
-    mu_true = truth_log["clu1_mu_a"][idx]
-    t_surf = float(np.mean(truth_log["clu1_T_surf"][idx]))
+    s_true = np.abs(truth_log[f"clu{clutch}_slip"][idx])
+    mu_true = truth_log[f"clu{clutch}_mu_a"][idx]
+    t_surf = float(np.mean(truth_log[f"clu{clutch}_T_surf"][idx]))
     curve = np.array(res["mu_vs_slip"])
     assert curve.shape == (50, 2)
     # mu_vs_slip against the true clu1_mu_a vs clu1_slip (log-slip interpolation)
@@ -204,9 +204,9 @@ def offline_metrics(res, truth_log, truth_set):
         if abs(d_true) > 1e-4:
             d_hat = (mu_fit(par, s + ds) - mu_fit(par, s - ds)) / (2 * ds)
             signs.append(bool(np.sign(d_hat) == np.sign(d_true)))
-    b_v_true = float(np.median(truth_log["clu1_T_visc"][idx] / np.maximum(s_true, 1e-6)))
+    b_v_true = float(np.median(truth_log[f"clu{clutch}_T_visc"][idx] / np.maximum(s_true, 1e-6)))
     y = cloud[:, 3]
-    t_cl = np.abs(truth_log["clu1_T"][idx])
+    t_cl = np.abs(truth_log[f"clu{clutch}_T"][idx])
     return dict(
         e_cloud=e_cloud, e_curve=e_curve,
         mu_k=par["mu_k"] / (truth_set["mu_k"] * f_t) - 1.0,

@@ -33,7 +33,7 @@ use std::process::ExitCode;
 
 use dct::estimation::filters::OfflineDerivative;
 use dct::estimation::log::Log;
-use dct::estimation::offline::{estimate_log, OfflineConfig, OfflineResult, Signals};
+use dct::estimation::offline::{estimate_log, Hold, OfflineConfig, OfflineResult, Signals};
 use dct::estimation::online::{replay, OnlineConfig, Replay, WindowEnd};
 use dct::estimation::stribeck::log_space;
 use serde_json::{json, Value};
@@ -55,6 +55,8 @@ struct Args {
     road_load_scale: f64,
     /// hold J_e at the nominal value (no joint inertia estimate)
     nominal_j_e: bool,
+    /// the gates' minimum slip |Δω| > s_min [rad/s] (§3.7 item 1)
+    s_min: f64,
 }
 
 fn parse_args(argv: &[String]) -> Result<Args, String> {
@@ -67,6 +69,7 @@ fn parse_args(argv: &[String]) -> Result<Args, String> {
     let mut online = false;
     let mut nominal_j_e = false;
     let mut scales = [1.0_f64; 3];
+    let mut s_min = OfflineConfig::new(1).s_min;
     let mut it = argv.iter();
     while let Some(a) = it.next() {
         let mut val = |name: &str| {
@@ -105,6 +108,15 @@ fn parse_args(argv: &[String]) -> Result<Args, String> {
                 );
             }
             "--online" => online = true,
+            "--s-min" => {
+                let v = val("--s-min")?;
+                s_min = v
+                    .parse::<f64>()
+                    .map_err(|_| format!("--s-min: not a number: `{v}`"))?;
+                if !(s_min.is_finite() && s_min >= 0.0) {
+                    return Err(format!("--s-min must be >= 0 rad/s, got {s_min}"));
+                }
+            }
             "--nominal-j-e" => nominal_j_e = true,
             o @ ("--j-e-scale" | "--t-e-scale" | "--road-load-scale") => {
                 let v = val(o)?;
@@ -160,6 +172,7 @@ fn parse_args(argv: &[String]) -> Result<Args, String> {
         t_e_scale: scales[1],
         road_load_scale: scales[2],
         nominal_j_e,
+        s_min,
     })
 }
 
@@ -211,7 +224,12 @@ fn to_json(r: &OfflineResult, args: &Args) -> Value {
             "estimated": r.fit.extra.is_some(), "j_e": num(r.j_e.0), "j_e_se": num(r.j_e.1),
             "units": "kg.m^2"
         },
-        "reduced": r.fit.reduced,
+        "reduced": r.fit.reduced || !r.held.is_empty(),
+        "model": if r.held.is_empty() { "full" } else { "reduced" },
+        "held_parameters": r.held.iter().map(|h| match h.hold {
+            Hold::Prior(v) => json!({"parameter": h.name, "held_at_prior": num(v), "reason": h.reason}),
+            Hold::TiedToMuK(q) => json!({"parameter": h.name, "tied_to_mu_k": num(q), "reason": h.reason}),
+        }).collect::<Vec<_>>(),
         "kappa_v_held": r.kappa_v_held,
         "n_samples": r.samples.len(),
         "windows": r.windows.iter().map(|w| json!({"t_start": num(w.t_start), "t_end": num(w.t_end), "samples": w.samples})).collect::<Vec<_>>(),
@@ -258,14 +276,56 @@ fn summary(r: &OfflineResult) -> String {
         "  (friction at the mean estimated surface temperature {:.1} degC)\n",
         r.t_surf_mean - 273.15
     );
-    s += &format!("  mu_s    = {:.5} ± {:.5}\n", p.mu_s, se[1]);
-    s += &format!("  mu_k    = {:.5} ± {:.5}\n", p.mu_k, se[0]);
-    s += &format!("  w_st    = {:.3} ± {:.3} rad/s\n", p.w_st, se[4]);
-    s += &format!("  delta   = {:.3} ± {:.3}\n", p.delta, se[5]);
+    // a held parameter: its value and how it is held instead of a standard error
+    let held = |name: &str| {
+        r.held
+            .iter()
+            .find(|h| h.name == name)
+            .map(|h| match h.hold {
+                Hold::Prior(_) => " (held at the prior)".to_string(),
+                Hold::TiedToMuK(q) => format!(" (tied to mu_k, ratio {q:.4})"),
+            })
+    };
+    let line = |name: &str, v: String, e: String, unit: &str| match held(name) {
+        Some(h) => format!("  {name:<7} = {v}{unit}{h}\n"),
+        None => format!("  {name:<7} = {v} ± {e}{unit}\n"),
+    };
+    if !r.held.is_empty() {
+        s += "  reduced model (§3.6): the data do not determine every Stribeck parameter\n";
+    }
+    s += &line(
+        "mu_s",
+        format!("{:.5}", p.mu_s),
+        format!("{:.5}", se[1]),
+        "",
+    );
+    s += &line(
+        "mu_k",
+        format!("{:.5}", p.mu_k),
+        format!("{:.5}", se[0]),
+        "",
+    );
+    s += &line(
+        "w_st",
+        format!("{:.3}", p.w_st),
+        format!("{:.3}", se[4]),
+        " rad/s",
+    );
+    s += &line(
+        "delta",
+        format!("{:.3}", p.delta),
+        format!("{:.3}", se[5]),
+        "",
+    );
     if r.fit.reduced {
         s += "  mu_v    = 0 (reduced model: mu_v not separable)\n";
     } else {
-        s += &format!("  mu_v    = {:.3e} ± {:.3e} s/rad\n", p.mu_v, se[2]);
+        s += &line(
+            "mu_v",
+            format!("{:.3e}", p.mu_v),
+            format!("{:.3e}", se[2]),
+            " s/rad",
+        );
     }
     s += &format!(
         "  b_v     = {:.4} ± {:.4} N.m.s/rad (kappa_v = {:.3}{})\n",
@@ -360,7 +420,11 @@ fn run_online(log: &Log, args: &Args) -> ExitCode {
         Ok(s) => s,
         Err(e) => return fail(&e),
     };
-    let r = match replay(&sig, args.clutch, OnlineConfig::default(), 20.0) {
+    let cfg = OnlineConfig {
+        s_min: args.s_min,
+        ..OnlineConfig::default()
+    };
+    let r = match replay(&sig, args.clutch, cfg, 20.0) {
         Ok(r) => r,
         Err(e) => return fail(&e),
     };
@@ -443,6 +507,7 @@ fn main() -> ExitCode {
     }
     let mut cfg = OfflineConfig::new(args.clutch);
     cfg.w_in = args.w_in;
+    cfg.s_min = args.s_min;
     cfg.derivative = args.derivative;
     cfg.driveline.j_e *= args.j_e_scale;
     cfg.t_e_gain = args.t_e_scale;

@@ -41,8 +41,22 @@ impl Default for PeConfig {
     }
 }
 
+impl PeConfig {
+    /// Item 1 for the §3.6 reduced model with the shape held and μ_s, μ_v tied to μ_k where
+    /// the data do not determine them: the level μ_k needs one slip bin with `min_per_bin`
+    /// samples, not a sweep (μ_v is tied where the slip range is short); items 2-4 unchanged.
+    #[must_use]
+    pub fn for_reduced(&self) -> Self {
+        PeConfig {
+            min_bins: 1,
+            min_ratio: 1.0,
+            ..*self
+        }
+    }
+}
+
 /// Slip-coverage part of the check (usable before any fit).
-#[derive(Debug, Clone, PartialEq)]
+#[derive(Debug, Clone, PartialEq, Default)]
 pub struct Coverage {
     /// bin edges (`n_bins + 1`)
     pub edges: Vec<f64>,
@@ -113,7 +127,7 @@ impl Coverage {
 }
 
 /// Full acceptance report.
-#[derive(Debug, Clone, PartialEq)]
+#[derive(Debug, Clone, PartialEq, Default)]
 pub struct PeReport {
     pub coverage: Coverage,
     pub lambda_min: f64,

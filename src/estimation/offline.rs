@@ -93,6 +93,13 @@ pub struct OfflineConfig {
     /// ([`batch::variance_inflation`]) [R: 3; measured |t| ≤ 0.82 on the ten E4 noise seeds
     /// and 2.6 on the clean E3 logs (ΔJ_e −0.07 %), ≈ 400 with a 10 % inertia error]
     pub j_e_t_min: f64,
+    /// the prior (nominal) friction whose shape the §3.6 reduced model holds and whose
+    /// ratios μ_s/μ_k, μ_v/μ_k it ties ([`HeldParam`]); `θ_nom` of the controller
+    pub prior: StribeckParams,
+    /// the full model is tried only with at least this many samples in the Stribeck region
+    /// `(s/ω_st)^δ ≤ 3` of the prior (`E ≥ e⁻³`; §3.9 asks 20 samples per slip bin, the online
+    /// estimator's `stribeck_min_samples` is the same rule); with fewer, μ_s is tied to μ_k
+    pub stribeck_min_samples: usize,
 }
 
 impl OfflineConfig {
@@ -118,6 +125,8 @@ impl OfflineConfig {
             t_e_gain: 1.0,
             estimate_j_e: true,
             j_e_t_min: 3.0,
+            prior: StribeckParams::healthy(),
+            stribeck_min_samples: 20,
         }
     }
 }
@@ -246,6 +255,8 @@ pub struct OfflineResult {
     /// the derivative method used and the measured engine-speed noise level [rad/s]
     pub derivative: OfflineDerivative,
     pub speed_noise: f64,
+    /// the parameters the data did not determine (§3.6 reduced model; empty: the full model)
+    pub held: Vec<HeldParam>,
     pub notes: Vec<String>,
 }
 
@@ -265,6 +276,155 @@ fn runs(mask: &[bool]) -> Vec<(usize, usize)> {
         }
     }
     out
+}
+
+/// How a parameter the data do not determine is fixed (§3.6 reduced model).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub enum Hold {
+    /// held at the prior (nominal) value
+    Prior(f64),
+    /// tied to μ_k at the prior's ratio (`p = r μ_k`)
+    TiedToMuK(f64),
+}
+
+/// A parameter of the reduced model that is not estimated, and why.
+#[derive(Debug, Clone, PartialEq)]
+pub struct HeldParam {
+    /// `w_st`, `delta`, `mu_s` or `mu_v`
+    pub name: &'static str,
+    pub hold: Hold,
+    pub reason: String,
+}
+
+impl HeldParam {
+    /// The note of the result.
+    pub fn note(&self) -> String {
+        match self.hold {
+            Hold::Prior(v) => format!(
+                "{} held at the prior {v} (not determined by the data: {})",
+                self.name, self.reason
+            ),
+            Hold::TiedToMuK(r) => format!(
+                "{} tied to mu_k at the prior ratio {r:.4} (not determined by the data: {})",
+                self.name, self.reason
+            ),
+        }
+    }
+}
+
+/// The contact samples and what every Stribeck fit of them shares.
+struct Stage<'a> {
+    cfg: &'a OfflineConfig,
+    samples: &'a [FrictionSample],
+    kappa_v_squeeze: Option<(f64, f64)>,
+}
+
+/// A fit and its checks on the samples.
+struct Chosen {
+    fit: FitResult,
+    /// κ_v held at the viscous-pass value
+    kappa_v_held: bool,
+    /// the samples with the fitted engine inertia
+    samples: Vec<FrictionSample>,
+    j_e: (f64, f64),
+    pe: PeReport,
+    notes: Vec<String>,
+}
+
+impl Stage<'_> {
+    /// The Stribeck fit of `fit_cfg` (κ_v estimated; held at the viscous-pass value if that
+    /// fails). `pe` and `j_e` are filled by [`Stage::finish`].
+    fn fit(&self, fit_cfg: &FitConfig) -> Result<Chosen, EstimError> {
+        let mut notes = Vec::new();
+        let mut kappa_v_held = false;
+        let fit = match stribeck::fit(self.samples, fit_cfg) {
+            Ok(f) => f,
+            Err(e) => match self.kappa_v_squeeze {
+                Some((kv, _)) => {
+                    kappa_v_held = true;
+                    notes.push(format!(
+                        "joint fit failed ({e}); κ_v held at the viscous-pass value {kv:.3}"
+                    ));
+                    let fc2 = FitConfig {
+                        kappa_v_fixed: Some(kv),
+                        ..fit_cfg.clone()
+                    };
+                    stribeck::fit(self.samples, &fc2)?
+                }
+                None => return Err(e),
+            },
+        };
+        if !fit.active[5] && fit_cfg.hold_shape.is_none() {
+            notes.push(format!(
+                "δ not determined by the data (the free fit ended on its bound); held at the \
+                 grid value {}",
+                fit.params.delta
+            ));
+        }
+        Ok(Chosen {
+            fit,
+            kappa_v_held,
+            samples: Vec::new(),
+            j_e: (self.cfg.driveline.j_e, f64::NAN),
+            pe: PeReport::default(),
+            notes,
+        })
+    }
+
+    /// The inertia correction (an error where it is not significant: the caller repeats the
+    /// estimate with the nominal J_e) and the §3.9 checks of `pe` on the fitted columns.
+    fn finish(&self, mut c: Chosen, pe: &PeConfig) -> Result<Chosen, EstimError> {
+        let cfg = self.cfg;
+        let fit = &c.fit;
+        let mut samples = self.samples.to_vec();
+        if let Some((dj, se)) = fit.extra {
+            let resid: Vec<f64> = samples.iter().map(|x| x.y - fit.predict(x)).collect();
+            // the standard error inflated by the residuals' serial correlation (the derivative
+            // and smoothing windows make neighbouring residuals alike)
+            let se_eff = se * batch::variance_inflation(&resid).sqrt();
+            let significant = dj.abs() >= cfg.j_e_t_min * se_eff; // false for NaN
+            if !significant {
+                return Err(EstimError::Excitation(format!(
+                    "the inertia correction ΔJ_e = {dj:.5} ± {se_eff:.5} kg.m^2 is not \
+                     significant (|t| < {})",
+                    cfg.j_e_t_min
+                )));
+            }
+            for x in samples.iter_mut() {
+                x.y -= dj * x.a;
+            }
+            c.notes.push(format!(
+                "J_e estimated jointly: {:.5} ± {:.5} kg.m^2 (nominal {:.5})",
+                cfg.driveline.j_e + dj,
+                se_eff,
+                cfg.driveline.j_e
+            ));
+            c.j_e = (cfg.driveline.j_e + dj, se_eff);
+        }
+        // PE on the final shape with the fitted columns
+        let fp = fit.params;
+        let cols: Vec<usize> = (0..4).filter(|&j| fit.active[j]).collect();
+        let phi = stribeck::design_matrix(
+            &samples,
+            fp.w_st,
+            fp.delta,
+            &cols,
+            fit.extra.is_some(),
+            &fit.ties,
+        );
+        let (lmin, lmax, _) = batch::scaled_information_extremes(&phi)?;
+        // item 3 applies only where μ_v and b_v are both estimated
+        c.pe = excitation::check(
+            &samples,
+            lmin,
+            lmax / lmin,
+            fit.resid_rms,
+            !fit.active[2],
+            pe,
+        );
+        c.samples = samples;
+        Ok(c)
+    }
 }
 
 /// Per-segment smoothing/derivative of `x` over `[a, b)`.
@@ -298,40 +458,70 @@ pub fn auto_derivative(sigma: f64, cfg: &OfflineConfig) -> OfflineDerivative {
 /// it: if the joint fit is refused (the acceleration column not persistently exciting, its
 /// noise dominating, a parameter on a bound), the estimate is repeated with the nominal `J_e`
 /// and a note says why.
+///
+/// Where the data do not determine every Stribeck parameter (no low-slip samples, a short
+/// slip range, a shape parameter on its bound) even with the nominal `J_e`, the §3.6 reduced
+/// model is fitted ([`HeldParam`]: ω_st and δ held at [`OfflineConfig::prior`], μ_s and μ_v
+/// tied to μ_k where needed), again with the inertia estimated first; the result's `held`
+/// and notes say which parameters were held and why. The estimate is refused only when even
+/// μ_k is not determined.
 pub fn estimate(sig: &Signals, cfg: &OfflineConfig) -> Result<OfflineResult, EstimError> {
-    if cfg.estimate_j_e {
-        match estimate_fixed_point(sig, cfg) {
-            Ok(r) => return Ok(r),
-            Err(e) => {
-                let nominal = OfflineConfig {
-                    estimate_j_e: false,
-                    ..cfg.clone()
-                };
-                let mut r = estimate_fixed_point(sig, &nominal)?;
-                r.notes.push(format!(
-                    "J_e held at the nominal {} kg.m^2 (joint inertia fit: {e})",
-                    cfg.driveline.j_e
-                ));
-                return Ok(r);
+    let mut last = None;
+    for reduced in [false, true] {
+        if cfg.estimate_j_e {
+            match estimate_fixed_point(sig, cfg, reduced) {
+                Ok(r) => return Ok(r),
+                Err(e) => {
+                    let nominal = OfflineConfig {
+                        estimate_j_e: false,
+                        ..cfg.clone()
+                    };
+                    match estimate_fixed_point(sig, &nominal, reduced) {
+                        Ok(mut r) => {
+                            r.notes.push(format!(
+                                "J_e held at the nominal {} kg.m^2 (joint inertia fit: {e})",
+                                cfg.driveline.j_e
+                            ));
+                            return Ok(r);
+                        }
+                        Err(e) => last = Some(e),
+                    }
+                }
+            }
+        } else {
+            match estimate_fixed_point(sig, cfg, reduced) {
+                Ok(r) => return Ok(r),
+                Err(e) => last = Some(e),
             }
         }
+        // errors in the data themselves, not in what they determine: no reduced model
+        if !matches!(last, Some(EstimError::Excitation(_))) {
+            break;
+        }
     }
-    estimate_fixed_point(sig, cfg)
+    Err(last.unwrap_or_else(|| EstimError::Config("internal: no estimate".into())))
 }
 
-fn estimate_fixed_point(sig: &Signals, cfg: &OfflineConfig) -> Result<OfflineResult, EstimError> {
-    let first = estimate_with(sig, cfg, cfg.theta_other)?;
+fn estimate_fixed_point(
+    sig: &Signals,
+    cfg: &OfflineConfig,
+    reduced: bool,
+) -> Result<OfflineResult, EstimError> {
+    let first = estimate_with(sig, cfg, cfg.theta_other, reduced)?;
     let theta = first.fit.params;
-    match estimate_with(sig, cfg, theta) {
+    match estimate_with(sig, cfg, theta, reduced) {
         Ok(second) => Ok(second),
         Err(_) => Ok(first),
     }
 }
 
+/// One estimate with the film and thermal models driven by `theta_k`; `reduced`: the §3.6
+/// reduced model where the full one is not determined (else an error).
 fn estimate_with(
     sig: &Signals,
     cfg: &OfflineConfig,
     theta_k: StribeckParams,
+    reduced: bool,
 ) -> Result<OfflineResult, EstimError> {
     let speed_noise = super::filters::noise_sigma(&sig.w_e);
     let derivative = cfg
@@ -619,16 +809,19 @@ fn estimate_with(
             }
         }
     }
-    let mut samples: Vec<FrictionSample> = contact.iter().map(|c| c.1).collect();
+    let samples: Vec<FrictionSample> = contact.iter().map(|c| c.1).collect();
     let sample_times: Vec<f64> = contact.iter().map(|c| sig.t[c.0]).collect();
-    // coverage first: a clear error before any fitting
+    // what the data determine (§3.9 item 1; the Stribeck region under the prior's shape)
     let cov = excitation::Coverage::of(&samples, &cfg.pe);
-    let cov_fail = cov.failures(&cfg.pe);
-    if !cov_fail.is_empty() {
-        return Err(EstimError::Excitation(format!(
-            "clutch {k}: {}",
-            cov_fail.join("; ")
-        )));
+    let s_st = cfg.prior.w_st * 3f64.powf(1.0 / cfg.prior.delta);
+    let n_st = samples.iter().filter(|x| x.s <= s_st).count();
+    let mut gaps = cov.failures(&cfg.pe);
+    if n_st < cfg.stribeck_min_samples {
+        gaps.push(format!(
+            "{n_st} samples in the Stribeck region s <= {s_st:.1} rad/s ((s/w_st)^delta <= 3 \
+             under the prior), need {}",
+            cfg.stribeck_min_samples
+        ));
     }
     // viscous pass
     let n_squeeze = squeeze.len();
@@ -641,8 +834,6 @@ fn estimate_with(
     } else {
         None
     };
-    // Stribeck fit (κ_v estimated; held at the viscous-pass value if that fails)
-    let mut kappa_v_held = false;
     // the acceleration column's noise: the measured engine-speed noise through the derivative
     // filter (σ_a = gain σ̂), which also enters y as −J_e n_a (errors in variables)
     let var_a = (cfg.w_in * derivative.derivative_noise_gain(h)? * speed_noise).powi(2);
@@ -651,90 +842,130 @@ fn estimate_with(
         extra_eiv: cfg.estimate_j_e.then_some((var_a, cfg.driveline.j_e)),
         ..cfg.fit.clone()
     };
-    let fit = match stribeck::fit(&samples, &fit_cfg) {
-        Ok(f) => f,
-        Err(e) => match kappa_v_squeeze {
-            Some((kv, _)) => {
-                kappa_v_held = true;
-                notes.push(format!(
-                    "joint fit failed ({e}); κ_v held at the viscous-pass value {kv:.3}"
-                ));
-                let fc2 = FitConfig {
-                    kappa_v_fixed: Some(kv),
-                    ..fit_cfg.clone()
-                };
-                stribeck::fit(&samples, &fc2)?
-            }
-            None => return Err(e),
-        },
+    let stage = Stage {
+        cfg,
+        samples: &samples,
+        kappa_v_squeeze,
     };
-    if !fit.active[5] {
-        notes.push(format!(
-            "δ not determined by the data (the free fit ended on its bound); held at the grid \
-             value {}",
-            fit.params.delta
-        ));
+    // 1. the full model (every Stribeck parameter estimated), where the data may determine it
+    let mut chosen = None;
+    if gaps.is_empty() {
+        match stage.fit(&fit_cfg) {
+            Ok(f) if !f.fit.at_bounds().is_empty() => gaps.push(format!(
+                "{} on the bounds of the free fit",
+                f.fit.at_bounds().join(", ")
+            )),
+            Ok(f) => {
+                let f = stage.finish(f, &cfg.pe)?;
+                if f.pe.accepted() {
+                    chosen = Some(f);
+                } else {
+                    gaps.extend(f.pe.failures.iter().cloned());
+                }
+            }
+            Err(e) => gaps.push(format!("free fit: {e}")),
+        }
     }
-    let at_bounds = fit.at_bounds();
-    if !at_bounds.is_empty() {
-        return Err(EstimError::Excitation(format!(
-            "clutch {k}: {} on the bounds of the fit (not determined by the data)",
-            at_bounds.join(", ")
-        )));
-    }
-    // the inertia correction: the samples' y from here on (μ cloud, PE residual) with Ĵ_e
-    let j_e = match fit.extra {
-        Some((dj, se)) => {
-            let resid: Vec<f64> = samples.iter().map(|x| x.y - fit.predict(x)).collect();
-            // the standard error inflated by the residuals' serial correlation (the derivative
-            // and smoothing windows make neighbouring residuals alike)
-            let se_eff = se * batch::variance_inflation(&resid).sqrt();
-            let significant = dj.abs() >= cfg.j_e_t_min * se_eff; // false for NaN
-            if !significant {
-                return Err(EstimError::Excitation(format!(
-                    "the inertia correction ΔJ_e = {dj:.5} ± {se_eff:.5} kg.m^2 is not \
-                     significant (|t| < {})",
-                    cfg.j_e_t_min
+    // 2. the §3.6 reduced model on the identifiable subset: the shape (ω_st, δ) held at the
+    //    prior, μ_s tied to μ_k (prior ratio) without Stribeck-region samples, μ_v tied to μ_k
+    //    where the slip range is short or its column not separable; refused only when even
+    //    μ_k is not determined (§3.9 items 2 and 4 on the remaining columns)
+    let mut held = Vec::new();
+    let chosen = match chosen {
+        Some(c) => c,
+        None if !reduced => {
+            return Err(EstimError::Excitation(format!(
+                "clutch {k}: {}",
+                gaps.join("; ")
+            )))
+        }
+        None => {
+            let why = gaps.join("; ");
+            let tie_s = n_st < cfg.stribeck_min_samples;
+            let ratio = cov.s_max_obs / cov.s_min_obs;
+            let mut tie_v = ratio.is_nan() || ratio < cfg.pe.min_ratio;
+            let mut why_v = format!(
+                "slip range {:.1}..{:.1} rad/s spans a ratio {ratio:.2} < {}",
+                cov.s_min_obs, cov.s_max_obs, cfg.pe.min_ratio
+            );
+            let held_cfg = |tie_v: bool| FitConfig {
+                hold_shape: Some((cfg.prior.w_st, cfg.prior.delta)),
+                ties: stribeck::Ties::ratios_of(tie_s, tie_v, &cfg.prior),
+                ..fit_cfg.clone()
+            };
+            let mut f = stage.fit(&held_cfg(tie_v));
+            let dropped = match &f {
+                Ok(r) if r.fit.reduced => Some("not separable from the other columns".to_string()),
+                Err(e) => Some(format!("free fit: {e}")),
+                Ok(_) => None,
+            };
+            if let (false, Some(d)) = (tie_v, dropped) {
+                tie_v = true;
+                why_v = format!("μ_v {d}");
+                f = stage.fit(&held_cfg(tie_v));
+            }
+            let refuse = |m: String| {
+                EstimError::Excitation(format!(
+                    "clutch {k}: μ_k not determined even by the reduced model (w_st, delta held at \
+                     the prior{}{}): {m} [the full model: {why}]",
+                    if tie_s { ", mu_s tied to mu_k" } else { "" },
+                    if tie_v { ", mu_v tied to mu_k" } else { "" },
+                ))
+            };
+            let f = f.map_err(|e| refuse(e.to_string()))?;
+            if !f.fit.at_bounds().is_empty() {
+                return Err(refuse(format!(
+                    "{} on the bounds",
+                    f.fit.at_bounds().join(", ")
                 )));
             }
-            for x in samples.iter_mut() {
-                x.y -= dj * x.a;
+            let f = stage.finish(f, &cfg.pe.for_reduced())?;
+            if !f.pe.accepted() {
+                return Err(refuse(f.pe.failures.join("; ")));
             }
-            notes.push(format!(
-                "J_e estimated jointly: {:.5} ± {:.5} kg.m^2 (nominal {:.5})",
-                cfg.driveline.j_e + dj,
-                se_eff,
-                cfg.driveline.j_e
-            ));
-            (cfg.driveline.j_e + dj, se_eff)
+            held.push(HeldParam {
+                name: "w_st",
+                hold: Hold::Prior(cfg.prior.w_st),
+                reason: why.clone(),
+            });
+            held.push(HeldParam {
+                name: "delta",
+                hold: Hold::Prior(cfg.prior.delta),
+                reason: why.clone(),
+            });
+            if let Some(r) = f.fit.ties.mu_s {
+                held.push(HeldParam {
+                    name: "mu_s",
+                    hold: Hold::TiedToMuK(r),
+                    reason: format!(
+                        "{n_st} samples in the Stribeck region s <= {s_st:.1} rad/s, need {}",
+                        cfg.stribeck_min_samples
+                    ),
+                });
+            }
+            if let Some(r) = f.fit.ties.mu_v {
+                held.push(HeldParam {
+                    name: "mu_v",
+                    hold: Hold::TiedToMuK(r),
+                    reason: why_v,
+                });
+            }
+            f
         }
-        None => (cfg.driveline.j_e, f64::NAN),
     };
-    // PE on the final shape with the chosen columns
+    for hp in &held {
+        notes.push(hp.note());
+    }
+    let Chosen {
+        fit,
+        kappa_v_held,
+        samples,
+        j_e,
+        pe,
+        notes: fit_notes,
+    } = chosen;
+    notes.extend(fit_notes);
     let fp = fit.params;
-    let mut cols = vec![0usize, 1];
-    if !fit.reduced {
-        cols.push(2);
-    }
-    if !kappa_v_held {
-        cols.push(3);
-    }
-    let phi = stribeck::design_matrix(&samples, fp.w_st, fp.delta, &cols, fit.extra.is_some());
-    let (lmin, lmax, _) = batch::scaled_information_extremes(&phi)?;
-    let pe = excitation::check(
-        &samples,
-        lmin,
-        lmax / lmin,
-        fit.resid_rms,
-        fit.reduced,
-        &cfg.pe,
-    );
-    if !pe.accepted() {
-        return Err(EstimError::Excitation(format!(
-            "clutch {k}: {}",
-            pe.failures.join("; ")
-        )));
-    }
     let g_mean = samples.iter().map(|x| x.g).sum::<f64>() / samples.len() as f64;
     let b_v = fp.kappa_v * g_mean;
     let b_v_se = fit.std_err[3] * g_mean;
@@ -783,6 +1014,7 @@ fn estimate_with(
         j_e,
         derivative,
         speed_noise,
+        held,
         notes,
     })
 }

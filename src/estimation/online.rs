@@ -552,12 +552,23 @@ impl OnlineEstimator {
         }
     }
 
-    /// §3.9 acceptance on the accumulated statistics (at the end of a window).
+    /// §3.9 acceptance on the accumulated statistics (at the end of a window), for the model
+    /// the window chose ([`Self::choose_model`]): the information matrix is that of its free
+    /// directions (a tied parameter moves with μ_k), and a window of the reduced model (μ_s
+    /// or μ_v tied; the shape is always held) needs the slip coverage of the level μ_k only
+    /// ([`PeConfig::for_reduced`]: one filled slip bin, not a sweep, as the offline reduced
+    /// model) [R: with the full coverage rule the windows of ordinary launches whose slip
+    /// stays above 15-35 rad/s were never accepted, so the feedforward never adapted].
     fn end_of_window(&mut self, k: usize) {
-        let pe = self.cfg.pe;
         self.choose_model(k);
         let theta = self.theta_ref(k);
+        let sc = self.scale[k];
         let c = &mut self.c[k];
+        let pe = if c.reduced[0] || c.reduced[1] {
+            self.cfg.pe.for_reduced()
+        } else {
+            self.cfg.pe
+        };
         c.windows += 1;
         c.arm_window();
         if c.n_eff < 1.0 {
@@ -570,8 +581,27 @@ impl OnlineEstimator {
             .filter(|&&b| b >= pe.min_per_bin as f64)
             .count();
         let ratio = if c.s_lo > 0.0 { c.s_hi / c.s_lo } else { 0.0 };
-        let d = c.info.diagonal().map(|v| (v / c.n_eff).sqrt().max(1e-300));
-        let norm = Matrix4::from_fn(|i, j| c.info[(i, j)] / c.n_eff / (d[i] * d[j]));
+        // the free directions in the scaled parameters (θ = θ_s ⊙ scale): a tied parameter
+        // p = r μ_k moves along the μ_k column, its own column is zero
+        let mut t = Matrix4::<f64>::identity();
+        for (j, tied) in [(1, c.reduced[0]), (2, c.reduced[1])] {
+            if tied {
+                t[(j, 0)] = if theta.mu_k.abs() > 1e-12 {
+                    theta.to_array()[j] / theta.mu_k * sc[0] / sc[j]
+                } else {
+                    0.0
+                };
+                t[(j, j)] = 0.0;
+            }
+        }
+        let info = t.transpose() * c.info * t;
+        let d = info.diagonal().map(|v| (v / c.n_eff).sqrt());
+        // unit diagonal; a zero (tied) direction becomes an eigenvalue 1, which lies between
+        // the extremes of the free block's unit-diagonal matrix and so changes neither
+        let norm = Matrix4::from_fn(|i, j| match (d[i] > 0.0, d[j] > 0.0) {
+            (true, true) => info[(i, j)] / c.n_eff / (d[i] * d[j]),
+            _ => f64::from(u8::from(i == j)),
+        });
         let eig = SymmetricEigen::new(norm).eigenvalues;
         let (lmin, lmax) = (eig.min(), eig.max());
         c.cond = if lmin > 0.0 {

@@ -10,6 +10,10 @@
 //! point, then bounded Levenberg–Marquardt on all parameters from the grid minimum
 //! (`0.02 ≤ μ_k, μ_s ≤ 0.3`, `0.1 ≤ ω_st ≤ 100`, `0.5 ≤ δ ≤ 3`, `|μ_v| ≤ 1e-3 s/rad`).
 //! Reduced model (§3.6): when the scaled information matrix has `κ > κ_max`, `μ_v` is held at 0.
+//! Held parameters ([`FitConfig::hold_shape`], [`FitConfig::ties`]): the shape `(ω_st, δ)` held
+//! at given values (the grid is that one point, the fit is linear in the rest), and μ_s or μ_v
+//! tied to μ_k at given ratios (`μ_s = r_s μ_k`: the μ_k column becomes `F(1 − E) + r_s F E`),
+//! for data that do not determine them (no low-slip samples, a narrow slip range).
 //! Optionally ([`FitConfig::extra_linear`]) one more linear term `c a_i` is fitted jointly
 //! (the offline estimator's engine-inertia correction, `a_i` the sign-corrected engine
 //! acceleration, `c = ΔJ_e`).
@@ -105,6 +109,40 @@ pub fn regressor(x: &FrictionSample, w_st: f64, delta: f64) -> [f64; 4] {
     [x.f * (1.0 - e), x.f * e, x.f * x.s, x.g * x.s]
 }
 
+/// Parameters tied to μ_k (§3.6 reduced model): `μ_s = r_s μ_k`, `μ_v = r_v μ_k` where set.
+#[derive(Debug, Clone, Copy, PartialEq, Default)]
+pub struct Ties {
+    pub mu_s: Option<f64>,
+    pub mu_v: Option<f64>,
+}
+
+impl Ties {
+    /// `φ` with the tied columns folded into the μ_k column (the tied columns themselves
+    /// are then not regressors).
+    #[inline]
+    pub fn fold(&self, mut phi: [f64; 4]) -> [f64; 4] {
+        phi[0] += self.mu_s.map_or(0.0, |r| r * phi[1]) + self.mu_v.map_or(0.0, |r| r * phi[2]);
+        phi
+    }
+    /// The tied values from μ_k: `p[1] = r_s p[0]`, `p[2] = r_v p[0]` (LM ordering).
+    fn apply(&self, p: &mut [f64]) {
+        if let Some(r) = self.mu_s {
+            p[1] = r * p[0];
+        }
+        if let Some(r) = self.mu_v {
+            p[2] = r * p[0];
+        }
+    }
+    /// The ratios of `t` (to its μ_k) for the parameters tied in `self`.
+    #[must_use]
+    pub fn ratios_of(tie_s: bool, tie_v: bool, t: &StribeckParams) -> Self {
+        Ties {
+            mu_s: tie_s.then(|| t.mu_s / t.mu_k),
+            mu_v: tie_v.then(|| t.mu_v / t.mu_k),
+        }
+    }
+}
+
 /// Fit configuration (§3.6, §3.7).
 #[derive(Debug, Clone, PartialEq)]
 pub struct FitConfig {
@@ -122,6 +160,10 @@ pub struct FitConfig {
     /// also fit the coefficient `c` of the samples' extra regressor `a` (unbounded):
     /// `y = F μ(s) + κ_v g s + c a`
     pub extra_linear: bool,
+    /// hold `(ω_st, δ)` at these values (the grid is this one point; neither is estimated)
+    pub hold_shape: Option<(f64, f64)>,
+    /// μ_s / μ_v tied to μ_k (not estimated)
+    pub ties: Ties,
     /// errors in the extra regressor: `(σ_a², c_0)` when `a` carries zero-mean noise `n_a` of
     /// variance `σ_a²` that also enters `y` as `−c_0 n_a` (an acceleration estimated from a
     /// noisy speed, `y` built with the nominal inertia `c_0`). Least squares would bias `c`
@@ -143,6 +185,8 @@ impl Default for FitConfig {
             hold_delta: false,
             extra_linear: false,
             extra_eiv: None,
+            hold_shape: None,
+            ties: Ties::default(),
         }
     }
 }
@@ -171,12 +215,16 @@ impl FitResult {
         let c = self.extra.map_or(0.0, |e| e.0);
         model(&[a[0], a[1], a[2], a[3], a[4], a[5], c], x)
     }
-    /// Active (estimated) parameters that ended on a bound of [`LOWER`]/[`UPPER`]: the data
-    /// did not determine them.
+    /// Active (estimated) or tied parameters that ended on a bound of [`LOWER`]/[`UPPER`]: the
+    /// data did not determine them.
     pub fn at_bounds(&self) -> Vec<&'static str> {
         let a = self.params.to_array();
+        let tied = [false, self.ties.mu_s.is_some(), self.ties.mu_v.is_some()];
         (0..6)
-            .filter(|&i| self.active[i] && (a[i] <= LOWER[i] || a[i] >= UPPER[i]))
+            .filter(|&i| {
+                (self.active[i] || tied.get(i) == Some(&true))
+                    && (a[i] <= LOWER[i] || a[i] >= UPPER[i])
+            })
             .map(|i| NAMES[i])
             .collect()
     }
@@ -202,25 +250,42 @@ pub struct FitResult {
     pub active: [bool; 6],
     /// `(c, 1-σ)` of the extra linear term when [`FitConfig::extra_linear`]
     pub extra: Option<(f64, f64)>,
+    /// the ties of the fit ([`FitConfig::ties`])
+    pub ties: Ties,
 }
 
-/// Regressor matrix at a fixed shape: the columns `cols` of [`regressor`], and with `extra`
-/// the samples' extra regressor `a` as the last column.
+/// Regressor matrix at a fixed shape: the columns `cols` of [`regressor`] (tied columns folded
+/// into the μ_k column by `ties`), and with `extra` the samples' extra regressor `a` as the
+/// last column.
 pub fn design_matrix(
     samples: &[FrictionSample],
     w_st: f64,
     delta: f64,
     cols: &[usize],
     extra: bool,
+    ties: &Ties,
 ) -> DMatrix<f64> {
     let m = cols.len();
     DMatrix::from_fn(samples.len(), m + extra as usize, |i, j| {
         if j < m {
-            regressor(&samples[i], w_st, delta)[cols[j]]
+            ties.fold(regressor(&samples[i], w_st, delta))[cols[j]]
         } else {
             samples[i].a
         }
     })
+}
+
+/// The free linear columns of `cfg`: `[μ_k, μ_s, μ_v, κ_v]` without the tied ones and κ_v
+/// where it is held.
+pub fn free_columns(cfg: &FitConfig) -> Vec<usize> {
+    (0..4)
+        .filter(|&c| match c {
+            1 => cfg.ties.mu_s.is_none(),
+            2 => cfg.ties.mu_v.is_none(),
+            3 => cfg.kappa_v_fixed.is_none(),
+            _ => true,
+        })
+        .collect()
 }
 
 /// Linear LS at a fixed shape ([`design_matrix`]).
@@ -231,9 +296,10 @@ fn linear_at(
     cols: &[usize],
     kv_fixed: Option<f64>,
     extra: bool,
+    ties: &Ties,
 ) -> Result<LsResult, EstimError> {
     let n = samples.len();
-    let phi = design_matrix(samples, w_st, delta, cols, extra);
+    let phi = design_matrix(samples, w_st, delta, cols, extra, ties);
     let y = DVector::from_fn(n, |i, _| {
         let x = &samples[i];
         x.y - kv_fixed.map_or(0.0, |k| k * x.g * x.s)
@@ -292,18 +358,19 @@ pub fn fit(samples: &[FrictionSample], cfg: &FitConfig) -> Result<FitResult, Est
         return Err(EstimError::Config("empty Stribeck grid".into()));
     }
     let kv = cfg.kappa_v_fixed;
-    let full: Vec<usize> = if kv.is_some() {
-        vec![0, 1, 2]
-    } else {
-        vec![0, 1, 2, 3]
-    };
+    let ties = cfg.ties;
+    let full = free_columns(cfg);
     let reduced_cols: Vec<usize> = full.iter().copied().filter(|&c| c != 2).collect();
+    let (w_grid, d_grid) = match cfg.hold_shape {
+        Some((w, d)) => (vec![w], vec![d]),
+        None => (cfg.w_st_grid.clone(), cfg.deltas.clone()),
+    };
     let grid_search = |cols: &[usize]| -> Result<(LsResult, f64, f64), EstimError> {
         let mut best: Option<(LsResult, f64, f64)> = None;
         let mut last_err = None;
-        for &d in &cfg.deltas {
-            for &w in &cfg.w_st_grid {
-                match linear_at(samples, w, d, cols, kv, cfg.extra_linear) {
+        for &d in &d_grid {
+            for &w in &w_grid {
+                match linear_at(samples, w, d, cols, kv, cfg.extra_linear, &ties) {
                     Ok(r) => {
                         if best.as_ref().map_or(true, |b| r.rss < b.0.rss) {
                             best = Some((r, w, d));
@@ -317,15 +384,18 @@ pub fn fit(samples: &[FrictionSample], cfg: &FitConfig) -> Result<FitResult, Est
             last_err.unwrap_or_else(|| EstimError::Singular("no grid point solvable".into()))
         })
     };
-    let mut reduced = cfg.force_reduced;
+    // (a tied μ_v is not "reduced": it is not dropped but moves with μ_k)
+    let mut reduced = cfg.force_reduced && ties.mu_v.is_none();
     let (ls, w0, d0) = match (reduced, grid_search(&full)) {
         (false, Ok(b)) if b.0.cond <= cfg.kappa_max => b,
+        // μ_v tied: there is no column to drop
+        (_, r) if ties.mu_v.is_some() => r?,
         _ => {
             reduced = true;
             grid_search(&reduced_cols)?
         }
     };
-    if reduced && ls.cond > cfg.kappa_max {
+    if (reduced || ties.mu_v.is_some()) && ls.cond > cfg.kappa_max {
         return Err(EstimError::Excitation(format!(
             "reduced Stribeck model still ill-conditioned (κ = {:.3e} > κ_max = {:.1e})",
             ls.cond, cfg.kappa_max
@@ -349,12 +419,18 @@ pub fn fit(samples: &[FrictionSample], cfg: &FitConfig) -> Result<FitResult, Est
     if kv.is_some() {
         active[3] = false;
     }
-    if cfg.hold_delta {
+    if cfg.hold_delta || cfg.hold_shape.is_some() {
         active[5] = false;
     }
+    if cfg.hold_shape.is_some() {
+        active[4] = false;
+    }
+    active[1] &= ties.mu_s.is_none();
+    active[2] &= ties.mu_v.is_none();
     for i in 0..6 {
         p[i] = p[i].clamp(LOWER[i], UPPER[i]);
     }
+    ties.apply(&mut p);
     // bounded Levenberg–Marquardt (Marquardt diagonal scaling, projection onto the box; the
     // extra coefficient is unbounded)
     let bound = |i: usize, v: f64| {
@@ -377,7 +453,9 @@ pub fn fit(samples: &[FrictionSample], cfg: &FitConfig) -> Result<FitResult, Est
         let mut jtj = DMatrix::<f64>::zeros(a, a);
         let mut jtr = DVector::<f64>::zeros(a);
         for x in samples {
-            let jr = jac_row(p, x);
+            let mut jr = jac_row(p, x);
+            // a tied parameter moves with μ_k
+            jr[0] += ties.mu_s.map_or(0.0, |r| r * jr[1]) + ties.mu_v.map_or(0.0, |r| r * jr[2]);
             let r = x.y - model(p, x);
             for (u, &iu) in idx.iter().enumerate() {
                 jtr[u] += jr[iu] * r;
@@ -421,6 +499,7 @@ pub fn fit(samples: &[FrictionSample], cfg: &FitConfig) -> Result<FitResult, Est
             for (u, &iu) in idx.iter().enumerate() {
                 pn[iu] = bound(iu, p[iu] + step[u]);
             }
+            ties.apply(&mut pn);
             let c1 = cost_c(&pn);
             if c1 < c0 {
                 let rel = (c0 - c1) / c0.max(1e-300);
@@ -438,7 +517,7 @@ pub fn fit(samples: &[FrictionSample], cfg: &FitConfig) -> Result<FitResult, Est
     }
     // μ_v on its bound: the data do not separate μ_v from μ_k/b_v (the bound, not the data,
     // fixes it) -> the reduced model of §3.6
-    if !reduced && (p[2] <= LOWER[2] || p[2] >= UPPER[2]) {
+    if !reduced && active[2] && (p[2] <= LOWER[2] || p[2] >= UPPER[2]) {
         let cfg_r = FitConfig {
             force_reduced: true,
             ..cfg.clone()
@@ -448,7 +527,7 @@ pub fn fit(samples: &[FrictionSample], cfg: &FitConfig) -> Result<FitResult, Est
     // δ on its bound: the shape exponent is not determined by the data (§3.9: poorly excited
     // shape parameters are reported, the curve criterion decides) -> hold it at the grid's
     // δ ∈ {1, 2} and refit the rest
-    if !cfg.hold_delta && (p[5] <= LOWER[5] || p[5] >= UPPER[5]) {
+    if active[5] && (p[5] <= LOWER[5] || p[5] >= UPPER[5]) {
         let cfg_d = FitConfig {
             hold_delta: true,
             ..cfg.clone()
@@ -485,6 +564,7 @@ pub fn fit(samples: &[FrictionSample], cfg: &FitConfig) -> Result<FitResult, Est
             active[0], active[1], active[2], active[3], active[4], active[5],
         ],
         extra: cfg.extra_linear.then_some((p[6], se7[6])),
+        ties,
     })
 }
 
