@@ -340,14 +340,112 @@ fn ragged_row_is_a_parse_error_with_line() {
 
 #[test]
 fn too_little_slip_is_refused() {
-    // the launch cut to its first 250 ms: contact starts, but the slip never sweeps down
+    // the launch cut to its first 250 ms: contact starts, but the slip stays at 223-227 rad/s,
+    // above the slip bins of §3.9 ([1, 200] rad/s): not even μ_k of the reduced model is
+    // determined
     let mut tw = launch_twin(StribeckParams::healthy(), None);
     tw.rows.truncate(450);
     expect_failure(
         "lowslip",
         &tw.csv(false),
-        &["insufficient excitation", "slip"],
+        &[
+            "insufficient excitation",
+            "μ_k not determined even by the reduced model",
+            "0 of 5 slip bins",
+        ],
     );
+}
+
+fn aged() -> StribeckParams {
+    StribeckParams {
+        mu_s: 0.135,
+        mu_k: 0.115,
+        ..StribeckParams::healthy()
+    }
+}
+
+/// The held parameters of a JSON: `(parameter, held_at_prior or tied_to_mu_k, reason)`.
+fn held(j: &serde_json::Value) -> Vec<(String, f64, String)> {
+    j["held_parameters"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .map(|h| {
+            let v = h
+                .get("held_at_prior")
+                .or_else(|| h.get("tied_to_mu_k"))
+                .and_then(|v| v.as_f64())
+                .unwrap();
+            let r = h["reason"].as_str().unwrap().to_string();
+            (h["parameter"].as_str().unwrap().to_string(), v, r)
+        })
+        .collect()
+}
+
+#[test]
+fn launch_above_the_stribeck_region_gives_a_held_parameter_fit() {
+    // §3.6 reduced model (issue 16 item 5): the aged twin's launch with its slip used only
+    // above 25 rad/s (--s-min 25): no sample in the Stribeck region (s ≤ 3 ω_st = 24 rad/s of
+    // the prior), slip 25-230 rad/s (ratio 9 < 10). ω_st and δ are held at the prior (θ_nom,
+    // the healthy set), μ_s and μ_v tied to μ_k at its ratios; μ_k comes from the data and the
+    // curve follows the truth over the observed slip range (measured e_μ 0.33 %, μ_k +0.4 %).
+    let tw = launch_twin(aged(), None);
+    let log = tw.write("held.csv");
+    let out = tmp("held.json");
+    let j = estimate_json_with(&log, &out, &["--s-min", "25"]);
+    assert!(j["accepted"].as_bool().unwrap());
+    assert_eq!(j["model"], "reduced");
+    assert_eq!(j["reduced"], true);
+    let lo = j["quality"]["slip_range"][0].as_f64().unwrap();
+    assert!(lo >= 25.0, "{lo}");
+    let h = held(&j);
+    let names: Vec<&str> = h.iter().map(|x| x.0.as_str()).collect();
+    assert_eq!(names, ["w_st", "delta", "mu_s", "mu_v"], "{h:?}");
+    let nom = StribeckParams::healthy();
+    assert_eq!((h[0].1, h[1].1), (nom.w_st, nom.delta));
+    assert!((h[2].1 - nom.mu_s / nom.mu_k).abs() < 1e-12, "{h:?}");
+    assert!((h[3].1 - nom.mu_v / nom.mu_k).abs() < 1e-12, "{h:?}");
+    assert!(
+        h[0].2.contains("0 samples in the Stribeck region"),
+        "{}",
+        h[0].2
+    );
+    assert!(h[3].2.contains("ratio"), "{}", h[3].2);
+    assert_eq!((par(&j, "w_st"), par(&j, "delta")), (nom.w_st, nom.delta));
+    assert!((par(&j, "mu_s") / par(&j, "mu_k") - nom.mu_s / nom.mu_k).abs() < 1e-12);
+    for k in ["w_st", "delta", "mu_s", "mu_v"] {
+        assert!(j["std_errors"][k].is_null(), "{k}: {}", j["std_errors"]);
+    }
+    let truth = truth_at_samples(&j, &tw, &aged());
+    assert!(
+        (par(&j, "mu_k") / truth.mu_k - 1.0).abs() < 0.02,
+        "{}",
+        j["parameters"]
+    );
+    let e = curve_error(&j, &truth);
+    assert!(e < 0.02, "e_mu {e}");
+    let notes = j["notes"].to_string();
+    assert!(notes.contains("w_st held at the prior 8"), "{notes}");
+    assert!(
+        notes.contains("mu_s tied to mu_k at the prior ratio 0.8000"),
+        "{notes}"
+    );
+    assert!(notes.contains("J_e held at the nominal"), "{notes}");
+    // the summary says it too
+    let r = run(&[log.to_str().unwrap(), "--clutch", "1", "--s-min", "25"]);
+    assert_eq!(r.code, 0, "{}", r.stderr);
+    for needle in [
+        "reduced model",
+        "w_st    = 8.000 rad/s (held at the prior)",
+        "(tied to mu_k, ratio 0.8000)",
+        "note: mu_v tied to mu_k",
+    ] {
+        assert!(r.stdout.contains(needle), "`{needle}` not in\n{}", r.stdout);
+    }
+    // the same launch down to its lock-up (the default s_min = 1 rad/s): the full model
+    let full = estimate_json(&log, &tmp("held_full.json"));
+    assert_eq!(full["model"], "full");
+    assert!(held(&full).is_empty());
 }
 
 #[test]
@@ -375,11 +473,19 @@ fn usage_errors_exit_2() {
         vec![l, "--clutch"],
         vec!["--clutch", "1"],
         vec![l, "--clutch", "1", "--bogus"],
+        vec![l, "--clutch", "1", "--s-min", "-1"],
+        vec![l, "--clutch", "1", "--s-min", "fast"],
     ] {
         let r = run(&args);
         assert_eq!(r.code, 2, "{args:?}: {}", r.stderr);
         assert!(r.stderr.contains("usage"), "{}", r.stderr);
     }
+    let r = run(&[l, "--clutch", "1", "--s-min", "fast"]);
+    assert!(
+        r.stderr.contains("--s-min: not a number: `fast`"),
+        "{}",
+        r.stderr
+    );
     let r = run(&["/nonexistent/log.csv", "--clutch", "1"]);
     assert_eq!(r.code, 1);
     assert!(r.stderr.contains("cannot read"));

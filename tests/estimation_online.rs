@@ -93,7 +93,10 @@ fn a_window_above_the_stribeck_region_keeps_the_curve_shape() {
     // §3.6 reduced model per window: the launch cut where the slip is still above
     // 3 ω_st = 24 rad/s (then locked): no sample in the Stribeck region, so μ_s moves with
     // μ_k at the nominal ratio μ_s/μ_k = 0.8 (the free fit would have nothing to take the
-    // aged μ_s = 0.135 from), while μ_k comes from the data; reported as reduced.
+    // aged μ_s = 0.135 from), while μ_k comes from the data; reported as reduced. The window is
+    // accepted by the reduced model's §3.9 checks (issue 16 item 5: the level μ_k needs one
+    // filled slip bin, not the sweep of ≥ 3 bins and a 10:1 slip range the full model needs,
+    // which this window, slip 30-230 rad/s, does not have), so it would be published.
     let mut tw = launch_twin(aged(), None);
     let slip = |r: &Vec<f64>| r[tw.col("eng_speed")] - r[tw.col("dct_w_in1")];
     let cut = tw
@@ -118,6 +121,8 @@ fn a_window_above_the_stribeck_region_keeps_the_curve_shape() {
         "{th:?}"
     );
     assert!((th.mu_k / 0.115 - 1.0).abs() < 0.02, "{th:?}");
+    assert!(k1.valid, "{k1:?}");
+    assert!(k1.slip_range[1] / k1.slip_range[0] < 10.0, "{k1:?}");
     // the same data with the per-window choice off: μ_s is whatever the residual pushes
     let free = OnlineConfig {
         stribeck_min_samples: 0,
@@ -128,6 +133,38 @@ fn a_window_above_the_stribeck_region_keeps_the_curve_shape() {
     let (_, out) = run(&mut est, &tw);
     assert_eq!(out.clutch[0].reduced, [false, false]);
     assert!((out.clutch[0].theta_ref.mu_s - th.mu_s).abs() > 1e-6);
+    // ... and its window is judged by the full model's coverage rule: refused
+    assert!(!out.clutch[0].valid, "{:?}", out.clutch[0]);
+}
+
+#[test]
+fn launch_whose_slip_stays_above_15_rad_s_is_accepted_with_mu_s_tied() {
+    // issue 16 item 5: the whole aged launch, but the estimator's gate at s_min = 15 rad/s
+    // (as a launch that locks up fast gives it): the window reaches 15-24 rad/s with fewer
+    // than 20 samples in the Stribeck region, so μ_s moves with μ_k; the window is accepted
+    // and its curve is within 5 % of the truth over the slip it saw
+    let tw = launch_twin(aged(), None);
+    let cfg = OnlineConfig {
+        s_min: 15.0,
+        ..OnlineConfig::default()
+    };
+    let mut est = OnlineEstimator::new(cfg).unwrap();
+    let (_, out) = run(&mut est, &tw);
+    let k1 = out.clutch[0];
+    assert_eq!(k1.windows, 1);
+    assert!(k1.valid, "{k1:?}");
+    assert!(k1.slip_range[0] >= 15.0, "{k1:?}");
+    assert!(k1.reduced[0], "{k1:?}");
+    let truth = aged();
+    let e = dct::estimation::accuracy::curve_error(
+        |s| k1.theta_ref.mu(s),
+        |s| truth.mu(s),
+        k1.slip_range[0],
+        k1.slip_range[1].min(200.0),
+        100,
+    );
+    eprintln!("e_mu {e}");
+    assert!(e < 0.05, "e_mu {e}: {k1:?}");
 }
 
 #[test]

@@ -462,44 +462,47 @@ pub fn auto_derivative(sigma: f64, cfg: &OfflineConfig) -> OfflineDerivative {
 /// Where the data do not determine every Stribeck parameter (no low-slip samples, a short
 /// slip range, a shape parameter on its bound) even with the nominal `J_e`, the §3.6 reduced
 /// model is fitted ([`HeldParam`]: ω_st and δ held at [`OfflineConfig::prior`], μ_s and μ_v
-/// tied to μ_k where needed), again with the inertia estimated first; the result's `held`
-/// and notes say which parameters were held and why. The estimate is refused only when even
-/// μ_k is not determined.
+/// tied to μ_k where needed) with the nominal `J_e` [R: a joint inertia term takes up what
+/// the prior's shape misses (J_e +9 % on an aged launch whose slip ends at 20 rad/s, with μ_s
+/// tied at the healthy ratio)]; the result's `held` and notes say which parameters were held
+/// and why. The estimate is refused only when even μ_k is not determined.
 pub fn estimate(sig: &Signals, cfg: &OfflineConfig) -> Result<OfflineResult, EstimError> {
-    let mut last = None;
-    for reduced in [false, true] {
-        if cfg.estimate_j_e {
-            match estimate_fixed_point(sig, cfg, reduced) {
-                Ok(r) => return Ok(r),
-                Err(e) => {
-                    let nominal = OfflineConfig {
-                        estimate_j_e: false,
-                        ..cfg.clone()
-                    };
-                    match estimate_fixed_point(sig, &nominal, reduced) {
-                        Ok(mut r) => {
-                            r.notes.push(format!(
-                                "J_e held at the nominal {} kg.m^2 (joint inertia fit: {e})",
-                                cfg.driveline.j_e
-                            ));
-                            return Ok(r);
-                        }
-                        Err(e) => last = Some(e),
-                    }
+    let nominal = OfflineConfig {
+        estimate_j_e: false,
+        ..cfg.clone()
+    };
+    let j_e_note = |r: &mut OfflineResult, why: &dyn std::fmt::Display| {
+        r.notes.push(format!(
+            "J_e held at the nominal {} kg.m^2 ({why})",
+            cfg.driveline.j_e
+        ));
+    };
+    let full = if cfg.estimate_j_e {
+        match estimate_fixed_point(sig, cfg, false) {
+            Ok(r) => return Ok(r),
+            Err(e) => match estimate_fixed_point(sig, &nominal, false) {
+                Ok(mut r) => {
+                    j_e_note(&mut r, &format_args!("joint inertia fit: {e}"));
+                    return Ok(r);
                 }
-            }
-        } else {
-            match estimate_fixed_point(sig, cfg, reduced) {
-                Ok(r) => return Ok(r),
-                Err(e) => last = Some(e),
-            }
+                Err(e) => e,
+            },
         }
-        // errors in the data themselves, not in what they determine: no reduced model
-        if !matches!(last, Some(EstimError::Excitation(_))) {
-            break;
+    } else {
+        match estimate_fixed_point(sig, cfg, false) {
+            Ok(r) => return Ok(r),
+            Err(e) => e,
         }
+    };
+    // errors in the data themselves, not in what they determine: no reduced model
+    if !matches!(full, EstimError::Excitation(_)) {
+        return Err(full);
     }
-    Err(last.unwrap_or_else(|| EstimError::Config("internal: no estimate".into())))
+    let mut r = estimate_fixed_point(sig, &nominal, true)?;
+    if cfg.estimate_j_e {
+        j_e_note(&mut r, &"the reduced model does not estimate the inertia");
+    }
+    Ok(r)
 }
 
 fn estimate_fixed_point(
