@@ -738,6 +738,66 @@ mod tests {
     }
 
     #[test]
+    fn held_shape_and_tied_parameters() {
+        // §3.6 reduced model: aged samples above 25 rad/s only (E ≤ e⁻³ everywhere)
+        let truth = StribeckParams {
+            mu_s: 0.135,
+            mu_k: 0.115,
+            ..StribeckParams::healthy()
+        };
+        let x: Vec<FrictionSample> = synth(&truth, 0.0, 1)
+            .into_iter()
+            .filter(|x| x.s > 25.0)
+            .collect();
+        // shape held and ties at the true values: exact, and only μ_k, κ_v estimated
+        let cfg = FitConfig {
+            hold_shape: Some((truth.w_st, truth.delta)),
+            ties: Ties::ratios_of(true, true, &truth),
+            ..FitConfig::default()
+        };
+        let r = fit(&x, &cfg).unwrap();
+        let (p, t) = (r.params.to_array(), truth.to_array());
+        for i in 0..6 {
+            assert!(
+                (p[i] - t[i]).abs() <= 1e-9 * t[i].abs(),
+                "{i}: {:?}",
+                r.params
+            );
+        }
+        assert_eq!(r.active, [true, false, false, true, false, false]);
+        assert!(!r.reduced && r.at_bounds().is_empty());
+        for i in [1, 2, 4, 5] {
+            assert!(r.std_err[i].is_nan(), "{:?}", r.std_err);
+        }
+        // ties at the healthy ratios (the prior): they hold exactly, and the curve still
+        // follows the data over the observed slip range
+        let nom = StribeckParams::healthy();
+        let cfg = FitConfig {
+            hold_shape: Some((nom.w_st, nom.delta)),
+            ties: Ties::ratios_of(true, true, &nom),
+            ..FitConfig::default()
+        };
+        let r = fit(&x, &cfg).unwrap();
+        let q = r.params;
+        assert!((q.mu_s / q.mu_k - 0.8).abs() < 1e-12 && (q.mu_v / q.mu_k - 4e-4).abs() < 1e-15);
+        assert_eq!((q.w_st, q.delta), (8.0, 1.0));
+        let e = x
+            .iter()
+            .map(|x| ((q.mu(x.s) - truth.mu(x.s)) / truth.mu(x.s)).abs())
+            .fold(0.0_f64, f64::max);
+        assert!(e < 0.01, "{e}: {q:?}");
+        // μ_s tied, μ_v free with the shape held: μ_v from the data
+        let cfg = FitConfig {
+            hold_shape: Some((nom.w_st, nom.delta)),
+            ties: Ties::ratios_of(true, false, &nom),
+            ..FitConfig::default()
+        };
+        let r = fit(&x, &cfg).unwrap();
+        assert!(r.active[2] && r.std_err[2] > 0.0, "{r:?}");
+        assert!((r.params.mu_v - truth.mu_v).abs() < 1e-5, "{:?}", r.params);
+    }
+
+    #[test]
     fn deterministic() {
         let truth = StribeckParams::healthy();
         let x = synth(&truth, 1.0, 9);
