@@ -5,6 +5,9 @@ writes a CSV in the interface format (first column ``time``, then interface name
 what ``fmpy.simulate_fmu`` writes). Sensor columns are what the estimator may read; the
 ground-truth columns (``clu*_T``, ``clu*_mu_a`` ...) are appended for the tests only.
 Sensor noise (E4) is added here, by the master, with a recorded seed.
+
+``ordinary_drive`` / ``ordinary_log``: the closed-loop drive of issue 16 item 5 (repeated
+launches and 1->2 upshifts with aged friction, both FMUs through ``closed_loop.py``).
 """
 
 from __future__ import annotations
@@ -60,3 +63,48 @@ def write_csv(log, path, columns=None):
     for c in cols:
         result[c] = np.asarray(log[c]).astype(dtype(c))
     fmpy_write_csv(str(path), result)
+
+
+# ---- an ordinary drive (issue 16 item 5): launches and 1->2 upshifts, aged friction -------
+# The plant and controller start values of the drive: the aged Stribeck set (plant-model
+# §4.6, clutch_friction_set = 1) on the physical hydraulics (the plant's defaults) with the
+# fill calibration the controller needs there until its defaults run that level (issue 16
+# items 1-2; then ORDINARY_CONTROLLER becomes {}). On this level the launches lock up within
+# about 20 ms from 35-50 rad/s of slip, so K1's engagement windows never reach the Stribeck
+# region (3 w_st = 24 rad/s), as in the drive of the issue.
+ORDINARY_PLANT = {"clutch_friction_set": 1, "hyd_level": 1, "syn_level": 1}
+ORDINARY_CONTROLLER = {"ctl_dp_fill": 6.0e5, "ctl_t_fill_pulse": 0.06,
+                       "ctl_dp_fill_hold": 0.3e5, "ctl_K_damp": 50.0}
+ORDINARY_PEDALS = (0.2, 0.3, 0.4, 0.25, 0.35, 0.3, 0.4, 0.2, 0.3)
+
+
+def ordinary_drive(pedals=ORDINARY_PEDALS, t_acc=2.5, t_brake=3.0, t_rest=0.7, brake=0.6,
+                   duration=60.0):
+    """Scenario dict for ``closed_loop.run_closed_loop`` (without start values): from rest in
+    D, per entry of `pedals` a launch at that pedal (the brake released 0.1 s before), the
+    schedule's 1->2 upshift, after `t_acc` s the pedal lifted (0.2 s) and the brake applied
+    (`brake` x 3000 N.m) for `t_brake` s to a stop, `t_rest` s at rest; `duration` s in all
+    (9 launches in 60 s with the defaults)."""
+    ped, br = [(0.0, 0.0)], [(0.0, 1.0)]
+    t = 0.8
+    for p in pedals:
+        br += [(t, 1.0), (t + 0.1, 0.0)]
+        ped += [(t + 0.1, 0.0), (t + 0.101, p), (t + t_acc, p), (t + t_acc + 0.2, 0.0)]
+        tb = t + t_acc + 0.2
+        br += [(tb - 0.2, 0.0), (tb, brake), (tb + t_brake, brake), (tb + t_brake + 0.1, 1.0)]
+        t = tb + t_brake + t_rest
+    return {"duration": max(duration, t), "drv_selector": [(0.0, 1)], "drv_pedal": ped,
+            "drv_brake": br, "brake_torque_max": 3000.0}
+
+
+def ordinary_log(plant_start=None, controller_start=None, **drive_args):
+    """The closed-loop log of ``ordinary_drive(**drive_args)`` with every sensor and truth
+    column of this module (plant start ORDINARY_PLANT, controller start ORDINARY_CONTROLLER
+    unless given); ``log["_error"]`` is None when both FMUs ran to the end."""
+    from closed_loop import run_closed_loop
+
+    sc = ordinary_drive(**drive_args)
+    sc["plant_start"] = dict(ORDINARY_PLANT if plant_start is None else plant_start)
+    sc["controller_start"] = dict(ORDINARY_CONTROLLER if controller_start is None
+                                  else controller_start)
+    return run_closed_loop(scenario=sc, record=SENSORS + TRUTH)

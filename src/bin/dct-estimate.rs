@@ -228,6 +228,7 @@ fn to_json(r: &OfflineResult, args: &Args) -> Value {
         "model": if r.held.is_empty() { "full" } else { "reduced" },
         "held_parameters": r.held.iter().map(|h| match h.hold {
             Hold::Prior(v) => json!({"parameter": h.name, "held_at_prior": num(v), "reason": h.reason}),
+            Hold::ViscousPass(v) => json!({"parameter": h.name, "held_at_viscous_pass": num(v), "reason": h.reason}),
             Hold::TiedToMuK(q) => json!({"parameter": h.name, "tied_to_mu_k": num(q), "reason": h.reason}),
         }).collect::<Vec<_>>(),
         "kappa_v_held": r.kappa_v_held,
@@ -283,6 +284,7 @@ fn summary(r: &OfflineResult) -> String {
             .find(|h| h.name == name)
             .map(|h| match h.hold {
                 Hold::Prior(_) => " (held at the prior)".to_string(),
+                Hold::ViscousPass(_) => " (held at the viscous pass)".to_string(),
                 Hold::TiedToMuK(q) => format!(" (tied to mu_k, ratio {q:.4})"),
             })
     };

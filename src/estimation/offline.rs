@@ -283,6 +283,8 @@ fn runs(mask: &[bool]) -> Vec<(usize, usize)> {
 pub enum Hold {
     /// held at the prior (nominal) value
     Prior(f64),
+    /// κ_v held at the value of the viscous pass (squeeze-regime samples)
+    ViscousPass(f64),
     /// tied to μ_k at the prior's ratio (`p = r μ_k`)
     TiedToMuK(f64),
 }
@@ -304,12 +306,59 @@ impl HeldParam {
                 "{} held at the prior {v} (not determined by the data: {})",
                 self.name, self.reason
             ),
+            Hold::ViscousPass(v) => format!(
+                "{} held at the viscous-pass value {v:.4} (not determined by the data: {})",
+                self.name, self.reason
+            ),
             Hold::TiedToMuK(r) => format!(
                 "{} tied to mu_k at the prior ratio {r:.4} (not determined by the data: {})",
                 self.name, self.reason
             ),
         }
     }
+}
+
+/// The held parameters of the reduced model: the shape for `why` (the full model's gaps),
+/// and each tied or held parameter for its own reason.
+fn held_list(
+    cfg: &OfflineConfig,
+    why: &str,
+    why_s: Option<String>,
+    why_v: Option<String>,
+    why_kv: Option<String>,
+    kappa_v_squeeze: Option<(f64, f64)>,
+) -> Vec<HeldParam> {
+    let p = cfg.prior;
+    let mut held = vec![
+        HeldParam {
+            name: "w_st",
+            hold: Hold::Prior(p.w_st),
+            reason: why.to_string(),
+        },
+        HeldParam {
+            name: "delta",
+            hold: Hold::Prior(p.delta),
+            reason: why.to_string(),
+        },
+    ];
+    let tied = [("mu_s", why_s, p.mu_s), ("mu_v", why_v, p.mu_v)];
+    for (name, reason, v) in tied {
+        if let Some(reason) = reason {
+            held.push(HeldParam {
+                name,
+                hold: Hold::TiedToMuK(v / p.mu_k),
+                reason,
+            });
+        }
+    }
+    if let Some(reason) = why_kv {
+        held.push(HeldParam {
+            name: "kappa_v",
+            hold: kappa_v_squeeze.map_or(Hold::Prior(p.kappa_v), |kv| Hold::ViscousPass(kv.0)),
+            reason,
+        });
+    }
+    held
 }
 
 /// The contact samples and what every Stribeck fit of them shares.
@@ -870,12 +919,13 @@ fn estimate_with(
         }
     }
     // 2. the §3.6 reduced model on the identifiable subset: the shape (ω_st, δ) held at the
-    //    prior, μ_s tied to μ_k (prior ratio) without Stribeck-region samples, μ_v tied to μ_k
-    //    where the slip range is short or its column not separable; refused only when even
-    //    μ_k is not determined (§3.9 items 2 and 4 on the remaining columns)
-    let mut held = Vec::new();
+    //    prior; μ_s tied to μ_k (prior ratio) without Stribeck-region samples, μ_v where the
+    //    slip range is short; then, while the model fails its checks (a column not separable,
+    //    §3.9 items 2 and 4 on the remaining columns), μ_v, μ_s and last κ_v (the viscous-pass
+    //    value, else nominal) are held too, so it is refused only when even μ_k is not
+    //    determined
     let chosen = match chosen {
-        Some(c) => c,
+        Some(c) => (c, Vec::new()),
         None if !reduced => {
             return Err(EstimError::Excitation(format!(
                 "clutch {k}: {}",
@@ -884,78 +934,72 @@ fn estimate_with(
         }
         None => {
             let why = gaps.join("; ");
-            let tie_s = n_st < cfg.stribeck_min_samples;
             let ratio = cov.s_max_obs / cov.s_min_obs;
-            let mut tie_v = ratio.is_nan() || ratio < cfg.pe.min_ratio;
-            let mut why_v = format!(
-                "slip range {:.1}..{:.1} rad/s spans a ratio {ratio:.2} < {}",
-                cov.s_min_obs, cov.s_max_obs, cfg.pe.min_ratio
-            );
-            let held_cfg = |tie_v: bool| FitConfig {
-                hold_shape: Some((cfg.prior.w_st, cfg.prior.delta)),
-                ties: stribeck::Ties::ratios_of(tie_s, tie_v, &cfg.prior),
-                ..fit_cfg.clone()
-            };
-            let mut f = stage.fit(&held_cfg(tie_v));
-            let dropped = match &f {
-                Ok(r) if r.fit.reduced => Some("not separable from the other columns".to_string()),
-                Err(e) => Some(format!("free fit: {e}")),
-                Ok(_) => None,
-            };
-            if let (false, Some(d)) = (tie_v, dropped) {
-                tie_v = true;
-                why_v = format!("μ_v {d}");
-                f = stage.fit(&held_cfg(tie_v));
+            let mut why_s = (n_st < cfg.stribeck_min_samples).then(|| {
+                format!(
+                    "{n_st} samples in the Stribeck region s <= {s_st:.1} rad/s, need {}",
+                    cfg.stribeck_min_samples
+                )
+            });
+            let mut why_v = (ratio.is_nan() || ratio < cfg.pe.min_ratio).then(|| {
+                format!(
+                    "slip range {:.1}..{:.1} rad/s spans a ratio {ratio:.2} < {}",
+                    cov.s_min_obs, cov.s_max_obs, cfg.pe.min_ratio
+                )
+            });
+            let mut why_kv: Option<String> = None;
+            let pe_reduced = cfg.pe.for_reduced();
+            let mut failure = String::new();
+            loop {
+                let held_cfg = FitConfig {
+                    hold_shape: Some((cfg.prior.w_st, cfg.prior.delta)),
+                    ties: stribeck::Ties::ratios_of(why_s.is_some(), why_v.is_some(), &cfg.prior),
+                    kappa_v_fixed: why_kv
+                        .as_ref()
+                        .map(|_| kappa_v_squeeze.map_or(cfg.prior.kappa_v, |kv| kv.0)),
+                    ..fit_cfg.clone()
+                };
+                failure = match stage.fit(&held_cfg) {
+                    Ok(f) if f.fit.reduced => "not separable from the other columns".to_string(),
+                    Ok(f) if !f.fit.at_bounds().is_empty() => {
+                        format!("{} on the bounds", f.fit.at_bounds().join(", "))
+                    }
+                    Ok(f) => {
+                        let f = stage.finish(f, &pe_reduced)?;
+                        if f.pe.accepted() {
+                            break Some(f);
+                        }
+                        f.pe.failures.join("; ")
+                    }
+                    Err(e) => e.to_string(),
+                };
+                let next = |p: &str| format!("{p} not determined with the shape held ({failure})");
+                if why_v.is_none() {
+                    why_v = Some(next("μ_v"));
+                } else if why_s.is_none() {
+                    why_s = Some(next("μ_s"));
+                } else if why_kv.is_none() {
+                    why_kv = Some(next("κ_v"));
+                } else {
+                    break None;
+                }
             }
-            let refuse = |m: String| {
+            .map(|f| {
+                (
+                    f,
+                    held_list(cfg, &why, why_s, why_v, why_kv, kappa_v_squeeze),
+                )
+            })
+            .ok_or_else(|| {
                 EstimError::Excitation(format!(
-                    "clutch {k}: μ_k not determined even by the reduced model (w_st, delta held at \
-                     the prior{}{}): {m} [the full model: {why}]",
-                    if tie_s { ", mu_s tied to mu_k" } else { "" },
-                    if tie_v { ", mu_v tied to mu_k" } else { "" },
+                    "clutch {k}: μ_k not determined even by the reduced model (w_st, delta held \
+                     at the prior, mu_s, mu_v tied to mu_k, kappa_v held): {failure} [the full \
+                     model: {why}]"
                 ))
-            };
-            let f = f.map_err(|e| refuse(e.to_string()))?;
-            if !f.fit.at_bounds().is_empty() {
-                return Err(refuse(format!(
-                    "{} on the bounds",
-                    f.fit.at_bounds().join(", ")
-                )));
-            }
-            let f = stage.finish(f, &cfg.pe.for_reduced())?;
-            if !f.pe.accepted() {
-                return Err(refuse(f.pe.failures.join("; ")));
-            }
-            held.push(HeldParam {
-                name: "w_st",
-                hold: Hold::Prior(cfg.prior.w_st),
-                reason: why.clone(),
-            });
-            held.push(HeldParam {
-                name: "delta",
-                hold: Hold::Prior(cfg.prior.delta),
-                reason: why.clone(),
-            });
-            if let Some(r) = f.fit.ties.mu_s {
-                held.push(HeldParam {
-                    name: "mu_s",
-                    hold: Hold::TiedToMuK(r),
-                    reason: format!(
-                        "{n_st} samples in the Stribeck region s <= {s_st:.1} rad/s, need {}",
-                        cfg.stribeck_min_samples
-                    ),
-                });
-            }
-            if let Some(r) = f.fit.ties.mu_v {
-                held.push(HeldParam {
-                    name: "mu_v",
-                    hold: Hold::TiedToMuK(r),
-                    reason: why_v,
-                });
-            }
-            f
+            })?
         }
     };
+    let (chosen, held) = chosen;
     for hp in &held {
         notes.push(hp.note());
     }
