@@ -293,3 +293,137 @@ def test_e8_offline_detects_the_negative_slope(cli, e8, tmp_path):
     mu_h = ee.mu_curve(p["mu_s"], p["mu_k"], p["w_st"], p["delta"], p["mu_v"], sg)
     e_mu = float(np.sqrt(np.mean((mu_h - mu_t) ** 2)) / np.mean(mu_t))
     assert e_mu <= 0.02, (e_mu, p)
+
+
+# ---- issue 16 item 5: estimation on an ordinary drive ----------------------------------------
+# estimation_logs.ordinary_log: 9 launches from rest at 20-40 % pedal, each with the schedule's
+# 1->2 upshift, braking to a stop, 60 s, aged friction (clutch_friction_set = 1). K1 slips in
+# the launches, K2 in the 1->2 inertia phases. On this drive's hydraulics the launches lock up
+# from 35-50 rad/s of slip within ~20 ms: K1's windows never reach the Stribeck region, and the
+# online estimator's windows were never accepted before the reduced model's acceptance (0 of
+# 9, the feedforward kept theta_nom). The offline tests gate the slip at 15 rad/s
+# (dct-estimate --s-min 15), so the slip of the windows used never goes below 15 rad/s
+# whatever the controller's lock-up does.
+
+S_MIN = 15.0
+
+
+@pytest.fixture(scope="module")
+def ordinary(plant_fmu_path, controller_fmu_path, tmp_path_factory):
+    import estimation_logs
+
+    log = estimation_logs.ordinary_log()
+    assert log["_error"] is None, log["_error"]
+    csv = tmp_path_factory.mktemp("ordinary") / "ordinary.csv"
+    estimation_logs.write_csv(log, csv, columns=[c for c in (*estimation_logs.SENSORS,
+                                                            *estimation_logs.TRUTH) if c in log])
+    return log, csv
+
+
+def window_ends(log, c):
+    """Indices just after each window end of clutch `c` (est_windows_Kc increments)."""
+    ends = np.nonzero(np.diff(log[f"est_windows_K{c}"].astype(int)) > 0)[0] + 1
+    return np.minimum(ends + 1, len(log["time"]) - 1)
+
+
+def test_ordinary_drive_is_launches_and_upshifts_with_aged_friction(ordinary):
+    """The drive's premise: 9 launches from rest and their 1->2 upshifts, all locked, no
+    fault; the plant's friction is the aged set (plant-model §4.6) at its surface temperature
+    wherever K1 or K2 slips under load (within 0.5 %)."""
+    log, _ = ordinary
+    shifts = shift_metrics(log)
+    ups = [s for s in shifts if (s["from"], s["to"]) == (1, 2)]
+    assert len(ups) == 9 and all(s["t_lock"] is not None for s in ups), shifts
+    assert int(log["ctl_fault"][-1]) == 0
+    # launches: the pedal pressed at rest, K1 locked within 3 s
+    t, ped = log["time"], log["drv_pedal"]
+    presses = np.nonzero((ped[1:] >= 0.1) & (ped[:-1] < 0.1))[0] + 1
+    stuck = log["clu1_stuck"] > 0.5
+    launches = [k for k in presses if abs(log["veh_v"][k]) < 0.2
+                and stuck[k:k + int(round(3.0 / (t[1] - t[0])))].any()]
+    assert len(launches) == 9, (presses, launches)
+    for c in (1, 2):
+        s = log[f"clu{c}_slip"]
+        loaded = (np.abs(s) > 2.0) & (np.abs(log[f"clu{c}_T"]) > 30.0)
+        mu_t = ee.mu_set(ee.AGED, s[loaded], log[f"clu{c}_T_surf"][loaded])
+        assert np.max(np.abs(log[f"clu{c}_mu_a"][loaded] / mu_t - 1.0)) < 0.005, c
+
+
+@pytest.mark.parametrize("clutch", [1, 2])
+def test_ordinary_drive_offline_held_parameter_fit(cli, ordinary, tmp_path, clutch):
+    """dct-estimate on the drive with the slip used only above 15 rad/s: no Stribeck-region
+    samples (K1) or a slip range short of 10:1 (K2, 15-140 rad/s), so w_st and delta are held
+    at the prior and mu_s (K1) or mu_v (K2) tied to mu_k, reported in the summary, the JSON and
+    the notes; the returned curve is within 5 % RMS of the plant's true mu over the observed
+    slip range (measured K1 e_mu 1.4 %, against clu1_mu_a at the samples 1.8 %; K2 0.7 / 1.2 %;
+    mu_k +0.4 / +0.6 %). (The tied mu_s carries the prior's rising slope, so the slope sign is
+    not diagnosed at 5 and 20 rad/s: the reduced model does not claim it.)"""
+    import json
+    import subprocess
+
+    log, csv = ordinary
+    out = tmp_path / f"ordinary_k{clutch}.json"
+    r = subprocess.run([str(cli), str(csv), "--clutch", str(clutch), "--s-min", str(S_MIN),
+                        "--json", str(out)], capture_output=True, text=True)
+    assert r.returncode == 0, r.stderr
+    res = json.loads(out.read_text())
+    assert res["accepted"] and res["model"] == "reduced", res["notes"]
+    assert res["quality"]["slip_range"][0] >= S_MIN, res["quality"]
+    held = {h["parameter"]: h for h in res["held_parameters"]}
+    assert {"w_st", "delta"} <= set(held) and all(h["reason"] for h in held.values()), held
+    assert held["w_st"]["held_at_prior"] == HEALTHY_FRICTION["w_st"]
+    tied = "mu_s" if clutch == 1 else "mu_v"
+    assert tied in held and "tied_to_mu_k" in held[tied], held
+    assert res["parameters"]["w_st"] == HEALTHY_FRICTION["w_st"], res["parameters"]
+    assert any(n.startswith("w_st held at the prior") for n in res["notes"]), res["notes"]
+    assert "(held at the prior)" in r.stdout and "tied to mu_k" in r.stdout, r.stdout
+    m = metrics(res, log, ee.AGED, clutch=clutch)
+    assert m["e_curve"] <= 0.05 and m["e_cloud"] <= 0.05, m
+    assert abs(m["mu_k"]) <= 0.05, m
+
+
+@pytest.mark.parametrize("clutch", [1, 2])
+def test_ordinary_drive_online_replay_accepts_windows_above_15_rad_s(cli, ordinary, tmp_path,
+                                                                    clutch):
+    """The controller's online estimator replayed on the drive with its slip gate at 15 rad/s
+    (dct-estimate --online --s-min 15): every window ties mu_s (no Stribeck-region samples) and
+    is accepted (9 of 9 K1, 10 of 10 K2); after the last one e_mu <= 5 % and mu_k +-5 % (§6.4
+    online; measured K1 0.3 %, K2 1.2 %)."""
+    import json
+    import subprocess
+
+    from test_estimation_offline import online_metrics
+
+    log, csv = ordinary
+    out = tmp_path / f"ordinary_online_k{clutch}.json"
+    r = subprocess.run([str(cli), str(csv), "--clutch", str(clutch), "--online", "--s-min",
+                        str(S_MIN), "--json", str(out)], capture_output=True, text=True)
+    assert r.returncode == 0, r.stderr
+    res = json.loads(out.read_text())
+    wins = res["windows"]
+    assert len(wins) >= 9 and all(w["valid"] for w in wins), wins
+    assert all(w["reduced"]["mu_s"] for w in wins), wins
+    assert res["quality"]["slip_range"][0] >= S_MIN, res["quality"]
+    m = online_metrics(res, log, ee.AGED, clutch=clutch)
+    assert m["e_curve"] <= 0.05 and abs(m["mu_k"]) <= 0.05, m
+
+
+def test_ordinary_drive_adapts_the_feedforward(ordinary):
+    """In the closed loop itself (the controller's estimator and §4.6 publication): each
+    clutch's windows are accepted (K1: all 9 launches, each with mu_s tied to mu_k, est_reduced
+    bit 0; K2: all 9 1->2 inertia phases), the feedforward takes the published set (K1 from
+    the first window end on; K2 from the second: its windows reach the Stribeck region and find
+    the aged falling slope, a slope-sign flip from theta_nom that §4.6 publishes only when two
+    consecutive windows agree), and the set published last is within 5 % of the plant's true
+    mu wherever the clutch slipped under load (measured K1 1.6 %, K2 0.4 %)."""
+    log, _ = ordinary
+    for c in (1, 2):
+        k = window_ends(log, c)
+        valid = log[f"est_valid_K{c}"][k] > 0.5
+        assert len(k) >= 9 and valid.all(), (c, valid)
+        active = log[f"ctl_adapt_active_K{c}"][k] > 0.5
+        assert np.all(active[c - 1:]), (c, active)
+        e_mu, _, theta = ee.final_estimate_error(log, c)
+        assert e_mu <= 0.05, (c, e_mu, theta)
+    red = log["est_reduced_K1"].astype(int)[window_ends(log, 1)]
+    assert np.all(red & 1), red

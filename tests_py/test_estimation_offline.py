@@ -138,16 +138,40 @@ def test_e4_noisy_ten_seeds(e4_seeds):
     assert all(all(m["signs"]) for m in ms), table
 
 
-def test_refuses_poor_excitation(cli, healthy_log, tmp_path):
-    """Only the 2->3 upshift (t in [4, 7) s): too little low-slip data -> refused, no JSON."""
-    sel = (healthy_log["time"] >= 4.0) & (healthy_log["time"] < 7.0)
-    cut = {k: v[sel] for k, v in healthy_log.items()}
-    csv, out = tmp_path / "cut.csv", tmp_path / "cut.json"
-    estimation_logs.write_csv(cut, csv)
+def cut_log(log, t0, t1):
+    sel = (log["time"] >= t0) & (log["time"] < t1)
+    return {k: v[sel] for k, v in log.items()}
+
+
+def test_2_3_upshift_alone_gives_a_held_parameter_fit(cli, healthy_log, tmp_path):
+    """Only the 2->3 upshift (t in [4, 7) s): 189 contact samples, slip 1.2-81 rad/s in two
+    filled bins (the full model needs three), so the data do not determine the Stribeck shape
+    (it was refused): the §3.6 reduced model holds w_st and delta at the prior and, as the
+    shape-held model with mu_s and mu_v free fails the PE check (lambda_min 9.2e-4 < 1e-3),
+    ties mu_v to mu_k; mu_s (63 samples in the Stribeck region) stays free. Clean tolerances
+    on what it estimates (measured e_mu 0.12 %, mu_k +0.14 %, mu_s +0.09 %)."""
+    cut = cut_log(healthy_log, 4.0, 7.0)
+    res = run_cli(cli, cut, tmp_path, "cut")
+    assert res["accepted"] and res["model"] == "reduced", res["notes"]
+    held = {h["parameter"]: h for h in res["held_parameters"]}
+    assert set(held) == {"w_st", "delta", "mu_v"}, held
+    assert "slip coverage" in held["w_st"]["reason"], held
+    assert "λ_min" in held["mu_v"]["reason"], held
+    assert held["mu_v"]["tied_to_mu_k"] == pytest.approx(HEALTHY_FRICTION["c_v"] / HEALTHY_FRICTION["mu_k"])
+    assert any("w_st held at the prior" in n for n in res["notes"]), res["notes"]
+    m = metrics(res, cut, HEALTHY_FRICTION)
+    assert m["e_curve"] <= 0.02 and m["e_cloud"] <= 0.02, m
+    assert abs(m["mu_k"]) <= 0.02 and abs(m["mu_s"]) <= 0.05, m
+
+
+def test_refuses_a_log_without_engagement(cli, healthy_log, tmp_path):
+    """K1 released throughout (t in [3.2, 5.3) s, 2nd gear on K2): refused, no JSON."""
+    csv, out = tmp_path / "k2only.csv", tmp_path / "k2only.json"
+    estimation_logs.write_csv(cut_log(healthy_log, 3.2, 5.3), csv)
     r = subprocess.run([str(cli), str(csv), "--clutch", "1", "--json", str(out)],
                        capture_output=True, text=True)
     assert r.returncode == 1
-    assert "insufficient excitation" in r.stderr and "slip" in r.stderr, r.stderr
+    assert "no valid engagement window of clutch 1" in r.stderr, r.stderr
     assert not out.exists()
 
 
@@ -163,12 +187,12 @@ def run_online(cli, log, tmp_path, name):
     return json.loads(out.read_text())
 
 
-def online_metrics(res, truth_log, truth_set):
+def online_metrics(res, truth_log, truth_set, clutch=1):
     """e_μ, μ_k, μ_s errors of the online estimate after its last window, against the plant's
     set at the true surface temperature at that time."""
     par = res["parameters"]
     i = int(np.searchsorted(truth_log["time"], res["t_estimate"] - 1e-9))
-    t_surf = float(truth_log["clu1_T_surf"][i])
+    t_surf = float(truth_log[f"clu{clutch}_T_surf"][i])
     f_t = 1.0 + K_T * (t_surf - T_REF)
     lo, hi = res["quality"]["slip_range"]
     sg = np.geomspace(lo, hi, 100)
