@@ -402,6 +402,7 @@ def test_ordinary_drive_online_replay_accepts_windows_above_15_rad_s(cli, ordina
     res = json.loads(out.read_text())
     wins = res["windows"]
     assert len(wins) >= 9 and all(w["valid"] for w in wins), wins
+    assert "mu_s, mu_v moved with mu_k" in r.stdout and "Stribeck region" in r.stdout, r.stdout
     assert all(w["reduced"]["mu_s"] for w in wins), wins
     assert res["quality"]["slip_range"][0] >= S_MIN, res["quality"]
     m = online_metrics(res, log, ee.AGED, clutch=clutch)

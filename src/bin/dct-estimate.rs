@@ -5,6 +5,7 @@
 //! dct-estimate LOG.csv --clutch 1|2 [--json OUT.json] [--w-in W]
 //!              [--derivative auto|sg|butter] [--sg-window N] [--online]
 //!              [--j-e-scale X] [--t-e-scale X] [--road-load-scale X] [--nominal-j-e]
+//!              [--s-min S]
 //! ```
 //! `--derivative auto` (default) takes a cubic Savitzky–Golay window from the measured
 //! engine-speed noise σ̂ (11 + 86 σ̂ samples, odd, at most 61); `--sg-window N` forces a
@@ -18,7 +19,12 @@
 //! coefficients (rolling and aerodynamic) are multiplied by the factor (default 1).
 //! The offline fit estimates the engine-inertia error jointly with the friction
 //! (`OfflineConfig::estimate_j_e`, reported as `engine_inertia`); `--nominal-j-e` holds `J_e`
-//! at the nominal value instead (§3.3 as written).
+//! at the nominal value instead (§3.3 as written). `--s-min S` sets the gates' minimum slip
+//! `|Δω| > S` rad/s (default 1, §3.7 item 1) of the offline and the online estimator.
+//! Where the data do not determine every Stribeck parameter the fit is the §3.6 reduced model
+//! (`estimation::offline`, step 8): the summary marks the held parameters ("held at the
+//! prior", "tied to mu_k"), the JSON has `"model": "reduced"` and `held_parameters` (each with
+//! its value or ratio and the reason), and the notes say why.
 //!
 //! Reads a CSV log with interface names (extra columns ignored; only sensor signals are used),
 //! prints a summary and, with `--json`, writes the fitted parameters, standard errors, sample
@@ -40,7 +46,8 @@ use serde_json::{json, Value};
 
 const USAGE: &str = "usage: dct-estimate LOG.csv --clutch 1|2 [--json OUT.json] [--w-in W] \
                      [--derivative auto|sg|butter] [--sg-window N] [--online] \
-                     [--j-e-scale X] [--t-e-scale X] [--road-load-scale X] [--nominal-j-e]";
+                     [--j-e-scale X] [--t-e-scale X] [--road-load-scale X] [--nominal-j-e] \
+                     [--s-min S]";
 
 struct Args {
     log: PathBuf,
@@ -461,17 +468,37 @@ fn run_online(log: &Log, args: &Args) -> ExitCode {
         last.estimate.t_surf - 273.15,
         last.t
     );
-    let tied: Vec<&str> = [("mu_s", 0), ("mu_v", 1)]
-        .iter()
-        .filter(|(_, i)| last.estimate.reduced[*i])
-        .map(|(n, _)| *n)
-        .collect();
+    // the §3.6 model of the last window and why (the rules of OnlineConfig)
+    let why = [
+        format!(
+            "mu_s: fewer than {} samples in the Stribeck region (s/w_st)^delta <= 3",
+            cfg.stribeck_min_samples
+        ),
+        format!(
+            "mu_v: its F.s column explained by the others (variance inflation > {})",
+            cfg.vif_max
+        ),
+    ];
+    let tied: Vec<usize> = (0..2).filter(|&i| last.estimate.reduced[i]).collect();
     if !tied.is_empty() {
         println!(
-            "  reduced model in the last window: {} moved with mu_k (not determined by it)",
-            tied.join(", ")
+            "  reduced model in the last window: {} moved with mu_k (not determined by it: {})",
+            tied.iter()
+                .map(|&i| ["mu_s", "mu_v"][i])
+                .collect::<Vec<_>>()
+                .join(", "),
+            tied.iter()
+                .map(|&i| why[i].as_str())
+                .collect::<Vec<_>>()
+                .join("; ")
         );
     }
+    println!(
+        "  w_st, delta held at theta_nom (the online estimator holds the shape); {} of {} \
+         windows accepted",
+        r.windows.iter().filter(|w| w.estimate.valid).count(),
+        r.windows.len()
+    );
     if let Some(out) = &args.json {
         let text = match serde_json::to_string_pretty(&online_json(&r, &last, args)) {
             Ok(t) => t,

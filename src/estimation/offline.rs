@@ -25,6 +25,17 @@
 //!    inertia error `ΔJ_e` on the acceleration column (corrected for the derivative's noise,
 //!    [`FitConfig::extra_eiv`]); it is kept where the joint regressor passes PE and `ΔJ_e` is
 //!    significant, else the estimate is repeated with the nominal `J_e` ([`estimate`]).
+//! 8. Where the data do not determine every Stribeck parameter (the slip coverage of §3.9
+//!    item 1 fails, fewer than `stribeck_min_samples` samples in the Stribeck region of the
+//!    prior, a parameter on its bound, the full model's PE checks fail), the §3.6 reduced
+//!    model on the identifiable subset ([`HeldParam`]): ω_st, δ held at
+//!    [`OfflineConfig::prior`], μ_s / μ_v tied to μ_k at the prior's ratios where the data
+//!    give nothing on them, then further ties (μ_v, μ_s, κ_v) while the model fails its
+//!    checks; the reduced model's coverage is one filled slip bin ([`PeConfig::for_reduced`]).
+//!    Refused only when even the μ_k-only model fails. [R: ordinary launches that lock up from
+//!    15-50 rad/s of slip were refused ("w_st on the bounds of the fit"), so an ordinary drive
+//!    gave no estimate at all; the held fit's curve is within 1.5 % of the truth over the
+//!    slip it saw (issue 16 item 5).]
 
 use super::excitation::{self, PeConfig, PeReport};
 use super::filters::OfflineDerivative;

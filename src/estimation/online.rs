@@ -30,9 +30,10 @@
 //!    parameter absorb the reconstruction's residual: μ_s 37-82 % high from coast downshifts
 //!    that end at 40 rad/s of slip (E9).
 //! 6. At the end of each window the §3.9 checks run on the accumulated (exponentially
-//!    forgotten) statistics: slip-bin coverage, `λ_min`/condition of the scaled information
-//!    matrix, residual RMS ≤ 5 % of mean |y|, and the physical bounds. `valid` is latched
-//!    until the next window end.
+//!    forgotten) statistics, for the window's model: slip-bin coverage (for the reduced model,
+//!    one filled bin: the level μ_k, as offline), `λ_min`/condition of the scaled information
+//!    matrix of the model's free directions, residual RMS ≤ 5 % of mean |y|, and the physical
+//!    bounds. `valid` is latched until the next window end.
 
 use nalgebra::{Matrix4, SMatrix, SymmetricEigen};
 
