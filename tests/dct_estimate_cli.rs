@@ -94,6 +94,15 @@ fn par(j: &serde_json::Value, k: &str) -> f64 {
     j["parameters"][k].as_f64().unwrap()
 }
 
+/// The plant's aged set (plant-model §4.6): a negative slope.
+fn aged() -> StribeckParams {
+    StribeckParams {
+        mu_s: 0.135,
+        mu_k: 0.115,
+        ..StribeckParams::healthy()
+    }
+}
+
 // §6.4 clean tolerances (E3): μ_k ±2 %, μ_s ±5 %, ω_st ±30 %, μ_v ±2e-5 s/rad, e_μ ≤ 2 %;
 // noisy (E4): doubled. b_v: ±20 % (κ_v = 1 is the twin's truth).
 
@@ -174,11 +183,7 @@ fn launch_alone_does_not_identify_the_engine_inertia() {
 
 #[test]
 fn clean_twin_recovers_aged_negative_slope() {
-    let aged = StribeckParams {
-        mu_s: 0.135,
-        mu_k: 0.115,
-        ..StribeckParams::healthy()
-    };
+    let aged = aged();
     let tw = launch_twin(aged, None);
     let j = estimate_json(&tw.write("aged.csv"), &tmp("aged.json"));
     let truth = truth_at_samples(&j, &tw, &aged);
@@ -356,14 +361,6 @@ fn too_little_slip_is_refused() {
     );
 }
 
-fn aged() -> StribeckParams {
-    StribeckParams {
-        mu_s: 0.135,
-        mu_k: 0.115,
-        ..StribeckParams::healthy()
-    }
-}
-
 /// The held parameters of a JSON: `(parameter, held_at_prior or tied_to_mu_k, reason)`.
 fn held(j: &serde_json::Value) -> Vec<(String, f64, String)> {
     j["held_parameters"]
@@ -515,11 +512,7 @@ fn failure_keeps_an_existing_json_untouched() {
 #[test]
 fn online_replay_converges_on_the_aged_twin() {
     // the online estimator starts at the healthy nominal; one launch of the aged twin
-    let aged = StribeckParams {
-        mu_s: 0.135,
-        mu_k: 0.115,
-        ..StribeckParams::healthy()
-    };
+    let aged = aged();
     let mut tw = launch_twin(aged, None);
     // 50 ms locked after the launch so that the window closes inside the log
     let last = tw.rows.last().unwrap().clone();

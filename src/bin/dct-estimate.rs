@@ -302,30 +302,15 @@ fn summary(r: &OfflineResult) -> String {
     if !r.held.is_empty() {
         s += "  reduced model (§3.6): the data do not determine every Stribeck parameter\n";
     }
-    s += &line(
-        "mu_s",
-        format!("{:.5}", p.mu_s),
-        format!("{:.5}", se[1]),
-        "",
-    );
-    s += &line(
-        "mu_k",
-        format!("{:.5}", p.mu_k),
-        format!("{:.5}", se[0]),
-        "",
-    );
-    s += &line(
-        "w_st",
-        format!("{:.3}", p.w_st),
-        format!("{:.3}", se[4]),
-        " rad/s",
-    );
-    s += &line(
-        "delta",
-        format!("{:.3}", p.delta),
-        format!("{:.3}", se[5]),
-        "",
-    );
+    let fixed = |x: f64, d: usize| format!("{x:.d$}");
+    for (name, v, e, unit) in [
+        ("mu_s", fixed(p.mu_s, 5), fixed(se[1], 5), ""),
+        ("mu_k", fixed(p.mu_k, 5), fixed(se[0], 5), ""),
+        ("w_st", fixed(p.w_st, 3), fixed(se[4], 3), " rad/s"),
+        ("delta", fixed(p.delta, 3), fixed(se[5], 3), ""),
+    ] {
+        s += &line(name, v, e, unit);
+    }
     if r.fit.reduced {
         s += "  mu_v    = 0 (reduced model: mu_v not separable)\n";
     } else {
