@@ -261,11 +261,13 @@ def test_e8_online_k2_detects_the_negative_slope(e8):
     check_e8_online(e8, 2)
 
 
-def test_e8_offline_detects_the_negative_slope(cli, e8, tmp_path):
-    """Offline (dct-estimate on the closed-loop log, K1: launch + four 2->1 coast downshifts):
-    100 % slope-sign agreement and e_mu within the clean tolerance. (K2 from the four 1->2
-    inertia phases alone is refused by the §3.9 checks, w_st on its bound: too few low-slip
-    samples; reported.)"""
+@pytest.mark.parametrize("clutch", [1, 2])
+def test_e8_offline_detects_the_negative_slope(cli, e8, tmp_path, clutch):
+    """Offline (dct-estimate on the closed-loop log; K1: launch + four 2->1 coast downshifts,
+    K2: the four 1->2 inertia phases): 100 % slope-sign agreement and e_mu within the clean
+    tolerance (measured 0.51 % / 0.45 %, both the full model). (K2 was described as refused
+    here, w_st on its bound; the estimator before issue 16's reduced model already gave it the
+    full model.)"""
     import json
     import subprocess
 
@@ -274,10 +276,11 @@ def test_e8_offline_detects_the_negative_slope(cli, e8, tmp_path):
     cols = [c for c in estimation_logs.SENSORS if c in e8]
     csv, out = tmp_path / "e8.csv", tmp_path / "e8.json"
     estimation_logs.write_csv({k: e8[k] for k in ["time", *cols]}, csv)
-    r = subprocess.run([str(cli), str(csv), "--clutch", "1", "--json", str(out)],
+    r = subprocess.run([str(cli), str(csv), "--clutch", str(clutch), "--json", str(out)],
                        capture_output=True, text=True)
     assert r.returncode == 0, r.stderr
     res = json.loads(out.read_text())
+    assert res["model"] == "full", res["notes"]
     p = res["parameters"]
     signs = ee.slope_signs(p["mu_s"], p["mu_k"], p["w_st"], p["delta"], p["mu_v"], ee.E8_SET)
     assert len(signs) >= 2 and all(st == se for _, st, se in signs), (p, signs)
@@ -285,13 +288,11 @@ def test_e8_offline_detects_the_negative_slope(cli, e8, tmp_path):
     # e_mu against the E8 set at the windows' mean surface temperature (as E3)
     cloud = np.array(res["mu_samples"])
     idx = np.searchsorted(e8["time"], cloud[:, 0] - 1e-9)
-    f_t = 1.0 + ee.K_T * (float(np.mean(e8["clu1_T_surf"][idx])) - ee.T_REF)
+    t_surf = float(np.mean(e8[f"clu{clutch}_T_surf"][idx]))
     lo, hi = res["quality"]["slip_range"]
     sg = np.geomspace(lo, hi, 100)
-    t = ee.E8_SET
-    mu_t = f_t * ee.mu_curve(t["mu_s"], t["mu_k"], t["w_st"], t["delta"], t["c_v"], sg)
-    mu_h = ee.mu_curve(p["mu_s"], p["mu_k"], p["w_st"], p["delta"], p["mu_v"], sg)
-    e_mu = float(np.sqrt(np.mean((mu_h - mu_t) ** 2)) / np.mean(mu_t))
+    mu_t = ee.mu_set(ee.E8_SET, sg, t_surf)
+    e_mu = float(np.sqrt(np.mean((ee.mu_fit(p, sg) - mu_t) ** 2)) / np.mean(mu_t))
     assert e_mu <= 0.02, (e_mu, p)
 
 

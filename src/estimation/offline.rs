@@ -995,11 +995,10 @@ fn estimate_with(
                     break None;
                 }
             }
-            .map(|f| {
-                (
-                    f,
-                    held_list(cfg, &why, why_s, why_v, why_kv, kappa_v_squeeze),
-                )
+            .map(|mut f| {
+                f.kappa_v_held |= why_kv.is_some();
+                let held = held_list(cfg, &why, why_s, why_v, why_kv, kappa_v_squeeze);
+                (f, held)
             })
             .ok_or_else(|| {
                 EstimError::Excitation(format!(
