@@ -596,12 +596,16 @@ impl OnlineEstimator {
             }
         }
         let info = t.transpose() * c.info * t;
-        let d = info.diagonal().map(|v| (v / c.n_eff).sqrt());
-        // unit diagonal; a zero (tied) direction becomes an eigenvalue 1, which lies between
+        let d = info.diagonal().map(|v| (v / c.n_eff).sqrt().max(1e-300));
+        let tied = [false, c.reduced[0], c.reduced[1], false];
+        // unit diagonal; a tied (zero) direction becomes an eigenvalue 1, which lies between
         // the extremes of the free block's unit-diagonal matrix and so changes neither
-        let norm = Matrix4::from_fn(|i, j| match (d[i] > 0.0, d[j] > 0.0) {
-            (true, true) => info[(i, j)] / c.n_eff / (d[i] * d[j]),
-            _ => f64::from(u8::from(i == j)),
+        let norm = Matrix4::from_fn(|i, j| {
+            if tied[i] || tied[j] {
+                f64::from(u8::from(i == j))
+            } else {
+                info[(i, j)] / c.n_eff / (d[i] * d[j])
+            }
         });
         let eig = SymmetricEigen::new(norm).eigenvalues;
         let (lmin, lmax) = (eig.min(), eig.max());
