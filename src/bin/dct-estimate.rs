@@ -5,6 +5,7 @@
 //! dct-estimate LOG.csv --clutch 1|2 [--json OUT.json] [--w-in W]
 //!              [--derivative auto|sg|butter] [--sg-window N] [--online]
 //!              [--j-e-scale X] [--t-e-scale X] [--road-load-scale X] [--nominal-j-e]
+//!              [--s-min S]
 //! ```
 //! `--derivative auto` (default) takes a cubic Savitzky–Golay window from the measured
 //! engine-speed noise σ̂ (11 + 86 σ̂ samples, odd, at most 61); `--sg-window N` forces a
@@ -18,7 +19,12 @@
 //! coefficients (rolling and aerodynamic) are multiplied by the factor (default 1).
 //! The offline fit estimates the engine-inertia error jointly with the friction
 //! (`OfflineConfig::estimate_j_e`, reported as `engine_inertia`); `--nominal-j-e` holds `J_e`
-//! at the nominal value instead (§3.3 as written).
+//! at the nominal value instead (§3.3 as written). `--s-min S` sets the gates' minimum slip
+//! `|Δω| > S` rad/s (default 1, §3.7 item 1) of the offline and the online estimator.
+//! Where the data do not determine every Stribeck parameter the fit is the §3.6 reduced model
+//! (`estimation::offline`, step 8): the summary marks the held parameters ("held at the
+//! prior", "tied to mu_k"), the JSON has `"model": "reduced"` and `held_parameters` (each with
+//! its value or ratio and the reason), and the notes say why.
 //!
 //! Reads a CSV log with interface names (extra columns ignored; only sensor signals are used),
 //! prints a summary and, with `--json`, writes the fitted parameters, standard errors, sample
@@ -33,14 +39,15 @@ use std::process::ExitCode;
 
 use dct::estimation::filters::OfflineDerivative;
 use dct::estimation::log::Log;
-use dct::estimation::offline::{estimate_log, OfflineConfig, OfflineResult, Signals};
+use dct::estimation::offline::{estimate_log, Hold, OfflineConfig, OfflineResult, Signals};
 use dct::estimation::online::{replay, OnlineConfig, Replay, WindowEnd};
 use dct::estimation::stribeck::log_space;
 use serde_json::{json, Value};
 
 const USAGE: &str = "usage: dct-estimate LOG.csv --clutch 1|2 [--json OUT.json] [--w-in W] \
                      [--derivative auto|sg|butter] [--sg-window N] [--online] \
-                     [--j-e-scale X] [--t-e-scale X] [--road-load-scale X] [--nominal-j-e]";
+                     [--j-e-scale X] [--t-e-scale X] [--road-load-scale X] [--nominal-j-e] \
+                     [--s-min S]";
 
 struct Args {
     log: PathBuf,
@@ -55,6 +62,8 @@ struct Args {
     road_load_scale: f64,
     /// hold J_e at the nominal value (no joint inertia estimate)
     nominal_j_e: bool,
+    /// the gates' minimum slip |Δω| > s_min [rad/s] (§3.7 item 1)
+    s_min: f64,
 }
 
 fn parse_args(argv: &[String]) -> Result<Args, String> {
@@ -67,6 +76,7 @@ fn parse_args(argv: &[String]) -> Result<Args, String> {
     let mut online = false;
     let mut nominal_j_e = false;
     let mut scales = [1.0_f64; 3];
+    let mut s_min = OfflineConfig::new(1).s_min;
     let mut it = argv.iter();
     while let Some(a) = it.next() {
         let mut val = |name: &str| {
@@ -105,6 +115,15 @@ fn parse_args(argv: &[String]) -> Result<Args, String> {
                 );
             }
             "--online" => online = true,
+            "--s-min" => {
+                let v = val("--s-min")?;
+                s_min = v
+                    .parse::<f64>()
+                    .map_err(|_| format!("--s-min: not a number: `{v}`"))?;
+                if !(s_min.is_finite() && s_min >= 0.0) {
+                    return Err(format!("--s-min must be >= 0 rad/s, got {s_min}"));
+                }
+            }
             "--nominal-j-e" => nominal_j_e = true,
             o @ ("--j-e-scale" | "--t-e-scale" | "--road-load-scale") => {
                 let v = val(o)?;
@@ -160,6 +179,7 @@ fn parse_args(argv: &[String]) -> Result<Args, String> {
         t_e_scale: scales[1],
         road_load_scale: scales[2],
         nominal_j_e,
+        s_min,
     })
 }
 
@@ -211,7 +231,13 @@ fn to_json(r: &OfflineResult, args: &Args) -> Value {
             "estimated": r.fit.extra.is_some(), "j_e": num(r.j_e.0), "j_e_se": num(r.j_e.1),
             "units": "kg.m^2"
         },
-        "reduced": r.fit.reduced,
+        "reduced": r.fit.reduced || !r.held.is_empty(),
+        "model": if r.held.is_empty() { "full" } else { "reduced" },
+        "held_parameters": r.held.iter().map(|h| match h.hold {
+            Hold::Prior(v) => json!({"parameter": h.name, "held_at_prior": num(v), "reason": h.reason}),
+            Hold::ViscousPass(v) => json!({"parameter": h.name, "held_at_viscous_pass": num(v), "reason": h.reason}),
+            Hold::TiedToMuK(q) => json!({"parameter": h.name, "tied_to_mu_k": num(q), "reason": h.reason}),
+        }).collect::<Vec<_>>(),
         "kappa_v_held": r.kappa_v_held,
         "n_samples": r.samples.len(),
         "windows": r.windows.iter().map(|w| json!({"t_start": num(w.t_start), "t_end": num(w.t_end), "samples": w.samples})).collect::<Vec<_>>(),
@@ -258,14 +284,42 @@ fn summary(r: &OfflineResult) -> String {
         "  (friction at the mean estimated surface temperature {:.1} degC)\n",
         r.t_surf_mean - 273.15
     );
-    s += &format!("  mu_s    = {:.5} ± {:.5}\n", p.mu_s, se[1]);
-    s += &format!("  mu_k    = {:.5} ± {:.5}\n", p.mu_k, se[0]);
-    s += &format!("  w_st    = {:.3} ± {:.3} rad/s\n", p.w_st, se[4]);
-    s += &format!("  delta   = {:.3} ± {:.3}\n", p.delta, se[5]);
+    // a held parameter: its value and how it is held instead of a standard error
+    let held = |name: &str| {
+        r.held
+            .iter()
+            .find(|h| h.name == name)
+            .map(|h| match h.hold {
+                Hold::Prior(_) => " (held at the prior)".to_string(),
+                Hold::ViscousPass(_) => " (held at the viscous pass)".to_string(),
+                Hold::TiedToMuK(q) => format!(" (tied to mu_k, ratio {q:.4})"),
+            })
+    };
+    let line = |name: &str, v: String, e: String, unit: &str| match held(name) {
+        Some(h) => format!("  {name:<7} = {v}{unit}{h}\n"),
+        None => format!("  {name:<7} = {v} ± {e}{unit}\n"),
+    };
+    if !r.held.is_empty() {
+        s += "  reduced model (§3.6): the data do not determine every Stribeck parameter\n";
+    }
+    let fixed = |x: f64, d: usize| format!("{x:.d$}");
+    for (name, v, e, unit) in [
+        ("mu_s", fixed(p.mu_s, 5), fixed(se[1], 5), ""),
+        ("mu_k", fixed(p.mu_k, 5), fixed(se[0], 5), ""),
+        ("w_st", fixed(p.w_st, 3), fixed(se[4], 3), " rad/s"),
+        ("delta", fixed(p.delta, 3), fixed(se[5], 3), ""),
+    ] {
+        s += &line(name, v, e, unit);
+    }
     if r.fit.reduced {
         s += "  mu_v    = 0 (reduced model: mu_v not separable)\n";
     } else {
-        s += &format!("  mu_v    = {:.3e} ± {:.3e} s/rad\n", p.mu_v, se[2]);
+        s += &line(
+            "mu_v",
+            format!("{:.3e}", p.mu_v),
+            format!("{:.3e}", se[2]),
+            " s/rad",
+        );
     }
     s += &format!(
         "  b_v     = {:.4} ± {:.4} N.m.s/rad (kappa_v = {:.3}{})\n",
@@ -360,7 +414,11 @@ fn run_online(log: &Log, args: &Args) -> ExitCode {
         Ok(s) => s,
         Err(e) => return fail(&e),
     };
-    let r = match replay(&sig, args.clutch, OnlineConfig::default(), 20.0) {
+    let cfg = OnlineConfig {
+        s_min: args.s_min,
+        ..OnlineConfig::default()
+    };
+    let r = match replay(&sig, args.clutch, cfg, 20.0) {
         Ok(r) => r,
         Err(e) => return fail(&e),
     };
@@ -395,17 +453,37 @@ fn run_online(log: &Log, args: &Args) -> ExitCode {
         last.estimate.t_surf - 273.15,
         last.t
     );
-    let tied: Vec<&str> = [("mu_s", 0), ("mu_v", 1)]
-        .iter()
-        .filter(|(_, i)| last.estimate.reduced[*i])
-        .map(|(n, _)| *n)
-        .collect();
+    // the §3.6 model of the last window and why (the rules of OnlineConfig)
+    let why = [
+        format!(
+            "mu_s: fewer than {} samples in the Stribeck region (s/w_st)^delta <= 3",
+            cfg.stribeck_min_samples
+        ),
+        format!(
+            "mu_v: its F.s column explained by the others (variance inflation > {})",
+            cfg.vif_max
+        ),
+    ];
+    let tied: Vec<usize> = (0..2).filter(|&i| last.estimate.reduced[i]).collect();
     if !tied.is_empty() {
         println!(
-            "  reduced model in the last window: {} moved with mu_k (not determined by it)",
-            tied.join(", ")
+            "  reduced model in the last window: {} moved with mu_k (not determined by it: {})",
+            tied.iter()
+                .map(|&i| ["mu_s", "mu_v"][i])
+                .collect::<Vec<_>>()
+                .join(", "),
+            tied.iter()
+                .map(|&i| why[i].as_str())
+                .collect::<Vec<_>>()
+                .join("; ")
         );
     }
+    println!(
+        "  w_st, delta held at theta_nom (the online estimator holds the shape); {} of {} \
+         windows accepted",
+        r.windows.iter().filter(|w| w.estimate.valid).count(),
+        r.windows.len()
+    );
     if let Some(out) = &args.json {
         let text = match serde_json::to_string_pretty(&online_json(&r, &last, args)) {
             Ok(t) => t,
@@ -443,6 +521,7 @@ fn main() -> ExitCode {
     }
     let mut cfg = OfflineConfig::new(args.clutch);
     cfg.w_in = args.w_in;
+    cfg.s_min = args.s_min;
     cfg.derivative = args.derivative;
     cfg.driveline.j_e *= args.j_e_scale;
     cfg.t_e_gain = args.t_e_scale;
