@@ -5,8 +5,10 @@
 use std::time::Instant;
 
 use dct::fmi2::instance::fresh_store;
-use dct::fmi2::model::{InstantiateContext, ModelLog, VarStore};
+use dct::fmi2::model::{Model, ModelLog, VarStore};
+use dct::fmus::plant::Plant;
 use dct::fmus::plant_vars::{i, r, VARIABLES};
+use dct::solver::Stats;
 
 struct Case {
     name: &'static str,
@@ -26,17 +28,24 @@ fn store(case: &Case) -> VarStore {
     v
 }
 
-fn seconds_per_simulated_second(case: &Case, sim_seconds: f64) -> (f64, i32, i32) {
+/// Cost per simulated second, the distribution of one step's wall time (median, p99.9,
+/// max [µs]) and the solver's counters over the run.
+struct Run {
+    cost: f64,
+    step_time: [f64; 3],
+    steps: u64,
+    stats: Stats,
+}
+
+fn seconds_per_simulated_second(case: &Case, sim_seconds: f64) -> Run {
     let mut v = store(case);
-    let ctx = InstantiateContext {
-        instance_name: "bench",
-        resource_dir: None,
-    };
-    let mut model = dct::fmus::plant::create(&ctx).expect("create");
+    let mut model = Plant::new();
     let mut log = ModelLog::default();
     model.initialize(&mut v, 0.0, &mut log).expect("initialize");
     let h = 1e-3;
     let n = (sim_seconds / h).round() as usize;
+    // wall time of each do_step [µs] (one fmi2DoStep after the FMI layer's checks)
+    let mut step_us = Vec::with_capacity(n);
     let t0 = Instant::now();
     for k in 0..n {
         let t = k as f64 * h;
@@ -54,12 +63,31 @@ fn seconds_per_simulated_second(case: &Case, sim_seconds: f64) -> (f64, i32, i32
             // a throttle blip keeps the engine transient during the run
             v.real[r::eng_throttle_cmd] = if (k / 1000) % 2 == 0 { 0.026 } else { 0.12 };
         }
+        let t_step = Instant::now();
         model
             .do_step(&mut v, k as f64 * h, h, &mut log)
             .expect("step");
+        step_us.push(t_step.elapsed().as_secs_f64() * 1e6);
     }
     let cost = t0.elapsed().as_secs_f64() / sim_seconds;
-    (cost, v.int[i::sol_steps], v.int[i::sol_rejected])
+    step_us.sort_by(f64::total_cmp);
+    let quantile = |q: f64| step_us[((step_us.len() - 1) as f64 * q).round() as usize];
+    let step_time = [quantile(0.5), quantile(0.999), quantile(1.0)];
+    let stats = model.solver_stats().expect("initialised");
+    // BENCH_FINGERPRINT=1: a hash of every real variable's bits at the end, to tell a
+    // bit-identical trajectory from a changed one between two builds
+    if std::env::var_os("BENCH_FINGERPRINT").is_some() {
+        let h = v.real.iter().fold(0xcbf2_9ce4_8422_2325_u64, |h, x| {
+            (h ^ x.to_bits()).wrapping_mul(0x0100_0000_01b3)
+        });
+        eprintln!("fingerprint {:016x}  {}", h, case.name);
+    }
+    Run {
+        cost,
+        step_time,
+        steps: n as u64,
+        stats,
+    }
 }
 
 fn main() {
@@ -123,23 +151,50 @@ fn main() {
     ];
     println!("DctPlant native cost at a 1 ms communication step (Model trait, release build)");
     println!(
-        "{:<58} {:>14} {:>12} {:>10} {:>9}",
-        "case", "ms per sim s", "real-time x", "steps", "rejected"
+        "{:<58} {:>12} {:>11} {:>25} {:>8} {:>8} {:>7} {:>9} {:>8} {:>8} {:>8}",
+        "case",
+        "ms per sim s",
+        "real-time x",
+        "step us: median/p99.9/max",
+        "steps",
+        "rejected",
+        "events",
+        "rhs/step",
+        "jac/step",
+        "lu/step",
+        "g/step"
     );
+    // simulated seconds per case (BENCH_SECONDS, default 10; shorter under valgrind)
+    let sim_seconds = std::env::var("BENCH_SECONDS")
+        .ok()
+        .and_then(|s| s.parse::<f64>().ok())
+        .filter(|s| *s > 0.0)
+        .unwrap_or(10.0);
     // `cargo bench --bench plant -- <text>` runs the cases whose name contains <text>
     let filter: Option<String> = std::env::args().skip(1).find(|a| !a.starts_with("--"));
     for case in &cases {
         if filter.as_deref().is_some_and(|f| !case.name.contains(f)) {
             continue;
         }
-        let (cost, steps, rej) = seconds_per_simulated_second(case, 10.0);
+        let run = seconds_per_simulated_second(case, sim_seconds);
+        let st = &run.stats;
+        let per_step = |n: u64| n as f64 / run.steps as f64;
         println!(
-            "{:<58} {:>14.3} {:>12.1} {:>10} {:>9}",
+            "{:<58} {:>12.3} {:>11.1} {:>25} {:>8} {:>8} {:>7} {:>9.2} {:>8.3} {:>8.3} {:>8.2}",
             case.name,
-            cost * 1e3,
-            1.0 / cost,
-            steps,
-            rej
+            run.cost * 1e3,
+            1.0 / run.cost,
+            format!(
+                "{:.1}/{:.1}/{:.1}",
+                run.step_time[0], run.step_time[1], run.step_time[2]
+            ),
+            st.accepted_steps,
+            st.rejected_steps,
+            st.events,
+            per_step(st.rhs_evals),
+            per_step(st.jac_evals),
+            per_step(st.lu_factorizations),
+            per_step(st.event_fn_evals)
         );
     }
 }

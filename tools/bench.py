@@ -1,9 +1,11 @@
 """Benchmark: DctPlant's cost per simulated second at a 1 ms communication step,
-natively (cargo bench, Model trait) and through fmpy, beside the floor of the same fmpy
-loop with doStep replaced by a no-op FMI call (fmi2GetRealStatus). Prints ratios, the
-solver statistics (sol_steps, sol_rejected, sol_events) and the real-time factors of the
-full plant (hyd_level = syn_level = clutch_level = vehicle_level = 1) and of the reduced
-plant (all levels 0) against the hydraulics issue's targets (10x and 200x real time).
+natively (cargo bench, Model trait: with the distribution of one do_step's wall time and
+the right-hand sides, Jacobians and LU factorisations per communication step) and through
+fmpy, beside the floor of the same fmpy loop with doStep replaced by a no-op FMI call
+(fmi2GetRealStatus), and the closed loop of tools/closed_loop.py. Prints ratios, the solver
+statistics (sol_steps, sol_rejected, sol_events) and the real-time factors of the full plant
+(hyd_level = syn_level = clutch_level = vehicle_level = 1) and of the reduced plant (all
+levels 0) against issue 17's targets (TARGETS).
 
 Usage: .venv/bin/python tools/bench.py [--seconds S]   (after ./fmu-pack)
 """
@@ -34,7 +36,11 @@ OUTPUTS = ("eng_speed", "eng_p_man", "veh_v", "hyd_p_line", "dct_T_halfshaft")
 FULL = {"hyd_level": 1, "syn_level": 1, "clutch_level": 1, "vehicle_level": 1}
 REDUCED = {"hyd_level": 0, "syn_level": 0, "clutch_level": 0, "vehicle_level": 0}
 LAUNCH = {"init_mode": 1, "init_gear": 1}
-TARGETS = {"full": 10.0, "reduced": 200.0}
+# issue 17's targets [x real time]: the native plant (cargo bench, slowest implicit case of
+# each level), the plant through fmpy, the closed loop (controller + plant)
+TARGETS = {"native": {"full": 50.0, "reduced": 200.0},
+           "fmpy": {"full": 40.0, "reduced": 100.0},
+           "closed loop": {"full": 25.0, "reduced": 40.0}}
 
 
 def launch_inputs(t: float) -> tuple[float, float]:
@@ -76,13 +82,22 @@ def fmpy_costs(seconds: float, start_values: dict, launch: bool):
     return plant, floor, stats
 
 
+NATIVE_ROW = re.compile(r"^(.*?)\s{2,}([0-9.]+)\s+([0-9.]+)\s+([0-9.]+)/([0-9.]+)/([0-9.]+)"
+                        r"\s+(\d+)\s+(\d+)\s+(\d+)\s+([0-9.]+)\s+([0-9.]+)\s+([0-9.]+)"
+                        r"\s+([0-9.]+)\s*$")
+
+
 def native_costs() -> dict[str, float]:
+    """Runs `cargo bench --bench plant` (which prints per case the cost, the distribution of
+    one do_step's wall time, the solver counters and the right-hand sides, Jacobians, LU
+    factorisations and switching-function evaluations per communication step) and returns
+    {case: seconds per simulated second}."""
     out = subprocess.run(["cargo", "bench", "--bench", "plant"], cwd=ROOT, check=True,
                          capture_output=True, text=True).stdout
     print(out.strip())
     costs = {}
     for line in out.splitlines():
-        m = re.match(r"^(.*?)\s{2,}([0-9.]+)\s+([0-9.]+)\s+(\d+)\s+(\d+)\s*$", line)
+        m = NATIVE_ROW.match(line)
         if m:
             costs[m.group(1).strip()] = float(m.group(2)) * 1e-3
     return costs
@@ -109,7 +124,8 @@ def main() -> int:
     for name, level, sv, launch in cases:
         plant, floor, st = fmpy_costs(args.seconds, sv, launch)
         floors.append(floor)
-        worst[level] = max(worst.get(level, 0.0), plant)
+        if "RK4" not in name:
+            worst[level] = max(worst.get(level, 0.0), plant)
         print(f"{name:<46} {plant * 1e3:>9.2f} {1 / plant:>7.1f} {plant / floor:>7.2f} "
               f"{st['sol_steps']:>7} {st['sol_rejected']:>8} {st['sol_events']:>6}")
     floor = min(floors)
@@ -124,21 +140,37 @@ def main() -> int:
     t0 = time.perf_counter()
     run_closed_loop(scenario=sc, no_op_steps=True)
     loop_floor = (time.perf_counter() - t0) / sc["duration"]
-    for name, plant_start in (("closed loop, plant full (levels 1)", FULL),
-                              ("closed loop, plant reduced (levels 0)", REDUCED)):
+    loop_cost = {}
+    for name, level, plant_start in (("closed loop, plant full (levels 1)", "full", FULL),
+                                     ("closed loop, plant reduced (levels 0)", "reduced",
+                                      REDUCED)):
         t0 = time.perf_counter()
         log = run_closed_loop(scenario={**sc, "plant_start": plant_start})
         cost = (time.perf_counter() - t0) / sc["duration"]
+        loop_cost[level] = cost
         ok = "" if log["_error"] is None else f"  ({log['_error']})"
         print(f"{name:<46} {cost * 1e3:>9.2f} {1 / cost:>7.1f} {cost / loop_floor:>7.2f}{ok}")
     print(f"{'floor: same master, both doSteps -> no-op call':<46} {loop_floor * 1e3:>9.2f} "
           f"{1 / loop_floor:>7.1f}")
     print()
-    for level, target in TARGETS.items():
-        rt = 1.0 / worst[level]
-        verdict = "meets" if rt >= target else "misses"
-        print(f"{level} plant: {rt:.1f}x real time (slowest case) {verdict} the {target:.0f}x "
-              f"target; the fmpy loop alone allows at most {1 / floor:.0f}x")
+    native_worst = {}
+    for name, cost in native.items():
+        level = name.split(":")[0].split()[0]
+        if "RK4" not in name:
+            native_worst[level] = max(native_worst.get(level, 0.0), cost)
+    # the closed loop's target is for a native master; this one is tools/closed_loop.py
+    for kind, worst_of in (("native", native_worst), ("fmpy", worst),
+                           ("closed loop", loop_cost)):
+        for level, target in TARGETS[kind].items():
+            if level not in worst_of:
+                continue
+            rt = 1.0 / worst_of[level]
+            verdict = "meets" if rt >= target else "misses"
+            master = " (fmpy master in Python)" if kind == "closed loop" else ""
+            print(f"{kind} {level} plant{master}: {rt:.1f}x real time (slowest case) "
+                  f"{verdict} the {target:.0f}x target")
+    print(f"(the fmpy loop alone allows at most {1 / floor:.0f}x, the closed-loop master "
+          f"{1 / loop_floor:.0f}x)")
     return 0
 
 

@@ -16,7 +16,7 @@ use crate::plant::params::{PlantParams, SolverChoice};
 use crate::plant::system::{self, sx, ClutchMode, Eval, Modes, PlantInputs, PlantSystem};
 use crate::plant::valve_delay::ValveDelay;
 use crate::plant::{fork, gears, synchronizer, vehicle};
-use crate::solver::{Advance, Integrator, IntegratorState, Method, Settings};
+use crate::solver::{Advance, Integrator, IntegratorState, Method, Settings, Stats};
 
 /// Events located within one communication step beyond which the step fails
 /// (a chattering mode switch would otherwise never end).
@@ -72,11 +72,26 @@ pub struct Plant {
 }
 
 impl Plant {
-    fn new() -> Self {
+    /// A plant instance before initialisation (what [`create`] returns, unboxed).
+    #[must_use]
+    pub fn new() -> Self {
         Plant {
             run: None,
             tables: AsperityTables::new(),
         }
+    }
+
+    /// The integrator's counters since initialisation (right-hand sides, Jacobians, LU
+    /// factorisations, steps, events); `None` before initialisation. For benchmarks.
+    #[must_use]
+    pub fn solver_stats(&self) -> Option<Stats> {
+        self.run.as_ref().map(|run| run.integrator_state().stats)
+    }
+}
+
+impl Default for Plant {
+    fn default() -> Self {
+        Self::new()
     }
 }
 
@@ -402,24 +417,16 @@ fn write_outputs(v: &mut VarStore, p: &PlantParams, x: &[f64], e: &Eval, run: &R
     );
 }
 
-fn refresh_outputs(
-    v: &mut VarStore,
-    p: &PlantParams,
-    u: &PlantInputs,
-    tables: &AsperityTables,
-    run: &mut Running,
-) {
-    let sys = PlantSystem {
-        p,
-        u,
-        tables,
-        modes: run.modes,
-        chatter_guard: [false; 2],
-    };
+/// Writes the outputs at the communication point from `sys` (the system of the step, whose
+/// memo usually holds this evaluation already), with the run's modes and no chattering
+/// guard.
+fn refresh_outputs(v: &mut VarStore, sys: &mut PlantSystem<'_>, run: &mut Running) {
+    sys.modes = run.modes;
+    sys.chatter_guard = [false; 2];
     let mut dx = [0.0; sx::N];
-    let e = sys.evaluate(&run.x, &mut dx);
+    let e = sys.evaluate_cached(&run.x, &mut dx);
     run.t_clutch_prev = e.t_clutch;
-    write_outputs(v, p, &run.x, &e, run);
+    write_outputs(v, sys.p, &run.x, &e, run);
 }
 
 impl Model for Plant {
@@ -445,7 +452,11 @@ impl Model for Plant {
             valve_delay: ValveDelay::default(),
         };
         let mut run = run;
-        refresh_outputs(vars, &p, &u, &self.tables, &mut run);
+        refresh_outputs(
+            vars,
+            &mut PlantSystem::new(&p, &u, &self.tables, run.modes),
+            &mut run,
+        );
         self.run = Some(run);
         Ok(())
     }
@@ -488,13 +499,7 @@ impl Model for Plant {
         let t_end = t + h;
         let mut tt = t;
         let tables = &self.tables;
-        let mut sys = PlantSystem {
-            p: &p,
-            u: &u,
-            tables,
-            modes: run.modes,
-            chatter_guard: [false; 2],
-        };
+        let mut sys = PlantSystem::new(&p, &u, tables, run.modes);
         // on/off valves: the commands read now act after their dead time (H7)
         let delay = &mut run.valve_delay;
         if p.syn_full {
@@ -571,7 +576,7 @@ impl Model for Plant {
             }
         }
         run.modes = sys.modes;
-        refresh_outputs(vars, &p, &u, tables, run);
+        refresh_outputs(vars, &mut sys, run);
         Ok(StepEnd::Continue)
     }
 

@@ -226,13 +226,7 @@ pub fn initial_state(
     // fuel film and lagged torque at their equilibria for the start conditions, and the
     // acceleration lag at the start acceleration (passes settle each other)
     let mut dx = [0.0; sx::N];
-    let mut sys = PlantSystem {
-        p,
-        u,
-        tables,
-        modes,
-        chatter_guard: [false; 2],
-    };
+    let mut sys = PlantSystem::new(p, u, tables, modes);
     for _ in 0..3 {
         sys.transition(&mut x);
         let e = sys.evaluate(&x, &mut dx);

@@ -29,11 +29,12 @@
 
 use super::asperity::AsperityTables;
 use super::clutch::{
-    self, ClutchInputs, ClutchLevel, ClutchOutputs, ClutchState, PistonStop, TorqueSource,
+    self, ClutchDerivatives, ClutchInputs, ClutchLevel, ClutchOutputs, ClutchState, PistonStop,
+    TorqueSource,
 };
 use super::clutch_actuator_reduced::{self as actuator, ReducedInputs, ReducedPhase, ReducedState};
 use super::constraints::{self, Row, RowSet, NB};
-use super::engine::{self, EngineInputs, EngineOutputs, EngineState};
+use super::engine::{self, EngineDerivatives, EngineInputs, EngineOutputs, EngineState};
 use super::fluid;
 use super::fork::{self, EngagedGears, ForkMode, ForkState, ForkSyncInputs, ValveCommands};
 use super::gears::{Fork, Gear};
@@ -41,12 +42,13 @@ use super::hydraulics::{
     self, ClutchValveInputs, ClutchValveState, LineInputs, LineState, SynHydInputs, SynHydState,
 };
 use super::karnopp::{self, Mode};
-use super::line_pressure::{self, LinePressureInputs, PilotState};
+use super::line_pressure::{self, LinePressureInputs, LinePressureSolution, PilotState};
 use super::params::PlantParams;
 use super::plant_support;
 use super::synchronizer;
 use super::vehicle;
 use crate::solver::OdeSystem;
+use std::cell::Cell;
 
 /// Indices into the continuous state vector.
 pub mod sx {
@@ -339,7 +341,7 @@ pub struct Eval {
     pub syn_dw: [f64; 7],
     pub syn_t: [f64; 7],
     /// Fork switching functions and the inputs they were computed from.
-    pub fork_switching: [[f64; fork::N_FORK_SWITCHING]; 4],
+    /// The inputs of the fork reactions (their switching functions follow from these).
     pub fork_inputs: [ForkSyncInputs; 4],
     pub engaged: EngagedGears,
 }
@@ -354,6 +356,54 @@ pub struct PlantSystem<'a> {
     /// when the clutch's Karnopp band events repeat without progress): the clutch is held
     /// slipping and its band and break-away events are masked.
     pub chatter_guard: [bool; 2],
+    memo: Memo,
+    /// The last quasi-static line-pressure solution (hyd_level = 0) and the bits of its
+    /// inputs (ω_e, p_pil, ρ): it depends on nothing else, so the Jacobian's probes of the
+    /// other states reuse it.
+    line_memo: Cell<Option<([u64; 3], LinePressureSolution)>>,
+    /// The last engine and clutch evaluations with the bits of their inputs (the same
+    /// reuse for the probes of the states they do not read).
+    engine_memo: Cell<Option<EngineMemo>>,
+    clutch_memo: [Cell<Option<ClutchMemo>>; 2],
+}
+
+type EngineMemo = ([u64; 7], EngineDerivatives, EngineOutputs);
+type ClutchMemo = ([u64; 8], ClutchDerivatives, ClutchOutputs);
+
+/// One full evaluation: the state's bits and the modes it was made for, and its results.
+#[derive(Clone, Copy)]
+struct MemoEntry {
+    x: [f64; sx::N],
+    modes: Modes,
+    eval: Eval,
+    base: MechanicsBase,
+    dx: [f64; sx::N],
+}
+
+/// The last two full evaluations of a [`PlantSystem`]. The evaluation is a pure function
+/// of the state and the modes for the system's fixed parameters and inputs, so an
+/// evaluation at the same state bits and modes (the switching functions at a step's end
+/// and the right-hand side that starts the next step, the transitions' evaluations at an
+/// unchanged state, the outputs at the communication point) is taken from here: the
+/// results are the same bits, computed once.
+#[derive(Clone, Copy)]
+struct Memo {
+    entries: [Option<MemoEntry>; 2],
+    /// The entry the next miss overwrites.
+    next: usize,
+}
+
+impl Memo {
+    const EMPTY: Memo = Memo {
+        entries: [None, None],
+        next: 0,
+    };
+
+    fn find(&self, x: &[f64], modes: &Modes) -> Option<&MemoEntry> {
+        self.entries.iter().flatten().find(|m| {
+            m.modes == *modes && m.x.iter().zip(x).all(|(a, b)| a.to_bits() == b.to_bits())
+        })
+    }
 }
 
 /// Index of clutch `c`'s Karnopp band switching function (its break-away one follows).
@@ -395,6 +445,7 @@ struct RowSlots {
 }
 
 /// The inputs of the constraint solve before the Karnopp elements are resolved.
+#[derive(Clone, Copy)]
 struct MechanicsBase {
     m: [f64; NB],
     f: [f64; NB],
@@ -407,7 +458,123 @@ struct MechanicsBase {
     brake_cap: f64,
 }
 
-impl PlantSystem<'_> {
+impl<'a> PlantSystem<'a> {
+    /// The system for parameters `p`, inputs `u` held over a communication step, the
+    /// asperity tables and the latched modes (no chattering guard).
+    #[must_use]
+    pub fn new(
+        p: &'a PlantParams,
+        u: &'a PlantInputs,
+        tables: &'a AsperityTables,
+        modes: Modes,
+    ) -> Self {
+        PlantSystem {
+            p,
+            u,
+            tables,
+            modes,
+            chatter_guard: [false; 2],
+            memo: Memo::EMPTY,
+            line_memo: Cell::new(None),
+            engine_memo: Cell::new(None),
+            clutch_memo: [Cell::new(None), Cell::new(None)],
+        }
+    }
+
+    /// [`engine::evaluate`] with the held inputs, through `engine_memo`.
+    fn engine_cached(
+        &self,
+        st: &EngineState,
+        spark: f64,
+        running: bool,
+        w_e: f64,
+    ) -> (EngineDerivatives, EngineOutputs) {
+        let key = [
+            st.throttle_angle.to_bits(),
+            st.p_man.to_bits(),
+            st.m_fuel_film.to_bits(),
+            st.t_ig_lag.to_bits(),
+            spark.to_bits(),
+            w_e.to_bits(),
+            u64::from(running),
+        ];
+        if let Some((k, d, o)) = self.engine_memo.get() {
+            if k == key {
+                return (d, o);
+            }
+        }
+        let u = self.u;
+        let (d, o) = engine::evaluate(
+            &self.p.engine,
+            st,
+            &EngineInputs {
+                throttle_cmd: u.throttle_cmd,
+                spark_adv_deg: spark,
+                lambda_cmd: u.lambda_cmd,
+                fuel_cmd: u.fuel_cmd,
+                fuel_mode: self.p.fuel_mode,
+                fuel_cut: u.fuel_cut,
+                running,
+                w_e,
+                p_amb: u.p_amb,
+                t_amb: u.t_amb,
+            },
+        );
+        self.engine_memo.set(Some((key, d, o)));
+        (d, o)
+    }
+
+    /// [`clutch::evaluate_level`] of clutch `c` through `clutch_memo[c]` (its one caller
+    /// always asks for the kinetic torque with the automatic piston stop).
+    fn clutch_cached(
+        &self,
+        c: usize,
+        cs: &ClutchState,
+        cin: &ClutchInputs,
+    ) -> (ClutchDerivatives, ClutchOutputs) {
+        let key = [
+            cs.x_p.to_bits(),
+            cs.t_s.to_bits(),
+            cs.t_pk.to_bits(),
+            cin.p_c.to_bits(),
+            cin.w_e.to_bits(),
+            cin.w_s.to_bits(),
+            cin.t_oil.to_bits(),
+            cin.q_cool.to_bits(),
+        ];
+        if let Some((k, d, o)) = self.clutch_memo[c].get() {
+            if k == key {
+                return (d, o);
+            }
+        }
+        let p = self.p;
+        let (d, o) =
+            clutch::evaluate_level(self.level(), &p.clutches[c], self.tables, &p.fluid, cs, cin);
+        self.clutch_memo[c].set(Some((key, d, o)));
+        (d, o)
+    }
+
+    /// [`line_pressure::solve_line_pressure`] without consumers, through `line_memo`.
+    fn reduced_line_pressure(&self, w_e: f64, p_pil: f64, rho: f64) -> LinePressureSolution {
+        let key = [w_e.to_bits(), p_pil.to_bits(), rho.to_bits()];
+        if let Some((k, sol)) = self.line_memo.get() {
+            if k == key {
+                return sol;
+            }
+        }
+        let sol = line_pressure::solve_line_pressure(
+            &self.p.line,
+            &LinePressureInputs {
+                w_e,
+                p_pil,
+                consumer_flow: 0.0,
+                rho,
+            },
+        );
+        self.line_memo.set(Some((key, sol)));
+        sol
+    }
+
     fn level(&self) -> ClutchLevel {
         self.p.clutch_level
     }
@@ -436,6 +603,34 @@ impl PlantSystem<'_> {
     pub fn evaluate(&self, x: &[f64], dx: &mut [f64]) -> Eval {
         let (e, _) = self.evaluate_with(x, dx, self.modes);
         e
+    }
+
+    /// [`PlantSystem::evaluate`] through the memo of the last evaluations (same results).
+    pub fn evaluate_cached(&mut self, x: &[f64], dx: &mut [f64]) -> Eval {
+        let (e, _) = self.evaluate_memo(x, dx, self.modes);
+        e
+    }
+
+    /// `evaluate_with` unless the memo holds the evaluation at these state bits and modes.
+    fn evaluate_memo(&mut self, x: &[f64], dx: &mut [f64], modes: Modes) -> (Eval, MechanicsBase) {
+        if let Some(m) = self.memo.find(x, &modes) {
+            dx[..sx::N].copy_from_slice(&m.dx);
+            return (m.eval, m.base);
+        }
+        let (eval, base) = self.evaluate_with(x, dx, modes);
+        let mut entry = MemoEntry {
+            x: [0.0; sx::N],
+            modes,
+            eval,
+            base,
+            dx: [0.0; sx::N],
+        };
+        entry.x.copy_from_slice(&x[..sx::N]);
+        entry.dx.copy_from_slice(&dx[..sx::N]);
+        let k = self.memo.next;
+        self.memo.entries[k] = Some(entry);
+        self.memo.next = 1 - k;
+        (eval, base)
     }
 
     fn clutch_rows(&self, modes: &Modes, base: &MechanicsBase, rows: &mut RowSet) -> RowSlots {
@@ -496,22 +691,7 @@ impl PlantSystem<'_> {
         } else {
             u.spark_adv_deg
         };
-        let (ed, eo) = engine::evaluate(
-            &p.engine,
-            &eng_state,
-            &EngineInputs {
-                throttle_cmd: u.throttle_cmd,
-                spark_adv_deg: spark,
-                lambda_cmd: u.lambda_cmd,
-                fuel_cmd: u.fuel_cmd,
-                fuel_mode: p.fuel_mode,
-                fuel_cut: u.fuel_cut,
-                running: modes.running,
-                w_e,
-                p_amb: u.p_amb,
-                t_amb: u.t_amb,
-            },
-        );
+        let (ed, eo) = self.engine_cached(&eng_state, spark, modes.running, w_e);
         dx[sx::THROTTLE] = ed.d_throttle_angle;
         dx[sx::P_MAN] = ed.d_p_man;
         dx[sx::FUEL_FILM] = ed.d_m_fuel_film;
@@ -533,15 +713,7 @@ impl PlantSystem<'_> {
                 x[sx::X_R],
             )
         } else {
-            let line = line_pressure::solve_line_pressure(
-                &p.line,
-                &LinePressureInputs {
-                    w_e,
-                    p_pil: x[sx::P_PIL],
-                    consumer_flow: 0.0,
-                    rho,
-                },
-            );
+            let line = self.reduced_line_pressure(w_e, x[sx::P_PIL], rho);
             let pd = line_pressure::pilot_derivatives(
                 &p.line.pilot,
                 &PilotState {
@@ -620,8 +792,7 @@ impl PlantSystem<'_> {
                 torque: TorqueSource::Kinetic,
                 stop: PistonStop::Auto,
             };
-            let (cd, co) =
-                clutch::evaluate_level(self.level(), cp, self.tables, &p.fluid, &cs, &cin);
+            let (cd, co) = self.clutch_cached(c, &cs, &cin);
             if p.hyd_full {
                 let open = u.safety_open[c];
                 let r = hydraulics::clutch_valve_rates(
@@ -783,6 +954,7 @@ impl PlantSystem<'_> {
             }
         });
         let mut fork_in = [ForkSyncInputs::default(); 4];
+        let mut fork_rc = [None; 4];
         let mut syn_t = [0.0; 7];
         let mut p_cone = 0.0;
         for (k, fk) in Fork::ALL.into_iter().enumerate() {
@@ -797,6 +969,7 @@ impl PlantSystem<'_> {
                 t_dog: 0.0,
             };
             let rc = fork::fork_reaction(&p.sync, &p.fork, &fg, &modes.forks[k], &fork_in[k]);
+            fork_rc[k] = Some(rc);
             if let Some(g) = rc.cone_gear {
                 let loads = synchronizer::syn_loads(&gb.gears, g, rc.t_syn);
                 f[constraints::S1 + g.layout().input_shaft.index()] += loads.t_shaft;
@@ -846,10 +1019,16 @@ impl PlantSystem<'_> {
         // fork dynamics with the dog torques (dog friction resists pulling out)
         for (k, fk) in Fork::ALL.into_iter().enumerate() {
             let fg = gb.gears.fork_gears(fk);
-            if let Some(g) = modes.forks[k].locked_gear(&fg) {
-                fork_in[k].t_dog = syn_t[g.index()];
-            }
-            let rc = fork::fork_reaction(&p.sync, &p.fork, &fg, &modes.forks[k], &fork_in[k]);
+            // the reaction of the first pass holds unless a locked dog's torque enters
+            let rc = match (modes.forks[k].locked_gear(&fg), fork_rc[k]) {
+                (None, Some(rc)) => rc,
+                (locked, _) => {
+                    if let Some(g) = locked {
+                        fork_in[k].t_dog = syn_t[g.index()];
+                    }
+                    fork::fork_reaction(&p.sync, &p.fork, &fg, &modes.forks[k], &fork_in[k])
+                }
+            };
             let f_cmd = if u.safety_open[fk.input_shaft_index()] {
                 f_cmd_raw[k]
             } else {
@@ -864,8 +1043,6 @@ impl PlantSystem<'_> {
             dx[sx::X_F[k]] = d.dx;
             dx[sx::V_F[k]] = d.dv;
             dx[sx::F_F[k]] = if p.syn_full { 0.0 } else { d.df_lag };
-            e.fork_switching[k] =
-                fork::fork_switching(&p.sync, &p.fork, &fg, &modes.forks[k], &fork_in[k]);
         }
         // ---- gear actuation: N92, multiplexer, N88–N91, actuator chambers (§6.3) ----
         e.xi = if u.valves.n92 { 1.0 } else { 0.0 };
@@ -1135,7 +1312,7 @@ impl PlantSystem<'_> {
         let mut scratch = [0.0; sx::N];
         // shift forks: phase machine and end stops, then the plastic impact of new dogs
         for _ in 0..4 {
-            let (e0, _) = self.evaluate_with(x, &mut scratch, self.modes);
+            let (e0, _) = self.evaluate_memo(x, &mut scratch, self.modes);
             let mut locked_new = false;
             for (k, fk) in Fork::ALL.into_iter().enumerate() {
                 let fg = p.gearbox.gears.fork_gears(fk);
@@ -1160,7 +1337,7 @@ impl PlantSystem<'_> {
         }
         // actuator phases (reduced clutch actuation only)
         if !p.hyd_full {
-            let (e0, _) = self.evaluate_with(x, &mut scratch, self.modes);
+            let (e0, _) = self.evaluate_memo(x, &mut scratch, self.modes);
             let (w_e, t_oil) = (self.engine_speed(x), x[sx::T_OIL]);
             let rho = fluid::density(&p.fluid, t_oil);
             for c in 0..2 {
@@ -1222,7 +1399,7 @@ impl PlantSystem<'_> {
                 Mode::Slip
             };
         }
-        let (e, base) = self.evaluate_with(x, &mut scratch, cand);
+        let (e, base) = self.evaluate_memo(x, &mut scratch, cand);
         let mut f = base.f;
         for c in 0..2 {
             if !cand.clutch[c].stuck && !p.prescribe_speeds {
@@ -1296,7 +1473,7 @@ impl PlantSystem<'_> {
             };
             self.modes.rear_brake = Mode::Slip;
         } else {
-            let (ew, _) = self.evaluate_with(x, &mut scratch, self.modes);
+            let (ew, _) = self.evaluate_memo(x, &mut scratch, self.modes);
             self.modes.front_brake = karnopp::mode_for(
                 x[sx::W_W],
                 p.vehicle.w_k_b,
@@ -1320,7 +1497,7 @@ impl PlantSystem<'_> {
     /// bodies projected conserving momentum, the lost energy booked to E_sync.
     fn project_onto_locks(&mut self, x: &mut [f64]) {
         let mut scratch = [0.0; sx::N];
-        let (_, base) = self.evaluate_with(x, &mut scratch, self.modes);
+        let (_, base) = self.evaluate_memo(x, &mut scratch, self.modes);
         let mut rows = RowSet::default();
         let _ = self.clutch_rows(&self.modes, &base, &mut rows);
         let (u_plus, de) = constraints::project(&base.m, &base.u, rows.as_slice());
@@ -1337,9 +1514,9 @@ impl PlantSystem<'_> {
         x[sx::E_SYNC] += de.max(0.0);
     }
 
-    fn switching(&self, x: &[f64], g: &mut [f64]) {
+    fn switching(&mut self, x: &[f64], g: &mut [f64]) {
         let mut scratch = [0.0; sx::N];
-        let (e, _) = self.evaluate_with(x, &mut scratch, self.modes);
+        let (e, _) = self.evaluate_memo(x, &mut scratch, self.modes);
         let p = self.p;
         g.fill(1.0);
         if self.modes.running && !p.prescribe_speeds {
@@ -1400,9 +1577,16 @@ impl PlantSystem<'_> {
             }
             g[k + 4] = co.switching.upper_stop;
         }
-        for k in 0..4 {
+        for (k, fk) in Fork::ALL.into_iter().enumerate() {
             let base = 18 + fork::N_FORK_SWITCHING * k;
-            g[base..base + fork::N_FORK_SWITCHING].copy_from_slice(&e.fork_switching[k]);
+            let fg = p.gearbox.gears.fork_gears(fk);
+            g[base..base + fork::N_FORK_SWITCHING].copy_from_slice(&fork::fork_switching(
+                &p.sync,
+                &p.fork,
+                &fg,
+                &self.modes.forks[k],
+                &e.fork_inputs[k],
+            ));
         }
     }
 }
@@ -1413,6 +1597,10 @@ impl OdeSystem for PlantSystem<'_> {
     }
 
     fn rhs(&mut self, _t: f64, x: &[f64], dxdt: &mut [f64]) {
+        self.evaluate_cached(x, dxdt);
+    }
+
+    fn rhs_probe(&mut self, _t: f64, x: &[f64], dxdt: &mut [f64]) {
         self.evaluate(x, dxdt);
     }
 

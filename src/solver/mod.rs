@@ -99,6 +99,12 @@ pub trait OdeSystem {
     /// Right-hand side `dxdt = f(t, x)`. Must be deterministic; NaN/inf
     /// values are detected by the integrator and reported as errors.
     fn rhs(&mut self, t: f64, x: &[f64], dxdt: &mut [f64]);
+    /// The right-hand side at a finite-difference probe of the Jacobian (a point the
+    /// integrator never visits again): the same values as [`OdeSystem::rhs`]; a system that
+    /// caches its evaluations can skip storing these.
+    fn rhs_probe(&mut self, t: f64, x: &[f64], dxdt: &mut [f64]) {
+        self.rhs(t, x, dxdt);
+    }
     /// Number of event (zero-crossing) functions, at most 64.
     fn num_events(&self) -> usize {
         0

@@ -47,6 +47,13 @@ pub(crate) struct RosWork {
     n_active: usize,
     /// The other columns (`n − n_active` of them), ascending.
     eliminated: Vec<usize>,
+    /// The non-zero entries `W_qa` of the eliminated rows q in the active columns, column
+    /// by column in the order of `active` (column k's entries at
+    /// `elim_start[k]..elim_start[k + 1]`, rows ascending): the back-substitution of the
+    /// eliminated rows touches only these (capacity `n²`, so no allocation).
+    elim_row: Vec<usize>,
+    elim_w: Vec<f64>,
+    elim_start: Vec<usize>,
     /// Gather/scatter buffer of the active block.
     fa: Vec<f64>,
     /// Stage increments U_1..U_s, `STAGES * n`.
@@ -74,6 +81,9 @@ impl RosWork {
             active: (0..n).collect(),
             n_active: n,
             eliminated: vec![0; n],
+            elim_row: Vec::with_capacity(n * n),
+            elim_w: Vec::with_capacity(n * n),
+            elim_start: vec![0; n + 1],
             fa: vec![0.0; n],
             u: vec![0.0; STAGES * n],
             y: vec![0.0; n],
@@ -179,7 +189,7 @@ impl RosWork {
             self.y.copy_from_slice(x0);
             for j in 0..n {
                 if sys.is_quadrature(j) {
-                    self.jac.column_mut(j).fill(0.0);
+                    self.jac.as_mut_slice()[j * n..(j + 1) * n].fill(0.0);
                     continue;
                 }
                 let xj = x0[j];
@@ -191,12 +201,12 @@ impl RosWork {
                 }
                 let d = xp - xj;
                 self.y[j] = xp;
-                sys.rhs(t, &self.y, &mut self.f);
+                sys.rhs_probe(t, &self.y, &mut self.f);
                 stats.rhs_evals += 1;
                 self.y[j] = xj;
                 let inv = 1.0 / d;
-                let col = self.jac.column_mut(j);
-                for (c, (fi, f0i)) in col.into_iter().zip(self.f.iter().zip(f0)) {
+                let col = &mut self.jac.as_mut_slice()[j * n..(j + 1) * n];
+                for (c, (fi, f0i)) in col.iter_mut().zip(self.f.iter().zip(f0)) {
                     *c = (fi - f0i) * inv;
                 }
             }
@@ -215,6 +225,7 @@ impl RosWork {
         }
         if self
             .jac
+            .as_slice()
             .iter()
             .chain(self.dfdt.iter())
             .any(|v| !v.is_finite())
@@ -230,12 +241,14 @@ impl RosWork {
         Ok(())
     }
 
-    /// The columns of W that are not identically zero.
+    /// The columns of W that are not identically zero, and the non-zero entries of the
+    /// eliminated rows in them.
     fn find_active(&mut self) {
         let n = self.n;
         let (mut m, mut e) = (0, 0);
+        let w = self.jac.as_slice();
         for j in 0..n {
-            if self.jac.column(j).iter().any(|v| *v != 0.0) {
+            if w[j * n..(j + 1) * n].iter().any(|v| *v != 0.0) {
                 self.active[m] = j;
                 m += 1;
             } else {
@@ -244,6 +257,19 @@ impl RosWork {
             }
         }
         self.n_active = m;
+        self.elim_row.clear();
+        self.elim_w.clear();
+        for (k, &j) in self.active[..m].iter().enumerate() {
+            self.elim_start[k] = self.elim_row.len();
+            let col = &w[j * n..(j + 1) * n];
+            for &q in &self.eliminated[..e] {
+                if col[q] != 0.0 {
+                    self.elim_row.push(q);
+                    self.elim_w.push(col[q]);
+                }
+            }
+        }
+        self.elim_start[m] = self.elim_row.len();
     }
 
     /// Factor `I/(h gamma) - W` unless it is already factored for this `h`
@@ -261,13 +287,16 @@ impl RosWork {
         let diag = 1.0 / (h * self.tab.gamma);
         self.lu.set_dim(m);
         {
+            let n = self.n;
+            let w = self.jac.as_slice();
             let a = self.lu.block_mut();
             for (jj, &j) in self.active[..m].iter().enumerate() {
-                let col = self.jac.column(j);
-                for (ii, &i) in self.active[..m].iter().enumerate() {
-                    a[ii + jj * m] = -col[i];
+                let col = &w[j * n..(j + 1) * n];
+                let out = &mut a[jj * m..(jj + 1) * m];
+                for (o, &i) in out.iter_mut().zip(&self.active[..m]) {
+                    *o = -col[i];
                 }
-                a[jj + jj * m] += diag;
+                out[jj] += diag;
             }
         }
         stats.lu_factorizations += 1;
@@ -289,17 +318,16 @@ impl RosWork {
         }
         self.lu.solve(&mut self.fa[..m]);
         // eliminated rows: u_q = hγ (f_q + Σ_a W_qa u_a) (W_qq' = 0 for eliminated q'),
-        // accumulated column by column over the contiguous columns of W
+        // accumulated column by column over the non-zero W_qa (see `find_active`)
         let elim = &self.eliminated[..n - m];
-        let w = self.jac.as_slice();
-        for (k, &j) in self.active[..m].iter().enumerate() {
+        for k in 0..m {
             let ua = self.fa[k];
             if ua == 0.0 {
                 continue;
             }
-            let col = &w[j * n..(j + 1) * n];
-            for &q in elim {
-                self.f[q] += col[q] * ua;
+            let (lo, hi) = (self.elim_start[k], self.elim_start[k + 1]);
+            for (&q, &wq) in self.elim_row[lo..hi].iter().zip(&self.elim_w[lo..hi]) {
+                self.f[q] += wq * ua;
             }
         }
         let hg = h * self.tab.gamma;
