@@ -1,7 +1,10 @@
 """Closed loop DctController + DctPlant through the packed FMUs (tools/closed_loop.py: fmpy
 FMU2Slave for both, 1 ms step, same-name wiring, the master sets veh_brake_torque_cmd from
-drv_brake). Launch at 30 % pedal from rest (E15) with the 1→2 and 2→3 power-on upshifts
-that follow on the schedule (E1, E10); thresholds of estimation-and-control §6.3/§6.4.
+drv_brake), both FMUs with their default parameters. Launch at 30 % pedal from rest (E15)
+with the 1→2 and 2→3 power-on upshifts that follow on the schedule (E1, E10), and the hill
+start, on both hydraulic levels of the plant (the physical default and the reduced one: one
+controller calibration for both, estimation-and-control §4.11); thresholds of
+estimation-and-control §6.3/§6.4.
 """
 
 from __future__ import annotations
@@ -14,17 +17,22 @@ import pytest
 
 sys.path.insert(0, str(Path(__file__).resolve().parent.parent / "tools"))
 from closed_loop import (  # noqa: E402
-    DRIVE_CYCLE, LAUNCH_30, PHYSICAL_CLUTCH_CALIBRATION, run_closed_loop, shift_metrics,
-    time_to_speed,
+    DRIVE_CYCLE, LAUNCH_30, LEVELS, run_closed_loop, shift_metrics, time_to_speed,
 )
 
 RPM = np.pi / 30.0
 PEDAL_STEP = 1.0  # s, LAUNCH_30: brake released at 0.9-1.0 s, pedal 0.3 from 1.0 s
 
 
-@pytest.fixture(scope="module")
-def launch(plant_fmu_path, controller_fmu_path):
-    log = run_closed_loop(plant_fmu_path, controller_fmu_path, {**LAUNCH_30, "duration": 6.0})
+# the plant's hydraulic levels every launch test runs on: 1 (physical, the plant's default)
+# and 0 (reduced), with the same controller defaults
+LEVEL_IDS = {1: "physical", 0: "reduced"}
+
+
+@pytest.fixture(scope="module", params=sorted(LEVELS, reverse=True), ids=LEVEL_IDS.get)
+def launch(request, plant_fmu_path, controller_fmu_path):
+    log = run_closed_loop(plant_fmu_path, controller_fmu_path,
+                          {**LAUNCH_30, "duration": 6.0, "plant_start": LEVELS[request.param]})
     assert log["_error"] is None, (log["_error"], log["_logs"]["plant"][-3:])
     return log
 
@@ -159,13 +167,14 @@ def test_drive_cycle_ends_at_rest_in_first_with_both_clutches_open(cycle):
     assert abs(n.mean() - 750.0) < 60.0 and n.min() > 650.0, (n.min(), n.mean(), n.max())
 
 
-def test_hill_start_rolls_back_less_than_10_cm(plant_fmu_path, controller_fmu_path):
-    """E15 hill start on a 10 % grade: brake released as the pedal is pressed; roll-back
-    < 0.1 m, 20 km/h reached, no stall, no fault."""
+@pytest.mark.parametrize("level", sorted(LEVELS, reverse=True), ids=LEVEL_IDS.get)
+def test_hill_start_rolls_back_less_than_10_cm(plant_fmu_path, controller_fmu_path, level):
+    """E15 hill start on a 10 % grade, on both hydraulic levels: brake released as the pedal
+    is pressed; roll-back < 0.1 m, 20 km/h reached, no stall, no fault."""
     sc = {"duration": 6.0, "drv_selector": [(0.0, 1)], "brake_torque_max": 3000.0,
           "drv_brake": [(0.0, 1.0), (1.4, 1.0), (1.5, 0.0)],
           "drv_pedal": [(0.0, 0.0), (1.5, 0.0), (1.501, 0.3)],
-          "veh_grade": [(0.0, float(np.arctan(0.10)))]}
+          "veh_grade": [(0.0, float(np.arctan(0.10)))], "plant_start": LEVELS[level]}
     log = run_closed_loop(plant_fmu_path, controller_fmu_path, sc)
     assert log["_error"] is None, log["_error"]
     t, x = log["time"], log["veh_x"]
@@ -220,46 +229,6 @@ def test_rolling_engagement_from_neutral(plant_fmu_path, controller_fmu_path):
     assert (m[1]["from"], m[1]["to"]) == (1, 2) and m[1]["t_lock"] is not None, m[1]
     assert log["eng_speed"].min() > 650.0 * RPM
     assert int(log["ctl_fault"][-1]) == 0
-
-
-def test_launch_with_the_physical_hydraulics_runs_through(plant_fmu_path, controller_fmu_path):
-    """The launch at 30 % pedal with the plant's physical hydraulics (hyd_level = syn_level
-    = 1) and the controller's reduced calibration: K1 slipping under slip control at its
-    Karnopp band made the plant's event loop chatter (more than 10000 mode switches in one
-    step at t = 1.614 s) until the chattering guard held the clutch slipping for the rest of
-    the step. The run must complete, the engine keep running and the car move off."""
-    log = run_closed_loop(plant_fmu_path, controller_fmu_path,
-                          {**LAUNCH_30, "duration": 3.0,
-                           "plant_start": {"hyd_level": 1, "syn_level": 1}})
-    assert log["_error"] is None, (log["_error"], log["_logs"]["plant"][-3:])
-    assert np.all(log["eng_running"] > 0.5)
-    assert np.min(log["eng_speed"]) > 650 * RPM
-    assert log["veh_v"][-1] > 3.0
-
-
-def test_upshifts_on_the_physical_hydraulics_with_their_fill_calibration(plant_fmu_path,
-                                                                         controller_fmu_path):
-    """With the physical clutch hydraulics and gear actuation (hyd_level = syn_level = 1) and
-    the controller's fill calibration for them (closed_loop.PHYSICAL_CLUTCH_CALIBRATION), the
-    30 % launch shifts 1-2, 2-3, 3-4 and each locks on its gear without a fault or tie-up
-    (with the reduced calibration every fill timed out). The §6.4 band is not met on this
-    level (jerk 23.2 / 19.2 / 17.2 m/s3); the 40 m/s3 bound only guards against the
-    inertia-phase limit cycle of the reduced level's shuffle damping (143 m/s3). The 1-2
-    comes at the schedule's 19 km/h (the launch lock seen on the measured clutch slip; it
-    was seen 0.7 s late on the observed output speed, the 1-2 then at 27.5 km/h), so the
-    3-4 locks at 7.7 s: 8.5 s covers its window (lock + 0.5 s)."""
-    log = run_closed_loop(plant_fmu_path, controller_fmu_path,
-                          {**LAUNCH_30, "duration": 8.5,
-                           "plant_start": {"hyd_level": 1, "syn_level": 1},
-                           "controller_start": PHYSICAL_CLUTCH_CALIBRATION})
-    assert log["_error"] is None, (log["_error"], log["_logs"]["plant"][-3:])
-    shifts = shift_metrics(log)
-    assert [(s["from"], s["to"]) for s in shifts] == [(1, 2), (2, 3), (3, 4)], shifts
-    for s in shifts:
-        assert s["t_lock"] is not None and s["t_shift"] <= 1.0 and not s["tieup"], s
-        assert s["j_peak"] <= 40.0, s
-    assert log["ctl_fault"].max() == 0
-    assert not log["dct_tieup_fault"].any()
 
 
 def test_kickdown_3_2_power_on_e11(plant_fmu_path, controller_fmu_path):
@@ -319,16 +288,17 @@ def test_blocked_fork_confirmation_retries_then_inhibits_e13d(plant_fmu_path,
     assert log["veh_v"][-1] > 20 / 3.6
 
 
-def test_upshifts_1_to_6_at_30_percent_pedal_e10(plant_fmu_path, controller_fmu_path):
-    """E10 at 30 % pedal (and E12's upshift thresholds): from rest, every upshift 1-2 ... 5-6
-    is commanded at the schedule's speed and
+@pytest.mark.parametrize("level", sorted(LEVELS, reverse=True), ids=LEVEL_IDS.get)
+def test_upshifts_1_to_6_at_30_percent_pedal_e10(plant_fmu_path, controller_fmu_path, level):
+    """E10 at 30 % pedal (and E12's upshift thresholds), on both hydraulic levels: from rest,
+    every upshift 1-2 ... 5-6 is commanded at the schedule's speed and
     stays in the §6.4 nominal band: command-to-lock <= 0.8 s, torque phase 0.10-0.25 s,
     inertia phase 0.25-0.50 s, flare <= 30 rpm, jerk peak <= 10 m/s³, D_excess <= 0.10,
     O <= 0.15, e_rms <= 0.05 Δω_0, post-lock T_ax peak-to-peak <= 0.2 T_ax,post, lock-up
     slip rate <= 100 rad/s², without a fault. (60 % pedal: test_schedule_run.py.)"""
     sc = {"duration": 30.0, "drv_selector": [(0.0, 1)],
           "drv_brake": [(0.0, 1.0), (0.9, 1.0), (1.0, 0.0)],
-          "drv_pedal": [(0.0, 0.0), (1.0, 0.0), (1.001, 0.3)]}
+          "drv_pedal": [(0.0, 0.0), (1.0, 0.0), (1.001, 0.3)], "plant_start": LEVELS[level]}
     log = run_closed_loop(plant_fmu_path, controller_fmu_path, sc)
     assert log["_error"] is None, log["_error"]
     shifts = shift_metrics(log)

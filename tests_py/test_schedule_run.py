@@ -1,7 +1,8 @@
-"""Closed-loop schedule runs through the packed FMUs (tools/closed_loop.py, 1 ms, plant at the
-calibrated reduced actuation hyd_level = syn_level = 0): E10 at 60 % pedal, the E11 2-1 coast,
-the E12 schedule & preselection run and the reference drive of the main job
-(scenarios/reference_drive.csv), with the thresholds of estimation-and-control §6.3/§6.4 and
+"""Closed-loop schedule runs through the packed FMUs (tools/closed_loop.py, 1 ms, both FMUs
+with their defaults, the plant's physical hydraulics hyd_level = syn_level = 1): E10 at 60 %
+pedal, the E11 2-1 coast, the E12 schedule & preselection run, and the reference drive of the
+main job (scenarios/reference_drive.csv) on both hydraulic levels, with every shift in the
+§6.4 band of its type and one command per shift; with the thresholds of estimation-and-control §6.3/§6.4 and
 the fork checks of §4.7/§4.9 (no fork motion on a loaded shaft, I3; a neutralised fork stays
 out of the opposite gear's synchronizer ring, plant-model §4.4: s1 = 3 mm).
 """
@@ -17,10 +18,9 @@ import pytest
 ROOT = Path(__file__).resolve().parent.parent
 sys.path.insert(0, str(ROOT / "tools"))
 from closed_loop import (  # noqa: E402
-    PHYSICAL_CLUTCH_CALIBRATION, rolling_start, run_closed_loop, scenario_from_file,
-    shift_metrics,
+    LEVELS, rolling_start, run_closed_loop, scenario_from_file, shift_metrics,
 )
-from shift_metrics import RATIOS, detect_faults  # noqa: E402
+from shift_metrics import RATIOS, band_check, detect_faults, detect_shifts, shift_type  # noqa: E402,E501
 
 RPM = np.pi / 30.0
 R_W = 0.31  # m, plant-model §5.4
@@ -255,12 +255,70 @@ def test_e12_whole_run_coast_down_and_zero_faults(e12):
 
 
 # ---- the reference drive of the main job ------------------------------------------------------
+LEVEL_IDS = {1: "physical", 0: "reduced"}
+
+
 @pytest.fixture(scope="module")
-def reference_drive(plant_fmu_path, controller_fmu_path):
-    log = run_closed_loop(plant_fmu_path, controller_fmu_path,
-                          scenario_from_file(ROOT / "scenarios" / "reference_drive.csv"))
-    assert log["_error"] is None, log["_error"]
-    return log
+def reference_drive_by_level(plant_fmu_path, controller_fmu_path):
+    """The reference drive's log on a hydraulic level (one run per level and module)."""
+    runs = {}
+
+    def run(level):
+        if level not in runs:
+            sc = scenario_from_file(ROOT / "scenarios" / "reference_drive.csv")
+            log = run_closed_loop(plant_fmu_path, controller_fmu_path,
+                                  {**sc, "plant_start": LEVELS[level]})
+            assert log["_error"] is None, log["_error"]
+            runs[level] = log
+        return runs[level]
+    return run
+
+
+@pytest.fixture(params=sorted(LEVELS, reverse=True), ids=LEVEL_IDS.get)
+def reference_drive(request, reference_drive_by_level):
+    return reference_drive_by_level(request.param)
+
+
+def test_reference_drive_one_command_per_shift(reference_drive):
+    """§6.4: every shift completes at its first command (no abort and retry): the drive's 13
+    gear changes (1-2 ... 5-6, the 6-3 kickdown, 3-4, the coast 4-5 and 5-6, the braking 6-5
+    ... 3-2) take 13 commands, on both levels (the physical level took 88 before the fill
+    adaptation: fills timed out and were re-commanded every 0.85 s)."""
+    shifts = shift_metrics(reference_drive)
+    pairs = [(s["from"], s["to"]) for s in shifts]
+    assert pairs == [(1, 2), (2, 3), (3, 4), (4, 5), (5, 6), (6, 3), (3, 4), (4, 5), (5, 6),
+                     (6, 5), (5, 4), (4, 3), (3, 2)], pairs
+    assert all(s["t_lock"] is not None for s in shifts)
+    assert not np.any(np.rint(reference_drive["ctl_fault"]).astype(int) & 64)  # TIMEOUT
+
+
+# §6.4 every shift type on both levels; the types not yet in band, with their measured figures
+# (j_peak m/s³, F rpm, t_shift s), are strict xfails: they fail today, and pass when fixed
+SHIFT_TYPES = ("power-on up", "power-on down", "coast up", "coast down")
+NOT_IN_BAND: dict[tuple[int, str], str] = {}
+
+
+@pytest.mark.parametrize("level,kind", [
+    pytest.param(lv, kd, id=f"{LEVEL_IDS[lv]}-{kd.replace(' ', '_')}",
+                 marks=([pytest.mark.xfail(strict=True, reason=NOT_IN_BAND[(lv, kd)])]
+                        if (lv, kd) in NOT_IN_BAND else []))
+    for lv in sorted(LEVELS, reverse=True) for kd in SHIFT_TYPES])
+def test_reference_drive_shift_type_in_band(reference_drive_by_level, level, kind):
+    """§6.4 bands by shift type (tools/shift_metrics.band_of): power-on upshifts the nominal
+    band, power-on downshifts (the 6-3 kickdown) t_shift <= 0.8 s, j_peak <= 15 m/s³ and an
+    engine overshoot over the target speed <= 50 rpm, coast shifts j_peak <= 10 m/s³ and
+    F <= 30 rpm; with default parameters on each hydraulic level."""
+    log = reference_drive_by_level(level)
+    shifts = [s for s in detect_shifts(_arrays(log)) if shift_type(s) == kind]
+    assert shifts, kind
+    def value(s, k):
+        v = getattr(s, k, None)
+        return round(float(v), 3) if isinstance(v, float) else v
+
+    bad = {f"{s.gear_from}-{s.gear_to}": {k: value(s, k) for k, ok in band_check(s).items()
+                                          if not ok}
+           for s in shifts if not all(band_check(s).values())}
+    assert not bad, bad
 
 
 def test_reference_drive_every_shift_completes_without_fault(reference_drive):
@@ -289,35 +347,12 @@ def test_reference_drive_has_no_clutch_tieup(reference_drive):
     assert [f for f in detect_faults(_arrays(reference_drive)) if f.kind == "tieup"] == []
 
 
-def test_reference_drive_on_the_physical_hydraulics(plant_fmu_path, controller_fmu_path):
-    """The reference drive with both physical hydraulic levels (hyd_level = syn_level = 1:
-    line regulator, N215/N216 valves and chambers, on/off valves, multiplexer, gear-actuator
-    chambers) and the controller's calibration for them (closed_loop.
-    PHYSICAL_CLUTCH_CALIBRATION): every shift locks, ctl_fault stays 0, no tie-up."""
-    sc = scenario_from_file(ROOT / "scenarios" / "reference_drive.csv")
-    log = run_closed_loop(plant_fmu_path, controller_fmu_path,
-                          {**sc, "plant_start": {"hyd_level": 1, "syn_level": 1},
-                           "controller_start": PHYSICAL_CLUTCH_CALIBRATION})
-    assert log["_error"] is None, log["_error"]
-    shifts = shift_metrics(log)
-    assert len(shifts) >= 12, [(s["from"], s["to"]) for s in shifts]
-    for s in shifts:
-        assert s["t_lock"] is not None and s["ctl_fault"] == 0, s
-    assert log["ctl_fault"].max() == 0
-    assert not log["dct_tieup_fault"].any()
-    assert interlock_faults(log) == []
-
-
-def test_reference_drive_at_the_physical_synchronizer_actuation(plant_fmu_path,
-                                                                controller_fmu_path):
-    """The reference drive with the hydraulic gear actuators (syn_level 1: chambers, on/off
-    valves, multiplexer; the fork is flow-limited to about 0.13 m/s): the same fork servo
-    neutralises every fork inside the neutral band within 0.3 s, every shift locks, 0 faults
-    and no fork motion on a loaded shaft."""
-    sc = scenario_from_file(ROOT / "scenarios" / "reference_drive.csv")
-    log = run_closed_loop(plant_fmu_path, controller_fmu_path,
-                          {**sc, "plant_start": {"syn_level": 1}})
-    assert log["_error"] is None, log["_error"]
+def test_reference_drive_at_the_physical_synchronizer_actuation(reference_drive_by_level):
+    """The reference drive with the hydraulic gear actuators (syn_level 1, the plant's default:
+    chambers, on/off valves, multiplexer; the fork is flow-limited to about 0.13 m/s): the
+    same fork servo neutralises every fork inside the neutral band within 0.3 s, every shift
+    locks, 0 faults and no fork motion on a loaded shaft."""
+    log = reference_drive_by_level(1)
     shifts = shift_metrics(log)
     assert len(shifts) >= 12, [(s["from"], s["to"]) for s in shifts]
     for s in shifts:

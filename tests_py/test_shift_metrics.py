@@ -258,3 +258,56 @@ def test_band_check_thresholds_and_nan():
     assert not res["post_lock_rel"]
     res = sm.band_check(sm.Shift(**{**base, "tieup": True, "faults": ["tieup:x@0.3"]}))
     assert not res["tieup"] and not res["faults"]
+
+
+def test_band_of_each_shift_type():
+    """§6.4 every shift type: a power-on downshift allows 15 m/s3, 0.8 s and 50 rpm of engine
+    overshoot over the target speed; a coast shift 10 m/s3 and 30 rpm (no time bound)."""
+    base = dict(gear_from=6, gear_to=3, kind="down", power_on=True, clutch_off=2, clutch_on=1,
+                t_cmd=0.0, t_cmd_source="ctl_gear_tgt", t_start=0.2, t_ip_start=0.2,
+                t_lock=0.7, t_end=1.2, phase_source="ctl_phase", t_shift=0.7, j_peak=14.9,
+                F_rpm=49.0)
+    s = sm.Shift(**base)
+    assert sm.shift_type(s) == "power-on down" and all(sm.band_check(s).values())
+    for name, bad in (("t_shift", 0.81), ("j_peak", 15.1), ("F_rpm", 51.0)):
+        res = sm.band_check(sm.Shift(**{**base, name: bad}))
+        assert not res[name] and sum(not v for v in res.values()) == 1, (name, res)
+    for kind in ("up", "down"):
+        c = sm.Shift(**{**base, "kind": kind, "power_on": False, "j_peak": 9.9,
+                        "F_rpm": 29.0, "t_shift": 2.0})
+        assert sm.shift_type(c) == f"coast {kind}" and all(sm.band_check(c).values())
+        assert not sm.band_check(sm.Shift(**{**c.as_dict(), "j_peak": 10.1}))["j_peak"]
+        assert not sm.band_check(sm.Shift(**{**c.as_dict(), "F_rpm": 31.0}))["F_rpm"]
+
+
+def test_downshift_flare_ends_when_the_new_gear_stops_driving():
+    """A coast 2->1 downshift (inertia phase 1.0..1.3 s, the engine pulled up to R1 ww with an
+    overshoot of 3 rad/s at 1.32 s) whose 1st-gear clutch opens again at 1.6 s, the vehicle
+    braked below 1st gear's idle speed (the fall-back to creep): F is the 3 rad/s overshoot
+    (28.6 rpm), not the idling engine above R1 ww after the release."""
+    dt = 1e-3
+    t = np.arange(0.0, 2.5 + dt / 2, dt)
+    ww = np.interp(t, [0.0, 2.5], [8.0, 4.0])
+    w1, w2 = R1 * ww, R2 * ww
+    we = w2.copy()
+    ip = (t >= 1.0) & (t < 1.3)
+    we[ip] = w2[ip] + (w1[ip] - w2[ip]) * (t[ip] - 1.0) / 0.3
+    after = t >= 1.3
+    we[after] = w1[after]
+    bump = (t >= 1.3) & (t < 1.34)
+    we[bump] += 3.0 * np.sin(math.pi * (t[bump] - 1.3) / 0.04)
+    rel = t >= 1.6
+    we[rel] = np.maximum(w1[rel], 80.0)  # released: the engine idles at 80 rad/s
+    s2, s1 = t < 1.0, (t >= 1.3) & (t < 1.6)
+    T2 = np.where(t < 1.0, -15.0, 0.0)
+    T1 = np.where(ip, -40.0, np.where(s1, -15.0, 0.0))
+    tax = np.where(t < 1.0, -120.0, np.where(s1, -200.0, -60.0))
+    log = {"time": t, "eng_speed": we, "dct_w_in1": w1, "dct_w_in2": w2, "dct_w_diff": ww,
+           "dct_gear_1": np.ones_like(t), "dct_gear_2": np.full_like(t, 2.0),
+           "clu1_T": T1, "clu2_T": T2, "clu1_stuck": s1.astype(float),
+           "clu2_stuck": s2.astype(float), "veh_a": tax / 1000.0, "dct_T_halfshaft": tax}
+    assert np.max((we - R1 * ww)[rel]) > 20.0  # the idling engine is far above R1 ww there
+    (s,) = sm.detect_shifts(log)
+    assert (s.gear_from, s.gear_to, s.kind, s.power_on) == (2, 1, "down", False)
+    assert s.F_rpm == pytest.approx(3.0 / RPM, rel=1e-3)
+    assert sm.shift_type(s) == "coast down"

@@ -176,7 +176,7 @@ def test_closed_loop_ssp_in_libcosim_matches_the_fmpy_master(tmp_path, plant_fmu
     wired plant input follows the controller output (one communication step of delay at
     most), the vehicle leaves the hill, and the run agrees with the project's fmpy master
     (tools/closed_loop.py) on the same scenario file."""
-    from closed_loop import CALIBRATED_PLANT, run_closed_loop, scenario_from_file
+    from closed_loop import run_closed_loop, scenario_from_file
 
     out = ssp.write_ssp(tmp_path / "DctDrive.ssp", plant_fmu_path, controller_fmu_path)
     read_ssd(str(out), validate=True)
@@ -187,9 +187,8 @@ def test_closed_loop_ssp_in_libcosim_matches_the_fmpy_master(tmp_path, plant_fmu
         "veh_v", "veh_x", "eng_speed")
     scenario = ssp.ROOT / "scenarios" / "hill_start.csv"
     stop = 8.0
-    res, _ = ssp.run_ssp_libcosim(out, stop_time=stop, scenario=scenario, record=rec,
-                                  parameters={f"plant.{k}": v
-                                              for k, v in CALIBRATED_PLANT.items()})
+    # the SSP as shipped: both FMUs with their defaults (the plant's physical hydraulics)
+    res, _ = ssp.run_ssp_libcosim(out, stop_time=stop, scenario=scenario, record=rec)
     for n in wired:
         c, p = res[f"ctrl.{n}"], res[f"plant.{n}"]
         assert np.allclose(p[1:], c[1:]) or np.allclose(p[1:], c[:-1]), n

@@ -22,12 +22,10 @@ Scenario keys: "duration"; time series for any controller drv_* input and "veh_g
 "sensor_hold": {sensor: (t_from, value)} holds it at a value (E13);
 "set_at": [(t, "plant" | "controller", name, value), ...] sets a tunable parameter at the
 first communication point at or after t (§5.4 friction steps, E13 test hooks).
-The plant starts at CALIBRATED_PLANT (the reduced hydraulics DctController is calibrated
-on) unless "plant_start" overrides it: with the physical synchronizer actuation (syn_level =
-1) the reference drive runs fault-free; the physical clutch hydraulics (hyd_level = 1) need
-the controller's fill calibration PHYSICAL_CLUTCH_CALIBRATION as "controller_start" (with
-the reduced calibration the proportional valve, nearly closed at a hold just above the
-spring-balance pressure, strokes the piston at 3 mm/s and every fill times out).
+Both FMUs start with their defaults (the plant's physical hydraulics, hyd_level = syn_level
+= 1, and the controller's one calibration, which learns each clutch's kiss point, fill pulse
+and valve gain, estimation-and-control §4.11) unless "plant_start" / "controller_start"
+override them; LEVELS names the plant start values of both hydraulic levels.
 Returns {name: numpy array} for "time", every wired signal, every ctl_*/est_* output and
 the plant ground truth listed in PLANT_TRUTH.
 """
@@ -64,20 +62,9 @@ def scenario_from_file(path) -> dict:
     return out
 
 
-# the plant fidelity DctController is calibrated on (see the module docstring)
-CALIBRATED_PLANT = {"hyd_level": 0, "syn_level": 0}
-# the controller's fill calibration for the physical clutch hydraulics (hyd_level = 1): the
-# N215/N216 spool opens in proportion to the pressure error, so the fill pulse has to
-# command well above the chamber's spring-balance pressure for long enough to stroke the
-# piston to the pack (6 bar over P_kp for 60 ms), and the hold after it 0.3 bar over P_kp
-# (at 0.15 bar a fill at the 5 bar line pressure of a light-load 5-6 read 0.95-1.03 bar for
-# 0.3 s, short of the kiss-point confirmation, and timed out once); the active shuffle
-# damping through the slipping clutch is lower (K_damp 50: at the reduced level's 130 it
-# drove the slower physical pressure loop into a 20 Hz limit cycle in the inertia phase,
-# 2-3 / 3-4 jerk 143 / 78-140 m/s3); the rest is the reduced calibration (1-2 / 2-3 / 3-4
-# jerk 28 / 18.6 / 16.6 m/s3: the §6.4 band is not met on this level)
-PHYSICAL_CLUTCH_CALIBRATION = {"ctl_dp_fill": 6.0e5, "ctl_t_fill_pulse": 0.06,
-                               "ctl_dp_fill_hold": 0.3e5, "ctl_K_damp": 50.0}
+# plant start values of the two hydraulic levels (plant-model §9.3): the physical valves,
+# chambers and spools (the plant's default) and the reduced static characteristics with lags
+LEVELS = {1: {"hyd_level": 1, "syn_level": 1}, 0: {"hyd_level": 0, "syn_level": 0}}
 
 PLANT_TRUTH = (
     "veh_v", "veh_a", "veh_x", "dct_gear_1", "dct_gear_2", "clu1_stuck", "clu2_stuck",
@@ -195,7 +182,7 @@ def run_closed_loop(plant_fmu=PLANT_FMU, controller_fmu=CONTROLLER_FMU, scenario
     for _t, who_, _n, _v in set_at:
         if who_ not in ("plant", "controller"):
             raise ValueError(f"set_at: {who_!r} is neither 'plant' nor 'controller'")
-    plant = _Fmu(plant_fmu, "plant", {**CALIBRATED_PLANT, **(sc.get("plant_start") or {})})
+    plant = _Fmu(plant_fmu, "plant", sc.get("plant_start"))
     ctl = _Fmu(controller_fmu, "controller", sc.get("controller_start"))
     try:
         to_ctl, to_plant = wiring(plant.vars, ctl.vars)

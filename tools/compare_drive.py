@@ -1,7 +1,7 @@
 """Compares two plants on the reference drive: the same controller FMU closes the loop
 (tools/closed_loop.py) around a baseline DctPlant.fmu and a candidate one, on the reduced
 hydraulics (hyd_level = syn_level = 0) and on the physical ones (hyd_level = syn_level = 1,
-with the controller's PHYSICAL_CLUTCH_CALIBRATION), and prints the per-shift metrics of
+the plant's default; the controller with its defaults on both), and prints the per-shift metrics of
 estimation-and-control §6.1 (closed_loop.shift_metrics) side by side with their differences.
 
 A metric passes when it moved by less than 0.5 % relative, or by less than its absolute
@@ -46,16 +46,8 @@ TOLERANCE = {
     "e_rms": RPM, "e_max": RPM, "slip_rate_lock": RPM / 0.02,
     "T_ax_pre": 0.5, "T_ax_post": 0.5, "post_lock_p2p": 0.5,
 }
-LEVELS = {
-    0: ({"hyd_level": 0, "syn_level": 0}, {}),
-    1: ({"hyd_level": 1, "syn_level": 1}, getattr(cl, "PHYSICAL_CLUTCH_CALIBRATION", {})),
-}
-
-
 def run(plant: Path, controller: Path, level: int):
-    plant_start, controller_start = LEVELS[level]
-    sc = {**cl.scenario_from_file(DRIVE), "plant_start": plant_start,
-          "controller_start": controller_start}
+    sc = {**cl.scenario_from_file(DRIVE), "plant_start": cl.LEVELS[level]}
     t0 = time.perf_counter()
     log = cl.run_closed_loop(plant, controller, sc)
     wall = time.perf_counter() - t0
@@ -124,7 +116,7 @@ def main() -> int:
     ap.add_argument("--baseline", required=True, type=Path)
     ap.add_argument("--plant", type=Path, default=cl.PLANT_FMU)
     ap.add_argument("--controller", type=Path)
-    ap.add_argument("--levels", type=int, nargs="+", default=[0, 1], choices=sorted(LEVELS))
+    ap.add_argument("--levels", type=int, nargs="+", default=[0, 1], choices=sorted(cl.LEVELS))
     ap.add_argument("--markdown", type=Path, help="also write the tables to this file")
     args = ap.parse_args()
     base = args.baseline / "DctPlant.fmu" if args.baseline.is_dir() else args.baseline

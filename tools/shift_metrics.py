@@ -40,7 +40,9 @@ after ``t_lock``), ``j_rms``, ``a_p2p``; torque dip ``D`` and ``D_excess`` on
 overshoot ``O`` with the max over ``[t_ip_start, t_lock + 0.3 s]`` and ``T_ax,post`` the mean
 over ``[t_lock + 0.3, t_lock + 0.5] s``; flare ``F`` [rpm]: upshift ``max(ω_e − R_a ω_w, 0)``
 over ``[t_start, t_lock]``, downshift ``max(ω_e − R_b ω_w, 0)`` from the first time
-``ω_e ≥ R_b ω_w`` to the window end; clutch energy ``E_k = ∫|T_k (ω_e − ω_inK)| dt`` over the
+``ω_e ≥ R_b ω_w`` to the window end or the end of the new gear's lock, whichever is first
+(a clutch released after the shift, the fall-back to creep when braking below the gear's idle
+speed, leaves the idling engine above ``R_b ω_w``: no flare of the shift); clutch energy ``E_k = ∫|T_k (ω_e − ω_inK)| dt`` over the
 window; slip tracking ``e_rms``/``e_max`` of ``Δω_on − ctl_slip_ref`` over the inertia phase,
 also relative to ``Δω_0`` = ``|Δω_on|`` at the start of the inertia phase; lock-up slip rate
 ``|Δω_on(t_lock) − Δω_on(t_lock − 20 ms)| / 20 ms``; post-lock ``T_ax`` peak-to-peak over
@@ -275,14 +277,15 @@ def detect_shifts(log: dict, t_thr: float = T_THR) -> list[Shift]:
     a_f, j_sig = jerk(t, np.asarray(log["veh_a"], dtype=float))
     faults = detect_faults(log, t_thr)
     shifts = []
-    for (i0, j0, ga), (i1, _j1, gb) in zip(lock_runs, lock_runs[1:]):
+    for (i0, j0, ga), (i1, j1, gb) in zip(lock_runs, lock_runs[1:]):
         if ga == gb:
             continue
-        shifts.append(_measure(log, t, dt, ga, gb, j0, i1, a_f, j_sig, faults, t_thr))
+        shifts.append(_measure(log, t, dt, ga, gb, j0, (i1, j1), a_f, j_sig, faults, t_thr))
     return shifts
 
 
-def _measure(log, t, dt, ga, gb, j_off_end, i_lock, a_f, j_sig, faults, t_thr) -> Shift:
+def _measure(log, t, dt, ga, gb, j_off_end, lock_run, a_f, j_sig, faults, t_thr) -> Shift:
+    i_lock, j_lock_end = lock_run
     c_off, c_on = SHAFT[ga], SHAFT[gb]
     if c_off == c_on:  # same-shaft shift: the clutch re-engages on the new gear
         c_off_t = c_on_t = c_on
@@ -363,9 +366,13 @@ def _measure(log, t, dt, ga, gb, j_off_end, i_lock, a_f, j_sig, faults, t_thr) -
     if kind == "up":
         s.F_rpm = max(0.0, _max((we - r_a * ww)[_window(t, t_start, t_lock)])) / RPM
     else:
+        # after the synchronisation, while the new gear drives: once its clutch opens again
+        # (the vehicle braked below the gear's idle speed, the fall-back to creep in 1st) the
+        # idling engine above R_b ω_w is no flare of this shift
         d_b = we - r_b * ww
-        reached = np.flatnonzero(win & (d_b >= 0.0))
-        s.F_rpm = (max(0.0, _max(d_b[reached[0]:][win[reached[0]:]])) / RPM
+        driving = win & (np.arange(len(t)) < j_lock_end)
+        reached = np.flatnonzero(driving & (d_b >= 0.0))
+        s.F_rpm = (max(0.0, _max(d_b[reached[0]:][driving[reached[0]:]])) / RPM
                    if len(reached) else 0.0)
     # clutch energies over the window
     e = {}
@@ -440,13 +447,36 @@ NOMINAL_BAND: dict[str, tuple[float | None, float | None]] = {
 }
 
 
+# §6.4 "every shift type": power-on downshifts (kickdown skips included; F of a downshift is
+# the engine's overshoot over the target gear's speed) and coast (power-off) shifts
+POWER_ON_DOWN_BAND: dict[str, tuple[float | None, float | None]] = {
+    "t_shift": (None, 0.80), "j_peak": (None, 15.0), "F_rpm": (None, 50.0),
+}
+COAST_BAND: dict[str, tuple[float | None, float | None]] = {
+    "j_peak": (None, 10.0), "F_rpm": (None, 30.0),
+}
+
+
+def shift_type(s: Shift) -> str:
+    """"power-on up", "power-on down", "coast up" or "coast down" (§6.4 shift types; power
+    on = traction before the shift, T_ax,pre > 0)."""
+    return f"{'power-on' if s.power_on else 'coast'} {s.kind}"
+
+
+def band_of(s: Shift) -> dict[str, tuple[float | None, float | None]]:
+    """The §6.4 band of the shift's type: the nominal band for power-on upshifts."""
+    return {"power-on up": NOMINAL_BAND, "power-on down": POWER_ON_DOWN_BAND}.get(
+        shift_type(s), COAST_BAND)
+
+
 def band_check(s: Shift) -> dict[str, bool]:
-    """Pass/fail of each §6.4 nominal-band threshold for one shift (a metric that could not
-    be formed, NaN, fails), plus "tieup" (no tie-up) and "faults" (no fault in the window)."""
+    """Pass/fail of each §6.4 threshold of the shift's type ([`band_of`]) for one shift (a
+    metric that could not be formed, NaN, fails), plus "tieup" (no tie-up) and "faults" (no
+    fault in the window)."""
     values = {**s.as_dict(), "post_lock_rel": (s.post_lock_p2p / s.T_ax_post
                                               if s.T_ax_post else math.nan)}
     out = {}
-    for name, (lo, hi) in NOMINAL_BAND.items():
+    for name, (lo, hi) in band_of(s).items():
         v = values[name]
         out[name] = bool(np.isfinite(v) and (lo is None or v >= lo) and (hi is None or v <= hi))
     out["tieup"] = not s.tieup

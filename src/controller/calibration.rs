@@ -87,8 +87,8 @@ impl PressureLoop {
         let e = p_set - p_meas;
         if e.abs() < 0.1 * BAR && p_set > 2.0 * BAR && p_set + self.corr > 0.0 {
             let target = p_set / (p_set + self.corr);
-            let g = (gain * (1.0 + GAIN_RATE * p.h * (target - 1.0)))
-                .clamp(GAIN_RANGE.0, GAIN_RANGE.1);
+            let g =
+                (gain * (1.0 + GAIN_RATE * p.h * (target - 1.0))).clamp(GAIN_RANGE.0, GAIN_RANGE.1);
             self.gain = g;
             // the same current: (p_set + corr')/g = (p_set + corr)/gain
             self.corr = map * g - p_set;
@@ -136,7 +136,10 @@ mod tests {
         }
         assert!((meas - set).abs() < 1e-3 * BAR, "{meas}");
         // the gain error has moved into the learned gain: γ = 0.9, no correction left
-        assert!((lp.gain - 0.9).abs() < 1e-3 && lp.corr.abs() < 1e-3 * BAR, "{lp:?}");
+        assert!(
+            (lp.gain - 0.9).abs() < 1e-3 && lp.corr.abs() < 1e-3 * BAR,
+            "{lp:?}"
+        );
         // inactive: the correction kept but not applied, the learned gain applied
         let c = lp.corr;
         assert!((lp.update_clutch(&p, set, 0.0, false) - set / lp.gain).abs() < 1e-9);

@@ -98,7 +98,7 @@ pub const KNEE_WINDOW: usize = 4;
 #[must_use]
 pub fn node_weights(t: f64) -> (usize, f64) {
     let n = T_NODES.len();
-    if !(t > T_NODES[0]) {
+    if t.is_nan() || t <= T_NODES[0] {
         return (0, 0.0);
     }
     if t >= T_NODES[n - 1] {
@@ -403,7 +403,10 @@ mod tests {
         assert!((table_at(&v, 338.15) - 3.0).abs() < 1e-12);
         let mut w = [0.0; 4];
         table_move(&mut w, 338.15, 1.0);
-        assert!((w[1] - 1.0).abs() < 1e-9 && (w[2] - 1.0).abs() < 1e-9, "{w:?}");
+        assert!(
+            (w[1] - 1.0).abs() < 1e-9 && (w[2] - 1.0).abs() < 1e-9,
+            "{w:?}"
+        );
         assert!((table_at(&w, 338.15) - 1.0).abs() < 1e-12);
         let mut w = [0.0; 4];
         table_move(&mut w, 333.15, 0.3);
@@ -530,7 +533,14 @@ mod tests {
         let p = Params::default();
         let mut a = FillAdapt::default();
         for _ in 0..3 {
-            let _ = fill(&mut a, &p, 0, 330.0, p.clutch[0].p_kp + 0.1 * BAR, (8e-6, 8.5e-5, 5e-5));
+            let _ = fill(
+                &mut a,
+                &p,
+                0,
+                330.0,
+                p.clutch[0].p_kp + 0.1 * BAR,
+                (8e-6, 8.5e-5, 5e-5),
+            );
         }
         let mut buf = Vec::new();
         a.save(&mut buf);
@@ -539,7 +549,9 @@ mod tests {
         assert_eq!(a, b);
         let mut buf2 = Vec::new();
         b.save(&mut buf2);
-        assert_eq!(buf.iter().map(|x| x.to_bits()).collect::<Vec<_>>(),
-                   buf2.iter().map(|x| x.to_bits()).collect::<Vec<_>>());
+        assert_eq!(
+            buf.iter().map(|x| x.to_bits()).collect::<Vec<_>>(),
+            buf2.iter().map(|x| x.to_bits()).collect::<Vec<_>>()
+        );
     }
 }

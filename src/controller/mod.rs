@@ -651,8 +651,7 @@ impl Controller {
             // (not during the fill: its profile is open loop through the map, with the learned
             // valve gain; a correction learned at the locked hold, 0.13 bar low, kept a
             // reduced-level fill 0.1 bar under its hold for 0.1 s)
-            let filled =
-                s.p_c[k] >= kp[k] && self.p_cmd[k] > kp[k] + 0.3 * BAR && !so.filling[k];
+            let filled = s.p_c[k] >= kp[k] && self.p_cmd[k] > kp[k] + 0.3 * BAR && !so.filling[k];
             let set = self.ploop[k].update_clutch(p, self.p_cmd[k], s.p_c[k], filled);
             i_cl[k] = if self.p_cmd[k] <= 0.0 {
                 0.0

@@ -205,6 +205,11 @@ pub struct Sequencer {
     /// Drum torque T̂_e − J_e dω̂_e/dt when a power-off downshift's on-coming clutch landed
     /// [N·m]: its touch (the torque onset) is a fall of the drum torque from there.
     pub t_in_touch: f64,
+    /// Soft release of the clutch that drove before a fall-back to launch control: its shaft
+    /// + 1 (0 none), the time since [s] and the capacity it started from [N·m].
+    pub release_shaft: i32,
+    pub release_t: f64,
+    pub release_cap0: f64,
 }
 persist_fields!(Sequencer {
     phase,
@@ -249,7 +254,10 @@ persist_fields!(Sequencer {
     t_on_end,
     t_launch_prev,
     t_tp,
-    t_in_touch
+    t_in_touch,
+    release_shaft,
+    release_t,
+    release_cap0
 });
 
 /// Slip below which the on-coming clutch counts as stuck in the lock-up tail [rad/s] [R]
@@ -262,6 +270,9 @@ const STUCK_SLIP: f64 = 0.2;
 const R_TOUCH: f64 = 2.0 * BAR;
 const T_TOUCH: f64 = 6.0;
 const DP_TOUCH_MAX: f64 = 1.0 * BAR;
+
+/// Duration of the soft release of the driving clutch at a fall-back to launch control [s].
+const T_SOFT_RELEASE: f64 = 0.15;
 
 /// The squeeze is complete when the on-coming clutch's sensor reads this share of its
 /// squeeze pressure above the kiss point [-] [R] (a chamber still squeezing the film reads
@@ -281,6 +292,9 @@ impl Sequencer {
     }
 
     fn enter(&mut self, phase: Phase) {
+        if phase != Phase::Launch {
+            self.release_shaft = 0;
+        }
         self.phase = phase;
         self.t_phase = 0.0;
         self.lock_db = Debounce::default();
@@ -475,7 +489,25 @@ impl Sequencer {
                 }
                 self.t_red = 0.0;
             }
-            Phase::Launch => self.launch(p, c, theta, &mut o, t_in),
+            Phase::Launch => {
+                self.launch(p, c, theta, &mut o, t_in);
+                if let Some(k) = usize::try_from(self.release_shaft - 1)
+                    .ok()
+                    .filter(|&k| k < 2)
+                {
+                    self.release_t += h;
+                    let share = 1.0 - self.release_t / T_SOFT_RELEASE;
+                    // (not once the launch clutch takes torque: I1)
+                    if share > 0.0 && o.p_set[1 - k] <= cl[1 - k].p_kp {
+                        o.p_set[k] = cl[k]
+                            .at_speed(c.w_e)
+                            .pressure_for_locked(&theta[k], share * self.release_cap0)
+                            .min(self.p_prev[k]);
+                    } else {
+                        self.release_shaft = 0;
+                    }
+                }
+            }
             Phase::Drive => {
                 let s = shaft_of(self.gear).unwrap_or(0);
                 o.p_set[s] = (self.p_prev[s] + p.dp_rate * h).min(hold[s]);
@@ -494,6 +526,14 @@ impl Sequencer {
                 // braking the clutch opens here rather than by the stall interlock I5, and
                 // the launch waits for 1st on shaft 1)
                 if low {
+                    if shaft_of(1) != Some(s) {
+                        // the driving clutch lets go of the engine's drag gently: at once it
+                        // took ~170 N.m off the axle in 20 ms under braking (a 3-2's window
+                        // read 34-83 m/s3 from the fall-back 150 ms after its lock)
+                        self.release_shaft = s as i32 + 1;
+                        self.release_t = 0.0;
+                        self.release_cap0 = p.k_m * t_in.abs();
+                    }
                     if self.gear != REVERSE && self.gear != 1 {
                         self.gear = 1;
                     }
@@ -1174,7 +1214,11 @@ mod tests {
             s.tick(p, &c, &p.theta_nom);
             n += 1;
         }
-        assert_eq!(s.phase, Phase::Inertia, "the 1-2 never reached its inertia phase");
+        assert_eq!(
+            s.phase,
+            Phase::Inertia,
+            "the 1-2 never reached its inertia phase"
+        );
         (s, c)
     }
 
@@ -1378,11 +1422,7 @@ mod tests {
         let th = p.theta_nom;
         let mut c = ctx_in_first();
         c.dw_out = 100.0 / p.driveline.ratio(2);
-        let mut s = shifting_to_second(&p, &c);
-        c.p_meas[1] = p.clutch[1].p_kp + 0.15 * BAR;
-        while s.phase != Phase::Inertia {
-            s.tick(&p, &c, &th);
-        }
+        let (mut s, c) = in_inertia_phase(&p, &c);
         let (mut capped, mut prev) = (0, None::<f64>);
         while s.t_phase < p.t_ip - 2.0 * p.h {
             let o = s.tick(&p, &c, &th);
