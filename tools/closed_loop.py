@@ -21,7 +21,10 @@ Scenario keys: "duration"; time series for any controller drv_* input and "veh_g
 "sensor_bias": {sensor: (t_from, bias)} adds a bias to what the controller reads and
 "sensor_hold": {sensor: (t_from, value)} holds it at a value (E13);
 "set_at": [(t, "plant" | "controller", name, value), ...] sets a tunable parameter at the
-first communication point at or after t (§5.4 friction steps, E13 test hooks).
+first communication point at or after t (§5.4 friction steps, E13 test hooks);
+"restore_at": [t, ...] at the first communication point at or after each t serializes both
+FMUs' states (fmi2SerializeFMUstate), frees the instances and continues in fresh ones
+restored from those bytes (fmi2DeSerializeFMUstate + fmi2SetFMUstate).
 Both FMUs start with their defaults (the plant's physical hydraulics, hyd_level = syn_level
 = 1, and the controller's one calibration, which learns each clutch's kiss point, fill pulse
 and valve gain, estimation-and-control §4.11) unless "plant_start" / "controller_start"
@@ -132,10 +135,9 @@ class _Fmu:
         for k, n in enumerate(names):
             v = self.vars[n]
             by_type[v.type].append((k, v.valueReference))
-        fmu = self.fmu
-
         def get():
             out = [0.0] * len(names)
+            fmu = self.fmu  # (a restored instance replaces it: reincarnate)
             for ty, items in by_type.items():
                 if not items:
                     continue
@@ -154,6 +156,21 @@ class _Fmu:
         finally:
             self.fmu.freeInstance()
             shutil.rmtree(self.dir, ignore_errors=True)
+
+    def reincarnate(self, name):
+        """Serializes the instance's FMU state, frees it and continues in a fresh instance of
+        the same unpacked FMU restored from the bytes (fmi2DeSerializeFMUstate)."""
+        state = self.fmu.getFMUstate()
+        data = self.fmu.serializeFMUstate(state)
+        self.fmu.freeFMUstate(state)
+        self.fmu.freeInstance()
+        self.fmu = FMU2Slave(guid=self.md.guid, unzipDirectory=self.dir,
+                             modelIdentifier=self.md.coSimulation.modelIdentifier,
+                             instanceName=name)
+        self.fmu.instantiate(callbacks=self._cb)
+        restored = self.fmu.deSerializeFMUstate(data)
+        self.fmu.setFMUstate(restored)
+        self.fmu.freeFMUstate(restored)
 
 
 def wiring(plant_md_vars, ctl_md_vars):
@@ -179,6 +196,7 @@ def run_closed_loop(plant_fmu=PLANT_FMU, controller_fmu=CONTROLLER_FMU, scenario
     # ... and {sensor name: (from time, value held)} (a stuck sensor)
     held_of = dict(sc.get("sensor_hold") or {})
     set_at = sorted(sc.get("set_at") or [], key=lambda e: e[0])
+    restore_at = sorted(float(x) for x in (sc.get("restore_at") or []))
     for _t, who_, _n, _v in set_at:
         if who_ not in ("plant", "controller"):
             raise ValueError(f"set_at: {who_!r} is neither 'plant' nor 'controller'")
@@ -241,6 +259,10 @@ def run_closed_loop(plant_fmu=PLANT_FMU, controller_fmu=CONTROLLER_FMU, scenario
                 while set_at and set_at[0][0] <= t + 1e-9:
                     _t, target, name, value = set_at.pop(0)
                     (plant if target == "plant" else ctl).set({name: value})
+                if restore_at and restore_at[0] <= t + 1e-9:
+                    restore_at = [x for x in restore_at if x > t + 1e-9]
+                    ctl.reincarnate("controller")
+                    plant.reincarnate("plant")
                 ctl.set({**sensed, **d})
                 who = plant
                 plant.set({**dict(zip(to_plant, cv[:len(to_plant)])), **plant_extra(t, d)})

@@ -67,14 +67,10 @@ def write_csv(log, path, columns=None):
 
 # ---- an ordinary drive (issue 16 item 5): launches and 1->2 upshifts, aged friction -------
 # The plant and controller start values of the drive: the aged Stribeck set (plant-model
-# §4.6, clutch_friction_set = 1) on the physical hydraulics (the plant's defaults) with the
-# fill calibration the controller needs there until its defaults run that level (issue 16
-# items 1-2; then ORDINARY_CONTROLLER becomes {}). On this level the launches lock up within
-# about 20 ms from 35-50 rad/s of slip, so K1's engagement windows never reach the Stribeck
-# region (3 w_st = 24 rad/s), as in the drive of the issue.
-ORDINARY_PLANT = {"clutch_friction_set": 1, "hyd_level": 1, "syn_level": 1}
-ORDINARY_CONTROLLER = {"ctl_dp_fill": 6.0e5, "ctl_t_fill_pulse": 0.06,
-                       "ctl_dp_fill_hold": 0.3e5, "ctl_K_damp": 50.0}
+# §4.6, clutch_friction_set = 1) on the physical hydraulics, both FMUs otherwise at their
+# defaults.
+ORDINARY_PLANT = {"clutch_friction_set": 1}
+ORDINARY_CONTROLLER: dict = {}
 ORDINARY_PEDALS = (0.2, 0.3, 0.4, 0.25, 0.35, 0.3, 0.4, 0.2, 0.3)
 
 

@@ -11,8 +11,11 @@ Scenarios (no controller yet: scripted inputs, as a test rig would drive the pla
      #17): fill pulse, hold, pressure step; pilot-pressure step and a consumer pulse;
   5. the reference drive in closed loop with DctController (scenarios/reference_drive.csv:
      launch at 30 % pedal, upshifts to 6th, cruise, kickdown, tip-out, braking to a stop)
-     and the hill start on a 10 % grade (scenarios/hill_start.csv), with the per-shift
-     metrics of estimation-and-control §6.1 (out/reference_drive_shifts.md) and plots;
+     and the hill start on a 10 % grade (scenarios/hill_start.csv), both FMUs with their
+     default parameters, on the plant's physical hydraulics (its default) and on the reduced
+     ones, with the per-shift metrics of estimation-and-control §6.1, each shift's type and
+     its §6.4 band (out/<drive>_shifts.md for the physical level, out/<drive>_reduced_shifts.md
+     for the reduced one), plots and the learned kiss points and fill pulses (§4.11);
   6. dist/DctDrive.ssp, the SSP wiring both FMUs by equal names;
   7. the online friction estimate against the plant's true friction after a launch
      (out/friction_estimate.png) and the adaptive against the non-adaptive controller with
@@ -49,7 +52,7 @@ import estimation_experiments as ee  # noqa: E402
 import shift_metrics  # noqa: E402
 import ssp  # noqa: E402
 from closed_loop import (  # noqa: E402
-    HEALTHY_FRICTION, LAUNCH_30, ab_rule, ab_scenario, ab_shifts, run_closed_loop,
+    HEALTHY_FRICTION, LAUNCH_30, LEVELS, ab_rule, ab_scenario, ab_shifts, run_closed_loop,
     scaled_friction, scenario_from_file,
 )
 
@@ -238,9 +241,11 @@ def plot_launch(res: dict, path: Path) -> None:
     plt.close(fig)
 
 
-def closed_loop_drive(name: str) -> tuple[dict, list, list]:
-    """Runs scenarios/<name>.csv in closed loop; returns (log, shifts, faults)."""
-    log = run_closed_loop(scenario=scenario_from_file(SCENARIOS / f"{name}.csv"),
+def closed_loop_drive(name: str, level: int = 1) -> tuple[dict, list, list]:
+    """Runs scenarios/<name>.csv in closed loop on a hydraulic level (closed_loop.LEVELS), both
+    FMUs otherwise at their defaults; returns (log, shifts, faults)."""
+    log = run_closed_loop(scenario={**scenario_from_file(SCENARIOS / f"{name}.csv"),
+                                    "plant_start": LEVELS[level]},
                           record=tuple(shift_metrics.LOG_COLUMNS))
     if log["_error"] is not None:
         raise RuntimeError(f"{name}: {log['_error']}")
@@ -263,17 +268,17 @@ def provenance() -> dict:
 
 
 def write_summary(name: str, shifts: list, faults: list, extra: dict) -> Path:
-    """§6.5: a JSON summary per experiment: per shift the §6.1 metrics with pass/fail per
-    §6.4 nominal-band threshold (power-on upshifts only: the band is defined for those),
-    the faults, the provenance and the experiment's own figures."""
+    """§6.5: a JSON summary per experiment: per shift the §6.1 metrics, its type and the
+    pass/fail per threshold of its type's §6.4 band (shift_metrics.band_of), the faults, the
+    provenance and the experiment's own figures."""
     def clean(v):
         return None if isinstance(v, float) and not math.isfinite(v) else v
 
     rows = []
     for s in shifts:
         row = {k: clean(v) for k, v in s.as_dict().items()}
-        if s.kind == "up" and s.power_on:
-            row["band_pass"] = shift_metrics.band_check(s)
+        row["type"] = shift_metrics.shift_type(s)
+        row["band_pass"] = shift_metrics.band_check(s)
         rows.append(row)
     doc = {"experiment": name, **provenance(), "shifts": rows,
            "faults": [dataclasses.asdict(f) for f in faults],
@@ -283,10 +288,37 @@ def write_summary(name: str, shifts: list, faults: list, extra: dict) -> Path:
     return path
 
 
+def band_table(shifts: list) -> str:
+    """Markdown: per shift its §6.4 type and the thresholds of its band it misses."""
+    rows = ["| shift | type | in band | out of band |", "|---|---|---|---|"]
+    for s in shifts:
+        res = shift_metrics.band_check(s)
+        bad = ", ".join(f"{k} {getattr(s, k):.3g}" if isinstance(getattr(s, k, None), float)
+                        else k for k, ok in res.items() if not ok)
+        rows.append(f"| {s.gear_from}-{s.gear_to} | {shift_metrics.shift_type(s)} | "
+                    f"{'yes' if not bad else 'no'} | {bad} |")
+    return "\n".join(rows)
+
+
+def learned_fill(log: dict) -> str:
+    """The learned kiss points, fill pulses and valve gains at the end of a drive (§4.11)."""
+    def last(n):
+        return float(log[n][-1]) if n in log else math.nan
+    return ", ".join(
+        f"K{k}: P_kp {last(f'ctl_P_kp_hat_K{k}') / 1e5:.3f} bar, pulse "
+        f"{1e3 * last(f'ctl_t_pulse_K{k}'):.0f} ms, valve gain {last(f'ctl_valve_gain_K{k}'):.3f}"
+        f" ({last(f'ctl_fill_learned_K{k}'):.0f} fills learned, "
+        f"{last(f'ctl_fill_rejected_K{k}'):.0f} rejected)" for k in (1, 2))
+
+
 def reference_drives() -> list[str]:
     lines = []
-    for name in ("reference_drive", "hill_start"):
-        log, shifts, faults = closed_loop_drive(name)
+    for name, level in (("reference_drive", 1), ("hill_start", 1), ("reference_drive", 0),
+                        ("hill_start", 0)):
+        log, shifts, faults = closed_loop_drive(name, level)
+        level_name = "physical hydraulics (the plant's default)" if level else \
+            "reduced hydraulics"
+        name = name if level else f"{name}_reduced"
         write_csv(OUT / f"{name}.csv", log)
         shift_metrics.plot_drive(log, shifts, OUT / f"{name}.png",
                                  title=f"DctController + DctPlant: {name.replace('_', ' ')}")
@@ -294,8 +326,12 @@ def reference_drives() -> list[str]:
         fault_lines = [f"- {f.kind} from {f.t_begin:.3f} s to {f.t_end:.3f} s: {f.detail}"
                        for f in faults] or ["- none"]
         ctl_fault = int(np.max(log["ctl_fault"])) if "ctl_fault" in log else 0
+        commands = int(np.max(log["ctl_shift_id"]) - np.min(log["ctl_shift_id"]))
         (OUT / f"{name}_shifts.md").write_text(
-            f"# {name}: per-shift metrics (estimation-and-control.md §6.1)\n\n{table}\n\n"
+            f"# {name}: per-shift metrics (estimation-and-control.md §6.1), {level_name}, "
+            f"default parameters\n\n{table}\n\n## §6.4 band of each shift's type\n\n"
+            f"{band_table(shifts)}\n\n{len(shifts)} gear changes for {commands} shift "
+            f"commands.\n\nLearned at the end (§4.11): {learned_fill(log)}\n\n"
             f"Faults detected in the log:\n" + "\n".join(fault_lines)
             + f"\n\nController fault bits (ctl_fault, latched): {ctl_fault}\n")
         x = log["veh_x"]
@@ -304,7 +340,9 @@ def reference_drives() -> list[str]:
             "ctl_fault": ctl_fault, "rollback_m": rollback,
             "v_max_kmh": float(np.max(log["veh_v"]) / KMH),
             "eng_speed_min_rpm": float(np.min(log["eng_speed"]) * 30 / math.pi)})
-        lines.append(f"{name}: {len(shifts)} shifts, {len(faults)} faults detected, ctl_fault "
+        in_band = sum(all(shift_metrics.band_check(s).values()) for s in shifts)
+        lines.append(f"{name} ({level_name}): {len(shifts)} shifts ({in_band} in their §6.4 "
+                     f"band) for {commands} commands, {len(faults)} faults detected, ctl_fault "
                      f"{ctl_fault}, top speed {np.max(log['veh_v']) / KMH:.1f} km/h, "
                      f"roll-back {100 * rollback:.1f} cm")
         lines.append(table)

@@ -109,13 +109,21 @@ pub fn torque_phase(
         Some(c) => c,
         None => ((1.0 - sigma) * t_in * p.k_m).max(0.0),
     };
-    let p_off = if (sigma >= 1.0 && hold_off.is_none()) || hold_off == Some(0.0) {
+    let p_off = if hold_off.is_none() && sigma >= OFF_DRAIN_SIGMA {
+        // the off-going clutch drains for the last few per cent of the hand-over: its film,
+        // squeezed from the lock, has to open before the inertia phase makes it slip, or its
+        // drag pulls the output (-15 N.m at the 2-3's phase start, a jerk of 11-12 m/s3)
+        0.0
+    } else if (sigma >= 1.0 && hold_off.is_none()) || hold_off == Some(0.0) {
         off.0.p_kp - 0.2 * BAR
     } else {
         off.0.pressure_for_locked(off.1, c_off)
     };
     (p_on, p_off.max(0.0), t_on, c_off)
 }
+
+/// Share of a power-on upshift's hand-over from which the off-going clutch drains [-] [R].
+pub const OFF_DRAIN_SIGMA: f64 = 0.95;
 
 /// σ of the torque phase at normalised time τ: 0 = the spec's σ = 3τ² − 2τ³, 1 = linear.
 /// [R] option: the axle torque falls monotonically through the torque phase, so the

@@ -210,6 +210,8 @@ pub struct Sequencer {
     pub release_shaft: i32,
     pub release_t: f64,
     pub release_cap0: f64,
+    /// The launch clutch has landed on its pack since the last kiss-point hold.
+    pub launch_landed: bool,
 }
 persist_fields!(Sequencer {
     phase,
@@ -257,7 +259,8 @@ persist_fields!(Sequencer {
     t_in_touch,
     release_shaft,
     release_t,
-    release_cap0
+    release_cap0,
+    launch_landed
 });
 
 /// Slip below which the on-coming clutch counts as stuck in the lock-up tail [rad/s] [R]
@@ -294,6 +297,8 @@ impl Sequencer {
     fn enter(&mut self, phase: Phase) {
         if phase != Phase::Launch {
             self.release_shaft = 0;
+        } else if self.phase != Phase::Launch {
+            self.launch_landed = false;
         }
         self.phase = phase;
         self.t_phase = 0.0;
@@ -638,6 +643,29 @@ impl Sequencer {
         };
         self.launch_mode = next;
         let roll = launch::rollback_torque(p, c.w_out, dir);
+        // the launch clutch strokes onto its pack before it takes torque: from the kiss-point
+        // hold (just short of the pack) a hold 1 bar over the kiss point keeps the
+        // proportional valve open until the sensor reads the landing; the torque command then
+        // rises from 0 at the launch rate limit (on the physical hydraulics a command
+        // ramping through the stroke left the valve nearly closed, the slip loop wound up and
+        // the piston landed under 5 bar: 300 N.m at once, 250 m/s3)
+        if next == LaunchMode::Hold {
+            self.launch_landed = false;
+        } else if !self.launch_landed {
+            if c.p_meas[s] >= geom.p_kp + p.dp_land {
+                self.launch_landed = true;
+                self.t_launch_prev = 0.0;
+                self.pi_slip.reset();
+            } else {
+                o.p_set[s] = geom.p_kp + p.dp_fill_hold;
+                o.filling[s] = true;
+                o.slipping = true;
+                self.t_launch = 0.0;
+                self.creep_t = 0.0;
+                self.w_e0 = c.w_e;
+                return;
+            }
+        }
         match next {
             LaunchMode::Hold => {
                 o.p_set[s] = geom.p_kp - 0.1 * BAR;

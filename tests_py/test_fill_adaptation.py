@@ -1,0 +1,132 @@
+"""Fill and kiss-point adaptation (estimation-and-control §4.11) in the closed loop, both FMUs
+at their defaults on the plant's physical hydraulics: from the nominal calibration the
+controller learns each clutch's kiss point, fill pulse and valve gain within five fills, for
+the perturbations of issue 16 item 4 (return-spring preload ±15 %, valve gain ±10 %, oil at
+20 and 110 °C, aged friction); the learned state survives fmi2SerializeFMUstate into fresh
+instances bit for bit.
+
+The drive is closed_loop.ab_scenario(3): four launches at 30 % pedal, each with its 1-2
+upshift (a K2 fill from released), the coast 2-3 after the pedal lift (a K1 fill) and the
+braking 3-2 / 2-1, so each clutch fills from released at least five times.
+"""
+
+from __future__ import annotations
+
+import sys
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+sys.path.insert(0, str(Path(__file__).resolve().parent.parent / "tools"))
+from closed_loop import LAUNCH_30, ab_scenario, run_closed_loop, shift_metrics  # noqa: E402
+
+BAR = 1e5
+NOMINAL_KP = {1: 1.53 * BAR, 2: 0.95 * BAR}  # ctl_P_kp_K1/K2 defaults
+# the plant's return springs (plant-model §4.6): preload F_rs0 and the force at the kiss point
+F_RS0 = {1: 800.0, 2: 500.0}
+A_P = 6.0e-3
+PERTURBATIONS = {
+    "preload+15%": {"clu1_F_rs0": 1.15 * F_RS0[1], "clu2_F_rs0": 1.15 * F_RS0[2]},
+    "preload-15%": {"clu1_F_rs0": 0.85 * F_RS0[1], "clu2_F_rs0": 0.85 * F_RS0[2]},
+    "valve_gain+10%": {"hyd_K_F": 11.0},
+    "valve_gain-10%": {"hyd_K_F": 9.0},
+    "oil_20C": {"init_T_oil": 293.15},
+    "oil_110C": {"init_T_oil": 383.15},
+    "aged_friction": {"clutch_friction_set": 1},
+}
+
+
+def learned(log, k):
+    """The learned values (kiss point, pulse, valve gain) after each fill of clutch k that the
+    adaptation learned from."""
+    n = log[f"ctl_fill_learned_K{k}"]
+    idx = np.nonzero(np.diff(n) > 0)[0] + 2
+    return [(float(log[f"ctl_P_kp_hat_K{k}"][i]), float(log[f"ctl_t_pulse_K{k}"][i]))
+            for i in idx if i < len(n)]
+
+
+@pytest.fixture(scope="module")
+def runs(plant_fmu_path, controller_fmu_path):
+    out = {}
+
+    def run(name):
+        if name not in out:
+            plant = {} if name == "nominal" else PERTURBATIONS[name]
+            log = run_closed_loop(plant_fmu_path, controller_fmu_path,
+                                  {**ab_scenario(3), "plant_start": plant})
+            assert log["_error"] is None, (name, log["_error"])
+            out[name] = log
+        return out[name]
+    return run
+
+
+@pytest.mark.parametrize("name", ["nominal", *PERTURBATIONS])
+def test_adaptation_converges_within_five_fills(runs, name):
+    """Each clutch learns from at least five fills, none is rejected, and by the fifth the
+    learned kiss point moves by less than 0.02 bar and the pulse by less than 5 % per fill
+    (converged); every shift completes at its first command and no fault is raised."""
+    log = runs(name)
+    for k in (1, 2):
+        hist = learned(log, k)
+        assert len(hist) >= 5, (k, hist)
+        assert log[f"ctl_fill_rejected_K{k}"][-1] == 0, k
+        (kp4, tp4), (kp5, tp5) = hist[3], hist[4]
+        assert abs(kp5 - kp4) < 0.02 * BAR and abs(tp5 - tp4) < 0.05 * tp4, (k, hist)
+    shifts = shift_metrics(log)
+    assert all(s["t_lock"] is not None for s in shifts), shifts
+    assert int(log["ctl_fault"].max()) == 0
+
+
+@pytest.mark.parametrize("sign", [+1, -1])
+def test_kiss_point_follows_the_return_spring(runs, sign):
+    """Preload ±15 % moves the plant's kiss point by ±0.15 F_rs0/A_p (K1 ±0.20 bar, K2 ±0.125
+    bar): the learned kiss points move the same way, by at least 60 % of it, against the
+    nominal run's."""
+    nom = runs("nominal")
+    per = runs("preload+15%" if sign > 0 else "preload-15%")
+    for k in (1, 2):
+        d_true = sign * 0.15 * F_RS0[k] / A_P
+        d_hat = learned(per, k)[4][0] - learned(nom, k)[4][0]
+        assert np.sign(d_hat) == sign and abs(d_hat) >= 0.6 * abs(d_true), (k, d_hat, d_true)
+
+
+@pytest.mark.parametrize("factor", [1.1, 0.9])
+def test_valve_gain_is_learned(runs, factor):
+    """Valve gain ±10 % (hyd_K_F): the learned gain factors of N215/N216 end within 0.03 of
+    the plant's factor (K_F·(i − i0) − F_s0 over the nominal map at the drive's holds)."""
+    log = runs("valve_gain+10%" if factor > 1 else "valve_gain-10%")
+    for k in (1, 2):
+        g = float(log[f"ctl_valve_gain_K{k}"][-1])
+        assert abs(g - factor) < 0.03, (k, g)
+
+
+@pytest.mark.parametrize("name", list(PERTURBATIONS))
+def test_upshifts_back_in_band_after_the_adaptation(runs, name):
+    """The last cycle's 1-2 upshift meets every §6.4 nominal-band threshold that the nominal
+    plant's does (the adaptation brings the perturbed unit back to the calibration)."""
+    def last_12(log):
+        return [s for s in shift_metrics(log) if (s["from"], s["to"]) == (1, 2)][-1]
+    nom, per = last_12(runs("nominal")), last_12(runs(name))
+    limits = {"t_shift": 0.8, "j_peak": 10.0, "flare_rpm": 30.0, "O": 0.15,
+              "D_excess": 0.10, "slip_rate_lock": 100.0}
+    bad = {k: (per[k], lim) for k, lim in limits.items()
+           if nom[k] <= lim and not per[k] <= lim}
+    assert not bad, bad
+
+
+def test_learned_state_survives_serialization_into_fresh_instances(plant_fmu_path,
+                                                                   controller_fmu_path):
+    """After the launch's 1-2 and 2-3 (both clutches learned), both FMUs' states serialized,
+    the instances freed and fresh ones restored from the bytes at t = 5 s: the rest of the
+    run, the learned kiss points, pulses and gains included, equals the uninterrupted run
+    bit for bit."""
+    sc = {**LAUNCH_30, "duration": 7.0}
+    ref = run_closed_loop(plant_fmu_path, controller_fmu_path, sc)
+    cut = run_closed_loop(plant_fmu_path, controller_fmu_path, {**sc, "restore_at": [5.0]})
+    assert ref["_error"] is None and cut["_error"] is None
+    assert ref["ctl_fill_learned_K1"][5000] >= 1 and ref["ctl_fill_learned_K2"][5000] >= 1
+    for name in ("ctl_P_kp_hat_K1", "ctl_P_kp_hat_K2", "ctl_t_pulse_K1", "ctl_t_pulse_K2",
+                 "ctl_valve_gain_K1", "ctl_valve_gain_K2", "eng_speed", "veh_v", "hyd_p_c1",
+                 "hyd_p_c2", "ctl_p_cmd_K1", "ctl_p_cmd_K2"):
+        assert np.array_equal(ref[name], cut[name]), name
