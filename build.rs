@@ -2,6 +2,8 @@
 //! `units.json`), the Rust variable table `OUT_DIR/<modelIdentifier>_vars.rs` and the
 //! modelDescription.xml embedded in it (`OUT_DIR/<modelIdentifier>.xml` is a copy for
 //! inspection). The generator itself lives in `src/fmi2/codegen.rs` so that it is unit-tested.
+//! Besides `<Model>.vars` each model has `<Model>.initdeps`, the inputs its outputs depend on
+//! in Initialization Mode (measured by `tests_py/initdeps.py`), for `<InitialUnknowns>`.
 //!
 //! `generationDateAndTime` comes from `SOURCE_DATE_EPOCH` when set, else it is the fixed
 //! `2026-01-01T00:00:00Z` (reproducible builds, PKG-07). The GUID does not depend on it.
@@ -69,6 +71,9 @@ fn main() {
             .unwrap_or_else(|e| panic!("{}: {e}", json_path.display()));
         let vars_path = md_dir.join(&header.variables_file);
         let vars = read(&vars_path);
+        // MD-13: the measured initialization dependencies (tests_py/initdeps.py)
+        let initdeps_path = vars_path.with_extension("initdeps");
+        let initdeps = read(&initdeps_path);
         let extra = if panic_trigger && header.model_identifier == "DctPlant" {
             PANIC_TRIGGER_ROW
         } else {
@@ -78,6 +83,7 @@ fn main() {
             model_json: &model_json,
             vars_text: &vars,
             extra_vars_text: extra,
+            initdeps_text: &initdeps,
             units_json: &units,
             version: &version,
             license: &license,

@@ -24,7 +24,7 @@
 //! changes the GUID; the build date does not.
 
 use serde_json::Value;
-use std::collections::BTreeSet;
+use std::collections::{BTreeMap, BTreeSet};
 use std::fmt::Write as _;
 
 /// Log categories declared in `<LogCategories>` (MD-07), with their descriptions.
@@ -256,6 +256,8 @@ pub struct Inputs<'a> {
     pub vars_text: &'a str,
     /// Extra rows appended to the table (same format), e.g. test-only variables.
     pub extra_vars_text: &'a str,
+    /// `<Model>.initdeps`: the inputs each initial unknown depends on (see [`parse_initdeps`]).
+    pub initdeps_text: &'a str,
     pub units_json: &'a str,
     /// Package version (`CARGO_PKG_VERSION`).
     pub version: &'a str,
@@ -866,11 +868,109 @@ fn ty_str(t: Ty) -> &'static str {
     }
 }
 
+/// Inputs (row indices) each initial unknown (row index) depends on in Initialization Mode.
+pub type InitDeps = BTreeMap<usize, BTreeSet<usize>>;
+
+/// MD-13: the variables of `<InitialUnknowns>`: outputs with initial approx/calculated and
+/// calculated parameters.
+fn is_initial_unknown(r: &Row) -> bool {
+    (r.causality == Caus::Output && matches!(r.initial, Some(Init::Approx | Init::Calculated)))
+        || r.causality == Caus::CalculatedParameter
+}
+
+/// Parses `<Model>.initdeps`: lines `output | input input ...` (`#` comments, blank lines);
+/// each output at most once, an initial unknown; each input an input of the table.
+pub fn parse_initdeps(text: &str, rows: &[Row]) -> Result<InitDeps, String> {
+    let by_name: BTreeMap<&str, usize> = rows
+        .iter()
+        .enumerate()
+        .map(|(k, r)| (r.name.as_str(), k))
+        .collect();
+    let mut deps = InitDeps::new();
+    for (n, line) in text.lines().enumerate() {
+        let line = line.trim();
+        if line.is_empty() || line.starts_with('#') {
+            continue;
+        }
+        let at = |m: String| format!("initdeps line {}: {m}", n + 1);
+        let (out, ins) = line
+            .split_once('|')
+            .ok_or_else(|| at("expected `output | input ...`".into()))?;
+        let out = out.trim();
+        let k = *by_name
+            .get(out)
+            .ok_or_else(|| at(format!("unknown variable {out}")))?;
+        if !rows.get(k).is_some_and(is_initial_unknown) {
+            return Err(at(format!("{out} is not an initial unknown")));
+        }
+        let mut set = BTreeSet::new();
+        for name in ins.split_whitespace() {
+            let j = *by_name
+                .get(name)
+                .ok_or_else(|| at(format!("unknown variable {name}")))?;
+            if rows.get(j).map(|r| r.causality) != Some(Caus::Input) {
+                return Err(at(format!("{name} is not an input")));
+            }
+            set.insert(j);
+        }
+        if deps.insert(k, set).is_some() {
+            return Err(at(format!("{out} listed twice")));
+        }
+    }
+    Ok(deps)
+}
+
+/// `<InitialUnknowns>` (MD-13), `None` if there are none. Each unknown's `dependencies`
+/// lists every parameter (the knowns besides the inputs: every non-constant variable with
+/// initial exact; a conservative superset, since which parameters an initial value really
+/// uses is not tracked) and the inputs of `init_deps` (measured, `tests_py/initdeps.py`).
+/// Never omitted: an absent attribute means "depends on all knowns", inputs included, and
+/// makes importers see algebraic loops through the equal-name wiring that are not there.
+fn initial_unknowns_xml(rows: &[Row], init_deps: &InitDeps) -> Option<String> {
+    let knowns: BTreeSet<usize> = rows
+        .iter()
+        .enumerate()
+        .filter(|(_, r)| {
+            r.initial == Some(Init::Exact)
+                && r.variability != Vari::Constant
+                && r.causality != Caus::Independent
+        })
+        .map(|(k, _)| k)
+        .collect();
+    let unknowns: Vec<usize> = rows
+        .iter()
+        .enumerate()
+        .filter(|(_, r)| is_initial_unknown(r))
+        .map(|(k, _)| k)
+        .collect();
+    if unknowns.is_empty() {
+        return None;
+    }
+    let mut x = String::from("    <InitialUnknowns>\n");
+    for k in unknowns {
+        let mut deps = knowns.clone();
+        if let Some(ins) = init_deps.get(&k) {
+            deps.extend(ins);
+        }
+        let list: Vec<String> = deps.iter().map(|j| (j + 1).to_string()).collect();
+        let _ = writeln!(
+            x,
+            "      <Unknown index=\"{}\" dependencies=\"{}\"/>",
+            k + 1,
+            list.join(" ")
+        );
+    }
+    x.push_str("    </InitialUnknowns>\n");
+    Some(x)
+}
+
 /// Renders the modelDescription.xml. `guid` and `date` may be empty (canonical form).
+#[allow(clippy::too_many_arguments)]
 pub fn render_xml(
     h: &Header,
     units: &[Unit],
     rows: &[Row],
+    init_deps: &InitDeps,
     version: &str,
     license: &str,
     guid: &str,
@@ -1030,22 +1130,8 @@ pub fn render_xml(
         }
         let _ = writeln!(x, "    </Outputs>");
     }
-    let initial_unknowns: Vec<usize> = rows
-        .iter()
-        .enumerate()
-        .filter(|(_, r)| {
-            (r.causality == Caus::Output
-                && matches!(r.initial, Some(Init::Approx | Init::Calculated)))
-                || r.causality == Caus::CalculatedParameter
-        })
-        .map(|(i, _)| i + 1)
-        .collect();
-    if !initial_unknowns.is_empty() {
-        let _ = writeln!(x, "    <InitialUnknowns>");
-        for i in &initial_unknowns {
-            let _ = writeln!(x, "      <Unknown index=\"{i}\"/>");
-        }
-        let _ = writeln!(x, "    </InitialUnknowns>");
+    if let Some(iu) = initial_unknowns_xml(rows, init_deps) {
+        x.push_str(&iu);
     }
     let _ = writeln!(x, "  </ModelStructure>");
     let _ = writeln!(x, "\n</fmiModelDescription>");
@@ -1216,12 +1302,23 @@ pub fn generate(inp: &Inputs<'_>) -> Result<Generated, String> {
     let units = parse_units(inp.units_json)?;
     let rows = parse_rows(inp.vars_text, inp.extra_vars_text, &units)
         .map_err(|e| format!("{}: {e}", h.variables_file))?;
-    let canonical = render_xml(&h, &units, &rows, inp.version, inp.license, "", "");
+    let init_deps = parse_initdeps(inp.initdeps_text, &rows)?;
+    let canonical = render_xml(
+        &h,
+        &units,
+        &rows,
+        &init_deps,
+        inp.version,
+        inp.license,
+        "",
+        "",
+    );
     let guid = compute_guid(&h.model_identifier, &canonical);
     let xml = render_xml(
         &h,
         &units,
         &rows,
+        &init_deps,
         inp.version,
         inp.license,
         &guid,
@@ -1373,10 +1470,15 @@ mod tests {
 ";
 
     fn gen(vars: &str, extra: &str) -> Result<Generated, String> {
+        gen_with_deps(vars, extra, "")
+    }
+
+    fn gen_with_deps(vars: &str, extra: &str, initdeps: &str) -> Result<Generated, String> {
         generate(&Inputs {
             model_json: MODEL,
             vars_text: vars,
             extra_vars_text: extra,
+            initdeps_text: initdeps,
             units_json: UNITS,
             version: "0.1.0",
             license: "MIT",
@@ -1393,7 +1495,8 @@ mod tests {
             .starts_with("<?xml version=\"1.0\" encoding=\"UTF-8\"?>"));
         assert!(g.xml.contains("<Unknown index=\"3\" dependencies=\"\"/>"));
         assert!(g.xml.contains("<Unknown index=\"4\" dependencies=\"\"/>"));
-        assert!(g.xml.contains("    <InitialUnknowns>\n      <Unknown index=\"3\"/>\n      <Unknown index=\"4\"/>\n    </InitialUnknowns>"));
+        // no input dependencies declared: the parameter p (index 5) is the only known
+        assert!(g.xml.contains("    <InitialUnknowns>\n      <Unknown index=\"3\" dependencies=\"5\"/>\n      <Unknown index=\"4\" dependencies=\"5\"/>\n    </InitialUnknowns>"));
         assert!(g
             .xml
             .contains("declaredType=\"AngularVelocity\" unit=\"rad/s\" displayUnit=\"rpm\""));
@@ -1423,6 +1526,7 @@ mod tests {
             model_json: MODEL,
             vars_text: VARS,
             extra_vars_text: "",
+            initdeps_text: "",
             units_json: UNITS,
             version: "0.1.0",
             license: "MIT",
@@ -1532,6 +1636,29 @@ mod tests {
                 .unwrap_err()
                 .contains("first variable")
         );
+    }
+
+    #[test]
+    fn initial_dependencies_are_parameters_plus_declared_inputs() {
+        let g = gen_with_deps(VARS, "", "# comment\n\nn | f u\n").unwrap();
+        assert!(g.xml.contains("<Unknown index=\"3\" dependencies=\"5\"/>"));
+        assert!(g
+            .xml
+            .contains("<Unknown index=\"4\" dependencies=\"2 5 6\"/>"));
+        // the declaration is part of the model: it changes the GUID
+        assert_ne!(g.guid, gen(VARS, "").unwrap().guid);
+        for (deps, needle) in [
+            ("n u", "expected `output | input ...`"),
+            ("zz | u", "unknown variable zz"),
+            ("p | u", "p is not an initial unknown"),
+            ("u | f", "u is not an initial unknown"),
+            ("y | p", "p is not an input"),
+            ("y | q", "unknown variable q"),
+            ("y | u\ny | f", "y listed twice"),
+        ] {
+            let e = gen_with_deps(VARS, "", deps).unwrap_err();
+            assert!(e.contains(needle), "{deps}: {e}");
+        }
     }
 
     #[test]
