@@ -2,8 +2,8 @@
 
 Conformance items: RST-01, RST-02 (also 100 resets with flat memory), THR-01..THR-04, MI-01
 (8 live instances with different parameters == 8 separate runs), MI-02 (two copies of the
-library loaded with RTLD_GLOBAL, plus the controller when it is packed), MI-03 (100 fmpy
-load/unload cycles with flat RSS), INST-08 (1000 instantiate/free cycles with flat RSS).
+library loaded with RTLD_GLOBAL, plus the controller when it is packed), INST-08 (1000
+instantiate/free cycles with flat RSS). MI-03 (load/unload cycles) is test_load_unload.py.
 
 All comparisons use every variable of the model, so they stay meaningful as the physics grows
 (with the placeholder model outputs are constant; once the dut integrates, different
@@ -311,20 +311,3 @@ def test_instantiate_free_cycles_flat_memory(dut):
         cycle()
     grown = rss_bytes() - rss0
     assert grown < 2 * 2**20, f"RSS grew by {grown / 2**20:.2f} MB over 1000 instances"
-
-
-@pytest.mark.slow
-@forked(timeout=1200)
-def test_fmpy_load_unload_cycles_flat_memory(dut):
-    """MI-03: 100 x (dlopen -> instantiate -> simulate -> free -> dlclose) through
-    fmpy.simulate_fmu with flat RSS."""
-    kw = dict(stop_time=0.01, output_interval=1e-3, timeout=120)
-    first = fmpy.simulate_fmu(str(dut.dir), **kw)
-    for _ in range(10):
-        fmpy.simulate_fmu(str(dut.dir), **kw)
-    rss0 = rss_bytes()
-    for k in range(100):
-        r = fmpy.simulate_fmu(str(dut.dir), **kw)
-        assert r.tobytes() == first.tobytes(), f"cycle {k} differs"
-    grown = rss_bytes() - rss0
-    assert grown < 4 * 2**20, f"RSS grew by {grown / 2**20:.2f} MB over 100 load/unload cycles"

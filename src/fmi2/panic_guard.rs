@@ -5,11 +5,15 @@
 //! the previous hook for every panic that does not happen inside [`contain`], and for those
 //! that do, it only records message and location instead of printing to the host's stderr
 //! (the FMU reports through the logger instead).
+//!
+//! Nothing of this is on the heap: the hook is a function item and the previous hook (std's
+//! default in a cdylib, whose std no other code shares) a zero-sized box, so a host that
+//! `dlclose`s the library orphans no allocation (valgrind, tests_py/test_load_unload.py).
 
 use std::any::Any;
 use std::cell::{Cell, RefCell};
 use std::panic::{catch_unwind, AssertUnwindSafe};
-use std::sync::Once;
+use std::sync::{Once, OnceLock};
 
 thread_local! {
     static DEPTH: Cell<u32> = const { Cell::new(0) };
@@ -17,6 +21,13 @@ thread_local! {
 }
 
 static HOOK: Once = Once::new();
+
+// `PanicHookInfo`, the type's name since Rust 1.81, is newer than the crate's rust-version.
+#[allow(deprecated)]
+type PanicHook = dyn Fn(&std::panic::PanicInfo<'_>) + Sync + Send + 'static;
+
+/// The hook that was installed before ours; ours chains to it.
+static PREVIOUS: OnceLock<Box<PanicHook>> = OnceLock::new();
 
 fn payload_text(p: &(dyn Any + Send)) -> String {
     if let Some(s) = p.downcast_ref::<&str>() {
@@ -30,20 +41,23 @@ fn payload_text(p: &(dyn Any + Send)) -> String {
 
 fn install_hook() {
     HOOK.call_once(|| {
-        let previous = std::panic::take_hook();
-        std::panic::set_hook(Box::new(move |info| {
-            if DEPTH.with(Cell::get) > 0 {
-                let msg = payload_text(info.payload());
-                let text = match info.location() {
-                    Some(l) => format!("{msg} (at {}:{}:{})", l.file(), l.line(), l.column()),
-                    None => msg,
-                };
-                LAST.with(|s| *s.borrow_mut() = Some(text));
-            } else {
-                previous(info);
-            }
-        }));
+        let _ = PREVIOUS.set(std::panic::take_hook());
+        std::panic::set_hook(Box::new(hook));
     });
+}
+
+#[allow(deprecated)] // see PanicHook
+fn hook(info: &std::panic::PanicInfo<'_>) {
+    if DEPTH.with(Cell::get) > 0 {
+        let msg = payload_text(info.payload());
+        let text = match info.location() {
+            Some(l) => format!("{msg} (at {}:{}:{})", l.file(), l.line(), l.column()),
+            None => msg,
+        };
+        LAST.with(|s| *s.borrow_mut() = Some(text));
+    } else if let Some(previous) = PREVIOUS.get() {
+        previous(info);
+    }
 }
 
 /// Runs `f`, converting a panic into `Err(message with location)`.

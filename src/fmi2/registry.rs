@@ -16,6 +16,15 @@ fn lock<T>(m: &Mutex<T>) -> MutexGuard<'_, T> {
     m.lock().unwrap_or_else(PoisonError::into_inner)
 }
 
+/// An emptied B-tree keeps its root node on the heap. Replacing it by a new (unallocated)
+/// one leaves nothing allocated once the last instance and state are freed, so a host that
+/// then unloads the library (`dlclose`, fmpy after every run) orphans nothing.
+fn release_if_empty<C: Default>(c: &mut C, empty: bool) {
+    if empty {
+        *c = C::default();
+    }
+}
+
 pub fn add_instance(p: *mut Instance) {
     lock(&INSTANCES).insert(p as usize);
 }
@@ -33,8 +42,13 @@ pub fn instance(c: *mut c_void) -> Option<*mut Instance> {
 /// Unregisters `c` and every FMU state it owns; returns them for freeing.
 pub fn remove_instance(c: *mut c_void) -> Option<(*mut Instance, Vec<*mut FmuState>)> {
     let addr = c as usize;
-    if !lock(&INSTANCES).remove(&addr) {
-        return None;
+    {
+        let mut instances = lock(&INSTANCES);
+        if !instances.remove(&addr) {
+            return None;
+        }
+        let empty = instances.is_empty();
+        release_if_empty(&mut *instances, empty);
     }
     let mut states = lock(&STATES);
     let owned: Vec<usize> = states
@@ -45,6 +59,8 @@ pub fn remove_instance(c: *mut c_void) -> Option<(*mut Instance, Vec<*mut FmuSta
     for s in &owned {
         states.remove(s);
     }
+    let empty = states.is_empty();
+    release_if_empty(&mut *states, empty);
     Some((
         c.cast::<Instance>(),
         owned.into_iter().map(|s| s as *mut FmuState).collect(),
@@ -67,9 +83,11 @@ pub fn state(s: *mut c_void) -> Option<*mut FmuState> {
 
 /// Unregisters `s`; returns it for freeing if it was live.
 pub fn remove_state(s: *mut c_void) -> Option<*mut FmuState> {
-    lock(&STATES)
-        .remove(&(s as usize))
-        .map(|_| s.cast::<FmuState>())
+    let mut states = lock(&STATES);
+    let removed = states.remove(&(s as usize)).map(|_| s.cast::<FmuState>());
+    let empty = states.is_empty();
+    release_if_empty(&mut *states, empty);
+    removed
 }
 
 /// Number of live FMU states (for leak tests).
