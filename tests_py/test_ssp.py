@@ -4,6 +4,7 @@ dist/DctController.fmu is not packed), validated against the SSP 1.0 schema; the
 errors; the libcosim SSP runner on a plant-only system against fmpy; and, once both FMUs
 exist, the closed loop through libcosim."""
 
+import os
 import sys
 import zipfile
 from pathlib import Path
@@ -203,3 +204,45 @@ def test_closed_loop_ssp_in_libcosim_matches_the_fmpy_master(tmp_path, plant_fmu
     assert np.max(np.abs(res["veh_v"] - v_ref)) < 0.05 * max(1.0, np.max(np.abs(v_ref)))
     x_ref = np.interp(t, ref["time"], ref["veh_x"])
     assert abs(res["veh_x"][-1] - x_ref[-1]) < 0.05 * abs(x_ref[-1]) + 0.05
+
+
+# ecospy: the reference drive (item 8 of issue 18). REFERENCE_SECONDS of it in CI (the launch
+# and the 1-2, 2-3 upshifts); SSP_REFERENCE_SECONDS=88 runs the whole drive.
+REFERENCE_SECONDS = float(os.environ.get("SSP_REFERENCE_SECONDS", "12"))
+SOLVER_RTOL = 1e-4   # the plant's solver_rtol (DctPlant.vars)
+
+
+@pytest.mark.slow
+def test_reference_drive_ssp_in_ecospy_matches_libcosim(tmp_path, plant_fmu_path,
+                                                         controller_fmu_path):
+    """CPL-01 / STEP-05: ecospy (Ecos, C++) runs DctDrive.ssp on the reference drive
+    (scenarios/reference_drive.csv, the reduced hydraulics of closed_loop.CALIBRATED_PLANT as
+    parameters) and agrees with libcosim on every recorded signal within the plant solver's
+    relative tolerance of the signal's magnitude. The two masters differ in their time base:
+    Ecos accumulates t += h in a double (10 s end at 9.999999999999897), libcosim counts
+    integer nanoseconds, so the FMUs see communication points an ulp apart. Measured on the
+    first 10 s: largest differences 1.7e-6 m/s (veh_v), 1.0e-3 rad/s (eng_speed), 1.5 Pa
+    (hyd_p_c1); gears identical."""
+    from closed_loop import CALIBRATED_PLANT
+
+    out = ssp.write_ssp(tmp_path / "DctDrive.ssp", plant_fmu_path, controller_fmu_path)
+    scenario = ssp.ROOT / "scenarios" / "reference_drive.csv"
+    rec = ("veh_v", "veh_x", "eng_speed", "dct_w_in1", "dct_w_in2", "hyd_p_c1", "hyd_p_c2",
+           "clu1_T", "clu2_T", "ctrl.hyd_i_N215", "ctrl.hyd_i_N216", "ctrl.eng_throttle_cmd",
+           "ctrl.ctl_gear_cur", "dct_gear_1", "dct_gear_2")
+    par = {f"plant.{k}": v for k, v in CALIBRATED_PLANT.items()}
+    kw = dict(stop_time=REFERENCE_SECONDS, scenario=scenario, record=rec, parameters=par)
+    ref, _ = ssp.run_ssp_libcosim(out, **kw)
+    eco, _ = ssp.run_ssp_ecospy(out, **kw)
+    n = int(round(REFERENCE_SECONDS / 1e-3))
+    assert len(eco["time"]) == len(ref["time"]) == n
+    assert np.max(np.abs(eco["time"] - ref["time"])) < 1e-9 * REFERENCE_SECONDS
+    for name in rec:
+        a, b = eco[name], ref[name]
+        assert np.all(np.isfinite(a)), name
+        tol = SOLVER_RTOL * max(1.0, float(np.max(np.abs(b))))
+        err = float(np.max(np.abs(a - b)))
+        assert err <= tol, f"{name}: ecospy vs libcosim differ by {err:g} (> {tol:g})"
+    assert np.array_equal(eco["ctrl.ctl_gear_cur"], ref["ctrl.ctl_gear_cur"])
+    assert ref["ctrl.ctl_gear_cur"].max() >= 3, "the drive did not reach 3rd gear"
+    assert ref["veh_v"][-1] > 5.0

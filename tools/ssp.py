@@ -197,7 +197,26 @@ def write_ssp(out: str | Path = SSP_PATH, plant_fmu: str | Path = PLANT_FMU,
     return out
 
 
-# ---- libcosim run ----------------------------------------------------------------------------
+# ---- libcosim and ecospy runs ------------------------------------------------------------
+def _run_worker(engine: str, ssp, stop_time, step, scenario, record, parameters, timeout):
+    with tempfile.TemporaryDirectory(prefix=f"ssp-{engine}-") as d:
+        d = Path(d)
+        spec = {"ssp": str(Path(ssp).resolve()), "stop": stop_time, "step": step,
+                "scenario": str(Path(scenario).resolve()) if scenario else None,
+                "record": list(record), "parameters": parameters or {}}
+        (d / "spec.json").write_text(json.dumps(spec))
+        env = dict(os.environ)
+        env["PYTHONPATH"] = str(Path(__file__).resolve().parent) + os.pathsep + env.get(
+            "PYTHONPATH", "")
+        p = subprocess.run([sys.executable, str(Path(__file__).resolve()), f"{engine}-worker",
+                            str(d)], capture_output=True, text=True, timeout=timeout, env=env)
+        log = p.stdout + p.stderr
+        if p.returncode != 0:
+            raise RuntimeError(f"{engine} SSP run failed ({p.returncode}):\n{log[-6000:]}")
+        data = np.load(d / "result.npz")
+        return {k: data[k] for k in ["time", *record]}, log
+
+
 def run_ssp_libcosim(ssp: str | Path = SSP_PATH, stop_time: float = 10.0, step: float = 1e-3,
                      scenario: str | Path | None = None, record: tuple[str, ...] = (),
                      parameters: dict[str, float] | None = None,
@@ -211,22 +230,37 @@ def run_ssp_libcosim(ssp: str | Path = SSP_PATH, stop_time: float = 10.0, step: 
     ``plant`` first, then ``ctrl``); the result keys are the names as given, plus ``time``.
     ``parameters``: ``{"component.variable": value}`` initial values.
     Returns (log dict, libcosim's log text); raises RuntimeError if the run fails."""
-    with tempfile.TemporaryDirectory(prefix="ssp-libcosim-") as d:
-        d = Path(d)
-        spec = {"ssp": str(Path(ssp).resolve()), "stop": stop_time, "step": step,
-                "scenario": str(Path(scenario).resolve()) if scenario else None,
-                "record": list(record), "parameters": parameters or {}}
-        (d / "spec.json").write_text(json.dumps(spec))
-        env = dict(os.environ)
-        env["PYTHONPATH"] = str(Path(__file__).resolve().parent) + os.pathsep + env.get(
-            "PYTHONPATH", "")
-        p = subprocess.run([sys.executable, str(Path(__file__).resolve()), "libcosim-worker",
-                            str(d)], capture_output=True, text=True, timeout=timeout, env=env)
-        log = p.stdout + p.stderr
-        if p.returncode != 0:
-            raise RuntimeError(f"libcosim SSP run failed ({p.returncode}):\n{log[-6000:]}")
-        data = np.load(d / "result.npz")
-        return {k: data[k] for k in ["time", *record]}, log
+    return _run_worker("libcosim", ssp, stop_time, step, scenario, record, parameters, timeout)
+
+
+def run_ssp_ecospy(ssp: str | Path = SSP_PATH, stop_time: float = 10.0, step: float = 1e-3,
+                   scenario: str | Path | None = None, record: tuple[str, ...] = (),
+                   parameters: dict[str, float] | None = None,
+                   timeout: float = 900.0) -> tuple[dict[str, np.ndarray], str]:
+    """The same run as ``run_ssp_libcosim`` in ecospy (Ecos, ``EcosSimulation(step_size,
+    ssp_path)``; its engine needs Debian's libtbb12): parameters are set before ``init``, the
+    scenario's values before every step, the recorded values read after it. Ecos accumulates
+    its time in a double (t_k = t_{k-1} + h), libcosim counts integer nanoseconds."""
+    return _run_worker("ecospy", ssp, stop_time, step, scenario, record, parameters, timeout)
+
+
+def _scenario_targets(has):
+    """(scenario column, (component, variable)) pairs a scenario drives, for a system whose
+    variables satisfy ``has((component, variable))``."""
+    targets = [(col, (comp, col)) for col, comp in (
+        ("drv_pedal", CTRL), ("drv_brake", CTRL), ("drv_selector", CTRL), ("veh_grade", PLANT))
+        if has((comp, col))]
+    if has((PLANT, "veh_brake_torque_cmd")):
+        targets.append(("brake_torque", (PLANT, "veh_brake_torque_cmd")))
+    return targets
+
+
+def _scenario_values(scen, t):
+    from scenario_file import brake_torque
+
+    values = scen.at(t)
+    values["brake_torque"] = brake_torque(values["drv_brake"])
+    return values
 
 
 def _libcosim_worker(d: Path) -> None:
@@ -236,7 +270,7 @@ def _libcosim_worker(d: Path) -> None:
     from libcosimpy.CosimManipulator import CosimManipulator
     from libcosimpy.CosimObserver import CosimObserver
 
-    from scenario_file import brake_torque, load_scenario
+    from scenario_file import load_scenario
 
     spec = json.loads((d / "spec.json").read_text())
     log_output_level(CosimLogLevel.INFO)
@@ -276,22 +310,15 @@ def _libcosim_worker(d: Path) -> None:
     getters = {real: obs.last_real_values, integer: obs.last_integer_values,
                boolean: obs.last_boolean_values}
     scen = load_scenario(spec["scenario"]) if spec["scenario"] else None
-    targets = []  # (scenario column or "brake torque", variable key)
-    if scen is not None:
-        for col, comp in (("drv_pedal", CTRL), ("drv_brake", CTRL), ("drv_selector", CTRL),
-                          ("veh_grade", PLANT)):
-            if (comp, col) in variables:
-                targets.append((col, variables[(comp, col)]))
-        if (PLANT, "veh_brake_torque_cmd") in variables:
-            targets.append(("brake_torque", variables[(PLANT, "veh_brake_torque_cmd")]))
+    targets = [] if scen is None else [  # (scenario column or "brake torque", variable)
+        (col, variables[key]) for col, key in _scenario_targets(variables.__contains__)]
     rec = [(k, find(k)) for k in spec["record"]]
     n = int(round(spec["stop"] / spec["step"]))
     out = {"time": np.empty(n), **{k: np.empty(n) for k, _ in rec}}
     for k in range(n):
         t = k * step_ns * 1e-9
         if scen is not None:
-            values = scen.at(t)
-            values["brake_torque"] = brake_torque(values["drv_brake"])
+            values = _scenario_values(scen, t)
             for col, (idx, vr, ty) in targets:
                 x = values[col]
                 x = int(x) if ty == integer else (bool(x) if ty == boolean else float(x))
@@ -304,10 +331,75 @@ def _libcosim_worker(d: Path) -> None:
     del man, obs, ex
 
 
+def _ssp_variable_types(ssp: Path) -> dict[tuple[str, str], str]:
+    """(component, variable) -> FMI type of every variable of every component of an SSP."""
+    from fmpy import read_model_description
+    from lxml import etree
+
+    types = {}
+    with zipfile.ZipFile(ssp) as z, tempfile.TemporaryDirectory() as d:
+        z.extractall(d)
+        root = etree.parse(str(Path(d) / "SystemStructure.ssd")).getroot()
+        for comp in root.iter("{http://ssp-standard.org/SSP1/SystemStructureDescription}Component"):
+            md = read_model_description(str(Path(d) / comp.get("source")))
+            for v in md.modelVariables:
+                types[(comp.get("name"), v.name)] = v.type
+    return types
+
+
+def _ecospy_worker(d: Path) -> None:
+    from ecospy.EcosSimulation import EcosSimulation
+
+    from scenario_file import load_scenario
+
+    spec = json.loads((d / "spec.json").read_text())
+    types = _ssp_variable_types(Path(spec["ssp"]))
+
+    def key(name: str) -> tuple[str, str]:
+        if "." in name and tuple(name.split(".", 1)) in types:
+            return tuple(name.split(".", 1))
+        for comp in (PLANT, CTRL):
+            if (comp, name) in types:
+                return comp, name
+        raise KeyError(f"no variable {name!r} in the SSP")
+
+    sim = EcosSimulation(step_size=spec["step"], ssp_path=spec["ssp"])
+    setters = {"Real": lambda i, x: sim.set_real(i, float(x)),
+               "Integer": lambda i, x: sim.set_integer(i, int(x)),
+               "Boolean": lambda i, x: sim.set_bool(i, bool(x))}
+    getters = {"Real": sim.get_real, "Integer": sim.get_integer, "Boolean": sim.get_bool}
+
+    def ident(k: tuple[str, str]) -> str:
+        return f"{k[0]}::{k[1]}"
+
+    for name, value in spec["parameters"].items():
+        k = key(name)
+        setters[types[k]](ident(k), value)
+    scen = load_scenario(spec["scenario"]) if spec["scenario"] else None
+    targets = [] if scen is None else [
+        (col, ident(k), setters[types[k]]) for col, k in _scenario_targets(types.__contains__)]
+    rec = [(name, ident(key(name)), getters[types[key(name)]]) for name in spec["record"]]
+    sim.init()
+    n = int(round(spec["stop"] / spec["step"]))
+    out = {"time": np.empty(n), **{name: np.empty(n) for name, _, _ in rec}}
+    for k in range(n):
+        if scen is not None:
+            values = _scenario_values(scen, k * spec["step"])
+            for col, ident_, set_ in targets:
+                set_(ident_, values[col])
+        out["time"][k] = sim.step()
+        for name, ident_, get in rec:
+            out[name][k] = get(ident_)
+    np.savez(d / "result.npz", **out)
+    sim.terminate()
+    sim.free()
+
+
 if __name__ == "__main__":
-    if len(sys.argv) == 3 and sys.argv[1] == "libcosim-worker":
+    if len(sys.argv) == 3 and sys.argv[1] in ("libcosim-worker", "ecospy-worker"):
         sys.path.insert(0, str(Path(__file__).resolve().parent))
-        _libcosim_worker(Path(sys.argv[2]))
+        worker = _libcosim_worker if sys.argv[1] == "libcosim-worker" else _ecospy_worker
+        worker(Path(sys.argv[2]))
     elif len(sys.argv) == 1 or sys.argv[1:] == ["write"]:
         print(write_ssp())
     else:
