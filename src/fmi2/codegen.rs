@@ -1303,27 +1303,20 @@ pub fn generate(inp: &Inputs<'_>) -> Result<Generated, String> {
     let rows = parse_rows(inp.vars_text, inp.extra_vars_text, &units)
         .map_err(|e| format!("{}: {e}", h.variables_file))?;
     let init_deps = parse_initdeps(inp.initdeps_text, &rows)?;
-    let canonical = render_xml(
-        &h,
-        &units,
-        &rows,
-        &init_deps,
-        inp.version,
-        inp.license,
-        "",
-        "",
-    );
-    let guid = compute_guid(&h.model_identifier, &canonical);
-    let xml = render_xml(
-        &h,
-        &units,
-        &rows,
-        &init_deps,
-        inp.version,
-        inp.license,
-        &guid,
-        inp.date_time,
-    );
+    let render = |guid: &str, date: &str| {
+        render_xml(
+            &h,
+            &units,
+            &rows,
+            &init_deps,
+            inp.version,
+            inp.license,
+            guid,
+            date,
+        )
+    };
+    let guid = compute_guid(&h.model_identifier, &render("", ""));
+    let xml = render(&guid, inp.date_time);
     let rust = render_rust(&h, &rows, &guid, &xml);
     Ok(Generated {
         model_identifier: h.model_identifier,
