@@ -1,4 +1,4 @@
-"""The SSP 1.0 system ``dist/DctDrive.ssp`` (fmi2-conformance CPL-01) and a libcosim run of it.
+"""The SSP 1.0 system ``dist/DctDrive.ssp`` (fmi2-conformance CPL-01); libcosim and ecospy runs.
 
 ``write_ssp`` reads the two model descriptions from the FMUs and writes a zip holding
 ``SystemStructure.ssd`` and ``resources/DctPlant.fmu`` + ``resources/DctController.fmu``.
@@ -20,7 +20,7 @@ tools that support them (fmpy's ``simulate_ssp``).
 the inputs from a scenario file at every step through an override manipulator, and returns
 the recorded variables per communication point (t = h, 2h, …; libcosim has no sample at 0).
 It runs in a subprocess, as tests_py/harness.py does, so a crash cannot take the caller down
-and libcosim's log is captured.
+and libcosim's log is captured. ``run_ssp_ecospy`` is the same run in ecospy (Ecos).
 """
 
 from __future__ import annotations
@@ -340,7 +340,8 @@ def _ssp_variable_types(ssp: Path) -> dict[tuple[str, str], str]:
     with zipfile.ZipFile(ssp) as z, tempfile.TemporaryDirectory() as d:
         z.extractall(d)
         root = etree.parse(str(Path(d) / "SystemStructure.ssd")).getroot()
-        for comp in root.iter("{http://ssp-standard.org/SSP1/SystemStructureDescription}Component"):
+        ns = "http://ssp-standard.org/SSP1/SystemStructureDescription"
+        for comp in root.iter(f"{{{ns}}}Component"):
             md = read_model_description(str(Path(d) / comp.get("source")))
             for v in md.modelVariables:
                 types[(comp.get("name"), v.name)] = v.type
