@@ -12,7 +12,7 @@ mod fmi_host;
 
 use dct::fmi2::model::ModelInfo;
 use dct::fmi2::vars::{self, Start, VarType};
-use dct::models::{CONTROLLER, PLANT};
+use dct::fmus::{CONTROLLER, PLANT};
 use fmi::schema::fmi2::{self as schema, ScalarVariableElement};
 use fmi::traits::FmiImport;
 use std::path::Path;

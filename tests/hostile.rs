@@ -12,7 +12,7 @@
 
 mod hostile_calls;
 
-use dct::models::{CONTROLLER, PLANT};
+use dct::fmus::{CONTROLLER, PLANT};
 use std::process::Command;
 use std::time::Instant;
 
