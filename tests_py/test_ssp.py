@@ -207,7 +207,11 @@ def test_closed_loop_ssp_in_libcosim_matches_the_fmpy_master(tmp_path, plant_fmu
 
 
 # ecospy: the reference drive (item 8 of issue 18). REFERENCE_SECONDS of it in CI (the launch
-# and the 1-2, 2-3 upshifts); SSP_REFERENCE_SECONDS=88 runs the whole drive.
+# and the 1-2, 2-3 upshifts). SSP_REFERENCE_SECONDS=88 runs the whole drive (ecospy 69 s,
+# libcosim 251 s here); there the masters' ulp-apart time bases have grown into a clutch
+# temperature 0.12 K apart (4e-4 relative) and one pressure transient at 87.4 s a step apart
+# (5 kPa), beyond this per-sample criterion, with the gears identical and veh_v within 2.6e-4
+# m/s, eng_speed within 0.033 rad/s.
 REFERENCE_SECONDS = float(os.environ.get("SSP_REFERENCE_SECONDS", "12"))
 SOLVER_RTOL = 1e-4   # the plant's solver_rtol (DctPlant.vars)
 
