@@ -212,6 +212,9 @@ pub struct Sequencer {
     pub release_cap0: f64,
     /// The launch clutch has landed on its pack since the last kiss-point hold.
     pub launch_landed: bool,
+    /// A power-on downshift's engine has passed the new gear's speed: its on-coming clutch
+    /// squeezes (latched for the shift).
+    pub dn_squeeze: bool,
 }
 persist_fields!(Sequencer {
     phase,
@@ -260,7 +263,8 @@ persist_fields!(Sequencer {
     release_shaft,
     release_t,
     release_cap0,
-    launch_landed
+    launch_landed,
+    dn_squeeze
 });
 
 /// Slip below which the on-coming clutch counts as stuck in the lock-up tail [rad/s] [R]
@@ -273,6 +277,23 @@ const STUCK_SLIP: f64 = 0.2;
 const R_TOUCH: f64 = 2.0 * BAR;
 const T_TOUCH: f64 = 6.0;
 const DP_TOUCH_MAX: f64 = 1.0 * BAR;
+
+/// A power-on downshift's on-coming clutch squeezes its film once its slip is above this
+/// [rad/s] (the engine past the new gear's speed) [R].
+const DN_SQUEEZE_SLIP: f64 = 0.5;
+
+/// Share of the largest engine torque a power-on downshift's inertia-phase plan may spend on
+/// the engine's acceleration [-] [R].
+const DN_ENGINE_SHARE: f64 = 0.85;
+
+/// T_off,min of a power-on downshift's run-up: the off-going clutch's least torque as a share
+/// of the driver's torque (§4.3 "T_off,min", default 20 %) [-] [R].
+const DN_OFF_MIN: f64 = 0.15;
+
+/// A coast downshift's fill hold lies this much over the landing confirmation [Pa] [R]; its
+/// fill may take COAST_FILL_EXTRA [s] longer than `t_fill_max` (no shift time is at stake).
+const COAST_HOLD_DP: f64 = 0.35 * BAR;
+const COAST_FILL_EXTRA: f64 = 0.2;
 
 /// Duration of the soft release of the driving clutch at a fall-back to launch control [s].
 const T_SOFT_RELEASE: f64 = 0.15;
@@ -292,6 +313,18 @@ impl Sequencer {
     /// with the lock-up tail, the stretchable inertia phase and the axle-torque law.
     fn power_on_upshift(&self) -> bool {
         self.kind == Kind::UpOn && self.from != 0
+    }
+
+    /// The inertia phase's speed profile (`Params::ip_ramp`): a power-on downshift runs the
+    /// spec's quintic, whose continuous jerk lets the off-going clutch take the engine's
+    /// torque smoothly as the run-up ends (with the plateau profile it rose 175 N.m in 50 ms
+    /// at the end of a 6-3 kickdown, 40 m/s3 on the axle through 6th).
+    fn ip_ramp(&self, p: &Params) -> f64 {
+        if self.kind == Kind::DownOn {
+            0.0
+        } else {
+            p.ip_ramp
+        }
     }
 
     fn enter(&mut self, phase: Phase) {
@@ -337,6 +370,7 @@ impl Sequencer {
         self.tau = 0.0;
         self.holding_off = false;
         self.tied = false;
+        self.dn_squeeze = false;
         self.pi_slip.reset();
         self.pi_th.reset();
         if self.kind == Kind::DownOn {
@@ -377,8 +411,9 @@ impl Sequencer {
         // against 90 % of the retard authority now (the clutch takes the rest, in proportion
         // to the profile: smooth, and the slip loop's integrator does not wind up against
         // a saturated spark)
-        let k_peak = if p.ip_ramp > 0.0 && p.ip_ramp < 0.5 {
-            1.0 / (1.0 - p.ip_ramp)
+        let ramp = self.ip_ramp(p);
+        let k_peak = if ramp > 0.0 && ramp < 0.5 {
+            1.0 / (1.0 - ramp)
         } else {
             1.875
         };
@@ -394,6 +429,15 @@ impl Sequencer {
         };
         self.t_ip = if self.power_on_upshift() {
             t_cover.clamp(p.t_ip, p.t_ip_stretch.max(p.t_ip))
+        } else if self.kind == Kind::DownOn {
+            // a power-on downshift's engine runs up on its own torque: the plan is what the
+            // engine can follow with the off-going clutch slipping, its peak acceleration
+            // J_e·Δ·k_peak/t within DN_ENGINE_SHARE of the largest engine torque (a 6-3
+            // kickdown at 128 km/h, 340 rad/s in the 0.36 s plan, lagged its reference by
+            // 0.1 s with the off-going clutch open and flared 185 rpm over the new gear)
+            let need = p.driveline.j_e * (self.delta_end - self.delta0).abs() * k_peak
+                / (DN_ENGINE_SHARE * p.t_e_max).max(1.0);
+            need.clamp(p.t_ip, p.t_ip_max)
         } else {
             p.t_ip
         };
@@ -525,8 +569,16 @@ impl Sequencer {
                 o.scheduled = Some(s);
                 self.t_red = 0.0;
                 // back to launch control when the engine would be pulled below idle
+                // (at idle speed in 2nd and above, not 5 rad/s over it: braking at 2.7 m/s² in
+                // 3rd the fall-back came 0.1 s before the 3-2 could, its preselection of 2nd
+                // still running, and the car went from 3rd to creep in 1st at 18.5 km/h)
+                let margin = if self.gear == 1 || self.gear == REVERSE {
+                    5.0
+                } else {
+                    0.0
+                };
                 let low =
-                    c.w_sh[s] < p.w_idle + 5.0 && c.pedal < 0.05 || c.w_sh[s] < p.w_idle * 0.9;
+                    c.w_sh[s] < p.w_idle + margin && c.pedal < 0.05 || c.w_sh[s] < p.w_idle * 0.9;
                 // (in 2nd and above the schedule normally downshifts first; under hard
                 // braking the clutch opens here rather than by the stall interlock I5, and
                 // the launch waits for 1st on shaft 1)
@@ -780,8 +832,15 @@ impl Sequencer {
             // force adds a small apply force) while the engine is still below the new
             // gear's speed, where a squeeze would brake it against the off-going clutch; the
             // squeeze starts so that it ends (with the valve's lag, 20 ms) at that speed
-            let touch =
-                self.kind == Kind::DownOn && slip_on < -p.dw_m && t_to_sync > p.t_squeeze + 0.02;
+            // (until the engine has passed the new gear's speed: squeezed while the hub still
+            // led the drum, the on-coming clutch pulled the engine up against the off-going
+            // one, -35 N.m for 20 ms at the end of a 6-3 kickdown's run-up, a tie-up by the
+            // §6.1 rule; the off-going clutch holds the engine Δω_m over that speed meanwhile)
+            // (latched: once squeezed the clutch grips the engine at the new gear's speed)
+            if self.kind == Kind::DownOn && slip_on >= DN_SQUEEZE_SLIP {
+                self.dn_squeeze = true;
+            }
+            let touch = self.kind == Kind::DownOn && !self.dn_squeeze;
             let p_touch = g_on.p_kp;
             // the stroking chamber reads (F_rs + F_seal − F_cf)/A_p, at the kiss point
             // P_kp(ω_e) + F_seal/A_p: at drum speed that is below P_kp − 0.1 bar
@@ -854,12 +913,32 @@ impl Sequencer {
                 } else if touch && t_fill >= g_on.t_pulse {
                     p_touch
                 } else {
-                    fill_pressure(p, g_on, t_fill)
+                    let hold = if coast_down {
+                        // a coast downshift's clutch lands under a hold just over the landing
+                        // confirmation: under the upshifts' full-opening hold (1 bar over the
+                        // kiss point) the physical chamber overshot to 2.3 bar at the landing
+                        // and the closing film pulled the engine with -65 N.m (a 3-2 jerk of
+                        // 99 m/s3); coast shifts have the time for the slower stroke
+                        fill_pressure(p, g_on, t_fill).min(g_on.p_kp + p.dp_land + COAST_HOLD_DP)
+                    } else {
+                        fill_pressure(p, g_on, t_fill)
+                    };
+                    hold
                 });
                 o.fill_pulse[on] = t_fill < g_on.t_pulse;
                 o.filling[on] = true;
             }
-            if self.t_fill > p.t_fill_max {
+            // (a power-on downshift's landed clutch waiting at its kiss point for the engine
+            // to pass the new gear's speed is not a fill that takes too long: the run-up of a
+            // 6-3 kickdown at 128 km/h outlasts t_fill_max)
+            let waiting = self.kind == Kind::DownOn && self.t_kiss >= 0.0 && !self.dn_squeeze;
+            if waiting {
+                // (the squeeze that follows keeps its time: t_squeeze and 0.1 s for its sensor)
+                self.t_fill = self.t_fill.min((p.t_fill_max - p.t_squeeze - 0.1).max(0.0));
+            }
+            // a coast downshift's slower fill (its lower hold) has COAST_FILL_EXTRA more
+            let t_max = p.t_fill_max + if coast_down { COAST_FILL_EXTRA } else { 0.0 };
+            if self.t_fill > t_max {
                 o.timeout = true;
                 self.abort(false);
                 return;
@@ -1017,7 +1096,7 @@ impl Sequencer {
                 let r = speed_ref(
                     (self.delta0, self.slip_rate0),
                     self.delta_end,
-                    (self.t_phase.min(self.t_ip), self.t_ip, p.ip_ramp),
+                    (self.t_phase.min(self.t_ip), self.t_ip, self.ip_ramp(p)),
                     r_b,
                     c.w_out_f,
                     c.dw_out,
@@ -1072,6 +1151,15 @@ impl Sequencer {
                     (t, t.max(0.0))
                 } else {
                     controlling_torque(c.t_e, p.driveline.j_e, r.dw_e, fb + damp, dir)
+                };
+                // a power-on downshift's off-going clutch keeps T_off,min (§4.3) while the
+                // engine runs up: its film stays closed for the end of the run-up, where it
+                // takes the engine's torque (open, on the physical hydraulics its film closed
+                // late and its torque rose 95 N.m in 20 ms)
+                let cap = if self.kind == Kind::DownOn {
+                    cap.max(DN_OFF_MIN * c.t_drv.max(0.0))
+                } else {
+                    cap
                 };
                 o.p_set[ctl] = geom.pressure_for(th, cap, slip_c);
                 o.t_ff[ctl] = t_ff;
