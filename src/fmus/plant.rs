@@ -694,3 +694,6 @@ impl Model for Plant {
 
 #[cfg(test)]
 mod tests;
+
+#[cfg(test)]
+mod sparsity_tests;

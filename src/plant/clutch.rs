@@ -75,6 +75,7 @@
 //! actuator (`hyd_level = 0`) the actuator of [`super::clutch_actuator_reduced`] moves x_p.
 
 use super::asperity::AsperityTables;
+use super::deps::Deps;
 use super::fluid::{density, dynamic_viscosity, FluidParams};
 use super::plant_support::{
     clamp, is_positive, require_finite, require_in_range, require_non_negative, require_positive,
@@ -1242,6 +1243,65 @@ pub fn evaluate_level(
         ClutchLevel::Film => evaluate(p, tables, fluid, s, u),
         ClutchLevel::Simplified => evaluate_simplified(p, fluid, s, u),
     }
+}
+
+/// The states the results of [`evaluate_level`] read (see [`crate::plant::deps`]).
+#[derive(Debug, Clone, Copy, PartialEq, Default)]
+pub struct ClutchDeps {
+    /// The piston rate ẋ_p.
+    pub d_x_p: Deps,
+    /// ω_sl = ω_e − ω_s.
+    pub slip: Deps,
+    /// T_kinetic, T_v and T_c,max.
+    pub torque: Deps,
+}
+
+/// [`ClutchDeps`] of [`evaluate_level`] given those of its inputs (keep in step with
+/// `evaluate`, `evaluate_simplified` and `assemble`).
+#[must_use]
+pub fn evaluate_deps(
+    level: ClutchLevel,
+    s: [Deps; 2],
+    p_c: Deps,
+    w_e: Deps,
+    w_s: Deps,
+    t_oil: Deps,
+) -> ClutchDeps {
+    let [x_p, t_s] = s;
+    let slip = w_e | w_s;
+    // μ_f(T_s), F_cf(ω_e, ρ(T_oil)), F_app(p_c, F_cf, x_p)
+    let f_app = p_c | w_e | t_oil | x_p;
+    let (f_a, d_x_p, t_v) = match level {
+        // h(x_p), F_a(h), c_sq(h, μ_f), T_v(h, ω_sl, μ_f)
+        ClutchLevel::Film => (x_p, f_app | x_p | t_s, x_p | slip | t_s),
+        // F_a = max(0, F_app) past the kiss point; T_v at h_open
+        ClutchLevel::Simplified => (f_app, f_app, slip | t_s),
+    };
+    // μ_a(ω_sl, T_s), T_a(μ_a, F_a, ω_sl), T_c,max(μ_a,static(T_s), F_a)
+    ClutchDeps {
+        d_x_p,
+        slip,
+        torque: t_v | slip | t_s | f_a,
+    }
+}
+
+/// The states [`thermal_rates`] reads: (dT_s/dt, dT_pk/dt, heat to the oil), given those of
+/// its arguments.
+#[must_use]
+pub fn thermal_deps(
+    t_s: Deps,
+    t_pk: Deps,
+    t_oil: Deps,
+    q_cool: Deps,
+    t_c: Deps,
+    slip: Deps,
+) -> [Deps; 3] {
+    let heat_to_oil = q_cool | t_pk | t_oil;
+    [
+        t_c | slip | t_s | t_pk,
+        t_s | t_pk | heat_to_oil,
+        heat_to_oil,
+    ]
 }
 
 /// Initial state with the piston at the film equilibrium for `p_c` (e.g. `init_mode = 1`,

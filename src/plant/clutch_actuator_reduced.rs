@@ -50,6 +50,7 @@
 //!   floored at the cavitation floor p_min (spec §1).
 
 use super::clutch::{return_spring_force, ClutchLevel, ClutchParams};
+use super::deps::Deps;
 use super::fluid::{density, FluidParams};
 use super::hydraulic_laws::{C_D_SPOOL_EDGE, P_MIN_CAVITATION};
 use super::plant_support::{
@@ -429,6 +430,54 @@ pub fn evaluate(
                 },
             )
         }
+    }
+}
+
+/// The states the results of [`evaluate`] read (see [`crate::plant::deps`]).
+#[derive(Debug, Clone, Copy, PartialEq, Default)]
+pub struct ReducedDeps {
+    pub d_p_c: Deps,
+    pub d_v_c: Deps,
+    /// The imposed piston rate (`None` where `evaluate` leaves it to the clutch model).
+    pub d_x_p: Option<Deps>,
+    /// The apply pressure the clutch sees.
+    pub p_c: Deps,
+}
+
+/// [`ReducedDeps`] of [`evaluate`] in `phase` given those of x_p, the pressure states
+/// (p_c, v_c), the line pressure, the oil temperature and the centrifugal force (keep in
+/// step with `evaluate`).
+#[must_use]
+pub fn evaluate_deps(
+    level: ClutchLevel,
+    phase: ReducedPhase,
+    x_p: Deps,
+    s: [Deps; 2],
+    p_l: Deps,
+    t_oil: Deps,
+    f_cf: Deps,
+) -> ReducedDeps {
+    let [p_c, v_c] = s;
+    match phase {
+        ReducedPhase::Fill => {
+            // rate(x_p, p_cmd, p_l, ρ(T_oil), F_cf); p_c from p_fill(x_p, F_cf), the target(p_l)
+            let rate = x_p | p_l | t_oil | f_cf;
+            ReducedDeps {
+                d_p_c: rate,
+                d_v_c: Deps::NONE,
+                d_x_p: Some(rate),
+                p_c: x_p | p_l | f_cf,
+            }
+        }
+        ReducedPhase::Closed => ReducedDeps {
+            d_p_c: v_c,
+            d_v_c: p_l | p_c | v_c,
+            d_x_p: match level {
+                ClutchLevel::Film => None,
+                ClutchLevel::Simplified => Some(Deps::NONE),
+            },
+            p_c,
+        },
     }
 }
 

@@ -42,6 +42,7 @@
 //!   state α is then unused).
 //! * λ_cmd is floored at `lambda_cmd_min` in fuel mode 0 (no division by zero).
 
+use super::deps::Deps;
 use super::plant_support::{
     clamp, is_positive, require_finite, require_in_range, require_non_negative, require_positive,
     smooth_sign, solve_bracketed, ParamError,
@@ -728,6 +729,40 @@ pub fn evaluate(
             t_e,
         },
     )
+}
+
+/// The states each result of [`evaluate`] reads (see [`crate::plant::deps`]), given those of
+/// its state fields, of ω_e and of the spark advance (keep in step with `evaluate`).
+#[derive(Debug, Clone, Copy, PartialEq, Default)]
+pub struct EngineDeps {
+    pub d_throttle_angle: Deps,
+    pub d_p_man: Deps,
+    pub d_m_fuel_film: Deps,
+    pub d_t_ig_lag: Deps,
+    /// Brake torque T_e.
+    pub t_e: Deps,
+    /// Burned-fuel mass flow ṁ_f,cyl (the fuel-energy integral).
+    pub mdot_f_cyl: Deps,
+}
+
+/// [`EngineDeps`] of [`evaluate`] for state-field dependencies `s` (θ, p_m, m_ff, T_ig,lag).
+#[must_use]
+pub fn evaluate_deps(p: &EngineParams, s: [Deps; 4], w_e: Deps, spark: Deps) -> EngineDeps {
+    let [throttle, p_man, film_mass, t_ig_lag] = s;
+    // the plate: the lagged state, or the command
+    let alpha = throttle.when(p.throttle_actuator);
+    // ṁ_cyl(ω_e, p_m), ṁ_fi(ṁ_cyl), τ_f(ω_e), the film and the burned fuel
+    let mdot_cyl = w_e | p_man;
+    let film = mdot_cyl | film_mass;
+    EngineDeps {
+        d_throttle_angle: alpha,
+        d_p_man: alpha | mdot_cyl,
+        d_m_fuel_film: film,
+        d_t_ig_lag: film | t_ig_lag,
+        // η_σ(spark, σ_MBT(ω_e, p_m))·T_ig,lag − T_fp(ω_e, p_m) − T_acc(ω_e)
+        t_e: spark | mdot_cyl | t_ig_lag,
+        mdot_f_cyl: film,
+    }
 }
 
 /// Steady manifold pressure [Pa abs] for a fixed plate angle and speed: the root of

@@ -36,6 +36,7 @@
 //!   [0, F_max]); the per-fork sum is clamped to ±F_max. A NaN direct command counts as 0.
 //! * F_det is continuous at |x| = s4 (value 0) with a slope kink: no event needed.
 
+use super::deps::Deps;
 use super::gears::{Fork, ForkGears, Gear, GearCone, GearTable, Side};
 use super::plant_support::{
     clamp, is_positive, require_non_negative, require_positive, saturate, smooth_sign, ParamError,
@@ -504,11 +505,7 @@ pub fn fork_reaction(
         held: sr.held,
         f_ax: sr.f_ax,
         t_syn: sr.t_syn,
-        cone_gear: if matches!(mode.phase, Phase::Synchronising | Phase::DogClash) {
-            gear
-        } else {
-            None
-        },
+        cone_gear: cone_gear(gears, mode),
         dog_locked: if sr.dog_locked { gear } else { None },
     };
     if mode.end_stop && !sr.held {
@@ -517,6 +514,17 @@ pub fn fork_reaction(
         r.held = true;
     }
     r
+}
+
+/// The gear whose synchronizer cone the fork presses in `mode` (Synchronising or DogClash,
+/// on the mode's side): [`ForkReaction::cone_gear`].
+#[must_use]
+pub fn cone_gear(gears: &ForkGears, mode: &ForkMode) -> Option<Gear> {
+    if matches!(mode.phase, Phase::Synchronising | Phase::DogClash) {
+        gears.on(mode.side).map(|c| c.gear)
+    } else {
+        None
+    }
 }
 
 /// Fork derivatives `ẋ = v`, `v̇ = (F_free − F_syn − F_stop)/m_f` (both 0 while held) and
@@ -541,6 +549,15 @@ pub fn fork_derivatives(
         dv: saturate((r.f_free - r.f_syn - r.f_stop) / fp.m_f),
         df_lag,
     }
+}
+
+/// The states [`fork_derivatives`] reads: the rates of (x, v, F_f) given those of v, F_f,
+/// the force command and the reaction (see `crate::plant::deps`; every field of
+/// [`fork_reaction`] reads every one of its inputs).
+#[must_use]
+pub fn derivatives_deps(v: Deps, f_lag: Deps, f_cmd: Deps, reaction: Deps) -> [Deps; 3] {
+    // held (a field of the reaction) stops both
+    [v | reaction, reaction, f_lag | f_cmd]
 }
 
 // ---------------------------------------------------------------------------------------

@@ -38,6 +38,7 @@
 //!
 //! All functions are pure and allocation-free.
 
+use super::deps::Deps;
 use super::hydraulic_laws::{
     exhaust_edge_area, flow_force_coefficient, orifice_flow, series_area, solenoid_current_rate,
     supply_edge_area, C_D_FIXED_ORIFICE, C_V_JET, DP_TRANSITION, JET_ANGLE, P_MIN_CAVITATION,
@@ -703,6 +704,149 @@ pub fn syn_rates(
             q_92: q92_in,
         },
     )
+}
+
+// ---- structural dependencies (see `crate::plant::deps`; keep in step with the rates) ----
+
+/// The states [`clutch_valve_rates`] reads: the rates of (i, x_s, v_s, p_c) and the supply
+/// flow q_in, given those of the valve states (i, x_s, v_s, p_c), the supply pressure, the
+/// oil density, x_p and ẋ_p.
+#[must_use]
+pub fn clutch_valve_deps(
+    s: [Deps; 4],
+    p_supply: Deps,
+    rho: Deps,
+    x_p: Deps,
+    dx_p: Deps,
+) -> ([Deps; 4], Deps) {
+    let [i, x_s, v_s, p_c] = s;
+    let edges = x_s | p_supply | p_c | rho;
+    let f_net = i | x_s | p_c | v_s | edges;
+    ([i, v_s, f_net, x_p | edges | dx_p | p_c], edges)
+}
+
+/// The states [`line_rates`] reads.
+#[derive(Debug, Clone, Copy, PartialEq, Default)]
+pub struct LineDeps {
+    /// Rates of (p_L, x_r, v_r, i_217, p_pil, ṗ_pil, x_217, v_217).
+    pub rates: [Deps; 8],
+    /// Pump flow and torque (ω_e, p_L).
+    pub pump: Deps,
+    pub q_dump: Deps,
+    pub q_leak: Deps,
+    pub q_pilot: Deps,
+}
+
+/// [`LineDeps`] of [`line_rates`] given those of the [`LineState`] fields (in their order),
+/// of ω_e, the oil density and the consumers' flow.
+#[must_use]
+pub fn line_deps(
+    hp: &HydraulicsParams,
+    s: [Deps; 8],
+    w_e: Deps,
+    rho: Deps,
+    q_consumers: Deps,
+) -> LineDeps {
+    let [p_l, x_r, v_r, i_217, p_pil, dp_pil, x_217, v_217] = s;
+    let pump = w_e | p_l;
+    let q_dump = x_r | p_l | rho;
+    let f_r = x_r | p_l | p_pil | v_r;
+    let mut d = [Deps::NONE; 8];
+    d[1] = v_r;
+    d[2] = f_r;
+    let mut q_pilot = Deps::NONE;
+    if hp.n217_physical {
+        let edges = x_217 | p_l | p_pil | rho;
+        d[3] = i_217;
+        d[6] = v_217;
+        d[7] = i_217 | p_pil | x_217 | v_217 | edges;
+        d[4] = edges | p_pil | rho | v_r;
+        q_pilot = edges;
+    } else {
+        d[3] = i_217;
+        d[4] = dp_pil;
+        d[5] = i_217 | p_l | p_pil | dp_pil;
+    }
+    d[0] = pump | q_dump | p_l | q_pilot | q_consumers;
+    LineDeps {
+        rates: d,
+        pump,
+        q_dump,
+        q_leak: p_l,
+        q_pilot,
+    }
+}
+
+/// The states [`syn_rates`] reads.
+#[derive(Debug, Clone, Copy, PartialEq, Default)]
+pub struct SynHydDeps {
+    pub p_92: Deps,
+    pub x_m: Deps,
+    pub v_m: Deps,
+    pub y: [Deps; 5],
+    pub p_a: [Deps; 4],
+    pub p_b: [Deps; 4],
+    /// q_act + q_92 (the draw on the line node).
+    pub q_line: Deps,
+}
+
+/// [`SynHydDeps`] of [`syn_rates`]: `s` the dependencies of the [`SynHydState`] fields,
+/// `p_l`, `rho`, the fork positions and velocities those of the inputs.
+#[must_use]
+pub fn syn_deps(
+    routing: &Routing,
+    s: &SynHydDepsState,
+    p_l: Deps,
+    rho: Deps,
+    supply_open: [bool; 4],
+    x_f: [Deps; 4],
+    v_f: [Deps; 4],
+) -> SynHydDeps {
+    let q_92 = s.y[4] | p_l | s.p_92 | rho;
+    let mut d = SynHydDeps {
+        p_92: q_92 | s.v_m,
+        x_m: s.v_m,
+        v_m: s.p_92 | s.x_m | s.v_m,
+        y: s.y,
+        ..SynHydDeps::default()
+    };
+    // each routed chamber: its valve's opening, the multiplexer (ξ(x_m)), the supply, itself
+    let mut q_a = [Deps::NONE; 4];
+    let mut q_b = [Deps::NONE; 4];
+    let mut q_act = Deps::NONE;
+    for (v, row) in routing.iter().enumerate() {
+        for &(fork, side) in row {
+            let p_ch = if side > 0 { s.p_a[fork] } else { s.p_b[fork] };
+            let q = s.y[v] | s.x_m | p_l.when(supply_open[fork]) | p_ch | rho;
+            if supply_open[fork] {
+                q_act |= q;
+            }
+            if side > 0 {
+                q_a[fork] |= q;
+            } else {
+                q_b[fork] |= q;
+            }
+        }
+    }
+    for f in 0..4 {
+        // the sump vent of an unserved chamber, the leak, the volume (x_f) and its rate (v_f)
+        let common = s.p_a[f] | s.p_b[f] | rho | x_f[f] | v_f[f];
+        d.p_a[f] = q_a[f] | common;
+        d.p_b[f] = q_b[f] | common;
+    }
+    d.q_line = q_act | q_92;
+    d
+}
+
+/// The dependencies of the [`SynHydState`] fields.
+#[derive(Debug, Clone, Copy, PartialEq, Default)]
+pub struct SynHydDepsState {
+    pub p_92: Deps,
+    pub x_m: Deps,
+    pub v_m: Deps,
+    pub y: [Deps; 5],
+    pub p_a: [Deps; 4],
+    pub p_b: [Deps; 4],
 }
 
 #[cfg(test)]

@@ -27,6 +27,7 @@
 //! floor p_min the pump cannot deliver the consumer flow: p_L = p_min and the missing flow
 //! is reported as `flow_deficit`).
 
+use super::deps::Deps;
 use super::hydraulic_laws::{
     flow_force_coefficient, orifice_flow, solenoid_current_rate, C_V_JET, DP_TRANSITION, JET_ANGLE,
     P_MIN_CAVITATION,
@@ -184,6 +185,14 @@ pub fn pilot_derivatives(
         d_p_pil: s.dp_pil,
         dd_p_pil: wn2 * (target - s.p_pil) - 2.0 * p.zeta * p.w_n * s.dp_pil,
     }
+}
+
+/// The states [`pilot_derivatives`] reads: the rates of (i, p_pil, ṗ_pil) given those of
+/// the [`PilotState`] fields and of the line pressure (see `crate::plant::deps`).
+#[must_use]
+pub fn pilot_deps(s: [Deps; 3], p_line: Deps) -> [Deps; 3] {
+    let [current, p_pil, dp_pil] = s;
+    [current, dp_pil, current | p_line | p_pil | dp_pil]
 }
 
 /// Main-pressure regulating spool (spec §6.1 table).

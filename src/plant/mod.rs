@@ -11,6 +11,7 @@ pub mod asperity;
 pub mod clutch;
 pub mod clutch_actuator_reduced;
 pub mod constraints;
+pub mod deps;
 pub mod engine;
 pub mod fluid;
 pub mod fork;

@@ -47,8 +47,10 @@ use super::params::PlantParams;
 use super::plant_support;
 use super::synchronizer;
 use super::vehicle;
-use crate::solver::OdeSystem;
+use crate::solver::{OdeSystem, Sparsity};
 use std::cell::Cell;
+
+mod sparsity;
 
 /// Indices into the continuous state vector.
 pub mod sx {
@@ -1613,6 +1615,16 @@ impl OdeSystem for PlantSystem<'_> {
     }
 
     fn is_autonomous(&self) -> bool {
+        true
+    }
+
+    /// The states each derivative reads at the current modes ([`PlantSystem::structure`]).
+    fn sparsity(&mut self, pattern: &mut Sparsity) -> bool {
+        for (i, row) in self.structure().iter().enumerate() {
+            for j in row.iter() {
+                pattern.insert(i, j);
+            }
+        }
         true
     }
 

@@ -24,8 +24,9 @@
 //! (dense LU with partial pivoting, on nalgebra storage, see `linalg.rs`) only
 //! when W changed or `h` changed by more than a relative 1e-6 (a factorisation
 //! for `h' ~ h` is the same W-method with a shifted W). W (analytic from
-//! [`OdeSystem::jacobian`], else forward differences, column-wise, perturbation
-//! `sqrt(eps) * max(|x_j|, atol_j/rtol)`; `df/dt` by one forward difference
+//! [`OdeSystem::jacobian`], else forward differences, column-wise — by column groups
+//! where the system declares its sparsity ([`OdeSystem::sparsity`], `sparsity.rs`) —,
+//! perturbation `sqrt(eps) * max(|x_j|, atol_j/rtol)`; `df/dt` by one forward difference
 //! unless [`OdeSystem::is_autonomous`]) is re-evaluated: at the start of every
 //! [`Integrator::advance`] call (restart) unless `Settings::keep_jacobian`, after
 //! `max_jac_age` accepted steps, after a rejected step that used an old W, and
@@ -82,6 +83,7 @@ mod events;
 mod linalg;
 mod rk4;
 mod rosenbrock;
+mod sparsity;
 mod tableau;
 #[cfg(test)]
 mod tests;
@@ -91,6 +93,7 @@ use std::fmt;
 use events::{crossed_mask, hermite, rising_mask, sgn, RootFinder};
 use rk4::Rk4Work;
 use rosenbrock::{RosWork, StepFail};
+pub use sparsity::Sparsity;
 
 /// The ODE system `x' = f(t, x)` with optional event functions `g(t, x)`.
 pub trait OdeSystem {
@@ -114,6 +117,16 @@ pub trait OdeSystem {
     /// Optional analytic Jacobian `df/dx`, row-major `n*n`
     /// (`jac[i*n + j] = df_i/dx_j`). Return `false` to use finite differences.
     fn jacobian(&mut self, _t: f64, _x: &[f64], _jac: &mut [f64]) -> bool {
+        false
+    }
+    /// Optional structural sparsity of `df/dx` for the finite-difference Jacobian: set
+    /// entry `(i, j)` of the (empty) `pattern` for every `f_i` whose evaluation reads `x_j`,
+    /// as a value or through a branch, and return `true`; `false` (the default) for a dense
+    /// Jacobian. A superset is allowed; a read left out makes the Jacobian wrong. With a
+    /// pattern, W is differenced by Curtis–Powell–Reid column groups (columns that share
+    /// no row perturbed together: one RHS call per group instead of per column), and every
+    /// entry comes out bit-identical to the column-by-column difference.
+    fn sparsity(&mut self, _pattern: &mut Sparsity) -> bool {
         false
     }
     /// `true` if `f` does not depend explicitly on `t`; saves the one RHS

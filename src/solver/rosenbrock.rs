@@ -4,11 +4,23 @@
 use nalgebra::DMatrix;
 
 use super::linalg::{DenseLu, Singular};
+use super::sparsity::{Groups, Sparsity};
 use super::tableau::{Tableau, STAGES};
 use super::{OdeSystem, SolverError, Stats};
 
 /// Relative step-size difference below which the factorisation is reused.
 pub(crate) const LU_REUSE_RTOL: f64 = 1e-6;
+
+/// The perturbed value `x_j + Δ` of a finite-difference column: `Δ = sqrt(eps) * max(|x_j|,
+/// typ_j)`, or a few ulps where that is below the resolution of `x_j`.
+fn perturbed(xj: f64, typ: f64) -> f64 {
+    let xp = xj + f64::EPSILON.sqrt() * xj.abs().max(typ);
+    if xp == xj {
+        xj + (xj.abs() * f64::EPSILON * 16.0).max(f64::MIN_POSITIVE * 1e10)
+    } else {
+        xp
+    }
+}
 
 /// Why a trial step could not be completed.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
@@ -34,6 +46,11 @@ pub(crate) struct RosWork {
     jac: DMatrix<f64>,
     /// Row-major buffer handed to `OdeSystem::jacobian`.
     jac_rm: Vec<f64>,
+    /// The system's structural pattern (`OdeSystem::sparsity`), its column groups and each
+    /// differenced column's `1/Δx_j`.
+    pattern: Sparsity,
+    groups: Groups,
+    inv_dx: Vec<f64>,
     /// df/dt (finite difference; zero for autonomous systems).
     dfdt: Vec<f64>,
     lu: DenseLu,
@@ -75,6 +92,9 @@ impl RosWork {
             n,
             jac: DMatrix::zeros(n, n),
             jac_rm: vec![0.0; n * n],
+            pattern: Sparsity::new(n),
+            groups: Groups::new(n),
+            inv_dx: vec![0.0; n],
             dfdt: vec![0.0; n],
             lu: DenseLu::new(n),
             lu_h: f64::NAN,
@@ -155,6 +175,12 @@ impl RosWork {
         Ok(())
     }
 
+    /// W's entries as bits, column-major (tests).
+    #[cfg(test)]
+    pub(crate) fn jacobian_bits(&self) -> Vec<u64> {
+        self.jac.as_slice().iter().map(|v| v.to_bits()).collect()
+    }
+
     /// Drop the Jacobian and the factorisation (restart).
     pub(crate) fn invalidate(&mut self) {
         self.jac_valid = false;
@@ -186,29 +212,11 @@ impl RosWork {
                 }
             }
         } else {
-            self.y.copy_from_slice(x0);
-            for j in 0..n {
-                if sys.is_quadrature(j) {
-                    self.jac.as_mut_slice()[j * n..(j + 1) * n].fill(0.0);
-                    continue;
-                }
-                let xj = x0[j];
-                let d0 = sqrt_eps * xj.abs().max(typ[j]);
-                let mut xp = xj + d0;
-                if xp == xj {
-                    // perturbation below the resolution of x_j
-                    xp = xj + (xj.abs() * f64::EPSILON * 16.0).max(f64::MIN_POSITIVE * 1e10);
-                }
-                let d = xp - xj;
-                self.y[j] = xp;
-                sys.rhs_probe(t, &self.y, &mut self.f);
-                stats.rhs_evals += 1;
-                self.y[j] = xj;
-                let inv = 1.0 / d;
-                let col = &mut self.jac.as_mut_slice()[j * n..(j + 1) * n];
-                for (c, (fi, f0i)) in col.iter_mut().zip(self.f.iter().zip(f0)) {
-                    *c = (fi - f0i) * inv;
-                }
+            self.pattern.clear();
+            if sys.sparsity(&mut self.pattern) {
+                self.differences_grouped(sys, t, x0, f0, typ, stats);
+            } else {
+                self.differences(sys, t, x0, f0, typ, stats);
             }
         }
         if sys.is_autonomous() {
@@ -239,6 +247,73 @@ impl RosWork {
         self.jac_age = 0;
         self.lu_h = f64::NAN;
         Ok(())
+    }
+
+    /// W by forward differences, column by column.
+    fn differences<S: OdeSystem + ?Sized>(
+        &mut self,
+        sys: &mut S,
+        t: f64,
+        x0: &[f64],
+        f0: &[f64],
+        typ: &[f64],
+        stats: &mut Stats,
+    ) {
+        let n = self.n;
+        self.y.copy_from_slice(x0);
+        for j in 0..n {
+            if sys.is_quadrature(j) {
+                self.jac.as_mut_slice()[j * n..(j + 1) * n].fill(0.0);
+                continue;
+            }
+            let xj = x0[j];
+            let xp = perturbed(xj, typ[j]);
+            let d = xp - xj;
+            self.y[j] = xp;
+            sys.rhs_probe(t, &self.y, &mut self.f);
+            stats.rhs_evals += 1;
+            self.y[j] = xj;
+            let inv = 1.0 / d;
+            let col = &mut self.jac.as_mut_slice()[j * n..(j + 1) * n];
+            for (c, (fi, f0i)) in col.iter_mut().zip(self.f.iter().zip(f0)) {
+                *c = (fi - f0i) * inv;
+            }
+        }
+    }
+
+    /// W by forward differences of the Curtis–Powell–Reid column groups of `self.pattern`
+    /// (the columns of a group share no row, see `sparsity.rs`): the same entries as
+    /// [`RosWork::differences`], one right-hand side per group.
+    fn differences_grouped<S: OdeSystem + ?Sized>(
+        &mut self,
+        sys: &mut S,
+        t: f64,
+        x0: &[f64],
+        f0: &[f64],
+        typ: &[f64],
+        stats: &mut Stats,
+    ) {
+        let n = self.n;
+        self.groups.update(&self.pattern, |j| !sys.is_quadrature(j));
+        self.jac.as_mut_slice().fill(0.0);
+        self.y.copy_from_slice(x0);
+        for g in 0..self.groups.count {
+            for &j in self.groups.group(g) {
+                let xp = perturbed(x0[j], typ[j]);
+                self.y[j] = xp;
+                self.inv_dx[j] = 1.0 / (xp - x0[j]);
+            }
+            sys.rhs_probe(t, &self.y, &mut self.f);
+            stats.rhs_evals += 1;
+            for &j in self.groups.group(g) {
+                self.y[j] = x0[j];
+                let inv = self.inv_dx[j];
+                let col = &mut self.jac.as_mut_slice()[j * n..(j + 1) * n];
+                for i in self.pattern.rows(j) {
+                    col[i] = (self.f[i] - f0[i]) * inv;
+                }
+            }
+        }
     }
 
     /// The columns of W that are not identically zero, and the non-zero entries of the

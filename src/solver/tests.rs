@@ -268,6 +268,77 @@ fn local_error_and_embedded_estimator_orders() {
     assert!(est[3] > loc[3]);
 }
 
+// ---------------------------------------------------------------- sparsity
+
+/// A stiff nonlinear chain `x_i' = k (x_{i-1} − 2 x_i + x_{i+1}) − x_i³ + sin(x_0)·[i = n−1]`
+/// (the last row also reads x_0) with its structural pattern declared or not.
+struct Chain {
+    n: usize,
+    declare: bool,
+}
+
+impl OdeSystem for Chain {
+    fn dim(&self) -> usize {
+        self.n
+    }
+    fn rhs(&mut self, _t: f64, x: &[f64], f: &mut [f64]) {
+        let n = self.n;
+        for i in 0..n {
+            let left = if i > 0 { x[i - 1] } else { 0.0 };
+            let right = if i + 1 < n { x[i + 1] } else { 0.0 };
+            f[i] = 1e3 * (left - 2.0 * x[i] + right) - x[i] * x[i] * x[i];
+        }
+        f[n - 1] += x[0].sin();
+    }
+    fn sparsity(&mut self, pattern: &mut Sparsity) -> bool {
+        for i in 0..self.n {
+            for j in i.saturating_sub(1)..(i + 2).min(self.n) {
+                pattern.insert(i, j);
+            }
+        }
+        pattern.insert(self.n - 1, 0);
+        self.declare
+    }
+    fn is_autonomous(&self) -> bool {
+        true
+    }
+}
+
+#[test]
+fn grouped_jacobian_is_the_column_by_column_one_bit_for_bit() {
+    let n = 70;
+    let x0: Vec<f64> = (0..n).map(|i| (0.37 * i as f64).sin()).collect();
+    let mut jac = vec![];
+    let mut calls = vec![];
+    for declare in [false, true] {
+        let mut c = Chain { n, declare };
+        let mut f0 = vec![0.0; n];
+        c.rhs(0.0, &x0, &mut f0);
+        let mut it = Integrator::new(settings(Method::Rosenbrock, 1e-6, 1e-9), n).unwrap();
+        let mut st = Stats::default();
+        it.ros
+            .compute_jacobian(&mut c, 0.0, &x0, &f0, &vec![1e-3; n], &mut st)
+            .unwrap();
+        jac.push(it.ros.jacobian_bits());
+        calls.push(st.rhs_evals);
+    }
+    assert_eq!(jac[0], jac[1]);
+    // the tridiagonal pattern with the corner entry (n−1, 0) colours into at most four
+    // groups: four right-hand sides instead of 70
+    assert_eq!(calls[0], n as u64);
+    assert!(calls[1] <= 4, "{} groups", calls[1]);
+    // the trajectories too
+    let mut ends = vec![];
+    for declare in [false, true] {
+        let mut c = Chain { n, declare };
+        let mut it = Integrator::new(settings(Method::Rosenbrock, 1e-6, 1e-9), n).unwrap();
+        let (mut t, mut x) = (0.0, x0.clone());
+        run_to(&mut it, &mut c, &mut t, &mut x, 0.5);
+        ends.push(x.iter().map(|v| v.to_bits()).collect::<Vec<_>>());
+    }
+    assert_eq!(ends[0], ends[1]);
+}
+
 // ---------------------------------------------------------------- stability
 
 #[test]
