@@ -48,7 +48,7 @@ use super::plant_support;
 use super::synchronizer;
 use super::vehicle;
 use crate::solver::{OdeSystem, Sparsity};
-use std::cell::Cell;
+use std::cell::RefCell;
 
 mod sparsity;
 
@@ -359,18 +359,46 @@ pub struct PlantSystem<'a> {
     /// slipping and its band and break-away events are masked.
     pub chatter_guard: [bool; 2],
     memo: Memo,
-    /// The last quasi-static line-pressure solution (hyd_level = 0) and the bits of its
-    /// inputs (ω_e, p_pil, ρ): it depends on nothing else, so the Jacobian's probes of the
-    /// other states reuse it.
-    line_memo: Cell<Option<([u64; 3], LinePressureSolution)>>,
-    /// The last engine and clutch evaluations with the bits of their inputs (the same
+    /// The last two quasi-static line-pressure solutions (hyd_level = 0) by the bits of
+    /// their inputs (ω_e, p_pil, ρ): they depend on nothing else, so the Jacobian's probes of
+    /// the other states reuse the one at the unperturbed state.
+    line_memo: RefCell<Recent<3, LinePressureSolution>>,
+    /// The last two engine and clutch evaluations by the bits of their inputs (the same
     /// reuse for the probes of the states they do not read).
-    engine_memo: Cell<Option<EngineMemo>>,
-    clutch_memo: [Cell<Option<ClutchMemo>>; 2],
+    engine_memo: RefCell<Recent<7, (EngineDerivatives, EngineOutputs)>>,
+    clutch_memo: [RefCell<Recent<8, (ClutchDerivatives, ClutchOutputs)>>; 2],
 }
 
-type EngineMemo = ([u64; 7], EngineDerivatives, EngineOutputs);
-type ClutchMemo = ([u64; 8], ClutchDerivatives, ClutchOutputs);
+/// The last two results of a pure function by the bits of its `K` inputs (the least
+/// recently used one is replaced): a result looked up here is the same bits as a fresh one.
+#[derive(Clone, Copy)]
+struct Recent<const K: usize, V> {
+    slots: [Option<([u64; K], V)>; 2],
+    /// The slot used last.
+    last: usize,
+}
+
+impl<const K: usize, V: Copy> Recent<K, V> {
+    const EMPTY: Self = Recent {
+        slots: [None, None],
+        last: 0,
+    };
+
+    fn get_or(&mut self, key: [u64; K], f: impl FnOnce() -> V) -> V {
+        for k in [self.last, 1 - self.last] {
+            if let Some((kk, v)) = self.slots[k] {
+                if kk == key {
+                    self.last = k;
+                    return v;
+                }
+            }
+        }
+        let v = f();
+        self.last = 1 - self.last;
+        self.slots[self.last] = Some((key, v));
+        v
+    }
+}
 
 /// One full evaluation: the state's bits and the modes it was made for, and its results.
 #[derive(Clone, Copy)]
@@ -477,9 +505,9 @@ impl<'a> PlantSystem<'a> {
             modes,
             chatter_guard: [false; 2],
             memo: Memo::EMPTY,
-            line_memo: Cell::new(None),
-            engine_memo: Cell::new(None),
-            clutch_memo: [Cell::new(None), Cell::new(None)],
+            line_memo: RefCell::new(Recent::EMPTY),
+            engine_memo: RefCell::new(Recent::EMPTY),
+            clutch_memo: [RefCell::new(Recent::EMPTY), RefCell::new(Recent::EMPTY)],
         }
     }
 
@@ -500,30 +528,25 @@ impl<'a> PlantSystem<'a> {
             w_e.to_bits(),
             u64::from(running),
         ];
-        if let Some((k, d, o)) = self.engine_memo.get() {
-            if k == key {
-                return (d, o);
-            }
-        }
         let u = self.u;
-        let (d, o) = engine::evaluate(
-            &self.p.engine,
-            st,
-            &EngineInputs {
-                throttle_cmd: u.throttle_cmd,
-                spark_adv_deg: spark,
-                lambda_cmd: u.lambda_cmd,
-                fuel_cmd: u.fuel_cmd,
-                fuel_mode: self.p.fuel_mode,
-                fuel_cut: u.fuel_cut,
-                running,
-                w_e,
-                p_amb: u.p_amb,
-                t_amb: u.t_amb,
-            },
-        );
-        self.engine_memo.set(Some((key, d, o)));
-        (d, o)
+        self.engine_memo.borrow_mut().get_or(key, || {
+            engine::evaluate(
+                &self.p.engine,
+                st,
+                &EngineInputs {
+                    throttle_cmd: u.throttle_cmd,
+                    spark_adv_deg: spark,
+                    lambda_cmd: u.lambda_cmd,
+                    fuel_cmd: u.fuel_cmd,
+                    fuel_mode: self.p.fuel_mode,
+                    fuel_cut: u.fuel_cut,
+                    running,
+                    w_e,
+                    p_amb: u.p_amb,
+                    t_amb: u.t_amb,
+                },
+            )
+        })
     }
 
     /// [`clutch::evaluate_level`] of clutch `c` through `clutch_memo[c]` (its one caller
@@ -544,37 +567,26 @@ impl<'a> PlantSystem<'a> {
             cin.t_oil.to_bits(),
             cin.q_cool.to_bits(),
         ];
-        if let Some((k, d, o)) = self.clutch_memo[c].get() {
-            if k == key {
-                return (d, o);
-            }
-        }
         let p = self.p;
-        let (d, o) =
-            clutch::evaluate_level(self.level(), &p.clutches[c], self.tables, &p.fluid, cs, cin);
-        self.clutch_memo[c].set(Some((key, d, o)));
-        (d, o)
+        self.clutch_memo[c].borrow_mut().get_or(key, || {
+            clutch::evaluate_level(self.level(), &p.clutches[c], self.tables, &p.fluid, cs, cin)
+        })
     }
 
     /// [`line_pressure::solve_line_pressure`] without consumers, through `line_memo`.
     fn reduced_line_pressure(&self, w_e: f64, p_pil: f64, rho: f64) -> LinePressureSolution {
         let key = [w_e.to_bits(), p_pil.to_bits(), rho.to_bits()];
-        if let Some((k, sol)) = self.line_memo.get() {
-            if k == key {
-                return sol;
-            }
-        }
-        let sol = line_pressure::solve_line_pressure(
-            &self.p.line,
-            &LinePressureInputs {
-                w_e,
-                p_pil,
-                consumer_flow: 0.0,
-                rho,
-            },
-        );
-        self.line_memo.set(Some((key, sol)));
-        sol
+        self.line_memo.borrow_mut().get_or(key, || {
+            line_pressure::solve_line_pressure(
+                &self.p.line,
+                &LinePressureInputs {
+                    w_e,
+                    p_pil,
+                    consumer_flow: 0.0,
+                    rho,
+                },
+            )
+        })
     }
 
     fn level(&self) -> ClutchLevel {

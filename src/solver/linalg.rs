@@ -79,14 +79,17 @@ impl DenseLu {
                 }
             }
             let inv = 1.0 / a[k + k * n];
-            for i in (k + 1)..n {
-                a[i + k * n] *= inv;
+            // column k below the pivot (L), then the columns right of it
+            let (left, right) = a.split_at_mut((k + 1) * n);
+            let lk = &mut left[k * n + k + 1..];
+            for l in lk.iter_mut() {
+                *l *= inv;
             }
-            for j in (k + 1)..n {
-                let akj = a[k + j * n];
+            for col in right.chunks_exact_mut(n) {
+                let akj = col[k];
                 if akj != 0.0 {
-                    for i in (k + 1)..n {
-                        a[i + j * n] -= a[i + k * n] * akj;
+                    for (c, l) in col[k + 1..].iter_mut().zip(lk.iter()) {
+                        *c -= l * akj;
                     }
                 }
             }
@@ -105,22 +108,27 @@ impl DenseLu {
                 b.swap(k, p);
             }
         }
+        if n == 0 {
+            return;
+        }
         // forward: L y = b (unit diagonal), column oriented
-        for j in 0..n {
-            let bj = b[j];
+        for (j, col) in a.chunks_exact(n).enumerate() {
+            let (head, tail) = b[..n].split_at_mut(j + 1);
+            let bj = head[j];
             if bj != 0.0 {
-                for i in (j + 1)..n {
-                    b[i] -= a[i + j * n] * bj;
+                for (bi, l) in tail.iter_mut().zip(&col[j + 1..]) {
+                    *bi -= l * bj;
                 }
             }
         }
         // backward: U x = y
-        for j in (0..n).rev() {
-            b[j] /= a[j + j * n];
-            let bj = b[j];
+        for (j, col) in a.chunks_exact(n).enumerate().rev() {
+            let (head, tail) = b[..n].split_at_mut(j);
+            tail[0] /= col[j];
+            let bj = tail[0];
             if bj != 0.0 {
-                for i in 0..j {
-                    b[i] -= a[i + j * n] * bj;
+                for (bi, u) in head.iter_mut().zip(&col[..j]) {
+                    *bi -= u * bj;
                 }
             }
         }

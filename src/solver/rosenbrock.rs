@@ -51,6 +51,11 @@ pub(crate) struct RosWork {
     pattern: Sparsity,
     groups: Groups,
     inv_dx: Vec<f64>,
+    /// W was written by [`RosWork::differences_grouped`]: it is zero outside the pattern's
+    /// entries in the groups' columns (those are all the scans below need to visit).
+    grouped: bool,
+    /// Per state: is its column in `active`?
+    is_active: Vec<bool>,
     /// df/dt (finite difference; zero for autonomous systems).
     dfdt: Vec<f64>,
     lu: DenseLu,
@@ -95,6 +100,8 @@ impl RosWork {
             pattern: Sparsity::new(n),
             groups: Groups::new(n),
             inv_dx: vec![0.0; n],
+            grouped: false,
+            is_active: vec![false; n],
             dfdt: vec![0.0; n],
             lu: DenseLu::new(n),
             lu_h: f64::NAN,
@@ -161,6 +168,7 @@ impl RosWork {
             return Err(SolverError::InvalidState);
         }
         self.jac.as_mut_slice().copy_from_slice(&body[..n * n]);
+        self.grouped = false;
         self.dfdt.copy_from_slice(&body[n * n..]);
         self.find_active();
         self.jac_valid = valid;
@@ -205,7 +213,9 @@ impl RosWork {
         let n = self.n;
         let sqrt_eps = f64::EPSILON.sqrt();
         stats.jac_evals += 1;
+        let mut finite = true;
         if sys.jacobian(t, x0, &mut self.jac_rm) {
+            self.grouped = false;
             for i in 0..n {
                 for j in 0..n {
                     self.jac[(i, j)] = self.jac_rm[i * n + j];
@@ -214,7 +224,7 @@ impl RosWork {
         } else {
             self.pattern.clear();
             if sys.sparsity(&mut self.pattern) {
-                self.differences_grouped(sys, t, x0, f0, typ, stats);
+                finite = self.differences_grouped(sys, t, x0, f0, typ, stats);
             } else {
                 self.differences(sys, t, x0, f0, typ, stats);
             }
@@ -231,13 +241,11 @@ impl RosWork {
                 *d = (fi - f0i) * inv;
             }
         }
-        if self
-            .jac
-            .as_slice()
-            .iter()
-            .chain(self.dfdt.iter())
-            .any(|v| !v.is_finite())
-        {
+        // (grouped: only the differenced entries can be non-finite; they were checked)
+        if !self.grouped {
+            finite = self.jac.as_slice().iter().all(|v| v.is_finite());
+        }
+        if !finite || self.dfdt.iter().any(|v| !v.is_finite()) {
             self.jac_valid = false;
             return Err(SolverError::NonFinite { t });
         }
@@ -260,6 +268,7 @@ impl RosWork {
         stats: &mut Stats,
     ) {
         let n = self.n;
+        self.grouped = false;
         self.y.copy_from_slice(x0);
         for j in 0..n {
             if sys.is_quadrature(j) {
@@ -283,7 +292,8 @@ impl RosWork {
 
     /// W by forward differences of the Curtis–Powell–Reid column groups of `self.pattern`
     /// (the columns of a group share no row, see `sparsity.rs`): the same entries as
-    /// [`RosWork::differences`], one right-hand side per group.
+    /// [`RosWork::differences`], one right-hand side per group. Returns whether they are all
+    /// finite.
     fn differences_grouped<S: OdeSystem + ?Sized>(
         &mut self,
         sys: &mut S,
@@ -292,10 +302,22 @@ impl RosWork {
         f0: &[f64],
         typ: &[f64],
         stats: &mut Stats,
-    ) {
+    ) -> bool {
         let n = self.n;
+        // zero W: the entries the last grouped difference wrote, else all of it
+        if self.grouped {
+            let w = self.jac.as_mut_slice();
+            for &j in &self.groups.cols {
+                for i in self.groups.pattern().rows(j) {
+                    w[j * n + i] = 0.0;
+                }
+            }
+        } else {
+            self.jac.as_mut_slice().fill(0.0);
+        }
         self.groups.update(&self.pattern, |j| !sys.is_quadrature(j));
-        self.jac.as_mut_slice().fill(0.0);
+        self.grouped = true;
+        let mut finite = true;
         self.y.copy_from_slice(x0);
         for g in 0..self.groups.count {
             for &j in self.groups.group(g) {
@@ -311,19 +333,32 @@ impl RosWork {
                 let col = &mut self.jac.as_mut_slice()[j * n..(j + 1) * n];
                 for i in self.pattern.rows(j) {
                     col[i] = (self.f[i] - f0[i]) * inv;
+                    finite &= col[i].is_finite();
                 }
             }
         }
+        finite
     }
 
     /// The columns of W that are not identically zero, and the non-zero entries of the
     /// eliminated rows in them.
+    /// Where W came from grouped differences only the pattern's entries are visited (the
+    /// others are zero): the same lists.
     fn find_active(&mut self) {
         let n = self.n;
         let (mut m, mut e) = (0, 0);
         let w = self.jac.as_slice();
+        let grouped = self.grouped;
+        let pattern = self.groups.pattern();
         for j in 0..n {
-            if w[j * n..(j + 1) * n].iter().any(|v| *v != 0.0) {
+            let col = &w[j * n..(j + 1) * n];
+            let nonzero = if grouped {
+                self.groups.differenced(j) && pattern.rows(j).any(|i| col[i] != 0.0)
+            } else {
+                col.iter().any(|v| *v != 0.0)
+            };
+            self.is_active[j] = nonzero;
+            if nonzero {
                 self.active[m] = j;
                 m += 1;
             } else {
@@ -337,10 +372,19 @@ impl RosWork {
         for (k, &j) in self.active[..m].iter().enumerate() {
             self.elim_start[k] = self.elim_row.len();
             let col = &w[j * n..(j + 1) * n];
-            for &q in &self.eliminated[..e] {
-                if col[q] != 0.0 {
-                    self.elim_row.push(q);
-                    self.elim_w.push(col[q]);
+            if grouped {
+                for q in pattern.rows(j) {
+                    if !self.is_active[q] && col[q] != 0.0 {
+                        self.elim_row.push(q);
+                        self.elim_w.push(col[q]);
+                    }
+                }
+            } else {
+                for &q in &self.eliminated[..e] {
+                    if col[q] != 0.0 {
+                        self.elim_row.push(q);
+                        self.elim_w.push(col[q]);
+                    }
                 }
             }
         }

@@ -158,6 +158,16 @@ impl Groups {
         self.made = true;
     }
 
+    /// The pattern the groups were made for.
+    pub(crate) fn pattern(&self) -> &Sparsity {
+        &self.pattern
+    }
+
+    /// Is column `j` in a group (differenced, with a non-empty pattern)?
+    pub(crate) fn differenced(&self, j: usize) -> bool {
+        self.made && self.colour[j] != usize::MAX
+    }
+
     pub(crate) fn group(&self, g: usize) -> &[usize] {
         &self.cols[self.start[g]..self.start[g + 1]]
     }
