@@ -2,7 +2,9 @@
 natively (cargo bench, Model trait: with the distribution of one do_step's wall time and
 the right-hand sides, Jacobians and LU factorisations per communication step) and through
 fmpy, beside the floor of the same fmpy loop with doStep replaced by a no-op FMI call
-(fmi2GetRealStatus), and the closed loop of tools/closed_loop.py. Prints ratios, the solver
+(fmi2GetRealStatus), the distribution of one plant fmi2DoStep's wall and CPU time over the
+reference drive (both levels and the fixed-step mode), and the closed loop of
+tools/closed_loop.py. Prints ratios, the solver
 statistics (sol_steps, sol_rejected, sol_events) and the real-time factors of the full plant
 (hyd_level = syn_level = clutch_level = vehicle_level = 1) and of the reduced plant (all
 levels 0) against issue 17's targets (TARGETS).
@@ -27,7 +29,8 @@ from pathlib import Path  # noqa: E402
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 from dctsim import PLANT_FMU, Sim  # noqa: E402
-from closed_loop import LAUNCH_30, run_closed_loop  # noqa: E402
+from closed_loop import (LAUNCH_30, PHYSICAL_CLUTCH_CALIBRATION, run_closed_loop,  # noqa: E402
+                         scenario_from_file)
 
 ROOT = Path(__file__).resolve().parent.parent
 OUTPUTS = ("eng_speed", "eng_p_man", "veh_v", "hyd_p_line", "dct_T_halfshaft")
@@ -103,12 +106,49 @@ def native_costs() -> dict[str, float]:
     return costs
 
 
+DRIVE = ROOT / "scenarios" / "reference_drive.csv"
+DRIVE_CASES = (("reduced (levels 0), implicit", {"hyd_level": 0, "syn_level": 0}),
+               ("reduced (levels 0), fixed-step RK4 0.1 ms", {"hyd_level": 0, "syn_level": 0,
+                                                             "solver": 1}),
+               ("full (levels 1), implicit", {"hyd_level": 1, "syn_level": 1}))
+
+
+def drive_step_times() -> None:
+    """Prints the distribution of one plant fmi2DoStep's wall time and thread CPU time (the
+    CPU time leaves out the waits for the processor, which dominate the wall-time tail on a
+    loaded machine) over the reference drive (tools/closed_loop.py with DctController, 1 ms),
+    with the events and internal steps per communication step (worst case for HIL)."""
+    import numpy as np
+
+    print("one plant fmi2DoStep over the reference drive (closed loop, 1 ms; us)")
+    print(f"{'case':<44} {'wall median/p99.9/max':>24} {'CPU median/p99.9/max':>24} "
+          f"{'max/median':>10} {'events/step':>11} {'steps/step':>10}")
+    for name, plant_start in DRIVE_CASES:
+        sc = {**scenario_from_file(DRIVE), "plant_start": plant_start}
+        if plant_start["hyd_level"] == 1:
+            sc["controller_start"] = PHYSICAL_CLUTCH_CALIBRATION
+        ns = []
+        log = run_closed_loop(scenario=sc, record=("sol_steps", "sol_events"), plant_step_ns=ns)
+        wall, cpu = (np.array(ns, dtype=float) / 1e3).T
+        events = np.diff(log["sol_events"])
+        steps = np.diff(log["sol_steps"])
+
+        def dist(a):
+            return f"{np.median(a):.0f}/{np.quantile(a, 0.999):.0f}/{a.max():.0f}"
+
+        ok = "" if log["_error"] is None else f"  ({log['_error']})"
+        print(f"{name:<44} {dist(wall):>24} {dist(cpu):>24} {cpu.max() / np.median(cpu):>10.1f} "
+              f"{events.max():>11.0f} {steps.max():>10.0f}{ok}")
+    print()
+
+
 def main() -> int:
     ap = argparse.ArgumentParser()
     ap.add_argument("--seconds", type=float, default=5.0)
     args = ap.parse_args()
     native = native_costs()
     print()
+    drive_step_times()
     print("fmpy (FMU2Slave, 1 ms step, set inputs + doStep + 5 gets per step)")
     print(f"{'case':<46} {'ms/sim s':>9} {'RT x':>7} {'/floor':>7} {'steps':>7} "
           f"{'rejected':>8} {'events':>6}")

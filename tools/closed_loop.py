@@ -35,6 +35,7 @@ the plant ground truth listed in PLANT_TRUTH.
 from __future__ import annotations
 
 import shutil
+import time
 from pathlib import Path
 
 import numpy as np
@@ -180,10 +181,12 @@ def wiring(plant_md_vars, ctl_md_vars):
 
 
 def run_closed_loop(plant_fmu=PLANT_FMU, controller_fmu=CONTROLLER_FMU, scenario=None,
-                    step=1e-3, record=(), no_op_steps=False):
+                    step=1e-3, record=(), no_op_steps=False, plant_step_ns=None):
     """Runs the scenario; returns {name: numpy array} (see the module docstring).
     `no_op_steps` replaces both doStep calls by a no-op FMI call (fmi2GetRealStatus): the
-    master's own cost with the same exchange of values, for benchmarks."""
+    master's own cost with the same exchange of values, for benchmarks. `plant_step_ns`, a
+    list, receives (wall time, thread CPU time) of each of the plant's fmi2DoStep calls [ns]
+    (the CPU time leaves out the time the thread waited for the processor)."""
     sc = dict(scenario or {})
     duration = float(sc.get("duration", 5.0))
     brake_max = float(sc.get("brake_torque_max", BRAKE_TORQUE_MAX))
@@ -264,7 +267,11 @@ def run_closed_loop(plant_fmu=PLANT_FMU, controller_fmu=CONTROLLER_FMU, scenario
                     who = ctl
                     ctl.fmu.doStep(currentCommunicationPoint=t, communicationStepSize=step)
                     who = plant
+                    t_call, c_call = time.perf_counter_ns(), time.thread_time_ns()
                     plant.fmu.doStep(currentCommunicationPoint=t, communicationStepSize=step)
+                    if plant_step_ns is not None:
+                        plant_step_ns.append((time.perf_counter_ns() - t_call,
+                                              time.thread_time_ns() - c_call))
             except Exception as e:  # noqa: BLE001 - reported in the result
                 who.failed = True
                 error = f"t = {t:.3f}: {who.fmu.instanceName}: {e}"

@@ -161,6 +161,9 @@ fn integrator_settings(p: &PlantParams) -> Settings {
         // torque was 1 percent off its converged value, at 3 it is within 0.05 percent.
         keep_jacobian: true,
         max_jac_age: 3,
+        // the fixed-step mode (HIL): events switch at the end of the RK4 step they fall in,
+        // so no event can make a communication step cost more than its steps
+        locate_events: p.solver != SolverChoice::ExplicitRk4,
         ..Settings::default()
     }
 }

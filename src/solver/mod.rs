@@ -67,7 +67,9 @@
 //! start (the method's own order), bracketed from the right: the returned
 //! time `t` is at most `event_tol` after the earliest crossing of the
 //! numerical solution, and the returned state is the integrated state at `t`,
-//! where all reported components already show the new sign (or zero).
+//! where all reported components already show the new sign (or zero). With
+//! `Settings::locate_events = false` (meant for the fixed-step methods) an event is
+//! reported at the end of the step in which the sign changed, with the state there.
 //!
 //! # Determinism and persistence
 //!
@@ -188,6 +190,12 @@ pub struct Settings {
     /// [`Integrator::save_jacobian`] for bit-identical restores. `false`: every call
     /// restarts from a fresh Jacobian.
     pub keep_jacobian: bool,
+    /// Locate events to `event_tol` (the default). `false`: an event takes effect at the
+    /// end of the step in which a switching function changed sign, with the state there —
+    /// no root finding and no re-integration, so a step's cost does not depend on the
+    /// events in it (for real-time use of the fixed-step methods; the event time is then
+    /// late by less than one step).
+    pub locate_events: bool,
 }
 
 impl Default for Settings {
@@ -206,6 +214,7 @@ impl Default for Settings {
             max_jac_age: 10,
             max_steps: 1_000_000,
             keep_jacobian: false,
+            locate_events: true,
         }
     }
 }
@@ -994,6 +1003,14 @@ impl Integrator {
             if crossed_mask(&v.sign, &v.g1) == 0 {
                 std::mem::swap(&mut v.g0, &mut v.g1);
                 return Ok(None);
+            }
+            if !self.settings.locate_events {
+                // at the step's end (Settings::locate_events)
+                let fired = crossed_mask(&v.sign, &v.g1);
+                let rising = rising_mask(&v.sign, fired);
+                std::mem::swap(&mut v.x0, &mut v.x1);
+                self.state.stats.events += 1;
+                return Ok(Some((EventInfo { fired, rising }, t1)));
             }
         }
 
