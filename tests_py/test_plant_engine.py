@@ -173,3 +173,50 @@ def test_spark_cut_check12():
         sim.step()
         t_after = sim.get("eng_torque_ind")
     assert t_after / t_before == pytest.approx(0.82, abs=2e-3)
+
+
+def crossley_cook_torque(m_a, afr, sigma, n):
+    """plant-model §3.6: the Crossley-Cook (1991) brake-torque regression of the 1.6 L
+    engine [N.m] (m_a [g] per intake event, sigma [deg], n [rad/s])."""
+    return (-181.3 + 379.36 * m_a + 21.91 * afr - 0.85 * afr ** 2 + 0.26 * sigma
+            - 0.0028 * sigma ** 2 + 0.027 * n - 0.000107 * n ** 2 + 0.00048 * n * sigma
+            + 2.55 * sigma * m_a - 0.05 * sigma ** 2 * m_a)
+
+
+@pytest.mark.parametrize("rpm,throttle_deg", [(1500, 8.0), (3000, 15.0)])
+def test_crossley_cook_engine_check27(rpm, throttle_deg):
+    """#27 (eng_model = 1) at a prescribed speed: at every sample the torque is the §3.6
+    regression at the reported air charge, AFR, spark and speed, scaled by V_d/1.6 L, to 1e-9;
+    after settling, the manifold sits where the regression's throttle flow f(theta) g(P_m)
+    equals its pumping flow (root found here by bisection) and the charge is one intake
+    event's pumped air, mdot_ao pi/N."""
+    scale = 1.984 / 1.6
+    w = rpm * RPM
+    with Sim(start_values=prescribed(rpm, eng_model=1,
+                                     eng_throttle_cmd=throttle_deg * DEG)) as sim:
+        sim.run(2.0)
+        res = sim.run(0.5, record=("eng_torque_ind", "eng_air_charge", "eng_mdot_air_cyl",
+                                   "eng_mdot_fuel_cyl", "eng_spark_used", "eng_speed",
+                                   "eng_p_man", "eng_throttle"))
+        p_amb = sim.get("env_p_amb") / 1e5
+    afr = res["eng_mdot_air_cyl"] / res["eng_mdot_fuel_cyl"]
+    t_ref = scale * crossley_cook_torque(res["eng_air_charge"] * 1e3, afr,
+                                         res["eng_spark_used"], res["eng_speed"])
+    assert np.all(np.abs(res["eng_torque_ind"] / t_ref - 1.0) < 1e-9)
+
+    theta = res["eng_throttle"][-1] / DEG
+    f = 2.821 - 0.05231 * theta + 0.10299 * theta ** 2 - 0.00063 * theta ** 3
+
+    def balance(pm):  # throttle minus pumping flow of the 1.6 L engine [g/s]
+        g = 1.0 if pm <= p_amb / 2 else 2.0 / p_amb * math.sqrt(max(pm * p_amb - pm * pm, 0.0))
+        pumped = -0.366 + 0.08979 * w * pm - 0.0337 * w * pm ** 2 + 0.0001 * w ** 2 * pm
+        return f * g - pumped
+
+    lo, hi = 0.01, p_amb
+    for _ in range(80):
+        mid = 0.5 * (lo + hi)
+        lo, hi = (mid, hi) if balance(mid) > 0 else (lo, mid)
+    p_m = res["eng_p_man"][-1] / 1e5
+    assert p_m == pytest.approx(lo, rel=1e-4), (p_m, lo)
+    pumped = res["eng_mdot_air_cyl"][-1] * 1e3 / scale
+    assert res["eng_air_charge"][-1] * 1e3 == pytest.approx(pumped * math.pi / w, rel=1e-4)

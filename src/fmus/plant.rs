@@ -10,6 +10,7 @@ use crate::fmi2::model::{
 };
 use crate::plant::asperity::AsperityTables;
 use crate::plant::clutch_actuator_reduced::ReducedPhase;
+use crate::plant::engine::EngineModel;
 use crate::plant::initial::initial_state;
 use crate::plant::karnopp::Mode;
 use crate::plant::params::{PlantParams, SolverChoice};
@@ -149,7 +150,7 @@ fn integrator_settings(p: &PlantParams) -> Settings {
     Settings {
         method,
         rtol: p.rtol,
-        atol: system::absolute_tolerances(),
+        atol: system::absolute_tolerances(p),
         h_max: p.h_max,
         h_min: 1e-12,
         event_tol: 1e-9,
@@ -213,6 +214,14 @@ fn write_outputs(v: &mut VarStore, p: &PlantParams, x: &[f64], e: &Eval, run: &R
     set(r::eng_spark_mbt, eo.sigma_mbt_deg);
     set(r::eng_m_fuel_film, x[sx::FUEL_FILM]);
     set(r::eng_spark_used, e.spark_used);
+    set(
+        r::eng_air_charge,
+        if p.engine.model == EngineModel::CrossleyCook {
+            x[sx::T_IG_LAG] * 1e-3
+        } else {
+            0.0
+        },
+    );
 
     set(r::dct_w_in1, x[sx::W_S[0]]);
     set(r::dct_w_in2, x[sx::W_S[1]]);

@@ -6,7 +6,7 @@ use super::plant_vars::{b, i, r};
 use crate::fmi2::model::VarStore;
 use crate::plant::clutch::{ClutchLevel, ClutchParams, FrictionSet, StribeckParams};
 use crate::plant::clutch_actuator_reduced::ReducedActuatorParams;
-use crate::plant::engine::{EngineParams, FuelMode};
+use crate::plant::engine::{EngineModel, EngineParams, FuelMode};
 use crate::plant::fluid::FluidParams;
 use crate::plant::fork::{ForkParams, SynCmdMode, ValveRouting};
 use crate::plant::gears::{Gear, GearTable, Side};
@@ -78,6 +78,10 @@ impl PlantParams {
             ..EngineParams::default()
         };
         engine.throttle_actuator = true;
+        engine.model = match enum_value("eng_model", int(i::eng_model), 0..=1)? {
+            0 => EngineModel::MeanValue,
+            _ => EngineModel::CrossleyCook,
+        };
         engine.validate().map_err(|e| e.to_string())?;
 
         let road_surface = RoadSurface::from_index(int(i::road_surface))

@@ -181,6 +181,19 @@ pub struct EngineParams {
     pub lambda_cmd_min: f64,
     /// Cap of the reported λ (no fuel → this value) [-].
     pub lambda_out_max: f64,
+    /// Torque/air model: the mean-value engine of §3.3, or the Crossley–Cook regression of
+    /// §3.6 (`eng_model = 1`).
+    pub model: EngineModel,
+}
+
+/// The engine's torque and air model (`eng_model`).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
+pub enum EngineModel {
+    /// 0: the mean-value engine of §3.3.
+    #[default]
+    MeanValue,
+    /// 1: the Crossley–Cook (1991) regression engine of §3.6, scaled to V_d.
+    CrossleyCook,
 }
 
 impl Default for EngineParams {
@@ -228,6 +241,7 @@ impl Default for EngineParams {
             manifold_adiabatic: false,
             lambda_cmd_min: 0.5,
             lambda_out_max: 10.0,
+            model: EngineModel::MeanValue,
         }
     }
 }
@@ -661,6 +675,9 @@ pub fn evaluate(
     } else {
         (clamp(u.throttle_cmd, 0.0, p.alpha_max()), 0.0)
     };
+    if p.model == EngineModel::CrossleyCook {
+        return crossley_cook::evaluate(p, s, u, alpha, d_alpha);
+    }
     let area = throttle_area(p, alpha);
     let mdot_th = throttle_mass_flow(p, alpha, s.p_man, u.p_amb, u.t_amb);
     let eta_v = volumetric_efficiency(p, w_e, s.p_man);
@@ -759,9 +776,158 @@ pub fn evaluate_deps(p: &EngineParams, s: [Deps; 4], w_e: Deps, spark: Deps) -> 
         d_p_man: alpha | mdot_cyl,
         d_m_fuel_film: film,
         d_t_ig_lag: film | t_ig_lag,
-        // η_σ(spark, σ_MBT(ω_e, p_m))·T_ig,lag − T_fp(ω_e, p_m) − T_acc(ω_e)
-        t_e: spark | mdot_cyl | t_ig_lag,
+        // η_σ(spark, σ_MBT(ω_e, p_m))·T_ig,lag − T_fp(ω_e, p_m) − T_acc(ω_e); Crossley–Cook:
+        // the regression of (m_a, AFR(ṁ_cyl, ṁ_f,cyl), σ, ω_e), zero unless fuel burns
+        t_e: spark
+            | t_ig_lag
+            | match p.model {
+                EngineModel::MeanValue => mdot_cyl,
+                EngineModel::CrossleyCook => film,
+            },
         mdot_f_cyl: film,
+    }
+}
+
+/// The Crossley–Cook (1991) regression engine of §3.6 (`eng_model = 1`), as published in the
+/// Modelica Standard Library's ThrottleControl example for a 1.6 L four-cylinder engine (its
+/// units: throttle θ [deg], manifold pressure P_m [bar], speed N [rad/s], air flows [g/s],
+/// the air charge per intake event m_a [g], spark σ [deg], torque [N·m]).
+///
+/// * throttle flow ṁ_ai = f(θ) g(P_m), f = 2.821 − 0.05231 θ + 0.10299 θ² − 0.00063 θ³,
+///   g = 1 for P_m ≤ P_amb/2, else (2/P_amb)·sqrt(P_m P_amb − P_m²), and 0 above P_amb (the
+///   formula has no reverse flow: the root would be imaginary);
+/// * pumping ṁ_ao = −0.366 + 0.08979 N P_m − 0.0337 N P_m² + 0.0001 N² P_m, floored at 0
+///   (the regression gives −0.366 g/s, air leaving the cylinders into the manifold, at rest);
+/// * manifold Ṗ_m = 0.41328 (ṁ_ai − ṁ_ao) [bar/s];
+/// * torque T = −181.3 + 379.36 m_a + 21.91 AFR − 0.85 AFR² + 0.26 σ − 0.0028 σ² + 0.027 N
+///   − 0.000107 N² + 0.00048 N σ + 2.55 σ m_a − 0.05 σ² m_a (a brake torque: friction and
+///   pumping are in the regression), with m_a the charge ṁ_ao·π/N of one 180° intake event,
+///   integrated over 180° and delayed by a further 180° — here a first-order lag of the
+///   charge with the mean delay of that window, τ = 270°/N (N ≥ ω_stall), on the state
+///   `t_ig_lag`, which holds m_a [g] in this model.
+///
+/// Scaled to the displacement V_d with s = V_d/1.6 L (§3.6): air flows and torque × s, the
+/// regressions evaluated for the 1.6 L engine (m_a, P_m its own), and the manifold gain
+/// 0.41328/s (a manifold scaled with the displacement keeps the regression's pressure
+/// dynamics). The fuel path (injection, wall wetting, λ, misfire) is the mean-value engine's
+/// with ṁ_cyl = ṁ_ao; AFR = ṁ_cyl/ṁ_f,cyl; no torque when no fuel burns (stall, fuel cut,
+/// misfire). The accessory torque T_acc is subtracted as in §3.3.
+pub mod crossley_cook {
+    use super::*;
+
+    /// Displacement the regressions were made for [m³].
+    pub const DISPLACEMENT: f64 = 1.6e-3;
+    /// Manifold gain [bar/g].
+    pub const MANIFOLD_GAIN: f64 = 0.41328;
+
+    /// Throttle air flow ṁ_ai [g/s] of the 1.6 L engine.
+    #[must_use]
+    pub fn throttle_flow(theta_deg: f64, p_m_bar: f64, p_amb_bar: f64) -> f64 {
+        let t = theta_deg;
+        let f = 2.821 - 0.05231 * t + 0.10299 * t * t - 0.00063 * t * t * t;
+        let g = if p_m_bar <= 0.5 * p_amb_bar {
+            1.0
+        } else if p_m_bar >= p_amb_bar {
+            0.0
+        } else {
+            2.0 / p_amb_bar * (p_m_bar * p_amb_bar - p_m_bar * p_m_bar).sqrt()
+        };
+        f * g
+    }
+
+    /// Cylinder (pumping) air flow ṁ_ao [g/s] of the 1.6 L engine, ≥ 0.
+    #[must_use]
+    pub fn pumping_flow(n: f64, p_m_bar: f64) -> f64 {
+        (-0.366 + 0.08979 * n * p_m_bar - 0.0337 * n * p_m_bar * p_m_bar + 0.0001 * n * n * p_m_bar)
+            .max(0.0)
+    }
+
+    /// Brake torque of the 1.6 L engine [N·m] at charge `m_a` [g], `afr`, spark `sigma`
+    /// [deg] and speed `n` [rad/s].
+    #[must_use]
+    pub fn torque(m_a: f64, afr: f64, sigma: f64, n: f64) -> f64 {
+        -181.3 + 379.36 * m_a + 21.91 * afr - 0.85 * afr * afr + 0.26 * sigma
+            - 0.0028 * sigma * sigma
+            + 0.027 * n
+            - 0.000107 * n * n
+            + 0.00048 * n * sigma
+            + 2.55 * sigma * m_a
+            - 0.05 * sigma * sigma * m_a
+    }
+
+    /// [`super::evaluate`] for `eng_model = 1` (plate `alpha` and its rate from the throttle
+    /// actuator).
+    pub(super) fn evaluate(
+        p: &EngineParams,
+        s: &EngineState,
+        u: &EngineInputs,
+        alpha: f64,
+        d_alpha: f64,
+    ) -> (EngineDerivatives, EngineOutputs) {
+        let w_e = u.w_e;
+        let scale = p.v_d / DISPLACEMENT;
+        let (p_m, p_amb) = (s.p_man * 1e-5, u.p_amb * 1e-5);
+        let n_pump = w_e.max(0.0);
+        let mdot_ai = throttle_flow(alpha.to_degrees(), p_m, p_amb);
+        let mdot_ao = pumping_flow(n_pump, p_m);
+        let d_p_man = MANIFOLD_GAIN * (mdot_ai - mdot_ao) * 1e5;
+        // per intake event (180°), its window's mean delay 270°
+        let n = w_e.max(p.w_stall);
+        let charge = mdot_ao * PI / n;
+        let tau = 1.5 * PI / n;
+        let (mdot_th, mdot_cyl) = (scale * mdot_ai * 1e-3, scale * mdot_ao * 1e-3);
+        let mdot_fi = injected_fuel_flow(
+            p,
+            u.fuel_mode,
+            u.lambda_cmd,
+            u.fuel_cmd,
+            mdot_cyl,
+            u.fuel_cut,
+            u.running,
+        );
+        let tau_f = fuel_film_time_constant(p, w_e);
+        let film = wall_wetting(p, mdot_fi, s.m_fuel_film, tau_f);
+        let lambda = lambda_of(p, mdot_cyl, film.mdot_f_cyl);
+        let (burned, misfire) = burned_fuel_rate(p, mdot_cyl, film.mdot_f_cyl);
+        let mdot_burned = if u.running { burned } else { 0.0 };
+        let t_ind = if mdot_burned > 0.0 {
+            let afr = mdot_cyl / film.mdot_f_cyl;
+            scale * torque(s.t_ig_lag, afr, u.spark_adv_deg, w_e)
+        } else {
+            0.0
+        };
+        let t_acc = p.t_acc * smooth_sign(w_e, p.w_eps);
+        (
+            EngineDerivatives {
+                d_throttle_angle: d_alpha,
+                d_p_man,
+                d_m_fuel_film: film.d_m_fuel_film,
+                d_t_ig_lag: (charge - s.t_ig_lag) / tau,
+            },
+            EngineOutputs {
+                speed_krpm: speed_krpm(w_e),
+                throttle_angle: alpha,
+                throttle_area: throttle_area(p, alpha),
+                pressure_ratio: s.p_man / u.p_amb.max(1.0),
+                mdot_th,
+                mdot_cyl,
+                eta_v: 0.0,
+                mdot_fi,
+                mdot_f_cyl: film.mdot_f_cyl,
+                tau_f,
+                lambda,
+                misfire,
+                mdot_burned,
+                t_ig_target: charge,
+                tau_ip: tau,
+                sigma_mbt_deg: sigma_mbt_deg(p, w_e, s.p_man, u.p_amb),
+                spark_efficiency: 1.0,
+                t_ind,
+                t_fp: 0.0,
+                t_acc,
+                t_e: t_ind - t_acc,
+            },
+        )
     }
 }
 
@@ -940,6 +1106,80 @@ mod tests {
             p_amb: P_AMB_STANDARD,
             t_amb: T_AMB_STANDARD,
         }
+    }
+
+    /// §10 #27: the Crossley–Cook engine's torque is the regression of §3.6 (typed anew
+    /// here from the spec) at the state's air charge, the in-cylinder AFR, the spark advance
+    /// and the speed, scaled by V_d/1.6 L, to 1e-9 relative; the manifold rate is the
+    /// regression's flow balance.
+    #[test]
+    fn crossley_cook_torque_is_the_published_regression_check27() {
+        let p = EngineParams {
+            model: EngineModel::CrossleyCook,
+            ..EngineParams::default()
+        };
+        let scale = 1.984 / 1.6;
+        let regression = |m: f64, afr: f64, sg: f64, n: f64| {
+            -181.3 + 379.36 * m + 21.91 * afr - 0.85 * afr.powi(2) + 0.26 * sg - 0.0028 * sg.powi(2)
+                + 0.027 * n
+                - 0.000107 * n.powi(2)
+                + 0.00048 * n * sg
+                + 2.55 * sg * m
+                - 0.05 * sg.powi(2) * m
+        };
+        let mut checked = 0;
+        for (rpm_e, pm_bar, m_a, sigma, lambda) in [
+            (800.0, 0.35, 0.08, 15.0, 1.0),
+            (2000.0, 0.6, 0.25, 25.0, 0.9),
+            (3500.0, 0.95, 0.42, 32.0, 1.1),
+            (5500.0, 0.8, 0.35, 40.0, 1.0),
+        ] {
+            let w = rpm(rpm_e);
+            let s = EngineState {
+                throttle_angle: 20f64.to_radians(),
+                p_man: pm_bar * BAR,
+                m_fuel_film: 1e-6,
+                t_ig_lag: m_a,
+            };
+            let u = EngineInputs {
+                spark_adv_deg: sigma,
+                lambda_cmd: lambda,
+                ..inputs(w)
+            };
+            let (d, o) = evaluate(&p, &s, &u);
+            let afr = o.mdot_cyl / o.mdot_f_cyl;
+            let t_ref = scale * regression(m_a, afr, sigma, w);
+            assert!(
+                (o.t_ind / t_ref - 1.0).abs() < 1e-9,
+                "{rpm_e} rpm: {} vs {t_ref}",
+                o.t_ind
+            );
+            assert_eq!(o.t_e, o.t_ind - o.t_acc);
+            // Ṗ_m = 0.41328 (ṁ_ai − ṁ_ao) [bar/s] of the 1.6 L engine (flows in g/s), with
+            // g(P_m) at this P_amb
+            let theta: f64 = 20.0;
+            let f = 2.821 - 0.05231 * theta + 0.10299 * theta.powi(2) - 0.00063 * theta.powi(3);
+            let p_amb = u.p_amb / BAR;
+            let g = if pm_bar <= 0.5 * p_amb {
+                1.0
+            } else {
+                2.0 / p_amb * (pm_bar * p_amb - pm_bar * pm_bar).sqrt()
+            };
+            let pumping = -0.366 + 0.08979 * w * pm_bar - 0.0337 * w * pm_bar * pm_bar
+                + 0.0001 * w * w * pm_bar;
+            let dp_ref = 0.41328 * (f * g - pumping) * BAR;
+            assert!(
+                (d.d_p_man / dp_ref - 1.0).abs() < 1e-9,
+                "{} vs {dp_ref}",
+                d.d_p_man
+            );
+            assert!(
+                (o.mdot_cyl / (scale * pumping * 1e-3) - 1.0).abs() < 1e-12,
+                "cylinder air"
+            );
+            checked += 1;
+        }
+        assert_eq!(checked, 4);
     }
 
     #[test]

@@ -129,12 +129,16 @@ pub mod sx {
 }
 
 /// Absolute tolerances per state class (plant-model §8).
-pub fn absolute_tolerances() -> Vec<f64> {
+pub fn absolute_tolerances(p: &PlantParams) -> Vec<f64> {
     let mut atol = vec![0.0; sx::N];
     atol[sx::THROTTLE] = 1e-6;
     atol[sx::P_MAN] = 10.0;
     atol[sx::FUEL_FILM] = 1e-9;
-    atol[sx::T_IG_LAG] = 1e-3;
+    // the lagged torque [N·m], or the Crossley–Cook engine's air charge [g]
+    atol[sx::T_IG_LAG] = match p.engine.model {
+        engine::EngineModel::MeanValue => 1e-3,
+        engine::EngineModel::CrossleyCook => 1e-6,
+    };
     atol[sx::W_E] = 1e-4;
     atol[sx::W_D] = 1e-4;
     atol[sx::THETA_HS] = 1e-7;

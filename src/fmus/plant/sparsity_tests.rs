@@ -24,7 +24,7 @@ fn check_point(plant: &Plant, v: &VarStore, what: &str, t: f64, cov: &mut Covera
     let u = read_inputs(v, run.t_clutch_prev);
     let mut sys = PlantSystem::new(&p, &u, &plant.tables, run.modes);
     let rows = sys.structure();
-    let atol = system::absolute_tolerances();
+    let atol = system::absolute_tolerances(&p);
     let mut f0 = [0.0; sx::N];
     sys.rhs_probe(0.0, &run.x, &mut f0);
     let mut f = [0.0; sx::N];
@@ -107,6 +107,7 @@ fn declared_sparsity_holds_every_read_along_launches_shifts_coasts_and_stops() {
             vec![],
             vec![(i::clutch_level, 0)],
             vec![(i::vehicle_level, 0), (i::eng_spark_mode, 1)],
+            vec![(i::eng_model, 1)],
         ] {
             let mut ints = vec![(i::init_mode, 1), (i::init_gear, 1)];
             ints.extend_from_slice(&lv);
