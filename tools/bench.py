@@ -4,7 +4,8 @@ the right-hand sides, Jacobians and LU factorisations per communication step) an
 fmpy, beside the floor of the same fmpy loop with doStep replaced by a no-op FMI call
 (fmi2GetRealStatus), the distribution of one plant fmi2DoStep's wall and CPU time over the
 reference drive (both levels and the fixed-step mode), and the closed loop of
-tools/closed_loop.py. Prints ratios, the solver
+tools/closed_loop.py (fmpy) and of ecospy running dist/DctDrive.ssp natively. Prints
+ratios, the solver
 statistics (sol_steps, sol_rejected, sol_events) and the real-time factors of the full plant
 (hyd_level = syn_level = clutch_level = vehicle_level = 1) and of the reduced plant (all
 levels 0) against issue 17's targets (TARGETS).
@@ -142,7 +143,70 @@ def drive_step_times() -> None:
     print()
 
 
+def ecospy_worker(spec_json: str) -> None:
+    """Runs dist/DctDrive.ssp in ecospy (Ecos, C++): a launch at 30 % pedal in D from t = 0
+    (start values; no Python call per step: one step_until) and prints the wall seconds of
+    the run (after loading and initialising) and the end state."""
+    import json
+
+    from ecospy.EcosSimulation import EcosSimulation
+
+    spec = json.loads(spec_json)
+    sim = EcosSimulation(step_size=1e-3, ssp_path=spec["ssp"])
+    for name, value in spec["plant_start"].items():
+        sim.set_integer(f"plant::{name}", int(value))
+    # a launch at 30 % pedal from t = 0 in D: start values only (ecospy 0.7.2's scenario
+    # actions after t = 0 were not applied here, and its integer actions are looked up
+    # among the reals)
+    sim.set_real("ctrl::drv_pedal", 0.3)
+    sim.set_real("ctrl::drv_brake", 0.0)
+    sim.set_integer("ctrl::drv_selector", 1)
+    sim.init()
+    t0 = time.perf_counter()
+    sim.step_until(spec["seconds"])
+    wall = time.perf_counter() - t0
+    print(f"ECOSPY {wall} {sim.get_time()} {sim.get_real('plant::veh_v')} "
+          f"{sim.get_integer('ctrl::ctl_gear_cur')}")
+    sim.terminate()
+    sim.free()
+
+
+def native_closed_loop(seconds: float) -> dict[str, float]:
+    """The closed loop DctController + DctPlant in a native master: ecospy 0.7.2 running
+    dist/DctDrive.ssp (tools/ssp.py), a launch at 30 % pedal with its upshifts, in a
+    subprocess per level; returns {level: wall seconds per simulated second}."""
+    import json
+
+    from ssp import SSP_PATH, write_ssp
+
+    write_ssp()
+    costs = {}
+    print("closed loop in a native master (ecospy 0.7.2, dist/DctDrive.ssp, 1 ms, launch at "
+          "30 % pedal from t = 0, no per-step Python calls)")
+    print(f"{'case':<46} {'ms/sim s':>9} {'RT x':>7}  end state")
+    for level, plant_start in (("full", FULL), ("reduced", REDUCED)):
+        spec = json.dumps({"ssp": str(SSP_PATH), "plant_start": plant_start,
+                           "seconds": seconds})
+        p = subprocess.run([sys.executable, str(Path(__file__).resolve()), "--ecospy-worker",
+                            spec], capture_output=True, text=True, timeout=1800)
+        line = next((x for x in p.stdout.splitlines() if x.startswith("ECOSPY ")), None)
+        name = f"ecospy, plant {level} (levels {1 if level == 'full' else 0})"
+        if p.returncode != 0 or line is None:
+            print(f"{name:<46} failed ({p.returncode}): {(p.stdout + p.stderr)[-400:]}")
+            continue
+        wall, t_end, v, gear = line.split()[1:]
+        cost = float(wall) / seconds
+        costs[level] = cost
+        print(f"{name:<46} {cost * 1e3:>9.2f} {1 / cost:>7.1f}  t = {float(t_end):.3f} s, "
+              f"v = {float(v) * 3.6:.1f} km/h, gear {gear}")
+    print()
+    return costs
+
+
 def main() -> int:
+    if len(sys.argv) == 3 and sys.argv[1] == "--ecospy-worker":
+        ecospy_worker(sys.argv[2])
+        return 0
     ap = argparse.ArgumentParser()
     ap.add_argument("--seconds", type=float, default=5.0)
     args = ap.parse_args()
@@ -193,20 +257,22 @@ def main() -> int:
     print(f"{'floor: same master, both doSteps -> no-op call':<46} {loop_floor * 1e3:>9.2f} "
           f"{1 / loop_floor:>7.1f}")
     print()
+    eco_cost = native_closed_loop(sc["duration"])
     native_worst = {}
     for name, cost in native.items():
         level = name.split(":")[0].split()[0]
         if "RK4" not in name:
             native_worst[level] = max(native_worst.get(level, 0.0), cost)
-    # the closed loop's target is for a native master; this one is tools/closed_loop.py
-    for kind, worst_of in (("native", native_worst), ("fmpy", worst),
-                           ("closed loop", loop_cost)):
+    # the closed loop's target is for a native master (ecospy); tools/closed_loop.py's fmpy
+    # master is printed beside it
+    for kind, worst_of, master in (("native", native_worst, ""), ("fmpy", worst, ""),
+                                   ("closed loop", eco_cost, " (ecospy, native master)"),
+                                   ("closed loop", loop_cost, " (fmpy master in Python)")):
         for level, target in TARGETS[kind].items():
             if level not in worst_of:
                 continue
             rt = 1.0 / worst_of[level]
             verdict = "meets" if rt >= target else "misses"
-            master = " (fmpy master in Python)" if kind == "closed loop" else ""
             print(f"{kind} {level} plant{master}: {rt:.1f}x real time (slowest case) "
                   f"{verdict} the {target:.0f}x target")
     print(f"(the fmpy loop alone allows at most {1 / floor:.0f}x, the closed-loop master "
