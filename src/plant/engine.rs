@@ -656,6 +656,40 @@ pub fn friction_breakaway_torque(p: &EngineParams, p_m: f64) -> f64 {
     (p.v_d / (4.0 * PI) * (p.fmep0 + p.p_ex - p_m) + p.t_acc).max(0.0)
 }
 
+/// The fuel path of §3.3 for the cylinder air flow `mdot_cyl`: injection, wall wetting, λ and
+/// the burned fuel (0 when not running).
+struct FuelPath {
+    mdot_fi: f64,
+    tau_f: f64,
+    film: WallWetting,
+    lambda: f64,
+    misfire: bool,
+    mdot_burned: f64,
+}
+
+fn fuel_path(p: &EngineParams, s: &EngineState, u: &EngineInputs, mdot_cyl: f64) -> FuelPath {
+    let mdot_fi = injected_fuel_flow(
+        p,
+        u.fuel_mode,
+        u.lambda_cmd,
+        u.fuel_cmd,
+        mdot_cyl,
+        u.fuel_cut,
+        u.running,
+    );
+    let tau_f = fuel_film_time_constant(p, u.w_e);
+    let film = wall_wetting(p, mdot_fi, s.m_fuel_film, tau_f);
+    let (burned, misfire) = burned_fuel_rate(p, mdot_cyl, film.mdot_f_cyl);
+    FuelPath {
+        mdot_fi,
+        tau_f,
+        film,
+        lambda: lambda_of(p, mdot_cyl, film.mdot_f_cyl),
+        misfire,
+        mdot_burned: if u.running { burned } else { 0.0 },
+    }
+}
+
 /// Right-hand side and outputs of the engine (spec §3.3): pure, allocation-free.
 #[must_use]
 pub fn evaluate(
@@ -684,21 +718,14 @@ pub fn evaluate(
     let mdot_cyl = cylinder_air_flow(p, w_e, s.p_man);
     let d_p_man = manifold_pressure_rate(p, mdot_th, mdot_cyl);
 
-    // Fuel path.
-    let mdot_fi = injected_fuel_flow(
-        p,
-        u.fuel_mode,
-        u.lambda_cmd,
-        u.fuel_cmd,
-        mdot_cyl,
-        u.fuel_cut,
-        u.running,
-    );
-    let tau_f = fuel_film_time_constant(p, w_e);
-    let film = wall_wetting(p, mdot_fi, s.m_fuel_film, tau_f);
-    let lambda = lambda_of(p, mdot_cyl, film.mdot_f_cyl);
-    let (burned, misfire) = burned_fuel_rate(p, mdot_cyl, film.mdot_f_cyl);
-    let mdot_burned = if u.running { burned } else { 0.0 };
+    let FuelPath {
+        mdot_fi,
+        tau_f,
+        film,
+        lambda,
+        misfire,
+        mdot_burned,
+    } = fuel_path(p, s, u, mdot_cyl);
 
     // Torque.
     let t_ig_target = gross_torque_target(p, mdot_burned, w_e);
@@ -876,20 +903,14 @@ pub mod crossley_cook {
         let charge = mdot_ao * PI / n;
         let tau = 1.5 * PI / n;
         let (mdot_th, mdot_cyl) = (scale * mdot_ai * 1e-3, scale * mdot_ao * 1e-3);
-        let mdot_fi = injected_fuel_flow(
-            p,
-            u.fuel_mode,
-            u.lambda_cmd,
-            u.fuel_cmd,
-            mdot_cyl,
-            u.fuel_cut,
-            u.running,
-        );
-        let tau_f = fuel_film_time_constant(p, w_e);
-        let film = wall_wetting(p, mdot_fi, s.m_fuel_film, tau_f);
-        let lambda = lambda_of(p, mdot_cyl, film.mdot_f_cyl);
-        let (burned, misfire) = burned_fuel_rate(p, mdot_cyl, film.mdot_f_cyl);
-        let mdot_burned = if u.running { burned } else { 0.0 };
+        let FuelPath {
+            mdot_fi,
+            tau_f,
+            film,
+            lambda,
+            misfire,
+            mdot_burned,
+        } = fuel_path(p, s, u, mdot_cyl);
         let t_ind = if mdot_burned > 0.0 {
             let afr = mdot_cyl / film.mdot_f_cyl;
             scale * torque(s.t_ig_lag, afr, u.spark_adv_deg, w_e)

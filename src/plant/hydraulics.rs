@@ -780,12 +780,8 @@ pub fn line_deps(
 /// The states [`syn_rates`] reads.
 #[derive(Debug, Clone, Copy, PartialEq, Default)]
 pub struct SynHydDeps {
-    pub p_92: Deps,
-    pub x_m: Deps,
-    pub v_m: Deps,
-    pub y: [Deps; 5],
-    pub p_a: [Deps; 4],
-    pub p_b: [Deps; 4],
+    /// Those of the rates (the [`SynHydState`] fields).
+    pub rates: SynHydDepsState,
     /// q_act + q_92 (the draw on the line node).
     pub q_line: Deps,
 }
@@ -803,12 +799,12 @@ pub fn syn_deps(
     v_f: [Deps; 4],
 ) -> SynHydDeps {
     let q_92 = s.y[4] | p_l | s.p_92 | rho;
-    let mut d = SynHydDeps {
+    let mut d = SynHydDepsState {
         p_92: q_92 | s.v_m,
         x_m: s.v_m,
         v_m: s.p_92 | s.x_m | s.v_m,
         y: s.y,
-        ..SynHydDeps::default()
+        ..SynHydDepsState::default()
     };
     // each routed chamber: its valve's opening, the multiplexer (ξ(x_m)), the supply, itself
     let mut q_a = [Deps::NONE; 4];
@@ -834,8 +830,10 @@ pub fn syn_deps(
         d.p_a[f] = q_a[f] | common;
         d.p_b[f] = q_b[f] | common;
     }
-    d.q_line = q_act | q_92;
-    d
+    SynHydDeps {
+        rates: d,
+        q_line: q_act | q_92,
+    }
 }
 
 /// The dependencies of the [`SynHydState`] fields.

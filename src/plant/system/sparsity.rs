@@ -275,38 +275,23 @@ impl PlantSystem<'_> {
                 sx::X_F.map(st),
                 sx::V_F.map(st),
             );
-            d[sx::P_92] = sd.p_92;
-            d[sx::X_M] = sd.x_m;
-            d[sx::V_M] = sd.v_m;
+            let r = sd.rates;
+            d[sx::P_92] = r.p_92;
+            d[sx::X_M] = r.x_m;
+            d[sx::V_M] = r.v_m;
             for k in 0..5 {
-                d[sx::Y[k]] = sd.y[k];
+                d[sx::Y[k]] = r.y[k];
             }
             for k in 0..4 {
-                d[sx::P_A[k]] = sd.p_a[k];
-                d[sx::P_B[k]] = sd.p_b[k];
+                d[sx::P_A[k]] = r.p_a[k];
+                d[sx::P_B[k]] = r.p_b[k];
             }
             q_consumers |= sd.q_line;
         }
         // ---- line node, regulator spool, N217 ----
         if p.hyd_full {
-            let ld = hydraulics::line_deps(
-                &p.hyd,
-                [
-                    sx::P_L,
-                    sx::X_R,
-                    sx::V_R,
-                    sx::I_N217,
-                    sx::P_PIL,
-                    sx::DP_PIL,
-                    sx::X_217,
-                    sx::V_217,
-                ]
-                .map(st),
-                w_e,
-                rho,
-                q_consumers,
-            );
-            for (k, j) in [
+            // the LineState fields, in their order
+            const LINE: [usize; 8] = [
                 sx::P_L,
                 sx::X_R,
                 sx::V_R,
@@ -315,10 +300,9 @@ impl PlantSystem<'_> {
                 sx::DP_PIL,
                 sx::X_217,
                 sx::V_217,
-            ]
-            .into_iter()
-            .enumerate()
-            {
+            ];
+            let ld = hydraulics::line_deps(&p.hyd, LINE.map(st), w_e, rho, q_consumers);
+            for (k, j) in LINE.into_iter().enumerate() {
                 d[j] = ld.rates[k];
             }
             q_consumers |= ld.q_pilot;
