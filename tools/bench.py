@@ -2,7 +2,10 @@
 natively (cargo bench, Model trait: with the distribution of one do_step's wall time and
 the right-hand sides, Jacobians and LU factorisations per communication step) and through
 fmpy, beside the floor of the same fmpy loop with doStep replaced by a no-op FMI call
-(fmi2GetRealStatus), and the closed loop of tools/closed_loop.py. Prints ratios, the solver
+(fmi2GetRealStatus), the distribution of one plant fmi2DoStep's wall and CPU time over the
+reference drive (both levels and the fixed-step mode), and the closed loop of
+tools/closed_loop.py (fmpy) and of ecospy running dist/DctDrive.ssp natively. Prints
+ratios, the solver
 statistics (sol_steps, sol_rejected, sol_events) and the real-time factors of the full plant
 (hyd_level = syn_level = clutch_level = vehicle_level = 1) and of the reduced plant (all
 levels 0) against issue 17's targets (TARGETS).
@@ -27,7 +30,8 @@ from pathlib import Path  # noqa: E402
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 from dctsim import PLANT_FMU, Sim  # noqa: E402
-from closed_loop import LAUNCH_30, run_closed_loop  # noqa: E402
+from closed_loop import (LAUNCH_30, PHYSICAL_CLUTCH_CALIBRATION, run_closed_loop,  # noqa: E402
+                         scenario_from_file)
 
 ROOT = Path(__file__).resolve().parent.parent
 OUTPUTS = ("eng_speed", "eng_p_man", "veh_v", "hyd_p_line", "dct_T_halfshaft")
@@ -103,12 +107,112 @@ def native_costs() -> dict[str, float]:
     return costs
 
 
+DRIVE = ROOT / "scenarios" / "reference_drive.csv"
+DRIVE_CASES = (("reduced (levels 0), implicit", {"hyd_level": 0, "syn_level": 0}),
+               ("reduced (levels 0), fixed-step RK4 0.1 ms", {"hyd_level": 0, "syn_level": 0,
+                                                             "solver": 1}),
+               ("full (levels 1), implicit", {"hyd_level": 1, "syn_level": 1}))
+
+
+def drive_step_times() -> None:
+    """Prints the distribution of one plant fmi2DoStep's wall time and thread CPU time (the
+    CPU time leaves out the waits for the processor, which dominate the wall-time tail on a
+    loaded machine) over the reference drive (tools/closed_loop.py with DctController, 1 ms),
+    with the events and internal steps per communication step (worst case for HIL)."""
+    import numpy as np
+
+    print("one plant fmi2DoStep over the reference drive (closed loop, 1 ms; us)")
+    print(f"{'case':<44} {'wall median/p99.9/max':>24} {'CPU median/p99.9/max':>24} "
+          f"{'max/median':>10} {'events/step':>11} {'steps/step':>10}")
+    for name, plant_start in DRIVE_CASES:
+        sc = {**scenario_from_file(DRIVE), "plant_start": plant_start}
+        if plant_start["hyd_level"] == 1:
+            sc["controller_start"] = PHYSICAL_CLUTCH_CALIBRATION
+        ns = []
+        log = run_closed_loop(scenario=sc, record=("sol_steps", "sol_events"), plant_step_ns=ns)
+        wall, cpu = (np.array(ns, dtype=float) / 1e3).T
+        events = np.diff(log["sol_events"])
+        steps = np.diff(log["sol_steps"])
+
+        def dist(a):
+            return f"{np.median(a):.0f}/{np.quantile(a, 0.999):.0f}/{a.max():.0f}"
+
+        ok = "" if log["_error"] is None else f"  ({log['_error']})"
+        print(f"{name:<44} {dist(wall):>24} {dist(cpu):>24} {cpu.max() / np.median(cpu):>10.1f} "
+              f"{events.max():>11.0f} {steps.max():>10.0f}{ok}")
+    print()
+
+
+def ecospy_worker(spec_json: str) -> None:
+    """Runs dist/DctDrive.ssp in ecospy (Ecos, C++): a launch at 30 % pedal in D from t = 0
+    (start values; no Python call per step: one step_until) and prints the wall seconds of
+    the run (after loading and initialising) and the end state."""
+    import json
+
+    from ecospy.EcosSimulation import EcosSimulation
+
+    spec = json.loads(spec_json)
+    sim = EcosSimulation(step_size=1e-3, ssp_path=spec["ssp"])
+    for name, value in spec["plant_start"].items():
+        sim.set_integer(f"plant::{name}", int(value))
+    # a launch at 30 % pedal from t = 0 in D: start values only (ecospy 0.7.2's scenario
+    # actions after t = 0 were not applied here, and its integer actions are looked up
+    # among the reals)
+    sim.set_real("ctrl::drv_pedal", 0.3)
+    sim.set_real("ctrl::drv_brake", 0.0)
+    sim.set_integer("ctrl::drv_selector", 1)
+    sim.init()
+    t0 = time.perf_counter()
+    sim.step_until(spec["seconds"])
+    wall = time.perf_counter() - t0
+    print(f"ECOSPY {wall} {sim.get_time()} {sim.get_real('plant::veh_v')} "
+          f"{sim.get_integer('ctrl::ctl_gear_cur')}")
+    sim.terminate()
+    sim.free()
+
+
+def native_closed_loop(seconds: float) -> dict[str, float]:
+    """The closed loop DctController + DctPlant in a native master: ecospy 0.7.2 running
+    dist/DctDrive.ssp (tools/ssp.py), a launch at 30 % pedal with its upshifts, in a
+    subprocess per level; returns {level: wall seconds per simulated second}."""
+    import json
+
+    from ssp import SSP_PATH, write_ssp
+
+    write_ssp()
+    costs = {}
+    print("closed loop in a native master (ecospy 0.7.2, dist/DctDrive.ssp, 1 ms, launch at "
+          "30 % pedal from t = 0, no per-step Python calls)")
+    print(f"{'case':<46} {'ms/sim s':>9} {'RT x':>7}  end state")
+    for level, plant_start in (("full", FULL), ("reduced", REDUCED)):
+        spec = json.dumps({"ssp": str(SSP_PATH), "plant_start": plant_start,
+                           "seconds": seconds})
+        p = subprocess.run([sys.executable, str(Path(__file__).resolve()), "--ecospy-worker",
+                            spec], capture_output=True, text=True, timeout=1800)
+        line = next((x for x in p.stdout.splitlines() if x.startswith("ECOSPY ")), None)
+        name = f"ecospy, plant {level} (levels {1 if level == 'full' else 0})"
+        if p.returncode != 0 or line is None:
+            print(f"{name:<46} failed ({p.returncode}): {(p.stdout + p.stderr)[-400:]}")
+            continue
+        wall, t_end, v, gear = line.split()[1:]
+        cost = float(wall) / seconds
+        costs[level] = cost
+        print(f"{name:<46} {cost * 1e3:>9.2f} {1 / cost:>7.1f}  t = {float(t_end):.3f} s, "
+              f"v = {float(v) * 3.6:.1f} km/h, gear {gear}")
+    print()
+    return costs
+
+
 def main() -> int:
+    if len(sys.argv) == 3 and sys.argv[1] == "--ecospy-worker":
+        ecospy_worker(sys.argv[2])
+        return 0
     ap = argparse.ArgumentParser()
     ap.add_argument("--seconds", type=float, default=5.0)
     args = ap.parse_args()
     native = native_costs()
     print()
+    drive_step_times()
     print("fmpy (FMU2Slave, 1 ms step, set inputs + doStep + 5 gets per step)")
     print(f"{'case':<46} {'ms/sim s':>9} {'RT x':>7} {'/floor':>7} {'steps':>7} "
           f"{'rejected':>8} {'events':>6}")
@@ -153,20 +257,22 @@ def main() -> int:
     print(f"{'floor: same master, both doSteps -> no-op call':<46} {loop_floor * 1e3:>9.2f} "
           f"{1 / loop_floor:>7.1f}")
     print()
+    eco_cost = native_closed_loop(sc["duration"])
     native_worst = {}
     for name, cost in native.items():
         level = name.split(":")[0].split()[0]
         if "RK4" not in name:
             native_worst[level] = max(native_worst.get(level, 0.0), cost)
-    # the closed loop's target is for a native master; this one is tools/closed_loop.py
-    for kind, worst_of in (("native", native_worst), ("fmpy", worst),
-                           ("closed loop", loop_cost)):
+    # the closed loop's target is for a native master (ecospy); tools/closed_loop.py's fmpy
+    # master is printed beside it
+    for kind, worst_of, master in (("native", native_worst, ""), ("fmpy", worst, ""),
+                                   ("closed loop", eco_cost, " (ecospy, native master)"),
+                                   ("closed loop", loop_cost, " (fmpy master in Python)")):
         for level, target in TARGETS[kind].items():
             if level not in worst_of:
                 continue
             rt = 1.0 / worst_of[level]
             verdict = "meets" if rt >= target else "misses"
-            master = " (fmpy master in Python)" if kind == "closed loop" else ""
             print(f"{kind} {level} plant{master}: {rt:.1f}x real time (slowest case) "
                   f"{verdict} the {target:.0f}x target")
     print(f"(the fmpy loop alone allows at most {1 / floor:.0f}x, the closed-loop master "

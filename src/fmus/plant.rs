@@ -10,6 +10,7 @@ use crate::fmi2::model::{
 };
 use crate::plant::asperity::AsperityTables;
 use crate::plant::clutch_actuator_reduced::ReducedPhase;
+use crate::plant::engine::EngineModel;
 use crate::plant::initial::initial_state;
 use crate::plant::karnopp::Mode;
 use crate::plant::params::{PlantParams, SolverChoice};
@@ -149,7 +150,7 @@ fn integrator_settings(p: &PlantParams) -> Settings {
     Settings {
         method,
         rtol: p.rtol,
-        atol: system::absolute_tolerances(),
+        atol: system::absolute_tolerances(p),
         h_max: p.h_max,
         h_min: 1e-12,
         event_tol: 1e-9,
@@ -161,6 +162,9 @@ fn integrator_settings(p: &PlantParams) -> Settings {
         // torque was 1 percent off its converged value, at 3 it is within 0.05 percent.
         keep_jacobian: true,
         max_jac_age: 3,
+        // the fixed-step mode (HIL): events switch at the end of the RK4 step they fall in,
+        // so no event can make a communication step cost more than its steps
+        locate_events: p.solver != SolverChoice::ExplicitRk4,
         ..Settings::default()
     }
 }
@@ -210,6 +214,14 @@ fn write_outputs(v: &mut VarStore, p: &PlantParams, x: &[f64], e: &Eval, run: &R
     set(r::eng_spark_mbt, eo.sigma_mbt_deg);
     set(r::eng_m_fuel_film, x[sx::FUEL_FILM]);
     set(r::eng_spark_used, e.spark_used);
+    set(
+        r::eng_air_charge,
+        if p.engine.model == EngineModel::CrossleyCook {
+            x[sx::T_IG_LAG] * 1e-3
+        } else {
+            0.0
+        },
+    );
 
     set(r::dct_w_in1, x[sx::W_S[0]]);
     set(r::dct_w_in2, x[sx::W_S[1]]);
@@ -694,3 +706,6 @@ impl Model for Plant {
 
 #[cfg(test)]
 mod tests;
+
+#[cfg(test)]
+mod sparsity_tests;

@@ -24,8 +24,9 @@
 //! (dense LU with partial pivoting, on nalgebra storage, see `linalg.rs`) only
 //! when W changed or `h` changed by more than a relative 1e-6 (a factorisation
 //! for `h' ~ h` is the same W-method with a shifted W). W (analytic from
-//! [`OdeSystem::jacobian`], else forward differences, column-wise, perturbation
-//! `sqrt(eps) * max(|x_j|, atol_j/rtol)`; `df/dt` by one forward difference
+//! [`OdeSystem::jacobian`], else forward differences, column-wise — by column groups
+//! where the system declares its sparsity ([`OdeSystem::sparsity`], `sparsity.rs`) —,
+//! perturbation `sqrt(eps) * max(|x_j|, atol_j/rtol)`; `df/dt` by one forward difference
 //! unless [`OdeSystem::is_autonomous`]) is re-evaluated: at the start of every
 //! [`Integrator::advance`] call (restart) unless `Settings::keep_jacobian`, after
 //! `max_jac_age` accepted steps, after a rejected step that used an old W, and
@@ -66,7 +67,9 @@
 //! start (the method's own order), bracketed from the right: the returned
 //! time `t` is at most `event_tol` after the earliest crossing of the
 //! numerical solution, and the returned state is the integrated state at `t`,
-//! where all reported components already show the new sign (or zero).
+//! where all reported components already show the new sign (or zero). With
+//! `Settings::locate_events = false` (meant for the fixed-step methods) an event is
+//! reported at the end of the step in which the sign changed, with the state there.
 //!
 //! # Determinism and persistence
 //!
@@ -82,6 +85,7 @@ mod events;
 mod linalg;
 mod rk4;
 mod rosenbrock;
+mod sparsity;
 mod tableau;
 #[cfg(test)]
 mod tests;
@@ -91,6 +95,7 @@ use std::fmt;
 use events::{crossed_mask, hermite, rising_mask, sgn, RootFinder};
 use rk4::Rk4Work;
 use rosenbrock::{RosWork, StepFail};
+pub use sparsity::Sparsity;
 
 /// The ODE system `x' = f(t, x)` with optional event functions `g(t, x)`.
 pub trait OdeSystem {
@@ -114,6 +119,16 @@ pub trait OdeSystem {
     /// Optional analytic Jacobian `df/dx`, row-major `n*n`
     /// (`jac[i*n + j] = df_i/dx_j`). Return `false` to use finite differences.
     fn jacobian(&mut self, _t: f64, _x: &[f64], _jac: &mut [f64]) -> bool {
+        false
+    }
+    /// Optional structural sparsity of `df/dx` for the finite-difference Jacobian: set
+    /// entry `(i, j)` of the (empty) `pattern` for every `f_i` whose evaluation reads `x_j`,
+    /// as a value or through a branch, and return `true`; `false` (the default) for a dense
+    /// Jacobian. A superset is allowed; a read left out makes the Jacobian wrong. With a
+    /// pattern, W is differenced by Curtis–Powell–Reid column groups (columns that share
+    /// no row perturbed together: one RHS call per group instead of per column), and every
+    /// entry comes out bit-identical to the column-by-column difference.
+    fn sparsity(&mut self, _pattern: &mut Sparsity) -> bool {
         false
     }
     /// `true` if `f` does not depend explicitly on `t`; saves the one RHS
@@ -175,6 +190,12 @@ pub struct Settings {
     /// [`Integrator::save_jacobian`] for bit-identical restores. `false`: every call
     /// restarts from a fresh Jacobian.
     pub keep_jacobian: bool,
+    /// Locate events to `event_tol` (the default). `false`: an event takes effect at the
+    /// end of the step in which a switching function changed sign, with the state there —
+    /// no root finding and no re-integration, so a step's cost does not depend on the
+    /// events in it (for real-time use of the fixed-step methods; the event time is then
+    /// late by less than one step).
+    pub locate_events: bool,
 }
 
 impl Default for Settings {
@@ -193,6 +214,7 @@ impl Default for Settings {
             max_jac_age: 10,
             max_steps: 1_000_000,
             keep_jacobian: false,
+            locate_events: true,
         }
     }
 }
@@ -981,6 +1003,14 @@ impl Integrator {
             if crossed_mask(&v.sign, &v.g1) == 0 {
                 std::mem::swap(&mut v.g0, &mut v.g1);
                 return Ok(None);
+            }
+            if !self.settings.locate_events {
+                // at the step's end (Settings::locate_events)
+                let fired = crossed_mask(&v.sign, &v.g1);
+                let rising = rising_mask(&v.sign, fired);
+                std::mem::swap(&mut v.x0, &mut v.x1);
+                self.state.stats.events += 1;
+                return Ok(Some((EventInfo { fired, rising }, t1)));
             }
         }
 

@@ -4,11 +4,23 @@
 use nalgebra::DMatrix;
 
 use super::linalg::{DenseLu, Singular};
+use super::sparsity::{Groups, Sparsity};
 use super::tableau::{Tableau, STAGES};
 use super::{OdeSystem, SolverError, Stats};
 
 /// Relative step-size difference below which the factorisation is reused.
 pub(crate) const LU_REUSE_RTOL: f64 = 1e-6;
+
+/// The perturbed value `x_j + Δ` of a finite-difference column: `Δ = sqrt(eps) * max(|x_j|,
+/// typ_j)`, or a few ulps where that is below the resolution of `x_j`.
+fn perturbed(xj: f64, typ: f64) -> f64 {
+    let xp = xj + f64::EPSILON.sqrt() * xj.abs().max(typ);
+    if xp == xj {
+        xj + (xj.abs() * f64::EPSILON * 16.0).max(f64::MIN_POSITIVE * 1e10)
+    } else {
+        xp
+    }
+}
 
 /// Why a trial step could not be completed.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
@@ -34,6 +46,16 @@ pub(crate) struct RosWork {
     jac: DMatrix<f64>,
     /// Row-major buffer handed to `OdeSystem::jacobian`.
     jac_rm: Vec<f64>,
+    /// The system's structural pattern (`OdeSystem::sparsity`), its column groups and each
+    /// differenced column's `1/Δx_j`.
+    pattern: Sparsity,
+    groups: Groups,
+    inv_dx: Vec<f64>,
+    /// W was written by [`RosWork::differences_grouped`]: it is zero outside the pattern's
+    /// entries in the groups' columns (those are all the scans below need to visit).
+    grouped: bool,
+    /// Per state: is its column in `active`?
+    is_active: Vec<bool>,
     /// df/dt (finite difference; zero for autonomous systems).
     dfdt: Vec<f64>,
     lu: DenseLu,
@@ -75,6 +97,11 @@ impl RosWork {
             n,
             jac: DMatrix::zeros(n, n),
             jac_rm: vec![0.0; n * n],
+            pattern: Sparsity::new(n),
+            groups: Groups::new(n),
+            inv_dx: vec![0.0; n],
+            grouped: false,
+            is_active: vec![false; n],
             dfdt: vec![0.0; n],
             lu: DenseLu::new(n),
             lu_h: f64::NAN,
@@ -141,6 +168,7 @@ impl RosWork {
             return Err(SolverError::InvalidState);
         }
         self.jac.as_mut_slice().copy_from_slice(&body[..n * n]);
+        self.grouped = false;
         self.dfdt.copy_from_slice(&body[n * n..]);
         self.find_active();
         self.jac_valid = valid;
@@ -153,6 +181,12 @@ impl RosWork {
                 .map_err(|_| SolverError::InvalidState)?;
         }
         Ok(())
+    }
+
+    /// W's entries as bits, column-major (tests).
+    #[cfg(test)]
+    pub(crate) fn jacobian_bits(&self) -> Vec<u64> {
+        self.jac.as_slice().iter().map(|v| v.to_bits()).collect()
     }
 
     /// Drop the Jacobian and the factorisation (restart).
@@ -179,36 +213,20 @@ impl RosWork {
         let n = self.n;
         let sqrt_eps = f64::EPSILON.sqrt();
         stats.jac_evals += 1;
+        let mut finite = true;
         if sys.jacobian(t, x0, &mut self.jac_rm) {
+            self.grouped = false;
             for i in 0..n {
                 for j in 0..n {
                     self.jac[(i, j)] = self.jac_rm[i * n + j];
                 }
             }
         } else {
-            self.y.copy_from_slice(x0);
-            for j in 0..n {
-                if sys.is_quadrature(j) {
-                    self.jac.as_mut_slice()[j * n..(j + 1) * n].fill(0.0);
-                    continue;
-                }
-                let xj = x0[j];
-                let d0 = sqrt_eps * xj.abs().max(typ[j]);
-                let mut xp = xj + d0;
-                if xp == xj {
-                    // perturbation below the resolution of x_j
-                    xp = xj + (xj.abs() * f64::EPSILON * 16.0).max(f64::MIN_POSITIVE * 1e10);
-                }
-                let d = xp - xj;
-                self.y[j] = xp;
-                sys.rhs_probe(t, &self.y, &mut self.f);
-                stats.rhs_evals += 1;
-                self.y[j] = xj;
-                let inv = 1.0 / d;
-                let col = &mut self.jac.as_mut_slice()[j * n..(j + 1) * n];
-                for (c, (fi, f0i)) in col.iter_mut().zip(self.f.iter().zip(f0)) {
-                    *c = (fi - f0i) * inv;
-                }
+            self.pattern.clear();
+            if sys.sparsity(&mut self.pattern) {
+                finite = self.differences_grouped(sys, t, x0, f0, typ, stats);
+            } else {
+                self.differences(sys, t, x0, f0, typ, stats);
             }
         }
         if sys.is_autonomous() {
@@ -223,13 +241,11 @@ impl RosWork {
                 *d = (fi - f0i) * inv;
             }
         }
-        if self
-            .jac
-            .as_slice()
-            .iter()
-            .chain(self.dfdt.iter())
-            .any(|v| !v.is_finite())
-        {
+        // (grouped: only the differenced entries can be non-finite; they were checked)
+        if !self.grouped {
+            finite = self.jac.as_slice().iter().all(|v| v.is_finite());
+        }
+        if !finite || self.dfdt.iter().any(|v| !v.is_finite()) {
             self.jac_valid = false;
             return Err(SolverError::NonFinite { t });
         }
@@ -241,14 +257,108 @@ impl RosWork {
         Ok(())
     }
 
+    /// W by forward differences, column by column.
+    fn differences<S: OdeSystem + ?Sized>(
+        &mut self,
+        sys: &mut S,
+        t: f64,
+        x0: &[f64],
+        f0: &[f64],
+        typ: &[f64],
+        stats: &mut Stats,
+    ) {
+        let n = self.n;
+        self.grouped = false;
+        self.y.copy_from_slice(x0);
+        for j in 0..n {
+            if sys.is_quadrature(j) {
+                self.jac.as_mut_slice()[j * n..(j + 1) * n].fill(0.0);
+                continue;
+            }
+            let xj = x0[j];
+            let xp = perturbed(xj, typ[j]);
+            let d = xp - xj;
+            self.y[j] = xp;
+            sys.rhs_probe(t, &self.y, &mut self.f);
+            stats.rhs_evals += 1;
+            self.y[j] = xj;
+            let inv = 1.0 / d;
+            let col = &mut self.jac.as_mut_slice()[j * n..(j + 1) * n];
+            for (c, (fi, f0i)) in col.iter_mut().zip(self.f.iter().zip(f0)) {
+                *c = (fi - f0i) * inv;
+            }
+        }
+    }
+
+    /// W by forward differences of the Curtis–Powell–Reid column groups of `self.pattern`
+    /// (the columns of a group share no row, see `sparsity.rs`): the same entries as
+    /// [`RosWork::differences`], one right-hand side per group. Returns whether they are all
+    /// finite.
+    fn differences_grouped<S: OdeSystem + ?Sized>(
+        &mut self,
+        sys: &mut S,
+        t: f64,
+        x0: &[f64],
+        f0: &[f64],
+        typ: &[f64],
+        stats: &mut Stats,
+    ) -> bool {
+        let n = self.n;
+        // zero W: the entries the last grouped difference wrote, else all of it
+        if self.grouped {
+            let w = self.jac.as_mut_slice();
+            for &j in &self.groups.cols {
+                for i in self.groups.pattern().rows(j) {
+                    w[j * n + i] = 0.0;
+                }
+            }
+        } else {
+            self.jac.as_mut_slice().fill(0.0);
+        }
+        self.groups.update(&self.pattern, |j| !sys.is_quadrature(j));
+        self.grouped = true;
+        let mut finite = true;
+        self.y.copy_from_slice(x0);
+        for g in 0..self.groups.count {
+            for &j in self.groups.group(g) {
+                let xp = perturbed(x0[j], typ[j]);
+                self.y[j] = xp;
+                self.inv_dx[j] = 1.0 / (xp - x0[j]);
+            }
+            sys.rhs_probe(t, &self.y, &mut self.f);
+            stats.rhs_evals += 1;
+            for &j in self.groups.group(g) {
+                self.y[j] = x0[j];
+                let inv = self.inv_dx[j];
+                let col = &mut self.jac.as_mut_slice()[j * n..(j + 1) * n];
+                for i in self.pattern.rows(j) {
+                    col[i] = (self.f[i] - f0[i]) * inv;
+                    finite &= col[i].is_finite();
+                }
+            }
+        }
+        finite
+    }
+
     /// The columns of W that are not identically zero, and the non-zero entries of the
     /// eliminated rows in them.
+    /// Where W came from grouped differences only the pattern's entries are visited (the
+    /// others are zero): the same lists.
     fn find_active(&mut self) {
         let n = self.n;
         let (mut m, mut e) = (0, 0);
         let w = self.jac.as_slice();
+        let grouped = self.grouped;
+        let pattern = self.groups.pattern();
         for j in 0..n {
-            if w[j * n..(j + 1) * n].iter().any(|v| *v != 0.0) {
+            let col = &w[j * n..(j + 1) * n];
+            let nonzero = if grouped {
+                self.groups.differenced(j) && pattern.rows(j).any(|i| col[i] != 0.0)
+            } else {
+                col.iter().any(|v| *v != 0.0)
+            };
+            self.is_active[j] = nonzero;
+            if nonzero {
                 self.active[m] = j;
                 m += 1;
             } else {
@@ -262,10 +372,19 @@ impl RosWork {
         for (k, &j) in self.active[..m].iter().enumerate() {
             self.elim_start[k] = self.elim_row.len();
             let col = &w[j * n..(j + 1) * n];
-            for &q in &self.eliminated[..e] {
-                if col[q] != 0.0 {
-                    self.elim_row.push(q);
-                    self.elim_w.push(col[q]);
+            if grouped {
+                for q in pattern.rows(j) {
+                    if !self.is_active[q] && col[q] != 0.0 {
+                        self.elim_row.push(q);
+                        self.elim_w.push(col[q]);
+                    }
+                }
+            } else {
+                for &q in &self.eliminated[..e] {
+                    if col[q] != 0.0 {
+                        self.elim_row.push(q);
+                        self.elim_w.push(col[q]);
+                    }
                 }
             }
         }
