@@ -53,7 +53,9 @@ pub struct FillAdaptParams {
     pub kp_max: f64,
     pub t_pulse_min: f64,
     pub t_pulse_max: f64,
-    /// Knee: pressure rise rate over [`KNEE_WINDOW`] ticks that marks the landing [Pa/s].
+    /// Knee: pressure rise rate over [`KNEE_WINDOW`] ticks that marks the landing [Pa/s]
+    /// (above the 7-9 bar/s of a physical stroke's end, where the open pack's squeeze film
+    /// drags the piston: a knee read there moved the pulse on every fill).
     pub r_knee: f64,
     /// Outlier band in standard deviations of the innovations, and its floors (P̂_kp [Pa],
     /// t̂_pulse relative [-]).
@@ -76,7 +78,7 @@ impl Default for FillAdaptParams {
             kp_max: 3.0 * BAR,
             t_pulse_min: 0.01,
             t_pulse_max: 0.25,
-            r_knee: 6.0 * BAR,
+            r_knee: 25.0 * BAR,
             n_sigma: 3.0,
             sigma_kp_min: 0.05 * BAR,
             sigma_fill_min: 0.15,
@@ -86,9 +88,9 @@ impl Default for FillAdaptParams {
 }
 
 /// Innovation standard deviations before any engagement: the unit-to-unit spread of the kiss
-/// point (return-spring preload ±15 %: ±0.14 bar on K2, ±0.2 bar on K1) [Pa] and of the
-/// pulse (relative) [-].
-pub const SIGMA_KP0: f64 = 0.1 * BAR;
+/// point (return-spring preload ±15 %: ±0.14 bar on K2, ±0.2 bar on K1, plus the seal
+/// friction's 0.05 bar the nominal P_kp leaves out) [Pa] and of the pulse (relative) [-].
+pub const SIGMA_KP0: f64 = 0.12 * BAR;
 pub const SIGMA_PULSE0: f64 = 0.3;
 
 /// Ticks over which the knee's rise rate is taken (and the plateau value read before it).
@@ -328,7 +330,9 @@ impl FillAdapt {
             if !o.plateau {
                 // the chamber's dead volume fills first (a jump to the stroke pressure)
                 o.plateau = o.t > 0.005 && rate.abs() < 0.5 * ap.r_knee && u.p_meas > 0.1 * BAR;
-            } else if rate > ap.r_knee {
+            } else if rate > ap.r_knee && !(o.t_pulse..o.t_pulse + 0.01).contains(&o.t) {
+                // (not in the 10 ms after the pulse: the command's fall onto the hold moves
+                // the chamber pressure by itself)
                 o.t_knee = o.t - 0.5 * KNEE_WINDOW as f64 * p.h;
                 o.kp_meas = o.hist[KNEE_WINDOW] + dp_cf;
             }
