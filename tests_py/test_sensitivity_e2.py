@@ -3,10 +3,13 @@ control.md §6.3 E2): the SIGNS of the effects on a 1->2 power-on upshift, feedb
 (ctl_fb_enable = false), feedforward at the nominal friction (ctl_adapt_enable = false),
 one parameter at a time (tools/sensitivity.py), metrics of tools/closed_loop.shift_metrics.
 
-Signs that this plant and controller do not show are strict xfails with the measured numbers
-(nominal: inertia phase to lock 0.48 s, E 8.3 kJ, j_peak 18 m/s3, O 0.32, D_excess +0.020,
-F 0). A flare counts above 1 rpm (F is max(0, w_e - R_a w_w) over the shift, ~1e-10 rpm of
-rounding when the off-going clutch holds).
+The plant runs its defaults (the physical hydraulics, hyd_level = syn_level = 1) from the
+§6.2 rolling start (sensitivity.ROLLING: K1 applied through its valve current). Signs that
+this plant and controller do not show are strict xfails with the measured numbers (nominal:
+inertia phase to lock 0.456 s, E 8.85 kJ, j_peak 24 m/s3, O 0.31, D_excess -0.076, F 10 rpm:
+the off-going K1 drains for the last 5 % of the hand-over while the on-coming K2 still
+trails the ramp). Every case must run without a controller fault: a case that trips an
+interlock measures the interlock, not the parameter.
 """
 
 from __future__ import annotations
@@ -14,18 +17,35 @@ from __future__ import annotations
 import sys
 from pathlib import Path
 
+import numpy as np
 import pytest
 
 sys.path.insert(0, str(Path(__file__).resolve().parent.parent / "tools"))
 import sensitivity as se  # noqa: E402
 
 _cache: dict = {}
+_logs: dict = {}
+
+
+def run(name, until=np.inf):
+    """The case's log; no FMU error and no controller fault in it up to `until` [s]."""
+    if name not in _logs:
+        log = se.run_case(name)
+        assert log["_error"] is None, (name, log["_error"])
+        _logs[name] = log
+    log = _logs[name]
+    fault = log["ctl_fault"].astype(int) * (log["time"] <= until)
+    if fault.any():
+        k = int(np.argmax(fault != 0))
+        lows = {c: float(log[c].min()) for c in ("hyd_p_c1", "hyd_p_c2", "hyd_p_line")}
+        raise AssertionError(f"{name}: ctl_fault {fault[k]} at t = {log['time'][k]:.3f} s "
+                             f"(lowest plant pressures {lows} Pa)")
+    return log
 
 
 def m(name):
     if name not in _cache:
-        log = se.run_case(name)
-        assert log["_error"] is None, (name, log["_error"])
+        log = run(name)
         r = se.upshift(log)
         assert r is not None and r["t_lock"] is not None, (name, r)
         _cache[name] = r
@@ -65,25 +85,42 @@ def test_e2a_mu_plus_20_more_jerk_and_overshoot(nom):
     assert high["O"] > nom["O"], (high["O"], nom["O"])
 
 
-def test_e2a_mu_plus_20_tie_up(nom):
-    """μ +20 %: D_excess > 0 (the stronger on-coming clutch pulls the axle torque below the
-    ratio-change floor in the torque phase: a tie-up tendency)."""
+def test_e2a_mu_plus_20_tie_up_tendency(nom):
+    """μ +20 %: the tie-up tendency. The stronger on-coming clutch takes more than the drum
+    torque before the off-going one lets go: the still locked K1 carries torque backwards
+    (−9.3 % of T_in at its smallest; nominal +2.9 %, never reversed) and the torque-phase dip
+    moves toward the ratio floor (D_excess −0.037 against −0.076)."""
+    high = m("mu_1.2")
+    assert high["T_off_locked_min_rel"] < -0.05 and nom["T_off_locked_min_rel"] > 0.0, (high, nom)
+    assert high["D_excess"] > nom["D_excess"] + 0.02, (high["D_excess"], nom["D_excess"])
+
+
+@pytest.mark.xfail(strict=True, reason="μ +20 %: D_excess −0.037 (nominal −0.076), not > 0. "
+                   "The axle torque does fall below the ratio floor of the drum torque at that "
+                   "instant (984 against r_b T_in = 1054 N.m at the torque-phase end), but the "
+                   "drum torque grows 14 % through the torque phase (119.9 -> 136.6 N.m: the "
+                   "engine's acceleration in 1st falls with the axle torque), so the §6.1 floor "
+                   "(R_b/R_a) T_ax,pre = 925 N.m lies below the dip")
+def test_e2a_mu_plus_20_d_excess_positive(nom):
     assert m("mu_1.2")["D_excess"] > max(0.0, nom["D_excess"]), (m("mu_1.2"), nom)
 
 
+@pytest.mark.xfail(strict=True, reason="post-lock peak-to-peak flat 375 / negative 382 against "
+                   "positive 381 N.m (-1.5 % / +0.3 %, on the reduced level +17 / +15 %): in "
+                   "open loop the clutch stops slipping at the lock-up ramp's end and what "
+                   "rings after it is the driveline's answer to that ramp; the μ(slip) slope "
+                   "acts only while the clutch slips")
 def test_e2b_flat_or_negative_slope_larger_post_lock_oscillation(nom):
     """The slope's damping: a flat or negative μ(slip) slope leaves a larger post-lock
-    oscillation than the positive one (+17 % / +15 %: 452 / 443 against 386 N.m)."""
+    oscillation than the positive one."""
     pos, flat, neg = m("slope_positive"), m("slope_flat"), m("slope_negative")
     assert flat["post_lock_p2p"] > 1.1 * pos["post_lock_p2p"], (pos, flat)
     assert neg["post_lock_p2p"] > 1.1 * pos["post_lock_p2p"], (pos, neg)
 
 
-@pytest.mark.xfail(strict=True, reason="negative slope against flat: post-lock peak-to-peak "
-                   "443 against 452 N.m (positive 386): since the plant's fill reading has the "
-                   "centrifugal force (and the standby follows the kiss point at speed) the "
-                   "flat slope rings as much; the spec's ordering negative > flat and the +20 % over the positive "
-                   "slope held before (by a few %)")
+@pytest.mark.xfail(strict=True, reason="post-lock peak-to-peak negative 382 > flat 375 but "
+                   "flat < positive 381 N.m, and negative only +0.3 % over positive (the +20 % "
+                   "of the spec): see the test above")
 def test_e2b_negative_slope_larger_post_lock_oscillation(nom):
     pos, flat, neg = m("slope_positive"), m("slope_flat"), m("slope_negative")
     assert neg["post_lock_p2p"] > flat["post_lock_p2p"] > pos["post_lock_p2p"], (pos, flat, neg)
@@ -91,55 +128,81 @@ def test_e2b_negative_slope_larger_post_lock_oscillation(nom):
 
 
 def test_e2c_higher_viscosity_more_drag(nom):
+    """The open K2's drag before the shift: 1.03 / 1.46 / 1.89 N.m at viscosity x 0.7 / 1 /
+    1.3 (measured on the log before the command, whatever the shift then does)."""
+    drag = [se.drag_before(run(n, se.T_FORCE)) for n in ("visc_0.7", "nominal", "visc_1.3")]
+    assert drag[2] > drag[1] > drag[0], drag
+
+
+@pytest.mark.xfail(strict=True, reason="plant defect, not physics: in the visc x 1.3 case the "
+                   "physical K1 chamber reads -26 bar for one sample at t = 2.139 s (the drained "
+                   "off-going clutch re-filled to standby with its piston at the released stop; "
+                   "in the same step the line pressure reads -0.8 bar): the controller trips "
+                   "SENSOR and goes SAFE before the lock. x 0.7 / nominal: E_off 199 / 283 J")
+def test_e2c_higher_viscosity_more_off_going_energy(nom):
     lo, hi = m("visc_0.7"), m("visc_1.3")
-    assert hi["T_drag_K2_pre"] > nom["T_drag_K2_pre"] > lo["T_drag_K2_pre"], (lo, nom, hi)
-    assert hi["E_off"] > nom["E_off"] > lo["E_off"]
+    assert hi["E_off"] > nom["E_off"] > lo["E_off"], (lo["E_off"], nom["E_off"], hi["E_off"])
 
 
-@pytest.mark.xfail(strict=True, reason="viscosity +30 %: the K2 torque exceeds 20 N.m 5 ms "
-                   "LATER (0.168 vs 0.163 s after the command): the thicker squeeze film delays "
+@pytest.mark.xfail(strict=True, reason="viscosity +30 %: the K2 torque exceeds 20 N.m 3 ms "
+                   "LATER (0.153 vs 0.150 s after the command): the thicker squeeze film delays "
                    "contact more than the larger viscous torque advances the rise")
 def test_e2c_higher_viscosity_earlier_torque_rise(nom):
-    assert m("visc_1.3")["t_K2_torque"] < nom["t_K2_torque"]
+    # (the K2 torque rise, 0.15 s after the command, comes before the plant defect of the
+    # test above)
+    onset = se.torque_onset(run("visc_1.3", se.T_FORCE + 0.5))
+    assert onset < nom["t_K2_torque"], (onset, nom["t_K2_torque"])
 
 
 def test_e2d_kiss_point_plus_20_delays_torque_and_flares(nom):
-    """Kiss point +20 % (stiffer return-spring preload, the controller's P_kp nominal): the
-    torque transfer starts late against the controller's torque phase (under-fill) and the
-    engine flares. The delay is measured from the torque-phase start (ctl_phase): the stiffer
-    spring's higher stroke pressure passes the fill confirmation P_kp + 0.1 bar before the
-    pack is at its kiss point, so the torque phase starts early (0.118 against 0.162 s after
-    the command) and the K2 torque reaches 20 N.m 38 ms into it (nominal 1 ms); measured from
-    the command the rise is not later (0.156 against 0.163 s)."""
+    """Kiss point +20 % (stiffer return-spring preload, the controller's P_kp nominal, one
+    shift: nothing learned yet): the torque-phase start is delayed (the fill holds over the
+    nominal kiss point until the sensor reads the landing, which the stiffer spring moves
+    later: 0.190 against 0.177 s after the command), the K2 torque reaches 20 N.m 31 ms later
+    (0.181 against 0.150 s) and the under-filled hand-over flares the engine (175 rpm,
+    nominal 10)."""
     k = m("kiss_1.2")
-    lag, lag_nom = k["t_K2_torque"] - k["t_tp_start"], nom["t_K2_torque"] - nom["t_tp_start"]
-    assert lag > lag_nom + 0.03, (k, nom)
-    assert k["flare_rpm"] > 30.0, k
+    assert k["t_tp_start"] > nom["t_tp_start"] + 0.005, (k["t_tp_start"], nom["t_tp_start"])
+    assert k["t_K2_torque"] > nom["t_K2_torque"] + 0.02, (k["t_K2_torque"], nom["t_K2_torque"])
+    assert k["flare_rpm"] > max(30.0, nom["flare_rpm"] + 30.0), (k["flare_rpm"], nom["flare_rpm"])
 
 
 def test_e2e_early_release_flares_late_release_ties_up(nom):
-    """Early release (−50 ms): flare. Late release (+50 ms): tie-up (D_excess > 0) and more
-    clutch energy (the on-coming clutch slips against the still-locked off-going one)."""
+    """Early release (−50 ms): flare (228 rpm, nominal 10 rpm within the §6.4 30 rpm). Late
+    release (+50 ms): the tie-up tendency and more clutch energy (the on-coming clutch slips
+    against the still-locked off-going one): the locked K1 carries torque backwards (−1.8 % of
+    T_in at its smallest; nominal never), D_excess −0.013 against −0.076 and E 9962 against
+    8848 J (+12.6 %)."""
     early, late = m("release_early"), m("release_late")
-    assert early["flare_rpm"] > 30.0 and nom["flare_rpm"] < 1.0, (early, nom)
-    assert late["D_excess"] > 0.0, late
+    assert early["flare_rpm"] > nom["flare_rpm"] + 30.0 and nom["flare_rpm"] <= 30.0, (early, nom)
+    assert late["T_off_locked_min_rel"] < 0.0 < nom["T_off_locked_min_rel"], (late, nom)
+    assert late["D_excess"] > nom["D_excess"] + 0.03, (late["D_excess"], nom["D_excess"])
     assert late["E"] > 1.05 * nom["E"], (late["E"], nom["E"])
 
 
-@pytest.mark.xfail(strict=True, reason="late release: E_off 267.8 J against 268.9 nominal "
-                   "(E 9437 against 8296 J): the off-going clutch held locked 50 ms longer "
-                   "does not slip longer; the tie-up energy is the on-coming clutch's. It held "
-                   "before by less than 1 %")
+@pytest.mark.xfail(strict=True, reason="late release: D_excess −0.013 (nominal −0.076), not > 0: "
+                   "the dip (946 N.m) is under the ratio floor of the drum torque at the phase "
+                   "end (r_b T_in = 956) but above the §6.1 floor of T_ax,pre (925), as for "
+                   "μ +20 % (test_e2a_mu_plus_20_d_excess_positive)")
+def test_e2e_late_release_d_excess_positive(nom):
+    assert m("release_late")["D_excess"] > 0.0, m("release_late")["D_excess"]
+
+
 def test_e2e_late_release_higher_off_going_energy(nom):
+    """Late release: E_off 285.9 against 282.6 J (+1.2 %; the reduced level missed by < 1 %,
+    267.8 against 268.9)."""
     assert m("release_late")["E_off"] > nom["E_off"], (m("release_late")["E_off"], nom["E_off"])
 
 
-@pytest.mark.xfail(strict=True, reason="valve/piston lag x2: e_rms 11.81 rad/s < 11.89 nominal: "
-                   "in open loop e_rms is the feedforward's model error; the slower pressure "
-                   "response only smooths it (the sign flips with small calibration changes: "
-                   "it held at j_tp 7.5 m/s3)")
+@pytest.mark.xfail(strict=True, reason="valve/piston lag x 0.5 / 1 / 2: e_rms 8.34 / 8.19 / 8.21 "
+                   "rad/s, not ordered (the faster valve has the largest): in open loop e_rms is "
+                   "the feedforward's model error, which the pressure lag only smooths; the "
+                   "x 2 arm's +0.2 % is within what a calibration change moves (on the reduced "
+                   "level it was -0.7 %)")
 def test_e2f_slow_valve_larger_slip_tracking_error(nom):
-    assert m("valve_x2")["e_rms"] > nom["e_rms"]
+    """Slow valve -> larger e_rms, read over the pair the spec varies (x 0.5 and x 2)."""
+    fast, slow = m("valve_x0.5"), m("valve_x2")
+    assert slow["e_rms"] > nom["e_rms"] > fast["e_rms"], (fast["e_rms"], nom["e_rms"], slow["e_rms"])
 
 
 def test_e2g_late_preselection_larger_latency(nom):

@@ -2,8 +2,13 @@
 profiles (estimation-and-control.md §6.3 E2): feedback off (ctl_fb_enable = false: slip and
 engine-speed loops, damping, flare reaction and tie-up guard off; the inertia-phase profile
 ends at t_ip and the lock-up ramp closes the clutch), feedforward fixed at the nominal friction
-(ctl_adapt_enable = false). Rolling start (§6.2): 1st, K1 locked, 2nd preselected, 15 km/h,
-pedal 0.30 from t = 0; the shift is forced at T_FORCE (after >= 1 s of settled driving).
+(ctl_adapt_enable = false). Rolling start (§6.2, closed_loop.rolling_start): 1st, K1 applied
+through its valve current and locked, 2nd preselected, 15 km/h, pedal 0.30 from t = 0; the
+controller takes it over in DRIVE(1) without an engagement; the shift is forced at T_FORCE
+(after >= 1 s of settled driving). (Without the valve current the plant started with K1 open
+and the idling engine, and the controller engaged 1st from neutral first: with feedback off
+that engagement is itself open loop, and with the kiss point +20 % it never locked: the
+engine flared to 430 rad/s and the engagement timed out before the 1->2.)
 
 One plant (or release-timing) parameter at a time; the metrics are those of
 tools/closed_loop.shift_metrics (§6.1), for the 1->2 shift.
@@ -13,9 +18,11 @@ from __future__ import annotations
 
 import math
 
-from closed_loop import HEALTHY_FRICTION, run_closed_loop, scaled_friction, shift_metrics
+from closed_loop import (
+    HEALTHY_FRICTION, rolling_start, run_closed_loop, scaled_friction, shift_metrics,
+)
 
-ROLLING = {"init_mode": 1, "init_gear": 1, "init_preselect": 2, "init_speed": 15.0 / 3.6}
+ROLLING = rolling_start(15.0, gear=1, preselect=2)
 T_FORCE = 1.3
 # Walther law of the plant oil (plant-model §4.6): log10 log10(nu + 0.7) = A - B log10 T
 A_W, B_W, T_OP = 7.9319, 3.1044, 353.0
@@ -51,8 +58,10 @@ def kiss(scale):
 
 
 def valve_lag(scale):
-    """Clutch valve / piston time constants x scale (reduced hydraulics): the solenoid current
-    lag hyd_tau_i and the closed-chamber pressure bandwidth hyd_w_c (inverse)."""
+    """Clutch valve / piston time constants x scale: the solenoid current lag hyd_tau_i (both
+    levels) and the reduced level's closed-chamber pressure bandwidth hyd_w_c (inverse; on
+    the physical hydraulics, the default, the chamber and spool dynamics are the valve's own
+    and only the solenoid lag scales)."""
     return {"hyd_tau_i": 5e-3 * scale, "hyd_w_c": 157.07963267948966 / scale}
 
 
@@ -92,6 +101,25 @@ def run_case(name, duration=3.5):
     return log
 
 
+def drag_before(log, t_cmd=T_FORCE):
+    """Mean |T| of the open K2 over the 0.3 s before the shift command (its drag torque)."""
+    import numpy as np
+
+    t = log["time"]
+    pre = (t >= t_cmd - 0.3) & (t < t_cmd)
+    return float(np.mean(np.abs(log["clu2_T"][pre])))
+
+
+def torque_onset(log, t_cmd=T_FORCE):
+    """Time from the shift command until |T| of K2 first exceeds 20 N.m [s] (NaN: never)."""
+    import numpy as np
+
+    t = log["time"]
+    k0 = int(np.searchsorted(t, t_cmd - 1e-9))
+    rise = np.nonzero(np.abs(log["clu2_T"][k0:]) > 20.0)[0]
+    return float(t[k0 + rise[0]] - t[k0]) if rise.size else float("nan")
+
+
 def upshift(log):
     """§6.1 metrics of the 1->2 upshift, plus t_ip_sync (inertia-phase start to t_lock: in
     open loop ctl_phase's inertia phase always lasts ctl_t_ip), the drag torque of K2 before
@@ -110,10 +138,18 @@ def upshift(log):
         m["t_ip_sync"] = float(m["t_lock"] - t[k0 + ip[0]])
     else:
         m["t_ip_sync"] = float("nan")
-    pre = (t >= m["t_cmd"] - 0.3) & (t < m["t_cmd"])
-    m["T_drag_K2_pre"] = float(np.mean(np.abs(log["clu2_T"][pre])))
-    rise = np.nonzero(np.abs(log["clu2_T"][k0:]) > 20.0)[0]
-    m["t_K2_torque"] = float(t[k0 + rise[0]] - t[k0]) if rise.size else float("nan")
+    m["T_drag_K2_pre"] = drag_before(log, m["t_cmd"])
+    m["t_K2_torque"] = torque_onset(log, m["t_cmd"])
     tp = np.nonzero(ph[k0:] == 2)[0]
     m["t_tp_start"] = float(t[k0 + tp[0]] - t[k0]) if tp.size else float("nan")
+    # the off-going K1's smallest torque while still locked, relative to the drum torque
+    # T_in = T_1 + T_2 there (< 0: the on-coming clutch pulls more than the drum torque and
+    # the locked off-going one carries the difference backwards: the tie-up mechanism)
+    k1 = int(np.searchsorted(t, m["t_lock"])) if m["t_lock"] is not None else len(t)
+    held = np.nonzero(log["clu1_stuck"][k0:k1] > 0.5)[0] + k0
+    if held.size:
+        j = held[np.argmin(log["clu1_T"][held])]
+        m["T_off_locked_min_rel"] = float(log["clu1_T"][j] / (log["clu1_T"][j] + log["clu2_T"][j]))
+    else:
+        m["T_off_locked_min_rel"] = float("nan")
     return m
