@@ -130,7 +130,13 @@ impl Schedule {
         let want_dn = v < v_dn(p, g, pedal) && g > 1 && n_after(g - 1) <= 6300.0 * RPM;
         let up = self.up.update(want_up, PERIOD, 0.1);
         let dn = self.dn.update(want_dn, PERIOD, 0.1);
-        if self.t_since_shift < 0.5 - 1e-9 {
+        // anti-hunting, except for an upshift with the engine at or above the full-pedal
+        // upshift speed: it cannot hunt back (no downshift line is within reach after it), and
+        // held it ran into the 6300 rpm limiter (E12: the 2-3 after the 5-2 kickdown started
+        // at the limiter, whose throttle cut took the off-going clutch's hold with it, and the
+        // flare reached the 6500 rpm overspeed)
+        let at_limit = up && n_after(g) >= interp(&p.n_up, 1.0);
+        if self.t_since_shift < 0.5 - 1e-9 && !at_limit {
             return g;
         }
         if up {
@@ -222,6 +228,24 @@ mod tests {
         s.shift_completed();
         assert_eq!(run(&mut s, &p, 0.3, 15.5, 2, 40), 2);
         assert_eq!(run(&mut s, &p, 0.3, 15.5, 2, 15), 1);
+    }
+
+    #[test]
+    fn an_upshift_at_the_full_pedal_speed_is_not_held_by_the_anti_hunting() {
+        let p = Params::default();
+        // in 2nd at full pedal: 88 km/h is 6270 rpm (above the 6000 rpm upshift speed);
+        // right after a completion the 2-3 comes after its 100 ms persistence
+        let mut s = Schedule::default();
+        run(&mut s, &p, 1.0, 60.0, 2, 20);
+        s.shift_completed();
+        assert_eq!(run(&mut s, &p, 1.0, 88.0, 2, 9), 2);
+        assert_eq!(run(&mut s, &p, 1.0, 88.0, 2, 1), 3);
+        // below it the 0.5 s hold stays (30 % pedal, 2nd above the 32.3 km/h line)
+        let mut s = Schedule::default();
+        run(&mut s, &p, 0.3, 20.0, 2, 20);
+        s.shift_completed();
+        assert_eq!(run(&mut s, &p, 0.3, 34.0, 2, 40), 2);
+        assert_eq!(run(&mut s, &p, 0.3, 34.0, 2, 15), 3);
     }
 
     #[test]
