@@ -912,18 +912,15 @@ impl Sequencer {
                     g_on.p_kp + squeeze_dp(p, self.kind)
                 } else if touch && t_fill >= g_on.t_pulse {
                     p_touch
+                } else if coast_down {
+                    // a coast downshift's clutch lands under a hold just over the landing
+                    // confirmation: under the upshifts' full-opening hold (1 bar over the
+                    // kiss point) the physical chamber overshot to 2.3 bar at the landing
+                    // and the closing film pulled the engine with -65 N.m (a 3-2 jerk of
+                    // 99 m/s3); coast shifts have the time for the slower stroke
+                    fill_pressure(p, g_on, t_fill).min(g_on.p_kp + p.dp_land + COAST_HOLD_DP)
                 } else {
-                    let hold = if coast_down {
-                        // a coast downshift's clutch lands under a hold just over the landing
-                        // confirmation: under the upshifts' full-opening hold (1 bar over the
-                        // kiss point) the physical chamber overshot to 2.3 bar at the landing
-                        // and the closing film pulled the engine with -65 N.m (a 3-2 jerk of
-                        // 99 m/s3); coast shifts have the time for the slower stroke
-                        fill_pressure(p, g_on, t_fill).min(g_on.p_kp + p.dp_land + COAST_HOLD_DP)
-                    } else {
-                        fill_pressure(p, g_on, t_fill)
-                    };
-                    hold
+                    fill_pressure(p, g_on, t_fill)
                 });
                 o.fill_pulse[on] = t_fill < g_on.t_pulse;
                 o.filling[on] = true;
