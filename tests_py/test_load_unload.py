@@ -7,8 +7,8 @@ fmi2FreeInstance, and the library really leaves the process at dlclose.
   dlclose per FMU, with 0 errors and 0 bytes definitely or indirectly lost. Before the fix the
   panic hook (16 bytes) and the emptied registries' B-tree roots (104 + 192 bytes) were
   orphaned at every unload.
-- the same host natively, 200 cycles: resident memory after cycle 100 and at the end agree to
-  two pages (measured: equal; the first ~60 cycles raise malloc's high-water mark);
+- the same host natively, 400 cycles: resident memory after cycle 200 and at the end agree to
+  two pages (measured: equal; the first ~150 cycles raise malloc's high-water mark);
 - fmpy, 1000 cycles of simulate_fmu (which dlcloses after every run) in one fresh process: RSS
   grows by less than 1 MB after a warm-up (the little that remains is the interpreter's).
 """
@@ -68,15 +68,17 @@ def test_valgrind_three_load_unload_cycles(host, fmu_loaded):
 
 
 def test_native_load_unload_cycles_flat_rss(host, fmu_loaded):
-    """200 load/run/unload cycles of the C host (no interpreter in between): the resident
-    set after cycle 100 and after cycle 200 differ by at most two pages."""
-    p = subprocess.run([str(host)] + host_args(fmu_loaded, 200), capture_output=True,
+    """400 load/run/unload cycles of the C host (no interpreter in between): the resident
+    set after cycle 200 and after cycle 400 differ by at most two pages (a leak of 100 bytes a
+    cycle would show 20 kB). Malloc's high-water mark may still step once in the first half:
+    measured on the plant, 52 kB once between cycles 100 and 150, then equal to cycle 600."""
+    p = subprocess.run([str(host)] + host_args(fmu_loaded, 400), capture_output=True,
                        text=True, timeout=600)
     assert p.returncode == 0 and p.stdout.rstrip().endswith("OK"), p.stdout[-3000:]
     rss = {int(c): int(kb) for c, kb in re.findall(r"cycle (\d+) done, rss (-?\d+) kB",
                                                     p.stdout)}
-    assert len(rss) == 200 and rss[100] > 0, p.stdout[-2000:]
-    assert rss[200] - rss[100] <= 8, f"RSS {rss[100]} kB after cycle 100, {rss[200]} after 200"
+    assert len(rss) == 400 and rss[200] > 0, p.stdout[-2000:]
+    assert rss[400] - rss[200] <= 8, f"RSS {rss[200]} kB after cycle 200, {rss[400]} after 400"
 
 
 _FMPY_CYCLES = r"""

@@ -219,22 +219,19 @@ SOLVER_RTOL = 1e-4   # the plant's solver_rtol (DctPlant.vars)
 def test_reference_drive_ssp_in_ecospy_matches_libcosim(tmp_path, plant_fmu_path,
                                                          controller_fmu_path):
     """CPL-01 / STEP-05: ecospy (Ecos, C++) runs DctDrive.ssp on the reference drive
-    (scenarios/reference_drive.csv, the reduced hydraulics of closed_loop.CALIBRATED_PLANT as
-    parameters) and agrees with libcosim on every recorded signal within the plant solver's
+    (scenarios/reference_drive.csv, the SSP as shipped: both FMUs on their defaults, the
+    plant's physical hydraulics) and agrees with libcosim on every recorded signal within the plant solver's
     relative tolerance of the signal's magnitude. The two masters differ in their time base:
     Ecos accumulates t += h in a double (10 s end at 9.999999999999897), libcosim counts
     integer nanoseconds, so the FMUs see communication points an ulp apart. Measured on the
     first 10 s: largest differences 1.7e-6 m/s (veh_v), 1.0e-3 rad/s (eng_speed), 1.5 Pa
     (hyd_p_c1); gears identical."""
-    from closed_loop import CALIBRATED_PLANT
-
     out = ssp.write_ssp(tmp_path / "DctDrive.ssp", plant_fmu_path, controller_fmu_path)
     scenario = ssp.ROOT / "scenarios" / "reference_drive.csv"
     rec = ("veh_v", "veh_x", "eng_speed", "dct_w_in1", "dct_w_in2", "hyd_p_c1", "hyd_p_c2",
            "clu1_T", "clu2_T", "ctrl.hyd_i_N215", "ctrl.hyd_i_N216", "ctrl.eng_throttle_cmd",
            "ctrl.ctl_gear_cur", "dct_gear_1", "dct_gear_2")
-    par = {f"plant.{k}": v for k, v in CALIBRATED_PLANT.items()}
-    kw = dict(stop_time=REFERENCE_SECONDS, scenario=scenario, record=rec, parameters=par)
+    kw = dict(stop_time=REFERENCE_SECONDS, scenario=scenario, record=rec)
     ref, _ = ssp.run_ssp_libcosim(out, **kw)
     eco, _ = ssp.run_ssp_ecospy(out, **kw)
     n = int(round(REFERENCE_SECONDS / 1e-3))

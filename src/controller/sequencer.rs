@@ -215,6 +215,8 @@ pub struct Sequencer {
     /// A power-on downshift's engine has passed the new gear's speed: its on-coming clutch
     /// squeezes (latched for the shift).
     pub dn_squeeze: bool,
+    /// A tip-out during the fill turned this power-on upshift into a coast upshift.
+    pub tipped_out: bool,
 }
 persist_fields!(Sequencer {
     phase,
@@ -264,7 +266,8 @@ persist_fields!(Sequencer {
     release_t,
     release_cap0,
     launch_landed,
-    dn_squeeze
+    dn_squeeze,
+    tipped_out
 });
 
 /// Slip below which the on-coming clutch counts as stuck in the lock-up tail [rad/s] [R]
@@ -294,6 +297,18 @@ const DN_OFF_MIN: f64 = 0.15;
 /// fill may take COAST_FILL_EXTRA [s] longer than `t_fill_max` (no shift time is at stake).
 const COAST_HOLD_DP: f64 = 0.35 * BAR;
 const COAST_FILL_EXTRA: f64 = 0.2;
+
+/// The engaged shaft `s` of `gear` would pull the engine below idle: at idle speed with the
+/// pedal released (5 rad/s over it in 1st and reverse, where launch control takes over), or
+/// 10 % under it whatever the pedal.
+fn below_idle(p: &Params, c: &Ctx, gear: Gear, s: usize) -> bool {
+    let margin = if gear == 1 || gear == REVERSE {
+        5.0
+    } else {
+        0.0
+    };
+    c.w_sh[s] < p.w_idle + margin && c.pedal < 0.05 || c.w_sh[s] < p.w_idle * 0.9
+}
 
 /// Duration of the soft release of the driving clutch at a fall-back to launch control [s].
 const T_SOFT_RELEASE: f64 = 0.15;
@@ -371,6 +386,7 @@ impl Sequencer {
         self.holding_off = false;
         self.tied = false;
         self.dn_squeeze = false;
+        self.tipped_out = false;
         self.pi_slip.reset();
         self.pi_th.reset();
         if self.kind == Kind::DownOn {
@@ -572,13 +588,7 @@ impl Sequencer {
                 // (at idle speed in 2nd and above, not 5 rad/s over it: braking at 2.7 m/s² in
                 // 3rd the fall-back came 0.1 s before the 3-2 could, its preselection of 2nd
                 // still running, and the car went from 3rd to creep in 1st at 18.5 km/h)
-                let margin = if self.gear == 1 || self.gear == REVERSE {
-                    5.0
-                } else {
-                    0.0
-                };
-                let low =
-                    c.w_sh[s] < p.w_idle + margin && c.pedal < 0.05 || c.w_sh[s] < p.w_idle * 0.9;
+                let low = below_idle(p, c, self.gear, s);
                 // (in 2nd and above the schedule normally downshifts first; under hard
                 // braking the clutch opens here rather than by the stall interlock I5, and
                 // the launch waits for 1st on shaft 1)
@@ -610,7 +620,12 @@ impl Sequencer {
                 o.p_set[other(on)] = sb[other(on)];
                 o.scheduled = Some(on);
                 self.t_red = self.t_red0 * (1.0 - self.t_phase / 0.1).max(0.0);
-                if self.t_phase >= p.t_lock_ramp - 1e-9 {
+                // the new gear is engaged: a lock-up ramp whose shaft falls below idle (a coast
+                // downshift under hard braking, 1500 N.m at the wheels: 2nd at 11 km/h is at
+                // idle when the 3-2 locks, and the ramp ran the engine down to the 650 rpm
+                // stall interlock I5) ends here, and the drive's fall-back to launch control
+                // opens the clutch at the next period
+                if self.t_phase >= p.t_lock_ramp - 1e-9 || below_idle(p, c, self.to, on) {
                     self.gear = self.to;
                     self.enter(Phase::Drive);
                 }
@@ -837,8 +852,17 @@ impl Sequencer {
             // one, -35 N.m for 20 ms at the end of a 6-3 kickdown's run-up, a tie-up by the
             // §6.1 rule; the off-going clutch holds the engine Δω_m over that speed meanwhile)
             // (latched: once squeezed the clutch grips the engine at the new gear's speed)
-            if self.kind == Kind::DownOn && slip_on >= DN_SQUEEZE_SLIP {
+            if self.kind == Kind::DownOn && slip_on >= DN_SQUEEZE_SLIP && !self.dn_squeeze {
                 self.dn_squeeze = true;
+                // the landing seen at the touch hold (the sensor at the static kiss point)
+                // is confirmed again on the squeeze, with the time for the rest of a stroke:
+                // on the physical hydraulics a 3-2 kickdown's K2 read its kiss point while
+                // its piston still crept through the film (0.85-0.91 bar under a 0.95 bar
+                // hold), took 0.11 s under the squeeze to land, and the fill timeout
+                // aborted the shift back into 3rd, the engine pulled down from 3730 to
+                // 2440 rpm
+                self.t_kiss = -1.0;
+                self.t_fill = self.t_fill.min((p.t_fill_max - p.t_squeeze - 0.2).max(0.0));
             }
             let touch = self.kind == Kind::DownOn && !self.dn_squeeze;
             let p_touch = g_on.p_kp;
@@ -853,6 +877,12 @@ impl Sequencer {
             if self.t_kiss < 0.0 && kiss {
                 self.t_kiss = 0.0;
                 self.t_in_touch = t_in;
+                // a power-on downshift's clutch that lands only after the engine passed the
+                // new gear's speed (the off-going clutch holds it there) keeps the time of its
+                // squeeze
+                if self.kind == Kind::DownOn {
+                    self.t_fill = self.t_fill.min((p.t_fill_max - p.t_squeeze - 0.1).max(0.0));
+                }
             }
             // a power-off downshift's on-coming clutch touches when it pulls the engine: the
             // torque onset on the speeds (the film closes under the pressure after a delay the
@@ -949,8 +979,10 @@ impl Sequencer {
                 if self.from != 0 {
                     if self.kind == Kind::UpOn && c.t_e < -p.t_pwr_on {
                         self.kind = Kind::UpOff;
+                        self.tipped_out = true;
                     } else if self.kind == Kind::UpOff && c.t_e > 3.0 * p.t_pwr_on {
                         self.kind = Kind::UpOn;
+                        self.tipped_out = false;
                     }
                 }
                 o.p_set[on] = p_on_fill.unwrap_or(g_on.p_kp);
@@ -958,7 +990,13 @@ impl Sequencer {
                 // loop holds the engine, which the on-coming clutch then pulls up); a coast
                 // downshift under braking would otherwise drag the engine below idle
                 // during the fill. Otherwise it holds k_hold T_in locked.
-                o.p_set[off] = if self.kind == Kind::DownOff || self.from == 0 {
+                // (and after a tip-out: the on-coming clutch is already on its way to the
+                // power-on upshift's hold, and landed at 200 rad/s of slip its film drags the
+                // engine down with 15-50 N.m; the off-going clutch, still locked under the
+                // engine's drag, then carried the opposite torque for 25 ms, a tie-up by the
+                // §6.1 rule, in a 2-3 at 5400 rpm. With the engine's torque negative the
+                // engine cannot flare when it lets go.)
+                o.p_set[off] = if self.kind == Kind::DownOff || self.from == 0 || self.tipped_out {
                     sb[off]
                 } else if self.kind == Kind::UpOff {
                     // coast: the off-going clutch carries the engine's drag (T_in < 0)
