@@ -852,17 +852,25 @@ impl Sequencer {
             // one, -35 N.m for 20 ms at the end of a 6-3 kickdown's run-up, a tie-up by the
             // §6.1 rule; the off-going clutch holds the engine Δω_m over that speed meanwhile)
             // (latched: once squeezed the clutch grips the engine at the new gear's speed)
-            if self.kind == Kind::DownOn && slip_on >= DN_SQUEEZE_SLIP && !self.dn_squeeze {
+            // (or once the landed clutch holds the engine at the new gear's speed for 20 ms:
+            // at its touch hold over a kiss point it grips, and the engine, which the
+            // off-going clutch's loop aims Δω_m over that speed, cannot pass it)
+            let held = self.kind == Kind::DownOn
+                && self.t_kiss >= 0.0
+                && self.stick_db.update(slip_on.abs() < STUCK_SLIP, h, 0.02);
+            if self.kind == Kind::DownOn && (slip_on >= DN_SQUEEZE_SLIP || held) && !self.dn_squeeze
+            {
                 self.dn_squeeze = true;
-                // the landing seen at the touch hold (the sensor at the static kiss point)
-                // is confirmed again on the squeeze, with the time for the rest of a stroke:
-                // on the physical hydraulics a 3-2 kickdown's K2 read its kiss point while
-                // its piston still crept through the film (0.85-0.91 bar under a 0.95 bar
-                // hold), took 0.11 s under the squeeze to land, and the fill timeout
-                // aborted the shift back into 3rd, the engine pulled down from 3730 to
-                // 2440 rpm
-                self.t_kiss = -1.0;
-                self.t_fill = self.t_fill.min((p.t_fill_max - p.t_squeeze - 0.2).max(0.0));
+                // the squeeze (which counts only with the sensor at its pressure) gets the
+                // time for the rest of a stroke: on the physical hydraulics a 3-2 kickdown's
+                // K2 read its kiss point under the touch hold while its piston still crept
+                // through the film (0.85-0.91 bar under a 0.95 bar hold), took 0.11 s under
+                // the squeeze to land, and the fill timeout aborted the shift back into
+                // 3rd, the engine pulled down from 3730 to 2440 rpm (past the pulse: a second
+                // pulse would overshoot into capacity)
+                self.t_fill = self
+                    .t_fill
+                    .min((p.t_fill_max - p.t_squeeze - 0.2).max(g_on.t_pulse + 0.01));
             }
             let touch = self.kind == Kind::DownOn && !self.dn_squeeze;
             let p_touch = g_on.p_kp;
