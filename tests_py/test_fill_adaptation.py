@@ -70,17 +70,20 @@ def runs(plant_fmu_path, controller_fmu_path):
 
 # measured on the reduced hydraulics, not met yet (strict xfails: they fail today)
 NOT_CONVERGED = {
-    "preload-15%": "K2's pulse alternates by more than 10 % per fill (0.080-0.095 s): its knee "
-                   "lies close to the pulse end",
-    "valve_gain-10%": "a stall-prevention fault (I5, ctl_fault 16) in a braking to a stop",
-    "oil_20C": "no knee on K1 at 20 degC (the cold oil's slower landing): nothing learned",
+    "preload-15%": "K2's learned kiss point still takes a full 0.05 bar step at its 5th fill "
+                   "(0.874 -> 0.925 bar; its pulse 0.091 -> 0.087 s)",
+    "oil_20C": "no shift at all: the first preselection of 2nd at standstill blocks at the "
+               "synchronizer (SF24 held at 6.0 mm from 0.65 s: the open K2's drag in the 20 degC "
+               "oil keeps shaft 2 turning against it), FORK_TIMEOUT at 1.62 s, then the stall "
+               "interlock",
     "oil_110C": "K1 learns from four fills only in the drive",
-    "aged_friction": "a stall-prevention fault (I5, ctl_fault 16) in a braking to a stop",
 }
 NOT_BACK_IN_BAND = {
-    "oil_20C": "the last 1-2 j_peak 15.3 m/s3",
-    "oil_110C": "the last 1-2 j_peak 20.0 m/s3, t_shift 0.842 s",
-    "aged_friction": "the last 1-2 out of band",
+    "valve_gain+10%": "the last 1-2's j_peak 10.003 m/s3 (> 10; nominal 9.73)",
+    "valve_gain-10%": "the last 1-2's j_peak 10.11 m/s3 (> 10; nominal 9.73)",
+    "oil_20C": "no 1-2 in the drive (the blocked preselection of NOT_CONVERGED)",
+    "oil_110C": "the last 1-2's j_peak 15.4 m/s3 (> 10; nominal 9.73)",
+    "aged_friction": "the last 1-2's t_shift 0.845 s (> 0.8; nominal 0.777)",
 }
 
 

@@ -231,8 +231,8 @@ def test_reference_drive_ssp_in_ecospy_matches_libcosim(tmp_path, plant_fmu_path
     (scenarios/reference_drive.csv, the plant's reduced hydraulics hyd_level = syn_level = 0
     as parameters) and agrees with libcosim. The two masters differ: Ecos accumulates t += h
     in a double (10 s end at 9.999999999999897), libcosim counts integer nanoseconds, and the
-    controller sees the plant's outputs of the same communication point in one and of the
-    previous one in the other (ctrl.oil_T one step apart from the first step on). The closed
+    controller inputs they record are a communication step apart (ctrl.oil_T from the first
+    step on). The closed
     loop's discrete decisions (a phase change, the fill pulse, a gear) may therefore fall one
     step apart, and a per-sample comparison of a signal with a step in it reads the step
     (hyd_p_c1 1.16 bar, dct_w_in1 3.4 rad/s where a phase change of the 1-2 at 4.96 s falls

@@ -26,6 +26,8 @@ pub const PRESSURE: i32 = 32;
 pub const TIMEOUT: i32 = 64;
 pub const FORK_TIMEOUT: i32 = 128;
 pub const SENSOR: i32 = 256;
+/// I5: the engine speed below which an applied clutch is a stall risk [rad/s].
+pub const STALL_SPEED: f64 = 650.0 * RPM;
 /// I8: an estimate that is not finite or outside the §3.7 bounds was rejected.
 pub const ESTIMATOR: i32 = 512;
 
@@ -64,7 +66,7 @@ pub fn tie_up_command(
 /// I5: engine below 650 rpm with a loaded clutch.
 #[must_use]
 pub fn stall_risk(w_e: f64, p_set: [f64; 2], p_kp: [f64; 2]) -> bool {
-    w_e < 650.0 * RPM && (p_set[0] > p_kp[0] + 0.2 * BAR || p_set[1] > p_kp[1] + 0.2 * BAR)
+    w_e < STALL_SPEED && (p_set[0] > p_kp[0] + 0.2 * BAR || p_set[1] > p_kp[1] + 0.2 * BAR)
 }
 
 /// I6 per clutch: tracking error beyond 3 bar for longer than 0.3 s.

@@ -21,6 +21,7 @@ use super::feedforward::{
     standby_at, torque_phase, torque_ramp, with_lock_tail,
 };
 use super::filters::Debounce;
+use super::interlocks::STALL_SPEED;
 use super::launch::{self, LaunchMode};
 use super::model::{shaft_of, Gear, REVERSE};
 use super::params::{Params, BAR};
@@ -561,7 +562,11 @@ impl Sequencer {
                     .filter(|&k| k < 2)
                 {
                     self.release_t += h;
-                    let share = 1.0 - self.release_t / T_SOFT_RELEASE;
+                    // (and down to nothing as the engine nears the 650 rpm of the stall
+                    // interlock I5: braking through 2nd at 10 km/h, the 0.15 s release dragged
+                    // it from 750 to 648 rpm)
+                    let margin = ((c.w_e - STALL_SPEED) / (p.w_idle - STALL_SPEED)).clamp(0.0, 1.0);
+                    let share = (1.0 - self.release_t / T_SOFT_RELEASE).min(margin);
                     // (not once the launch clutch takes torque: I1)
                     if share > 0.0 && o.p_set[1 - k] <= cl[1 - k].p_kp {
                         o.p_set[k] = cl[k]
@@ -620,12 +625,14 @@ impl Sequencer {
                 o.p_set[other(on)] = sb[other(on)];
                 o.scheduled = Some(on);
                 self.t_red = self.t_red0 * (1.0 - self.t_phase / 0.1).max(0.0);
-                // the new gear is engaged: a lock-up ramp whose shaft falls below idle (a coast
-                // downshift under hard braking, 1500 N.m at the wheels: 2nd at 11 km/h is at
-                // idle when the 3-2 locks, and the ramp ran the engine down to the 650 rpm
-                // stall interlock I5) ends here, and the drive's fall-back to launch control
-                // opens the clutch at the next period
-                if self.t_phase >= p.t_lock_ramp - 1e-9 || below_idle(p, c, self.to, on) {
+                // the new gear is engaged: a shift's lock-up ramp whose shaft falls below idle
+                // (a coast downshift under hard braking, 1500 N.m at the wheels: 2nd at
+                // 11 km/h is at idle when the 3-2 locks, and the ramp ran the engine down to
+                // the 650 rpm stall interlock I5) ends here, and the drive's fall-back to
+                // launch control opens the clutch at the next period (not a launch's: it
+                // locks near idle by design, and launch control is where it came from)
+                let low = self.kind != Kind::Launch && below_idle(p, c, self.to, on);
+                if self.t_phase >= p.t_lock_ramp - 1e-9 || low {
                     self.gear = self.to;
                     self.enter(Phase::Drive);
                 }
