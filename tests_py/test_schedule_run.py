@@ -358,26 +358,26 @@ def test_reference_drive_one_command_per_shift(reference_drive):
 # (j_peak m/s³, F rpm, t_shift s), are strict xfails: they fail today, and pass when fixed
 SHIFT_TYPES = ("power-on up", "power-on down", "coast up", "coast down")
 NOT_IN_BAND: dict[tuple[int, str], str] = {
-    (1, "power-on up"): "2-3 j_peak 10.5 (the off-going clutch's film drag as the inertia "
-                        "phase starts, with the physical pressure loop's lag); the 3-4 at full "
-                        "pedal after the kickdown O 0.44 (the spark cannot take the inertia "
-                        "torque at 5800 rpm: the clutch does)",
-    (0, "power-on up"): "the 3-4 at full pedal after the kickdown: O 0.40, lock-up slip rate "
-                        "202 rad/s2 (the spark's authority at 5800 rpm)",
-    (1, "power-on down"): "6-3 kickdown t_shift 0.98 s (0.21 s of it the re-preselection of 3rd) "
-                          "and j_peak 20.1 (the off-going clutch takes the engine's torque at "
-                          "the end of the run-up); the braking 3-2, power-on by the §6.1 rule "
-                          "(the idle controller's torque), j_peak 60.9 (its film closes late "
-                          "on the physical chamber and grabs the engine)",
-    (0, "power-on down"): "6-3 kickdown t_shift 0.96 s (0.21 s of it the re-preselection of "
-                          "3rd), j_peak 15.1",
-    (1, "coast up"): "4-5 / 5-6 after the tip-out j_peak 18.3 / 24.1 (lock-up slip rates 244 "
-                     "/ 182 rad/s2: no lock-up tail on coast upshifts yet)",
-    (0, "coast up"): "4-5 / 5-6 after the tip-out j_peak 17.2 / 12.4 (lock-up slip rates 167 "
-                     "/ 130 rad/s2)",
-    (1, "coast down"): "5-4 j_peak 21.9 (the on-coming film closing under the touch ramp)",
-    (0, "coast down"): "4-3 j_peak 11.2 (the preselection of 2nd 0.95 s after the command: "
-                       "its synchronizer torque rings the driveline) and 3-2 j_peak 22.3",
+    (1, "power-on up"): "1-2 t_shift 0.801 s and O 0.150 (at the limits); the 3-4 at full "
+                        "pedal after the kickdown t_shift 0.95 s, O 0.40, lock-up slip rate "
+                        "152 rad/s2 (the spark cannot take the inertia torque at 5800 rpm: the "
+                        "clutch does)",
+    (0, "power-on up"): "the 3-4 at full pedal after the kickdown: t_shift 0.81 s, O 0.38, "
+                        "lock-up slip rate 180 rad/s2 (the spark's authority at 5800 rpm)",
+    (1, "power-on down"): "6-3 kickdown t_shift 0.98 s (the re-preselection of 3rd in it) and "
+                          "j_peak 20.1 (the off-going clutch takes the engine's torque at the "
+                          "end of the run-up); the braking 3-2, power-on by the §6.1 rule (the "
+                          "idle controller's torque), j_peak 35.6 (its film closes late on the "
+                          "physical chamber and grabs the engine)",
+    (0, "power-on down"): "6-3 kickdown t_shift 0.89 s (the re-preselection of 3rd in it), "
+                          "j_peak 15.2",
+    (1, "coast up"): "4-5 / 5-6 after the tip-out j_peak 15.4 / 20.4 (lock-up slip rates 224 "
+                     "/ 262 rad/s2: no lock-up tail on coast upshifts yet)",
+    (0, "coast up"): "4-5 / 5-6 after the tip-out j_peak 17.6 / 13.0 (lock-up slip rates 157 "
+                     "/ 125 rad/s2)",
+    (1, "coast down"): "5-4 j_peak 10.4 (the on-coming film closing under the touch ramp)",
+    (0, "coast down"): "4-3 j_peak 11.2 (the preselection of 2nd after the command: its "
+                       "synchronizer torque rings the driveline) and 3-2 j_peak 22.1",
 }
 
 

@@ -556,8 +556,8 @@ def e9_report() -> list[str]:
         ax[3, c - 1].set_ylabel("error [%]")
         ax[3, c - 1].set_xlabel(f"K{c} window (shift) number")
         ax[0, c - 1].set_title(f"K{c} ({src})")
-        n_step = next(r["n"] for r in rows if r["after_step"])
-        for a in range(4):
+        n_step = next((r["n"] for r in rows if r["after_step"]), None)
+        for a in range(4 if n_step is not None else 0):
             ax[a, c - 1].axvline(n_step - 0.5, color="grey", lw=0.8)
         ax[0, c - 1].legend(fontsize="small")
         ax[3, c - 1].legend(fontsize="small")
@@ -572,8 +572,14 @@ def e9_report() -> list[str]:
                       f"{100 * r['e_mu']:.2f} | {100 * r['e_mu_k']:.2f} |")
         md.append("")
         after = [r for r in rows if r["after_step"]]
-        lines.append(f"E9 K{c}: 3rd window after the step e_mu {100 * after[2]['e_mu']:.2f} %, "
-                     f"mu_k {100 * after[2]['e_mu_k']:+.2f} %")
+        if len(after) >= 3:
+            lines.append(f"E9 K{c}: 3rd window after the step e_mu {100 * after[2]['e_mu']:.2f} "
+                         f"%, mu_k {100 * after[2]['e_mu_k']:+.2f} %")
+        else:
+            lines.append(f"E9 K{c}: NOT MET, {len(rows)} windows in all, {len(after)} after the "
+                         "step (fewer than 3; tests_py/test_estimation_experiments.py says why)")
+            md += [f"**K{c}: {len(after)} windows after the step, the acceptance cannot be "
+                   "judged (not met).**", ""]
     md.append(f"Published values outside the physical bounds: {ee.published_out_of_bounds(log)} "
               "samples.")
     fig.suptitle("E9: published friction estimate per shift, plant μ × 0.8 after cycle 3")

@@ -299,17 +299,41 @@ mod tests {
             torque_phase(&p, (&c, &th), (&c, &th), (s, s), (t_in, 30.0), 90.0, None);
         assert!((t_on - (30.0 + 0.5 * 90.0)).abs() < 1e-12, "{t_on}");
         assert!((c_off - 0.5 * 1.15 * t_in).abs() < 1e-12, "{c_off}");
-        // end: off to P_kp − 0.2 bar
-        let (_, p_off, t_on, _) = torque_phase(
+        // the last OFF_DRAIN_SIGMA of the hand-over: the off-going clutch drains (0 bar)
+        let (_, p_off, _, c_off) = torque_phase(
+            &p,
+            (&c, &th),
+            (&c, &th),
+            (0.9, 0.9),
+            (t_in, 0.0),
+            90.0,
+            None,
+        );
+        assert!((p_off - c.pressure_for_locked(&th, c_off)).abs() < 1e-9 && p_off > c.p_kp);
+        for sigma in [OFF_DRAIN_SIGMA, 1.0] {
+            let (_, p_off, t_on, _) = torque_phase(
+                &p,
+                (&c, &th),
+                (&c, &th),
+                (sigma, sigma),
+                (t_in, 0.0),
+                90.0,
+                None,
+            );
+            assert_eq!(p_off, 0.0, "{sigma}");
+            assert!(sigma < 1.0 || (t_on - t_in).abs() < 1e-12);
+        }
+        // a held off-going clutch (flare, tie-up guard) keeps its hold, or P_kp − 0.2 bar at 0
+        let (_, p_off, _, _) = torque_phase(
             &p,
             (&c, &th),
             (&c, &th),
             (1.0, 1.0),
             (t_in, 0.0),
             90.0,
-            None,
+            Some(0.0),
         );
-        assert!((t_on - t_in).abs() < 1e-12 && (p_off - (c.p_kp - 0.2 * BAR)).abs() < 1e-9);
+        assert!((p_off - (c.p_kp - 0.2 * BAR)).abs() < 1e-9);
     }
 
     #[test]

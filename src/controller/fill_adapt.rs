@@ -96,6 +96,10 @@ pub const SIGMA_PULSE0: f64 = 0.3;
 /// Ticks over which the knee's rise rate is taken (and the plateau value read before it).
 pub const KNEE_WINDOW: usize = 4;
 
+/// How long the observation goes on after the sequencer confirmed the landing, for a knee
+/// not seen yet [s].
+pub const KNEE_TAIL: f64 = 0.02;
+
 /// Interpolation of a table over [`T_NODES`] at `t`: (lower node, weight of the upper one).
 #[must_use]
 pub fn node_weights(t: f64) -> (usize, f64) {
@@ -160,6 +164,8 @@ struct FillObs {
     /// Knee time [s] and the static kiss point read at it [Pa] (< 0 before).
     t_knee: f64,
     kp_meas: f64,
+    /// Time since the fill ended without a knee seen yet [s] (KNEE_TAIL).
+    t_tail: f64,
 }
 persist_fields!(FillObs {
     active,
@@ -170,7 +176,8 @@ persist_fields!(FillObs {
     plateau,
     hist,
     t_knee,
-    kp_meas
+    kp_meas,
+    t_tail
 });
 
 /// Learned state of one clutch.
@@ -318,6 +325,7 @@ impl FillAdapt {
                     hist: [u.p_meas; KNEE_WINDOW + 1],
                     t_knee: -1.0,
                     kp_meas: 0.0,
+                    t_tail: 0.0,
                 };
             }
             return None;
@@ -340,11 +348,19 @@ impl FillAdapt {
         if u.filling && !u.failed {
             return None;
         }
+        // the fill ended (kiss confirmed by the sequencer): a knee not seen yet may still
+        // show in the next KNEE_TAIL, the squeeze's rise on the landed pack (a kiss point
+        // well above P̂ has the landing confirmed at P̂ + dp_land within 2 ms of the knee,
+        // before the window's rate can pass r_knee)
+        if o.t_knee < 0.0 && !u.failed && o.t_tail < KNEE_TAIL - 1e-9 {
+            o.t_tail += p.h;
+            return None;
+        }
         // the fill ended (kiss confirmed by the sequencer, or given up): learn
         o.active = false;
         let obs = *o;
         if obs.t_knee < 0.0 {
-            if u.failed || obs.t > obs.t_pulse + 0.1 {
+            if u.failed || obs.t - obs.t_tail > obs.t_pulse + 0.1 {
                 let f = table_at(&c.kpulse, obs.oil_t);
                 table_move(&mut c.kpulse, obs.oil_t, ap.fill_step * f);
                 return Some(Learned::UnderFill);
