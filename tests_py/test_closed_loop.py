@@ -30,8 +30,10 @@ LEVEL_IDS = {1: "physical", 0: "reduced"}
 
 
 # measured, not yet in band: the physical level's 2-3 at 30 % pedal (strict xfails below)
-PHYSICAL_2_3 = ("physical level: the 2-3's j_peak 10.5 m/s3 > 10 (the off-going clutch's film "
-                "drag as the inertia phase starts, with the physical pressure loop's lag)")
+PHYSICAL_2_3 = ("physical level: the 1-2's overshoot O 0.152 > 0.15 (its t_shift 0.800 s at the "
+                "limit; the 2-3's j_peak 9.97 m/s3, once 10.5, now in band): the spark's torque "
+                "reduction saturates while the inertia phase asks more, and the clutch takes the "
+                "rest")
 
 
 @pytest.fixture(scope="module", params=sorted(LEVELS, reverse=True), ids=LEVEL_IDS.get)

@@ -76,13 +76,12 @@ NOT_CONVERGED = {
                "synchronizer (SF24 held at 6.0 mm from 0.65 s: the open K2's drag in the 20 degC "
                "oil keeps shaft 2 turning against it), FORK_TIMEOUT at 1.62 s, then the stall "
                "interlock",
-    "oil_110C": "K1 learns from four fills only in the drive",
 }
 NOT_BACK_IN_BAND = {
     "valve_gain+10%": "the last 1-2's j_peak 10.003 m/s3 (> 10; nominal 9.73)",
     "valve_gain-10%": "the last 1-2's j_peak 10.11 m/s3 (> 10; nominal 9.73)",
     "oil_20C": "no 1-2 in the drive (the blocked preselection of NOT_CONVERGED)",
-    "oil_110C": "the last 1-2's j_peak 15.4 m/s3 (> 10; nominal 9.73)",
+    "oil_110C": "the last 1-2's j_peak 15.3 m/s3 (> 10; nominal 9.73)",
     "aged_friction": "the last 1-2's t_shift 0.845 s (> 0.8; nominal 0.777)",
 }
 

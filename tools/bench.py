@@ -30,7 +30,7 @@ from pathlib import Path  # noqa: E402
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 from dctsim import PLANT_FMU, Sim  # noqa: E402
-from closed_loop import (LAUNCH_30, PHYSICAL_CLUTCH_CALIBRATION, run_closed_loop,  # noqa: E402
+from closed_loop import (LAUNCH_30, run_closed_loop,  # noqa: E402
                          scenario_from_file)
 
 ROOT = Path(__file__).resolve().parent.parent
@@ -125,9 +125,8 @@ def drive_step_times() -> None:
     print(f"{'case':<44} {'wall median/p99.9/max':>24} {'CPU median/p99.9/max':>24} "
           f"{'max/median':>10} {'events/step':>11} {'steps/step':>10}")
     for name, plant_start in DRIVE_CASES:
+        # (the controller at its defaults on both levels: one calibration, issue 16)
         sc = {**scenario_from_file(DRIVE), "plant_start": plant_start}
-        if plant_start["hyd_level"] == 1:
-            sc["controller_start"] = PHYSICAL_CLUTCH_CALIBRATION
         ns = []
         log = run_closed_loop(scenario=sc, record=("sol_steps", "sol_events"), plant_step_ns=ns)
         wall, cpu = (np.array(ns, dtype=float) / 1e3).T

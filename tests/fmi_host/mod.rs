@@ -266,10 +266,8 @@ pub fn run_closed_loop(
     sc: &Scenario,
     step: f64,
 ) -> Log {
-    // closed_loop.CALIBRATED_PLANT, then the scenario's plant_start
-    let mut start = vec![("hyd_level", 0.0), ("syn_level", 0.0)];
-    start.extend(sc.plant_start.iter().copied());
-    let mut plant = Slave::new(plant_imp, "plant", &start);
+    // the plant at its defaults (as closed_loop.py starts it), then the scenario's plant_start
+    let mut plant = Slave::new(plant_imp, "plant", &sc.plant_start);
     let mut ctl = Slave::new(ctl_imp, "controller", &[]);
     let p_out = plant.names(Causality::Output);
     let p_in = plant.names(Causality::Input);
