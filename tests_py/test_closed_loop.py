@@ -53,6 +53,22 @@ def test_launch_reaches_20_kmh_within_4_s_without_stall(launch):
     assert launch["eng_speed"].min() > 650.0 * RPM, launch["eng_speed"].min() / RPM
 
 
+@pytest.mark.xfail(strict=True, reason="oil at 20 degC on the plant's defaults: the car does not "
+                   "move; SF13 stays at 6.0 mm (FORK_TIMEOUT at 1.24 s): the cone brings shaft 1 to "
+                   "2.6 rad/s of the output, then in the free flight to the dog the open K1's cold "
+                   "drag (12 N.m, 1.2 at 80 degC) spins it back up to 23 rad/s in 20 ms and at the "
+                   "dog it keeps rising (9 -> 14 rad/s); at 80 degC the dog engages at 0.38 s")
+def test_cold_oil_launch_reaches_20_kmh_without_fault(plant_fmu_path, controller_fmu_path):
+    """LAUNCH_30 with the oil at 20 degC (plant init_T_oil), both FMUs otherwise on their
+    defaults: 20 km/h within 5 s of the pedal step, no controller fault."""
+    log = run_closed_loop(plant_fmu_path, controller_fmu_path,
+                          {**LAUNCH_30, "duration": 6.0, "plant_start": {"init_T_oil": 293.15}})
+    assert log["_error"] is None, log["_error"]
+    t20 = time_to_speed(log, 20.0, PEDAL_STEP)
+    assert t20 is not None and t20 < 5.0, (t20, log["veh_v"].max() * 3.6)
+    assert int(log["ctl_fault"].max()) == 0, int(log["ctl_fault"].max())
+
+
 def test_launch_locks_k1_in_first(launch):
     """The launch clutch K1 locks in 1st (plant Karnopp flag), at a lock-up slip rate below
     100 rad/s² (E15) over the last 20 ms before the lock."""
