@@ -53,9 +53,9 @@ def test_launch_reaches_20_kmh_within_4_s_without_stall(launch):
     assert launch["eng_speed"].min() > 650.0 * RPM, launch["eng_speed"].min() / RPM
 
 
-@pytest.mark.xfail(strict=True, reason="oil at 20 degC on the plant's defaults: the car does not "
-                   "move; SF13 stays at 6.0 mm (FORK_TIMEOUT at 1.24 s): the cone brings shaft 1 to "
-                   "2.6 rad/s of the output, then in the free flight to the dog the open K1's cold "
+@pytest.mark.xfail(strict=True, reason="oil at 20 degC on the plant's defaults: the car does "
+                   "not move; SF13 stays at 6.0 mm (FORK_TIMEOUT at 1.24 s): the cone brings shaft "
+                   "1 to 2.6 rad/s of the output, then in the free flight to the dog the open K1's cold "
                    "drag (12 N.m, 1.2 at 80 degC) spins it back up to 23 rad/s in 20 ms and at the "
                    "dog it keeps rising (9 -> 14 rad/s); at 80 degC the dog engages at 0.38 s")
 def test_cold_oil_launch_reaches_20_kmh_without_fault(plant_fmu_path, controller_fmu_path):

@@ -269,9 +269,9 @@ def test_e12_kickdown_skips_from_5th_to_the_full_pedal_gear(e12):
                              for k_, v in _arrays(log).items()}) == []
 
 
-@pytest.mark.xfail(strict=True, reason="E12 5-2 kickdown on the physical hydraulics: t_shift 1.151 s "
-                   "(> the E11 bound 1.0 s), flare 135 rpm, j_peak 24 m/s3: the run-up from 2000 to "
-                   "5940 rpm takes 0.83 s; K2's fill starts 0.63 s into it, but under the touch "
+@pytest.mark.xfail(strict=True, reason="E12 5-2 kickdown on the physical hydraulics: t_shift "
+                   "1.151 s (> the E11 bound 1.0 s), flare 135 rpm, j_peak 24 m/s3: the run-up "
+                   "from 2000 to 5940 rpm takes 0.83 s; K2's fill starts 0.63 s into it, but under the touch "
                    "hold at the static kiss point (0.95 bar) its piston does not finish the stroke "
                    "(the sensor stays at 0.66-0.78 bar) and lands only under the squeeze, 50 ms "
                    "after the engine passed 2nd's speed; the hand-over then lets the engine run "
