@@ -17,7 +17,7 @@
 
 use super::feedback::{spark_reduction, Pi};
 use super::feedforward::{
-    controlling_torque, drum_torque, fill_done, fill_pressure, hold_pressure, speed_ref,
+    controlling_torque, drum_torque, fill_done, fill_pressure, hold_pressure, speed_ref, SpeedRef,
     standby_at, torque_phase, torque_ramp, with_lock_tail,
 };
 use super::filters::Debounce;
@@ -218,6 +218,9 @@ pub struct Sequencer {
     pub dn_squeeze: bool,
     /// A tip-out during the fill turned this power-on upshift into a coast upshift.
     pub tipped_out: bool,
+    /// Throttle addition when the lock-up ramp started [rad] (a coast upshift's engine-torque
+    /// intervention, ramped out over the lock-up ramp).
+    pub d_alpha0: f64,
 }
 persist_fields!(Sequencer {
     phase,
@@ -268,7 +271,8 @@ persist_fields!(Sequencer {
     release_cap0,
     launch_landed,
     dn_squeeze,
-    tipped_out
+    tipped_out,
+    d_alpha0
 });
 
 /// Slip below which the on-coming clutch counts as stuck in the lock-up tail [rad/s] [R]
@@ -293,6 +297,23 @@ const DN_ENGINE_SHARE: f64 = 0.85;
 /// T_off,min of a power-on downshift's run-up: the off-going clutch's least torque as a share
 /// of the driver's torque (§4.3 "T_off,min", default 20 %) [-] [R].
 const DN_OFF_MIN: f64 = 0.15;
+
+/// Share of a coast upshift's peak engine deceleration that the inertia-phase plan asks of the
+/// engine's own drag [-] [R] (the on-coming clutch adds the rest, and the throttle brings the
+/// engine's deceleration back to the lock-up tail's approach rate).
+const UP_OFF_DRAG_SHARE: f64 = 0.85;
+
+/// A coast upshift's engine-torque intervention [R]: speed-loop gain [1/s], the torque left
+/// to the clutch [N·m], the throttle's integral gain on the torque shortfall [rad/(N·m·s)]
+/// (k K_α τ ≈ 0.5 for a damping of 0.7 with the throttle's torque gain K_α ≈ 300 N.m/rad
+/// near the closed plate at 3500 rpm and the manifold's lag τ ≈ 60 ms; at 0.08 the loop
+/// rang, +50 N.m at a 4-5's lock), the preview of the torque demand [s] and the largest
+/// throttle addition [rad].
+const UP_OFF_KW: f64 = 5.0;
+const UP_OFF_T_CLUTCH: f64 = 3.0;
+const UP_OFF_KT: f64 = 0.03;
+const UP_OFF_LEAD: f64 = 0.08;
+const UP_OFF_ALPHA_MAX: f64 = 0.5;
 
 /// A coast downshift's fill hold lies this much over the landing confirmation [Pa] [R]; its
 /// fill may take COAST_FILL_EXTRA [s] longer than `t_fill_max` (no shift time is at stake).
@@ -331,6 +352,16 @@ impl Sequencer {
         self.kind == Kind::UpOn && self.from != 0
     }
 
+    /// A coast (power-off) upshift between two gears (not an engagement from neutral).
+    fn coast_upshift(&self) -> bool {
+        self.kind == Kind::UpOff && self.from != 0
+    }
+
+    /// A gear-to-gear upshift, power-on or coast: its inertia phase ends in the lock-up tail.
+    fn upshift(&self) -> bool {
+        self.power_on_upshift() || self.coast_upshift()
+    }
+
     /// The inertia phase's speed profile (`Params::ip_ramp`): a power-on downshift runs the
     /// spec's quintic, whose continuous jerk lets the off-going clutch take the engine's
     /// torque smoothly as the run-up ends (with the plateau profile it rose 175 N.m in 50 ms
@@ -340,6 +371,24 @@ impl Sequencer {
             0.0
         } else {
             p.ip_ramp
+        }
+    }
+
+    /// The inertia phase's engine-speed reference at phase time `t` (an upshift's ends in
+    /// the lock-up tail).
+    fn speed_reference(&self, p: &Params, t: f64, r_b: f64, c: &Ctx) -> SpeedRef {
+        let r = speed_ref(
+            (self.delta0, self.slip_rate0),
+            self.delta_end,
+            (t.min(self.t_ip), self.t_ip, self.ip_ramp(p)),
+            r_b,
+            c.w_out_f,
+            c.dw_out,
+        );
+        if self.upshift() {
+            with_lock_tail(r, t, self.t_ip, (p.lock_rate, p.t_lock_tail))
+        } else {
+            r
         }
     }
 
@@ -414,11 +463,16 @@ impl Sequencer {
         let r_b = p.driveline.ratio(self.to);
         self.delta0 = c.w_e - r_b * c.w_out_f;
         self.t_on_end = drum_torque(c.t_e, p.driveline.j_e, c.dw_e).max(0.0);
-        // the old gear is still locked: the slip to the new gear grows at (R_a − R_b) ω̇_w
-        self.slip_rate0 = (p.driveline.ratio(self.from) - r_b) * c.dw_out;
+        // the old gear is still locked: the slip to the new gear grows at (R_a − R_b) ω̇_w;
+        // after a coast upshift's release the engine already runs down on its drag
+        self.slip_rate0 = if self.coast_upshift() {
+            c.dw_e - r_b * c.dw_out
+        } else {
+            (p.driveline.ratio(self.from) - r_b) * c.dw_out
+        };
         self.delta_end = if self.kind == Kind::DownOn {
             p.dw_m
-        } else if self.power_on_upshift() {
+        } else if self.upshift() {
             // the lock-up tail starts at Δ_c = v_c t_tail
             p.lock_rate * p.t_lock_tail
         } else {
@@ -446,6 +500,17 @@ impl Sequencer {
         };
         self.t_ip = if self.power_on_upshift() {
             t_cover.clamp(p.t_ip, p.t_ip_stretch.max(p.t_ip))
+        } else if self.coast_upshift() {
+            // a coast upshift's engine runs down on its own drag, the on-coming clutch adds
+            // the rest: the plan's peak deceleration J_e Δ k_peak / t asks the drag for
+            // UP_OFF_DRAG_SHARE of it (the clutch's torque, which drives the car while the
+            // engine's drag brakes it after the lock, stays small: the axle torque's swing
+            // at the lock is the clutch's torque plus the drag). A drag near zero (just
+            // after a tip-out) plans the longest phase.
+            let drag = (-c.t_e).max(1.0);
+            let need = p.driveline.j_e * (self.delta0 - self.delta_end).abs() * k_peak
+                / (UP_OFF_DRAG_SHARE * drag);
+            need.clamp(p.t_ip, p.t_ip_max)
         } else if self.kind == Kind::DownOn {
             // a power-on downshift's engine runs up on its own torque: the plan is what the
             // engine can follow with the off-going clutch slipping, its peak acceleration
@@ -469,8 +534,12 @@ impl Sequencer {
         self.enter(Phase::Inertia);
     }
 
-    fn begin_lock(&mut self, p_on: f64) {
+    /// Enters the lock-up ramp from the on-coming pressure `p_on` [Pa], with the throttle
+    /// addition `d_alpha` [rad] that the ramp takes out (a coast upshift's engine-torque
+    /// intervention; 0 for the other shifts).
+    fn begin_lock(&mut self, p_on: f64, d_alpha: f64) {
         self.p_lock0 = p_on;
+        self.d_alpha0 = d_alpha;
         self.t_red0 = self.t_red;
         self.filling = false;
         self.enter(Phase::Lock);
@@ -625,6 +694,10 @@ impl Sequencer {
                 o.p_set[other(on)] = sb[other(on)];
                 o.scheduled = Some(on);
                 self.t_red = self.t_red0 * (1.0 - self.t_phase / 0.1).max(0.0);
+                // a coast upshift's engine-torque intervention hands the engine's drag back
+                // to the locked clutch along the ramp (dropped at once, the drag returned
+                // through the just-locked clutch as a step)
+                o.d_alpha = self.d_alpha0 * (1.0 - a);
                 // the new gear is engaged: a shift's lock-up ramp whose shaft falls below idle
                 // (a coast downshift under hard braking, 1500 N.m at the wheels: 2nd at
                 // 11 km/h is at idle when the 3-2 locks, and the ramp ran the engine down to
@@ -798,7 +871,7 @@ impl Sequencer {
                     self.from = lg;
                     self.to = lg;
                     let ps = o.p_set[s];
-                    self.begin_lock(ps);
+                    self.begin_lock(ps, 0.0);
                 }
             }
         }
@@ -957,12 +1030,14 @@ impl Sequencer {
                     g_on.p_kp + squeeze_dp(p, self.kind)
                 } else if touch && t_fill >= g_on.t_pulse {
                     p_touch
-                } else if coast_down {
-                    // a coast downshift's clutch lands under a hold just over the landing
-                    // confirmation: under the upshifts' full-opening hold (1 bar over the
-                    // kiss point) the physical chamber overshot to 2.3 bar at the landing
+                } else if coast_down || self.coast_upshift() {
+                    // a coast shift's clutch lands under a hold just over the landing
+                    // confirmation: under the power-on shifts' full-opening hold (1 bar over
+                    // the kiss point) the physical chamber overshot to 2.3 bar at the landing
                     // and the closing film pulled the engine with -65 N.m (a 3-2 jerk of
-                    // 99 m/s3); coast shifts have the time for the slower stroke
+                    // 99 m/s3; a coast 5-6's K2 took 65 N.m at 590 rpm of slip as the
+                    // off-going clutch let go); coast shifts have the time for the slower
+                    // stroke
                     fill_pressure(p, g_on, t_fill).min(g_on.p_kp + p.dp_land + COAST_HOLD_DP)
                 } else {
                     fill_pressure(p, g_on, t_fill)
@@ -978,8 +1053,13 @@ impl Sequencer {
                 // (the squeeze that follows keeps its time: t_squeeze and 0.1 s for its sensor)
                 self.t_fill = self.t_fill.min((p.t_fill_max - p.t_squeeze - 0.1).max(0.0));
             }
-            // a coast downshift's slower fill (its lower hold) has COAST_FILL_EXTRA more
-            let t_max = p.t_fill_max + if coast_down { COAST_FILL_EXTRA } else { 0.0 };
+            // a coast shift's slower fill (its lower hold) has COAST_FILL_EXTRA more
+            let t_max = p.t_fill_max
+                + if coast_down || self.coast_upshift() {
+                    COAST_FILL_EXTRA
+                } else {
+                    0.0
+                };
             if self.t_fill > t_max {
                 o.timeout = true;
                 self.abort(false);
@@ -1030,6 +1110,14 @@ impl Sequencer {
                         // N.m where the clutch carried 15, and the ramp from there had the
                         // clutch catch up steeply as the film closed)
                         self.t_on0 = th_on.b_v * slip_on.abs();
+                        self.enter(Phase::Torque);
+                    } else if self.coast_upshift() {
+                        // a coast upshift hands the engine's drag off first: the off-going
+                        // clutch's capacity ramps from the drag it carries to 0 (its torque
+                        // phase), the engine then runs down to the new gear's speed
+                        self.tau = 0.0;
+                        self.c_off0 = t_in.abs();
+                        self.t_tp = coast_release_duration(p, self.from, t_in);
                         self.enter(Phase::Torque);
                     } else {
                         self.begin_inertia(p, c);
@@ -1097,6 +1185,26 @@ impl Sequencer {
                         // the tick that enters INERTIA reports its reference (Δ* = Δ_0)
                         o.slip_ref = self.delta0;
                     }
+                } else if self.kind == Kind::UpOff {
+                    // coast upshift: the off-going clutch lets the engine's drag go along the
+                    // ramp (locked while its capacity exceeds the drag, then slipping with
+                    // the engine running down, its torque the capacity); the on-coming
+                    // clutch waits at its kiss point at drum speed (at the static one, 0.3
+                    // bar over it at 4400 rpm, K1 drove the car with 30-50 N.m while the
+                    // engine's drag left it, a 4-5 jerk of 10 m/s3)
+                    let c_off = (1.0 - sigma) * self.c_off0;
+                    o.p_set[on] = m_on.p_kp;
+                    o.p_set[off] = if sigma >= 1.0 {
+                        0.0
+                    } else {
+                        m_off.pressure_for_locked(th_off, c_off)
+                    };
+                    o.t_ff[off] = -c_off;
+                    o.t_ax_ref = -r_a * c_off;
+                    if self.tau >= 1.0 {
+                        self.begin_inertia(p, c);
+                        o.slip_ref = self.delta0;
+                    }
                 } else {
                     // power-on downshift hand-over at the new gear's speed: the two clutches
                     // together take the drum torque with the engine accelerating with the
@@ -1123,10 +1231,11 @@ impl Sequencer {
                     o.t_ax_ref = r_b * t_on + r_a * c_off;
                     if self.tau >= 1.0 {
                         let pon = o.p_set[on];
-                        self.begin_lock(pon);
+                        self.begin_lock(pon, 0.0);
                     }
                 }
-                o.scheduled = Some(on);
+                // (a coast upshift's release: the off-going clutch carries the torque)
+                o.scheduled = Some(if self.kind == Kind::UpOff { off } else { on });
                 if self.t_phase > 2.0 * t_tp {
                     o.timeout = true;
                     self.abort(true);
@@ -1143,19 +1252,7 @@ impl Sequencer {
                 let geom = &p.clutch[ctl].at_speed(c.w_e);
                 let th = &theta[ctl];
                 let slip_c = c.w_e - c.w_sh[ctl];
-                let r = speed_ref(
-                    (self.delta0, self.slip_rate0),
-                    self.delta_end,
-                    (self.t_phase.min(self.t_ip), self.t_ip, self.ip_ramp(p)),
-                    r_b,
-                    c.w_out_f,
-                    c.dw_out,
-                );
-                let r = if self.power_on_upshift() {
-                    with_lock_tail(r, self.t_phase, self.t_ip, (p.lock_rate, p.t_lock_tail))
-                } else {
-                    r
-                };
+                let r = self.speed_reference(p, self.t_phase, r_b, c);
                 o.w_e_ref = r.w_e;
                 o.slip_ref = r.slip;
                 // power-on upshift with the axle-torque law (§4.3): the on-coming torque
@@ -1189,9 +1286,9 @@ impl Sequencer {
                 // active shuffle damping through the slipping clutch: ΔT = −(c_d/R) (ω_w − ω̂_w)
                 let r_c = if ctl == on { r_b } else { r_a };
                 let mut damp = -p.k_damp / r_c.abs().max(1.0) * (c.w_out - c.w_out_f);
-                // lock-up tail of a power-on upshift: slip-rate feedback against the tail's
-                // approach rate (the slip error is too small there for the PI)
-                let tail = self.power_on_upshift() && self.t_phase > self.t_ip;
+                // lock-up tail of an upshift: slip-rate feedback against the tail's approach
+                // rate (the slip error is too small there for the PI)
+                let tail = self.upshift() && self.t_phase > self.t_ip;
                 if tail && r.slip > 0.0 {
                     let slip_rate = c.dw_e - c.dw_sh[ctl];
                     damp += p.k_lock_rate * p.driveline.j_e * (slip_rate + p.lock_rate);
@@ -1241,6 +1338,26 @@ impl Sequencer {
                         };
                         let ff = if self.kind == Kind::UpOn { ff } else { 0.0 };
                         self.t_red = spark_reduction(p.kp_sp, c.w_e, r.w_e, ff, c.t_red_max);
+                        // a coast upshift's engine runs down on its drag faster than the
+                        // profile asks where the clutch has nothing left to give (the tail's
+                        // approach, 15 rad/s² against 150-250 of drag): the throttle takes
+                        // the drag away (engine-torque intervention), so that the clutch
+                        // locks with neither the engine's deceleration nor its drag to stop
+                        // (a cascade: the engine torque the profile needs UP_OFF_LEAD ahead
+                        // (the manifold lags the throttle), with a speed loop, and
+                        // UP_OFF_T_CLUTCH left for the clutch to control; the throttle
+                        // integrates the shortfall of T̂_e, which follows the manifold; the
+                        // rev-match PI on the speed alone, 1 N.m per rad/s, let the engine
+                        // fall 210 rpm under a 4-5's new gear)
+                        if self.coast_upshift() {
+                            let ahead = self.speed_reference(p, self.t_phase + UP_OFF_LEAD, r_b, c);
+                            let t_req = p.driveline.j_e
+                                * (ahead.dw_e + UP_OFF_KW * (r.w_e - c.w_e))
+                                + UP_OFF_T_CLUTCH;
+                            let a = self.pi_th.integ + UP_OFF_KT * (t_req - c.t_e) * h;
+                            self.pi_th.integ = a.clamp(0.0, UP_OFF_ALPHA_MAX);
+                            o.d_alpha = self.pi_th.integ;
+                        }
                     }
                     Kind::DownOn | Kind::DownOff => {
                         self.t_red = 0.0;
@@ -1258,10 +1375,10 @@ impl Sequencer {
                     // speed, where the on-coming clutch (acting to pull the engine up) would
                     // only let go: it closes instead (lock-up ramp), catching the engine
                     Kind::DownOff if self.from != 0 && slip_on > p.dw_flare => true,
-                    // power-on upshift: the lock-up tail runs to its end before the lock-up
-                    // ramp (which would close the last rad/s open loop, at 40-60 rad/s²),
-                    // unless the clutch has stuck already
-                    _ if self.power_on_upshift() => {
+                    // upshift: the lock-up tail runs to its end before the lock-up ramp
+                    // (which would close the last rad/s open loop, at 40-60 rad/s²), unless
+                    // the clutch has stuck already
+                    _ if self.upshift() => {
                         let near = self.lock_db.update(slip_on.abs() < p.dw_lock, h, 0.02);
                         let stuck = self.stick_db.update(slip_on.abs() < STUCK_SLIP, h, 0.02);
                         let t_tail = if p.lock_rate > 0.0 {
@@ -1283,7 +1400,8 @@ impl Sequencer {
                         self.enter(Phase::Torque);
                     } else {
                         let pon = o.p_set[on];
-                        self.begin_lock(pon);
+                        let d_alpha = if self.coast_upshift() { o.d_alpha } else { 0.0 };
+                        self.begin_lock(pon, d_alpha);
                     }
                 } else if self.t_phase > p.t_ip_max {
                     o.timeout = true;
@@ -1311,13 +1429,29 @@ impl Sequencer {
 pub fn torque_phase_duration(p: &Params, from: Gear, to: Gear, t_in: f64) -> f64 {
     let d = &p.driveline;
     let dr = (d.ratio(from).abs() - d.ratio(to).abs()).max(0.0);
+    ramp_at_design_jerk(p, t_in.max(0.0) * dr)
+}
+
+/// Duration of a ramp that changes the axle torque by `dt_ax` ≥ 0 [N·m]: the vehicle's
+/// acceleration changes by Δa = dt_ax/(r_w m), the linear ramp's jerk Δa/t is held at the
+/// design jerk `j_tp` within [`t_tp_min`, `t_tp`] (a fixed `t_tp` when `j_tp` = 0).
+fn ramp_at_design_jerk(p: &Params, dt_ax: f64) -> f64 {
+    let d = &p.driveline;
     // (NaN-safe: a NaN design jerk or mass falls back to the fixed duration)
     let usable = |x: f64| x.is_finite() && x > 0.0;
     if !usable(p.j_tp) || !usable(d.r_w * d.m) {
         return p.t_tp;
     }
-    let da = t_in.max(0.0) * dr / (d.r_w * d.m);
+    let da = dt_ax / (d.r_w * d.m);
     (da / p.j_tp).clamp(p.t_tp_min.min(p.t_tp), p.t_tp)
+}
+
+/// Duration of a coast upshift's release of the engine's drag [s]: the off-going clutch's
+/// torque T_in < 0 leaves the axle (|T_in| R_from), at the design jerk like the power-on
+/// torque phase ([`ramp_at_design_jerk`]).
+#[must_use]
+pub fn coast_release_duration(p: &Params, from: Gear, t_in: f64) -> f64 {
+    ramp_at_design_jerk(p, t_in.abs() * p.driveline.ratio(from).abs())
 }
 
 /// Squeeze pressure above the kiss point for a shift of `kind` [Pa].
