@@ -176,6 +176,13 @@ pub struct Controller {
     pub t_settle: f64,
     pub last_shift_id: i32,
     pub tip_prev: i32,
+    /// Tip-out dashpot: the driver's throttle (pedal map and idle floor) last period [rad]
+    /// and T̂_e at MBT then [N·m].
+    pub alpha_drv: f64,
+    pub t_drv_prev: f64,
+    /// The dashpot held the throttle over the driver's last period: a shift waits for the end
+    /// of the tip-out.
+    pub dashpot: bool,
     pub out: Commands,
     pub diag: Diagnostics,
     /// Fill and kiss-point adaptation (§4.11): the learned tables and the running fill
@@ -206,6 +213,9 @@ persist_fields!(Controller {
     t_settle,
     last_shift_id,
     tip_prev,
+    alpha_drv,
+    t_drv_prev,
+    dashpot,
     out,
     diag,
     fill
@@ -216,6 +226,32 @@ persist_fields!(Controller {
 /// Bandwidth of the output-speed observer [rad/s]: well below the driveline shuffle mode
 /// (≈ 12–20 Hz), so that the speed references do not feed it back.
 const OBSERVER_W: f64 = 5.0;
+
+/// Tip-out dashpot: the fastest fall of the engine's torque that a falling pedal commands
+/// [N·m/s], and the time constant of the fastest closing of the throttle otherwise [s] (a
+/// relative rate: the plate's torque is insensitive to its opening near full load) [R]
+/// (160 N.m leave in 0.2 s: without the dashpot the tip-out before a coast 4-5 had a jerk of
+/// -13 m/s³).
+const TIP_OUT_RATE: f64 = 800.0;
+const TIP_OUT_TAU: f64 = 0.08;
+
+/// Tip-out dashpot: the driver's throttle `alpha` [rad] (pedal map and idle floor) after
+/// `prev` one period `h` [s] before, in which T̂_e at MBT fell by `t_fall` [N·m]. A falling
+/// throttle is held while the torque falls faster than [`TIP_OUT_RATE`] (the plate maps to
+/// the torque very unevenly: from full pedal nearly all of it goes in the last third of the
+/// travel, 145 N.m in 0.12 s of a 0.3 s lift at 4400 rpm, a shuffle of -13 m/s3 in 4th), and
+/// otherwise closes by at most h/[`TIP_OUT_TAU`] of its opening per period (let go at once
+/// after a hold, it jumped to the pedal's, and the next burst of torque left with it); a
+/// rising throttle follows at once.
+fn tip_out_dashpot(alpha: f64, prev: f64, t_fall: f64, h: f64) -> f64 {
+    if alpha >= prev {
+        alpha
+    } else if t_fall > TIP_OUT_RATE * h {
+        prev
+    } else {
+        alpha.max(prev * (1.0 - h / TIP_OUT_TAU))
+    }
+}
 
 fn finite_sensors(s: &Sensors) -> bool {
     let all = [
@@ -471,7 +507,10 @@ impl Controller {
             }
             if let Some(sb) = shaft_of(tgt) {
                 if !self.forks.inhibited(tgt) {
-                    if engaged[sb] == tgt && !self.forks.busy() {
+                    // (not in a tip-out's dashpot: a power-on upshift started as the torque
+                    // fell, its on-coming clutch landed with 100 N.m at 5400 rpm against the
+                    // off-going one carrying the rest of a 30 N.m drum torque, a tie-up)
+                    if engaged[sb] == tgt && !self.forks.busy() && !self.dashpot {
                         self.seq.start_shift(p, &ctx, tgt);
                     } else {
                         urgent = Some(tgt);
@@ -686,6 +725,15 @@ impl Controller {
         } else {
             6300.0 * RPM
         };
+        let alpha_held = if self.ticks > 1 {
+            tip_out_dashpot(alpha_base, self.alpha_drv, self.t_drv_prev - t_drv, h)
+        } else {
+            alpha_base
+        };
+        self.dashpot = alpha_held > alpha_base;
+        let alpha_base = alpha_held;
+        self.alpha_drv = alpha_base;
+        self.t_drv_prev = t_drv;
         let alpha_base = if s.w_e > n_max {
             p.alpha_idle
         } else {

@@ -303,6 +303,10 @@ const DN_OFF_MIN: f64 = 0.15;
 /// engine's deceleration back to the lock-up tail's approach rate).
 const UP_OFF_DRAG_SHARE: f64 = 0.85;
 
+/// Longest planned inertia phase of a coast upshift [s] [R] (below `t_ip_max`, 1.5 s, the
+/// phase's timeout, with room for the lock-up tail).
+const UP_OFF_T_IP_MAX: f64 = 0.8;
+
 /// A coast upshift's engine-torque intervention [R]: speed-loop gain [1/s], the torque left
 /// to the clutch [N·m], the throttle's integral gain on the torque shortfall [rad/(N·m·s)]
 /// (k K_α τ ≈ 0.5 for a damping of 0.7 with the throttle's torque gain K_α ≈ 300 N.m/rad
@@ -439,6 +443,11 @@ impl Sequencer {
         self.tipped_out = false;
         self.pi_slip.reset();
         self.pi_th.reset();
+        if self.coast_upshift() {
+            // the release of the engine's drag runs with the fill ([`coast_release_duration`])
+            self.c_off0 = drum_torque(c.t_e, p.driveline.j_e, c.dw_e).abs();
+            self.t_tp = coast_release_duration(p, from, self.c_off0);
+        }
         if self.kind == Kind::DownOn {
             self.begin_inertia(p, c);
         } else {
@@ -505,12 +514,13 @@ impl Sequencer {
             // the rest: the plan's peak deceleration J_e Δ k_peak / t asks the drag for
             // UP_OFF_DRAG_SHARE of it (the clutch's torque, which drives the car while the
             // engine's drag brakes it after the lock, stays small: the axle torque's swing
-            // at the lock is the clutch's torque plus the drag). A drag near zero (just
-            // after a tip-out) plans the longest phase.
+            // at the lock is the clutch's torque plus the drag), within UP_OFF_T_IP_MAX (a
+            // coast 2-3 at 5350 rpm, 180 rad/s on 40 N.m of drag, planned 1.5 s, ran into the
+            // phase's timeout t_ip_max with its lock-up tail: there the clutch adds more)
             let drag = (-c.t_e).max(1.0);
             let need = p.driveline.j_e * (self.delta0 - self.delta_end).abs() * k_peak
                 / (UP_OFF_DRAG_SHARE * drag);
-            need.clamp(p.t_ip, p.t_ip_max)
+            need.clamp(p.t_ip, UP_OFF_T_IP_MAX.max(p.t_ip))
         } else if self.kind == Kind::DownOn {
             // a power-on downshift's engine runs up on its own torque: the plan is what the
             // engine can follow with the off-going clutch slipping, its peak acceleration
@@ -957,10 +967,14 @@ impl Sequencer {
             // the stroking chamber reads (F_rs + F_seal − F_cf)/A_p, at the kiss point
             // P_kp(ω_e) + F_seal/A_p: at drum speed that is below P_kp − 0.1 bar
             let p_touched = (p_touch - 0.1 * BAR).min(g_on.at_speed(c.w_e).p_kp + 0.03 * BAR);
+            // (a coast upshift's clutch lands at its kiss point at drum speed: at 5100 rpm K1's
+            // is a bar below the static one, and under a hold over the static one the landed
+            // clutch took 83 N.m at once, a coast 2-3 jerk of 39 m/s3)
+            let landing = if self.coast_upshift() { &m_on } else { g_on };
             let kiss = if touch {
                 self.t_fill >= p.t_fill - 1e-9 && c.p_meas[on] >= p_touched
             } else {
-                fill_done(p, g_on, self.t_fill, c.p_meas[on])
+                fill_done(p, landing, self.t_fill, c.p_meas[on])
             };
             if self.t_kiss < 0.0 && kiss {
                 self.t_kiss = 0.0;
@@ -1038,7 +1052,7 @@ impl Sequencer {
                     // 99 m/s3; a coast 5-6's K2 took 65 N.m at 590 rpm of slip as the
                     // off-going clutch let go); coast shifts have the time for the slower
                     // stroke
-                    fill_pressure(p, g_on, t_fill).min(g_on.p_kp + p.dp_land + COAST_HOLD_DP)
+                    fill_pressure(p, g_on, t_fill).min(landing.p_kp + p.dp_land + COAST_HOLD_DP)
                 } else {
                     fill_pressure(p, g_on, t_fill)
                 });
@@ -1080,7 +1094,9 @@ impl Sequencer {
                         self.tipped_out = false;
                     }
                 }
-                o.p_set[on] = p_on_fill.unwrap_or(g_on.p_kp);
+                // (a landed coast upshift's clutch waits at its kiss point at drum speed)
+                let kiss = if self.coast_upshift() { m_on.p_kp } else { g_on.p_kp };
+                o.p_set[on] = p_on_fill.unwrap_or(kiss);
                 // power-off downshift: the off-going clutch opens at once (the idle-speed
                 // loop holds the engine, which the on-coming clutch then pulls up); a coast
                 // downshift under braking would otherwise drag the engine below idle
@@ -1093,8 +1109,22 @@ impl Sequencer {
                 // engine cannot flare when it lets go.)
                 o.p_set[off] = if self.kind == Kind::DownOff || self.from == 0 || self.tipped_out {
                     sb[off]
+                } else if self.coast_upshift() {
+                    // coast upshift: the off-going clutch lets the engine's drag go while the
+                    // on-coming one strokes (released after its landing the two clutches
+                    // carried opposed torques for the ramp, a tie-up by the §6.1 rule: the
+                    // landed clutch grips at 900 rpm of slip); locked while its capacity
+                    // exceeds the drag, then slipping with the engine running down
+                    self.tau = (self.tau + h / self.t_tp.max(h)).min(1.0);
+                    let c_off = (1.0 - torque_ramp(p.tp_shape, self.tau)) * self.c_off0;
+                    o.t_ff[off] = -c_off;
+                    if c_off > 0.0 {
+                        m_off.pressure_for_locked(th_off, c_off)
+                    } else {
+                        0.0
+                    }
                 } else if self.kind == Kind::UpOff {
-                    // coast: the off-going clutch carries the engine's drag (T_in < 0)
+                    // coast (an engagement from neutral has no off-going clutch)
                     m_off.pressure_for_locked(th_off, p.k_hold * t_in.abs())
                 } else {
                     m_off.pressure_for_locked(th_off, p.k_hold * t_in.max(0.0))
@@ -1111,13 +1141,11 @@ impl Sequencer {
                         // clutch catch up steeply as the film closed)
                         self.t_on0 = th_on.b_v * slip_on.abs();
                         self.enter(Phase::Torque);
-                    } else if self.coast_upshift() {
-                        // a coast upshift hands the engine's drag off first: the off-going
-                        // clutch's capacity ramps from the drag it carries to 0 (its torque
-                        // phase), the engine then runs down to the new gear's speed
-                        self.tau = 0.0;
-                        self.c_off0 = t_in.abs();
-                        self.t_tp = coast_release_duration(p, self.from, t_in);
+                    } else if self.coast_upshift() && !self.tipped_out && self.tau < 1.0 {
+                        // a coast upshift's on-coming clutch landed before the off-going one
+                        // let the engine's drag go: the release ends (its torque phase) with
+                        // the landed clutch at its kiss point (after a tip-out in the fill the
+                        // off-going clutch is at standby already)
                         self.enter(Phase::Torque);
                     } else {
                         self.begin_inertia(p, c);
@@ -1901,5 +1929,107 @@ mod tests {
         let o = s.tick(&p, &c, &th);
         assert_eq!(o.p_set[0], standby_at(&p, c.w_e)[0]);
         assert!(o.p_set[1] > p.clutch[1].p_kp);
+    }
+
+    /// Coasting in 4th at 4200 rpm (shaft 2 locked, the engine's drag -35 N·m, pedal
+    /// released), 5th preselected on shaft 1.
+    fn ctx_coasting_in_fourth(p: &Params) -> Ctx {
+        let w_e = 4200.0 * RPM_TEST;
+        let w_out = w_e / p.driveline.ratio(4);
+        Ctx {
+            w_e,
+            w_sh: [p.driveline.ratio(5) * w_out, w_e],
+            w_out,
+            w_out_f: w_out,
+            p_meas: [0.0, 6.0 * BAR],
+            t_e: -35.0,
+            t_drv: -35.0,
+            t_red_max: 0.0,
+            engaged: [5, 4],
+            selector: 1,
+            ..Ctx::default()
+        }
+    }
+
+    const RPM_TEST: f64 = std::f64::consts::PI / 30.0;
+
+    #[test]
+    fn coast_upshift_releases_the_drag_along_a_ramp_then_runs_down_with_the_throttle_intervention(
+    ) {
+        let p = Params::default();
+        let th = p.theta_nom;
+        let mut c = ctx_coasting_in_fourth(&p);
+        let mut s = Sequencer {
+            phase: Phase::Drive,
+            gear: 4,
+            ..Sequencer::default()
+        };
+        s.start_shift(&p, &c, 5);
+        assert_eq!((s.kind, s.phase), (Kind::UpOff, Phase::Fill));
+        let t_tp = s.t_tp;
+        assert!((t_tp - coast_release_duration(&p, 4, s.c_off0)).abs() < 1e-12);
+        assert!(t_tp >= p.t_tp_min.min(p.t_tp) - 1e-12 && t_tp <= p.t_tp + 1e-12);
+        assert!((s.c_off0 - 35.0).abs() < 1e-9, "{}", s.c_off0);
+        // K1 lands (over its landing confirmation) after the fill time, before the release
+        // of the drag has ended; K2's pressure ramps down monotonically from the shift's start
+        // to 0 at t_tp, through the fill and the release phase, where K1 waits at its kiss
+        // point at drum speed (below the static one)
+        c.p_meas[0] = p.clutch[0].p_kp + p.dp_land + 0.02 * BAR;
+        let kiss_at_speed = p.clutch[0].at_speed(c.w_e).p_kp;
+        assert!(kiss_at_speed < p.clutch[0].p_kp);
+        let (mut prev, mut ticks, mut released) = (f64::INFINITY, 0, false);
+        let mut t_off = f64::NAN;
+        while s.phase != Phase::Inertia && ticks < 2000 {
+            let o = s.tick(&p, &c, &th);
+            ticks += 1;
+            if s.phase == Phase::Inertia {
+                break;
+            }
+            assert!(o.p_set[1] <= prev + 1e-9, "{} after {prev}", o.p_set[1]);
+            prev = o.p_set[1];
+            t_off = o.t_ff[1];
+            if s.phase == Phase::Torque {
+                released = true;
+                assert!((o.p_set[0] - kiss_at_speed).abs() < 1e-9);
+                assert_eq!(o.scheduled, Some(1));
+            }
+        }
+        assert!(released, "K1 landed after the release: no release phase");
+        assert_eq!(s.phase, Phase::Inertia);
+        // (the drag K2 is left with one period before the end: the ramp's last step)
+        assert!(t_off <= 0.0 && -t_off < 0.01 * s.c_off0, "{t_off}");
+        let t_ramp = f64::from(ticks) * p.h;
+        assert!((t_ramp - t_tp).abs() <= 2.0 * p.h, "{t_ramp} vs {t_tp}");
+        // the engine falls under the reference on its drag: the throttle opens
+        let mut d_alpha = 0.0;
+        for _ in 0..50 {
+            let r = s.speed_reference(&p, s.t_phase, p.driveline.ratio(5), &c);
+            c.w_e = r.w_e - 5.0;
+            let o = s.tick(&p, &c, &th);
+            assert!(o.d_alpha >= d_alpha - 1e-12, "{} after {d_alpha}", o.d_alpha);
+            d_alpha = o.d_alpha;
+        }
+        assert!(d_alpha > 0.0);
+        // locked on 5th: the lock-up ramp takes the throttle addition out along the ramp
+        c.w_e = c.w_sh[0];
+        let mut n = 0;
+        while s.phase == Phase::Inertia && n < 2000 {
+            s.tick(&p, &c, &th);
+            n += 1;
+        }
+        assert_eq!(s.phase, Phase::Lock);
+        let a0 = s.d_alpha0;
+        assert!(a0 > 0.0);
+        let o = s.tick(&p, &c, &th);
+        let a = (s.t_phase / p.t_lock_ramp).min(1.0);
+        assert!((o.d_alpha - a0 * (1.0 - a)).abs() < 1e-12);
+        let mut last = o.d_alpha;
+        while s.phase == Phase::Lock {
+            let o = s.tick(&p, &c, &th);
+            assert!(o.d_alpha <= last + 1e-12);
+            last = o.d_alpha;
+        }
+        assert!(last.abs() < 1e-9, "{last}");
+        assert_eq!((s.phase, s.gear), (Phase::Drive, 5));
     }
 }

@@ -127,3 +127,29 @@ fn output_observer_predicts_with_the_adapted_friction_set() {
     let (wn, wa) = (nominal.obs.w, adapted.obs.w);
     assert!(wn > 0.0 && wa > 0.0 && wa < 0.99 * wn, "{wn} {wa}");
 }
+
+#[test]
+fn tip_out_dashpot_holds_while_the_torque_falls_fast_and_follows_a_rising_pedal() {
+    let h = 1e-3;
+    // a rising (or equal) driver's throttle passes at once
+    assert_eq!(tip_out_dashpot(0.6, 0.2, 5.0, h), 0.6);
+    assert_eq!(tip_out_dashpot(0.2, 0.2, 5.0, h), 0.2);
+    // falling while T̂_e falls faster than TIP_OUT_RATE: held
+    let fast = 1.01 * TIP_OUT_RATE * h;
+    assert_eq!(tip_out_dashpot(0.03, 0.3, fast, h), 0.3);
+    // falling with the torque falling slower: at most h/TIP_OUT_TAU of the opening per period
+    let slow = 0.99 * TIP_OUT_RATE * h;
+    let a = tip_out_dashpot(0.03, 0.3, slow, h);
+    assert!((a - 0.3 * (1.0 - h / TIP_OUT_TAU)).abs() < 1e-15, "{a}");
+    // ... and not below the pedal's throttle when that is closer
+    assert_eq!(tip_out_dashpot(0.299, 0.3, slow, h), 0.299);
+    // with the torque steady a lift from 0.3 to 0.03 rad takes TIP_OUT_TAU ln 10 (±1 period)
+    let (mut x, mut n) = (0.3, 0);
+    while x > 0.03 + 1e-12 {
+        x = tip_out_dashpot(0.03, x, 0.0, h);
+        n += 1;
+    }
+    let t = f64::from(n) * h;
+    let want = TIP_OUT_TAU * 10f64.ln();
+    assert!((t - want).abs() <= 2.0 * h, "{t} vs {want}");
+}
