@@ -55,9 +55,17 @@ def test_launch_reaches_20_kmh_within_4_s_without_stall(launch):
 
 @pytest.mark.xfail(strict=True, reason="oil at 20 degC on the plant's defaults: the car does "
                    "not move; SF13 stays at 6.0 mm (FORK_TIMEOUT at 1.24 s): the cone brings shaft "
-                   "1 to 2.6 rad/s of the output, then in the free flight to the dog the open K1's cold "
-                   "drag (12 N.m, 1.2 at 80 degC) spins it back up to 23 rad/s in 20 ms and at the "
-                   "dog it keeps rising (9 -> 14 rad/s); at 80 degC the dog engages at 0.38 s")
+                   "1 to 0.5 rad/s of the 1st-gear idler, then in the 23 ms free flight from s1 to "
+                   "s3 (the flow-limited actuator, 0.13 m/s) the open K1's cold drag (12 N.m at 64 "
+                   "rad/s of slip; 1.2 at 80 degC) spins the shaft up at ~1000 rad/s2 and the dogs "
+                   "meet at 6-7 rad/s > dw_dog 3; held at s3 the dog chamfers' 12.6 N.m (3.5 N.m "
+                   "on the shaft) cannot beat the drag. Launches fail below ~27 degC on the "
+                   "physical level (25 degC fails, 30 passes) and the 2nd-gear preselection below "
+                   "~22 degC on the reduced one; 2nd preselected while rolling in 1st fails at 20 "
+                   "degC on both. Plant question, not controller: the drag reflected to the idler "
+                   "(43 N.m) exceeds the ring's index torque (12.6 N.m at 550 N), which a "
+                   "synchronizer must not (it could not even unblock physically); line pressure "
+                   "at its 20 bar limit does not help, dw_dog 10 rad/s lets the launch pass")
 def test_cold_oil_launch_reaches_20_kmh_without_fault(plant_fmu_path, controller_fmu_path):
     """LAUNCH_30 with the oil at 20 degC (plant init_T_oil), both FMUs otherwise on their
     defaults: 20 km/h within 5 s of the pedal step, no controller fault."""

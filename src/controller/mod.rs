@@ -464,6 +464,7 @@ impl Controller {
                     w_out: s.w_out,
                     gear,
                     shifting,
+                    dw_out: ctx.dw_out,
                 },
             );
             if d.shift_force != 0 {

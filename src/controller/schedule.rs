@@ -2,7 +2,8 @@
 //! run every 10 ms.
 //!   v_up(g, p) = n_up(p) · r_w / R_g                       (upshift g → g+1)
 //!   v_dn(g, p) = min(n_dn(p) · r_w / R_g, v_up(g−1, p) − max(3 km/h, 15 % v_up(g−1, p)))
-//!                                                          (downshift g → g−1)
+//!                                                          (downshift g → g−1, at the speed
+//!                                                          T_DN_ANTICIPATE ahead when decelerating)
 //! n_up, n_dn [rad/s] interpolated linearly between the pedal breakpoints; requests need
 //! 100 ms of persistence, at least 0.5 s between shift completions; upshifts inhibited
 //! below 1000 rpm after the shift, downshifts above 6300 rpm; kickdown (pedal ≥ 0.95 and
@@ -79,7 +80,15 @@ pub struct ScheduleInputs {
     pub gear: Gear,
     /// A shift is running (requests are held).
     pub shifting: bool,
+    /// Observed output acceleration dω_w/dt [rad/s²] (the downshift anticipation).
+    pub dw_out: f64,
 }
+
+/// Downshift anticipation under deceleration [s] [R]: a downshift is requested when the
+/// vehicle will be at its line this long from now (v + min(a, 0)·t), the time a preselection
+/// on the just-released shaft and a fill take. Braking at 2.6 m/s² after a coast 4-3, the 3-2
+/// requested at its line came with 3rd at idle: the fall-back to launch control took over.
+pub const T_DN_ANTICIPATE: f64 = 0.3;
 
 impl Schedule {
     /// Called once per shift completion.
@@ -127,7 +136,8 @@ impl Schedule {
             self.kickdown = false;
         }
         let want_up = v > v_up(p, g, pedal) && g < 6 && n_after(g + 1) >= 1000.0 * RPM;
-        let want_dn = v < v_dn(p, g, pedal) && g > 1 && n_after(g - 1) <= 6300.0 * RPM;
+        let v_ahead = v + (u.dw_out * p.driveline.r_w).min(0.0) * T_DN_ANTICIPATE;
+        let want_dn = v_ahead < v_dn(p, g, pedal) && g > 1 && n_after(g - 1) <= 6300.0 * RPM;
         let up = self.up.update(want_up, PERIOD, 0.1);
         let dn = self.dn.update(want_dn, PERIOD, 0.1);
         // anti-hunting, except for an upshift with the engine at or above the full-pedal
@@ -207,6 +217,7 @@ mod tests {
                     w_out,
                     gear,
                     shifting: false,
+                    dw_out: 0.0,
                 },
             );
         }
@@ -257,5 +268,40 @@ mod tests {
         // = 5693 rpm, 1st above 6000 rpm → target 2
         let g = run(&mut s, &p, 1.0, 80.0, 5, 1);
         assert_eq!(g, 2);
+    }
+
+    #[test]
+    fn a_decelerating_vehicle_downshifts_at_its_line_t_anticipate_ahead() {
+        let p = Params::default();
+        // pedal released in 3rd, 0.5 km/h above the 3-2 line (19.1 km/h): steady, no request;
+        // braking at 2.6 m/s² (2.8 km/h in T_DN_ANTICIPATE) the 3-2 comes after its 100 ms
+        // persistence (the 10th update)
+        let v_line = v_dn(&p, 3, 0.0) * 3.6;
+        let kmh = v_line + 0.5;
+        let w_out = kmh / 3.6 / p.driveline.r_w;
+        let step = |s: &mut Schedule, a: f64| {
+            s.update(
+                &p,
+                &ScheduleInputs {
+                    pedal: 0.0,
+                    w_out,
+                    gear: 3,
+                    shifting: false,
+                    dw_out: a / p.driveline.r_w,
+                },
+            )
+        };
+        let mut s = Schedule::default();
+        assert!((0..50).all(|_| step(&mut s, 0.0) == 3));
+        // a mild deceleration does not reach it (0.4 m/s²: 0.43 km/h ahead)
+        let mut s = Schedule::default();
+        assert!((0..50).all(|_| step(&mut s, -0.4) == 3));
+        let mut s = Schedule::default();
+        let got: Vec<Gear> = (0..12).map(|_| step(&mut s, -2.6)).collect();
+        assert_eq!(got[9..], [2, 2, 2], "{got:?}");
+        assert!(got[..9].iter().all(|&g| g == 3), "{got:?}");
+        // accelerating: nothing earlier than at the line
+        let mut s = Schedule::default();
+        assert!((0..50).all(|_| step(&mut s, 2.0) == 3));
     }
 }
