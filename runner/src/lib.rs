@@ -1,0 +1,662 @@
+//! The native closed-loop runner (issue 19 item 1): loads the packed `DctPlant.fmu` and
+//! `DctController.fmu` through the `fmi` crate's FMI 2 importer and runs them wired by equal
+//! names with exactly the communication of `tools/closed_loop.py::run_closed_loop`
+//! (interface.md): Jacobi coupling at a fixed step, the controller first, then the plant, both
+//! from the values of the last communication point; every controller input but the `drv_*` ones
+//! is the plant output of the same name, every controller output that is a plant input drives
+//! it; `veh_brake_torque_cmd` = brake_torque_max × drv_brake and `veh_grade` from the scenario.
+//! Both FMUs start at their defaults, then the scenario's start values.
+//!
+//! The log (time, driver inputs, wired signals, plant truth, controller diagnostics) is written
+//! as a `.npy` file of one structured record per communication point (see [`npy`]).
+
+pub mod npy;
+
+use fmi::fmi2::import::Fmi2Import;
+use fmi::fmi2::instance::{CoSimulation, Common, InstanceCS};
+use fmi::schema::fmi2::{Causality, ScalarVariableElement};
+use fmi::traits::FmiImport;
+use serde_json::Value;
+use std::collections::HashMap;
+use std::fmt;
+use std::path::Path;
+use std::time::Instant;
+
+/// Plant ground truth logged beside the wired signals (closed_loop.PLANT_TRUTH).
+pub const PLANT_TRUTH: &[&str] = &[
+    "veh_v",
+    "veh_a",
+    "veh_x",
+    "dct_gear_1",
+    "dct_gear_2",
+    "clu1_stuck",
+    "clu2_stuck",
+    "clu1_T",
+    "clu2_T",
+    "clu1_slip",
+    "clu2_slip",
+    "dct_T_halfshaft",
+    "eng_running",
+    "dct_tieup_fault",
+    "eng_torque_brake",
+    "syn_clash",
+    "clu1_P",
+    "clu2_P",
+];
+/// Driver inputs held between breakpoints (closed_loop.HELD); the others are linear.
+pub const HELD: &[&str] = &["drv_selector", "drv_tip", "drv_shift_force"];
+/// Plant brake torque at drv_brake = 1 of a scenario file (scenario_file.BRAKE_TORQUE_MAX).
+pub const BRAKE_TORQUE_MAX: f64 = 4000.0;
+
+/// Anything that stops a run: a file, a scenario, an FMU call. The message says which.
+#[derive(Debug, Clone, PartialEq)]
+pub struct RunError(pub String);
+
+impl fmt::Display for RunError {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        f.write_str(&self.0)
+    }
+}
+
+impl std::error::Error for RunError {}
+
+fn err<T>(msg: impl Into<String>) -> Result<T, RunError> {
+    Err(RunError(msg.into()))
+}
+
+/// Loads a packed FMU through the `fmi` crate (it extracts the archive into a temp dir that
+/// lives as long as the returned import).
+pub fn import(path: &Path) -> Result<Fmi2Import, RunError> {
+    fmi::import::from_path(path).map_err(|e| RunError(format!("{}: {e}", path.display())))
+}
+
+#[derive(Clone, Copy, PartialEq, Debug)]
+pub enum Ty {
+    Real,
+    Integer,
+    Boolean,
+}
+
+#[derive(Clone, Debug)]
+pub struct Var {
+    pub name: String,
+    pub vr: u32,
+    pub ty: Ty,
+    pub causality: Causality,
+}
+
+pub fn variables(imp: &Fmi2Import) -> Vec<Var> {
+    imp.model_description()
+        .get_model_variables()
+        .filter_map(|v| {
+            let ty = match v.elem {
+                ScalarVariableElement::Real(_) => Ty::Real,
+                ScalarVariableElement::Integer(_) => Ty::Integer,
+                ScalarVariableElement::Boolean(_) => Ty::Boolean,
+                _ => return None,
+            };
+            Some(Var {
+                name: v.name.clone(),
+                vr: v.value_reference,
+                ty,
+                causality: v.causality.clone(),
+            })
+        })
+        .collect()
+}
+
+/// One slave: an instance and its variables by name.
+pub struct Slave {
+    pub inst: InstanceCS,
+    pub name: String,
+    vars: Vec<Var>,
+    by_name: HashMap<String, usize>,
+}
+
+/// Value references of a list of names grouped by type, with each one's position in the list.
+pub struct Getter {
+    groups: [(Vec<u32>, Vec<usize>); 3],
+    n: usize,
+}
+
+fn fmi_err(who: &str, call: &str, e: impl fmt::Display) -> RunError {
+    RunError(format!("{who}: {call}: {e}"))
+}
+
+impl Slave {
+    /// Instantiated, experiment set up at t = 0, `start` values set, in Initialization Mode.
+    pub fn new(imp: &Fmi2Import, name: &str, start: &[(String, f64)]) -> Result<Slave, RunError> {
+        let mut inst = imp
+            .instantiate_cs(name, false, false)
+            .map_err(|e| fmi_err(name, "fmi2Instantiate", e))?;
+        inst.setup_experiment(None, 0.0, None)
+            .map_err(|e| fmi_err(name, "fmi2SetupExperiment", e))?;
+        let vars = variables(imp);
+        let by_name = vars
+            .iter()
+            .enumerate()
+            .map(|(k, v)| (v.name.clone(), k))
+            .collect();
+        let mut s = Slave {
+            inst,
+            name: name.to_owned(),
+            vars,
+            by_name,
+        };
+        s.set(start)?;
+        s.inst
+            .enter_initialization_mode()
+            .map_err(|e| fmi_err(name, "fmi2EnterInitializationMode", e))?;
+        Ok(s)
+    }
+
+    pub fn var(&self, name: &str) -> Result<&Var, RunError> {
+        match self.by_name.get(name) {
+            Some(k) => Ok(&self.vars[*k]),
+            None => err(format!("{}: no variable {name:?}", self.name)),
+        }
+    }
+
+    pub fn names(&self, causality: Causality) -> Vec<String> {
+        self.vars
+            .iter()
+            .filter(|v| v.causality == causality)
+            .map(|v| v.name.clone())
+            .collect()
+    }
+
+    pub fn has(&self, name: &str) -> bool {
+        self.by_name.contains_key(name)
+    }
+
+    /// Sets values grouped by type, as closed_loop._Fmu.set does (int(), bool() of the float).
+    pub fn set(&mut self, values: &[(String, f64)]) -> Result<(), RunError> {
+        let mut groups: [(Vec<u32>, Vec<f64>); 3] = Default::default();
+        for (n, x) in values {
+            let v = self.var(n)?;
+            groups[v.ty as usize].0.push(v.vr);
+            groups[v.ty as usize].1.push(*x);
+        }
+        let [(rv, rx), (iv, ix), (bv, bx)] = &groups;
+        let who = self.name.as_str();
+        if !rv.is_empty() {
+            self.inst
+                .set_real(rv, rx)
+                .map_err(|e| fmi_err(who, "fmi2SetReal", e))?;
+        }
+        if !iv.is_empty() {
+            let ix: Vec<i32> = ix.iter().map(|x| x.trunc() as i32).collect();
+            self.inst
+                .set_integer(iv, &ix)
+                .map_err(|e| fmi_err(who, "fmi2SetInteger", e))?;
+        }
+        if !bv.is_empty() {
+            let bx: Vec<i32> = bx.iter().map(|x| i32::from(*x != 0.0)).collect();
+            self.inst
+                .set_boolean(bv, &bx)
+                .map_err(|e| fmi_err(who, "fmi2SetBoolean", e))?;
+        }
+        Ok(())
+    }
+
+    pub fn getter(&self, names: &[String]) -> Result<Getter, RunError> {
+        let mut groups: [(Vec<u32>, Vec<usize>); 3] = Default::default();
+        for (k, n) in names.iter().enumerate() {
+            let v = self.var(n)?;
+            let g = &mut groups[v.ty as usize];
+            g.0.push(v.vr);
+            g.1.push(k);
+        }
+        Ok(Getter {
+            groups,
+            n: names.len(),
+        })
+    }
+
+    /// The values of a getter's names as f64, in their order (one get call per type).
+    pub fn get(&mut self, g: &Getter) -> Result<Vec<f64>, RunError> {
+        let mut out = vec![0.0; g.n];
+        let [(rv, rk), (iv, ik), (bv, bk)] = &g.groups;
+        let who = self.name.as_str();
+        if !rv.is_empty() {
+            let mut x = vec![0.0; rv.len()];
+            self.inst
+                .get_real(rv, &mut x)
+                .map_err(|e| fmi_err(who, "fmi2GetReal", e))?;
+            rk.iter().zip(x).for_each(|(k, x)| out[*k] = x);
+        }
+        for (vrs, ks, boolean) in [(iv, ik, false), (bv, bk, true)] {
+            if vrs.is_empty() {
+                continue;
+            }
+            let mut x = vec![0; vrs.len()];
+            if boolean {
+                self.inst
+                    .get_boolean(vrs, &mut x)
+                    .map_err(|e| fmi_err(who, "fmi2GetBoolean", e))?;
+            } else {
+                self.inst
+                    .get_integer(vrs, &mut x)
+                    .map_err(|e| fmi_err(who, "fmi2GetInteger", e))?;
+            }
+            ks.iter().zip(x).for_each(|(k, x)| out[*k] = f64::from(x));
+        }
+        Ok(out)
+    }
+}
+
+/// A drive: driver and road inputs as (time, value) breakpoints, linear between them except
+/// the held ones (closed_loop.series_value), and start values of either FMU.
+#[derive(Clone, Debug, Default)]
+pub struct Scenario {
+    pub duration: f64,
+    pub brake_torque_max: f64,
+    pub series: Vec<(String, Vec<(f64, f64)>)>,
+    pub plant_start: Vec<(String, f64)>,
+    pub controller_start: Vec<(String, f64)>,
+}
+
+fn number(v: &Value, what: &str) -> Result<f64, RunError> {
+    match v.as_f64() {
+        Some(x) if x.is_finite() => Ok(x),
+        _ => err(format!("{what}: {v} is not a finite number")),
+    }
+}
+
+fn starts(v: Option<&Value>, what: &str) -> Result<Vec<(String, f64)>, RunError> {
+    match v {
+        None | Some(Value::Null) => Ok(Vec::new()),
+        Some(Value::Object(m)) => m
+            .iter()
+            .map(|(k, x)| Ok((k.clone(), number(x, &format!("{what}.{k}"))?)))
+            .collect(),
+        Some(other) => err(format!("{what}: {other} is not an object of name: value")),
+    }
+}
+
+impl Scenario {
+    /// The scenario dict of closed_loop.run_closed_loop as JSON: "duration",
+    /// "brake_torque_max", "plant_start" / "controller_start" ({name: value}) and a series
+    /// [[t, v], ...] for any drv_* input and "veh_grade". Keys the runner does not play
+    /// (set_at, sensor_bias, ...) are an error, not silently ignored.
+    pub fn from_json(v: &Value) -> Result<Scenario, RunError> {
+        let Value::Object(m) = v else {
+            return err("scenario: not a JSON object");
+        };
+        let mut sc = Scenario {
+            duration: 5.0,
+            brake_torque_max: BRAKE_TORQUE_MAX,
+            ..Scenario::default()
+        };
+        for (k, x) in m {
+            match k.as_str() {
+                "duration" => sc.duration = number(x, "duration")?,
+                "brake_torque_max" => sc.brake_torque_max = number(x, "brake_torque_max")?,
+                "plant_start" => sc.plant_start = starts(Some(x), "plant_start")?,
+                "controller_start" => sc.controller_start = starts(Some(x), "controller_start")?,
+                name if name.starts_with("drv_") || name == "veh_grade" => {
+                    let Some(points) = x.as_array().filter(|p| !p.is_empty()) else {
+                        return err(format!("{name}: not a non-empty list of [t, value]"));
+                    };
+                    let mut pts = Vec::with_capacity(points.len());
+                    for p in points {
+                        match p.as_array().map(Vec::as_slice) {
+                            Some([t, y]) => pts.push((number(t, name)?, number(y, name)?)),
+                            _ => return err(format!("{name}: {p} is not a pair [t, value]")),
+                        }
+                    }
+                    sc.series.push((name.to_owned(), pts));
+                }
+                other => return err(format!("scenario: unknown or unsupported key {other:?}")),
+            }
+        }
+        if sc.duration <= 0.0 {
+            return err(format!("duration: {} is not > 0", sc.duration));
+        }
+        Ok(sc)
+    }
+
+    /// A scenario file (tools/scenario_file.py format: a header `time,<column>,...`, one row
+    /// per breakpoint, `#` comment lines, blank lines ignored) as closed_loop.scenario_from_file
+    /// reads it: duration = the last time, drv_brake = 1 is BRAKE_TORQUE_MAX. Columns and values
+    /// are range-checked by tools/scenario_file.py; here a cell that does not parse, a row of the
+    /// wrong length or a time going back is an error naming the line.
+    pub fn from_csv(text: &str, source: &str) -> Result<Scenario, RunError> {
+        let mut lines = text
+            .lines()
+            .enumerate()
+            .map(|(k, l)| (k + 1, l.trim()))
+            .filter(|(_, l)| !l.is_empty() && !l.starts_with('#'));
+        let Some((hl, header)) = lines.next() else {
+            return err(format!("{source}: no header line"));
+        };
+        let cols: Vec<&str> = header.split(',').map(str::trim).collect();
+        if cols[0] != "time" || cols.len() < 2 {
+            return err(format!(
+                "{source}, line {hl}: the header must be time,<column>,..."
+            ));
+        }
+        let mut series: Vec<(String, Vec<(f64, f64)>)> = cols[1..]
+            .iter()
+            .map(|c| ((*c).to_owned(), Vec::new()))
+            .collect();
+        let mut t_last = f64::NEG_INFINITY;
+        for (ln, line) in lines {
+            let cells: Vec<&str> = line.split(',').map(str::trim).collect();
+            if cells.len() != cols.len() {
+                return err(format!(
+                    "{source}, line {ln}: {} cells, the header has {}",
+                    cells.len(),
+                    cols.len()
+                ));
+            }
+            let mut row = Vec::with_capacity(cells.len());
+            for (c, cell) in cols.iter().zip(&cells) {
+                match cell.parse::<f64>() {
+                    Ok(x) if x.is_finite() => row.push(x),
+                    _ => {
+                        return err(format!(
+                            "{source}, line {ln}, column {c:?}: {cell:?} is not a finite number"
+                        ))
+                    }
+                }
+            }
+            if row[0] < t_last {
+                return err(format!("{source}, line {ln}: time goes back"));
+            }
+            t_last = row[0];
+            for (s, x) in series.iter_mut().zip(&row[1..]) {
+                s.1.push((row[0], *x));
+            }
+        }
+        if !t_last.is_finite() || t_last <= 0.0 {
+            return err(format!("{source}: no rows up to a time > 0"));
+        }
+        Ok(Scenario {
+            duration: t_last,
+            brake_torque_max: BRAKE_TORQUE_MAX,
+            series,
+            ..Scenario::default()
+        })
+    }
+
+    /// A scenario file by its extension: `.json` or the CSV format.
+    pub fn load(path: &Path) -> Result<Scenario, RunError> {
+        let text = std::fs::read_to_string(path)
+            .map_err(|e| RunError(format!("{}: {e}", path.display())))?;
+        let source = path.display().to_string();
+        if path.extension().is_some_and(|e| e == "json") {
+            let v: Value = serde_json::from_str(&text)
+                .map_err(|e| RunError(format!("{source}: not JSON: {e}")))?;
+            Scenario::from_json(&v).map_err(|e| RunError(format!("{source}: {e}")))
+        } else {
+            Scenario::from_csv(&text, &source)
+        }
+    }
+
+    fn series(&self, name: &str) -> Option<&[(f64, f64)]> {
+        self.series
+            .iter()
+            .find(|(n, _)| n == name)
+            .map(|(_, p)| p.as_slice())
+    }
+}
+
+pub fn series_value(points: &[(f64, f64)], t: f64, held: bool) -> f64 {
+    if t <= points[0].0 {
+        return points[0].1;
+    }
+    for w in points.windows(2) {
+        let ((t0, v0), (t1, v1)) = (w[0], w[1]);
+        if t < t1 {
+            if held || t1 <= t0 {
+                return v0;
+            }
+            let a = (t - t0) / (t1 - t0);
+            return v0 * (1.0 - a) + v1 * a;
+        }
+    }
+    points[points.len() - 1].1
+}
+
+/// The logged run: column names and one row per communication point.
+pub struct Log {
+    pub names: Vec<String>,
+    pub rows: Vec<Vec<f64>>,
+}
+
+impl Log {
+    pub fn column(&self, name: &str) -> Option<Vec<f64>> {
+        let j = self.names.iter().position(|n| n == name)?;
+        Some(self.rows.iter().map(|r| r[j]).collect())
+    }
+}
+
+/// How to run: the communication step, extra plant outputs to log, and `no_op_steps`, which
+/// replaces both fmi2DoStep calls by a no-op FMI call (fmi2GetRealStatus, as closed_loop.py's
+/// `no_op_steps`): the master's own cost with the same exchange of values.
+#[derive(Clone, Debug)]
+pub struct Options {
+    pub step: f64,
+    pub record: Vec<String>,
+    pub no_op_steps: bool,
+}
+
+impl Default for Options {
+    fn default() -> Self {
+        Options {
+            step: 1e-3,
+            record: Vec::new(),
+            no_op_steps: false,
+        }
+    }
+}
+
+/// A finished (or failed) run: the log up to the last communication point reached, the error
+/// that stopped it (None: it ran to the end) and the wall time of the stepping loop.
+pub struct Run {
+    pub log: Log,
+    pub error: Option<String>,
+    pub loop_seconds: f64,
+    pub steps: usize,
+}
+
+struct Wiring {
+    to_ctl: Vec<String>,
+    to_plant: Vec<String>,
+    drv: Vec<String>,
+    p_names: Vec<String>,
+    c_names: Vec<String>,
+}
+
+fn wiring(plant: &Slave, ctl: &Slave, record: &[String]) -> Wiring {
+    let p_out = plant.names(Causality::Output);
+    let p_in = plant.names(Causality::Input);
+    let c_in = ctl.names(Causality::Input);
+    let c_out = ctl.names(Causality::Output);
+    let to_ctl: Vec<String> = c_in
+        .iter()
+        .filter(|n| !n.starts_with("drv_") && p_out.contains(n))
+        .cloned()
+        .collect();
+    let to_plant: Vec<String> = c_out.iter().filter(|n| p_in.contains(n)).cloned().collect();
+    let drv = c_in
+        .iter()
+        .filter(|n| n.starts_with("drv_"))
+        .cloned()
+        .collect();
+    let diag = c_out
+        .iter()
+        .filter(|n| n.starts_with("ctl_") || n.starts_with("est_"))
+        .cloned();
+    let mut truth: Vec<String> = Vec::new();
+    for n in PLANT_TRUTH.iter().copied().chain(record.iter().map(String::as_str)) {
+        if plant.has(n) && !to_ctl.iter().any(|m| m == n) && !truth.iter().any(|m| m == n) {
+            truth.push(n.to_owned());
+        }
+    }
+    let p_names = to_ctl.iter().chain(&truth).cloned().collect();
+    let c_names = to_plant.iter().cloned().chain(diag).collect();
+    Wiring {
+        to_ctl,
+        to_plant,
+        drv,
+        p_names,
+        c_names,
+    }
+}
+
+/// The closed loop of closed_loop.run_closed_loop. An error before the first step (a start
+/// value of a variable that does not exist, a failing initialization) is returned as Err; one
+/// in a step ends the log at the last communication point and is reported in `Run::error`.
+pub fn run_closed_loop(
+    plant_imp: &Fmi2Import,
+    ctl_imp: &Fmi2Import,
+    sc: &Scenario,
+    opts: &Options,
+) -> Result<Run, RunError> {
+    for name in opts.record.iter() {
+        if !plant_imp
+            .model_description()
+            .get_model_variables()
+            .any(|v| &v.name == name)
+        {
+            return err(format!("record: DctPlant has no variable {name:?}"));
+        }
+    }
+    // the plant at its defaults (as closed_loop.py starts it), then the scenario's plant_start
+    let mut plant = Slave::new(plant_imp, "plant", &sc.plant_start)?;
+    let mut ctl = Slave::new(ctl_imp, "controller", &sc.controller_start)?;
+    let w = wiring(&plant, &ctl, &opts.record);
+    for (name, _) in &sc.series {
+        if name != "veh_grade" && !w.drv.contains(name) {
+            return err(format!("scenario: the controller has no input {name:?}"));
+        }
+    }
+    let (get_p, get_c) = (plant.getter(&w.p_names)?, ctl.getter(&w.c_names)?);
+    let n_to_ctl = w.to_ctl.len();
+    let n_to_plant = w.to_plant.len();
+    let drv_series: Vec<Option<(&[(f64, f64)], bool)>> = w
+        .drv
+        .iter()
+        .map(|n| sc.series(n).map(|p| (p, HELD.contains(&n.as_str()))))
+        .collect();
+    let grade = sc.series("veh_grade");
+    let brake_index = w.drv.iter().position(|n| n == "drv_brake");
+
+    // driver values at t (None: not in the scenario, not set, logged as 0)
+    let driver = |t: f64| -> Vec<Option<f64>> {
+        drv_series
+            .iter()
+            .map(|s| s.map(|(pts, held)| series_value(pts, t, held)))
+            .collect()
+    };
+    let sensed = |pv: &[f64], d: &[Option<f64>]| -> Vec<(String, f64)> {
+        let mut out: Vec<(String, f64)> = w
+            .to_ctl
+            .iter()
+            .cloned()
+            .zip(pv[..n_to_ctl].iter().copied())
+            .collect();
+        out.extend(
+            w.drv
+                .iter()
+                .zip(d)
+                .filter_map(|(n, x)| x.map(|x| (n.clone(), x))),
+        );
+        out
+    };
+    let plant_extra = |t: f64, d: &[Option<f64>]| -> Vec<(String, f64)> {
+        let b = brake_index.and_then(|k| d[k]).unwrap_or(0.0);
+        let mut out = vec![("veh_brake_torque_cmd".to_owned(), sc.brake_torque_max * b)];
+        if let Some(g) = grade {
+            out.push(("veh_grade".to_owned(), series_value(g, t, false)));
+        }
+        out
+    };
+    let row = |t: f64, d: &[Option<f64>], pv: &[f64], cv: &[f64]| {
+        let mut r = Vec::with_capacity(1 + d.len() + pv.len() + cv.len());
+        r.push(t);
+        r.extend(d.iter().map(|x| x.unwrap_or(0.0)));
+        r.extend_from_slice(pv);
+        r.extend_from_slice(cv);
+        r
+    };
+
+    let d0 = driver(0.0);
+    plant.set(&plant_extra(0.0, &d0))?;
+    plant
+        .inst
+        .exit_initialization_mode()
+        .map_err(|e| fmi_err("plant", "fmi2ExitInitializationMode", e))?;
+    let mut pv = plant.get(&get_p)?;
+    ctl.set(&sensed(&pv, &d0))?;
+    ctl.inst
+        .exit_initialization_mode()
+        .map_err(|e| fmi_err("controller", "fmi2ExitInitializationMode", e))?;
+    let mut cv = ctl.get(&get_c)?;
+
+    let mut names = vec!["time".to_owned()];
+    names.extend(w.drv.iter().cloned());
+    names.extend(w.p_names.iter().cloned());
+    names.extend(w.c_names.iter().cloned());
+    let step = opts.step;
+    let n_steps = (sc.duration / step).round() as usize;
+    let mut rows = Vec::with_capacity(n_steps + 1);
+    rows.push(row(0.0, &d0, &pv, &cv));
+    let mut error = None;
+    let started = Instant::now();
+    for k in 1..=n_steps {
+        let t = (k - 1) as f64 * step;
+        let d = driver(t);
+        let mut step_once = || -> Result<(), RunError> {
+            ctl.set(&sensed(&pv, &d))?;
+            let mut cmd: Vec<(String, f64)> = w
+                .to_plant
+                .iter()
+                .cloned()
+                .zip(cv[..n_to_plant].iter().copied())
+                .collect();
+            cmd.extend(plant_extra(t, &d));
+            plant.set(&cmd)?;
+            if opts.no_op_steps {
+                ctl.inst
+                    .last_successful_time()
+                    .map_err(|e| fmi_err("controller", "fmi2GetRealStatus", e))?;
+                plant
+                    .inst
+                    .last_successful_time()
+                    .map_err(|e| fmi_err("plant", "fmi2GetRealStatus", e))?;
+            } else {
+                ctl.inst
+                    .do_step(t, step, true)
+                    .map_err(|e| fmi_err("controller", "fmi2DoStep", e))?;
+                plant
+                    .inst
+                    .do_step(t, step, true)
+                    .map_err(|e| fmi_err("plant", "fmi2DoStep", e))?;
+            }
+            pv = plant.get(&get_p)?;
+            cv = ctl.get(&get_c)?;
+            Ok(())
+        };
+        if let Err(e) = step_once() {
+            error = Some(format!("t = {t:.3}: {e}"));
+            break;
+        }
+        rows.push(row(k as f64 * step, &d, &pv, &cv));
+    }
+    let loop_seconds = started.elapsed().as_secs_f64();
+    if error.is_none() {
+        // a failed instance is only freed (FMI 2.0: no fmi2Terminate after an error)
+        let _ = ctl.inst.terminate();
+        let _ = plant.inst.terminate();
+    }
+    let steps = rows.len() - 1;
+    Ok(Run {
+        log: Log { names, rows },
+        error,
+        loop_seconds,
+        steps,
+    })
+}
