@@ -228,7 +228,10 @@ class _Fmus:
                                   f"(./fmu-pack first): {e}") from None
             self.vars[who] = (md.modelName, {v.name: v for v in md.modelVariables})
 
-    def check(self, src, factor, who, name, value, parameter_only):
+    def check(self, src, factor, who, name, value, parameter_only, level=None):
+        """The value `value` that level `level` (default: the value) of `factor` sets on
+        variable `name` of `who`, against that variable's causality, type and range."""
+        level = value if level is None else level
         model, vs = self.vars[who]
         v = vs.get(name)
         if v is None:
@@ -237,12 +240,12 @@ class _Fmus:
             raise DesignError(f"{src}: factor {factor!r}: {model} {name} is an {v.causality}, "
                               f"not a parameter")
         if v.type in ("Integer", "Boolean") and value != int(value):
-            raise DesignError(f"{src}: factor {factor!r}: level {value!r} of {model} {name} "
-                              f"({v.type}) is not an integer")
+            raise DesignError(f"{src}: factor {factor!r}: level {level!r} sets {model} {name} "
+                              f"({v.type}) = {value!r}, not an integer")
         lo = float(v.min) if v.min is not None else (0.0 if v.type == "Boolean" else -math.inf)
         hi = float(v.max) if v.max is not None else (1.0 if v.type == "Boolean" else math.inf)
         if not lo <= value <= hi:
-            raise DesignError(f"{src}: factor {factor!r}: level {value!r} sets {model} {name} "
+            raise DesignError(f"{src}: factor {factor!r}: level {level!r} sets {model} {name} "
                               f"= {value!r}, outside its declared range [{v.min}, {v.max}] "
                               f"(modelDescription.xml)")
 
@@ -313,7 +316,7 @@ def _check_levels(src, design: Design, fmus: _Fmus):
             # the start values this level implies, against the plant's declared ranges
             sc = design.scenario_of({f.name: x})
             for name, value in sc["plant_start"].items():
-                fmus.check(src, f.name, "plant", name, value, parameter_only=False)
+                fmus.check(src, f.name, "plant", name, value, parameter_only=False, level=x)
 
 
 def load_design(path, plant_fmu=PLANT_FMU, controller_fmu=CONTROLLER_FMU) -> Design:
