@@ -10,7 +10,12 @@ statistics (sol_steps, sol_rejected, sol_events) and the real-time factors of th
 (hyd_level = syn_level = clutch_level = vehicle_level = 1) and of the reduced plant (all
 levels 0) against issue 17's targets (TARGETS).
 
-Usage: .venv/bin/python tools/bench.py [--seconds S]   (after ./fmu-pack)
+The closed loop also runs in the native runner (dct-run, runner/), whose per-step overhead
+(both doSteps a no-op call) is printed beside the Python master's. ``--sweep`` benchmarks
+sweeps instead (cases per minute with 1 and 2 Dask workers, the 1,281-case grid).
+
+Usage: .venv/bin/python tools/bench.py [--seconds S] [--sweep [--grid-cases N]]
+       (after ./fmu-pack and cargo build --release -p dct-runner)
 """
 
 from __future__ import annotations
@@ -202,13 +207,86 @@ def native_closed_loop(seconds: float) -> dict[str, float]:
     return costs
 
 
+def native_runner_costs(sc: dict, python_floor: float) -> None:
+    """The same closed loop in the native runner (dct-run: the fmi crate's importer, no
+    per-step Python calls), with its per-step overhead (both doSteps replaced by the no-op
+    fmi2GetRealStatus) beside the Python master's. The runner times its stepping loop itself
+    (no process start or FMU extraction in it)."""
+    from dct_tools.runner import RunnerError, run_native
+
+    print("closed loop in the native runner (dct-run, the fmi crate's FMI 2 importer, same "
+          "scenario)")
+    print(f"{'case':<46} {'ms/sim s':>9} {'RT x':>7}")
+    try:
+        floor = run_native(sc, no_op_steps=True)["_run"]
+        for name, plant_start in (("dct-run, plant full (levels 1)", FULL),
+                                  ("dct-run, plant reduced (levels 0)", REDUCED)):
+            run = run_native({**sc, "plant_start": plant_start})["_run"]
+            cost = run["loop_s"] / sc["duration"]
+            ok = "" if run["error"] is None else f"  ({run['error']})"
+            print(f"{name:<46} {cost * 1e3:>9.2f} {1 / cost:>7.1f}{ok}")
+    except RunnerError as e:
+        print(f"dct-run failed: {e}")
+        print()
+        return
+    cost = floor["loop_s"] / sc["duration"]
+    print(f"{'floor: dct-run, both doSteps -> no-op call':<46} {cost * 1e3:>9.2f} "
+          f"{1 / cost:>7.1f}")
+    print(f"per-step overhead of the master (both doSteps a no-op call): Python master "
+          f"(closed_loop.py, fmpy) {python_floor * 1e3:.1f} us, native runner (dct-run) "
+          f"{floor['per_step_us']:.2f} us")
+    print()
+
+
+def sweep_bench(grid_cases: int | None) -> int:
+    """tools/bench.py --sweep: cases per minute of a sweep of single 1-2 upshifts (rolling
+    start, 1.6 s simulated) with 1 and 2 LocalCluster workers, and the wall time of the
+    21 x 61 = 1,281-case pedal x speed grid of single upshifts on all cores (issue 19's
+    target: <= 2 min here)."""
+    import tempfile
+
+    from dct_tools.design import load_design
+    from dct_tools.sweep import run_sweep
+
+    with tempfile.TemporaryDirectory() as tmp:
+        tmp = Path(tmp)
+        base = "t_first = 0.3\nduration = 1.6\n[factors]\n"
+        (tmp / "s.toml").write_text(base + "pedal = {min = 0.1, max = 0.5, levels = 4}\n"
+                                    "v_kmh = {min = 14, max = 30, levels = 4}\n")
+        rate = {}
+        for n in (1, 2):
+            res = run_sweep(load_design(tmp / "s.toml"), tmp / f"w{n}", workers=n,
+                            progress=False)
+            rate[n] = 60.0 * res["ran"] / res["wall_s"]
+            print(f"sweep, {n} worker(s): {res['ran']} cases in {res['wall_s']:.1f} s = "
+                  f"{rate[n]:.1f} cases/min (cluster start included), {res['failed']} failed")
+        print(f"scaling 2 workers / 1 worker: {rate[2] / rate[1]:.2f}x (target >= 1.8x)")
+        (tmp / "g.toml").write_text(base + "pedal = {min = 0.1, max = 0.5, levels = 21}\n"
+                                    "v_kmh = {min = 14, max = 38, levels = 61}\n")
+        d = load_design(tmp / "g.toml")
+        if grid_cases is not None:
+            d.factors[1].n = max(2, grid_cases // 21)
+        res = run_sweep(d, tmp / "grid", progress=True)
+        verdict = "meets" if res["wall_s"] <= 120 or grid_cases else "misses"
+        print(f"grid of {res['ran']} single upshifts on {os.cpu_count()} workers: "
+              f"{res['wall_s']:.1f} s ({res['failed']} failed), {verdict} the 2 min target"
+              + (" (a part of the grid only)" if grid_cases else ""))
+    return 0
+
+
 def main() -> int:
     if len(sys.argv) == 3 and sys.argv[1] == "--ecospy-worker":
         ecospy_worker(sys.argv[2])
         return 0
     ap = argparse.ArgumentParser()
     ap.add_argument("--seconds", type=float, default=5.0)
+    ap.add_argument("--sweep", action="store_true",
+                    help="the sweep benchmark instead: cases/min with 1 and 2 workers, the "
+                         "1,281-case grid")
+    ap.add_argument("--grid-cases", type=int, help="--sweep: run only about N grid cases")
     args = ap.parse_args()
+    if args.sweep:
+        return sweep_bench(args.grid_cases)
     native = native_costs()
     print()
     drive_step_times()
@@ -256,6 +334,7 @@ def main() -> int:
     print(f"{'floor: same master, both doSteps -> no-op call':<46} {loop_floor * 1e3:>9.2f} "
           f"{1 / loop_floor:>7.1f}")
     print()
+    native_runner_costs(sc, loop_floor)
     eco_cost = native_closed_loop(sc["duration"])
     native_worst = {}
     for name, cost in native.items():

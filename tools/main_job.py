@@ -25,7 +25,10 @@ Scenarios (no controller yet: scripted inputs, as a test rig would drive the pla
      shift (out/e9_estimator_traces.png, out/e9_estimator_traces.md);
   9. the offline estimator (dct-estimate) on the E3 log, clean, with E4 sensor noise and with
      the E14 model errors, against the plant's true friction (out/offline_estimate.md,
-     out/offline_estimate.png).
+     out/offline_estimate.png);
+ 10. the sweep of scenarios/upshift_grid.toml (issue 19): a 5 x 13 = 65-case pedal x vehicle-
+     speed grid of forced 1->2 and 2->3 upshifts from a rolling start, on a Dask LocalCluster
+     through the native runner (out/sweep.parquet, heat maps out/sweep_12.png, out/sweep_23.png).
 """
 
 from __future__ import annotations
@@ -590,6 +593,44 @@ def e9_report() -> list[str]:
     return lines
 
 
+def sweep_report() -> list[str]:
+    """Item 10: the 65-case grid on a LocalCluster (one worker a core), its rows in
+    out/sweep.parquet and heat maps of j_peak, t_shift and E over pedal x speed per shift."""
+    import shutil
+
+    from dct_tools.design import load_design
+    from dct_tools.plot import plot_sweep
+    from dct_tools.sweep import run_sweep
+
+    work = OUT / "sweep"
+    shutil.rmtree(work, ignore_errors=True)
+    res = run_sweep(load_design(SCENARIOS / "upshift_grid.toml"), work, progress=False)
+    shutil.copy(work / "sweep.parquet", OUT / "sweep.parquet")
+    pngs = plot_sweep(OUT / "sweep.parquet", x="pedal", y="v_kmh", prefix=OUT / "sweep_")
+    import pyarrow.parquet as pq
+    rows = pq.read_table(OUT / "sweep.parquet").to_pylist()
+    lines = [f"sweep (scenarios/upshift_grid.toml): {res['cases']} cases in "
+             f"{res['wall_s']:.1f} s on a LocalCluster, {res['failed']} failed, "
+             f"{len(rows)} rows -> {OUT / 'sweep.parquet'}, "
+             + ", ".join(str(p) for p in pngs)]
+    for g0, g1 in ((1, 2), (2, 3)):
+        sel = [r for r in rows if (r["from"], r["to"]) == (g0, g1) and r["error"] is None]
+        if not sel:
+            lines.append(f"  {g0}-{g1}: no shifts")
+            continue
+        desc = []
+        for m, unit in (("j_peak", "m/s3"), ("t_shift", "s"), ("E", "J")):
+            v = np.array([r[m] for r in sel if r[m] is not None], float)
+            v = v[np.isfinite(v)]
+            if v.size:
+                desc.append(f"{m} {v.min():.3g} ... {v.max():.3g} {unit} (median "
+                            f"{np.median(v):.3g})")
+        faulty = sum(1 for r in sel if r["n_log_faults"])
+        lines.append(f"  {g0}-{g1}: {len(sel)} shifts, " + ", ".join(desc)
+                     + f"; {faulty} cases with faults in the log")
+    return lines
+
+
 def main() -> int:
     OUT.mkdir(exist_ok=True)
     runup = engine_runup()
@@ -625,6 +666,8 @@ def main() -> int:
     for line in e9_report():
         print(line)
     for line in offline_report():
+        print(line)
+    for line in sweep_report():
         print(line)
     print(f"SSP written: {ssp.write_ssp()}")
     print(f"results written to {OUT}")

@@ -21,7 +21,7 @@ import pyarrow.parquet as pq  # noqa: E402
 from .sweep import CASE_COLUMNS, EXTRA_COLUMNS, SHIFT_COLUMNS, TAIL_COLUMNS, read_results  # noqa: E402
 
 LABELS = {"j_peak": "peak jerk j_peak [m/s³]", "t_shift": "shift time t_shift [s]",
-          "E": "clutch energy E [J]", "v_kmh": "vehicle speed [km/h]", "pedal": "pedal [1]",
+          "E": "clutch energy E [J]", "v_kmh": "vehicle speed at the start [km/h]", "pedal": "pedal [1]",
           "friction_scale": "friction scale [1]", "oil_temp_C": "oil temperature [°C]",
           "grade": "grade [rad]", "gear": "start gear"}
 NOT_FACTORS = {n for n, _ in CASE_COLUMNS + EXTRA_COLUMNS + SHIFT_COLUMNS + TAIL_COLUMNS}
