@@ -199,6 +199,33 @@ impl Slave {
         Ok(())
     }
 
+    /// Sets the values of a getter's names (in that order): one set call per type.
+    pub fn set_values(&mut self, g: &Getter, values: &[f64]) -> Result<(), RunError> {
+        let [(rv, rk), (iv, ik), (bv, bk)] = &g.groups;
+        let who = self.name.as_str();
+        if !rv.is_empty() {
+            let x: Vec<f64> = rk.iter().map(|k| values[*k]).collect();
+            self.inst
+                .set_real(rv, &x)
+                .map_err(|e| fmi_err(who, "fmi2SetReal", e))?;
+        }
+        if !iv.is_empty() {
+            let x: Vec<i32> = ik.iter().map(|k| values[*k].trunc() as i32).collect();
+            self.inst
+                .set_integer(iv, &x)
+                .map_err(|e| fmi_err(who, "fmi2SetInteger", e))?;
+        }
+        if !bv.is_empty() {
+            let x: Vec<i32> = bk.iter().map(|k| i32::from(values[*k] != 0.0)).collect();
+            self.inst
+                .set_boolean(bv, &x)
+                .map_err(|e| fmi_err(who, "fmi2SetBoolean", e))?;
+        }
+        Ok(())
+    }
+
+    /// Value references of `names` grouped by type (for [`Slave::get`] and
+    /// [`Slave::set_values`]).
     pub fn getter(&self, names: &[String]) -> Result<Getter, RunError> {
         let mut groups: [(Vec<u32>, Vec<usize>); 3] = Default::default();
         for (k, n) in names.iter().enumerate() {
@@ -402,6 +429,9 @@ impl Scenario {
     }
 }
 
+/// Breakpoints (t, value) of one input series.
+type Points<'a> = &'a [(f64, f64)];
+
 pub fn series_value(points: &[(f64, f64)], t: f64, held: bool) -> f64 {
     if t <= points[0].0 {
         return points[0].1;
@@ -490,7 +520,11 @@ fn wiring(plant: &Slave, ctl: &Slave, record: &[String]) -> Wiring {
         .filter(|n| n.starts_with("ctl_") || n.starts_with("est_"))
         .cloned();
     let mut truth: Vec<String> = Vec::new();
-    for n in PLANT_TRUTH.iter().copied().chain(record.iter().map(String::as_str)) {
+    for n in PLANT_TRUTH
+        .iter()
+        .copied()
+        .chain(record.iter().map(String::as_str))
+    {
         if plant.has(n) && !to_ctl.iter().any(|m| m == n) && !truth.iter().any(|m| m == n) {
             truth.push(n.to_owned());
         }
@@ -536,7 +570,7 @@ pub fn run_closed_loop(
     let (get_p, get_c) = (plant.getter(&w.p_names)?, ctl.getter(&w.c_names)?);
     let n_to_ctl = w.to_ctl.len();
     let n_to_plant = w.to_plant.len();
-    let drv_series: Vec<Option<(&[(f64, f64)], bool)>> = w
+    let drv_series: Vec<Option<(Points, bool)>> = w
         .drv
         .iter()
         .map(|n| sc.series(n).map(|p| (p, HELD.contains(&n.as_str()))))
@@ -551,28 +585,39 @@ pub fn run_closed_loop(
             .map(|s| s.map(|(pts, held)| series_value(pts, t, held)))
             .collect()
     };
-    let sensed = |pv: &[f64], d: &[Option<f64>]| -> Vec<(String, f64)> {
-        let mut out: Vec<(String, f64)> = w
-            .to_ctl
-            .iter()
-            .cloned()
-            .zip(pv[..n_to_ctl].iter().copied())
-            .collect();
-        out.extend(
-            w.drv
-                .iter()
-                .zip(d)
-                .filter_map(|(n, x)| x.map(|x| (n.clone(), x))),
-        );
-        out
-    };
-    let plant_extra = |t: f64, d: &[Option<f64>]| -> Vec<(String, f64)> {
-        let b = brake_index.and_then(|k| d[k]).unwrap_or(0.0);
-        let mut out = vec![("veh_brake_torque_cmd".to_owned(), sc.brake_torque_max * b)];
-        if let Some(g) = grade {
-            out.push(("veh_grade".to_owned(), series_value(g, t, false)));
+    // the controller's inputs: the wired plant outputs, then the scenario's driver inputs;
+    // the plant's: the wired controller outputs, the brake torque, the grade
+    let drv_set: Vec<usize> = (0..w.drv.len())
+        .filter(|k| drv_series[*k].is_some())
+        .collect();
+    let ctl_in: Vec<String> = w
+        .to_ctl
+        .iter()
+        .chain(drv_set.iter().map(|k| &w.drv[*k]))
+        .cloned()
+        .collect();
+    let mut plant_in = w.to_plant.clone();
+    plant_in.push("veh_brake_torque_cmd".to_owned());
+    if grade.is_some() {
+        plant_in.push("veh_grade".to_owned());
+    }
+    let set_c = ctl.getter(&ctl_in)?;
+    let set_p = plant.getter(&plant_in)?;
+    let set_p_extra = plant.getter(&plant_in[n_to_plant..])?;
+    let mut c_buf = vec![0.0; ctl_in.len()];
+    let mut p_buf = vec![0.0; plant_in.len()];
+    let fill_c = |buf: &mut [f64], pv: &[f64], d: &[Option<f64>]| {
+        buf[..n_to_ctl].copy_from_slice(&pv[..n_to_ctl]);
+        for (j, k) in drv_set.iter().enumerate() {
+            buf[n_to_ctl + j] = d[*k].unwrap_or(0.0);
         }
-        out
+    };
+    let fill_p_extra = |buf: &mut [f64], t: f64, d: &[Option<f64>]| {
+        let b = brake_index.and_then(|k| d[k]).unwrap_or(0.0);
+        buf[n_to_plant] = sc.brake_torque_max * b;
+        if let Some(g) = grade {
+            buf[n_to_plant + 1] = series_value(g, t, false);
+        }
     };
     let row = |t: f64, d: &[Option<f64>], pv: &[f64], cv: &[f64]| {
         let mut r = Vec::with_capacity(1 + d.len() + pv.len() + cv.len());
@@ -584,13 +629,15 @@ pub fn run_closed_loop(
     };
 
     let d0 = driver(0.0);
-    plant.set(&plant_extra(0.0, &d0))?;
+    fill_p_extra(&mut p_buf, 0.0, &d0);
+    plant.set_values(&set_p_extra, &p_buf[n_to_plant..])?;
     plant
         .inst
         .exit_initialization_mode()
         .map_err(|e| fmi_err("plant", "fmi2ExitInitializationMode", e))?;
     let mut pv = plant.get(&get_p)?;
-    ctl.set(&sensed(&pv, &d0))?;
+    fill_c(&mut c_buf, &pv, &d0);
+    ctl.set_values(&set_c, &c_buf)?;
     ctl.inst
         .exit_initialization_mode()
         .map_err(|e| fmi_err("controller", "fmi2ExitInitializationMode", e))?;
@@ -610,15 +657,11 @@ pub fn run_closed_loop(
         let t = (k - 1) as f64 * step;
         let d = driver(t);
         let mut step_once = || -> Result<(), RunError> {
-            ctl.set(&sensed(&pv, &d))?;
-            let mut cmd: Vec<(String, f64)> = w
-                .to_plant
-                .iter()
-                .cloned()
-                .zip(cv[..n_to_plant].iter().copied())
-                .collect();
-            cmd.extend(plant_extra(t, &d));
-            plant.set(&cmd)?;
+            fill_c(&mut c_buf, &pv, &d);
+            ctl.set_values(&set_c, &c_buf)?;
+            p_buf[..n_to_plant].copy_from_slice(&cv[..n_to_plant]);
+            fill_p_extra(&mut p_buf, t, &d);
+            plant.set_values(&set_p, &p_buf)?;
             if opts.no_op_steps {
                 ctl.inst
                     .last_successful_time()
@@ -659,4 +702,60 @@ pub fn run_closed_loop(
         loop_seconds,
         steps,
     })
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn a_scenario_file_reads_as_closed_loop_reads_it() {
+        let text =
+            "# comment\ntime,drv_pedal,drv_selector\n0.0, 0.0, 1\n\n1.0, 0.3, 1\n2.5,0.3,0\n";
+        let sc = Scenario::from_csv(text, "x.csv").unwrap();
+        assert_eq!(sc.duration, 2.5);
+        assert_eq!(sc.brake_torque_max, BRAKE_TORQUE_MAX);
+        let pedal = sc.series("drv_pedal").unwrap();
+        assert_eq!(pedal, &[(0.0, 0.0), (1.0, 0.3), (2.5, 0.3)]);
+        // linear between breakpoints, held for the held inputs
+        assert!((series_value(pedal, 0.5, false) - 0.15).abs() < 1e-15);
+        let sel = sc.series("drv_selector").unwrap();
+        assert_eq!(series_value(sel, 2.4, true), 1.0);
+        assert_eq!(series_value(sel, 3.0, true), 0.0);
+    }
+
+    #[test]
+    fn bad_scenarios_name_the_line_or_key() {
+        let e = Scenario::from_csv("time,drv_pedal\n0,0\n1,x\n", "s.csv").unwrap_err();
+        assert!(e.0.contains("s.csv, line 3, column \"drv_pedal\""), "{e}");
+        let e = Scenario::from_csv("time,drv_pedal\n1,0\n0.5,0\n", "s.csv").unwrap_err();
+        assert!(e.0.contains("line 3: time goes back"), "{e}");
+        let e = Scenario::from_csv("time,drv_pedal\n0,0,1\n", "s.csv").unwrap_err();
+        assert!(e.0.contains("line 2: 3 cells"), "{e}");
+        let v: Value = serde_json::from_str(r#"{"duration": 1, "set_at": []}"#).unwrap();
+        let e = Scenario::from_json(&v).unwrap_err();
+        assert!(e.0.contains("unsupported key \"set_at\""), "{e}");
+        let v: Value = serde_json::from_str(r#"{"drv_pedal": [[0, 1, 2]]}"#).unwrap();
+        assert!(Scenario::from_json(&v)
+            .unwrap_err()
+            .0
+            .contains("not a pair"));
+    }
+
+    #[test]
+    fn a_json_scenario_carries_start_values_of_both_fmus() {
+        let v: Value = serde_json::from_str(
+            r#"{"duration": 2, "brake_torque_max": 3000, "drv_brake": [[0, 1], [1, 0]],
+                "plant_start": {"init_mode": 1}, "controller_start": {"ctl_fb_enable": 0}}"#,
+        )
+        .unwrap();
+        let sc = Scenario::from_json(&v).unwrap();
+        assert_eq!((sc.duration, sc.brake_torque_max), (2.0, 3000.0));
+        assert_eq!(sc.plant_start, vec![("init_mode".to_owned(), 1.0)]);
+        assert_eq!(sc.controller_start, vec![("ctl_fb_enable".to_owned(), 0.0)]);
+        assert_eq!(
+            series_value(sc.series("drv_brake").unwrap(), 0.25, false),
+            0.75
+        );
+    }
 }

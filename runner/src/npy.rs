@@ -20,7 +20,12 @@ fn header(log: &Log) -> String {
     let fields: Vec<String> = log
         .names
         .iter()
-        .map(|n| format!("('{}', '<f8')", n.replace('\\', "\\\\").replace('\'', "\\'")))
+        .map(|n| {
+            format!(
+                "('{}', '<f8')",
+                n.replace('\\', "\\\\").replace('\'', "\\'")
+            )
+        })
         .collect();
     format!(
         "{{'descr': [{}], 'fortran_order': False, 'shape': ({},), }}",
