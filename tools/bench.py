@@ -252,14 +252,16 @@ def sweep_bench(grid_cases: int | None) -> int:
         tmp = Path(tmp)
         base = "t_first = 0.3\nduration = 1.6\n[factors]\n"
         (tmp / "s.toml").write_text(base + "pedal = {min = 0.1, max = 0.5, levels = 4}\n"
-                                    "v_kmh = {min = 14, max = 30, levels = 4}\n")
+                                    "v_kmh = {min = 14, max = 30, levels = 6}\n")
         rate = {}
         for n in (1, 2):
             res = run_sweep(load_design(tmp / "s.toml"), tmp / f"w{n}", workers=n,
                             progress=False)
-            rate[n] = 60.0 * res["ran"] / res["wall_s"]
-            print(f"sweep, {n} worker(s): {res['ran']} cases in {res['wall_s']:.1f} s = "
-                  f"{rate[n]:.1f} cases/min (cluster start included), {res['failed']} failed")
+            # steady state: from the first result to the last (no cluster start)
+            rate[n] = 60.0 * (res["ran"] - 1) / (res["wall_s"] - res["first_result_s"])
+            print(f"sweep, {n} worker(s): {res['ran']} cases in {res['wall_s']:.1f} s "
+                  f"({res['first_result_s']:.1f} s to the first result), {rate[n]:.1f} "
+                  f"cases/min after it, {res['failed']} failed")
         print(f"scaling 2 workers / 1 worker: {rate[2] / rate[1]:.2f}x (target >= 1.8x)")
         (tmp / "g.toml").write_text(base + "pedal = {min = 0.1, max = 0.5, levels = 21}\n"
                                     "v_kmh = {min = 14, max = 38, levels = 61}\n")
@@ -267,10 +269,15 @@ def sweep_bench(grid_cases: int | None) -> int:
         if grid_cases is not None:
             d.factors[1].n = max(2, grid_cases // 21)
         res = run_sweep(d, tmp / "grid", progress=True)
-        verdict = "meets" if res["wall_s"] <= 120 or grid_cases else "misses"
-        print(f"grid of {res['ran']} single upshifts on {os.cpu_count()} workers: "
-              f"{res['wall_s']:.1f} s ({res['failed']} failed), {verdict} the 2 min target"
-              + (" (a part of the grid only)" if grid_cases else ""))
+        wall = res["wall_s"]
+        if res["ran"] != 1281:  # a part of the grid: the whole one at the same steady rate
+            per_case = (wall - res["first_result_s"]) / (res["ran"] - 1)
+            wall = res["first_result_s"] + 1280 * per_case
+            print(f"grid part of {res['ran']} single upshifts on {os.cpu_count()} workers: "
+                  f"{res['wall_s']:.1f} s ({res['failed']} failed)")
+        verdict = "meets" if wall <= 120 else "misses"
+        print(f"1,281-case grid of single upshifts on {os.cpu_count()} workers: {wall:.1f} s"
+              f"{' (extrapolated)' if res['ran'] != 1281 else ''}, {verdict} the 2 min target")
     return 0
 
 

@@ -109,11 +109,15 @@ class Runner:
 
     def close(self, kill=False):
         if self.proc is not None:
-            if kill:
+            try:
+                if kill:
+                    self.proc.kill()
+                else:
+                    self.proc.stdin.close()  # dct-run --serve ends at the end of its input
+                self.proc.wait(timeout=10)
+            except (OSError, subprocess.TimeoutExpired):
                 self.proc.kill()
-            else:
-                self.proc.stdin.close()
-            self.proc.wait()
+                self.proc.wait()
             self.proc = None
 
     def __enter__(self):

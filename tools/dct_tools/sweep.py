@@ -24,6 +24,7 @@ file; without it a directory that already holds results is an error.
 
 from __future__ import annotations
 
+import atexit
 import dataclasses
 import hashlib
 import json
@@ -44,7 +45,7 @@ import shift_metrics as sm
 
 from . import CONTROLLER_FMU, PLANT_FMU, ROOT
 from .design import Design, DesignError
-from .runner import Runner, RunnerError, load_log, runner_binary, scenario_json
+from .runner import Runner, load_log, runner_binary, scenario_json
 
 # columns that differ run to run (timing, where it ran); every other column is a pure
 # function of the case
@@ -149,7 +150,7 @@ def run_case(case: dict, assets: dict) -> list[dict]:
             rows.append({**base, "shift_index": -1, "n_shifts": 0})
         for r in rows:
             r["error"] = error
-    except (RunnerError, OSError, ValueError, KeyError) as e:
+    except Exception as e:  # noqa: BLE001 - any failure of the case is its error row
         rows = [{**base, "shift_index": -1, "n_shifts": 0, "error": f"{type(e).__name__}: {e}"}]
     wall = time.perf_counter() - t0
     for r in rows:
@@ -167,6 +168,9 @@ def close_worker():
     if d is not None:
         shutil.rmtree(d, ignore_errors=True)
     _WORKER.clear()
+
+
+atexit.register(close_worker)  # a worker's runner and FMU copies go with its process
 
 
 # ---- the sweep (runs on the client) ---------------------------------------------------------
@@ -230,7 +234,7 @@ def run_sweep(design: Design, out, scheduler: str | None = None, workers: int | 
               serial: bool = False, resume: bool = False, progress: bool = True,
               plant_fmu=PLANT_FMU, controller_fmu=CONTROLLER_FMU, on_result=None) -> dict:
     """Runs the design's missing cases; returns {"cases", "ran", "failed", "wall_s",
-    "out"}. `serial` runs them in this process (no Dask); otherwise on the cluster at
+    "first_result_s" (cluster start and the first case), "out"}. `serial` runs them in this process (no Dask); otherwise on the cluster at
     `scheduler`, or on a LocalCluster of `workers` (default: one per core) single-threaded
     worker processes. `on_result(case_id, rows, client)` is called as each case is written."""
     out = Path(out)
@@ -241,9 +245,12 @@ def run_sweep(design: Design, out, scheduler: str | None = None, workers: int | 
     t0 = time.perf_counter()
     bar = _progress(len(pending), progress)
     failed = 0
+    first = []
 
     def written(rows, client=None):
         nonlocal failed
+        if not first:
+            first.append(time.perf_counter() - t0)
         _write_case(out, sch, rows)
         failed += rows[0].get("error") is not None
         if bar is not None:
@@ -266,7 +273,8 @@ def run_sweep(design: Design, out, scheduler: str | None = None, workers: int | 
     table = read_results(out)
     pq.write_table(table, out / "sweep.parquet")
     return {"cases": len(specs), "ran": len(pending), "failed": failed,
-            "wall_s": time.perf_counter() - t0, "out": str(out)}
+            "wall_s": time.perf_counter() - t0, "first_result_s": first[0] if first else None,
+            "out": str(out)}
 
 
 def _run_dask(pending, assets, scheduler, workers, written):
