@@ -106,6 +106,15 @@ def test_two_workers_give_the_serial_rows(dct_run, cluster, tmp_path):
     assert len({r["E"] for r in a}) == 4
     workers = {r["worker"] for r in read_results(tmp_path / "dask").to_pylist()}
     assert len(workers) == 2, workers
+    # the picture of it: one PNG for the 1->2 shifts, three panels of a 2 x 2 heat map
+    from dct_tools.plot import plot_sweep
+    import matplotlib.image
+    (png,) = plot_sweep(tmp_path / "dask", x="pedal", y="v_kmh")
+    assert png == tmp_path / "dask" / "sweep_12.png"
+    img = matplotlib.image.imread(png)
+    assert img.shape[1] > 1000 and img[..., :3].std() > 0.1
+    with pytest.raises(ValueError, match="'speed' is not a factor of the sweep"):
+        plot_sweep(tmp_path / "dask", x="speed", y="v_kmh")
 
 
 def test_a_killed_worker_still_gives_every_case_once(dct_run, cluster, tmp_path):
