@@ -17,8 +17,8 @@
 
 use super::feedback::{spark_reduction, Pi};
 use super::feedforward::{
-    controlling_torque, drum_torque, fill_done, fill_pressure, hold_pressure, speed_ref, SpeedRef,
-    standby_at, torque_phase, torque_ramp, with_lock_tail,
+    controlling_torque, drum_torque, fill_done, fill_pressure, hold_pressure, speed_ref,
+    standby_at, torque_phase, torque_ramp, with_lock_tail, SpeedRef,
 };
 use super::filters::Debounce;
 use super::interlocks::STALL_SPEED;
@@ -1095,7 +1095,11 @@ impl Sequencer {
                     }
                 }
                 // (a landed coast upshift's clutch waits at its kiss point at drum speed)
-                let kiss = if self.coast_upshift() { m_on.p_kp } else { g_on.p_kp };
+                let kiss = if self.coast_upshift() {
+                    m_on.p_kp
+                } else {
+                    g_on.p_kp
+                };
                 o.p_set[on] = p_on_fill.unwrap_or(kiss);
                 // power-off downshift: the off-going clutch opens at once (the idle-speed
                 // loop holds the engine, which the on-coming clutch then pulls up); a coast
@@ -1954,8 +1958,8 @@ mod tests {
     const RPM_TEST: f64 = std::f64::consts::PI / 30.0;
 
     #[test]
-    fn coast_upshift_releases_the_drag_along_a_ramp_then_runs_down_with_the_throttle_intervention(
-    ) {
+    fn coast_upshift_releases_the_drag_along_a_ramp_then_runs_down_with_the_throttle_intervention()
+    {
         let p = Params::default();
         let th = p.theta_nom;
         let mut c = ctx_coasting_in_fourth(&p);
@@ -2006,7 +2010,11 @@ mod tests {
             let r = s.speed_reference(&p, s.t_phase, p.driveline.ratio(5), &c);
             c.w_e = r.w_e - 5.0;
             let o = s.tick(&p, &c, &th);
-            assert!(o.d_alpha >= d_alpha - 1e-12, "{} after {d_alpha}", o.d_alpha);
+            assert!(
+                o.d_alpha >= d_alpha - 1e-12,
+                "{} after {d_alpha}",
+                o.d_alpha
+            );
             d_alpha = o.d_alpha;
         }
         assert!(d_alpha > 0.0);
