@@ -465,6 +465,7 @@ impl Controller {
                     gear,
                     shifting,
                     dw_out: ctx.dw_out,
+                    brake: d.brake,
                 },
             );
             if d.shift_force != 0 {
