@@ -465,7 +465,6 @@ impl Controller {
                     gear,
                     shifting,
                     dw_out: ctx.dw_out,
-                    brake: d.brake,
                 },
             );
             if d.shift_force != 0 {

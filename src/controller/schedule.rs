@@ -82,14 +82,7 @@ pub struct ScheduleInputs {
     pub shifting: bool,
     /// Observed output acceleration dω_w/dt [rad/s²] (the downshift anticipation).
     pub dw_out: f64,
-    /// Brake pedal [0, 1]: no upshift while the driver brakes.
-    pub brake: f64,
 }
-
-/// Brake pedal above which the schedule requests no upshift [-] [R] (a lift-foot 2-3 while
-/// braking to a stop ran its inertia phase with 3rd's shaft falling below idle: the engine
-/// stalled into the fall-back to launch control).
-pub const BRAKE_NO_UPSHIFT: f64 = 0.05;
 
 /// Downshift anticipation under deceleration [s] [R]: a downshift is requested when the
 /// vehicle will be at its line this long from now (v + min(a, 0)·t), the time a preselection
@@ -142,10 +135,7 @@ impl Schedule {
             }
             self.kickdown = false;
         }
-        let want_up = v > v_up(p, g, pedal)
-            && g < 6
-            && n_after(g + 1) >= 1000.0 * RPM
-            && u.brake <= BRAKE_NO_UPSHIFT;
+        let want_up = v > v_up(p, g, pedal) && g < 6 && n_after(g + 1) >= 1000.0 * RPM;
         let v_ahead = v + (u.dw_out * p.driveline.r_w).min(0.0) * T_DN_ANTICIPATE;
         let want_dn = v_ahead < v_dn(p, g, pedal) && g > 1 && n_after(g - 1) <= 6300.0 * RPM;
         let up = self.up.update(want_up, PERIOD, 0.1);
@@ -228,7 +218,6 @@ mod tests {
                     gear,
                     shifting: false,
                     dw_out: 0.0,
-                    brake: 0.0,
                 },
             );
         }
@@ -299,7 +288,6 @@ mod tests {
                     gear: 3,
                     shifting: false,
                     dw_out: a / p.driveline.r_w,
-                    brake: 0.0,
                 },
             )
         };
@@ -315,32 +303,5 @@ mod tests {
         // accelerating: nothing earlier than at the line
         let mut s = Schedule::default();
         assert!((0..50).all(|_| step(&mut s, 2.0) == 3));
-    }
-
-    #[test]
-    fn no_upshift_while_the_driver_brakes() {
-        let p = Params::default();
-        // pedal released in 2nd at 30 km/h, over the pedal-0 2-3 line (22.5 km/h)
-        let w_out = 30.0 / 3.6 / p.driveline.r_w;
-        let step = |s: &mut Schedule, brake: f64| {
-            s.update(
-                &p,
-                &ScheduleInputs {
-                    pedal: 0.0,
-                    w_out,
-                    gear: 2,
-                    shifting: false,
-                    dw_out: 0.0,
-                    brake,
-                },
-            )
-        };
-        let mut s = Schedule::default();
-        assert!((0..50).all(|_| step(&mut s, 0.3) == 2));
-        let mut s = Schedule::default();
-        assert!((0..50).all(|_| step(&mut s, BRAKE_NO_UPSHIFT + 0.01) == 2));
-        let mut s = Schedule::default();
-        let got: Vec<Gear> = (0..10).map(|_| step(&mut s, 0.0)).collect();
-        assert_eq!(got[9], 3, "{got:?}");
     }
 }
