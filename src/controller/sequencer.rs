@@ -517,10 +517,19 @@ impl Sequencer {
             // at the lock is the clutch's torque plus the drag), within UP_OFF_T_IP_MAX (a
             // coast 2-3 at 5350 rpm, 180 rad/s on 40 N.m of drag, planned 1.5 s, ran into the
             // phase's timeout t_ip_max with its lock-up tail: there the clutch adds more)
+            // ... and ends (with the tail and the lock-up ramp) before the new gear's shaft,
+            // decelerating with the vehicle, reaches idle (a lift-foot 2-3 while braking to a
+            // stop, planned 0.8 s, ran 3rd's shaft below idle: the engine stalled)
             let drag = (-c.t_e).max(1.0);
             let need = p.driveline.j_e * (self.delta0 - self.delta_end).abs() * k_peak
                 / (UP_OFF_DRAG_SHARE * drag);
-            need.clamp(p.t_ip, UP_OFF_T_IP_MAX.max(p.t_ip))
+            let on = shaft_of(self.to).unwrap_or(0);
+            let t_idle = if c.dw_sh[on] < 0.0 {
+                (c.w_sh[on] - 1.1 * p.w_idle) / -c.dw_sh[on] - p.t_lock_tail - p.t_lock_ramp
+            } else {
+                f64::INFINITY
+            };
+            need.min(t_idle).clamp(p.t_ip, UP_OFF_T_IP_MAX.max(p.t_ip))
         } else if self.kind == Kind::DownOn {
             // a power-on downshift's engine runs up on its own torque: the plan is what the
             // engine can follow with the off-going clutch slipping, its peak acceleration
