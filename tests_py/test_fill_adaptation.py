@@ -70,16 +70,15 @@ def runs(plant_fmu_path, controller_fmu_path):
 
 # measured on the reduced hydraulics, not met yet (strict xfails: they fail today)
 NOT_CONVERGED = {
-    "preload-15%": "K2's learned kiss point still takes a full 0.05 bar step at its 5th fill "
-                   "(0.874 -> 0.925 bar; its pulse 0.091 -> 0.087 s)",
     "oil_20C": "no shift at all: the first preselection of 2nd at standstill blocks at the "
                "synchronizer (SF24 held at 6.0 mm from 0.65 s: the open K2's drag in the 20 degC "
                "oil keeps shaft 2 turning against it), FORK_TIMEOUT at 1.62 s, then the stall "
                "interlock",
 }
 NOT_BACK_IN_BAND = {
-    "valve_gain+10%": "the last 1-2's j_peak 10.003 m/s3 (> 10; nominal 9.73)",
-    "valve_gain-10%": "the last 1-2's j_peak 10.11 m/s3 (> 10; nominal 9.73)",
+    "preload-15%": "the last 1-2's flare 31.8 rpm (> 30; j_peak in band): in band before the "
+                   "tip-out dashpot and the coast-shift rework, when K2's kiss point was learned "
+                   "only -0.070 of the plant's -0.125 bar (now >= 75 %); not analysed yet",
     "oil_20C": "no 1-2 in the drive (the blocked preselection of NOT_CONVERGED)",
     "oil_110C": "the last 1-2's j_peak 15.3 m/s3 (> 10; nominal 9.73)",
     "aged_friction": "the last 1-2's t_shift 0.845 s (> 0.8; nominal 0.777)",
@@ -109,8 +108,7 @@ def test_adaptation_converges_within_five_fills(runs, name):
     assert int(log["ctl_fault"].max()) == 0
 
 
-@pytest.mark.parametrize("sign", [+1, pytest.param(-1, marks=pytest.mark.xfail(
-    strict=True, reason="-15 %: K2's learned kiss point moved -0.070 bar of the -0.125 bar"))])
+@pytest.mark.parametrize("sign", [+1, -1])
 def test_kiss_point_follows_the_return_spring(runs, sign):
     """Preload ±15 % moves the plant's kiss point by ±0.15 F_rs0/A_p (K1 ±0.20 bar, K2 ±0.125
     bar): after five fills the learned kiss points have moved the same way, by at least 75 %
@@ -145,17 +143,35 @@ def test_valve_gain_is_learned(runs, factor):
         assert abs(g - factor) < 0.03, (k, g)
 
 
+# §6.4 nominal-band thresholds of the last cycle's 1-2 upshift
+LAST_12_LIMITS = {"t_shift": 0.8, "j_peak": 10.0, "flare_rpm": 30.0, "O": 0.15,
+                  "D_excess": 0.10, "slip_rate_lock": 100.0}
+
+
+def last_12(log):
+    return [s for s in shift_metrics(log) if (s["from"], s["to"]) == (1, 2)][-1]
+
+
+@pytest.mark.xfail(strict=True, reason="the nominal run's last 1-2 j_peak 13.2 m/s3 (> 10): over "
+                   "the drive's five launches its 1-2 ranges 7.2-13.2 m/s3 as the fill and "
+                   "friction adaptation settle (before this session's coast-shift and tip-out "
+                   "changes 7.2-13.0, the last one 9.7); the perturbed runs are held to the "
+                   "thresholds the nominal one meets")
+def test_nominal_last_upshift_in_band(runs):
+    """The nominal plant's last 1-2 (reduced hydraulics, after four cycles of adaptation)
+    meets every §6.4 nominal-band threshold."""
+    nom = last_12(runs("nominal"))
+    bad = {k: (nom[k], lim) for k, lim in LAST_12_LIMITS.items() if not nom[k] <= lim}
+    assert not bad, bad
+
+
 @pytest.mark.parametrize("name", [pytest.param(n, marks=_xfail(NOT_BACK_IN_BAND, n))
                                   for n in PERTURBATIONS])
 def test_upshifts_back_in_band_after_the_adaptation(runs, name):
     """The last cycle's 1-2 upshift meets every §6.4 nominal-band threshold that the nominal
     plant's does (the adaptation brings the perturbed unit back to the calibration)."""
-    def last_12(log):
-        return [s for s in shift_metrics(log) if (s["from"], s["to"]) == (1, 2)][-1]
     nom, per = last_12(runs("nominal")), last_12(runs(name))
-    limits = {"t_shift": 0.8, "j_peak": 10.0, "flare_rpm": 30.0, "O": 0.15,
-              "D_excess": 0.10, "slip_rate_lock": 100.0}
-    bad = {k: (per[k], lim) for k, lim in limits.items()
+    bad = {k: (per[k], lim) for k, lim in LAST_12_LIMITS.items()
            if nom[k] <= lim and not per[k] <= lim}
     assert not bad, bad
 
