@@ -23,6 +23,79 @@ pub(crate) struct DenseLu {
     pub a: DMatrix<f64>,
     piv: Vec<usize>,
     dim: usize,
+    /// Per column (`dim <= 64`): a superset of the rows whose entry is non-zero (see
+    /// [`DenseLu::factor`]).
+    nz: Vec<u64>,
+    /// After `factor` (`dim <= 64`): the entries in `nz` of L (below the diagonal) and of
+    /// U (above it), column by column (column j's at `start[j]..start[j + 1]`), for the
+    /// solves; and U's diagonal.
+    l: Compressed,
+    u: Compressed,
+    diag: Vec<f64>,
+    /// Were they gathered by the last `factor`?
+    sparse: bool,
+}
+
+/// Column-compressed entries (capacity `n²`, so no allocation after construction).
+#[derive(Clone, Debug)]
+struct Compressed {
+    row: Vec<usize>,
+    val: Vec<f64>,
+    start: Vec<usize>,
+}
+
+impl Compressed {
+    fn new(n: usize) -> Self {
+        Compressed {
+            row: Vec::with_capacity(n * n),
+            val: Vec::with_capacity(n * n),
+            start: vec![0; n + 1],
+        }
+    }
+
+    fn clear(&mut self) {
+        self.row.clear();
+        self.val.clear();
+    }
+
+    fn column(&self, j: usize) -> (&[usize], &[f64]) {
+        let (lo, hi) = (self.start[j], self.start[j + 1]);
+        (&self.row[lo..hi], &self.val[lo..hi])
+    }
+}
+
+/// The rows in bit set `m`, ascending.
+#[inline]
+fn bits(mut m: u64) -> impl Iterator<Item = usize> {
+    std::iter::from_fn(move || {
+        if m == 0 {
+            None
+        } else {
+            let i = m.trailing_zeros() as usize;
+            m &= m - 1;
+            Some(i)
+        }
+    })
+}
+
+/// The rows `k + 1..` as a bit set.
+#[inline]
+fn above(k: usize) -> u64 {
+    if k >= 63 {
+        0
+    } else {
+        !0u64 << (k + 1)
+    }
+}
+
+/// The rows `..k` as a bit set.
+#[inline]
+fn below(k: usize) -> u64 {
+    if k >= 64 {
+        !0
+    } else {
+        (1u64 << k) - 1
+    }
 }
 
 impl DenseLu {
@@ -31,6 +104,11 @@ impl DenseLu {
             a: DMatrix::zeros(n, n),
             piv: vec![0; n],
             dim: n,
+            nz: vec![0; n],
+            l: Compressed::new(n),
+            u: Compressed::new(n),
+            diag: vec![0.0; n],
+            sparse: false,
         }
     }
 
@@ -52,7 +130,107 @@ impl DenseLu {
     }
 
     /// Factor the matrix in place.
+    ///
+    /// Up to 64 rows the elimination visits only the entries that can be non-zero (a bit
+    /// set per column, `nz`, kept through the row swaps and the updates): an entry outside
+    /// them is an exact zero, and the dense elimination's update `a_ij - l_ik a_kj` by an
+    /// exact zero `l_ik` leaves `a_ij` as it is, so every factor entry has the bits of the
+    /// dense elimination's but possibly for the sign of a zero (`-0 - (-0) = +0`). Pivots
+    /// are searched among the same candidates in the same order (an exact zero never beats
+    /// the running maximum), so the permutation is the same. The non-zero entries of L and
+    /// U are then gathered for [`DenseLu::solve`].
     pub(crate) fn factor(&mut self) -> Result<(), Singular> {
+        self.sparse = self.dim <= 64;
+        if self.sparse {
+            return self.factor_sparse();
+        }
+        self.factor_dense()
+    }
+
+    fn factor_sparse(&mut self) -> Result<(), Singular> {
+        let n = self.dim;
+        if n == 0 {
+            self.l.start[0] = 0;
+            self.u.start[0] = 0;
+            return Ok(());
+        }
+        let a = &mut self.a.as_mut_slice()[..n * n]; // column-major: a[i + j*n]
+        let nz = &mut self.nz[..n];
+        let mut finite = true;
+        for (col, m) in a.chunks_exact(n).zip(nz.iter_mut()) {
+            let mut bitset = 0u64;
+            for (i, v) in col.iter().enumerate() {
+                finite &= v.is_finite();
+                bitset |= u64::from(*v != 0.0) << i;
+            }
+            *m = bitset;
+        }
+        if !finite {
+            return Err(Singular);
+        }
+        for k in 0..n {
+            let mut p = k;
+            let mut best = a[k + k * n].abs();
+            for i in bits(nz[k] & above(k)) {
+                let v = a[i + k * n].abs();
+                if v > best {
+                    best = v;
+                    p = i;
+                }
+            }
+            if best == 0.0 || !best.is_finite() {
+                return Err(Singular);
+            }
+            self.piv[k] = p;
+            if p != k {
+                let (bk, bp) = (1u64 << k, 1u64 << p);
+                for (j, m) in nz.iter_mut().enumerate() {
+                    a.swap(k + j * n, p + j * n);
+                    if (*m & bk == 0) != (*m & bp == 0) {
+                        *m ^= bk | bp;
+                    }
+                }
+            }
+            let inv = 1.0 / a[k + k * n];
+            let lk = nz[k] & above(k);
+            if lk == 0 {
+                continue;
+            }
+            for i in bits(lk) {
+                a[i + k * n] *= inv;
+            }
+            for j in k + 1..n {
+                let akj = a[k + j * n];
+                if akj != 0.0 {
+                    for i in bits(lk) {
+                        let l = a[i + k * n];
+                        a[i + j * n] -= l * akj;
+                    }
+                    nz[j] |= lk;
+                }
+            }
+        }
+        self.l.clear();
+        self.u.clear();
+        for (j, col) in a.chunks_exact(n).enumerate() {
+            self.l.start[j] = self.l.row.len();
+            self.u.start[j] = self.u.row.len();
+            for i in bits(nz[j] & below(j)) {
+                self.u.row.push(i);
+                self.u.val.push(col[i]);
+            }
+            for i in bits(nz[j] & above(j)) {
+                self.l.row.push(i);
+                self.l.val.push(col[i]);
+            }
+            self.diag[j] = col[j];
+        }
+        self.l.start[n] = self.l.row.len();
+        self.u.start[n] = self.u.row.len();
+        Ok(())
+    }
+
+    fn factor_dense(&mut self) -> Result<(), Singular> {
         let n = self.dim;
         let a = &mut self.a.as_mut_slice()[..n * n]; // column-major: a[i + j*n]
         if a.iter().any(|v| !v.is_finite()) {
@@ -100,6 +278,47 @@ impl DenseLu {
     /// Solve `A x = b` in place using the factors (call `factor` first); `b` has `dim`
     /// entries.
     pub(crate) fn solve(&self, b: &mut [f64]) {
+        if self.sparse {
+            self.solve_sparse(b);
+        } else {
+            self.solve_dense(b);
+        }
+    }
+
+    /// The dense solve over the entries in `nz` only: the same operations in the same
+    /// order on every entry of `b`, but for the terms `l * b_j` with an exact zero `l`,
+    /// which leave the entry as it is (up to the sign of a zero entry).
+    fn solve_sparse(&self, b: &mut [f64]) {
+        let n = self.dim;
+        let b = &mut b[..n];
+        for k in 0..n {
+            let p = self.piv[k];
+            if p != k {
+                b.swap(k, p);
+            }
+        }
+        for j in 0..n {
+            let bj = b[j];
+            if bj != 0.0 {
+                let (rows, vals) = self.l.column(j);
+                for (&i, &l) in rows.iter().zip(vals) {
+                    b[i] -= l * bj;
+                }
+            }
+        }
+        for j in (0..n).rev() {
+            b[j] /= self.diag[j];
+            let bj = b[j];
+            if bj != 0.0 {
+                let (rows, vals) = self.u.column(j);
+                for (&i, &u) in rows.iter().zip(vals) {
+                    b[i] -= u * bj;
+                }
+            }
+        }
+    }
+
+    fn solve_dense(&self, b: &mut [f64]) {
         let n = self.dim;
         let a = &self.a.as_slice()[..n * n];
         for k in 0..n {
@@ -167,6 +386,60 @@ mod tests {
             assert!(r.amax() < 1e-10, "n={n} residual {}", r.amax());
             for i in 0..n {
                 assert!((x[i] - reference[i]).abs() <= 1e-9 * (1.0 + reference[i].abs()));
+            }
+        }
+    }
+
+    #[test]
+    fn sparse_elimination_is_the_dense_one() {
+        // sparse matrices (about 8 % of the entries besides the diagonal, some rows needing
+        // pivots): the bit-set elimination and solve give the dense ones' permutation,
+        // factor and solution bits (`==`: but for the sign of a zero)
+        let mut seed: u64 = 0x0bad_cafe_1234_5678;
+        let mut rnd = move || {
+            seed = seed
+                .wrapping_mul(6_364_136_223_846_793_005)
+                .wrapping_add(1_442_695_040_888_963_407);
+            ((seed >> 11) as f64) / ((1u64 << 53) as f64)
+        };
+        for n in [1usize, 2, 5, 36, 58, 64] {
+            for _ in 0..4 {
+                let m = DMatrix::from_fn(n, n, |i, j| {
+                    let r = rnd();
+                    if i == j {
+                        if r < 0.2 {
+                            0.0
+                        } else {
+                            1.0 + r
+                        }
+                    } else if r < 0.08 {
+                        rnd() - 0.5
+                    } else {
+                        0.0
+                    }
+                });
+                let b: Vec<f64> = (0..n).map(|_| rnd() - 0.5).collect();
+                let mut sparse = DenseLu::new(n);
+                let mut dense = DenseLu::new(n);
+                sparse.a.copy_from(&m);
+                dense.a.copy_from(&m);
+                let rs = sparse.factor();
+                let rd = dense.factor_dense();
+                assert_eq!(rs, rd, "n={n}");
+                if rs.is_err() {
+                    continue;
+                }
+                assert!(sparse.sparse);
+                assert_eq!(sparse.piv, dense.piv, "n={n}");
+                for (x, y) in sparse.a.iter().zip(dense.a.iter()) {
+                    assert!(x == y, "n={n}: {x} vs {y}");
+                }
+                let (mut xs, mut xd) = (b.clone(), b.clone());
+                sparse.solve_sparse(&mut xs);
+                dense.solve_dense(&mut xd);
+                for (x, y) in xs.iter().zip(&xd) {
+                    assert!(x == y, "n={n}: {x} vs {y}");
+                }
             }
         }
     }
