@@ -4,10 +4,13 @@
 //! communication step (events, mode transitions, the on/off valves' dead time) and writes
 //! the outputs back. The physics (`src/plant/`) never sees a value reference.
 
-use super::plant_vars::{b, i, r};
+use std::sync::OnceLock;
+
+use super::plant_vars::{b, i, r, VARIABLES};
 use crate::fmi2::model::{
     InstantiateContext, Model, ModelError, ModelLog, StateReader, StateWriter, StepEnd, VarStore,
 };
+use crate::fmi2::vars::{Causality, VarType};
 use crate::plant::asperity::AsperityTables;
 use crate::plant::clutch_actuator_reduced::ReducedPhase;
 use crate::plant::engine::EngineModel;
@@ -70,6 +73,62 @@ pub struct Plant {
     run: Option<Running>,
     /// Greenwood–Williamson tables, built once per instance (plant-model §8).
     tables: AsperityTables,
+    /// The parameters of the last step, read again only when one changed.
+    params: ParamCache,
+}
+
+/// Where the plant's parameters sit in the variable store (every variable of causality
+/// parameter: all [`PlantParams::from_store`] reads), in table order.
+fn parameter_slots() -> &'static [(VarType, usize)] {
+    static SLOTS: OnceLock<Vec<(VarType, usize)>> = OnceLock::new();
+    SLOTS.get_or_init(|| {
+        VARIABLES
+            .iter()
+            .filter(|d| d.causality == Causality::Parameter)
+            .map(|d| (d.ty, d.index))
+            .collect()
+    })
+}
+
+/// The bits of parameter slot `(ty, k)` in `v` (what an absent entry reads as is irrelevant:
+/// the key only has to tell two stores apart where `from_store` could).
+fn slot_bits(v: &VarStore, (ty, k): (VarType, usize)) -> u64 {
+    match ty {
+        VarType::Real => v.real.get(k).map_or(u64::MAX, |x| x.to_bits()),
+        VarType::Integer => v.int.get(k).map_or(u64::MAX, |x| u64::from(*x as u32)),
+        VarType::Boolean => v.boolean.get(k).map_or(u64::MAX, |x| u64::from(*x)),
+    }
+}
+
+/// [`PlantParams::from_store`] of the last step with the bits of the parameters it read:
+/// `from_store` is a pure function of them, so while they are unchanged (the usual case:
+/// a tunable parameter set between steps changes them) the cached result is the same.
+#[derive(Default)]
+struct ParamCache {
+    key: Vec<u64>,
+    params: Option<PlantParams>,
+}
+
+impl ParamCache {
+    fn get(&mut self, v: &VarStore) -> Result<&PlantParams, String> {
+        let slots = parameter_slots();
+        let hit = self.params.is_some()
+            && self.key.len() == slots.len()
+            && slots
+                .iter()
+                .zip(&self.key)
+                .all(|(s, k)| slot_bits(v, *s) == *k);
+        if !hit {
+            self.params = None;
+            let p = PlantParams::from_store(v)?;
+            self.key.clear();
+            self.key.extend(slots.iter().map(|s| slot_bits(v, *s)));
+            self.params = Some(p);
+        }
+        self.params
+            .as_ref()
+            .ok_or_else(|| "parameters unavailable".to_string())
+    }
 }
 
 impl Plant {
@@ -79,6 +138,7 @@ impl Plant {
         Plant {
             run: None,
             tables: AsperityTables::new(),
+            params: ParamCache::default(),
         }
     }
 
@@ -488,7 +548,7 @@ impl Model for Plant {
             .run
             .as_mut()
             .ok_or_else(|| ModelError("doStep before initialisation".into()))?;
-        let p = PlantParams::from_store(vars).map_err(ModelError)?;
+        let p = self.params.get(vars).map_err(ModelError)?;
         let u = read_inputs(vars, run.t_clutch_prev);
         if p.prescribe_speeds {
             run.x[sx::W_E] = u.tst_w_e;
@@ -496,7 +556,7 @@ impl Model for Plant {
             run.x[sx::W_S[1]] = u.tst_w_s[1];
         }
         if run.integrator.is_none() {
-            let mut it = Integrator::new(integrator_settings(&p), sx::N)
+            let mut it = Integrator::new(integrator_settings(p), sx::N)
                 .map_err(|e| ModelError(format!("solver settings: {e}")))?;
             it.set_state(run.integrator_state);
             if !run.jacobian.is_empty() {
@@ -511,7 +571,7 @@ impl Model for Plant {
         let t_end = t + h;
         let mut tt = t;
         let tables = &self.tables;
-        let mut sys = PlantSystem::new(&p, &u, tables, run.modes);
+        let mut sys = PlantSystem::new(p, &u, tables, run.modes);
         // on/off valves: the commands read now act after their dead time (H7)
         let delay = &mut run.valve_delay;
         if p.syn_full {
