@@ -509,6 +509,10 @@ impl Model for Plant {
         _log: &mut ModelLog,
     ) -> Result<(), ModelError> {
         let p = PlantParams::from_store(vars).map_err(ModelError)?;
+        if p.solver == SolverChoice::ExplicitRk4 {
+            // the fixed-step mode (HIL): no table node computed on first use in a step
+            self.tables.fill_all();
+        }
         let u = read_inputs(vars, [0.0; 2]);
         let (x, modes) = initial_state(&p, &u, &self.tables).map_err(ModelError)?;
         let integrator = Integrator::new(integrator_settings(&p), sx::N)

@@ -12,8 +12,8 @@
 //!   `U = sqrt(12 + max(−H, 0))` (the neglected tail is below e^(−72) relative). Accuracy
 //!   ≤ 1e-12 relative on [−3, 4] (checked in the tests against the independent power series
 //!   `F_n(H) = e^(−H²/2)/√(2π) · Σ_k (−H)^k/k! · 2^((n+k−1)/2) Γ((n+k+1)/2)`).
-//! * Tables ([`AsperityTables`]): built **once** (the FMU builds them at instantiation and
-//!   shares them between both clutches), `DEFAULT_POINTS` = 1401 equidistant nodes on
+//! * Tables ([`AsperityTables`]): one per FMU instance, shared between both clutches, each
+//!   node computed once on first use, `DEFAULT_POINTS` = 1401 equidistant nodes on
 //!   H ∈ [−3, 4] (ΔH = 0.005), linear interpolation (spec §4.6/§8). Interpolation error
 //!   ≤ 4e-6 absolute and ≤ 2e-4 relative for H < 3.9 (tested; ≈ 5e-6 relative at H = 0).
 //!
@@ -26,6 +26,8 @@
 //!   stop limits H ≥ −2 in the clutch model, so this branch is only reached by states beyond
 //!   the stop. For finite results with any finite input H is floored at [`H_FLOOR`] = −1000.
 //! * NaN arguments give 0 (no panic; index computation is saturating and bounded).
+
+use std::sync::atomic::{AtomicU64, Ordering};
 
 /// Lower end of the tabulated range (spec: H from −3 to 4).
 pub const H_MIN: f64 = -3.0;
@@ -105,14 +107,23 @@ fn gw_pair(big_h: f64) -> (f64, f64) {
     (f32, f1)
 }
 
+/// A node not computed yet (a NaN's bits: no node value is NaN).
+const PENDING: u64 = u64::MAX;
+
 /// The tables `F_{3/2}(H)` and `F_1(H)` on equidistant nodes over [`H_MIN`, `H_MAX`].
 /// Build once with [`AsperityTables::new`] and pass by reference.
-#[derive(Debug, Clone, PartialEq)]
+///
+/// A node's pair of values is computed by quadrature the first time an interpolation
+/// reads it (a pure function of the node index, so the same bits whenever and by whichever
+/// thread it is computed; stored in atomics, so the tables stay `Sync`): an instance pays
+/// only for the nodes its separations reach, instead of ≈ 0.7 M exponentials (≈ 55 M
+/// instructions) at every instantiation.
+#[derive(Debug)]
 pub struct AsperityTables {
     h_min: f64,
     step: f64,
-    f_three_halves: Vec<f64>,
-    f_one: Vec<f64>,
+    f_three_halves: Box<[AtomicU64]>,
+    f_one: Box<[AtomicU64]>,
 }
 
 impl Default for AsperityTables {
@@ -121,8 +132,40 @@ impl Default for AsperityTables {
     }
 }
 
+impl Clone for AsperityTables {
+    fn clone(&self) -> Self {
+        let copy = |v: &[AtomicU64]| -> Box<[AtomicU64]> {
+            v.iter()
+                .map(|a| AtomicU64::new(a.load(Ordering::Relaxed)))
+                .collect()
+        };
+        Self {
+            h_min: self.h_min,
+            step: self.step,
+            f_three_halves: copy(&self.f_three_halves),
+            f_one: copy(&self.f_one),
+        }
+    }
+}
+
+impl PartialEq for AsperityTables {
+    fn eq(&self, other: &Self) -> bool {
+        self.h_min == other.h_min
+            && self.step == other.step
+            && self.f_three_halves_nodes() == other.f_three_halves_nodes()
+            && self.f_one_nodes() == other.f_one_nodes()
+    }
+}
+
+/// The two tables a node value is read from.
+#[derive(Clone, Copy)]
+enum Table {
+    ThreeHalves,
+    One,
+}
+
 impl AsperityTables {
-    /// Tables with [`DEFAULT_POINTS`] nodes (≈ 0.7 M exponentials; a few ms in release).
+    /// Tables with [`DEFAULT_POINTS`] nodes (computed on first use, see the type's doc).
     #[must_use]
     pub fn new() -> Self {
         Self::with_points(DEFAULT_POINTS)
@@ -133,24 +176,51 @@ impl AsperityTables {
     pub fn with_points(points: usize) -> Self {
         let n = points.max(2);
         let step = (H_MAX - H_MIN) / (n - 1) as f64;
-        let mut f_three_halves = Vec::with_capacity(n);
-        let mut f_one = Vec::with_capacity(n);
-        for i in 0..n {
-            if i + 1 == n {
-                // Continuity with F = 0 above H_MAX (see module doc).
-                f_three_halves.push(0.0);
-                f_one.push(0.0);
-            } else {
-                let (a, b) = gw_pair(H_MIN + step * i as f64);
-                f_three_halves.push(a);
-                f_one.push(b);
-            }
-        }
+        let pending = || -> Box<[AtomicU64]> { (0..n).map(|_| AtomicU64::new(PENDING)).collect() };
         Self {
             h_min: H_MIN,
             step,
-            f_three_halves,
-            f_one,
+            f_three_halves: pending(),
+            f_one: pending(),
+        }
+    }
+
+    /// Node `i`'s value in `table`, computing the node's pair on first use.
+    #[inline]
+    fn value(&self, table: Table, i: usize) -> f64 {
+        let slot = match table {
+            Table::ThreeHalves => &self.f_three_halves[i],
+            Table::One => &self.f_one[i],
+        };
+        let bits = slot.load(Ordering::Relaxed);
+        if bits != PENDING {
+            return f64::from_bits(bits);
+        }
+        let (a, b) = self.compute(i);
+        self.f_three_halves[i].store(a.to_bits(), Ordering::Relaxed);
+        self.f_one[i].store(b.to_bits(), Ordering::Relaxed);
+        match table {
+            Table::ThreeHalves => a,
+            Table::One => b,
+        }
+    }
+
+    /// The pair `(F_{3/2}, F_1)` of node `i`.
+    #[cold]
+    fn compute(&self, i: usize) -> (f64, f64) {
+        if i + 1 == self.len() {
+            // Continuity with F = 0 above H_MAX (see module doc).
+            (0.0, 0.0)
+        } else {
+            gw_pair(H_MIN + self.step * i as f64)
+        }
+    }
+
+    /// Computes every node not computed yet (for a bounded step cost afterwards: the
+    /// fixed-step mode for HIL calls it at initialisation).
+    pub fn fill_all(&self) {
+        for i in 0..self.len() {
+            let _ = self.value(Table::ThreeHalves, i);
         }
     }
 
@@ -178,16 +248,18 @@ impl AsperityTables {
         self.h_min + self.step * i as f64
     }
 
-    /// Tabulated `F_{3/2}` node values.
+    /// Tabulated `F_{3/2}` node values (all computed).
     #[must_use]
-    pub fn f_three_halves_nodes(&self) -> &[f64] {
-        &self.f_three_halves
+    pub fn f_three_halves_nodes(&self) -> Vec<f64> {
+        (0..self.len())
+            .map(|i| self.value(Table::ThreeHalves, i))
+            .collect()
     }
 
-    /// Tabulated `F_1` node values.
+    /// Tabulated `F_1` node values (all computed).
     #[must_use]
-    pub fn f_one_nodes(&self) -> &[f64] {
-        &self.f_one
+    pub fn f_one_nodes(&self) -> Vec<f64> {
+        (0..self.len()).map(|i| self.value(Table::One, i)).collect()
     }
 
     /// Segment index and local coordinate for H (None above the table or for NaN;
@@ -206,43 +278,43 @@ impl AsperityTables {
         Some((i, u - i as f64))
     }
 
-    fn interpolate(&self, values: &[f64], big_h: f64) -> f64 {
-        match self.locate(big_h, values.len()) {
+    fn interpolate(&self, table: Table, big_h: f64) -> f64 {
+        match self.locate(big_h, self.len()) {
             None => 0.0,
-            Some((i, t)) => match (values.get(i), values.get(i + 1)) {
-                (Some(a), Some(b)) => a + (b - a) * t,
-                _ => 0.0,
-            },
+            Some((i, t)) => {
+                let (a, b) = (self.value(table, i), self.value(table, i + 1));
+                a + (b - a) * t
+            }
         }
     }
 
-    fn slope(&self, values: &[f64], big_h: f64) -> f64 {
-        match self.locate(big_h, values.len()) {
+    fn slope(&self, table: Table, big_h: f64) -> f64 {
+        match self.locate(big_h, self.len()) {
             None => 0.0,
-            Some((i, _)) => match (values.get(i), values.get(i + 1)) {
-                (Some(a), Some(b)) => (b - a) / self.step,
-                _ => 0.0,
-            },
+            Some((i, _)) => {
+                let (a, b) = (self.value(table, i), self.value(table, i + 1));
+                (b - a) / self.step
+            }
         }
     }
 
     /// `F_{3/2}(H)` (linear interpolation; continuations as in the module doc).
     #[must_use]
     pub fn f_three_halves(&self, big_h: f64) -> f64 {
-        self.interpolate(&self.f_three_halves, big_h)
+        self.interpolate(Table::ThreeHalves, big_h)
     }
 
     /// `dF_{3/2}/dH` of the interpolant (piecewise constant, ≤ 0; 0 above the table).
     /// Analytically `dF_{3/2}/dH = −(3/2)·F_{1/2}(H)`.
     #[must_use]
     pub fn f_three_halves_slope(&self, big_h: f64) -> f64 {
-        self.slope(&self.f_three_halves, big_h)
+        self.slope(Table::ThreeHalves, big_h)
     }
 
     /// `F_1(H)` (linear interpolation; continuations as in the module doc).
     #[must_use]
     pub fn f_one(&self, big_h: f64) -> f64 {
-        self.interpolate(&self.f_one, big_h)
+        self.interpolate(Table::One, big_h)
     }
 }
 
@@ -409,6 +481,32 @@ mod tests {
             );
             h += 0.0371;
         }
+    }
+
+    #[test]
+    fn lazily_computed_nodes_are_the_quadrature_bits_in_any_order() {
+        // nodes read in a scattered order (an interpolation, a slope, another table first)
+        // hold the bits of the eager build's quadrature at their H, and a clone or a second
+        // instance sees the same
+        let t = AsperityTables::new();
+        let _ = (
+            t.f_one(1.234),
+            t.f_three_halves_slope(-2.5),
+            t.f_three_halves(3.999),
+        );
+        let copy = t.clone();
+        let nodes = t.f_three_halves_nodes();
+        let ones = copy.f_one_nodes();
+        for i in 0..t.len() {
+            let (a, b) = if i + 1 == t.len() {
+                (0.0, 0.0)
+            } else {
+                gw_pair(H_MIN + t.step() * i as f64)
+            };
+            assert_eq!(nodes[i].to_bits(), a.to_bits(), "F32 node {i}");
+            assert_eq!(ones[i].to_bits(), b.to_bits(), "F1 node {i}");
+        }
+        assert!(t == AsperityTables::new());
     }
 
     #[test]
