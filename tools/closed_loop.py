@@ -43,9 +43,14 @@ import numpy as np
 from fmpy import extract, read_model_description
 import shift_metrics as sm
 from scenario_file import BRAKE_TORQUE_MAX, load_scenario
-from fmpy.fmi1 import calloc, free
+from fmpy.fmi1 import FMICallException, calloc, free
 from fmpy.fmi2 import (
     FMU2Slave,
+    fmi2Boolean,
+    fmi2Integer,
+    fmi2Real,
+    fmi2ValueReference,
+    fmi2Warning,
     fmi2CallbackAllocateMemoryTYPE,
     fmi2CallbackFreeMemoryTYPE,
     fmi2CallbackFunctions,
@@ -97,6 +102,8 @@ class _Fmu:
         self.dir = extract(str(path))
         self.vars = {v.name: v for v in self.md.modelVariables}
         self.log = []
+        self._set_plans = {}
+        self._raw_calls = {}
         self._logger = fmi2CallbackLoggerTYPE(self._log_message)
         self._cb = fmi2CallbackFunctions()
         self._cb.logger = self._logger
@@ -117,36 +124,81 @@ class _Fmu:
     def names(self, causality):
         return [v.name for v in self.md.modelVariables if v.causality == causality]
 
+    # The per-step exchange calls the FMI functions through fmpy's ctypes function objects
+    # with value-reference and value arrays built once per list of names (fmpy's getReal /
+    # setReal build both arrays and go through its call wrapper at every call, most of the
+    # master's cost per step). The FMUs see the same calls with the same values in the same
+    # order (reals, integers, booleans), and a status above fmi2Warning raises fmpy's
+    # FMICallException as before.
+    _TYPES = (("Real", "fmi2SetReal", "fmi2GetReal", fmi2Real),
+              ("Integer", "fmi2SetInteger", "fmi2GetInteger", fmi2Integer),
+              ("Boolean", "fmi2SetBoolean", "fmi2GetBoolean", fmi2Boolean))
+    _CAST = {"Real": float, "Integer": int, "Boolean": bool}
+
+    def _raw(self, fname):
+        """The FMI function `fname` of the current instance without fmpy's call wrapper,
+        checking the status like it (fmpy's own method where the wrapper is unknown or an
+        FMI call logger is set)."""
+        call = self._raw_calls.get(fname)
+        if call is None:
+            call = self._raw_calls[fname] = self._make_raw(fname)
+        return call
+
+    def _make_raw(self, fname):
+        fmu = self.fmu
+        functions = getattr(fmu, "_functions", None)
+        f = functions.get(fname) if isinstance(functions, dict) else None
+        if f is None or getattr(fmu, "fmiCallLogger", None) is not None:
+            wrapped = getattr(fmu, fname)
+            return lambda *args: wrapped(fmu.component, *args)
+
+        def call(*args):
+            res = f(fmu.component, *args)
+            if res > fmi2Warning:
+                raise FMICallException(function=fname, status=res)
+            return res
+        return call
+
+    def _plan(self, names):
+        """Per FMI type present in `names`: (type, positions in `names`, vr array, value
+        buffer, setter name, getter name)."""
+        plan = []
+        for ty, set_name, get_name, ctype in self._TYPES:
+            pos = [k for k, n in enumerate(names) if self.vars[n].type == ty]
+            if pos:
+                vrs = [self.vars[names[k]].valueReference for k in pos]
+                plan.append((ty, pos, (fmi2ValueReference * len(pos))(*vrs),
+                             (ctype * len(pos))(), set_name, get_name))
+        return plan
+
     def set(self, values):
-        groups = {"Real": ([], []), "Integer": ([], []), "Boolean": ([], [])}
-        for n, x in values.items():
-            v = self.vars[n]
-            groups[v.type][0].append(v.valueReference)
-            groups[v.type][1].append(x)
-        if groups["Real"][0]:
-            self.fmu.setReal(groups["Real"][0], [float(x) for x in groups["Real"][1]])
-        if groups["Integer"][0]:
-            self.fmu.setInteger(groups["Integer"][0], [int(x) for x in groups["Integer"][1]])
-        if groups["Boolean"][0]:
-            self.fmu.setBoolean(groups["Boolean"][0], [bool(x) for x in groups["Boolean"][1]])
+        names = tuple(values)
+        plan = self._set_plans.get(names)
+        if plan is None:
+            plan = self._set_plans[names] = self._plan(names)
+        vals = list(values.values())
+        for ty, pos, vr, buf, set_name, _ in plan:
+            cast = self._CAST[ty]
+            for j, k in enumerate(pos):
+                buf[j] = cast(vals[k])
+            self._raw(set_name)(vr, len(pos), buf)
 
     def getter(self, names):
         """A function returning the values of `names` (in that order) as floats."""
-        by_type = {"Real": [], "Integer": [], "Boolean": []}
-        for k, n in enumerate(names):
-            v = self.vars[n]
-            by_type[v.type].append((k, v.valueReference))
+        plan = self._plan(list(names))
+        n = len(names)
+
         def get():
-            out = [0.0] * len(names)
-            fmu = self.fmu  # (a restored instance replaces it: reincarnate)
-            for ty, items in by_type.items():
-                if not items:
-                    continue
-                vrs = [vr for _, vr in items]
-                vals = (fmu.getReal(vrs) if ty == "Real" else
-                        fmu.getInteger(vrs) if ty == "Integer" else fmu.getBoolean(vrs))
-                for (k, _), x in zip(items, vals):
-                    out[k] = float(x)
+            out = [0.0] * n
+            for ty, pos, vr, buf, _, get_name in plan:
+                self._raw(get_name)(vr, len(pos), buf)
+                vals = buf[:]
+                if ty == "Real":
+                    for k, x in zip(pos, vals):
+                        out[k] = x
+                else:
+                    for k, x in zip(pos, vals):
+                        out[k] = float(x)
             return out
         return get
 
@@ -165,6 +217,7 @@ class _Fmu:
         data = self.fmu.serializeFMUstate(state)
         self.fmu.freeFMUstate(state)
         self.fmu.freeInstance()
+        self._raw_calls = {}
         self.fmu = FMU2Slave(guid=self.md.guid, unzipDirectory=self.dir,
                              modelIdentifier=self.md.coSimulation.modelIdentifier,
                              instanceName=name)
