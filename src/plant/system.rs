@@ -390,10 +390,11 @@ impl<const K: usize, V: Copy> Recent<K, V> {
 
     fn get_or(&mut self, key: [u64; K], f: impl FnOnce() -> V) -> V {
         for k in [self.last, 1 - self.last] {
-            if let Some((kk, v)) = self.slots[k] {
-                if kk == key {
+            // by reference: a miss copies nothing out of the slot
+            if let Some((kk, v)) = &self.slots[k] {
+                if *kk == key {
                     self.last = k;
-                    return v;
+                    return *v;
                 }
             }
         }
