@@ -98,6 +98,25 @@ fn below(k: usize) -> u64 {
     }
 }
 
+/// The pivot row of column `col` at elimination step `k`: the largest modulus among row `k`
+/// and the candidate `rows` below it (ascending; the first one on ties).
+#[inline]
+fn pivot(col: &[f64], k: usize, rows: impl Iterator<Item = usize>) -> Result<usize, Singular> {
+    let mut p = k;
+    let mut best = col[k].abs();
+    for i in rows {
+        let v = col[i].abs();
+        if v > best {
+            best = v;
+            p = i;
+        }
+    }
+    if best == 0.0 || !best.is_finite() {
+        return Err(Singular);
+    }
+    Ok(p)
+}
+
 impl DenseLu {
     pub(crate) fn new(n: usize) -> Self {
         DenseLu {
@@ -169,18 +188,7 @@ impl DenseLu {
             return Err(Singular);
         }
         for k in 0..n {
-            let mut p = k;
-            let mut best = a[k + k * n].abs();
-            for i in bits(nz[k] & above(k)) {
-                let v = a[i + k * n].abs();
-                if v > best {
-                    best = v;
-                    p = i;
-                }
-            }
-            if best == 0.0 || !best.is_finite() {
-                return Err(Singular);
-            }
+            let p = pivot(&a[k * n..(k + 1) * n], k, bits(nz[k] & above(k)))?;
             self.piv[k] = p;
             if p != k {
                 let (bk, bp) = (1u64 << k, 1u64 << p);
@@ -237,19 +245,7 @@ impl DenseLu {
             return Err(Singular);
         }
         for k in 0..n {
-            // pivot search in column k
-            let mut p = k;
-            let mut best = a[k + k * n].abs();
-            for i in (k + 1)..n {
-                let v = a[i + k * n].abs();
-                if v > best {
-                    best = v;
-                    p = i;
-                }
-            }
-            if best == 0.0 || !best.is_finite() {
-                return Err(Singular);
-            }
+            let p = pivot(&a[k * n..(k + 1) * n], k, (k + 1)..n)?;
             self.piv[k] = p;
             if p != k {
                 for j in 0..n {
