@@ -4,8 +4,6 @@
 //! communication step (events, mode transitions, the on/off valves' dead time) and writes
 //! the outputs back. The physics (`src/plant/`) never sees a value reference.
 
-use std::sync::OnceLock;
-
 use super::plant_vars::{b, i, r, VARIABLES};
 use crate::fmi2::model::{
     InstantiateContext, Model, ModelError, ModelLog, StateReader, StateWriter, StepEnd, VarStore,
@@ -78,16 +76,14 @@ pub struct Plant {
 }
 
 /// Where the plant's parameters sit in the variable store (every variable of causality
-/// parameter: all [`PlantParams::from_store`] reads), in table order.
-fn parameter_slots() -> &'static [(VarType, usize)] {
-    static SLOTS: OnceLock<Vec<(VarType, usize)>> = OnceLock::new();
-    SLOTS.get_or_init(|| {
-        VARIABLES
-            .iter()
-            .filter(|d| d.causality == Causality::Parameter)
-            .map(|d| (d.ty, d.index))
-            .collect()
-    })
+/// parameter: all [`PlantParams::from_store`] reads), in table order. Per instance, not a
+/// static: heap memory held by a static leaks at every dlclose of the library.
+fn parameter_slots() -> Vec<(VarType, usize)> {
+    VARIABLES
+        .iter()
+        .filter(|d| d.causality == Causality::Parameter)
+        .map(|d| (d.ty, d.index))
+        .collect()
 }
 
 /// The bits of parameter slot `(ty, k)` in `v` (what an absent entry reads as is irrelevant:
@@ -103,15 +99,23 @@ fn slot_bits(v: &VarStore, (ty, k): (VarType, usize)) -> u64 {
 /// [`PlantParams::from_store`] of the last step with the bits of the parameters it read:
 /// `from_store` is a pure function of them, so while they are unchanged (the usual case:
 /// a tunable parameter set between steps changes them) the cached result is the same.
-#[derive(Default)]
 struct ParamCache {
+    slots: Vec<(VarType, usize)>,
     key: Vec<u64>,
     params: Option<PlantParams>,
 }
 
 impl ParamCache {
+    fn new() -> Self {
+        ParamCache {
+            slots: parameter_slots(),
+            key: Vec::new(),
+            params: None,
+        }
+    }
+
     fn get(&mut self, v: &VarStore) -> Result<&PlantParams, String> {
-        let slots = parameter_slots();
+        let slots = &self.slots;
         let hit = self.params.is_some()
             && self.key.len() == slots.len()
             && slots
@@ -138,7 +142,7 @@ impl Plant {
         Plant {
             run: None,
             tables: AsperityTables::new(),
-            params: ParamCache::default(),
+            params: ParamCache::new(),
         }
     }
 
