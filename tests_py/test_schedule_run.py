@@ -367,17 +367,15 @@ NOT_IN_BAND: dict[tuple[int, str], str] = {
     (1, "power-on down"): "6-3 kickdown t_shift 0.98 s (the re-preselection of 3rd in it) and "
                           "j_peak 20.1 (the off-going clutch takes the engine's torque at the "
                           "end of the run-up); the braking 3-2, power-on by the §6.1 rule (the "
-                          "idle controller's torque), j_peak 41.3 (its film closes late on the "
+                          "idle controller's torque), j_peak 30.4 (its film closes late on the "
                           "physical chamber and grabs the engine)",
     (0, "power-on down"): "6-3 kickdown t_shift 0.89 s (the re-preselection of 3rd in it), "
                           "j_peak 15.2",
-    (1, "coast up"): "4-5 / 5-6 after the tip-out j_peak 15.4 / 20.6 (lock-up slip rates 224 "
-                     "/ 227 rad/s2: no lock-up tail on coast upshifts yet)",
-    (0, "coast up"): "4-5 / 5-6 after the tip-out j_peak 17.6 / 13.0 (lock-up slip rates 157 "
-                     "/ 125 rad/s2)",
-    (1, "coast down"): "5-4 j_peak 14.2 (the on-coming film closing under the touch ramp)",
-    (0, "coast down"): "4-3 j_peak 11.2 (the preselection of 2nd after the command: its "
-                       "synchronizer torque rings the driveline) and 3-2 j_peak 22.1",
+    (1, "coast down"): "5-4 / 4-3 j_peak 10.2 / 10.6 (the 5-4's on-coming film closing under "
+                       "the touch ramp, 14.2 before the 0.3 s downshift anticipation; the 4-3, "
+                       "9.2 before it, not analysed)",
+    (0, "coast down"): "4-3 j_peak 11.6 (the preselection of 2nd after the command: its "
+                       "synchronizer torque rings the driveline) and 3-2 j_peak 22.4",
 }
 
 
