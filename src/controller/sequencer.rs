@@ -1136,9 +1136,6 @@ impl Sequencer {
                     } else {
                         0.0
                     }
-                } else if self.kind == Kind::UpOff {
-                    // coast (an engagement from neutral has no off-going clutch)
-                    m_off.pressure_for_locked(th_off, p.k_hold * t_in.abs())
                 } else {
                     m_off.pressure_for_locked(th_off, p.k_hold * t_in.max(0.0))
                 };
@@ -1226,7 +1223,7 @@ impl Sequencer {
                         // the tick that enters INERTIA reports its reference (Δ* = Δ_0)
                         o.slip_ref = self.delta0;
                     }
-                } else if self.kind == Kind::UpOff {
+                } else if self.coast_upshift() {
                     // coast upshift: the off-going clutch lets the engine's drag go along the
                     // ramp (locked while its capacity exceeds the drag, then slipping with
                     // the engine running down, its torque the capacity); the on-coming
@@ -1276,7 +1273,7 @@ impl Sequencer {
                     }
                 }
                 // (a coast upshift's release: the off-going clutch carries the torque)
-                o.scheduled = Some(if self.kind == Kind::UpOff { off } else { on });
+                o.scheduled = Some(if self.coast_upshift() { off } else { on });
                 if self.t_phase > 2.0 * t_tp {
                     o.timeout = true;
                     self.abort(true);
