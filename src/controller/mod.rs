@@ -183,6 +183,8 @@ pub struct Controller {
     /// The dashpot held the throttle over the driver's last period: a shift waits for the end
     /// of the tip-out.
     pub dashpot: bool,
+    /// The pedal last period (the dashpot acts on a falling pedal).
+    pub pedal_prev: f64,
     pub out: Commands,
     pub diag: Diagnostics,
     /// Fill and kiss-point adaptation (§4.11): the learned tables and the running fill
@@ -216,6 +218,7 @@ persist_fields!(Controller {
     alpha_drv,
     t_drv_prev,
     dashpot,
+    pedal_prev,
     out,
     diag,
     fill
@@ -726,7 +729,13 @@ impl Controller {
         } else {
             6300.0 * RPM
         };
-        let alpha_held = if self.ticks > 1 {
+        // (a lifted pedal only, and until the throttle is back on the driver's: the idle
+        // controller's floor falling as a launch's engine speed rises is no tip-out, and a
+        // dashpot acting on it held the throttle for a period at random, one master's step
+        // in the inputs apart)
+        let tip_out = pedal < self.pedal_prev || self.dashpot;
+        self.pedal_prev = pedal;
+        let alpha_held = if self.ticks > 1 && tip_out {
             tip_out_dashpot(alpha_base, self.alpha_drv, self.t_drv_prev - t_drv, h)
         } else {
             alpha_base
