@@ -379,7 +379,7 @@ impl Default for Params {
             // had the centrifugal force and the standby followed the kiss point at speed)
             t_close: 0.4,
             k_rb: 500.0,
-            dt_launch: 1000.0,
+            dt_launch: 500.0,
             n_up: rpm([1600.0, 1800.0, 2000.0, 2300.0, 3000.0, 4200.0, 6000.0]),
             n_dn: rpm([1100.0, 1150.0, 1250.0, 1350.0, 1700.0, 2400.0, 3600.0]),
             p_max: 10.0 * BAR,

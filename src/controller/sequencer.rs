@@ -201,6 +201,9 @@ pub struct Sequencer {
     pub p_prev: [f64; 2],
     /// Launch clutch torque command of the previous tick (rate limit, model acceleration).
     pub t_launch_prev: f64,
+    /// Rise rate of the launch clutch torque command in the previous tick [N·m/s] (the rate
+    /// limit's own rise: [`launch::LAUNCH_DDT`]).
+    pub launch_rate: f64,
     /// Torque-phase duration of the current shift [s] ([`torque_phase_duration`]).
     pub t_tp: f64,
     /// Drum torque T̂_e − J_e dω̂_e/dt when a power-off downshift's on-coming clutch landed
@@ -264,6 +267,7 @@ persist_fields!(Sequencer {
     slip_rate0,
     t_on_end,
     t_launch_prev,
+    launch_rate,
     t_tp,
     t_in_touch,
     release_shaft,
@@ -800,8 +804,9 @@ impl Sequencer {
                 self.creep0 = p.t_creep;
                 LaunchMode::Creep
             }
-            LaunchMode::Slip if slip_f < p.dw_close => {
+            LaunchMode::Slip if slip_f < launch::close_start(p, c.dw_e - r_g * c.dw_out) => {
                 self.slip0 = slip_f.max(0.0);
+                self.slip_rate0 = c.dw_e - r_g * c.dw_out;
                 self.t_launch = 0.0;
                 LaunchMode::Close
             }
@@ -821,6 +826,7 @@ impl Sequencer {
             if c.p_meas[s] >= geom.p_kp + p.dp_land {
                 self.launch_landed = true;
                 self.t_launch_prev = 0.0;
+                self.launch_rate = 0.0;
                 self.pi_slip.reset();
             } else {
                 o.p_set[s] = geom.p_kp + p.dp_fill_hold;
@@ -836,44 +842,85 @@ impl Sequencer {
             LaunchMode::Hold => {
                 o.p_set[s] = geom.p_kp - 0.1 * BAR;
                 self.t_launch_prev = 0.0;
+                self.launch_rate = 0.0;
             }
             LaunchMode::Creep => {
                 self.creep_t += h;
                 let t = launch::creep_torque(p, self.creep0, self.creep_t) + roll;
                 self.t_launch_prev = t;
+                self.launch_rate = 0.0;
                 o.t_ff[s] = t;
                 o.p_set[s] = geom.pressure_for(th, t, slip);
                 o.p_ff[s] = o.p_set[s];
                 o.slipping = true;
             }
             LaunchMode::Slip | LaunchMode::Close => {
-                self.t_launch += h;
                 let (w_ref, dw_ref) = if next == LaunchMode::Slip {
-                    launch::slip_reference(p, self.w_e0, c.pedal, self.t_launch)
+                    // the reference's clock runs no faster than the engine's torque can
+                    // follow: its acceleration leaves the clutch at least the creep torque
+                    // (on its own clock, with the engine's torque still building, the 1600
+                    // rpm target asked 570 rad/s² of an engine with 10-30 N.m: the engine lagged
+                    // 60 rad/s, the slip loop wound up against the clutch's zero torque and,
+                    // the engine flaring 300 rpm over the target, closed the clutch at its
+                    // rate limit, a launch jerk of 140 m/s³)
+                    let (_, dw) = launch::slip_reference(p, self.w_e0, c.pedal, self.t_launch);
+                    let room = (c.t_e - p.t_creep).max(0.0) / p.driveline.j_e;
+                    let rate = if dw > 1e-9 { (room / dw).min(1.0) } else { 1.0 };
+                    self.t_launch += rate * h;
+                    let (w, dw) = launch::slip_reference(p, self.w_e0, c.pedal, self.t_launch);
+                    (w, dw * rate)
                 } else {
+                    self.t_launch += h;
                     // hub speed and acceleration from the output observer
-                    let (ds, dds) = launch::close_reference(p, self.slip0, self.t_launch);
+                    let (ds, dds) =
+                        launch::close_reference(p, self.slip0, self.slip_rate0, self.t_launch);
                     (r_g * c.w_out_f + ds, r_g * c.dw_out + dds)
                 };
                 o.w_e_ref = w_ref;
                 o.slip_ref = w_ref - c.w_sh[s];
-                let (t_ff, _) = controlling_torque(c.t_e, p.driveline.j_e, dw_ref, 0.0, 1.0);
+                // on the driver's torque (T̂_e at MBT): the spark takes what the clutch's rate
+                // limit cannot yet (below)
+                let (t_ff, _) = controlling_torque(c.t_drv, p.driveline.j_e, dw_ref, 0.0, 1.0);
                 let p_ff = geom.pressure_for(th, t_ff.max(0.0) + roll, slip);
                 let prev = self.p_prev[s];
-                let limited = (t_ff + self.pi_slip.integ).max(0.0) + roll
-                    > self.t_launch_prev + p.dt_launch * h;
-                let sat = prev >= p.p_max - 1.0 || (t_ff <= 0.0 && c.w_e < w_ref) || limited;
+                // the rise-rate limit itself rises at LAUNCH_DDT (an S-curve: from the kiss
+                // point at once at the full rate, the step in the torque's rate drove the
+                // driveline's shuffle to twice the ramp's jerk)
+                let rate_max = p
+                    .dt_launch
+                    .min(self.launch_rate.max(0.0) + launch::LAUNCH_DDT * h);
+                let limited =
+                    (t_ff + self.pi_slip.integ).max(0.0) + roll > self.t_launch_prev + rate_max * h;
+                // (frozen also where the command is clamped at no torque and the engine is
+                // below its reference: a negative integral there only delays the grip)
+                let e = c.w_e - w_ref;
+                let floor = t_ff + self.pi_slip.integ + p.kp_slip * e <= 0.0 && e < 0.0;
+                let sat =
+                    prev >= p.p_max - 1.0 || (t_ff <= 0.0 && c.w_e < w_ref) || floor || limited;
                 let fb =
                     self.pi_slip
                         .update(p.kp_slip, p.ki_slip, c.w_e - w_ref, -200.0, 400.0, h, sat);
                 // active shuffle damping through the slipping clutch (§4.4 (a) extension)
                 let damp = -p.k_damp / r_g.abs().max(1.0) * dir * (c.w_out - c.w_out_f);
                 let t_want = (t_ff + fb + damp).max(0.0) + roll;
-                let t_cmd = t_want.min(self.t_launch_prev + p.dt_launch * h);
+                let t_cmd = t_want.min(self.t_launch_prev + rate_max * h);
+                self.launch_rate = (t_cmd - self.t_launch_prev) / h;
                 self.t_launch_prev = t_cmd;
+                // engine-torque intervention: the torque the clutch's rise-rate limit holds
+                // back comes off the engine by spark retard, so that the engine stays on its
+                // reference instead of flaring (a launch at 30 % pedal has 170 N.m to take
+                // up: at 1000 N.m/s the closing clutch drove a launch jerk of 140 m/s³, and at
+                // the comfortable rate without the spark the engine flared 700 rpm over its
+                // 1600 rpm target)
+                self.t_red = (t_want - t_cmd).clamp(0.0, c.t_red_max.max(0.0));
                 o.t_ff[s] = t_ff + roll;
                 o.p_ff[s] = p_ff;
-                o.p_set[s] = geom.pressure_for(th, t_cmd, slip_f);
+                // at most LAUNCH_DP_LEAD over the measured pressure: on the physical
+                // hydraulics the chamber lags a rising command while the film squeezes out
+                // (0.25 bar at 10 bar/s) and catches up as the pack closes, 45 N.m in 30 ms
+                o.p_set[s] = geom
+                    .pressure_for(th, t_cmd, slip_f)
+                    .min(c.p_meas[s].max(geom.p_kp) + launch::LAUNCH_DP_LEAD);
                 o.p_fb[s] = o.p_set[s] - p_ff;
                 o.slipping = true;
                 // locked: the measured clutch slip (engine against input shaft, no
