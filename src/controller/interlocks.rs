@@ -47,10 +47,27 @@ pub fn limit_clutch(p: &Params, prev: f64, target: f64, standby: f64, fill: bool
 
 /// L1 line-pressure setpoint.
 #[must_use]
-pub fn line_setpoint(p: &Params, p1: f64, p2: f64, forks_active: bool) -> f64 {
-    let sync = if forks_active { p.p_sync } else { 0.0 };
+pub fn line_setpoint(p: &Params, p1: f64, p2: f64, sync: f64) -> f64 {
     (p1.max(p2).max(sync) + 1.5 * BAR).clamp(p.p_line_min, p.p_line_max)
 }
+
+/// Synchronizer supply pressure [Pa] of [`line_setpoint`]: `p_sync` for the forks, or
+/// [`P_SYNC_SHIFT`] for a preselection inside a running shift (a power-on downshift that
+/// started with its gear still to engage), 0 with the forks idle.
+#[must_use]
+pub fn sync_pressure(p: &Params, forks_busy: bool, in_shift: bool) -> f64 {
+    match (forks_busy, in_shift) {
+        (false, _) => 0.0,
+        (true, true) => P_SYNC_SHIFT.min(p.p_sync),
+        (true, false) => p.p_sync,
+    }
+}
+
+/// Synchronizer supply pressure of a preselection inside a shift [Pa] [R]: the cone's torque
+/// reacts on the output shaft (a 6-3 kickdown's 3rd-gear synchronisation at 16.5 bar of line
+/// pressure: -0.45 m/s² in 25 ms, a jerk of 20 m/s³); at 7.5 bar of line it takes about half
+/// the force, and twice the time, still inside the engine's run-up.
+pub const P_SYNC_SHIFT: f64 = 6.0 * BAR;
 
 /// I1: true when both clutches would hold capacity outside the torque phase.
 #[must_use]
@@ -102,9 +119,17 @@ mod tests {
             limit_clutch(&p, 10.0 * BAR, 30.0 * BAR, 1.2 * BAR, true),
             10.0 * BAR
         );
-        assert_eq!(line_setpoint(&p, 6.0 * BAR, 1.0 * BAR, false), 7.5 * BAR);
-        assert_eq!(line_setpoint(&p, 0.0, 0.0, false), 5.0 * BAR);
-        assert_eq!(line_setpoint(&p, 6.0 * BAR, 0.0, true), 16.5 * BAR);
+        assert_eq!(line_setpoint(&p, 6.0 * BAR, 1.0 * BAR, 0.0), 7.5 * BAR);
+        assert_eq!(line_setpoint(&p, 0.0, 0.0, 0.0), 5.0 * BAR);
+        assert_eq!(
+            line_setpoint(&p, 6.0 * BAR, 0.0, sync_pressure(&p, true, false)),
+            16.5 * BAR
+        );
+        assert_eq!(sync_pressure(&p, false, true), 0.0);
+        assert_eq!(
+            line_setpoint(&p, 3.0 * BAR, 0.0, sync_pressure(&p, true, true)),
+            7.5 * BAR
+        );
     }
 
     #[test]

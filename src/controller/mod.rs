@@ -514,9 +514,19 @@ impl Controller {
                     // (not in a tip-out's dashpot: a power-on upshift started as the torque
                     // fell, its on-coming clutch landed with 100 N.m at 5400 rpm against the
                     // off-going one carrying the rest of a 30 N.m drum torque, a tie-up)
-                    if engaged[sb] == tgt && !self.forks.busy() && !self.dashpot {
+                    // (a power-on downshift whose gear the forks are engaging on the free
+                    // shaft starts at once: its engine runs up on the slipping off-going
+                    // clutch while the fork synchronises, and the on-coming clutch fills
+                    // once the gear is in; waiting for the re-preselection first, a 6-3
+                    // kickdown took 0.98 s, 0.28 s of it for 5th out and 3rd in)
+                    let down_on = p.driveline.ratio(tgt).abs() > p.driveline.ratio(g).abs()
+                        && ctx.t_e > p.t_pwr_on
+                        && g != 0;
+                    let on_its_way = self.forks.busy() && self.forks.target == tgt && down_on;
+                    if (engaged[sb] == tgt && !self.forks.busy() || on_its_way) && !self.dashpot {
                         self.seq.start_shift(p, &ctx, tgt);
-                    } else {
+                    }
+                    if engaged[sb] != tgt || self.forks.busy() {
                         urgent = Some(tgt);
                     }
                 }
@@ -702,7 +712,9 @@ impl Controller {
                 clutch_current(p, set.max(0.0))
             };
         }
-        let p_line = interlocks::line_setpoint(p, self.p_cmd[0], self.p_cmd[1], self.forks.busy());
+        let in_shift = self.seq.phase.shifting() && self.seq.from != 0;
+        let p_sync = interlocks::sync_pressure(p, self.forks.busy(), in_shift);
+        let p_line = interlocks::line_setpoint(p, self.p_cmd[0], self.p_cmd[1], p_sync);
         let line_corr = self.ploop[2].update(p, p_line, s.p_line, true);
         // engine: pedal map, idle PI floor, blip, spark
         let alpha_ped = p.alpha_idle + pedal * (p.alpha_wot - p.alpha_idle);
@@ -836,7 +848,16 @@ impl Controller {
             p_ff: so.p_ff,
             p_fb: so.p_fb,
             p_cmd: self.p_cmd,
-            p_cmd_line: interlocks::line_setpoint(p, self.p_cmd[0], self.p_cmd[1], presel_busy),
+            p_cmd_line: interlocks::line_setpoint(
+                p,
+                self.p_cmd[0],
+                self.p_cmd[1],
+                interlocks::sync_pressure(
+                    p,
+                    presel_busy,
+                    self.seq.phase.shifting() && self.seq.from != 0,
+                ),
+            ),
             t_e_est: t_e,
             t_red: so.t_red,
             acc_eng: self.svf[0].dx,

@@ -290,6 +290,11 @@ const R_TOUCH: f64 = 2.0 * BAR;
 const T_TOUCH: f64 = 6.0;
 const DP_TOUCH_MAX: f64 = 1.0 * BAR;
 
+/// A power-on downshift's on-coming clutch waits for the engine at its kiss point, at most
+/// this much over the kiss point at drum speed [Pa] [R] (under it the return spring retracted
+/// the reduced plant's piston).
+const TOUCH_OVER_AT_SPEED: f64 = 0.3 * BAR;
+
 /// A power-on downshift's on-coming clutch squeezes its film once its slip is above this
 /// [rad/s] (the engine past the new gear's speed) [R].
 const DN_SQUEEZE_SLIP: f64 = 0.5;
@@ -978,10 +983,11 @@ impl Sequencer {
         } else {
             0.0
         };
+        // (and until its gear is in: a power-on downshift may start while the forks engage it)
         let fill_wait = self.filling
             && self.kind == Kind::DownOn
             && self.t_fill == 0.0
-            && t_to_sync > 1.5 * (p.t_fill + p.t_squeeze);
+            && (t_to_sync > 1.5 * (p.t_fill + p.t_squeeze) || c.engaged[on] != self.to);
         if fill_wait {
             p_on_fill = Some(sb[on]);
         } else if self.filling {
@@ -1019,7 +1025,11 @@ impl Sequencer {
                     .min((p.t_fill_max - p.t_squeeze - 0.2).max(g_on.t_pulse + 0.01));
             }
             let touch = self.kind == Kind::DownOn && !self.dn_squeeze;
-            let p_touch = g_on.p_kp;
+            // (at most TOUCH_OVER_AT_SPEED over the kiss point at drum speed: at a 6-3
+            // kickdown's 5700 rpm K1's is a bar below the static one, and held at the static
+            // one its landed film pulled the engine up with -45 N.m against the off-going
+            // clutch)
+            let p_touch = g_on.p_kp.min(m_on.p_kp + TOUCH_OVER_AT_SPEED);
             // the stroking chamber reads (F_rs + F_seal − F_cf)/A_p, at the kiss point
             // P_kp(ω_e) + F_seal/A_p: at drum speed that is below P_kp − 0.1 bar
             let p_touched = (p_touch - 0.1 * BAR).min(g_on.at_speed(c.w_e).p_kp + 0.03 * BAR);
@@ -1490,7 +1500,8 @@ impl Sequencer {
                     }
                 } else if self.t_phase > p.t_ip_max {
                     o.timeout = true;
-                    self.abort(true);
+                    // (back to the old gear if the new one never came in)
+                    self.abort(c.engaged[on] == self.to);
                 }
             }
             _ => {}
