@@ -19,6 +19,7 @@ sys.path.insert(0, str(Path(__file__).resolve().parent.parent / "tools"))
 from closed_loop import (  # noqa: E402
     DRIVE_CYCLE, LAUNCH_30, LEVELS, run_closed_loop, shift_metrics, time_to_speed,
 )
+from shift_metrics import jerk as _jerk  # noqa: E402
 
 RPM = np.pi / 30.0
 PEDAL_STEP = 1.0  # s, LAUNCH_30: brake released at 0.9-1.0 s, pedal 0.3 from 1.0 s
@@ -75,6 +76,28 @@ def test_cold_oil_launch_reaches_20_kmh_without_fault(plant_fmu_path, controller
     t20 = time_to_speed(log, 20.0, PEDAL_STEP)
     assert t20 is not None and t20 < 5.0, (t20, log["veh_v"].max() * 3.6)
     assert int(log["ctl_fault"].max()) == 0, int(log["ctl_fault"].max())
+
+
+def test_launch_takes_up_the_drive_without_a_jerk_spike(launch):
+    """The launch's take-up (from the pedal step to 0.5 s after K1 sticks in 1st): the 20 Hz
+    jerk (§6.1) within ±60 m/s³ and the vehicle's acceleration under 5.2 m/s² at 30 % pedal;
+    the engine at most 20 % over n_launch (1600 rpm) until K1 sticks. Before the launch rework (the reference's
+    clock and the spark taking what the clutch's S-curve rate limit holds back, the close from
+    the slip's own rate) this launch had +132/-45 (physical) and +78/-52 m/s³ (reduced) with
+    5.5 m/s²; now about +55/-12 and +43/-6. A comfortable take-up is nearer 10-20 m/s³: what
+    is left is the landing of the film on the physical level and the tyre's start from rest
+    (not analysed)."""
+    t = launch["time"]
+    a_f, j = _jerk(t, launch["veh_a"])
+    k = np.nonzero((t > PEDAL_STEP) & (launch["clu1_stuck"] > 0.5)
+                   & (launch["dct_gear_1"] == 1))[0]
+    assert k.size, "K1 never locked in 1st"
+    w = (t >= PEDAL_STEP) & (t <= t[k[0]] + 0.5)
+    assert j[w].max() < 60.0 and j[w].min() > -60.0, (j[w].max(), j[w].min())
+    assert a_f[w].max() < 5.2, a_f[w].max()
+    slipping = (t >= PEDAL_STEP) & (t <= t[k[0]])
+    n_max = launch["eng_speed"][slipping].max()
+    assert n_max < 1.2 * 1600.0 * RPM, n_max / RPM
 
 
 def test_launch_locks_k1_in_first(launch):

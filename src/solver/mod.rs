@@ -634,18 +634,7 @@ impl Integrator {
 
     /// Weighted RMS norm of `v.err`.
     fn err_norm(&self) -> f64 {
-        let v = &self.v;
-        if self.n == 0 {
-            return 0.0;
-        }
-        let rtol = self.settings.rtol;
-        let mut s = 0.0;
-        for i in 0..self.n {
-            let w = v.atol[i] + rtol * v.x0[i].abs().max(v.x1[i].abs());
-            let e = v.err[i] / w;
-            s += e * e;
-        }
-        (s / self.n as f64).sqrt()
+        self.norm_of(&self.v.x0, &self.v.x1, &self.v.err)
     }
 
     /// Initial step guess (Hairer, Norsett & Wanner, Solving ODEs I, II.4).
@@ -899,7 +888,88 @@ impl Integrator {
     }
 
     /// Re-integrate one step of size `tau` from the current step start into `v.xt`.
+    ///
+    /// The Rosenbrock redo is checked like a trial step: where its error estimate exceeds the
+    /// tolerance the interval is re-integrated in 2, 4, ... [`MAX_REDO_SPLIT`] equal
+    /// sub-steps until each passes (the last split's result is kept if none does). An
+    /// unchecked redo across a non-smooth point of the right-hand side (a stage on the other
+    /// side of the cavitation floor of a nearly empty clutch chamber) once put −1.8e10 Pa
+    /// into the chamber and 1.8 m into its valve's spool at a located event, and the next
+    /// step failed at a step size of 1e-12 s.
     fn redo_step<S: OdeSystem + ?Sized>(
+        &mut self,
+        sys: &mut S,
+        t0: f64,
+        tau: f64,
+    ) -> Result<(), SolverError> {
+        self.redo_single(sys, t0, tau)?;
+        if matches!(self.settings.method, Method::Rk4 { .. }) {
+            return Ok(());
+        }
+        if self.norm_of(&self.v.x0, &self.v.xt, &self.v.err) <= 1.0 {
+            return Ok(());
+        }
+        let mut x = vec![0.0; self.n];
+        let mut f = vec![0.0; self.n];
+        let mut split = 2;
+        while split <= MAX_REDO_SPLIT {
+            let hs = tau / f64::from(split);
+            x.copy_from_slice(&self.v.x0);
+            f.copy_from_slice(&self.v.f0);
+            let mut ok = true;
+            for k in 0..split {
+                let ts = t0 + f64::from(k) * hs;
+                if k > 0 {
+                    sys.rhs(ts, &x, &mut f);
+                    self.state.stats.rhs_evals += 1;
+                    if f.iter().any(|v| !v.is_finite()) {
+                        return Err(SolverError::NonFinite { t: ts });
+                    }
+                }
+                let res = self.ros.step(
+                    sys,
+                    ts,
+                    hs,
+                    &x,
+                    &f,
+                    &mut self.v.xt,
+                    &mut self.v.err,
+                    &mut self.state.stats,
+                );
+                match res {
+                    Ok(()) => {}
+                    Err(StepFail::NonFinite) => return Err(SolverError::NonFinite { t: ts }),
+                    Err(StepFail::Singular) => return Err(SolverError::SingularMatrix { t: ts }),
+                }
+                ok &= self.norm_of(&x, &self.v.xt, &self.v.err) <= 1.0;
+                x.copy_from_slice(&self.v.xt);
+            }
+            if ok {
+                break;
+            }
+            split *= 2;
+        }
+        Ok(())
+    }
+
+    /// The error norm of [`Self::err_norm`] for a step `x0 -> x1` with error estimate `err`.
+    fn norm_of(&self, x0: &[f64], x1: &[f64], err: &[f64]) -> f64 {
+        if self.n == 0 {
+            return 0.0;
+        }
+        let rtol = self.settings.rtol;
+        let atol = &self.v.atol;
+        let mut s = 0.0;
+        for i in 0..self.n {
+            let w = atol[i] + rtol * x0[i].abs().max(x1[i].abs());
+            let e = err[i] / w;
+            s += e * e;
+        }
+        (s / self.n as f64).sqrt()
+    }
+
+    /// One unchecked step of size `tau` from the current step start into `v.xt`.
+    fn redo_single<S: OdeSystem + ?Sized>(
         &mut self,
         sys: &mut S,
         t0: f64,
@@ -1120,6 +1190,9 @@ impl Integrator {
         Ok(Some((EventInfo { fired, rising }, rf.tr)))
     }
 }
+
+/// Most sub-steps a checked event-location redo splits its interval into ([`Integrator::redo_step`]).
+const MAX_REDO_SPLIT: u32 = 16;
 
 /// Copy of the scalar settings used in the stepping loop.
 #[derive(Clone, Copy)]
