@@ -32,8 +32,13 @@ persist_enum!(LaunchMode {
 /// in 0.15 s, about half a period of 1st gear's shuffle mode.
 pub const LAUNCH_DDT: f64 = 3333.0;
 
-/// Largest lead of the launch clutch's pressure command over its measured pressure [Pa] [R].
+/// Lead of the launch clutch's pressure command over its measured pressure beyond which the
+/// torque's rise pauses while the measured pressure still rises faster than
+/// [`LAUNCH_P_RISE`] [Pa, Pa/s] [R].
 pub const LAUNCH_DP_LEAD: f64 = 0.15 * BAR;
+pub const LAUNCH_P_RISE: f64 = 1.0 * BAR;
+/// Longest such pause in one launch [s] [R] (the film's catch-up takes 30-50 ms).
+pub const LAUNCH_PAUSE_MAX: f64 = 0.06;
 
 /// n_launch(p) [rad/s].
 #[must_use]

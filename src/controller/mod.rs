@@ -514,19 +514,25 @@ impl Controller {
                     // (not in a tip-out's dashpot: a power-on upshift started as the torque
                     // fell, its on-coming clutch landed with 100 N.m at 5400 rpm against the
                     // off-going one carrying the rest of a 30 N.m drum torque, a tie-up)
-                    // (a power-on downshift whose gear the forks are engaging on the free
-                    // shaft starts at once: its engine runs up on the slipping off-going
+                    // (a power-on skip downshift whose gear the forks are engaging on the
+                    // free shaft starts at once: its engine runs up on the slipping off-going
                     // clutch while the fork synchronises, and the on-coming clutch fills
                     // once the gear is in; waiting for the re-preselection first, a 6-3
                     // kickdown took 0.98 s, 0.28 s of it for 5th out and 3rd in)
+                    // (skip downshifts only: their run-up outlasts the re-preselection; a 3-2
+                    // kickdown's, 0.36 s, reached 2nd's speed before its 4-2 re-preselection
+                    // and K2's fill were done, and its hand-over flared 115 rpm against 53)
                     let down_on = p.driveline.ratio(tgt).abs() > p.driveline.ratio(g).abs()
                         && ctx.t_e > p.t_pwr_on
-                        && g != 0;
+                        && g != 0
+                        && g - tgt >= 2;
                     let on_its_way = self.forks.busy() && self.forks.target == tgt && down_on;
-                    if (engaged[sb] == tgt && !self.forks.busy() || on_its_way) && !self.dashpot {
+                    let start =
+                        (engaged[sb] == tgt && !self.forks.busy() || on_its_way) && !self.dashpot;
+                    if start {
                         self.seq.start_shift(p, &ctx, tgt);
                     }
-                    if engaged[sb] != tgt || self.forks.busy() {
+                    if !start || self.forks.busy() {
                         urgent = Some(tgt);
                     }
                 }

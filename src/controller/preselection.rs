@@ -564,7 +564,11 @@ pub fn next_preselection(p: &Params, g: Gear, v: f64, dv: f64, pedal: f64) -> Ge
         _ if upshift_pending(p, g, v, pedal) => g + 1,
         _ => {
             let v_mid = 0.5 * (v_dn(p, g, pedal) + v_up(p, g, pedal));
-            if v >= v_mid && dv >= -0.2 && pedal >= 0.05 {
+            // (not the gear below where, not decelerating, that gear's own upshift line at
+            // this pedal is passed: after a full-pedal 2-3, 2nd at 6200 rpm could only shift
+            // up again, and the 3-4 at the pedal's lift found 4th still to preselect)
+            let below_useless = dv >= -0.2 && v > v_up(p, g - 1, pedal);
+            if (v >= v_mid && dv >= -0.2 && pedal >= 0.05) || below_useless {
                 g + 1
             } else {
                 g - 1
@@ -869,6 +873,12 @@ mod tests {
         // above the 2-3 line at 30 % (32.3 km/h) the next gear up, even decelerating: the
         // upshift is pending (no persistence for its preselection)
         assert_eq!(next_preselection(&p, 2, 40.0 / 3.6, -1.0, 0.3), 3);
+        // in 3rd at full pedal just over the 2-3 line: 4th (2nd would only shift up again),
+        // where under it, below the mid speed, the guess is 2nd
+        let v23 = v_up(&p, 2, 1.0);
+        assert_eq!(next_preselection(&p, 3, v23 + 0.5, 1.0, 1.0), 4);
+        assert!(v23 - 0.5 < 0.5 * (v_dn(&p, 3, 1.0) + v_up(&p, 3, 1.0)));
+        assert_eq!(next_preselection(&p, 3, v23 - 0.5, 1.0, 1.0), 2);
         assert!(
             upshift_pending(&p, 2, 40.0 / 3.6, 0.3) && !upshift_pending(&p, 2, 30.0 / 3.6, 0.3)
         );

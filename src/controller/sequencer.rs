@@ -204,6 +204,10 @@ pub struct Sequencer {
     /// Rise rate of the launch clutch torque command in the previous tick [N·m/s] (the rate
     /// limit's own rise: [`launch::LAUNCH_DDT`]).
     pub launch_rate: f64,
+    /// The launch clutch's measured pressure in the previous tick [Pa], and the time its
+    /// torque's rise has paused for the chamber to catch up in this launch [s].
+    pub launch_p_meas: f64,
+    pub launch_pause: f64,
     /// Torque-phase duration of the current shift [s] ([`torque_phase_duration`]).
     pub t_tp: f64,
     /// Drum torque T̂_e − J_e dω̂_e/dt when a power-off downshift's on-coming clutch landed
@@ -268,6 +272,8 @@ persist_fields!(Sequencer {
     t_on_end,
     t_launch_prev,
     launch_rate,
+    launch_p_meas,
+    launch_pause,
     t_tp,
     t_in_touch,
     release_shaft,
@@ -832,6 +838,7 @@ impl Sequencer {
                 self.launch_landed = true;
                 self.t_launch_prev = 0.0;
                 self.launch_rate = 0.0;
+                self.launch_pause = 0.0;
                 self.pi_slip.reset();
             } else {
                 o.p_set[s] = geom.p_kp + p.dp_fill_hold;
@@ -854,6 +861,7 @@ impl Sequencer {
                 let t = launch::creep_torque(p, self.creep0, self.creep_t) + roll;
                 self.t_launch_prev = t;
                 self.launch_rate = 0.0;
+                self.launch_pause = 0.0;
                 o.t_ff[s] = t;
                 o.p_set[s] = geom.pressure_for(th, t, slip);
                 o.p_ff[s] = o.p_set[s];
@@ -891,9 +899,26 @@ impl Sequencer {
                 // the rise-rate limit itself rises at LAUNCH_DDT (an S-curve: from the kiss
                 // point at once at the full rate, the step in the torque's rate drove the
                 // driveline's shuffle to twice the ramp's jerk)
-                let rate_max = p
-                    .dt_launch
-                    .min(self.launch_rate.max(0.0) + launch::LAUNCH_DDT * h);
+                // ... and stops while the chamber catches up with the command: more than
+                // LAUNCH_DP_LEAD under it and still rising (on the physical hydraulics the
+                // chamber lags a rising command while the film squeezes out, 0.25 bar at 10
+                // bar/s, and catches up as the pack closes: 45 N.m in 30 ms; a chamber that
+                // stays under its command, a valve's gain error, does not stop it)
+                let rising = c.p_meas[s] - self.launch_p_meas > launch::LAUNCH_P_RISE * h;
+                self.launch_p_meas = c.p_meas[s];
+                // (for LAUNCH_PAUSE_MAX at most: under a valve gain 10 % low the chamber
+                // stays under its command and rises with it, and the pauses held the clutch
+                // back for the whole take-up, the engine flaring to 4100 rpm)
+                let catching_up = rising
+                    && self.p_prev[s] - c.p_meas[s] > launch::LAUNCH_DP_LEAD
+                    && self.launch_pause < launch::LAUNCH_PAUSE_MAX;
+                let rate_max = if catching_up {
+                    self.launch_pause += h;
+                    0.0
+                } else {
+                    p.dt_launch
+                        .min(self.launch_rate.max(0.0) + launch::LAUNCH_DDT * h)
+                };
                 let limited =
                     (t_ff + self.pi_slip.integ).max(0.0) + roll > self.t_launch_prev + rate_max * h;
                 // (frozen also where the command is clamped at no torque and the engine is
@@ -909,7 +934,13 @@ impl Sequencer {
                 let damp = -p.k_damp / r_g.abs().max(1.0) * dir * (c.w_out - c.w_out_f);
                 let t_want = (t_ff + fb + damp).max(0.0) + roll;
                 let t_cmd = t_want.min(self.t_launch_prev + rate_max * h);
-                self.launch_rate = (t_cmd - self.t_launch_prev) / h;
+                // (a pause keeps the S-curve's rate: restarted from zero at every paused tick,
+                // the rise crawled at 40 N.m/s under a valve gain 10 % low)
+                // (a pause keeps the S-curve's rate: restarted from zero at every paused tick,
+                // the rise crawled at 40 N.m/s under a valve gain 10 % low)
+                if !catching_up {
+                    self.launch_rate = (t_cmd - self.t_launch_prev) / h;
+                }
                 self.t_launch_prev = t_cmd;
                 // engine-torque intervention: the torque the clutch's rise-rate limit holds
                 // back comes off the engine by spark retard, so that the engine stays on its
@@ -920,12 +951,7 @@ impl Sequencer {
                 self.t_red = (t_want - t_cmd).clamp(0.0, c.t_red_max.max(0.0));
                 o.t_ff[s] = t_ff + roll;
                 o.p_ff[s] = p_ff;
-                // at most LAUNCH_DP_LEAD over the measured pressure: on the physical
-                // hydraulics the chamber lags a rising command while the film squeezes out
-                // (0.25 bar at 10 bar/s) and catches up as the pack closes, 45 N.m in 30 ms
-                o.p_set[s] = geom
-                    .pressure_for(th, t_cmd, slip_f)
-                    .min(c.p_meas[s].max(geom.p_kp) + launch::LAUNCH_DP_LEAD);
+                o.p_set[s] = geom.pressure_for(th, t_cmd, slip_f);
                 o.p_fb[s] = o.p_set[s] - p_ff;
                 o.slipping = true;
                 // locked: the measured clutch slip (engine against input shaft, no
