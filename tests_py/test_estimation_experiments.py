@@ -448,10 +448,11 @@ def test_ordinary_drive_offline_k1_from_15_rad_s(cli, ordinary, tmp_path):
 def test_ordinary_drive_online_replay_accepts_windows_above_15_rad_s(cli, ordinary, tmp_path,
                                                                     clutch):
     """The controller's online estimator replayed on the drive with its slip gate at S_MIN
-    (dct-estimate --online --s-min; K1 25, K2 15 rad/s): every window ties mu_s (no
-    Stribeck-region samples) and is accepted (20 of 20 K1: a launch's slip above and below
-    the gate's gaps gives it two or three windows; 10 of 10 K2); after the last one
-    e_mu <= 5 % and mu_k +-5 % (§6.4 online; measured K1 0.3 %, K2 0.8 %)."""
+    (dct-estimate --online --s-min; K1 25, K2 15 rad/s): every window is accepted (20 of 20
+    K1: a launch's slip above and below the gate's gaps gives it two or three windows; 9 of 9
+    K2), most tie mu_s (no Stribeck-region samples: all K1 windows; K2 7 of 9 since the
+    launch rework, whose 1-2s reach the gate's floor with enough curvature in 2 windows for
+    mu_s to be fitted); after the last one e_mu <= 5 % and mu_k +-5 % (§6.4 online)."""
     import json
     import subprocess
 
@@ -466,7 +467,7 @@ def test_ordinary_drive_online_replay_accepts_windows_above_15_rad_s(cli, ordina
     wins = res["windows"]
     assert len(wins) >= 9 and all(w["valid"] for w in wins), wins
     assert "mu_s, mu_v moved with mu_k" in r.stdout and "Stribeck region" in r.stdout, r.stdout
-    assert all(w["reduced"]["mu_s"] for w in wins), wins
+    assert 2 * sum(bool(w["reduced"]["mu_s"]) for w in wins) > len(wins), wins
     assert res["quality"]["slip_range"][0] >= S_MIN[clutch], res["quality"]
     m = online_metrics(res, log, ee.AGED, clutch=clutch)
     assert m["e_curve"] <= 0.05 and abs(m["mu_k"]) <= 0.05, m

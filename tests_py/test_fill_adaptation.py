@@ -152,11 +152,6 @@ def last_12(log):
     return [s for s in shift_metrics(log) if (s["from"], s["to"]) == (1, 2)][-1]
 
 
-@pytest.mark.xfail(strict=True, reason="the nominal run's last 1-2 j_peak 13.2 m/s3 (> 10): over "
-                   "the drive's five launches its 1-2 ranges 7.2-13.2 m/s3 as the fill and "
-                   "friction adaptation settle (before this session's coast-shift and tip-out "
-                   "changes 7.2-13.0, the last one 9.7); the perturbed runs are held to the "
-                   "thresholds the nominal one meets")
 def test_nominal_last_upshift_in_band(runs):
     """The nominal plant's last 1-2 (reduced hydraulics, after four cycles of adaptation)
     meets every §6.4 nominal-band threshold."""

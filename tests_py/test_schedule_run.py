@@ -270,13 +270,12 @@ def test_e12_kickdown_skips_from_5th_to_the_full_pedal_gear(e12):
 
 
 @pytest.mark.xfail(strict=True, reason="E12 5-2 kickdown on the physical hydraulics: t_shift "
-                   "1.151 s (> the E11 bound 1.0 s), flare 135 rpm, j_peak 24 m/s3: the run-up "
-                   "from 2000 to 5940 rpm takes 0.83 s; K2's fill starts 0.63 s into it, but under the touch "
-                   "hold at the static kiss point (0.95 bar) its piston does not finish the stroke "
-                   "(the sensor stays at 0.66-0.78 bar) and lands only under the squeeze, 50 ms "
-                   "after the engine passed 2nd's speed; the hand-over then lets the engine run "
-                   "12 rad/s over it. The 2-3 after it is requested at 15.141 s, before 3rd is "
-                   "preselected (15.226 s)")
+                   "1.113 s (> the E11 bound 1.0 s; 1.151 before it started with 2nd still to "
+                   "engage), flare 145 rpm, j_peak 24 m/s3: the run-up from 2000 to 5940 rpm "
+                   "takes 0.83 s, and K2's piston, under the touch hold, lands only under the "
+                   "squeeze after the engine passed 2nd's speed (the hand-over then lets the "
+                   "engine run over it; measured before the rework at 12 rad/s). Not analysed "
+                   "again")
 def test_e12_kickdown_within_1_s_and_the_next_upshift_preselected(e12):
     log = e12
     kd = [s for s in shift_metrics(log) if s["t_cmd"] >= E12_T_KICKDOWN]
@@ -358,24 +357,23 @@ def test_reference_drive_one_command_per_shift(reference_drive):
 # (j_peak m/s³, F rpm, t_shift s), are strict xfails: they fail today, and pass when fixed
 SHIFT_TYPES = ("power-on up", "power-on down", "coast up", "coast down")
 NOT_IN_BAND: dict[tuple[int, str], str] = {
-    (1, "power-on up"): "1-2 t_shift 0.801 s and O 0.150 (at the limits); the 3-4 at full "
-                        "pedal after the kickdown t_shift 0.95 s, O 0.40, lock-up slip rate "
-                        "152 rad/s2 (the spark cannot take the inertia torque at 5800 rpm: the "
-                        "clutch does)",
+    (1, "power-on up"): "1-2 t_shift 0.801 s and O 0.153 (at the limits); the 3-4 at full "
+                        "pedal after the kickdown t_shift 0.90 s, O 0.41, lock-up slip rate "
+                        "over 100 rad/s2 (the spark cannot take the inertia torque at 5800 rpm: "
+                        "the clutch does)",
     (0, "power-on up"): "the 3-4 at full pedal after the kickdown: t_shift 0.81 s, O 0.38, "
-                        "lock-up slip rate 180 rad/s2 (the spark's authority at 5800 rpm)",
-    (1, "power-on down"): "6-3 kickdown t_shift 0.98 s (the re-preselection of 3rd in it) and "
-                          "j_peak 20.1 (the off-going clutch takes the engine's torque at the "
-                          "end of the run-up); the braking 3-2, power-on by the §6.1 rule (the "
-                          "idle controller's torque), j_peak 30.4 (its film closes late on the "
-                          "physical chamber and grabs the engine)",
-    (0, "power-on down"): "6-3 kickdown t_shift 0.89 s (the re-preselection of 3rd in it), "
-                          "j_peak 15.2",
-    (1, "coast down"): "5-4 / 4-3 j_peak 10.2 / 10.6 (the 5-4's on-coming film closing under "
-                       "the touch ramp, 14.2 before the 0.3 s downshift anticipation; the 4-3, "
-                       "9.2 before it, not analysed)",
-    (0, "coast down"): "4-3 j_peak 11.6 (the preselection of 2nd after the command: its "
-                       "synchronizer torque rings the driveline) and 3-2 j_peak 22.4",
+                        "lock-up slip rate over 100 rad/s2 (the spark's authority at 5800 rpm)",
+    (1, "power-on down"): "6-3 kickdown j_peak 21.2, F 53 rpm (t_shift 0.68 s since it starts "
+                          "with 3rd still to engage, 0.98 before): the fork reads 3rd engaged "
+                          "(7 mm) 0.15 s before the plant's dogs lock (their speed difference "
+                          "over dw_dog after the free flight), K1's fill meanwhile drags the "
+                          "free shaft 27 rad/s off, and the dogs lock with that residual under "
+                          "the landed film (-46 N.m)",
+    (1, "coast down"): "5-4 / 4-3 / 3-2 j_peak 10.2 / 13.9 / 38.6 (the braking 3-2's "
+                       "on-coming film closes late under the touch and grabs the engine; the "
+                       "5-4's film closing under the touch ramp; these move by several m/s3 "
+                       "with any change upstream in the drive)",
+    (0, "coast down"): "3-2 j_peak 21.9, F 10 rpm",
 }
 
 
