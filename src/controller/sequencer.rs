@@ -902,8 +902,7 @@ impl Sequencer {
                 // ... and stops while the chamber catches up with the command: more than
                 // LAUNCH_DP_LEAD under it and still rising (on the physical hydraulics the
                 // chamber lags a rising command while the film squeezes out, 0.25 bar at 10
-                // bar/s, and catches up as the pack closes: 45 N.m in 30 ms; a chamber that
-                // stays under its command, a valve's gain error, does not stop it)
+                // bar/s, and catches up as the pack closes: 45 N.m in 30 ms)
                 let rising = c.p_meas[s] - self.launch_p_meas > launch::LAUNCH_P_RISE * h;
                 self.launch_p_meas = c.p_meas[s];
                 // (for LAUNCH_PAUSE_MAX at most: under a valve gain 10 % low the chamber
@@ -934,8 +933,6 @@ impl Sequencer {
                 let damp = -p.k_damp / r_g.abs().max(1.0) * dir * (c.w_out - c.w_out_f);
                 let t_want = (t_ff + fb + damp).max(0.0) + roll;
                 let t_cmd = t_want.min(self.t_launch_prev + rate_max * h);
-                // (a pause keeps the S-curve's rate: restarted from zero at every paused tick,
-                // the rise crawled at 40 N.m/s under a valve gain 10 % low)
                 // (a pause keeps the S-curve's rate: restarted from zero at every paused tick,
                 // the rise crawled at 40 N.m/s under a valve gain 10 % low)
                 if !catching_up {
