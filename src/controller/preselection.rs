@@ -121,6 +121,10 @@ persist_enum!(ForkStep {
     ForkStep::Release
 });
 
+/// Fork travel at which an engagement's push ends [m] [R]: 0.1 mm short of the detent's well
+/// (the plant's s4 = 8 mm; its dogs lock from s4 − ε_s = 7.8 mm).
+const X_HOME: f64 = 7.9e-3;
+
 /// Closed-loop position servo of one fork on its travel sensor, driving the two on/off
 /// valves of the fork (push / counter-push on the same multiplexer position):
 /// * speed and acceleration estimated from the sampled position (first-order filters);
@@ -378,7 +382,10 @@ impl ForkManager {
                 return Some((f, -side, true));
             }
         }
-        if tside * x[tf] >= p.x_engaged {
+        // (pushed home: past x_engaged, where the gear counts as engaged, the detent's pull
+        // near its well is under the fork's Coulomb friction; released at 7 mm on 7.5 bar of
+        // line the fork crept to the dogs' lock at 7.8 mm in 0.15 s, with the shaft free)
+        if tside * x[tf] >= X_HOME.max(p.x_engaged) {
             return None;
         }
         Some((tf, tside, false))
@@ -418,12 +425,16 @@ impl ForkManager {
             }
             return ev;
         }
-        if !cmd_open[s] {
+        // the push home of a gear already engaged (past x_engaged: its dogs mesh) needs no
+        // open clutch: the shift or the launch may fill it meanwhile
+        let homing = !self.neutralising
+            && fork_of(self.target).is_some_and(|(tf, tside)| tside * x[tf] >= p.x_engaged);
+        if !cmd_open[s] && !homing {
             ev.interlock = true;
             self.stop();
             return ev;
         }
-        if !sensor_open[s] {
+        if !sensor_open[s] && !homing {
             // I3 on the sensor: the fork is inhibited (valves off) while the clutch reads
             // P_kp or more; only a reading that persists for t_i3 is a violation (a debounce
             // against momentary readings of a chamber without capacity; it was introduced
