@@ -23,12 +23,13 @@ TIEUP_CMD = 1  # ctl_fault bit of I1
 ESTIMATOR = 512  # ctl_fault bit of I8
 T_NAN = 2.5  # s: after the launch (K1's first window published), before the 1-2
 P_KP_K2 = 0.95 * BAR  # ctl_P_kp_K2 default
-T_INJ = 5.5  # s: cruising in 3rd on K1 with 4th preselected on shaft 2 (LAUNCH_30)
+T_INJ = 5.8  # s: cruising in 3rd on K1 with 4th preselected on shaft 2 (LAUNCH_30; its
+# preselection, pushed home to the end stop, ends at 5.6 s)
 
 
 @pytest.fixture(scope="module")
 def injected(plant_fmu_path, controller_fmu_path):
-    sc = {**LAUNCH_30, "duration": 6.5,
+    sc = {**LAUNCH_30, "duration": T_INJ + 1.0,
           "set_at": [(T_INJ, "controller", "ctl_test_p_inject", 8.0 * BAR)]}
     log = run_closed_loop(plant_fmu_path, controller_fmu_path, sc)
     assert log["_error"] is None, log["_error"]

@@ -357,19 +357,13 @@ def test_reference_drive_one_command_per_shift(reference_drive):
 # (j_peak m/s³, F rpm, t_shift s), are strict xfails: they fail today, and pass when fixed
 SHIFT_TYPES = ("power-on up", "power-on down", "coast up", "coast down")
 NOT_IN_BAND: dict[tuple[int, str], str] = {
-    (1, "power-on up"): "1-2 t_shift 0.801 s and O 0.153 (at the limits); the 3-4 at full "
-                        "pedal after the kickdown t_shift 0.90 s, O 0.41, lock-up slip rate "
-                        "over 100 rad/s2 (the spark cannot take the inertia torque at 5800 rpm: "
-                        "the clutch does)",
+    (1, "power-on up"): "1-2 t_shift 0.801 s and O 0.152 (at the limits), 2-3 j_peak 10.1 "
+                        "(9.9-10.1 with any change upstream); the 3-4 at full pedal after the "
+                        "kickdown t_shift 0.95 s, O 0.41, lock-up slip rate over 100 rad/s2 (the "
+                        "spark cannot take the inertia torque at 5800 rpm: the clutch does)",
     (0, "power-on up"): "the 3-4 at full pedal after the kickdown: t_shift 0.81 s, O 0.38, "
                         "lock-up slip rate over 100 rad/s2 (the spark's authority at 5800 rpm)",
-    (1, "power-on down"): "6-3 kickdown j_peak 21.2, F 53 rpm (t_shift 0.68 s since it starts "
-                          "with 3rd still to engage, 0.98 before): the fork reads 3rd engaged "
-                          "(7 mm) 0.15 s before the plant's dogs lock (their speed difference "
-                          "over dw_dog after the free flight), K1's fill meanwhile drags the "
-                          "free shaft 27 rad/s off, and the dogs lock with that residual under "
-                          "the landed film (-46 N.m)",
-    (1, "coast down"): "5-4 / 4-3 / 3-2 j_peak 10.2 / 13.9 / 38.6 (the braking 3-2's "
+    (1, "coast down"): "5-4 / 4-3 / 3-2 j_peak 10.2 / 13.8 / 30.9 (the braking 3-2's "
                        "on-coming film closes late under the touch and grabs the engine; the "
                        "5-4's film closing under the touch ramp; these move by several m/s3 "
                        "with any change upstream in the drive)",

@@ -340,7 +340,8 @@ pub fn fork_switching(
     }
     let e = sign_of(x);
     g[3] = if mode.end_stop {
-        e * f_free
+        // (held while the pull out is under the Coulomb friction: see fork_transition)
+        e * f_free + fp.f_c
     } else {
         approach_gap(e * x, fp.x_stop, e * f_free)
     };
@@ -434,7 +435,12 @@ pub fn fork_transition(
         let e = sign_of(x);
         let (xe, ve, fe) = (e * x, e * v, e * f_free);
         if m.end_stop {
-            if fe <= 0.0 {
+            // a fork at rest on its end stop leaves it only when pulled out by more than the
+            // Coulomb friction F_C, which holds it there (at rest the smoothed friction of
+            // free_force is 0): released at a net force of exactly 0, as the chambers vented
+            // with the detent's pull 0 beyond s4, the stop was left and re-reached at every
+            // sign change of a force of 1e-10 N, 10,000 mode switches in one step
+            if fe <= -fp.f_c {
                 m.end_stop = false;
                 out.changed = true;
                 continue;
