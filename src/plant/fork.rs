@@ -1382,6 +1382,38 @@ mod tests {
     }
 
     #[test]
+    fn end_stop_holds_a_fork_at_rest_until_pulled_out_by_more_than_its_friction() {
+        // engaged in 1st at the end stop, the chambers vented: a net force of ±1e-10 N (the
+        // vented chambers' residue; the detent is 0 beyond s4) keeps the fork held on its stop,
+        // no mode switch; pulled out by F_C + 5 N it leaves
+        let mut sim = Sim::new(Fork::SF13);
+        sim.y[0] = sim.fp.x_stop;
+        sim.set_mode(ForkMode {
+            end_stop: true,
+            ..ForkMode::from_position(&sim.sp, &sim.gears, sim.fp.x_stop)
+        });
+        for k in 0..200 {
+            sim.f_cmd = if k % 2 == 0 { 1e-10 } else { -1e-10 };
+            let t = sim.t;
+            sim.run(t + 1e-3);
+            assert!(
+                sim.mode.end_stop && sim.y[0] == sim.fp.x_stop,
+                "{k}: {:?}",
+                sim.mode
+            );
+        }
+        assert_eq!(sim.events, 0);
+        sim.f_cmd = -(sim.fp.f_c - 5.0);
+        let t = sim.t;
+        sim.run(t + 0.01);
+        assert!(sim.mode.end_stop, "held under F_C");
+        sim.f_cmd = -(sim.fp.f_c + 5.0);
+        let t = sim.t;
+        sim.run(t + 0.01);
+        assert!(!sim.mode.end_stop && sim.y[0] < sim.fp.x_stop, "pulled out");
+    }
+
+    #[test]
     fn disengagement_and_shift_to_the_other_side() {
         // engaged in 1st at the end stop, then −450 N (lagged): out of 1st, into 3rd
         let mut sim = Sim::new(Fork::SF13);
