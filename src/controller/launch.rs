@@ -89,17 +89,18 @@ pub fn close_start(p: &Params, rate: f64) -> f64 {
 /// once for the hub's acceleration: a launch's clutch torque fell 40 N.m in 25 ms, -71 m/s³).
 #[must_use]
 pub fn close_reference(p: &Params, slip0: f64, rate0: f64, t: f64) -> (f64, f64) {
-    let (q, dq) = quintic_down(t / p.t_close);
+    let tau = t / p.t_close;
+    let (q, dq) = quintic_down(tau);
     let v = if slip0 > 0.0 {
         (rate0 * p.t_close / slip0).clamp(-CLOSE_RATE_MAX, 0.0)
     } else {
         0.0
     };
-    let s = (t / p.t_close).clamp(0.0, 1.0);
+    let s = tau.clamp(0.0, 1.0);
     let (s2, s3) = (s * s, s * s * s);
     // H1(s) = s − 6s³ + 8s⁴ − 3s⁵ (unit initial slope), H1' = (1 − s)²(1 + 2s − 15s²)
     let h1 = s - 6.0 * s3 + 8.0 * s2 * s2 - 3.0 * s3 * s2;
-    let dh1 = if (0.0..=1.0).contains(&(t / p.t_close)) {
+    let dh1 = if (0.0..=1.0).contains(&tau) {
         (1.0 - s) * (1.0 - s) * (1.0 + 2.0 * s - 15.0 * s2)
     } else {
         0.0

@@ -718,9 +718,7 @@ impl Controller {
                 clutch_current(p, set.max(0.0))
             };
         }
-        let in_shift = self.seq.phase.shifting() && self.seq.from != 0;
-        let p_sync = interlocks::sync_pressure(p, self.forks.busy(), in_shift);
-        let p_line = interlocks::line_setpoint(p, self.p_cmd[0], self.p_cmd[1], p_sync);
+        let p_line = self.line_target(p);
         let line_corr = self.ploop[2].update(p, p_line, s.p_line, true);
         // engine: pedal map, idle PI floor, blip, spark
         let alpha_ped = p.alpha_idle + pedal * (p.alpha_wot - p.alpha_idle);
@@ -805,6 +803,14 @@ impl Controller {
         self.fill_diag(p, &so, engaged, t_e, s, double);
     }
 
+    /// L1 line-pressure setpoint for the clutch commands and the forks now (a preselection
+    /// inside a shift synchronises on `interlocks::P_SYNC_SHIFT`).
+    fn line_target(&self, p: &Params) -> f64 {
+        let in_shift = self.seq.phase.shifting() && self.seq.from != 0;
+        let p_sync = interlocks::sync_pressure(p, self.forks.busy(), in_shift);
+        interlocks::line_setpoint(p, self.p_cmd[0], self.p_cmd[1], p_sync)
+    }
+
     fn safe_outputs(&mut self, p: &Params) {
         self.p_cmd = [0.0; 2];
         self.retard = 0.0;
@@ -854,16 +860,7 @@ impl Controller {
             p_ff: so.p_ff,
             p_fb: so.p_fb,
             p_cmd: self.p_cmd,
-            p_cmd_line: interlocks::line_setpoint(
-                p,
-                self.p_cmd[0],
-                self.p_cmd[1],
-                interlocks::sync_pressure(
-                    p,
-                    presel_busy,
-                    self.seq.phase.shifting() && self.seq.from != 0,
-                ),
-            ),
+            p_cmd_line: self.line_target(p),
             t_e_est: t_e,
             t_red: so.t_red,
             acc_eng: self.svf[0].dx,

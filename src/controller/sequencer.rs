@@ -926,9 +926,9 @@ impl Sequencer {
                 let floor = t_ff + self.pi_slip.integ + p.kp_slip * e <= 0.0 && e < 0.0;
                 let sat =
                     prev >= p.p_max - 1.0 || (t_ff <= 0.0 && c.w_e < w_ref) || floor || limited;
-                let fb =
-                    self.pi_slip
-                        .update(p.kp_slip, p.ki_slip, c.w_e - w_ref, -200.0, 400.0, h, sat);
+                let fb = self
+                    .pi_slip
+                    .update(p.kp_slip, p.ki_slip, e, -200.0, 400.0, h, sat);
                 // active shuffle damping through the slipping clutch (§4.4 (a) extension)
                 let damp = -p.k_damp / r_g.abs().max(1.0) * dir * (c.w_out - c.w_out_f);
                 let t_want = (t_ff + fb + damp).max(0.0) + roll;

@@ -354,16 +354,21 @@ impl DenseLu {
 mod tests {
     use super::*;
 
-    #[test]
-    fn matches_nalgebra_lu() {
-        // deterministic pseudo-random matrices (LCG), incl. ones needing pivoting
-        let mut seed: u64 = 0x1234_5678_9abc_def1;
-        let mut rnd = move || {
+    /// Deterministic pseudo-random numbers in [0, 1) (64-bit LCG, the top 53 bits).
+    fn lcg(mut seed: u64) -> impl FnMut() -> f64 {
+        move || {
             seed = seed
                 .wrapping_mul(6_364_136_223_846_793_005)
                 .wrapping_add(1_442_695_040_888_963_407);
-            ((seed >> 11) as f64) / ((1u64 << 53) as f64) - 0.5
-        };
+            ((seed >> 11) as f64) / ((1u64 << 53) as f64)
+        }
+    }
+
+    #[test]
+    fn matches_nalgebra_lu() {
+        // deterministic pseudo-random matrices (LCG), incl. ones needing pivoting
+        let mut unit = lcg(0x1234_5678_9abc_def1);
+        let mut rnd = move || unit() - 0.5;
         for n in [1usize, 2, 3, 7, 15, 60] {
             let mut lu = DenseLu::new(n);
             let m = DMatrix::from_fn(n, n, |i, j| if i == j { 1e-3 } else { rnd() });
@@ -391,13 +396,7 @@ mod tests {
         // sparse matrices (about 8 % of the entries besides the diagonal, some rows needing
         // pivots): the bit-set elimination and solve give the dense ones' permutation,
         // factor and solution bits (`==`: but for the sign of a zero)
-        let mut seed: u64 = 0x0bad_cafe_1234_5678;
-        let mut rnd = move || {
-            seed = seed
-                .wrapping_mul(6_364_136_223_846_793_005)
-                .wrapping_add(1_442_695_040_888_963_407);
-            ((seed >> 11) as f64) / ((1u64 << 53) as f64)
-        };
+        let mut rnd = lcg(0x0bad_cafe_1234_5678);
         for n in [1usize, 2, 5, 36, 58, 64] {
             for _ in 0..4 {
                 let m = DMatrix::from_fn(n, n, |i, j| {
