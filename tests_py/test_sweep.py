@@ -137,7 +137,7 @@ def test_a_killed_worker_still_gives_every_case_once(dct_run, cluster, tmp_path)
                     on_result=kill_one)
     assert killed and killed[0][2], "no worker was killed with a case in flight"
     rows = rows_of(tmp_path / "k")
-    assert res["ran"] == 6 and res["failed"] == 0
+    assert res["ran"] == 6 and res["failed"] == 0, [r["error"] for r in rows if r["error"]]
     assert sorted(r["case_id"] for r in rows) == sorted(x["case_id"] for x in d.cases())
     check_upshift_rows(rows, 6)
     client.wait_for_workers(2, timeout=60)

@@ -277,6 +277,9 @@ def run_sweep(design: Design, out, scheduler: str | None = None, workers: int | 
             "out": str(out)}
 
 
+MAX_SUBMITS = 3  # a case lost with its worker is run again, this often in all
+
+
 def _run_dask(pending, assets, scheduler, workers, written):
     from distributed import Client, LocalCluster, as_completed
 
@@ -288,19 +291,38 @@ def _run_dask(pending, assets, scheduler, workers, written):
     client = Client(scheduler or cluster)
     try:
         shipped = client.scatter(assets, broadcast=True)
-        futures = [client.submit(run_case, s, shipped, key=f"dct-case-{s['case_id']}",
-                                 pure=False) for s in pending]
-        by_key = {f.key: s for f, s in zip(futures, pending)}
-        for fut in as_completed(futures):
+        # run_case never raises for a failing case, so an exception from a future is the
+        # cluster's (a lost worker, KilledWorker, a future caught between event loops after
+        # a worker's death): the case is pure, so it is submitted again, MAX_SUBMITS in all,
+        # and only then becomes an error row
+        tries: dict[str, int] = {}
+
+        def submit(s):
+            n = tries[s["case_id"]] = tries.get(s["case_id"], 0) + 1
+            fut = client.submit(run_case, s, shipped, key=f"dct-case-{s['case_id']}-{n}",
+                                pure=False)
+            by_key[fut.key] = s
+            return fut
+
+        by_key: dict = {}
+        done = as_completed([submit(s) for s in pending])
+        for fut in done:
+            s = by_key.pop(fut.key)
+            error = None
             try:
                 rows = fut.result()
-            except Exception as e:  # noqa: BLE001 - a lost worker (KilledWorker) and the like
-                s = by_key[fut.key]
+            except Exception as e:  # noqa: BLE001 - see above
+                error = e
+            fut.release()
+            if error is not None:
+                if tries[s["case_id"]] < MAX_SUBMITS:
+                    done.add(submit(s))
+                    continue
                 rows = [{"case_id": s["case_id"], "case_index": s["case_index"], **s["values"],
                          "shift_index": -1, "n_shifts": 0, "git_commit": assets["git_commit"],
-                         "error": f"{type(e).__name__}: {e}"}]
+                         "error": f"{type(error).__name__} (submitted {MAX_SUBMITS} times): "
+                                  f"{error}"}]
             written(rows, client)
-            fut.release()
     finally:
         client.close()
         if cluster is not None:
