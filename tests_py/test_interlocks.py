@@ -109,13 +109,20 @@ def test_e13c_i8_rejects_nan_estimates_within_one_period_and_keeps_the_last_set(
     # the first rejection: the bit is set in the row of the window end, not before
     k0 = min(window_ends(nan, c, T_NAN)[0] for c in (1, 2))
     assert int(nan["ctl_fault"][k0 - 1]) == 0 and int(nan["ctl_fault"][k0]) == ESTIMATOR
-    # the reference run publishes at K1's 2-3 window: a step of the set at the reference
-    # temperature (the published values without the estimator's temperature factor, which
-    # moves them between window ends), against rounding-level changes the row before
-    k = window_ends(ref, 1, T_NAN)[0]
-    mu_ref = ref["est_mu_k_K1"] / (1.0 + K_T * (ref["est_T_surf_K1"] - T_REF))
-    assert abs(mu_ref[k] - mu_ref[k - 1]) > 1e-5 * mu_ref[k], (mu_ref[k - 1], mu_ref[k])
-    assert abs(mu_ref[k - 1] - mu_ref[k - 2]) < 1e-9 * mu_ref[k]
+    # the reference run publishes new sets at these window ends: a step of the set at the
+    # reference temperature (the published values without the estimator's temperature factor,
+    # which moves them between window ends), against rounding-level changes the row before;
+    # at least one such publication is what the hook suppresses (K2's at the 1-2: +1.7 %;
+    # K1's at the 2-3 re-estimates the launch's set, 4e-10 at T_ref since the comfort
+    # synchronisation moved the drive's timing, 8e-5 before: no contrast there)
+    published = []
+    for c in (1, 2):
+        mu_ref = ref[f"est_mu_k_K{c}"] / (1.0 + K_T * (ref[f"est_T_surf_K{c}"] - T_REF))
+        for k in window_ends(ref, c, T_NAN):
+            assert abs(mu_ref[k - 1] - mu_ref[k - 2]) < 1e-9 * mu_ref[k]
+            if abs(mu_ref[k] - mu_ref[k - 1]) > 1e-5 * mu_ref[k]:
+                published.append((c, float(t[k])))
+    assert (2, pytest.approx(3.5, abs=0.05)) in published, published
     for n in ("est_mu_s_K1", "est_mu_k_K1", "est_mu_v_K1", "est_mu_s_K2", "est_mu_k_K2",
               "est_mu_v_K2"):
         assert np.all(np.isfinite(nan[n])), n

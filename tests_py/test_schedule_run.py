@@ -341,33 +341,46 @@ def reference_drive(request, reference_drive_by_level):
 
 
 def test_reference_drive_one_command_per_shift(reference_drive):
-    """§6.4: every shift completes at its first command (no abort and retry): the drive's 13
+    """§6.4: every shift completes at its first command (no abort and retry): the drive's 12
     gear changes (1-2 ... 5-6, the 6-3 kickdown, 3-4, the coast 4-5 and 5-6, the braking 6-5
-    ... 3-2) take 13 commands, on both levels (the physical level took 88 before the fill
-    adaptation: fills timed out and were re-commanded every 0.85 s)."""
-    shifts = shift_metrics(reference_drive)
+    ... 4-3) take 12 commands, on both levels (the physical level took 88 before the fill
+    adaptation: fills timed out and were re-commanded every 0.85 s). Braking to the stop in
+    3rd at 20 km/h there is no 3-2: 2nd would reach idle ~1 s after the command
+    (sequencer::coast_downshift_worthwhile), so 3rd drives until its shaft is at idle and the
+    launch control takes over (the 3-2 it replaced locked 0.25 s before that fall-back opened
+    its clutch again, 31 m/s³ on the physical hydraulics)."""
+    log = reference_drive
+    shifts = shift_metrics(log)
     pairs = [(s["from"], s["to"]) for s in shifts]
     assert pairs == [(1, 2), (2, 3), (3, 4), (4, 5), (5, 6), (6, 3), (3, 4), (4, 5), (5, 6),
-                     (6, 5), (5, 4), (4, 3), (3, 2)], pairs
+                     (6, 5), (5, 4), (4, 3)], pairs
     assert all(s["t_lock"] is not None for s in shifts)
-    assert not np.any(np.rint(reference_drive["ctl_fault"]).astype(int) & 64)  # TIMEOUT
+    assert not np.any(np.rint(log["ctl_fault"]).astype(int) & 64)  # TIMEOUT
+    commands = np.rint(log["ctl_shift_id"]).astype(int)
+    assert commands.max() - commands.min() == 12
+    # after the 4-3: 3rd until the fall-back, then launch control (phase 7, + 10 while a fork
+    # moves) with 1st engaged for the stop
+    after = log["time"] > shifts[-1]["t_lock"] + 0.2  # past the lock-up ramp
+    phase = np.rint(log["ctl_phase"][after]).astype(int) % 10
+    assert phase[-1] == 7 and np.all(np.isin(phase, (0, 7))), np.unique(phase)
+    assert round(float(log["dct_gear_1"][-1])) == 1
 
 
 # §6.4 every shift type on both levels; the types not yet in band, with their measured figures
 # (j_peak m/s³, F rpm, t_shift s), are strict xfails: they fail today, and pass when fixed
 SHIFT_TYPES = ("power-on up", "power-on down", "coast up", "coast down")
 NOT_IN_BAND: dict[tuple[int, str], str] = {
-    (1, "power-on up"): "1-2 t_shift 0.801 s and O 0.152 (at the limits), 2-3 j_peak 10.1 "
-                        "(9.9-10.1 with any change upstream); the 3-4 at full pedal after the "
+    (1, "power-on up"): "1-2 t_shift 0.801 s and O 0.152 (at the limits), 2-3 j_peak 10.4 "
+                        "(9.9-10.4 with any change upstream); the 3-4 at full pedal after the "
                         "kickdown t_shift 0.95 s, O 0.41, lock-up slip rate over 100 rad/s2 (the "
                         "spark cannot take the inertia torque at 5800 rpm: the clutch does)",
     (0, "power-on up"): "the 3-4 at full pedal after the kickdown: t_shift 0.81 s, O 0.38, "
                         "lock-up slip rate over 100 rad/s2 (the spark's authority at 5800 rpm)",
-    (1, "coast down"): "5-4 / 4-3 / 3-2 j_peak 10.2 / 13.8 / 30.9 (the braking 3-2's "
-                       "on-coming film closes late under the touch and grabs the engine; the "
-                       "5-4's film closing under the touch ramp; these move by several m/s3 "
-                       "with any change upstream in the drive)",
-    (0, "coast down"): "3-2 j_peak 21.9, F 10 rpm",
+    (1, "coast down"): "5-4 / 4-3 j_peak 10.1 / 13.3: the on-coming film closes at the "
+                       "landing with the chamber 0.3-0.5 bar over the true kiss point (the "
+                       "valve's overshoot at the piston's stop) and takes 20-27 N.m at once, "
+                       "the inertia phase then asks less; these move by several m/s3 with any "
+                       "change upstream in the drive",
 }
 
 

@@ -51,17 +51,25 @@ pub fn line_setpoint(p: &Params, p1: f64, p2: f64, sync: f64) -> f64 {
     (p1.max(p2).max(sync) + 1.5 * BAR).clamp(p.p_line_min, p.p_line_max)
 }
 
-/// Synchronizer supply pressure [Pa] of [`line_setpoint`]: `p_sync` for the forks, or
-/// [`P_SYNC_SHIFT`] for a preselection inside a running shift (a power-on downshift that
-/// started with its gear still to engage), 0 with the forks idle.
+/// Synchronizer supply pressure [Pa] of [`line_setpoint`]: `p_sync` for the forks where a
+/// shift or a launch waits for the gear (`urgent`), [`P_SYNC_SHIFT`] for a preselection inside
+/// a running shift (a power-on downshift that started with its gear still to engage),
+/// [`P_SYNC_COMFORT`] for one that nothing waits for, 0 with the forks idle.
 #[must_use]
-pub fn sync_pressure(p: &Params, forks_busy: bool, in_shift: bool) -> f64 {
-    match (forks_busy, in_shift) {
-        (false, _) => 0.0,
-        (true, true) => P_SYNC_SHIFT.min(p.p_sync),
-        (true, false) => p.p_sync,
+pub fn sync_pressure(p: &Params, forks_busy: bool, in_shift: bool, urgent: bool) -> f64 {
+    match (forks_busy, in_shift, urgent) {
+        (false, _, _) => 0.0,
+        (true, true, _) => P_SYNC_SHIFT.min(p.p_sync),
+        (true, false, true) => p.p_sync,
+        (true, false, false) => P_SYNC_COMFORT.min(p.p_sync),
     }
 }
+
+/// Synchronizer supply pressure of a preselection that no shift waits for [Pa] [R]: the
+/// cone's torque reacts on the output through the gear's ratio; braking to a stop with both
+/// clutches open, 1st's synchronisation at 16.5 bar of line pressure (58 N·m on the cone, 85
+/// rad/s in 60 ms, ~800 N·m at the wheels) shook the car with ±22 m/s³.
+pub const P_SYNC_COMFORT: f64 = 6.0 * BAR;
 
 /// Synchronizer supply pressure of a preselection inside a shift [Pa] [R]: the cone's torque
 /// reacts on the output shaft (a 6-3 kickdown's 3rd-gear synchronisation at 16.5 bar of line
@@ -122,12 +130,17 @@ mod tests {
         assert_eq!(line_setpoint(&p, 6.0 * BAR, 1.0 * BAR, 0.0), 7.5 * BAR);
         assert_eq!(line_setpoint(&p, 0.0, 0.0, 0.0), 5.0 * BAR);
         assert_eq!(
-            line_setpoint(&p, 6.0 * BAR, 0.0, sync_pressure(&p, true, false)),
+            line_setpoint(&p, 6.0 * BAR, 0.0, sync_pressure(&p, true, false, true)),
             16.5 * BAR
         );
-        assert_eq!(sync_pressure(&p, false, true), 0.0);
+        assert_eq!(sync_pressure(&p, false, true, true), 0.0);
         assert_eq!(
-            line_setpoint(&p, 3.0 * BAR, 0.0, sync_pressure(&p, true, true)),
+            line_setpoint(&p, 3.0 * BAR, 0.0, sync_pressure(&p, true, true, true)),
+            7.5 * BAR
+        );
+        // a preselection nothing waits for: the comfort pressure
+        assert_eq!(
+            line_setpoint(&p, 3.0 * BAR, 0.0, sync_pressure(&p, true, false, false)),
             7.5 * BAR
         );
     }

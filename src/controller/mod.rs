@@ -527,12 +527,20 @@ impl Controller {
                         && g != 0
                         && g - tgt >= 2;
                     let on_its_way = self.forks.busy() && self.forks.target == tgt && down_on;
-                    let start =
-                        (engaged[sb] == tgt && !self.forks.busy() || on_its_way) && !self.dashpot;
+                    // (a coast downshift of the schedule's braking to a stop that the new gear
+                    // would not drive; one the driver forces or taps is his)
+                    let worthwhile = ctx.t_e > p.t_pwr_on
+                        || d.shift_force != 0
+                        || d.tip != 0
+                        || p.driveline.ratio(tgt).abs() <= p.driveline.ratio(g).abs()
+                        || sequencer::coast_downshift_worthwhile(p, &ctx, tgt);
+                    let start = (engaged[sb] == tgt && !self.forks.busy() || on_its_way)
+                        && !self.dashpot
+                        && worthwhile;
                     if start {
                         self.seq.start_shift(p, &ctx, tgt);
                     }
-                    if !start || self.forks.busy() {
+                    if (!start || self.forks.busy()) && worthwhile {
                         urgent = Some(tgt);
                     }
                 }
@@ -576,6 +584,15 @@ impl Controller {
             }
             _ => 0,
         };
+        // the synchronisation has the full p_sync where a shift or a launch waits for it;
+        // otherwise the comfort pressure (interlocks::P_SYNC_COMFORT); a neutralisation always
+        // has p_sync (its position servo is tuned on it: on the comfort pressure a fork
+        // leaving 3rd ran 1.2 mm past neutral)
+        let rolling = p.driveline.vehicle_speed(s.w_out).abs() >= 2.0;
+        let sync_urgent = urgent.is_some()
+            || pending
+            || self.forks.neutralising
+            || !matches!(self.seq.phase, Phase::Drive | Phase::Lock) && (!rolling || pedal >= 0.05);
         if let Some(sb) = shaft_of(want) {
             let busy_shaft = matches!(self.seq.phase, Phase::Drive | Phase::Lock)
                 && shaft_of(driving) == Some(sb);
@@ -702,7 +719,8 @@ impl Controller {
         }
         if self.seq.phase == Phase::Safe {
             self.safe_outputs(p);
-            self.fill_diag(p, &so, engaged, t_e, s, double);
+            let p_line = self.line_target(p, sync_urgent);
+            self.fill_diag(p, &so, engaged, t_e, s, double, p_line);
             return;
         }
         let mut i_cl = [0.0; 2];
@@ -718,7 +736,7 @@ impl Controller {
                 clutch_current(p, set.max(0.0))
             };
         }
-        let p_line = self.line_target(p);
+        let p_line = self.line_target(p, sync_urgent);
         let line_corr = self.ploop[2].update(p, p_line, s.p_line, true);
         // engine: pedal map, idle PI floor, blip, spark
         let alpha_ped = p.alpha_idle + pedal * (p.alpha_wot - p.alpha_idle);
@@ -800,14 +818,15 @@ impl Controller {
             valves: self.forks.valves,
             mux: self.forks.mux,
         };
-        self.fill_diag(p, &so, engaged, t_e, s, double);
+        self.fill_diag(p, &so, engaged, t_e, s, double, p_line);
     }
 
     /// L1 line-pressure setpoint for the clutch commands and the forks now (a preselection
-    /// inside a shift synchronises on `interlocks::P_SYNC_SHIFT`).
-    fn line_target(&self, p: &Params) -> f64 {
+    /// inside a shift synchronises on `interlocks::P_SYNC_SHIFT`, one that nothing waits for
+    /// (`urgent` false) on `interlocks::P_SYNC_COMFORT`).
+    fn line_target(&self, p: &Params, urgent: bool) -> f64 {
         let in_shift = self.seq.phase.shifting() && self.seq.from != 0;
-        let p_sync = interlocks::sync_pressure(p, self.forks.busy(), in_shift);
+        let p_sync = interlocks::sync_pressure(p, self.forks.busy(), in_shift, urgent);
         interlocks::line_setpoint(p, self.p_cmd[0], self.p_cmd[1], p_sync)
     }
 
@@ -824,6 +843,7 @@ impl Controller {
         self.diag.fault = self.fault;
     }
 
+    #[allow(clippy::too_many_arguments)]
     fn fill_diag(
         &mut self,
         p: &Params,
@@ -832,6 +852,7 @@ impl Controller {
         t_e: f64,
         s: &Sensors,
         double: bool,
+        p_line: f64,
     ) {
         if double {
             self.fault |= interlocks::TIEUP_DETECT;
@@ -860,7 +881,7 @@ impl Controller {
             p_ff: so.p_ff,
             p_fb: so.p_fb,
             p_cmd: self.p_cmd,
-            p_cmd_line: self.line_target(p),
+            p_cmd_line: p_line,
             t_e_est: t_e,
             t_red: so.t_red,
             acc_eng: self.svf[0].dx,

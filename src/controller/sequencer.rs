@@ -351,6 +351,28 @@ fn below_idle(p: &Params, c: &Ctx, gear: Gear, s: usize) -> bool {
     c.w_sh[s] < p.w_idle + margin && c.pedal < 0.05 || c.w_sh[s] < p.w_idle * 0.9
 }
 
+/// A coast downshift into `gear` is worth its clutch-to-clutch hand-over only when the new
+/// gear then drives for a while: with the pedal released and the car decelerating, its shaft
+/// (R ω_out, falling at R ω̇_out) must stay above idle, where the drive falls back to launch
+/// control, for at least [`T_NEW_GEAR_MIN`] after the command. Braking towards a stop in 3rd
+/// at 20 km/h (2.6 m/s²), the 3-2 locked 0.6 s after its command and the fall-back opened
+/// K2 again 0.25 s later: a shift for nothing, whose on-coming clutch pulled the idling engine
+/// up by 150 rpm (a jerk of 31 m/s³ on the physical hydraulics). Without it the car stays in
+/// 3rd until that shaft reaches idle and the launch control takes over, as a DCT's TCU opens
+/// the clutch when braking to a stop.
+#[must_use]
+pub fn coast_downshift_worthwhile(p: &Params, c: &Ctx, gear: Gear) -> bool {
+    let r = p.driveline.ratio(gear).abs();
+    let w_new = r * c.w_out;
+    let fall = -r * c.dw_out;
+    c.pedal >= 0.05 || fall <= 0.0 || w_new - p.w_idle > fall * T_NEW_GEAR_MIN
+}
+
+/// Least time a coast downshift's new gear stays above idle after the command [s] [R]: the
+/// hand-over takes 0.5-0.65 s, then the gear drives for 0.6 s at least (the 3-2 above had
+/// 1.02 s by this rule at its command; it decelerates faster under the pulled-up engine).
+const T_NEW_GEAR_MIN: f64 = 1.2;
+
 /// Duration of the soft release of the driving clutch at a fall-back to launch control [s].
 const T_SOFT_RELEASE: f64 = 0.15;
 
@@ -488,8 +510,10 @@ impl Sequencer {
         self.delta0 = c.w_e - r_b * c.w_out_f;
         self.t_on_end = drum_torque(c.t_e, p.driveline.j_e, c.dw_e).max(0.0);
         // the old gear is still locked: the slip to the new gear grows at (R_a − R_b) ω̇_w;
-        // after a coast upshift's release the engine already runs down on its drag
-        self.slip_rate0 = if self.coast_upshift() {
+        // after a coast upshift's release the engine already runs down on its drag, and a
+        // coast downshift's (its off-going clutch open since the fill) is already pulled up
+        // by the touched on-coming clutch
+        self.slip_rate0 = if self.coast_upshift() || self.kind == Kind::DownOff && self.from != 0 {
             c.dw_e - r_b * c.dw_out
         } else {
             (p.driveline.ratio(self.from) - r_b) * c.dw_out
@@ -2043,6 +2067,44 @@ mod tests {
     }
 
     const RPM_TEST: f64 = std::f64::consts::PI / 30.0;
+
+    #[test]
+    fn a_coast_downshift_braking_to_a_stop_is_skipped_where_the_new_gear_would_not_drive() {
+        let p = Params::default();
+        let r2 = p.driveline.ratio(2);
+        // braking in 3rd at 20 km/h: 2nd's shaft at 142 rad/s, 2nd's idle margin then lasts
+        // `t` s at the deceleration that gives it
+        let w_out = 17.05;
+        let margin = r2 * w_out - p.w_idle;
+        let braking = |t: f64, pedal: f64| Ctx {
+            w_out,
+            dw_out: -margin / (r2 * t),
+            pedal,
+            ..Ctx::default()
+        };
+        assert!(!coast_downshift_worthwhile(
+            &p,
+            &braking(0.9 * T_NEW_GEAR_MIN, 0.0),
+            2
+        ));
+        assert!(coast_downshift_worthwhile(
+            &p,
+            &braking(1.1 * T_NEW_GEAR_MIN, 0.0),
+            2
+        ));
+        // gentle coasting, the pedal pressed, or not decelerating: always worth it
+        assert!(coast_downshift_worthwhile(&p, &braking(4.0, 0.0), 2));
+        assert!(coast_downshift_worthwhile(&p, &braking(0.5, 0.2), 2));
+        let rolling = Ctx {
+            w_out,
+            dw_out: 0.5,
+            ..Ctx::default()
+        };
+        assert!(coast_downshift_worthwhile(&p, &rolling, 2));
+        // the same deceleration leaves 1st (a higher ratio) more time than 2nd
+        let c = braking(0.9 * T_NEW_GEAR_MIN, 0.0);
+        assert!(coast_downshift_worthwhile(&p, &c, 1));
+    }
 
     #[test]
     fn coast_upshift_releases_the_drag_along_a_ramp_then_runs_down_with_the_throttle_intervention()
