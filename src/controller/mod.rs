@@ -26,6 +26,7 @@ pub mod launch;
 pub mod model;
 pub mod params;
 pub mod persist;
+pub mod plausibility;
 pub mod preselection;
 pub mod schedule;
 pub mod sequencer;
@@ -194,6 +195,8 @@ pub struct Controller {
     /// caller before each tick from [`adaptation::Adaptation::tick`]; not part of the saved
     /// state (the estimator's state is, and it recomputes this every tick).
     pub theta_adapt: [Option<model::FrictionParams>; 2],
+    /// Model-based sensor plausibility and its limp home ([`plausibility`]).
+    pub plaus: plausibility::Plausibility,
 }
 persist_fields!(Controller {
     started,
@@ -221,7 +224,8 @@ persist_fields!(Controller {
     pedal_prev,
     out,
     diag,
-    fill
+    fill,
+    plaus
 } skip {
     theta_adapt
 });
@@ -367,6 +371,9 @@ impl Controller {
                 // stays SAFE while the sensors are implausible
                 self.seq.t_phase = 0.5;
             }
+            return;
+        }
+        if self.plausibility_tick(p, s, d) {
             return;
         }
         // signal conditioning (§3.4)
