@@ -273,7 +273,8 @@ impl Slave {
 }
 
 /// A drive: driver and road inputs as (time, value) breakpoints, linear between them except
-/// the held ones (closed_loop.series_value), and start values of either FMU.
+/// the held ones (closed_loop.series_value), start values of either FMU, and sensor faults
+/// the master injects into the plant → controller signals.
 #[derive(Clone, Debug, Default)]
 pub struct Scenario {
     pub duration: f64,
@@ -281,6 +282,111 @@ pub struct Scenario {
     pub series: Vec<(String, Vec<(f64, f64)>)>,
     pub plant_start: Vec<(String, f64)>,
     pub controller_start: Vec<(String, f64)>,
+    pub sensor_faults: Vec<SensorFault>,
+}
+
+/// What a faulty sensor reads instead of the plant output (issue 18 item 6, E13).
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub enum FaultKind {
+    /// Stuck at the last value the controller read before `t`.
+    Stuck,
+    /// The plant output plus `value`.
+    Offset(f64),
+    /// The plant output plus white Gaussian noise of σ = `value`, seeded.
+    Noise(f64, u64),
+    /// 0.
+    Zero,
+}
+
+/// A sensor fault from time `t` on (the first communication point at or after it) on the
+/// controller input `name` (a wired plant output).
+#[derive(Clone, Debug, PartialEq)]
+pub struct SensorFault {
+    pub name: String,
+    pub t: f64,
+    pub kind: FaultKind,
+}
+
+impl SensorFault {
+    /// {"name", "t", "kind": "stuck" | "offset" | "noise" | "zero", "value" (offset, σ),
+    /// "seed" (noise, default 1)}.
+    pub fn from_json(v: &Value) -> Result<SensorFault, RunError> {
+        let Value::Object(m) = v else {
+            return err(format!("sensor_faults: {v} is not an object"));
+        };
+        for k in m.keys() {
+            if !["name", "t", "kind", "value", "seed"].contains(&k.as_str()) {
+                return err(format!("sensor_faults: unknown key {k:?}"));
+            }
+        }
+        let name = m
+            .get("name")
+            .and_then(Value::as_str)
+            .ok_or_else(|| RunError("sensor_faults: no \"name\"".into()))?
+            .to_owned();
+        let t = number(m.get("t").unwrap_or(&Value::Null), "sensor_faults.t")?;
+        let value = || {
+            number(
+                m.get("value").unwrap_or(&Value::Null),
+                "sensor_faults.value",
+            )
+        };
+        let kind = match m.get("kind").and_then(Value::as_str) {
+            Some("stuck") => FaultKind::Stuck,
+            Some("zero") => FaultKind::Zero,
+            Some("offset") => FaultKind::Offset(value()?),
+            Some("noise") => {
+                let seed = match m.get("seed") {
+                    None => 1,
+                    Some(x) => x
+                        .as_u64()
+                        .ok_or_else(|| RunError(format!("sensor_faults.seed: {x}")))?,
+                };
+                FaultKind::Noise(value()?, seed)
+            }
+            other => return err(format!("sensor_faults.kind: {other:?}")),
+        };
+        Ok(SensorFault { name, t, kind })
+    }
+}
+
+/// splitmix64: the noise generator of [`FaultKind::Noise`] (deterministic per seed).
+fn splitmix(state: &mut u64) -> u64 {
+    *state = state.wrapping_add(0x9E37_79B9_7F4A_7C15);
+    let mut z = *state;
+    z = (z ^ (z >> 30)).wrapping_mul(0xBF58_476D_1CE4_E5B9);
+    z = (z ^ (z >> 27)).wrapping_mul(0x94D0_49BB_1331_11EB);
+    z ^ (z >> 31)
+}
+
+/// A standard normal sample (Box–Muller on two uniforms in (0, 1]).
+fn gauss(state: &mut u64) -> f64 {
+    let u = |s: &mut u64| ((splitmix(s) >> 11) as f64 + 1.0) / (1u64 << 53) as f64;
+    let (a, b) = (u(state), u(state));
+    (-2.0 * a.ln()).sqrt() * (std::f64::consts::TAU * b).cos()
+}
+
+/// A running fault: its input's position, the stuck value, the noise state.
+struct ActiveFault {
+    index: usize,
+    t: f64,
+    kind: FaultKind,
+    held: Option<f64>,
+    rng: u64,
+}
+
+impl ActiveFault {
+    fn apply(&mut self, t: f64, x: &mut f64) {
+        if t < self.t - 1e-9 {
+            return;
+        }
+        *x = match self.kind {
+            FaultKind::Stuck => *self.held.get_or_insert(*x),
+            FaultKind::Offset(b) => *x + b,
+            FaultKind::Noise(sigma, _) => *x + sigma * gauss(&mut self.rng),
+            FaultKind::Zero => 0.0,
+        };
+    }
 }
 
 fn number(v: &Value, what: &str) -> Result<f64, RunError> {
@@ -304,7 +410,8 @@ fn starts(v: Option<&Value>, what: &str) -> Result<Vec<(String, f64)>, RunError>
 impl Scenario {
     /// The scenario dict of closed_loop.run_closed_loop as JSON: "duration",
     /// "brake_torque_max", "plant_start" / "controller_start" ({name: value}) and a series
-    /// [[t, v], ...] for any drv_* input and "veh_grade". Keys the runner does not play
+    /// [[t, v], ...] for any drv_* input and "veh_grade", "sensor_faults" (a list of
+    /// [`SensorFault::from_json`]). Keys the runner does not play
     /// (set_at, sensor_bias, ...) are an error, not silently ignored.
     pub fn from_json(v: &Value) -> Result<Scenario, RunError> {
         let Value::Object(m) = v else {
@@ -321,6 +428,15 @@ impl Scenario {
                 "brake_torque_max" => sc.brake_torque_max = number(x, "brake_torque_max")?,
                 "plant_start" => sc.plant_start = starts(Some(x), "plant_start")?,
                 "controller_start" => sc.controller_start = starts(Some(x), "controller_start")?,
+                "sensor_faults" => {
+                    let Some(list) = x.as_array() else {
+                        return err("sensor_faults: not a list");
+                    };
+                    sc.sensor_faults = list
+                        .iter()
+                        .map(SensorFault::from_json)
+                        .collect::<Result<_, _>>()?;
+                }
                 name if name.starts_with("drv_") || name == "veh_grade" => {
                     let Some(points) = x.as_array().filter(|p| !p.is_empty()) else {
                         return err(format!("{name}: not a non-empty list of [t, value]"));
@@ -601,6 +717,26 @@ pub fn run_closed_loop(
     if grade.is_some() {
         plant_in.push("veh_grade".to_owned());
     }
+    let mut faults = Vec::with_capacity(sc.sensor_faults.len());
+    for f in &sc.sensor_faults {
+        let Some(index) = w.to_ctl.iter().position(|n| n == &f.name) else {
+            return err(format!(
+                "sensor_faults: {:?} is no plant output the controller reads",
+                f.name
+            ));
+        };
+        let seed = match f.kind {
+            FaultKind::Noise(_, seed) => seed,
+            _ => 0,
+        };
+        faults.push(ActiveFault {
+            index,
+            t: f.t,
+            kind: f.kind,
+            held: None,
+            rng: seed,
+        });
+    }
     let set_c = ctl.getter(&ctl_in)?;
     let set_p = plant.getter(&plant_in)?;
     let set_p_extra = plant.getter(&plant_in[n_to_plant..])?;
@@ -658,6 +794,9 @@ pub fn run_closed_loop(
         let d = driver(t);
         let mut step_once = || -> Result<(), RunError> {
             fill_c(&mut c_buf, &pv, &d);
+            for f in faults.iter_mut() {
+                f.apply(t, &mut c_buf[f.index]);
+            }
             ctl.set_values(&set_c, &c_buf)?;
             p_buf[..n_to_plant].copy_from_slice(&cv[..n_to_plant]);
             fill_p_extra(&mut p_buf, t, &d);
@@ -740,6 +879,54 @@ mod tests {
             .unwrap_err()
             .0
             .contains("not a pair"));
+    }
+
+    #[test]
+    fn sensor_faults_read_from_json_and_act_from_their_time() {
+        let v: Value = serde_json::from_str(
+            r#"{"sensor_faults": [{"name": "eng_speed", "t": 0.5, "kind": "stuck"},
+                {"name": "hyd_p_c1", "t": 0, "kind": "offset", "value": -3.1e5},
+                {"name": "oil_T", "t": 1, "kind": "noise", "value": 2, "seed": 7},
+                {"name": "dct_w_diff", "t": 1, "kind": "zero"}]}"#,
+        )
+        .unwrap();
+        let sc = Scenario::from_json(&v).unwrap();
+        assert_eq!(sc.sensor_faults[0].kind, FaultKind::Stuck);
+        assert_eq!(sc.sensor_faults[1].kind, FaultKind::Offset(-3.1e5));
+        assert_eq!(sc.sensor_faults[2].kind, FaultKind::Noise(2.0, 7));
+        let mut f = ActiveFault {
+            index: 0,
+            t: 0.5,
+            kind: FaultKind::Stuck,
+            held: None,
+            rng: 0,
+        };
+        let (mut a, mut b, mut c) = (1.0, 2.0, 3.0);
+        f.apply(0.4, &mut a);
+        f.apply(0.5, &mut b);
+        f.apply(0.6, &mut c);
+        assert_eq!((a, b, c), (1.0, 2.0, 2.0));
+        // the noise: zero mean, σ as asked (20,000 samples: within 3 %)
+        let mut n = ActiveFault {
+            kind: FaultKind::Noise(2.0, 7),
+            t: 0.0,
+            ..f
+        };
+        let xs: Vec<f64> = (0..20_000)
+            .map(|_| {
+                let mut x = 10.0;
+                n.apply(1.0, &mut x);
+                x - 10.0
+            })
+            .collect();
+        let mean = xs.iter().sum::<f64>() / xs.len() as f64;
+        let sd = (xs.iter().map(|x| (x - mean) * (x - mean)).sum::<f64>() / xs.len() as f64).sqrt();
+        assert!(mean.abs() < 0.05 && (sd - 2.0).abs() < 0.06, "{mean} {sd}");
+        let bad: Value = serde_json::from_str(
+            r#"{"sensor_faults": [{"name": "eng_speed", "t": 0, "kind": "drift"}]}"#,
+        )
+        .unwrap();
+        assert!(Scenario::from_json(&bad).is_err());
     }
 
     #[test]

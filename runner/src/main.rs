@@ -8,7 +8,9 @@
 //!
 //! One run: plays FILE (a `scenarios/*.csv` file, or a `.json` scenario of
 //! closed_loop.run_closed_loop's dict: duration, brake_torque_max, plant_start,
-//! controller_start, [[t, v], ...] series of drv_* and veh_grade), writes the log as `.npy`
+//! controller_start, [[t, v], ...] series of drv_* and veh_grade, sensor_faults: a list of
+//! {name, t, kind: stuck | offset | noise | zero, value, seed} that the master applies to the
+//! plant → controller signal of that name from t on), writes the log as `.npy`
 //! (runner/src/npy.rs) and prints one JSON line: {"ok", "error", "steps", "loop_s",
 //! "per_step_us", "plant_guid", "controller_guid"}. Exit status 0 = ran to the end, 1 = an FMU
 //! call failed (the log ends there), 2 = bad arguments or input.

@@ -358,7 +358,12 @@ impl Controller {
         let p = &p_eff;
         let h = p.h;
         self.ticks += 1;
-        let sensors_ok = finite_sensors(s) && !s.range_fault;
+        // model-based plausibility and its limp home, also for a sensor on its range limit
+        let finite = finite_sensors(s);
+        if finite && self.plausibility_tick(p, s, d) {
+            return;
+        }
+        let sensors_ok = finite && !s.range_fault;
         if !sensors_ok {
             self.fault |= interlocks::SENSOR;
             if self.seq.phase != Phase::Safe {
@@ -371,9 +376,6 @@ impl Controller {
                 // stays SAFE while the sensors are implausible
                 self.seq.t_phase = 0.5;
             }
-            return;
-        }
-        if self.plausibility_tick(p, s, d) {
             return;
         }
         // signal conditioning (§3.4)

@@ -24,18 +24,21 @@
 //! fork manager's FORK_TIMEOUT, E13 d: a jammed fork reads the same), a stuck value while the
 //! quantity is not excited (a sensor stuck at the right value is harmless until it moves).
 //!
-//! Reaction (a production TCU's limp home, not the clutches-open SAFE of the range check):
+//! Reaction, also to a sensor on its range limit (a production TCU's limp home; the range
+//! check's reaction was SAFE, the clutches open, at any speed):
 //! the SENSOR bit, no new shift, the forks' valves off, the gear that carries the torque held
-//! (DRIVE: the gear; a shift before its hand-over: the old gear; from the torque phase of an
-//! upshift / the lock: the new gear) on its clutch at `p_max` open loop (no pressure loop on
+//! (DRIVE: the gear; the fill, an abort and a kickdown's run-up: the old gear; an upshift's
+//! torque and inertia phases, a coast downshift's inertia phase, any hand-over and lock: the
+//! new gear) on its clutch at `p_max` open loop (no pressure loop on
 //! a sensor that may be the faulty one), the other clutch released; throttle from the pedal,
 //! spark at MBT. The engine speed for the rev limit and the stall guard is the median of
 //! ω_e, ω_in and R_g ω_out of the held gear (two out of three: one faulty speed sensor does
 //! not move it). Below 800 rpm in the held gear (a stop) and at a fault during a launch or an
 //! engagement from neutral (no gear carries the torque yet; the launch slip control needs the
 //! speeds) the controller goes SAFE (clutches open, at launch speed). I6 keeps watching the
-//! clutch pressures; on the held clutch it is masked while its own sensor is the suspect and
-//! the speeds show the clutch locked (the pressure is there: the sensor reads wrong).
+//! clutch pressures (a pressure sensor's offset over 3 bar still ends in SAFE, E13 b); on the
+//! held clutch it is masked while its own sensor is the suspect and the speeds show the
+//! clutch locked (the pressure is there: the sensor reads wrong), on a frozen sensor always.
 
 use super::calibration::{clutch_current, line_current};
 use super::filters::{rate_limit, Debounce};
@@ -120,15 +123,16 @@ pub const STEP_MAX: [f64; N] = [
 /// √6 σ). Normal driving gives at most ω_e 0.16, ω_in 2.7, ω_out 0.37 rad/s, p_c 0.44 bar,
 /// p_line 0.58 bar, p_man 31 Pa, forks 0.54 mm, oil 6 µK; 10× the nominal noise (speeds
 /// 5 rad/s, pressures 0.5 bar (E4 ×10), p_man 5 kPa, forks 1 mm, oil 1 K) gives 12 rad/s,
-/// 1.2 bar, 12 kPa, 2.4 mm, 2.4 K.
+/// 1.2 bar, 12 kPa, 2.4 mm, 2.4 K. (The pressures' margin is the thinnest: 1.4–1.8× either
+/// way; at 0.9 / 1.1 bar a 10× noise on the line took up to 90 ms.)
 pub const NOISE_MAX: [f64; N] = [
     3.0,
     6.0,
     6.0,
     2.0,
-    0.9 * BAR,
-    0.9 * BAR,
-    1.1 * BAR,
+    0.8 * BAR,
+    0.8 * BAR,
+    0.85 * BAR,
     1.0 * KPA,
     1.1 * MM,
     1.1 * MM,
@@ -144,7 +148,8 @@ pub const T_NOISE: f64 = 0.005;
 pub const FROZEN_EPS: [f64; N] = [
     1e-9, 1e-9, 1e-9, 1e-9, 1e-3, 1e-3, 1e-3, 1e-3, 1e-12, 1e-12, 1e-12, 1e-12, 1e-12,
 ];
-/// A value repeated this long while excited is stuck [s].
+/// A value repeated while excited for this long is stuck [s] (the repeats before the
+/// excitation do not count).
 pub const T_FROZEN: f64 = 0.03;
 /// Excitation of the frozen check: the vehicle moving (observer output speed) [rad/s], a
 /// shaft turning [rad/s], a command moved since the value froze [Pa], the throttle [rad] or
@@ -172,6 +177,8 @@ pub const CHECK_FROZEN: i32 = 3;
 pub const CHECK_RATIO: i32 = 4;
 pub const CHECK_LOCK: i32 = 5;
 pub const CHECK_SUPPLY: i32 = 6;
+/// A sensor on its declared range limit (the range check of §4.9, with this limp home).
+pub const CHECK_RANGE: i32 = 7;
 
 /// Plausibility state (FMU state).
 #[derive(Debug, Clone, Copy, PartialEq, Default)]
@@ -197,6 +204,8 @@ pub struct Plausibility {
     /// Suspect sensors (bit i: [`NAMES`]`[i]`), the first check that fired, and the limp
     /// state: the gear held (0: none), its shaft.
     pub suspect: u32,
+    /// Sensors found frozen (no information left in them).
+    pub frozen: u32,
     pub check: i32,
     pub limp: bool,
     pub gear: Gear,
@@ -217,6 +226,7 @@ persist_fields!(Plausibility {
     lock_db,
     supply_db,
     suspect,
+    frozen,
     check,
     limp,
     gear,
@@ -241,7 +251,7 @@ pub struct CheckCtx {
 
 impl Plausibility {
     fn flag(&mut self, check: i32, sensors: &[usize]) {
-        if self.suspect == 0 {
+        if self.check == 0 {
             self.check = check;
         }
         for &i in sensors {
@@ -274,39 +284,37 @@ impl Plausibility {
             let cmd = [c.p_cmd[0], c.p_cmd[1], c.p_line_cmd];
             for i in 0..N {
                 if (x[i] - self.prev[i]).abs() > FROZEN_EPS[i] {
+                    // a change: the references of the excitation are the values now
                     self.frozen_t[i] = 0.0;
                     self.live[i] = true;
-                    continue;
-                }
-                if !self.live[i] {
-                    continue;
-                }
-                if self.frozen_t[i] == 0.0 {
-                    // the value's first repeat: the references of the excitation
                     match i {
-                        4 | 5 | P_LINE => {
-                            self.ref_cmd[if i == P_LINE { 2 } else { i - 4 }] =
-                                cmd[if i == P_LINE { 2 } else { i - 4 }]
-                        }
+                        4 | 5 => self.ref_cmd[i - 4] = cmd[i - 4],
+                        P_LINE => self.ref_cmd[2] = cmd[2],
                         P_MAN => {
                             self.ref_alpha = c.throttle;
                             self.ref_w_e = s.w_e;
                         }
                         _ => {}
                     }
+                    continue;
                 }
-                self.frozen_t[i] += h;
+                if !self.live[i] {
+                    continue;
+                }
                 let excited = match i {
                     W_E | 1 | 2 => moving && x[i].abs() > W_TURNING,
                     W_OUT => moving,
                     4 | 5 => {
-                        // (over the kiss point: below it the pressure is the stroke's, not
-                        // the command's)
+                        // (over the kiss point, and on a filled clutch: below it the pressure
+                        // is the stroke's, a vented clutch reads 0 through a fill's stroke)
                         let k = i - 4;
                         (cmd[k] - self.ref_cmd[k]).abs() > DP_EXCITE
                             && cmd[k].max(self.ref_cmd[k]) > p.clutch[k].p_kp + DP_EXCITE
+                            && x[i] > p.clutch[k].p_kp
                     }
-                    P_LINE => (cmd[2] - self.ref_cmd[2]).abs() > DP_LINE_EXCITE,
+                    P_LINE => {
+                        (cmd[2] - self.ref_cmd[2]).abs() > DP_LINE_EXCITE && x[i] > p.p_line_min
+                    }
                     P_MAN => {
                         (c.throttle - self.ref_alpha).abs() > DALPHA_EXCITE
                             || (s.w_e - self.ref_w_e).abs() > DW_EXCITE
@@ -314,7 +322,13 @@ impl Plausibility {
                     // forks (a jammed fork reads the same: FORK_TIMEOUT's), oil temperature
                     _ => false,
                 };
-                if excited && self.frozen_t[i] >= T_FROZEN - 1e-9 {
+                // (the time counts while excited: a value that repeated for long, then saw its
+                // command move, has T_FROZEN to answer)
+                if excited {
+                    self.frozen_t[i] += h;
+                }
+                if self.frozen_t[i] >= T_FROZEN - 1e-9 {
+                    self.frozen |= 1 << i;
                     self.flag(CHECK_FROZEN, &[i]);
                 }
             }
@@ -355,7 +369,7 @@ impl Plausibility {
         self.prev2 = if self.n == 0 { x } else { self.prev };
         self.prev = x;
         self.n = self.n.saturating_add(1);
-        self.suspect != 0
+        self.check != 0
     }
 
     /// Whether sensor `i` is a suspect.
@@ -381,8 +395,11 @@ pub fn held_gear(phase: Phase, kind: Kind, gear: Gear, from: Gear, to: Gear) -> 
         Phase::Drive => gear,
         Phase::Fill | Phase::Abort => from,
         Phase::Torque | Phase::Lock => to,
+        // (a power-on downshift's run-up slips the old gear's clutch: back to it; a coast
+        // downshift's on-coming clutch pulls the engine up from under the old gear's speed,
+        // at the stall line: on to the new gear)
         Phase::Inertia => {
-            if up {
+            if up || kind == Kind::DownOff {
                 to
             } else {
                 from
@@ -416,7 +433,11 @@ impl Controller {
                 fork_shaft: self.forks.shaft,
                 drive_shaft,
             };
-            if !self.plaus.check(p, s, &ctx) {
+            let implausible = self.plaus.check(p, s, &ctx);
+            if s.range_fault {
+                // a sensor on its declared range limit (the FMI layer clamped it there)
+                self.plaus.flag(CHECK_RANGE, &[]);
+            } else if !implausible {
                 return false;
             }
             self.enter_limp();
@@ -476,11 +497,13 @@ impl Controller {
         let mut p_cmd = [0.0; 2];
         p_cmd[k] = interlocks::limit_clutch(p, self.p_cmd[k], p.p_max, 0.0, false);
         self.p_cmd = p_cmd;
-        // I6 on both clutches; on the held one masked while its own sensor is the suspect
-        // and the speeds show it locked
+        // I6 on both clutches; masked on the held one while its own sensor is the suspect and
+        // the speeds show it locked (the pressure is there), and on a clutch whose sensor is
+        // frozen (it tells nothing; an offset sensor still tracks: I6 → SAFE, E13 b)
         for j in 0..2 {
             let locked = (w_vote - s.w_in[j]).abs() < RATIO_TOL.0;
-            if j == k && self.plaus.suspects(P_C[j]) && locked {
+            let frozen = self.plaus.frozen & (1 << P_C[j]) != 0;
+            if self.plaus.suspects(P_C[j]) && (j == k && locked || frozen) {
                 self.i6[j] = Debounce::default();
                 continue;
             }
@@ -706,8 +729,8 @@ mod tests {
                 break;
             }
         }
-        // excited once the command left by 1 bar (7 ms after 50), frozen since period 3
-        assert_eq!(fired, Some(57));
+        // excited once the command left by 1 bar (7 ms after 50), then 30 ms to answer
+        assert_eq!(fired, Some(86));
         assert!(pl.suspects(5) && pl.check == CHECK_FROZEN);
     }
 
@@ -743,6 +766,7 @@ mod tests {
         assert_eq!(held_gear(Phase::Torque, Kind::UpOn, 2, 2, 3), 3);
         assert_eq!(held_gear(Phase::Inertia, Kind::UpOn, 2, 2, 3), 3);
         assert_eq!(held_gear(Phase::Inertia, Kind::DownOn, 3, 3, 2), 3);
+        assert_eq!(held_gear(Phase::Inertia, Kind::DownOff, 4, 4, 3), 3);
         assert_eq!(held_gear(Phase::Torque, Kind::DownOff, 4, 4, 3), 3);
         assert_eq!(held_gear(Phase::Lock, Kind::Launch, 1, 0, 1), 0);
         assert_eq!(held_gear(Phase::Launch, Kind::UpOn, 1, 0, 1), 0);

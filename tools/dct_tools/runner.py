@@ -46,6 +46,10 @@ def scenario_json(sc: dict) -> dict:
     for k, v in sc.items():
         if k in ("plant_start", "controller_start"):
             out[k] = {n: float(x) for n, x in (v or {}).items()}
+        elif k == "sensor_faults":
+            # [{"name", "t", "kind": stuck | offset | noise | zero, "value"?, "seed"?}, ...]
+            out[k] = [{n: (x if n in ("name", "kind") else int(x) if n == "seed" else float(x))
+                       for n, x in f.items()} for f in v]
         elif isinstance(v, (list, tuple)):
             out[k] = [[float(t), float(x)] for t, x in v]
         else:
