@@ -28,7 +28,10 @@ Scenarios (no controller yet: scripted inputs, as a test rig would drive the pla
      out/offline_estimate.png);
  10. the sweep of scenarios/upshift_grid.toml (issue 19): a 5 x 13 = 65-case pedal x vehicle-
      speed grid of forced 1->2 and 2->3 upshifts from a rolling start, on a Dask LocalCluster
-     through the native runner (out/sweep.parquet, heat maps out/sweep_12.png, out/sweep_23.png).
+     through the native runner (out/sweep.parquet, heat maps out/sweep_12.png, out/sweep_23.png);
+ 11. the sensor-fault campaign (issue 18 item 6, tools/sensor_faults.py): 13 sensors x 5 faults
+     x 4 manoeuvres injected by the native runner's master, one row per case
+     (out/sensor_faults.md).
 """
 
 from __future__ import annotations
@@ -631,6 +634,21 @@ def sweep_report() -> list[str]:
     return lines
 
 
+def sensor_fault_report() -> list[str]:
+    """Item 11: the sensor-fault campaign, its table in out/sensor_faults.md."""
+    import sensor_faults
+
+    rows, info = sensor_faults.run_campaign(workers=2)
+    (OUT / "sensor_faults.md").write_text(sensor_faults.report(rows, info))
+    s = sensor_faults.summary(rows)
+    return [f"sensor faults: {s['cases']} cases in {info['wall_s']} s, {s['detectable']} "
+            f"detectable, {s['detected_in_time']} detected within 100 ms (median "
+            f"{s['det_ms_median']} ms, max {s['det_ms_max']} ms), safe gear held "
+            f"{s['safe_gear_held']}, not held {s['safe_gear_not']}, tie-ups {s['tieups']}, "
+            f"max {s['max_eng_rpm']:.0f} rpm, max clutch surface {s['max_T_surf_C']:.1f} degC, "
+            f"{s['fails']} failed -> {OUT / 'sensor_faults.md'}"]
+
+
 def main() -> int:
     OUT.mkdir(exist_ok=True)
     runup = engine_runup()
@@ -668,6 +686,8 @@ def main() -> int:
     for line in offline_report():
         print(line)
     for line in sweep_report():
+        print(line)
+    for line in sensor_fault_report():
         print(line)
     print(f"SSP written: {ssp.write_ssp()}")
     print(f"results written to {OUT}")

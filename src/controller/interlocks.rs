@@ -11,7 +11,8 @@
 //!   I8  an estimate not finite or outside bounds → rejected, last good set kept, θ_nom after
 //!       5 rejections (`adaptation` / `estimation::publish`)
 //!   plus a sensor range check: a sensor at or beyond its declared range (the FMI layer
-//!   clamps out-of-range inputs onto it) or not finite → SAFE.
+//!   clamps out-of-range inputs onto it) → SENSOR and the limp home of `plausibility` (which
+//!   also checks the sensors' plausibility inside their range), not finite → SAFE.
 //! `ctl_fault` latches the bits below.
 
 use super::filters::{rate_limit, Debounce};

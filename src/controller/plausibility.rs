@@ -167,6 +167,10 @@ pub const RATIO_TOL: (f64, f64) = (4.0, 0.03);
 pub const SUPPLY_TOL: f64 = 1.5 * BAR;
 /// Debounce of the consistency checks [s].
 pub const T_CONSIST: f64 = 0.02;
+/// The checks arm this many periods after the start (a power-up's sensor settling; a test
+/// rig that sets its inputs after the first step, test_controller's launch at rest, jumps
+/// them from their start values); the range check covers the time before.
+pub const ARM_PERIODS: u32 = 100;
 /// Limp: the stall guard's engine speed [rad/s], the rev limit [rad/s].
 pub const LIMP_STALL: f64 = 800.0 * RPM;
 pub const LIMP_REV_LIMIT: f64 = 6000.0 * RPM;
@@ -265,7 +269,7 @@ impl Plausibility {
         let h = p.h;
         let x = values(s);
         let (engaged, _) = gears_from_positions(p, &s.x_fork);
-        if self.n >= 2 {
+        if self.n >= ARM_PERIODS {
             let a = (-h / TAU_NOISE).exp();
             for i in 0..N {
                 // step
@@ -633,6 +637,19 @@ mod tests {
     }
 
     #[test]
+    fn the_checks_arm_after_the_start() {
+        // a test rig's inputs set after the first step jump from their start values: before
+        // ARM_PERIODS no check acts, after it the same jump is a step fault
+        // (SF5N by 4 mm: short of an engaged 5th, no speed check sees it)
+        let early = detect(500, 1, |_, s: &mut Sensors| s.x_fork[2] += 4e-3);
+        assert_eq!(early, None);
+        let late = detect(500, ARM_PERIODS as usize + 5, |_, s: &mut Sensors| {
+            s.x_fork[2] += 4e-3;
+        });
+        assert_eq!(late, Some((ARM_PERIODS as usize + 5, CHECK_STEP)));
+    }
+
+    #[test]
     fn a_step_below_the_limit_is_not_a_step_fault() {
         // 2 bar on K2 (under the 2.5 bar limit, above the 1.4 bar of a fill): no step fault
         // (the line still covers it: no supply fault either)
@@ -713,24 +730,25 @@ mod tests {
         s.w_e += 1.0; // (the speeds are not the subject: keep them moving below)
         let mut c = ctx();
         let mut fired = None;
-        for k in 0..200 {
+        for k in 0..300 {
             s.w_out += 1e-3;
             s.w_e = 8.319 * s.w_out;
             s.w_in = [5.275 * s.w_out, 8.319 * s.w_out];
             s.p_man += 1.0;
-            // K2 reads 8 bar throughout; its command falls from 8 bar at 150 bar/s from 50 ms
-            if k >= 50 {
-                c.p_cmd[1] = (8.0 * BAR - 150.0 * BAR * 1e-3 * (k - 50) as f64).max(0.0);
+            // K2 reads 8 bar, live until period 103; its command falls from 8 bar at
+            // 150 bar/s from period 150
+            if k >= 150 {
+                c.p_cmd[1] = (8.0 * BAR - 150.0 * BAR * 1e-3 * (k - 150) as f64).max(0.0);
             }
             s.p_line = 10.0 * BAR + k as f64;
-            s.p_c[1] = 8.0 * BAR + if k < 3 { k as f64 } else { 3.0 };
+            s.p_c[1] = 8.0 * BAR + k.min(103) as f64;
             if pl.check(&p, &s, &c) {
                 fired = Some(k);
                 break;
             }
         }
-        // excited once the command left by 1 bar (7 ms after 50), then 30 ms to answer
-        assert_eq!(fired, Some(86));
+        // excited once the command left by 1 bar (7 ms after 150), then 30 ms to answer
+        assert_eq!(fired, Some(186));
         assert!(pl.suspects(5) && pl.check == CHECK_FROZEN);
     }
 
