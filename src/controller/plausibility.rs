@@ -17,7 +17,9 @@
 //!   R_g · ω_out ([`RATIO_TOL`] for [`T_CONSIST`]);
 //! - **lock**: in DRIVE the driving clutch is locked, ω_e = ω_in ([`RATIO_TOL`], [`T_CONSIST`]);
 //! - **supply**: a clutch pressure cannot exceed the line pressure feeding its valve
-//!   ([`SUPPLY_TOL`] for [`T_CONSIST`]).
+//!   ([`SUPPLY_TOL`] for [`T_CONSIST`]);
+//! - **forks**: the fork sensors show two gears engaged on one shaft (the interlocked
+//!   selector cannot; TIEUP_DETECT flags it too) for [`T_CONSIST`].
 //!
 //! Not detectable here (the campaign says so per case): a stuck oil temperature (it moves
 //! < 0.1 K/s), a stuck fork position sensor (a fork that does not follow its valves is the
@@ -69,12 +71,12 @@ pub const NAMES: [&str; N] = [
     "oil_T",
 ];
 const W_E: usize = 0;
-const W_IN: [usize; 2] = [1, 2];
+/// ω_in of shaft k is sensor `W_IN + k`, p_c of clutch k `P_C + k`.
+const W_IN: usize = 1;
 const W_OUT: usize = 3;
-const P_C: [usize; 2] = [4, 5];
+const P_C: usize = 4;
 const P_LINE: usize = 6;
 const P_MAN: usize = 7;
-const OIL_T: usize = 12;
 
 /// The checked sensors as one array (order of [`NAMES`]).
 #[must_use]
@@ -183,6 +185,7 @@ pub const CHECK_LOCK: i32 = 5;
 pub const CHECK_SUPPLY: i32 = 6;
 /// A sensor on its declared range limit (the range check of §4.9, with this limp home).
 pub const CHECK_RANGE: i32 = 7;
+pub const CHECK_FORKS: i32 = 8;
 
 /// Plausibility state (FMU state).
 #[derive(Debug, Clone, Copy, PartialEq, Default)]
@@ -205,6 +208,7 @@ pub struct Plausibility {
     pub ratio_db: [Debounce; 2],
     pub lock_db: [Debounce; 2],
     pub supply_db: [Debounce; 2],
+    pub forks_db: Debounce,
     /// Suspect sensors (bit i: [`NAMES`]`[i]`), the first check that fired, and the limp
     /// state: the gear held (0: none), its shaft.
     pub suspect: u32,
@@ -229,6 +233,7 @@ persist_fields!(Plausibility {
     ratio_db,
     lock_db,
     supply_db,
+    forks_db,
     suspect,
     frozen,
     check,
@@ -268,7 +273,7 @@ impl Plausibility {
     pub fn check(&mut self, p: &Params, s: &Sensors, c: &CheckCtx) -> bool {
         let h = p.h;
         let x = values(s);
-        let (engaged, _) = gears_from_positions(p, &s.x_fork);
+        let (engaged, double) = gears_from_positions(p, &s.x_fork);
         if self.n >= ARM_PERIODS {
             let a = (-h / TAU_NOISE).exp();
             for i in 0..N {
@@ -338,8 +343,7 @@ impl Plausibility {
             }
             // speed consistency through the engaged gears' ratios (forks idle on the shaft),
             // with the vehicle moving and the shaft turning (a speed sensor's minimum speed)
-            for k in 0..2 {
-                let g = engaged[k];
+            for (k, &g) in engaged.iter().enumerate() {
                 let idle = !c.forks_busy || c.fork_shaft != k as i32;
                 let r = p.driveline.ratio(g);
                 let turning = s.w_in[k].abs().max((r * s.w_out).abs()) > W_TURNING;
@@ -350,7 +354,7 @@ impl Plausibility {
                     && (s.w_in[k] - r * s.w_out).abs()
                         > RATIO_TOL.0 + RATIO_TOL.1 * s.w_in[k].abs();
                 if self.ratio_db[k].update(bad, h, T_CONSIST) {
-                    self.flag(CHECK_RATIO, &[W_IN[k], W_OUT, 8, 9, 10, 11]);
+                    self.flag(CHECK_RATIO, &[W_IN + k, W_OUT, 8, 9, 10, 11]);
                 }
             }
             // the driving clutch locked in DRIVE
@@ -359,15 +363,19 @@ impl Plausibility {
                     && moving
                     && (s.w_e - s.w_in[k]).abs() > RATIO_TOL.0 + RATIO_TOL.1 * s.w_e.abs();
                 if self.lock_db[k].update(bad, h, T_CONSIST) {
-                    self.flag(CHECK_LOCK, &[W_E, W_IN[k]]);
+                    self.flag(CHECK_LOCK, &[W_E, W_IN + k]);
                 }
             }
             // a clutch pressure above the line feeding its valve
             for k in 0..2 {
                 let bad = s.p_c[k] > s.p_line + SUPPLY_TOL;
                 if self.supply_db[k].update(bad, h, T_CONSIST) {
-                    self.flag(CHECK_SUPPLY, &[P_C[k], P_LINE]);
+                    self.flag(CHECK_SUPPLY, &[P_C + k, P_LINE]);
                 }
+            }
+            // two gears on one shaft by the fork sensors
+            if self.forks_db.update(double, h, T_CONSIST) {
+                self.flag(CHECK_FORKS, &[8, 9, 10, 11]);
             }
         }
         self.prev2 = if self.n == 0 { x } else { self.prev };
@@ -506,8 +514,8 @@ impl Controller {
         // frozen (it tells nothing; an offset sensor still tracks: I6 → SAFE, E13 b)
         for j in 0..2 {
             let locked = (w_vote - s.w_in[j]).abs() < RATIO_TOL.0;
-            let frozen = self.plaus.frozen & (1 << P_C[j]) != 0;
-            if self.plaus.suspects(P_C[j]) && (j == k && locked || frozen) {
+            let frozen = self.plaus.frozen & (1 << (P_C + j)) != 0;
+            if self.plaus.suspects(P_C + j) && (j == k && locked || frozen) {
                 self.i6[j] = Debounce::default();
                 continue;
             }
@@ -772,6 +780,11 @@ mod tests {
             s.p_c[1] += (0.1 * BAR * k as f64).min(4.0 * BAR);
         });
         assert_eq!(r.map(|x| x.1), Some(CHECK_SUPPLY));
+        // SF6R reads 6th engaged (on shaft 2, beside SF24's 2nd), reached at 1 mm per ms
+        let r = detect(500, 100, |k, s: &mut Sensors| {
+            s.x_fork[3] = (1e-3 * (k + 1) as f64).min(8e-3);
+        });
+        assert_eq!(r, Some((100 + 6 + 19, CHECK_FORKS)));
     }
 
     #[test]
@@ -821,6 +834,6 @@ mod tests {
         s.p_line = v[6];
         s.p_man = v[7];
         s.x_fork = [v[8], v[9], v[10], v[11]];
-        s.oil_t = v[OIL_T];
+        s.oil_t = v[12];
     }
 }
