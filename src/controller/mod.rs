@@ -261,22 +261,7 @@ fn tip_out_dashpot(alpha: f64, prev: f64, t_fall: f64, h: f64) -> f64 {
 }
 
 fn finite_sensors(s: &Sensors) -> bool {
-    let all = [
-        s.w_e,
-        s.w_in[0],
-        s.w_in[1],
-        s.w_out,
-        s.p_c[0],
-        s.p_c[1],
-        s.p_line,
-        s.p_man,
-        s.x_fork[0],
-        s.x_fork[1],
-        s.x_fork[2],
-        s.x_fork[3],
-        s.oil_t,
-    ];
-    all.iter().all(|v| v.is_finite())
+    plausibility::values(s).iter().all(|v| v.is_finite())
 }
 
 impl Controller {

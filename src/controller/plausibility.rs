@@ -15,7 +15,8 @@
 //!   manifold pressure (the plant has no sensor noise, so a live signal never repeats);
 //! - **ratio**: an input shaft with a gear engaged (fork sensor, forks idle) turns at
 //!   R_g · ω_out ([`RATIO_TOL`] for [`T_CONSIST`]);
-//! - **lock**: in DRIVE the driving clutch is locked, ω_e = ω_in ([`RATIO_TOL`], [`T_CONSIST`]);
+//! - **lock**: in DRIVE the driving clutch is locked, ω_e = ω_in ([`RATIO_TOL`], [`T_CONSIST`]),
+//!   where its capacity at the measured pressure is over twice the engine's torque;
 //! - **supply**: a clutch pressure cannot exceed the line pressure feeding its valve
 //!   ([`SUPPLY_TOL`] for [`T_CONSIST`]);
 //! - **forks**: the fork sensors show two gears engaged on one shaft (the interlocked
@@ -165,6 +166,9 @@ pub const DW_EXCITE: f64 = 20.0;
 /// Speed consistency tolerance: |residual| > RATIO_TOL.0 + RATIO_TOL.1 |ω_in| [rad/s]
 /// (normal driving: 0 with the forks idle; in DRIVE ω_e − ω_in = 0).
 pub const RATIO_TOL: (f64, f64) = (4.0, 0.03);
+/// The lock check needs the clutch's capacity over LOCK_CAP_FACTOR × |T̂_e| + LOCK_CAP_MARGIN.
+pub const LOCK_CAP_FACTOR: f64 = 2.0;
+pub const LOCK_CAP_MARGIN: f64 = 50.0;
 /// Clutch pressure over the line pressure tolerance [Pa].
 pub const SUPPLY_TOL: f64 = 1.5 * BAR;
 /// Debounce of the consistency checks [s].
@@ -256,6 +260,10 @@ pub struct CheckCtx {
     pub fork_shaft: i32,
     /// DRIVE for at least 50 ms with the gear on shaft `drive_shaft` (−1: not in DRIVE).
     pub drive_shaft: i32,
+    /// Each clutch's capacity of the static model at its measured pressure and slip [N·m],
+    /// and the engine torque estimate T̂_e [N·m] (last period).
+    pub cap: [f64; 2],
+    pub t_e: f64,
 }
 
 impl Plausibility {
@@ -357,10 +365,13 @@ impl Plausibility {
                     self.flag(CHECK_RATIO, &[W_IN + k, W_OUT, 8, 9, 10, 11]);
                 }
             }
-            // the driving clutch locked in DRIVE
+            // the driving clutch locked in DRIVE where it must be: its capacity at the measured
+            // pressure twice the engine's torque and more (a clutch short of capacity slips for
+            // real: E2's μ × 0.8 open loop slips 17 rad/s in DRIVE)
             for k in 0..2 {
                 let bad = c.drive_shaft == k as i32
                     && moving
+                    && c.cap[k] > LOCK_CAP_FACTOR * c.t_e.abs() + LOCK_CAP_MARGIN
                     && (s.w_e - s.w_in[k]).abs() > RATIO_TOL.0 + RATIO_TOL.1 * s.w_e.abs();
                 if self.lock_db[k].update(bad, h, T_CONSIST) {
                     self.flag(CHECK_LOCK, &[W_E, W_IN + k]);
@@ -436,7 +447,14 @@ impl Controller {
             } else {
                 -1
             };
+            let theta = [
+                self.theta_adapt[0].unwrap_or(p.theta_nom[0]),
+                self.theta_adapt[1].unwrap_or(p.theta_nom[1]),
+            ];
+            let cap = [0, 1].map(|k| p.clutch[k].capacity(&theta[k], s.p_c[k], s.w_e - s.w_in[k]));
             let ctx = CheckCtx {
+                cap,
+                t_e: self.diag.t_e_est,
                 p_cmd: self.p_cmd,
                 p_line_cmd: self.diag.p_cmd_line,
                 throttle: self.out.throttle,
@@ -594,6 +612,8 @@ mod tests {
             forks_busy: false,
             fork_shaft: -1,
             drive_shaft: 1,
+            cap: [0.0, 500.0],
+            t_e: 100.0,
         }
     }
 
@@ -770,11 +790,29 @@ mod tests {
         let (k, check) = r.expect("not detected");
         assert_eq!(check, CHECK_RATIO);
         assert!((64..=70).contains(&(k - 100)), "{k}");
-        // the engine reads 10 rad/s over the locked K2's shaft: lock check
+        // the engine reads 10 rad/s over the locked K2's shaft: lock check (its capacity
+        // 500 N.m, five times T̂_e) ...
         let r = detect(500, 100, |k, s: &mut Sensors| {
             s.w_e += (0.5 * k as f64).min(20.0)
         });
         assert_eq!(r.map(|x| x.1), Some(CHECK_LOCK));
+        // ... but not where the clutch is short of capacity (it may slip for real)
+        let p = Params::default();
+        let mut pl = Plausibility::default();
+        let c = CheckCtx {
+            cap: [0.0, 240.0],
+            ..ctx()
+        };
+        let mut s = sensors();
+        for k in 0..500 {
+            s.w_out += 1e-3;
+            s.w_in = [5.275 * s.w_out, 8.319 * s.w_out];
+            s.w_e = 8.319 * s.w_out + (0.5 * k as f64).min(20.0);
+            s.p_man += 1.0;
+            s.oil_t += 1e-4;
+            s.p_c[1] = 8.0 * BAR + (k as f64 * 0.01).sin();
+            assert!(!pl.check(&p, &s, &c), "{k}");
+        }
         // K2 over the line by 2 bar: supply check after 20 ms
         let r = detect(500, 100, |k, s: &mut Sensors| {
             s.p_c[1] += (0.1 * BAR * k as f64).min(4.0 * BAR);
@@ -801,6 +839,79 @@ mod tests {
         assert_eq!(held_gear(Phase::Torque, Kind::DownOff, 4, 4, 3), 3);
         assert_eq!(held_gear(Phase::Lock, Kind::Launch, 1, 0, 1), 0);
         assert_eq!(held_gear(Phase::Launch, Kind::UpOn, 1, 0, 1), 0);
+    }
+
+    #[test]
+    fn the_limp_holds_the_drive_gear_on_its_clutch_and_opens_at_a_stop() {
+        // DRIVE in 2nd at ≈ 40 km/h (the sequencer state set directly), the checks armed
+        let p = Params::default();
+        let mut c = Controller::new();
+        let mut s = sensors();
+        c.initialize(&p, &s);
+        c.seq.phase = Phase::Drive;
+        c.seq.gear = 2;
+        c.seq.t_phase = 1.0;
+        c.p_cmd = [0.0, 8.0 * BAR];
+        c.obs.w = s.w_out;
+        let d = Driver {
+            pedal: 0.3,
+            selector: 1,
+            ..Driver::default()
+        };
+        c.plaus.n = ARM_PERIODS;
+        c.plaus.prev = values(&s);
+        c.plaus.prev2 = values(&s);
+        // the engine speed sensor drops to 0
+        s.w_e = 0.0;
+        c.tick(&p, &s, &d);
+        assert_ne!(c.fault & interlocks::SENSOR, 0);
+        assert_eq!(c.plaus.check, CHECK_STEP);
+        assert!(c.plaus.suspects(W_E));
+        // 2nd held on K2 (its current rising toward p_max), K1 released, valves off
+        for _ in 0..100 {
+            c.tick(&p, &s, &d);
+        }
+        assert_eq!((c.diag.gear_cur, c.diag.phase), (2, Phase::Drive.code()));
+        assert_eq!(c.p_cmd, [0.0, p.p_max]);
+        assert_eq!(c.out.i_clutch[0], 0.0);
+        assert!(c.out.i_clutch[1] >= clutch_current(&p, p.p_max) - 1e-12);
+        assert_eq!((c.out.valves, c.out.mux), ([false; 4], false));
+        // the voter ignores the dead engine sensor: no stall guard at 40 km/h ...
+        assert_ne!(c.seq.phase, Phase::Safe);
+        // ... and opens the clutches when the car slows to 700 rpm in 2nd
+        let w_out = 700.0 * RPM / 8.319;
+        s.w_out = w_out;
+        s.w_in = [5.275 * w_out, 8.319 * w_out];
+        c.tick(&p, &s, &d);
+        assert_eq!(c.seq.phase, Phase::Safe);
+        assert_eq!(c.out.i_clutch, [0.0, 0.0]);
+        assert_eq!(c.diag.phase, Phase::Safe.code());
+    }
+
+    #[test]
+    fn a_fault_during_a_launch_opens_the_clutches() {
+        let p = Params::default();
+        let mut c = Controller::new();
+        let mut s = sensors();
+        s.w_out = 2.0;
+        c.initialize(&p, &s);
+        c.seq.phase = Phase::Launch;
+        c.plaus.n = ARM_PERIODS;
+        c.plaus.prev = values(&s);
+        c.plaus.prev2 = values(&s);
+        s.p_c[1] += 3.1 * BAR;
+        c.tick(
+            &p,
+            &s,
+            &Driver {
+                pedal: 0.3,
+                selector: 1,
+                ..Driver::default()
+            },
+        );
+        assert_ne!(c.fault & interlocks::SENSOR, 0);
+        assert_eq!(c.seq.phase, Phase::Safe);
+        assert_eq!(c.out.i_clutch, [0.0, 0.0]);
     }
 
     #[test]
