@@ -26,6 +26,7 @@ pub mod launch;
 pub mod model;
 pub mod params;
 pub mod persist;
+pub mod plausibility;
 pub mod preselection;
 pub mod schedule;
 pub mod sequencer;
@@ -194,6 +195,8 @@ pub struct Controller {
     /// caller before each tick from [`adaptation::Adaptation::tick`]; not part of the saved
     /// state (the estimator's state is, and it recomputes this every tick).
     pub theta_adapt: [Option<model::FrictionParams>; 2],
+    /// Model-based sensor plausibility and its limp home ([`plausibility`]).
+    pub plaus: plausibility::Plausibility,
 }
 persist_fields!(Controller {
     started,
@@ -221,7 +224,8 @@ persist_fields!(Controller {
     pedal_prev,
     out,
     diag,
-    fill
+    fill,
+    plaus
 } skip {
     theta_adapt
 });
@@ -257,22 +261,7 @@ fn tip_out_dashpot(alpha: f64, prev: f64, t_fall: f64, h: f64) -> f64 {
 }
 
 fn finite_sensors(s: &Sensors) -> bool {
-    let all = [
-        s.w_e,
-        s.w_in[0],
-        s.w_in[1],
-        s.w_out,
-        s.p_c[0],
-        s.p_c[1],
-        s.p_line,
-        s.p_man,
-        s.x_fork[0],
-        s.x_fork[1],
-        s.x_fork[2],
-        s.x_fork[3],
-        s.oil_t,
-    ];
-    all.iter().all(|v| v.is_finite())
+    plausibility::values(s).iter().all(|v| v.is_finite())
 }
 
 impl Controller {
@@ -354,7 +343,12 @@ impl Controller {
         let p = &p_eff;
         let h = p.h;
         self.ticks += 1;
-        let sensors_ok = finite_sensors(s) && !s.range_fault;
+        // model-based plausibility and its limp home, also for a sensor on its range limit
+        let finite = finite_sensors(s);
+        if finite && self.plausibility_tick(p, s, d) {
+            return;
+        }
+        let sensors_ok = finite && !s.range_fault;
         if !sensors_ok {
             self.fault |= interlocks::SENSOR;
             if self.seq.phase != Phase::Safe {
