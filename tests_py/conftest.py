@@ -12,6 +12,7 @@ from __future__ import annotations
 
 import os
 import shutil
+import subprocess
 from pathlib import Path
 
 import pytest
@@ -50,6 +51,17 @@ def plant(plant_session):
 @pytest.fixture(scope="session")
 def plant_md(plant_session) -> ModelDescription:
     return plant_session.md
+
+
+@pytest.fixture(scope="session")
+def dct_run(plant_fmu_path, controller_fmu_path) -> Path:
+    """The native runner binary target/release/dct-run (test_sweep, test_soak), built like
+    tools/run-tests' cargo stages build it (a no-op when it is up to date)."""
+    root = Path(__file__).resolve().parent.parent
+    r = subprocess.run(["cargo", "build", "--release", "-q", "-p", "dct-runner", "--bin",
+                        "dct-run"], cwd=root, capture_output=True, text=True)
+    assert r.returncode == 0, r.stderr
+    return root / "target" / "release" / "dct-run"
 
 
 @pytest.fixture(scope="session")

@@ -31,16 +31,6 @@ from dct_tools.sweep import VOLATILE, read_results, run_sweep
 CASE = 't_first = 0.3\nduration = 1.6\n'
 
 
-@pytest.fixture(scope="session")
-def dct_run(plant_fmu_path, controller_fmu_path):
-    """The runner binary, built like tools/run-tests' cargo stages build it (a no-op when
-    it is up to date)."""
-    r = subprocess.run(["cargo", "build", "--release", "-q", "-p", "dct-runner", "--bin",
-                        "dct-run"], cwd=ROOT, capture_output=True, text=True)
-    assert r.returncode == 0, r.stderr
-    return ROOT / "target" / "release" / "dct-run"
-
-
 @pytest.fixture(scope="module")
 def cluster():
     from distributed import Client, LocalCluster

@@ -11,11 +11,12 @@
 //! as a `.npy` file of one structured record per communication point (see [`npy`]).
 
 pub mod npy;
+pub mod soak;
 
 use fmi::fmi2::import::Fmi2Import;
-use fmi::fmi2::instance::{CoSimulation, Common, InstanceCS};
+use fmi::fmi2::instance::{CoSimulation, Common, FmuState, InstanceCS};
 use fmi::schema::fmi2::{Causality, ScalarVariableElement};
-use fmi::traits::FmiImport;
+use fmi::traits::{FmiImport, FmiStatus};
 use serde_json::Value;
 use std::collections::HashMap;
 use std::fmt;
@@ -105,12 +106,23 @@ pub fn variables(imp: &Fmi2Import) -> Vec<Var> {
         .collect()
 }
 
+/// The names of an FMU's variables of one causality, in the model description's order.
+pub fn import_names(imp: &Fmi2Import, causality: Causality) -> Vec<String> {
+    variables(imp)
+        .into_iter()
+        .filter(|v| v.causality == causality)
+        .map(|v| v.name)
+        .collect()
+}
+
 /// One slave: an instance and its variables by name.
 pub struct Slave {
     pub inst: InstanceCS,
     pub name: String,
     vars: Vec<Var>,
     by_name: HashMap<String, usize>,
+    /// the one FMU state [`Slave::serialize`] captures into (fmi2GetFMUstate overwrites it)
+    state: Option<FmuState>,
 }
 
 /// Value references of a list of names grouped by type, with each one's position in the list.
@@ -142,12 +154,74 @@ impl Slave {
             name: name.to_owned(),
             vars,
             by_name,
+            state: None,
         };
         s.set(start)?;
         s.inst
             .enter_initialization_mode()
             .map_err(|e| fmi_err(name, "fmi2EnterInitializationMode", e))?;
         Ok(s)
+    }
+
+    /// fmi2SetDebugLogging(true, [`LOGGED_CATEGORIES`]).
+    pub fn log_categories(&mut self) -> Result<(), RunError> {
+        self.inst
+            .set_debug_logging(true, LOGGED_CATEGORIES)
+            .map_err(|e| fmi_err(&self.name, "fmi2SetDebugLogging", e))?;
+        Ok(())
+    }
+
+    /// The instance's FMU state now, serialized: fmi2GetFMUstate (into the state captured
+    /// before, so a long run holds one), fmi2SerializedFMUstateSize, fmi2SerializeFMUstate.
+    pub fn serialize(&mut self) -> Result<Vec<u8>, RunError> {
+        let who = self.name.as_str();
+        let state = match self.state.take() {
+            Some(st) => {
+                self.inst
+                    .update_fmu_state(&st)
+                    .ok()
+                    .map_err(|e| fmi_err(who, "fmi2GetFMUstate", e))?;
+                st
+            }
+            None => self
+                .inst
+                .get_fmu_state()
+                .map_err(|e| fmi_err(who, "fmi2GetFMUstate", e))?,
+        };
+        let bytes = self
+            .inst
+            .serialize_fmu_state(&state)
+            .map_err(|e| fmi_err(who, "fmi2SerializeFMUstate", e));
+        self.state = Some(state);
+        bytes
+    }
+
+    /// Continues in a fresh instance of `imp` restored from `bytes` (fmi2Instantiate, with
+    /// `logging` the debug logging of [`Slave::log_categories`], fmi2DeSerializeFMUstate,
+    /// fmi2SetFMUstate); the old instance is freed (with its captured state).
+    pub fn reincarnate(
+        &mut self,
+        imp: &Fmi2Import,
+        bytes: &[u8],
+        logging: bool,
+    ) -> Result<(), RunError> {
+        let who = self.name.as_str();
+        let mut inst = imp
+            .instantiate_cs(who, false, false)
+            .map_err(|e| fmi_err(who, "fmi2Instantiate", e))?;
+        if logging {
+            inst.set_debug_logging(true, LOGGED_CATEGORIES)
+                .map_err(|e| fmi_err(who, "fmi2SetDebugLogging", e))?;
+        }
+        let restored = inst
+            .deserialize_fmu_state(bytes)
+            .map_err(|e| fmi_err(who, "fmi2DeSerializeFMUstate", e))?;
+        inst.set_fmu_state(&restored)
+            .ok()
+            .map_err(|e| fmi_err(who, "fmi2SetFMUstate", e))?;
+        self.state = None;
+        self.inst = inst;
+        Ok(())
     }
 
     pub fn var(&self, name: &str) -> Result<&Var, RunError> {
@@ -325,11 +399,16 @@ impl Scenario {
                     let Some(points) = x.as_array().filter(|p| !p.is_empty()) else {
                         return err(format!("{name}: not a non-empty list of [t, value]"));
                     };
-                    let mut pts = Vec::with_capacity(points.len());
+                    let mut pts: Vec<(f64, f64)> = Vec::with_capacity(points.len());
                     for p in points {
                         match p.as_array().map(Vec::as_slice) {
                             Some([t, y]) => pts.push((number(t, name)?, number(y, name)?)),
                             _ => return err(format!("{name}: {p} is not a pair [t, value]")),
+                        }
+                        if let [.., a, b] = pts.as_slice() {
+                            if b.0 < a.0 {
+                                return err(format!("{name}: time goes back at {p}"));
+                            }
                         }
                     }
                     sc.series.push((name.to_owned(), pts));
@@ -432,21 +511,23 @@ impl Scenario {
 /// Breakpoints (t, value) of one input series.
 type Points<'a> = &'a [(f64, f64)];
 
+/// The value at t: that of the first window (t0, t1) with t < t1, linear in it (held: v0);
+/// a binary search, so a long (repeated) drive costs no more per step than a short one.
 pub fn series_value(points: &[(f64, f64)], t: f64, held: bool) -> f64 {
     if t <= points[0].0 {
         return points[0].1;
     }
-    for w in points.windows(2) {
-        let ((t0, v0), (t1, v1)) = (w[0], w[1]);
-        if t < t1 {
-            if held || t1 <= t0 {
-                return v0;
-            }
-            let a = (t - t0) / (t1 - t0);
-            return v0 * (1.0 - a) + v1 * a;
-        }
+    // the first breakpoint after t; t > t_0, so j >= 1
+    let j = points.partition_point(|p| p.0 <= t);
+    let Some(&(t1, v1)) = points.get(j) else {
+        return points[points.len() - 1].1;
+    };
+    let (t0, v0) = points[j - 1];
+    if held || t1 <= t0 {
+        return v0;
     }
-    points[points.len() - 1].1
+    let a = (t - t0) / (t1 - t0);
+    v0 * (1.0 - a) + v1 * a
 }
 
 /// The logged run: column names and one row per communication point.
@@ -462,14 +543,17 @@ impl Log {
     }
 }
 
-/// How to run: the communication step, extra plant outputs to log, and `no_op_steps`, which
+/// How to run: the communication step, extra plant outputs to log, `no_op_steps`, which
 /// replaces both fmi2DoStep calls by a no-op FMI call (fmi2GetRealStatus, as closed_loop.py's
-/// `no_op_steps`): the master's own cost with the same exchange of values.
+/// `no_op_steps`): the master's own cost with the same exchange of values, and
+/// `restore_every` [s]: at every multiple of it (after t = 0) both FMUs' states are serialized,
+/// the instances freed and the run continues in fresh ones restored from the bytes.
 #[derive(Clone, Debug)]
 pub struct Options {
     pub step: f64,
     pub record: Vec<String>,
     pub no_op_steps: bool,
+    pub restore_every: Option<f64>,
 }
 
 impl Default for Options {
@@ -478,6 +562,7 @@ impl Default for Options {
             step: 1e-3,
             record: Vec::new(),
             no_op_steps: false,
+            restore_every: None,
         }
     }
 }
@@ -543,157 +628,38 @@ fn wiring(plant: &Slave, ctl: &Slave, record: &[String]) -> Wiring {
 /// The closed loop of closed_loop.run_closed_loop. An error before the first step (a start
 /// value of a variable that does not exist, a failing initialization) is returned as Err; one
 /// in a step ends the log at the last communication point and is reported in `Run::error`.
+/// With `opts.restore_every`, both FMUs continue in fresh instances restored from their
+/// serialized states at every multiple of that time (closed_loop.py's "restore_at").
 pub fn run_closed_loop(
     plant_imp: &Fmi2Import,
     ctl_imp: &Fmi2Import,
     sc: &Scenario,
     opts: &Options,
 ) -> Result<Run, RunError> {
-    for name in opts.record.iter() {
-        if !plant_imp
-            .model_description()
-            .get_model_variables()
-            .any(|v| &v.name == name)
-        {
-            return err(format!("record: DctPlant has no variable {name:?}"));
-        }
-    }
-    // the plant at its defaults (as closed_loop.py starts it), then the scenario's plant_start
-    let mut plant = Slave::new(plant_imp, "plant", &sc.plant_start)?;
-    let mut ctl = Slave::new(ctl_imp, "controller", &sc.controller_start)?;
-    let w = wiring(&plant, &ctl, &opts.record);
-    for (name, _) in &sc.series {
-        if name != "veh_grade" && !w.drv.contains(name) {
-            return err(format!("scenario: the controller has no input {name:?}"));
-        }
-    }
-    let (get_p, get_c) = (plant.getter(&w.p_names)?, ctl.getter(&w.c_names)?);
-    let n_to_ctl = w.to_ctl.len();
-    let n_to_plant = w.to_plant.len();
-    let drv_series: Vec<Option<(Points, bool)>> = w
-        .drv
-        .iter()
-        .map(|n| sc.series(n).map(|p| (p, HELD.contains(&n.as_str()))))
-        .collect();
-    let grade = sc.series("veh_grade");
-    let brake_index = w.drv.iter().position(|n| n == "drv_brake");
-
-    // driver values at t (None: not in the scenario, not set, logged as 0)
-    let driver = |t: f64| -> Vec<Option<f64>> {
-        drv_series
-            .iter()
-            .map(|s| s.map(|(pts, held)| series_value(pts, t, held)))
-            .collect()
-    };
-    // the controller's inputs: the wired plant outputs, then the scenario's driver inputs;
-    // the plant's: the wired controller outputs, the brake torque, the grade
-    let drv_set: Vec<usize> = (0..w.drv.len())
-        .filter(|k| drv_series[*k].is_some())
-        .collect();
-    let ctl_in: Vec<String> = w
-        .to_ctl
-        .iter()
-        .chain(drv_set.iter().map(|k| &w.drv[*k]))
-        .cloned()
-        .collect();
-    let mut plant_in = w.to_plant.clone();
-    plant_in.push("veh_brake_torque_cmd".to_owned());
-    if grade.is_some() {
-        plant_in.push("veh_grade".to_owned());
-    }
-    let set_c = ctl.getter(&ctl_in)?;
-    let set_p = plant.getter(&plant_in)?;
-    let set_p_extra = plant.getter(&plant_in[n_to_plant..])?;
-    let mut c_buf = vec![0.0; ctl_in.len()];
-    let mut p_buf = vec![0.0; plant_in.len()];
-    let fill_c = |buf: &mut [f64], pv: &[f64], d: &[Option<f64>]| {
-        buf[..n_to_ctl].copy_from_slice(&pv[..n_to_ctl]);
-        for (j, k) in drv_set.iter().enumerate() {
-            buf[n_to_ctl + j] = d[*k].unwrap_or(0.0);
-        }
-    };
-    let fill_p_extra = |buf: &mut [f64], t: f64, d: &[Option<f64>]| {
-        let b = brake_index.and_then(|k| d[k]).unwrap_or(0.0);
-        buf[n_to_plant] = sc.brake_torque_max * b;
-        if let Some(g) = grade {
-            buf[n_to_plant + 1] = series_value(g, t, false);
-        }
-    };
-    let row = |t: f64, d: &[Option<f64>], pv: &[f64], cv: &[f64]| {
-        let mut r = Vec::with_capacity(1 + d.len() + pv.len() + cv.len());
-        r.push(t);
-        r.extend(d.iter().map(|x| x.unwrap_or(0.0)));
-        r.extend_from_slice(pv);
-        r.extend_from_slice(cv);
-        r
-    };
-
-    let d0 = driver(0.0);
-    fill_p_extra(&mut p_buf, 0.0, &d0);
-    plant.set_values(&set_p_extra, &p_buf[n_to_plant..])?;
-    plant
-        .inst
-        .exit_initialization_mode()
-        .map_err(|e| fmi_err("plant", "fmi2ExitInitializationMode", e))?;
-    let mut pv = plant.get(&get_p)?;
-    fill_c(&mut c_buf, &pv, &d0);
-    ctl.set_values(&set_c, &c_buf)?;
-    ctl.inst
-        .exit_initialization_mode()
-        .map_err(|e| fmi_err("controller", "fmi2ExitInitializationMode", e))?;
-    let mut cv = ctl.get(&get_c)?;
-
-    let mut names = vec!["time".to_owned()];
-    names.extend(w.drv.iter().cloned());
-    names.extend(w.p_names.iter().cloned());
-    names.extend(w.c_names.iter().cloned());
-    let step = opts.step;
-    let n_steps = (sc.duration / step).round() as usize;
+    let mut lp = Loop::new(plant_imp, ctl_imp, sc, opts, LoopNames::default())?;
+    let names = lp.names();
+    let n_steps = lp.n_steps();
+    let restore = lp.restore_period();
     let mut rows = Vec::with_capacity(n_steps + 1);
-    rows.push(row(0.0, &d0, &pv, &cv));
+    rows.push(lp.row(0));
     let mut error = None;
     let started = Instant::now();
     for k in 1..=n_steps {
-        let t = (k - 1) as f64 * step;
-        let d = driver(t);
-        let mut step_once = || -> Result<(), RunError> {
-            fill_c(&mut c_buf, &pv, &d);
-            ctl.set_values(&set_c, &c_buf)?;
-            p_buf[..n_to_plant].copy_from_slice(&cv[..n_to_plant]);
-            fill_p_extra(&mut p_buf, t, &d);
-            plant.set_values(&set_p, &p_buf)?;
-            if opts.no_op_steps {
-                ctl.inst
-                    .last_successful_time()
-                    .map_err(|e| fmi_err("controller", "fmi2GetRealStatus", e))?;
-                plant
-                    .inst
-                    .last_successful_time()
-                    .map_err(|e| fmi_err("plant", "fmi2GetRealStatus", e))?;
-            } else {
-                ctl.inst
-                    .do_step(t, step, true)
-                    .map_err(|e| fmi_err("controller", "fmi2DoStep", e))?;
-                plant
-                    .inst
-                    .do_step(t, step, true)
-                    .map_err(|e| fmi_err("plant", "fmi2DoStep", e))?;
+        let step_once = |lp: &mut Loop| -> Result<(), RunError> {
+            if restore.is_some_and(|n| (k - 1) % n == 0 && k > 1) {
+                lp.reincarnate(plant_imp, ctl_imp)?;
             }
-            pv = plant.get(&get_p)?;
-            cv = ctl.get(&get_c)?;
-            Ok(())
+            lp.step(k)
         };
-        if let Err(e) = step_once() {
-            error = Some(format!("t = {t:.3}: {e}"));
+        if let Err(e) = step_once(&mut lp) {
+            error = Some(format!("t = {:.3}: {e}", lp.time(k - 1)));
             break;
         }
-        rows.push(row(k as f64 * step, &d, &pv, &cv));
+        rows.push(lp.row(k));
     }
     let loop_seconds = started.elapsed().as_secs_f64();
     if error.is_none() {
-        // a failed instance is only freed (FMI 2.0: no fmi2Terminate after an error)
-        let _ = ctl.inst.terminate();
-        let _ = plant.inst.terminate();
+        lp.terminate();
     }
     let steps = rows.len() - 1;
     Ok(Run {
@@ -702,6 +668,311 @@ pub fn run_closed_loop(
         loop_seconds,
         steps,
     })
+}
+
+/// Instance names of a loop's two FMUs and whether they log (see [`Loop::new`]).
+#[derive(Clone, Copy, Debug)]
+pub struct LoopNames<'n> {
+    pub plant: &'n str,
+    pub controller: &'n str,
+    /// fmi2SetDebugLogging(true, [`LOGGED_CATEGORIES`]) on every instance (the fresh ones of a
+    /// restore too): events and every status category, not the per-call logFmiCalls.
+    pub logging: bool,
+}
+
+impl Default for LoopNames<'_> {
+    fn default() -> Self {
+        LoopNames {
+            plant: "plant",
+            controller: "controller",
+            logging: false,
+        }
+    }
+}
+
+/// The log categories a logging loop enables (both FMUs declare them; logFmiCalls, one
+/// message per FMI call, is left off).
+pub const LOGGED_CATEGORIES: &[&str] = &[
+    "logEvents",
+    "logStatusWarning",
+    "logStatusDiscard",
+    "logStatusError",
+    "logStatusFatal",
+];
+
+/// One closed loop in progress: both slaves, the wiring, the exchange buffers and the values
+/// of the last communication point. [`run_closed_loop`] logs one; the soak (`soak.rs`) steps
+/// two in lockstep.
+pub struct Loop<'a> {
+    sc: &'a Scenario,
+    step: f64,
+    restore_every: Option<f64>,
+    no_op_steps: bool,
+    pub plant: Slave,
+    pub ctl: Slave,
+    names: LoopNames<'a>,
+    w: Wiring,
+    get_p: Getter,
+    get_c: Getter,
+    set_c: Getter,
+    set_p: Getter,
+    n_to_ctl: usize,
+    n_to_plant: usize,
+    drv_series: Vec<Option<(Points<'a>, bool)>>,
+    grade: Option<Points<'a>>,
+    brake_index: Option<usize>,
+    drv_set: Vec<usize>,
+    c_buf: Vec<f64>,
+    p_buf: Vec<f64>,
+    /// the driver inputs of the last step (logged with the row after it)
+    d: Vec<Option<f64>>,
+    /// plant values (`w.p_names`) and controller values (`w.c_names`) now
+    pub pv: Vec<f64>,
+    pub cv: Vec<f64>,
+}
+
+impl<'a> Loop<'a> {
+    /// Both FMUs instantiated, started at their defaults and the scenario's start values,
+    /// through initialization (the plant first, the controller from its outputs), the values
+    /// of t = 0 read.
+    pub fn new(
+        plant_imp: &Fmi2Import,
+        ctl_imp: &Fmi2Import,
+        sc: &'a Scenario,
+        opts: &Options,
+        names: LoopNames<'a>,
+    ) -> Result<Loop<'a>, RunError> {
+        for name in opts.record.iter() {
+            if !plant_imp
+                .model_description()
+                .get_model_variables()
+                .any(|v| &v.name == name)
+            {
+                return err(format!("record: DctPlant has no variable {name:?}"));
+            }
+        }
+        if let Some(p) = opts.restore_every {
+            if !(p > 0.0 && p.is_finite()) || (p / opts.step).round() < 1.0 {
+                return err(format!(
+                    "restore_every: {p} is not a multiple of the step > 0"
+                ));
+            }
+        }
+        // the plant at its defaults (as closed_loop.py starts it), then the scenario's
+        // plant_start
+        let mut plant = Slave::new(plant_imp, names.plant, &sc.plant_start)?;
+        let mut ctl = Slave::new(ctl_imp, names.controller, &sc.controller_start)?;
+        if names.logging {
+            plant.log_categories()?;
+            ctl.log_categories()?;
+        }
+        let w = wiring(&plant, &ctl, &opts.record);
+        for (name, _) in &sc.series {
+            if name != "veh_grade" && !w.drv.contains(name) {
+                return err(format!("scenario: the controller has no input {name:?}"));
+            }
+        }
+        let (get_p, get_c) = (plant.getter(&w.p_names)?, ctl.getter(&w.c_names)?);
+        let drv_series: Vec<Option<(Points, bool)>> = w
+            .drv
+            .iter()
+            .map(|n| sc.series(n).map(|p| (p, HELD.contains(&n.as_str()))))
+            .collect();
+        // the controller's inputs: the wired plant outputs, then the scenario's driver inputs;
+        // the plant's: the wired controller outputs, the brake torque, the grade
+        let drv_set: Vec<usize> = (0..w.drv.len())
+            .filter(|k| drv_series[*k].is_some())
+            .collect();
+        let ctl_in: Vec<String> = w
+            .to_ctl
+            .iter()
+            .chain(drv_set.iter().map(|k| &w.drv[*k]))
+            .cloned()
+            .collect();
+        let grade = sc.series("veh_grade");
+        let mut plant_in = w.to_plant.clone();
+        plant_in.push("veh_brake_torque_cmd".to_owned());
+        if grade.is_some() {
+            plant_in.push("veh_grade".to_owned());
+        }
+        let set_c = ctl.getter(&ctl_in)?;
+        let set_p = plant.getter(&plant_in)?;
+        let set_p_extra = plant.getter(&plant_in[w.to_plant.len()..])?;
+        let mut lp = Loop {
+            sc,
+            step: opts.step,
+            restore_every: opts.restore_every,
+            no_op_steps: opts.no_op_steps,
+            plant,
+            ctl,
+            names,
+            n_to_ctl: w.to_ctl.len(),
+            n_to_plant: w.to_plant.len(),
+            brake_index: w.drv.iter().position(|n| n == "drv_brake"),
+            w,
+            get_p,
+            get_c,
+            set_c,
+            set_p,
+            drv_series,
+            grade,
+            drv_set,
+            c_buf: vec![0.0; ctl_in.len()],
+            p_buf: vec![0.0; plant_in.len()],
+            d: Vec::new(),
+            pv: Vec::new(),
+            cv: Vec::new(),
+        };
+        lp.d = lp.driver(0.0);
+        lp.fill_p_extra(0.0);
+        lp.plant
+            .set_values(&set_p_extra, &lp.p_buf[lp.n_to_plant..])?;
+        lp.plant
+            .inst
+            .exit_initialization_mode()
+            .map_err(|e| fmi_err(names.plant, "fmi2ExitInitializationMode", e))?;
+        lp.pv = lp.plant.get(&lp.get_p)?;
+        lp.fill_c();
+        lp.ctl.set_values(&lp.set_c, &lp.c_buf)?;
+        lp.ctl
+            .inst
+            .exit_initialization_mode()
+            .map_err(|e| fmi_err(names.controller, "fmi2ExitInitializationMode", e))?;
+        lp.cv = lp.ctl.get(&lp.get_c)?;
+        Ok(lp)
+    }
+
+    /// Communication points after t = 0 up to the scenario's duration.
+    pub fn n_steps(&self) -> usize {
+        (self.sc.duration / self.step).round() as usize
+    }
+
+    /// The time of communication point `k`.
+    pub fn time(&self, k: usize) -> f64 {
+        k as f64 * self.step
+    }
+
+    /// Steps between two restores (None: the instances live through the run).
+    pub fn restore_period(&self) -> Option<usize> {
+        self.restore_every
+            .map(|p| ((p / self.step).round() as usize).max(1))
+    }
+
+    /// The log's column names: time, the driver inputs, the plant values, the controller's.
+    pub fn names(&self) -> Vec<String> {
+        let mut names = vec!["time".to_owned()];
+        names.extend(self.w.drv.iter().cloned());
+        names.extend(self.w.p_names.iter().cloned());
+        names.extend(self.w.c_names.iter().cloned());
+        names
+    }
+
+    /// The log row of communication point `k` (after [`Loop::step`]`(k)`, or 0 after `new`).
+    pub fn row(&self, k: usize) -> Vec<f64> {
+        let mut r = Vec::with_capacity(1 + self.d.len() + self.pv.len() + self.cv.len());
+        r.push(self.time(k));
+        r.extend(self.d.iter().map(|x| x.unwrap_or(0.0)));
+        r.extend_from_slice(&self.pv);
+        r.extend_from_slice(&self.cv);
+        r
+    }
+
+    /// The names of `pv` and of `cv`.
+    pub fn value_names(&self) -> (&[String], &[String]) {
+        (&self.w.p_names, &self.w.c_names)
+    }
+
+    /// The position of a plant value in `pv` (a wired output or a recorded one).
+    pub fn plant_index(&self, name: &str) -> Option<usize> {
+        self.w.p_names.iter().position(|n| n == name)
+    }
+
+    // driver values at t (None: not in the scenario, not set, logged as 0)
+    fn driver(&self, t: f64) -> Vec<Option<f64>> {
+        self.drv_series
+            .iter()
+            .map(|s| s.map(|(pts, held)| series_value(pts, t, held)))
+            .collect()
+    }
+
+    fn fill_c(&mut self) {
+        let n = self.n_to_ctl;
+        self.c_buf[..n].copy_from_slice(&self.pv[..n]);
+        for (j, k) in self.drv_set.iter().enumerate() {
+            self.c_buf[n + j] = self.d[*k].unwrap_or(0.0);
+        }
+    }
+
+    fn fill_p_extra(&mut self, t: f64) {
+        let b = self.brake_index.and_then(|k| self.d[k]).unwrap_or(0.0);
+        self.p_buf[self.n_to_plant] = self.sc.brake_torque_max * b;
+        if let Some(g) = self.grade {
+            self.p_buf[self.n_to_plant + 1] = series_value(g, t, false);
+        }
+    }
+
+    /// One communication step from point k - 1 to k: both FMUs get the values of point
+    /// k - 1 (Jacobi), the controller steps, then the plant, then both are read.
+    pub fn step(&mut self, k: usize) -> Result<(), RunError> {
+        let (t, step) = (self.time(k - 1), self.step);
+        self.d = self.driver(t);
+        self.fill_c();
+        self.ctl.set_values(&self.set_c, &self.c_buf)?;
+        let n = self.n_to_plant;
+        self.p_buf[..n].copy_from_slice(&self.cv[..n]);
+        self.fill_p_extra(t);
+        self.plant.set_values(&self.set_p, &self.p_buf)?;
+        let (pn, cn) = (self.names.plant, self.names.controller);
+        if self.no_op_steps {
+            self.ctl
+                .inst
+                .last_successful_time()
+                .map_err(|e| fmi_err(cn, "fmi2GetRealStatus", e))?;
+            self.plant
+                .inst
+                .last_successful_time()
+                .map_err(|e| fmi_err(pn, "fmi2GetRealStatus", e))?;
+        } else {
+            self.ctl
+                .inst
+                .do_step(t, step, true)
+                .map_err(|e| fmi_err(cn, "fmi2DoStep", e))?;
+            self.plant
+                .inst
+                .do_step(t, step, true)
+                .map_err(|e| fmi_err(pn, "fmi2DoStep", e))?;
+        }
+        self.pv = self.plant.get(&self.get_p)?;
+        self.cv = self.ctl.get(&self.get_c)?;
+        Ok(())
+    }
+
+    /// Both FMUs' serialized states (fmi2GetFMUstate into the slave's one kept state, then
+    /// fmi2SerializeFMUstate): (plant, controller).
+    pub fn serialize(&mut self) -> Result<(Vec<u8>, Vec<u8>), RunError> {
+        Ok((self.plant.serialize()?, self.ctl.serialize()?))
+    }
+
+    /// Serializes both FMUs' states, frees both instances and continues in fresh ones
+    /// (fmi2Instantiate, the same debug logging, fmi2DeSerializeFMUstate, fmi2SetFMUstate),
+    /// the controller first, as closed_loop.py does. Returns the serialized states.
+    pub fn reincarnate(
+        &mut self,
+        plant_imp: &Fmi2Import,
+        ctl_imp: &Fmi2Import,
+    ) -> Result<(Vec<u8>, Vec<u8>), RunError> {
+        let c = self.ctl.serialize()?;
+        self.ctl.reincarnate(ctl_imp, &c, self.names.logging)?;
+        let p = self.plant.serialize()?;
+        self.plant.reincarnate(plant_imp, &p, self.names.logging)?;
+        Ok((p, c))
+    }
+
+    /// fmi2Terminate on both (its status is not checked: the run is over).
+    pub fn terminate(&mut self) {
+        let _ = self.ctl.inst.terminate();
+        let _ = self.plant.inst.terminate();
+    }
 }
 
 #[cfg(test)]

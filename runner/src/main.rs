@@ -4,6 +4,8 @@
 //! dct-run [--plant FMU] [--controller FMU] --scenario FILE --out LOG.npy
 //!         [--step S] [--record NAME,...] [--no-op-steps]
 //! dct-run --serve [--plant FMU] [--controller FMU]
+//! dct-run --soak [--plant FMU] [--controller FMU] --scenario FILE [--restore-every S]
+//!         [--cycle S] [--step S] [--record NAME,...]
 //! ```
 //!
 //! One run: plays FILE (a `scenarios/*.csv` file, or a `.json` scenario of
@@ -16,8 +18,20 @@
 //! `--serve`: extracts both FMUs once, then reads one JSON request a line on stdin
 //! ({"scenario": {...}, "out": "LOG.npy", "step"?, "record"?, "no_op_steps"?}) and answers each
 //! with the JSON line above, until end of input (the sweep's workers keep one such process).
+//! `--restore-every S`: both FMUs continue in fresh instances restored from their serialized
+//! states at every multiple of S seconds (also a request's "restore_every").
+//!
+//! `--soak` (runner/src/soak.rs): plays FILE with both FMUs restored into fresh instances
+//! every `--restore-every` seconds (default 60), in lockstep with the same loop uninterrupted,
+//! and prints one JSON line per `--cycle` seconds (default: the scenario's whole duration)
+//! ({"cycle": {...}}: wall time, RSS, the values that differ from the uninterrupted run, the
+//! energy balance, the log messages per instance and category), then {"summary": {...}}.
+//! No log is written. Exit status 0 = ran to the end (the figures are the caller's to judge),
+//! 1 = an FMU call failed, 2 = bad arguments or input.
+//!
 //! Defaults: --plant dist/DctPlant.fmu, --controller dist/DctController.fmu, --step 0.001.
 
+use dct_runner::soak::{soak, SoakOptions};
 use dct_runner::{import, npy, run_closed_loop, Options, RunError, Scenario};
 use fmi::fmi2::import::Fmi2Import;
 use fmi::traits::FmiImport;
@@ -27,7 +41,8 @@ use std::path::{Path, PathBuf};
 use std::process::ExitCode;
 
 const USAGE: &str = "usage: dct-run [--plant FMU] [--controller FMU] --scenario FILE --out LOG.npy \
-[--step S] [--record NAME,...] [--no-op-steps]\n       dct-run --serve [--plant FMU] [--controller FMU]";
+[--step S] [--record NAME,...] [--no-op-steps] [--restore-every S]\n       dct-run --serve [--plant FMU] [--controller FMU]\n       dct-run --soak [--plant FMU] [--controller FMU] --scenario FILE [--restore-every S] \
+[--cycle S] [--step S] [--record NAME,...]";
 
 struct Args {
     plant: PathBuf,
@@ -36,6 +51,15 @@ struct Args {
     out: Option<PathBuf>,
     opts: Options,
     serve: bool,
+    soak: bool,
+    cycle: Option<f64>,
+}
+
+fn positive(what: &str, s: &str) -> Result<f64, RunError> {
+    match s.parse::<f64>() {
+        Ok(x) if x > 0.0 && x.is_finite() => Ok(x),
+        _ => Err(RunError(format!("{what}: {s:?} is not a number > 0"))),
+    }
 }
 
 fn parse_args() -> Result<Args, RunError> {
@@ -46,6 +70,8 @@ fn parse_args() -> Result<Args, RunError> {
         out: None,
         opts: Options::default(),
         serve: false,
+        soak: false,
+        cycle: None,
     };
     let mut it = std::env::args().skip(1);
     while let Some(arg) = it.next() {
@@ -58,13 +84,13 @@ fn parse_args() -> Result<Args, RunError> {
             "--controller" => a.controller = value("--controller")?.into(),
             "--scenario" => a.scenario = Some(value("--scenario")?.into()),
             "--out" => a.out = Some(value("--out")?.into()),
-            "--step" => {
-                let s = value("--step")?;
-                a.opts.step = match s.parse::<f64>() {
-                    Ok(x) if x > 0.0 && x.is_finite() => x,
-                    _ => return Err(RunError(format!("--step: {s:?} is not a number > 0"))),
-                }
+            "--step" => a.opts.step = positive("--step", &value("--step")?)?,
+            "--restore-every" => {
+                a.opts.restore_every =
+                    Some(positive("--restore-every", &value("--restore-every")?)?)
             }
+            "--cycle" => a.cycle = Some(positive("--cycle", &value("--cycle")?)?),
+            "--soak" => a.soak = true,
             "--record" => {
                 a.opts.record = value("--record")?
                     .split(',')
@@ -78,7 +104,10 @@ fn parse_args() -> Result<Args, RunError> {
             other => return Err(RunError(format!("unknown argument {other:?}"))),
         }
     }
-    if !a.serve && (a.scenario.is_none() || a.out.is_none()) {
+    if a.soak && (a.serve || a.scenario.is_none()) {
+        return Err(RunError("--soak needs --scenario (and no --serve)".into()));
+    }
+    if !a.serve && !a.soak && (a.scenario.is_none() || a.out.is_none()) {
         return Err(RunError("--scenario and --out are required".into()));
     }
     Ok(a)
@@ -155,6 +184,12 @@ fn request(line: &str) -> Result<(Scenario, Options, PathBuf), RunError> {
         .get("no_op_steps")
         .and_then(Value::as_bool)
         .unwrap_or(false);
+    if let Some(s) = v.get("restore_every").filter(|x| !x.is_null()) {
+        opts.restore_every =
+            Some(s.as_f64().filter(|x| *x > 0.0).ok_or_else(|| {
+                RunError(format!("request: restore_every {s} is not a number > 0"))
+            })?);
+    }
     Ok((sc, opts, PathBuf::from(out)))
 }
 
@@ -182,6 +217,39 @@ fn serve(fmus: &Fmus) -> ExitCode {
     ExitCode::SUCCESS
 }
 
+/// --soak: one JSON line per cycle as it ends, then the summary.
+fn run_soak(fmus: &Fmus, sc: &Scenario, args: &Args) -> ExitCode {
+    let so = SoakOptions {
+        restore_every: args.opts.restore_every.unwrap_or(60.0),
+        cycle: args.cycle.unwrap_or(sc.duration),
+    };
+    let mut stdout = std::io::stdout();
+    let mut print = |v: &Value| {
+        let _ = writeln!(stdout, "{v}").and_then(|_| stdout.flush());
+    };
+    match soak(
+        &fmus.plant,
+        &fmus.controller,
+        sc,
+        &args.opts,
+        &so,
+        &mut print,
+    ) {
+        Err(e) => {
+            eprintln!("dct-run: {e}");
+            ExitCode::from(2)
+        }
+        Ok(summary) => {
+            print(&summary);
+            if summary["summary"]["ok"] == Value::Bool(true) {
+                ExitCode::SUCCESS
+            } else {
+                ExitCode::from(1)
+            }
+        }
+    }
+}
+
 fn main() -> ExitCode {
     let args = match parse_args() {
         Ok(a) => a,
@@ -203,7 +271,7 @@ fn main() -> ExitCode {
     if args.serve {
         return serve(&fmus);
     }
-    let (Some(scenario), Some(out)) = (&args.scenario, &args.out) else {
+    let Some(scenario) = &args.scenario else {
         return ExitCode::from(2);
     };
     let sc = match Scenario::load(scenario) {
@@ -212,6 +280,12 @@ fn main() -> ExitCode {
             eprintln!("dct-run: {e}");
             return ExitCode::from(2);
         }
+    };
+    if args.soak {
+        return run_soak(&fmus, &sc, &args);
+    }
+    let Some(out) = &args.out else {
+        return ExitCode::from(2);
     };
     let reply = fmus.run(&sc, &args.opts, out);
     println!("{reply}");

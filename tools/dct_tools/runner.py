@@ -80,16 +80,20 @@ class Runner:
         threading.Thread(target=lambda: errs.extend(proc.stderr), daemon=True).start()
 
     def run(self, scenario: dict, out, timeout: float | None = None, record=(),
-            no_op_steps=False, step=None) -> dict:
+            no_op_steps=False, step=None, restore_every=None) -> dict:
         """Runs one scenario, writes its log to `out`; dct-run's JSON answer ({"ok", "error",
         "steps", "loop_s", "per_step_us", "plant_guid", "controller_guid"}). Raises
-        RunnerError if the process dies or the run takes longer than `timeout` [s]."""
+        RunnerError if the process dies or the run takes longer than `timeout` [s].
+        `restore_every` [s]: both FMUs continue in fresh instances restored from their
+        serialized states at every multiple of it."""
         if self.proc is None or self.proc.poll() is not None:
             self._start()
         req = {"scenario": scenario_json(scenario), "out": str(out), "record": list(record),
                "no_op_steps": bool(no_op_steps)}
         if step is not None:
             req["step"] = float(step)
+        if restore_every is not None:
+            req["restore_every"] = float(restore_every)
         try:
             self.proc.stdin.write(json.dumps(req) + "\n")
             self.proc.stdin.flush()
@@ -128,13 +132,15 @@ class Runner:
 
 
 def run_native(scenario: dict, plant_fmu=PLANT_FMU, controller_fmu=CONTROLLER_FMU,
-               record=(), no_op_steps=False, step=None) -> dict:
+               record=(), no_op_steps=False, step=None, restore_every=None) -> dict:
     """closed_loop.run_closed_loop through dct-run: {name: array} of the log plus "_error"
     (None or the message of the FMU call that failed; the log ends there) and "_run" (the
-    runner's answer: loop wall time, per-step time, both GUIDs)."""
+    runner's answer: loop wall time, per-step time, both GUIDs). `restore_every`: see
+    Runner.run."""
     with tempfile.TemporaryDirectory() as tmp, Runner(plant_fmu, controller_fmu) as r:
         out = Path(tmp) / "log.npy"
-        reply = r.run(scenario, out, record=record, no_op_steps=no_op_steps, step=step)
+        reply = r.run(scenario, out, record=record, no_op_steps=no_op_steps, step=step,
+                      restore_every=restore_every)
         log = load_log(out) if out.is_file() else {}
     log["_error"] = reply.get("error")
     log["_run"] = reply
