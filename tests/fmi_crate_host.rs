@@ -227,3 +227,40 @@ fn fmi_schema_reads_the_generated_model_descriptions() {
     check_schema(&PLANT);
     check_schema(&CONTROLLER);
 }
+
+#[test]
+fn soak_restores_both_fmus_into_fresh_instances_bit_exactly() {
+    // the soak of runner/src/soak.rs on the 10 s drive (launch, upshifts, kickdown), both
+    // FMUs restored from their serialized states every 2.5 s, against the uninterrupted pair
+    let plant = fmi_host::import("DctPlant");
+    let ctl = fmi_host::import("DctController");
+    let so = dct_runner::soak::SoakOptions {
+        restore_every: 2.5,
+        cycle: 5.0,
+    };
+    let mut cycles = Vec::new();
+    let summary = dct_runner::soak::soak(
+        &plant,
+        &ctl,
+        &fmi_host::drive_cycle_10s(),
+        &dct_runner::Options::default(),
+        &so,
+        |c| cycles.push(c.clone()),
+    )
+    .unwrap_or_else(|e| panic!("{e}"));
+    let s = &summary["summary"];
+    assert_eq!(s["ok"], true, "{}", s["error"]);
+    assert_eq!(cycles.len(), 2);
+    assert_eq!(s["restores"], 3, "at 2.5, 5 and 7.5 s");
+    assert_eq!(
+        s["n_diff_values"], 0,
+        "first difference {}",
+        s["first_diff"]
+    );
+    assert_eq!(s["roundtrip_mismatches"], 0);
+    // every output of both FMUs is compared: the plant's 147 and the controller's
+    assert!(s["compared_per_step"].as_u64().unwrap() > 200);
+    let rel = s["residual_max_rel"].as_f64().unwrap();
+    assert!(rel.abs() < 1e-3, "energy residual {rel:e} of the supplied");
+    assert!(s["supplied_J"].as_f64().unwrap() > 1e5);
+}

@@ -8,7 +8,10 @@
 //! Both FMUs start at their defaults, then the scenario's start values.
 //!
 //! The log (time, driver inputs, wired signals, plant truth, controller diagnostics) is written
-//! as a `.npy` file of one structured record per communication point (see [`npy`]).
+//! as a `.npy` file of one structured record per communication point (see [`npy`]). A run in
+//! progress is a [`Loop`]; `Options::restore_every` continues it in fresh instances restored
+//! from the serialized states, and [`soak`] steps a restored loop in lockstep with an
+//! uninterrupted one.
 
 pub mod npy;
 pub mod soak;
@@ -115,6 +118,12 @@ pub fn import_names(imp: &Fmi2Import, causality: Causality) -> Vec<String> {
         .collect()
 }
 
+fn enable_logging(inst: &mut InstanceCS, who: &str) -> Result<(), RunError> {
+    inst.set_debug_logging(true, LOGGED_CATEGORIES)
+        .map_err(|e| fmi_err(who, "fmi2SetDebugLogging", e))?;
+    Ok(())
+}
+
 /// One slave: an instance and its variables by name.
 pub struct Slave {
     pub inst: InstanceCS,
@@ -165,10 +174,7 @@ impl Slave {
 
     /// fmi2SetDebugLogging(true, [`LOGGED_CATEGORIES`]).
     pub fn log_categories(&mut self) -> Result<(), RunError> {
-        self.inst
-            .set_debug_logging(true, LOGGED_CATEGORIES)
-            .map_err(|e| fmi_err(&self.name, "fmi2SetDebugLogging", e))?;
-        Ok(())
+        enable_logging(&mut self.inst, &self.name)
     }
 
     /// The instance's FMU state now, serialized: fmi2GetFMUstate (into the state captured
@@ -210,8 +216,7 @@ impl Slave {
             .instantiate_cs(who, false, false)
             .map_err(|e| fmi_err(who, "fmi2Instantiate", e))?;
         if logging {
-            inst.set_debug_logging(true, LOGGED_CATEGORIES)
-                .map_err(|e| fmi_err(who, "fmi2SetDebugLogging", e))?;
+            enable_logging(&mut inst, who)?;
         }
         let restored = inst
             .deserialize_fmu_state(bytes)
@@ -996,6 +1001,26 @@ mod tests {
     }
 
     #[test]
+    fn series_values_of_a_repeated_drive_step_at_the_seam() {
+        // a drive that ends at 0.3 and starts at 1.0, played twice: two breakpoints at 2.0
+        let pts = [
+            (0.0, 1.0),
+            (1.0, 0.0),
+            (2.0, 0.3),
+            (2.0, 1.0),
+            (3.0, 0.0),
+            (4.0, 0.3),
+        ];
+        assert_eq!(series_value(&pts, -1.0, false), 1.0);
+        assert_eq!(series_value(&pts, 0.5, false), 0.5);
+        assert!((series_value(&pts, 1.5, false) - 0.15).abs() < 1e-15);
+        assert_eq!(series_value(&pts, 2.0, false), 1.0);
+        assert_eq!(series_value(&pts, 2.5, false), 0.5);
+        assert_eq!(series_value(&pts, 2.5, true), 1.0);
+        assert_eq!(series_value(&pts, 9.0, false), 0.3);
+    }
+
+    #[test]
     fn bad_scenarios_name_the_line_or_key() {
         let e = Scenario::from_csv("time,drv_pedal\n0,0\n1,x\n", "s.csv").unwrap_err();
         assert!(e.0.contains("s.csv, line 3, column \"drv_pedal\""), "{e}");
@@ -1006,6 +1031,9 @@ mod tests {
         let v: Value = serde_json::from_str(r#"{"duration": 1, "set_at": []}"#).unwrap();
         let e = Scenario::from_json(&v).unwrap_err();
         assert!(e.0.contains("unsupported key \"set_at\""), "{e}");
+        let v: Value = serde_json::from_str(r#"{"drv_pedal": [[1, 0], [0.5, 1]]}"#).unwrap();
+        let e = Scenario::from_json(&v).unwrap_err();
+        assert!(e.0.contains("drv_pedal: time goes back at [0.5,1]"), "{e}");
         let v: Value = serde_json::from_str(r#"{"drv_pedal": [[0, 1, 2]]}"#).unwrap();
         assert!(Scenario::from_json(&v)
             .unwrap_err()
