@@ -251,6 +251,7 @@ fn soak_restores_both_fmus_into_fresh_instances_bit_exactly() {
     let s = &summary["summary"];
     assert_eq!(s["ok"], true, "{}", s["error"]);
     assert_eq!(cycles.len(), 2);
+    assert_eq!(s["cycles"], 2);
     assert_eq!(s["restores"], 3, "at 2.5, 5 and 7.5 s");
     assert_eq!(
         s["n_diff_values"], 0,

@@ -47,6 +47,9 @@ def test_five_minutes_restored_every_minute_equal_the_uninterrupted_run(soaks, l
     assert res["roundtrip_mismatches"] == 0
     rss = [c["rss_kb"] for c in res["cycles"]]
     assert rss[0] > 1000 and rss[-1] - rss[0] < RSS_LIMIT_KB, rss
+    # the serialized states keep their size (no warning text was added in 5 minutes)
+    sizes = {tuple(c["state_bytes"]) for c in res["cycles"]}
+    assert len(sizes) == 1 and min(sizes.pop()) > 1000
     # the plant's energy balance over 5 minutes of driving (several MJ through the engine)
     assert res["supplied_J"] > 3e6
     assert res["residual_max_rel"] < 1e-3
@@ -62,23 +65,24 @@ def test_the_soaks_of_both_levels_differ(soaks):
 def good_result():
     """A soak summary that passes every check (the shape of runner/src/soak.rs's)."""
     cycle = {"cycle": 1, "t_end": 88.0, "full": True, "wall_s": 10.0, "rss_kb": 9000,
-             "restores": 1, "roundtrip_mismatches": 0, "n_diff_values": 0,
+             "heap_kb": 2500, "restores": 1, "roundtrip_mismatches": 0,
+             "state_bytes": [60000, 9000], "n_diff_values": 0,
              "max_abs_diff": 0.0, "first_diff": None, "supplied_J": 2e6, "residual_J": 0.1,
              "residual_max_abs_J": 0.1, "cycle_supplied_J": 2e6, "cycle_residual_J": 0.1,
              "logs": {"plant/logEvents": 2, "plant-ref/logEvents": 2,
                       "plant/logStatusWarning": 1, "plant-ref/logStatusWarning": 1}}
     cycles = []
-    for k in range(4):
+    for k in range(10):
         c = copy.deepcopy(cycle)
         c.update(cycle=k + 1, t_end=88.0 * (k + 1), rss_kb=9000 + 100 * k,
                  supplied_J=2e6 * (k + 1))
         if k:
             c["logs"] = {"plant/logEvents": 2, "plant-ref/logEvents": 2}
         cycles.append(c)
-    return {"ok": True, "error": None, "steps": 352_000, "t_end": 352.0, "wall_s": 40.0,
-            "restores": 5, "roundtrip_mismatches": 0, "n_diff_values": 0, "max_abs_diff": 0.0,
+    return {"ok": True, "error": None, "steps": 880_000, "t_end": 880.0, "wall_s": 100.0,
+            "restores": 14, "roundtrip_mismatches": 0, "n_diff_values": 0, "max_abs_diff": 0.0,
             "first_diff": None, "compared_per_step": 216, "rss_start_kb": 8000,
-            "supplied_J": 8e6, "residual_end_rel": 1e-8, "residual_max_rel": 2e-8,
+            "supplied_J": 2e7, "residual_end_rel": 1e-8, "residual_max_rel": 2e-8,
             "residual_max_abs_J": 0.16, "messages": [], "cycles": cycles, "level": 1,
             "restore_every": 60.0, "cycle_s": 88.0}
 
@@ -89,6 +93,7 @@ def good_result():
     (lambda r: r.update(roundtrip_mismatches=1), "bit-exact"),
     (lambda r: r.update(restores=0), "bit-exact"),
     (lambda r: r["cycles"][-1].update(rss_kb=9000 + RSS_LIMIT_KB), "rss"),
+    (lambda r: r["cycles"][2].update(state_bytes=[60000, 10100]), "state size"),
     (lambda r: r.update(residual_max_rel=1.1e-3), "energy"),
     # a warning in a later cycle, one the restores add, a category that grows per cycle
     (lambda r: r["cycles"][2]["logs"].update({"plant/logStatusWarning": 1,
@@ -106,6 +111,18 @@ def test_the_verdict_fails_on_each_defect(defect, check):
     defect(r)
     failed = {k for k, (ok, _) in verdict(r).items() if not ok}
     assert failed == {check}, verdict(r)
+
+
+def test_events_that_vary_from_drive_to_drive_are_bounded():
+    """A physical event logged 1 to 4 times a drive (the plant's Karnopp-band notice) is no
+    growing count; the same counts rising by one message every other cycle are."""
+    r = good_result()
+    for c, n in zip(r["cycles"], (2, 4, 1, 3, 2, 4, 2, 1, 3, 2)):
+        c["logs"].update({"plant/logEvents": n, "plant-ref/logEvents": n})
+    assert verdict(r)["log messages"][0], verdict(r)["log messages"]
+    for k, c in enumerate(r["cycles"]):
+        c["logs"].update({"plant/logEvents": 2 + k // 2, "plant-ref/logEvents": 2 + k // 2})
+    assert not verdict(r)["log messages"][0]
 
 
 def test_the_repeated_drive_is_the_drive_again():

@@ -8,7 +8,8 @@
 //! fmi2SetFMUstate, must equal the bytes it was restored from (the round trip of the
 //! serialization); the reference's instances are never touched by a state call. Per cycle
 //! (the drive's length, `cycle`) it reports the wall time, the process's RSS (both loops'
-//! instances live in it), the plant's energy balance (below) and the FMU log messages of the
+//! instances live in it) and its heap in live allocations, the plant's energy balance (below)
+//! and the FMU log messages of the
 //! cycle, counted per instance and category and per message text with its numbers masked.
 //!
 //! The energy balance is the plant's own bookkeeping (plant-model §10 check #22, as
@@ -151,6 +152,22 @@ pub fn rss_kb() -> u64 {
         .unwrap_or(0)
 }
 
+/// The bytes the C heap (glibc malloc, which Rust's allocator and both FMUs use) holds in live
+/// allocations [kB]: unlike the RSS, it does not count freed memory malloc keeps or pages
+/// first touched, so it tells a leak from the allocator settling. 0 where there is no glibc.
+pub fn heap_kb() -> u64 {
+    #[cfg(all(target_os = "linux", target_env = "gnu"))]
+    {
+        // SAFETY: mallinfo2 takes no arguments and returns a struct by value
+        let m = unsafe { libc::mallinfo2() };
+        ((m.uordblks + m.hblkhd) / 1024) as u64
+    }
+    #[cfg(not(all(target_os = "linux", target_env = "gnu")))]
+    {
+        0
+    }
+}
+
 // ------------------------------------------------------------------------ the soak
 
 /// The plant's energy balance at one communication point: (supplied, residual) [J].
@@ -216,6 +233,8 @@ struct Cycle {
     diff: Diff,
     restores: u64,
     roundtrip_bad: u64,
+    /// the serialized states' sizes (plant, controller) at the cycle's last restore
+    state_bytes: [usize; 2],
     residual_max_abs: f64,
     /// (supplied, residual) at the cycle's start
     start: (f64, f64),
@@ -228,6 +247,7 @@ impl Cycle {
             diff: Diff::default(),
             restores: 0,
             roundtrip_bad: 0,
+            state_bytes: [0, 0],
             residual_max_abs: 0.0,
             start,
             wall: Instant::now(),
@@ -251,8 +271,10 @@ impl Cycle {
             "full": full,
             "wall_s": self.wall.elapsed().as_secs_f64(),
             "rss_kb": rss_kb(),
+            "heap_kb": heap_kb(),
             "restores": self.restores,
             "roundtrip_mismatches": self.roundtrip_bad,
+            "state_bytes": self.state_bytes,
             "n_diff_values": d.n_values,
             "max_abs_diff": d.max_abs,
             "first_diff": d.first.as_ref().map(|(t, n)| json!({"t": t, "name": n})),
@@ -278,7 +300,8 @@ fn counts_json(now: &Counts, before: &Counts) -> Value {
 
 /// Runs the soak of `sc` with `opts` (the communication step, extra recorded outputs; its
 /// `restore_every` is ignored: `so.restore_every` is the soak's). Calls `report` with one
-/// JSON object per cycle ({"cycle": {...}}) and returns the summary ({"summary": {...}}). An
+/// JSON object per cycle ({"cycle": {...}}) as it ends and returns the summary ({"summary":
+/// {...}}, "cycles" the number of cycles reported). An
 /// FMU call that fails ends the soak with the summary so far and its "error".
 pub fn soak(
     plant_imp: &Fmi2Import,
@@ -322,7 +345,8 @@ pub fn soak(
     let restore = lp.restore_period().unwrap_or(usize::MAX);
     let per_cycle = ((so.cycle / opts.step).round() as usize).max(1);
 
-    let mut cycles: Vec<Value> = Vec::new();
+    // cycles are reported, not kept: the soak's own memory must not grow with the run
+    let mut n_cycles = 0;
     let mut error = None;
     let mut acc = Cycle::new(energy.balance(&lp.pv));
     let mut logs_before = logs0.clone();
@@ -335,6 +359,7 @@ pub fn soak(
             if (k - 1) % restore == 0 && k > 1 {
                 let (p, c) = lp.reincarnate(plant_imp, ctl_imp)?;
                 acc.restores += 1;
+                acc.state_bytes = [p.len(), c.len()];
                 // the round trip: the fresh instance serializes to the bytes it came from
                 let (p2, c2) = lp.serialize()?;
                 if p2 != p || c2 != c {
@@ -358,9 +383,9 @@ pub fn soak(
         let full = k % per_cycle == 0;
         if full || k == n_steps || error.is_some() {
             let now = LOG_COUNTER.snapshot();
-            let c = acc.report(cycles.len() + 1, t_end, full, last, &now, &logs_before);
+            n_cycles += 1;
+            let c = acc.report(n_cycles, t_end, full, last, &now, &logs_before);
             report(&json!({ "cycle": c }));
-            cycles.push(c);
             let d = &acc.diff;
             total.0.n_values += d.n_values;
             total.0.max_abs = total.0.max_abs.max(d.max_abs);
@@ -416,7 +441,7 @@ pub fn soak(
         "residual_max_rel": rel(total.3),
         "residual_max_abs_J": total.3,
         "messages": messages,
-        "cycles": cycles,
+        "cycles": n_cycles,
     }}))
 }
 

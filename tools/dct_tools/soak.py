@@ -17,14 +17,17 @@ The checks (``verdict``):
 
 - bit-exact: no value of either FMU differs from the uninterrupted run, and every restored
   state serializes back to its bytes;
-- RSS: grows by less than 1 MB from the end of the first drive cycle to the end of the run;
+- RSS: grows by less than 1 MB from the end of the first drive cycle to the end of the run
+  (the heap in live allocations is reported beside it);
+- state size: the serialized states do not grow by more than 1 kB over the run;
 - energy: |E_eng_out − E_pump − ΔE_mech_stored − Σ losses| stays below 0.1 % of the supplied
   E_eng_out − E_pump at every communication point of the run (the plant's own bookkeeping,
   plant-model §10 #22; see runner/src/soak.rs);
 - log messages: the restores add none (the soaked pair logs what the reference pair logs,
   message for message per category), no warning, discard or error message of either FMU is
   logged after the first drive cycle, and no category's count per cycle grows with the cycle
-  number (the second half of the run logs no more per cycle than the first).
+  number (from 8 whole cycles on: the least-squares line through the counts per cycle rises by
+  at most 2 messages, or half the mean count, from the first cycle to the last).
 """
 
 from __future__ import annotations
@@ -42,7 +45,13 @@ REFERENCE_DRIVE = ROOT / "scenarios" / "reference_drive.csv"
 # the plant start values of both hydraulic levels (closed_loop.LEVELS)
 LEVELS = {1: {"hyd_level": 1, "syn_level": 1}, 0: {"hyd_level": 0, "syn_level": 0}}
 RSS_LIMIT_KB = 1024
+# growth of the serialized states over the run [B]: a rate-limited warning text the FMU keeps
+# adds its length; a state that grows with time would exceed it
+STATE_GROWTH_LIMIT = 1024
 ENERGY_LIMIT = 1e-3
+# whole cycles needed to judge the growth of a count per cycle (the events of a drive vary by
+# a few messages from one drive to the next)
+GROWTH_CYCLES = 8
 # categories of messages that must not repeat: every status category but the events
 QUIET = ("logStatusWarning", "logStatusDiscard", "logStatusError/Fatal")
 
@@ -78,8 +87,9 @@ def soak_scenario(level: int = 1, duration: float = 7200.0) -> tuple[dict, float
 def run_soak(level: int = 1, duration: float = 7200.0, restore_every: float = 60.0,
              step: float | None = None, progress: bool = True, plant_fmu=PLANT_FMU,
              controller_fmu=CONTROLLER_FMU, binary=None, out_json=None) -> dict:
-    """Runs the soak in ``dct-run --soak``; returns its summary ({"summary" of runner/src/
-    soak.rs}: cycles, restores, diffs, RSS, energy, messages) plus "level", "restore_every",
+    """Runs the soak in ``dct-run --soak``; returns its summary ({"summary"} of runner/src/
+    soak.rs: restores, diffs, energy, messages) with "cycles" the list of its per-cycle
+    reports (wall time, RSS, heap, diffs, energy, log counts), "level", "restore_every",
     "cycle_s" and "process_wall_s". `out_json`: also write the result there."""
     sc, cycle = soak_scenario(level, duration)
     with tempfile.TemporaryDirectory() as tmp:
@@ -96,7 +106,7 @@ def run_soak(level: int = 1, duration: float = 7200.0, restore_every: float = 60
             bar = tqdm(total=round(duration), unit="s sim", desc=f"soak level {level}",
                        dynamic_ncols=True)
         t0 = time.perf_counter()
-        summary = None
+        summary, cycles = None, []
         with subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.PIPE,
                               text=True) as proc:
             done = 0.0
@@ -104,6 +114,7 @@ def run_soak(level: int = 1, duration: float = 7200.0, restore_every: float = 60
                 v = json.loads(line)
                 if "cycle" in v:
                     c = v["cycle"]
+                    cycles.append(c)
                     if bar is not None:
                         bar.update(round(c["t_end"] - done))
                         bar.set_postfix(rss_MB=f"{c['rss_kb'] / 1024:.1f}",
@@ -117,7 +128,10 @@ def run_soak(level: int = 1, duration: float = 7200.0, restore_every: float = 60
             bar.close()
     if summary is None:
         raise RuntimeError(f"dct-run --soak exited with status {code}: {stderr.strip()[-500:]}")
-    summary.update(level=level, restore_every=float(restore_every), cycle_s=cycle,
+    if summary["cycles"] != len(cycles):
+        raise RuntimeError(f"dct-run --soak reported {summary['cycles']} cycles, "
+                           f"{len(cycles)} read")
+    summary.update(cycles=cycles, level=level, restore_every=float(restore_every), cycle_s=cycle,
                    process_wall_s=time.perf_counter() - t0)
     if out_json is not None:
         Path(out_json).write_text(json.dumps(summary, indent=1))
@@ -144,6 +158,21 @@ def rss_growth_kb(res: dict) -> int:
     return rss[-1] - rss[0]
 
 
+def count_growth(counts) -> tuple[float, float]:
+    """(growth, mean) of messages per cycle: growth is the least-squares line's rise from the
+    first cycle to the last (0 for fewer than 3 cycles). Over many cycles a count that
+    fluctuates about a rate (a physical event a few times a drive) rises by a fraction of a
+    message; one that grows with the cycle number by about that growth."""
+    n = len(counts)
+    mean = sum(counts) / n if n else 0.0
+    if n < 3:
+        return 0.0, mean
+    xm = (n - 1) / 2
+    slope = (sum((k - xm) * (c - mean) for k, c in enumerate(counts))
+             / sum((k - xm) ** 2 for k in range(n)))
+    return slope * (n - 1), mean
+
+
 def verdict(res: dict) -> dict[str, tuple[bool, str]]:
     """The soak's checks (module docstring): {name: (passed, what was measured)}."""
     out = {}
@@ -158,10 +187,20 @@ def verdict(res: dict) -> dict[str, tuple[bool, str]]:
                                  f"restored states do not serialize back to their bytes")
     if len(res["cycles"]) >= 2:
         g = rss_growth_kb(res)
+        heap = [c["heap_kb"] for c in res["cycles"] if "heap_kb" in c]
         out["rss"] = (g < RSS_LIMIT_KB, f"{g} kB after the first cycle "
-                                        f"({res['cycles'][0]['rss_kb']} kB then)")
+                                        f"({res['cycles'][0]['rss_kb']} kB then"
+                                        + (f"; heap in use {heap[-1] - heap[0]:+d} kB)" if heap
+                                           else ")"))
     else:
         out["rss"] = (False, "a single cycle: no growth after the first one to measure")
+    sizes = [sum(c["state_bytes"]) for c in res["cycles"]
+             if c.get("restores") and "state_bytes" in c]
+    if sizes:
+        grown = max(sizes) - sizes[0]
+        out["state size"] = (grown <= STATE_GROWTH_LIMIT,
+                             f"serialized plant + controller {sizes[0]} B at the first restore, "
+                             f"{sizes[-1]} B at the last ({grown:+d} B at most)")
     rel = res["residual_max_rel"]
     out["energy"] = (res["supplied_J"] > 0 and rel < ENERGY_LIMIT,
                      f"max |residual| {res['residual_max_abs_J']:.3g} J = {rel:.2e} of the "
@@ -177,20 +216,22 @@ def verdict(res: dict) -> dict[str, tuple[bool, str]]:
                 if per.get(cat, 0):
                     problems.append(f"{fmu}: {per[cat]} {cat} messages in cycle {k}")
         full = [p for p, c in zip(soaked, res["cycles"]) if c["full"]]
-        half = len(full) // 2
-        if half:
-            for cat in {c for p in full for c in p}:
-                a = sum(p.get(cat, 0) for p in full[:half]) / half
-                b = sum(p.get(cat, 0) for p in full[half:]) / (len(full) - half)
-                if b > a:
-                    problems.append(f"{fmu}: {cat} grows from {a:.2f} to {b:.2f} a cycle")
+        for cat in sorted({c for p in full for c in p} if len(full) >= GROWTH_CYCLES else ()):
+            growth, mean = count_growth([p.get(cat, 0) for p in full])
+            if growth > max(2.0, 0.5 * mean):
+                problems.append(f"{fmu}: {cat} grows by {growth:.1f} messages a cycle over the "
+                                f"run ({mean:.2f} a cycle on average)")
     totals = {}
     for m in res["messages"]:
         if not m["instance"].endswith("-ref"):
             key = f"{m['instance']}/{m['category']}"
             totals[key] = totals.get(key, 0) + m["count"]
     seen = ", ".join(f"{n} {k}" for k, n in sorted(totals.items())) or "none"
-    out["log messages"] = (not problems, "; ".join(problems) or f"bounded ({seen} in all)")
+    n_full = sum(1 for c in res["cycles"] if c["full"])
+    note = (f"; growth per cycle not judged on {n_full} whole cycles"
+            if n_full < GROWTH_CYCLES else "")
+    out["log messages"] = (not problems,
+                           "; ".join(problems) or f"bounded ({seen} in all{note})")
     return out
 
 
@@ -198,13 +239,14 @@ def table(res: dict) -> str:
     """The summary table: one row per cycle, then the totals and the verdict."""
     cats = sorted({k for c in res["cycles"] for k in c["logs"] if not k.split("/")[0]
                    .endswith("-ref")})
-    head = ["cycle", "t_end s", "wall s", "RSS MB", "restores", "values ≠", "max |Δ|",
+    head = ["cycle", "t_end s", "wall s", "RSS MB", "heap MB", "state B", "restores", "values ≠", "max |Δ|",
             "energy residual", *[c.replace("logStatus", "") for c in cats]]
     rows = []
     for c in res["cycles"]:
         rel = c["residual_J"] / c["supplied_J"] if c["supplied_J"] else 0.0
         rows.append([str(c["cycle"]), f"{c['t_end']:.0f}", f"{c['wall_s']:.1f}",
-                     f"{c['rss_kb'] / 1024:.2f}", str(c["restores"]),
+                     f"{c['rss_kb'] / 1024:.2f}", f"{c.get('heap_kb', 0) / 1024:.2f}",
+                     str(sum(c.get("state_bytes", [0]))), str(c["restores"]),
                      str(c["n_diff_values"]), f"{c['max_abs_diff']:.3g}", f"{rel:.1e}",
                      *[str(c["logs"].get(k, 0)) for k in cats]])
     widths = [max(len(h), *(len(r[j]) for r in rows)) for j, h in enumerate(head)]
