@@ -40,7 +40,7 @@ def test_five_minutes_restored_every_minute_equal_the_uninterrupted_run(soaks, l
     assert res["t_end"] == DURATION and res["steps"] == 300_000
     # 88 s drives: three whole ones and the start of a fourth; restores at 60, 120, 180, 240 s
     assert [c["t_end"] for c in res["cycles"]] == [88.0, 176.0, 264.0, 300.0]
-    assert res["restores"] == 4 and [c["restores"] for c in res["cycles"]] == [1, 1, 1, 1]
+    assert res["restores"] == 4 and [c["restores"] for c in res["cycles"]] == [1, 1, 2, 0]
     # every output of both FMUs, every step, bit for bit; every restored state round-trips
     assert res["compared_per_step"] > 200
     assert res["n_diff_values"] == 0 and res["max_abs_diff"] == 0.0, res["first_diff"]
@@ -48,7 +48,7 @@ def test_five_minutes_restored_every_minute_equal_the_uninterrupted_run(soaks, l
     rss = [c["rss_kb"] for c in res["cycles"]]
     assert rss[0] > 1000 and rss[-1] - rss[0] < RSS_LIMIT_KB, rss
     # the serialized states keep their size (no warning text was added in 5 minutes)
-    sizes = {tuple(c["state_bytes"]) for c in res["cycles"]}
+    sizes = {tuple(c["state_bytes"]) for c in res["cycles"] if c["restores"]}
     assert len(sizes) == 1 and min(sizes.pop()) > 1000
     # the plant's energy balance over 5 minutes of driving (several MJ through the engine)
     assert res["supplied_J"] > 3e6

@@ -246,7 +246,8 @@ def table(res: dict) -> str:
         rel = c["residual_J"] / c["supplied_J"] if c["supplied_J"] else 0.0
         rows.append([str(c["cycle"]), f"{c['t_end']:.0f}", f"{c['wall_s']:.1f}",
                      f"{c['rss_kb'] / 1024:.2f}", f"{c.get('heap_kb', 0) / 1024:.2f}",
-                     str(sum(c.get("state_bytes", [0]))), str(c["restores"]),
+                     str(sum(c.get("state_bytes", [0]))) if c["restores"] else "-",
+                     str(c["restores"]),
                      str(c["n_diff_values"]), f"{c['max_abs_diff']:.3g}", f"{rel:.1e}",
                      *[str(c["logs"].get(k, 0)) for k in cats]])
     widths = [max(len(h), *(len(r[j]) for r in rows)) for j, h in enumerate(head)]
