@@ -8,9 +8,10 @@
 //! fmi2SetFMUstate, must equal the bytes it was restored from (the round trip of the
 //! serialization); the reference's instances are never touched by a state call. Per cycle
 //! (the drive's length, `cycle`) it reports the wall time, the process's RSS (both loops'
-//! instances live in it) and its heap in live allocations, the plant's energy balance (below)
-//! and the FMU log messages of the
-//! cycle, counted per instance and category and per message text with its numbers masked.
+//! instances live in it) and its heap in live allocations, the serialized states' sizes, the
+//! plant's energy balance (below) and the FMU log messages of the cycle, counted per instance
+//! and category and per message text with its numbers masked. Cycles are reported as they
+//! end and not kept, so the soak's own memory does not grow with the run.
 //!
 //! The energy balance is the plant's own bookkeeping (plant-model §10 check #22, as
 //! tests_py/test_plant_dct.py checks it): the engine's brake work less the oil pump's work,
