@@ -551,8 +551,8 @@ impl Log {
 /// How to run: the communication step, extra plant outputs to log, `no_op_steps`, which
 /// replaces both fmi2DoStep calls by a no-op FMI call (fmi2GetRealStatus, as closed_loop.py's
 /// `no_op_steps`): the master's own cost with the same exchange of values, and
-/// `restore_every` [s]: at every multiple of it (after t = 0) both FMUs' states are serialized,
-/// the instances freed and the run continues in fresh ones restored from the bytes.
+/// `restore_every` [s]: at every multiple of it (after t = 0) both FMUs' states are serialized
+/// and the run continues in fresh instances restored from the bytes (the old ones freed).
 #[derive(Clone, Debug)]
 pub struct Options {
     pub step: f64,
@@ -958,8 +958,8 @@ impl<'a> Loop<'a> {
         Ok((self.plant.serialize()?, self.ctl.serialize()?))
     }
 
-    /// Serializes both FMUs' states, frees both instances and continues in fresh ones
-    /// (fmi2Instantiate, the same debug logging, fmi2DeSerializeFMUstate, fmi2SetFMUstate),
+    /// Serializes both FMUs' states and continues in fresh instances (fmi2Instantiate, the
+    /// same debug logging, fmi2DeSerializeFMUstate, fmi2SetFMUstate), freeing the old ones,
     /// the controller first, as closed_loop.py does. Returns the serialized states.
     pub fn reincarnate(
         &mut self,

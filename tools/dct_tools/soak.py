@@ -239,8 +239,9 @@ def table(res: dict) -> str:
     """The summary table: one row per cycle, then the totals and the verdict."""
     cats = sorted({k for c in res["cycles"] for k in c["logs"] if not k.split("/")[0]
                    .endswith("-ref")})
-    head = ["cycle", "t_end s", "wall s", "RSS MB", "heap MB", "state B", "restores", "values ≠", "max |Δ|",
-            "energy residual", *[c.replace("logStatus", "") for c in cats]]
+    head = ["cycle", "t_end s", "wall s", "RSS MB", "heap MB", "state B", "restores",
+            "values ≠", "max |Δ|", "energy residual",
+            *[c.replace("logStatus", "") for c in cats]]
     rows = []
     for c in res["cycles"]:
         rel = c["residual_J"] / c["supplied_J"] if c["supplied_J"] else 0.0
