@@ -370,12 +370,12 @@ def test_reference_drive_one_command_per_shift(reference_drive):
 # (j_peak m/s³, F rpm, t_shift s), are strict xfails: they fail today, and pass when fixed
 SHIFT_TYPES = ("power-on up", "power-on down", "coast up", "coast down")
 NOT_IN_BAND: dict[tuple[int, str], str] = {
-    (1, "power-on up"): "1-2 t_shift 0.801 s and O 0.152 (at the limits), 2-3 j_peak 10.4 "
-                        "(9.9-10.4 with any change upstream); the 3-4 at full pedal after the "
-                        "kickdown t_shift 0.95 s, O 0.41, lock-up slip rate over 100 rad/s2 (the "
-                        "spark cannot take the inertia torque at 5800 rpm: the clutch does)",
-    (0, "power-on up"): "the 3-4 at full pedal after the kickdown: t_shift 0.81 s, O 0.38, "
-                        "lock-up slip rate over 100 rad/s2 (the spark's authority at 5800 rpm)",
+    (1, "power-on up"): "the 3-4 at full pedal after the kickdown: lock-up slip rate 310 "
+                        "rad/s2 over the 100 (the engine, pulled down by the throttle and the "
+                        "spark, runs ahead of its reference at the profile's end and crosses the "
+                        "new gear's speed 2 rad/s before the lock-up tail); t_shift 0.65 s, O 0.09",
+    (0, "power-on up"): "the 3-4 at full pedal after the kickdown: lock-up slip rate 275 "
+                        "rad/s2 over the 100 (as the physical level's); t_shift 0.62 s, O 0.07",
     (1, "coast down"): "5-4 / 4-3 j_peak 10.1 / 13.3: the on-coming film closes at the "
                        "landing with the chamber 0.3-0.5 bar over the true kiss point (the "
                        "valve's overshoot at the piston's stop) and takes 20-27 N.m at once, "

@@ -10,6 +10,11 @@
 //! The induction-to-power delay is the plant's first-order lag over Δθ_ip = 2π of crank
 //! angle, τ_ip = Δθ_ip/ω_e, applied to T_ig ([`EngineModel::lag_indicated`]); the wall film
 //! is ignored.
+//!
+//! The throttle (for a power-on upshift's torque intervention, the steady state only): the
+//! plate angle that holds a manifold pressure p_m at ω_e, from the plant's nominal throttle
+//!   ṁ_th = C_d A_th(α) p_amb/sqrt(R T_amb) Ψ(p_m/p_amb) = ṁ_cyl = T_ig ω_e AFR_s/(η_ig Q_LHV),
+//!   A_th = πD²/4 [1 − cos(α_0 + α)/cos α_0] + A_leak.
 
 use std::f64::consts::PI;
 
@@ -36,6 +41,13 @@ pub struct EngineModel {
     pub pump_d: f64,
     pub pump_eta: f64,
     pub pump_t0: f64,
+    /// Throttle bore D [m], closed-plate angle α_0 [rad], leak area [m²], discharge
+    /// coefficient [-], ambient temperature [K] (plant-model §3.3's nominal throttle).
+    pub d_th: f64,
+    pub alpha_0: f64,
+    pub a_leak: f64,
+    pub c_d_th: f64,
+    pub t_amb: f64,
 }
 
 impl Default for EngineModel {
@@ -62,6 +74,11 @@ impl Default for EngineModel {
             pump_d: 16e-6,
             pump_eta: 0.85,
             pump_t0: 0.5,
+            d_th: 0.056,
+            alpha_0: 7.0_f64.to_radians(),
+            a_leak: 2.0e-6,
+            c_d_th: 0.80,
+            t_amb: 298.0,
         }
     }
 }
@@ -145,6 +162,60 @@ impl EngineModel {
         let loss = (dt / t_ig).min(1.0);
         (loss / self.c_sigma).sqrt().min(max_deg)
     }
+
+    /// T̂_e at MBT in steady state at the manifold pressure `p_m` [N·m].
+    #[must_use]
+    pub fn torque_mbt(&self, p_m: f64, w: f64, p_line: f64) -> f64 {
+        self.torque(p_m, w, 0.0, p_line)
+    }
+
+    /// The manifold pressure [Pa] at which T̂_e at MBT is `t` at ω_e = `w` (bisection on
+    /// [`Self::torque_mbt`], which rises with p_m), within [0.1 bar, `p_max`].
+    #[must_use]
+    pub fn p_man_for_torque(&self, t: f64, w: f64, p_line: f64, p_max: f64) -> f64 {
+        let (mut lo, mut hi) = (0.1e5_f64.min(p_max), p_max);
+        if self.torque_mbt(hi, w, p_line) <= t {
+            return hi;
+        }
+        if self.torque_mbt(lo, w, p_line) >= t {
+            return lo;
+        }
+        for _ in 0..40 {
+            let mid = 0.5 * (lo + hi);
+            if self.torque_mbt(mid, w, p_line) < t {
+                lo = mid;
+            } else {
+                hi = mid;
+            }
+        }
+        0.5 * (lo + hi)
+    }
+
+    /// The throttle angle [rad] that holds the manifold at `p_m` at ω_e = `w` in steady state
+    /// (throttle flow = cylinder flow), within [0, `alpha_max`]; `alpha_max` where p_m is at
+    /// ambient or above (no opening holds it there).
+    #[must_use]
+    pub fn throttle_for(&self, p_m: f64, w: f64, alpha_max: f64) -> f64 {
+        let k = self.kappa;
+        let pi = p_m / self.p_amb;
+        let pi_cr = (2.0 / (k + 1.0)).powf(k / (k - 1.0));
+        let psi = if pi >= 0.999 {
+            return alpha_max;
+        } else if pi <= pi_cr {
+            (k * (2.0 / (k + 1.0)).powf((k + 1.0) / (k - 1.0))).sqrt()
+        } else {
+            (2.0 * k / (k - 1.0) * (pi.powf(2.0 / k) - pi.powf((k + 1.0) / k)).max(0.0)).sqrt()
+        };
+        let m_cyl = self.indicated_mbt(p_m, w) * w * self.afr_s / (self.eta_ig * self.q_lhv);
+        let per_area = self.c_d_th * self.p_amb / (self.r_gas * self.t_amb).sqrt() * psi;
+        let bore = 0.25 * PI * self.d_th * self.d_th;
+        let fraction = (m_cyl / per_area.max(1e-12) - self.a_leak) / bore;
+        if fraction >= 1.0 {
+            return alpha_max;
+        }
+        let c = (self.alpha_0.cos() * (1.0 - fraction.max(0.0))).clamp(-1.0, 1.0);
+        (c.acos() - self.alpha_0).clamp(0.0, alpha_max)
+    }
 }
 
 #[cfg(test)]
@@ -200,5 +271,29 @@ mod tests {
         );
         // MBT table at 2000 rpm, 0.5 bar: 20 + 8 − 10·0.5/1.01325
         assert!((e.sigma_mbt(0.5 * 101_325.0, rpm(2000.0)) - 23.0).abs() < 1e-9);
+    }
+
+    #[test]
+    fn the_throttle_angle_holds_its_manifold_pressure_on_the_plants_engine() {
+        // the plant's steady manifold at the angle `throttle_for` gives is the one asked for
+        // (choked and subsonic), and the torque inverse returns the pressure of the torque
+        use crate::plant::engine::{steady_manifold_pressure, EngineParams};
+        let e = EngineModel::default();
+        let pe = EngineParams::default();
+        let alpha_max = 1.449;
+        for n in [1500.0, 3000.0, 4500.0, 6000.0] {
+            for p_m in [0.3e5, 0.5e5, 0.7e5, 0.9e5] {
+                let a = e.throttle_for(p_m, rpm(n), alpha_max);
+                assert!(a > 0.0 && a < alpha_max, "{n} rpm {p_m} Pa: {a}");
+                let p_ss = steady_manifold_pressure(&pe, a, rpm(n), e.p_amb, e.t_amb);
+                assert!((p_ss - p_m).abs() < 30.0, "{n} rpm: {p_ss} vs {p_m}");
+                let t = e.torque_mbt(p_m, rpm(n), 10e5);
+                let back = e.p_man_for_torque(t, rpm(n), 10e5, e.p_amb);
+                assert!((back - p_m).abs() < 1.0, "{back} vs {p_m}");
+            }
+            // ambient and above: wide open; a torque over the full-load one: the cap
+            assert_eq!(e.throttle_for(e.p_amb, rpm(n), alpha_max), alpha_max);
+            assert_eq!(e.p_man_for_torque(1e4, rpm(n), 0.0, 0.9e5), 0.9e5);
+        }
     }
 }

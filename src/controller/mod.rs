@@ -40,7 +40,8 @@ use model::{shaft_of, Gear};
 use params::{Params, BAR, RPM};
 use persist::{Cursor, Persist};
 use preselection::{
-    gears_from_positions, next_preselection, upshift_pending, ForkManager, Preselector,
+    gears_from_positions, next_preselection, upshift_pending, upshift_soon, ForkManager,
+    Preselector,
 };
 use schedule::{Schedule, ScheduleInputs};
 use sequencer::{Ctx, Phase, Sequencer};
@@ -186,6 +187,12 @@ pub struct Controller {
     pub dashpot: bool,
     /// The pedal last period (the dashpot acts on a falling pedal).
     pub pedal_prev: f64,
+    /// A power-on upshift's throttle intervention (`SeqOut::t_th_cut`, `th_prepare`): the
+    /// manifold pressure and the pedal held from before it [Pa, -], and the time the hold
+    /// lasts after the intervention ends (the manifold refilling) [s].
+    pub p_man_free: f64,
+    pub pedal_free: f64,
+    pub th_hold: f64,
     pub out: Commands,
     pub diag: Diagnostics,
     /// Fill and kiss-point adaptation (§4.11): the learned tables and the running fill
@@ -222,6 +229,9 @@ persist_fields!(Controller {
     t_drv_prev,
     dashpot,
     pedal_prev,
+    p_man_free,
+    pedal_free,
+    th_hold,
     out,
     diag,
     fill,
@@ -229,6 +239,19 @@ persist_fields!(Controller {
 } skip {
     theta_adapt
 });
+
+/// A power-on upshift's throttle intervention [R]: the manifold pressure the plate prepares
+/// for during the torque phase, as a share of the driver's [-]; how long the driver's
+/// manifold pressure stays held after the intervention (the plate reopening at 600 °/s and the
+/// manifold refilling) [s]; the pedal move that ends the hold [-].
+const TH_PREPARE: f64 = 0.97;
+const TH_REFILL: f64 = 0.25;
+const TH_PEDAL_MOVE: f64 = 0.1;
+
+/// The driver's pedal as the controller reads it [-].
+fn pedal_raw(d: &Driver) -> f64 {
+    d.pedal.clamp(0.0, 1.0)
+}
 
 /// Bandwidth of the output-speed observer [rad/s]: well below the driveline shuffle mode
 /// (≈ 12–20 Hz), so that the speed references do not feed it back.
@@ -382,8 +405,28 @@ impl Controller {
         let t_drv = p
             .engine
             .torque_from(self.t_ig_lag, s.p_man, s.w_e, 0.0, s.p_line);
+        // the driver's torque under a throttle intervention: at the manifold pressure held
+        // from before it (released where the driver moved the pedal meanwhile)
+        if self.th_hold > 0.0 && (pedal_raw(d) - self.pedal_free).abs() > TH_PEDAL_MOVE {
+            self.th_hold = 0.0;
+        }
+        if self.th_hold <= 0.0 {
+            self.p_man_free = s.p_man;
+            self.pedal_free = pedal_raw(d);
+        }
+        let t_drv_free = if self.th_hold > 0.0 {
+            p.engine.torque_mbt(self.p_man_free, s.w_e, s.p_line)
+        } else {
+            t_drv
+        };
         let t_ig = p.engine.indicated_mbt(s.p_man, s.w_e);
         let t_red_max = t_ig * (1.0 - p.engine.spark_efficiency(p.spark_retard_max));
+        let t_red_max_free = if self.th_hold > 0.0 {
+            p.engine.indicated_mbt(self.p_man_free, s.w_e)
+                * (1.0 - p.engine.spark_efficiency(p.spark_retard_max))
+        } else {
+            t_red_max
+        };
         let pedal = d.pedal.clamp(0.0, 1.0);
         // the friction set of the feedforward (θ̂ once adapted), also the observer's below
         let theta = [
@@ -439,7 +482,9 @@ impl Controller {
             p_meas: s.p_c,
             t_e,
             t_drv,
+            t_drv_free,
             t_red_max,
+            t_red_max_free,
             pedal,
             brake: d.brake,
             selector: d.selector.signum(),
@@ -550,14 +595,17 @@ impl Controller {
             self.seq.gear
         };
         let mut pending = false;
+        let mut certain = false;
         let want = match self.seq.phase {
             Phase::Drive | Phase::Lock => urgent.unwrap_or_else(|| {
                 let v = p.driveline.vehicle_speed(s.w_out);
                 if self.t_settle >= 0.1 - 1e-9 {
                     // a pending upshift (e.g. after a tip-out) preselects without the
                     // persistence: its request comes before 300 ms are over
+                    let dv = p.driveline.r_w * self.svf[3].dx;
                     pending = upshift_pending(p, driving, v, pedal);
-                    next_preselection(p, driving, v, p.driveline.r_w * self.svf[3].dx, pedal)
+                    certain = upshift_soon(p, driving, v, dv, pedal);
+                    next_preselection(p, driving, v, dv, pedal)
                 } else {
                     0
                 }
@@ -596,7 +644,7 @@ impl Controller {
                     want,
                     engaged[sb],
                     urgent.is_some()
-                        || pending
+                        || certain
                         || !matches!(self.seq.phase, Phase::Drive | Phase::Lock),
                 ) {
                     if cmd_open[sb] && sensor_open[sb] {
@@ -776,6 +824,28 @@ impl Controller {
             p.alpha_idle
         } else {
             alpha_base
+        };
+        // a power-on upshift's torque intervention by the throttle: the plate closes to the
+        // angle that holds the manifold where T̂_e at MBT is the driver's torque less the cut
+        // (steady state of the nominal throttle; the spark closes the rest), to where it
+        // starts to throttle the engine during the torque phase before
+        let th_active = so.t_th_cut > 0.0 || so.th_prepare;
+        let alpha_base = if th_active {
+            let p_free = self.p_man_free;
+            let p_target = if so.t_th_cut > 0.0 {
+                p.engine
+                    .p_man_for_torque(t_drv_free - so.t_th_cut, s.w_e, s.p_line, p_free)
+            } else {
+                TH_PREPARE * p_free
+            };
+            alpha_base.min(p.engine.throttle_for(p_target, s.w_e, p.alpha_wot))
+        } else {
+            alpha_base
+        };
+        self.th_hold = if th_active {
+            TH_REFILL
+        } else {
+            (self.th_hold - h).max(0.0)
         };
         let alpha = (alpha_base + so.d_alpha).clamp(0.0, p.alpha_wot);
         let throttle = rate_limit(

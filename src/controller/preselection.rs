@@ -560,6 +560,21 @@ pub fn upshift_pending(p: &Params, g: Gear, v: f64, pedal: f64) -> bool {
     (1..=5).contains(&g) && v > v_up(p, g, pedal)
 }
 
+/// In gear `g` the upshift is pending ([`upshift_pending`]) or, accelerating at `dv`
+/// [m/s²], its line at this pedal is less than [`T_UPSHIFT_SOON`] ahead: its preselection is
+/// no §4.7 guess and skips the 300 ms persistence (after a full-pedal 6-3 kickdown at
+/// 5900 rpm 4th waited 0.3 s for it, and the 3-4 then 0.27 s for 4th). (Not every
+/// preselection of the next gear up: right after a part-pedal 1-2 the 3rd's synchronisation
+/// fell into the window the 1-2's post-shift torque is measured in.)
+#[must_use]
+pub fn upshift_soon(p: &Params, g: Gear, v: f64, dv: f64, pedal: f64) -> bool {
+    upshift_pending(p, g, v, pedal)
+        || (1..=5).contains(&g) && dv > 0.1 && v_up(p, g, pedal) - v < T_UPSHIFT_SOON * dv
+}
+
+/// The horizon of [`upshift_soon`] [s] [R].
+pub const T_UPSHIFT_SOON: f64 = 0.3;
+
 /// Wanted preselection on the open shaft after a completed shift into `g` (§4.7); above the
 /// schedule's upshift line at this pedal ([`upshift_pending`]) always the next gear up.
 #[must_use]
@@ -895,6 +910,32 @@ mod tests {
         );
         assert!(
             !upshift_pending(&p, 6, 250.0 / 3.6, 0.0),
+            "no upshift from 6th"
+        );
+        // the upshift line less than T_UPSHIFT_SOON ahead at this acceleration: soon
+        let v34 = v_up(&p, 3, 1.0);
+        let dv = 2.0;
+        assert!(upshift_soon(
+            &p,
+            3,
+            v34 - 0.9 * T_UPSHIFT_SOON * dv,
+            dv,
+            1.0
+        ));
+        assert!(!upshift_soon(
+            &p,
+            3,
+            v34 - 1.1 * T_UPSHIFT_SOON * dv,
+            dv,
+            1.0
+        ));
+        assert!(
+            !upshift_soon(&p, 3, v34 - 0.1, 0.0, 1.0),
+            "not accelerating"
+        );
+        assert!(upshift_soon(&p, 3, v34 + 0.1, -1.0, 1.0), "pending");
+        assert!(
+            !upshift_soon(&p, 6, 250.0 / 3.6, dv, 1.0),
             "no upshift from 6th"
         );
         let mut ps = Preselector {

@@ -112,8 +112,13 @@ pub struct Ctx {
     /// T̂_e with the commanded retard, and at MBT (driver demand).
     pub t_e: f64,
     pub t_drv: f64,
-    /// Largest torque the spark can remove now [N·m].
+    /// T̂_e at MBT without a running throttle intervention ([`SeqOut::t_th_cut`]): the
+    /// driver's torque at the manifold pressure held from before it; `t_drv` otherwise.
+    pub t_drv_free: f64,
+    /// Largest torque the spark can remove now [N·m], and at the driver's manifold pressure
+    /// (`t_red_max` but under a throttle intervention, which lowers it with T_ig).
     pub t_red_max: f64,
+    pub t_red_max_free: f64,
     pub pedal: f64,
     pub brake: f64,
     pub selector: i32,
@@ -132,6 +137,13 @@ pub struct SeqOut {
     pub t_red: f64,
     /// Throttle addition of the rev-match / blip loop [rad].
     pub d_alpha: f64,
+    /// Power-on upshift's torque intervention by the throttle: the engine's MBT torque is to
+    /// be this much under the driver's [N·m] (0: none; the caller closes the throttle to the
+    /// angle that holds the manifold there, [`super::engine_model::EngineModel::throttle_for`]).
+    pub t_th_cut: f64,
+    /// The torque phase of a power-on upshift whose inertia phase will need the throttle:
+    /// the plate closes to where it starts to throttle the engine (no torque lost yet).
+    pub th_prepare: bool,
     pub slip_ref: f64,
     pub w_e_ref: f64,
     pub t_ax_ref: f64,
@@ -177,6 +189,9 @@ pub struct Sequencer {
     /// phase (axle-torque law): 1 if the retard authority covers the profile's peak, else
     /// the ratio, the clutch takes the rest in feedforward.
     pub spark_share: f64,
+    /// The throttle's authority in this power-on upshift's inertia phase [N·m] (0 where the
+    /// spark alone covers the profile at `Params::t_ip`).
+    pub t_th_auth: f64,
     /// planned inertia-phase duration of the current shift [s]: `Params::t_ip`, stretched on
     /// a power-on upshift up to `Params::t_ip_stretch`
     pub t_ip: f64,
@@ -248,6 +263,7 @@ persist_fields!(Sequencer {
     tied,
     t_on0,
     spark_share,
+    t_th_auth,
     t_ip,
     delta0,
     delta_end,
@@ -334,6 +350,14 @@ const UP_OFF_KT: f64 = 0.03;
 const UP_OFF_LEAD: f64 = 0.08;
 const UP_OFF_ALPHA_MAX: f64 = 0.5;
 
+/// Power-on upshift's throttle intervention [R]: its authority as a share of the driver's
+/// torque, the preview of the inertia torque it takes (the plate's 600 °/s and 30 ms, the
+/// manifold's filling, ~35 ms at 6000 rpm) [s], and the share of the spark's authority left
+/// to the spark (which closes the speed loop).
+const UP_ON_TH_SHARE: f64 = 0.7;
+const UP_ON_TH_LEAD: f64 = 0.08;
+const UP_ON_SPARK_KEEP: f64 = 0.7;
+
 /// A coast downshift's fill hold lies this much over the landing confirmation [Pa] [R]; its
 /// fill may take COAST_FILL_EXTRA [s] longer than `t_fill_max` (no shift time is at stake).
 const COAST_HOLD_DP: f64 = 0.35 * BAR;
@@ -407,6 +431,36 @@ impl Sequencer {
     /// spec's quintic, whose continuous jerk lets the off-going clutch take the engine's
     /// torque smoothly as the run-up ends (with the plateau profile it rose 175 N.m in 50 ms
     /// at the end of a 6-3 kickdown, 40 m/s3 on the axle through 6th).
+    /// Peak over mean of the inertia phase's profile |dΔ*/dt| [-].
+    fn k_peak(&self, p: &Params) -> f64 {
+        let ramp = self.ip_ramp(p);
+        if ramp > 0.0 && ramp < 0.5 {
+            1.0 / (1.0 - ramp)
+        } else {
+            1.875
+        }
+    }
+
+    /// The throttle's authority in a power-on upshift's inertia phase that runs the slip
+    /// `dd` [rad/s] off [N·m]: none where 90 % of the spark's retard authority covers the
+    /// profile's peak inertia torque at `Params::t_ip` (the spark alone is faster and
+    /// exact), else [`UP_ON_TH_SHARE`] of the driver's torque (a full-pedal 3-4 at 5800 rpm:
+    /// 190 rad/s on J_e 0.195 kg.m² in 0.36 s asks 130 N.m at the peak, the spark has 77:
+    /// the clutch took the rest, an overshoot O of 0.4, or the phase 0.55 s).
+    fn throttle_authority(&self, p: &Params, c: &Ctx, dd: f64) -> f64 {
+        if !(self.power_on_upshift() && p.ip_axle_law) {
+            return 0.0;
+        }
+        let r_b = p.driveline.ratio(self.to);
+        let peak =
+            p.driveline.j_e * (dd.abs() * self.k_peak(p) / p.t_ip.max(1e-3) - r_b * c.dw_out);
+        if peak <= 0.9 * c.t_red_max.max(0.0) {
+            0.0
+        } else {
+            UP_ON_TH_SHARE * c.t_drv_free.max(0.0)
+        }
+    }
+
     fn ip_ramp(&self, p: &Params) -> f64 {
         if self.kind == Kind::DownOn {
             0.0
@@ -530,16 +584,13 @@ impl Sequencer {
         // against 90 % of the retard authority now (the clutch takes the rest, in proportion
         // to the profile: smooth, and the slip loop's integrator does not wind up against
         // a saturated spark)
-        let ramp = self.ip_ramp(p);
-        let k_peak = if ramp > 0.0 && ramp < 0.5 {
-            1.0 / (1.0 - ramp)
-        } else {
-            1.875
-        };
+        let k_peak = self.k_peak(p);
         // planned duration (§4.3: the phase may stretch where the inertia torque exceeds the
-        // spark authority): the duration at which 90 % of the retard authority covers the
-        // peak J_e (Δ k_peak / t − R_b dω_w/dt), within [t_ip, t_ip_stretch]
-        let authority = 0.9 * c.t_red_max.max(0.0);
+        // spark authority): the duration at which 90 % of the retard authority (and the
+        // throttle's, where the spark's falls short) covers the peak
+        // J_e (Δ k_peak / t − R_b dω_w/dt), within [t_ip, t_ip_stretch]
+        self.t_th_auth = self.throttle_authority(p, c, self.delta0 - self.delta_end);
+        let authority = 0.9 * c.t_red_max.max(0.0) + self.t_th_auth;
         let cover = authority / p.driveline.j_e + r_b * c.dw_out;
         let t_cover = if cover > 1e-9 {
             (self.delta0 - self.delta_end).abs() * k_peak / cover
@@ -1322,6 +1373,8 @@ impl Sequencer {
                     o.t_ff[on] = t_on;
                     o.t_ff[off] = c_off;
                     o.t_ax_ref = r_a * (t_in - t_on) + r_b * t_on;
+                    let dd = c.w_e - r_b * c.w_out_f - p.lock_rate * p.t_lock_tail;
+                    o.th_prepare = self.throttle_authority(p, c, dd) > 0.0;
                     if self.tau >= tau_end {
                         self.begin_inertia(p, c);
                         // the tick that enters INERTIA reports its reference (Δ* = Δ_0)
@@ -1402,13 +1455,13 @@ impl Sequencer {
                 // spark takes the engine's inertia torque; otherwise (2.7) with T̂_e
                 let axle_law = self.power_on_upshift() && p.ip_axle_law;
                 let tau_ip = (self.t_phase / self.t_ip).min(1.0);
-                let t_blend = self.t_on_end + (c.t_drv - self.t_on_end) * tau_ip;
+                let t_blend = self.t_on_end + (c.t_drv_free - self.t_on_end) * tau_ip;
                 let inertia = (-p.driveline.j_e * r.dw_e).max(0.0);
                 // the spark can only take torque away: where the reference has the engine
                 // accelerate (the phase start, the lock-up tail) by more than T_drv − T_on
                 // allows, the clutch gives way to (2.7) with the engine at MBT
                 let t_on_blend = (t_blend + (1.0 - self.spark_share) * inertia)
-                    .min(c.t_drv - p.driveline.j_e * r.dw_e);
+                    .min(c.t_drv_free - p.driveline.j_e * r.dw_e);
                 let (t_ff, _) = if axle_law {
                     (t_on_blend, t_on_blend.max(0.0))
                 } else {
@@ -1480,6 +1533,22 @@ impl Sequencer {
                         };
                         let ff = if self.kind == Kind::UpOn { ff } else { 0.0 };
                         self.t_red = spark_reduction(p.kp_sp, c.w_e, r.w_e, ff, c.t_red_max);
+                        // the throttle takes the engine's share of the inertia torque that
+                        // exceeds UP_ON_SPARK_KEEP of the spark's authority, UP_ON_TH_LEAD
+                        // ahead (plate, manifold); the spark's feedforward above sees the
+                        // torque it took in T̂_e at MBT and its speed loop closes the rest
+                        if self.t_th_auth > 0.0 {
+                            let ahead =
+                                self.speed_reference(p, self.t_phase + UP_ON_TH_LEAD, r_b, c);
+                            let i_ahead =
+                                self.spark_share * (-p.driveline.j_e * ahead.dw_e).max(0.0);
+                            // (the spark's authority falls with the indicated torque the
+                            // throttle takes: cut + k (T_red,max,free − k_σ cut) = share·I)
+                            let k_sigma = 1.0 - p.engine.spark_efficiency(p.spark_retard_max);
+                            let keep = UP_ON_SPARK_KEEP * c.t_red_max_free.max(0.0);
+                            o.t_th_cut = ((i_ahead - keep) / (1.0 - UP_ON_SPARK_KEEP * k_sigma))
+                                .clamp(0.0, self.t_th_auth);
+                        }
                         // a coast upshift's engine runs down on its drag faster than the
                         // profile asks where the clutch has nothing left to give (the tail's
                         // approach, 15 rad/s² against 150-250 of drag): the throttle takes
@@ -1622,7 +1691,9 @@ mod tests {
             p_meas: [6.5 * BAR, 0.0],
             t_e: 150.0,
             t_drv: 150.0,
+            t_drv_free: 150.0,
             t_red_max: 60.0,
+            t_red_max_free: 60.0,
             pedal: 0.3,
             selector: 1,
             engaged: [1, 2],
@@ -1767,40 +1838,112 @@ mod tests {
     #[test]
     fn inertia_phase_plan_stretches_where_the_spark_cannot_take_the_inertia_torque() {
         // the planned duration covers the profile's peak inertia torque with 90 % of the
-        // retard authority, t = |Δ_0 − Δ_end| k_peak / (0.9 T_red,max / J_e + R_b dω_w/dt),
-        // within [t_ip, t_ip_stretch]
+        // retard authority plus the throttle's (UP_ON_TH_SHARE of the driver's torque, only
+        // where the spark alone does not cover the peak at t_ip),
+        // t = |Δ_0 − Δ_end| k_peak / (A / J_e + R_b dω_w/dt), within [t_ip, t_ip_stretch]
         let p = Params::default();
         let k_peak = 1.0 / (1.0 - p.ip_ramp);
         let r_b = p.driveline.ratio(2);
-        for (t_red_max, dw_out) in [(60.0, 0.0), (200.0, 0.0), (95.0, 8.0), (1e4, 0.0)] {
-            let mut c = ctx_in_first();
-            c.t_red_max = t_red_max;
-            c.dw_out = dw_out;
-            let (s, c) = in_inertia_phase(&p, &c);
-            let delta0 = c.w_e - r_b * c.w_out_f;
-            let t_cover = (delta0 - p.lock_rate * p.t_lock_tail) * k_peak
-                / (0.9 * t_red_max / p.driveline.j_e + r_b * dw_out);
-            let expect = t_cover.clamp(p.t_ip, p.t_ip_stretch);
-            assert!(
-                (s.t_ip - expect).abs() < 1e-9,
-                "{t_red_max}: {} vs {expect}",
-                s.t_ip
-            );
-            // the spark share follows the plan: 1 where the authority covers the peak
-            let peak = p.driveline.j_e * ((delta0 - s.delta_end) * k_peak / s.t_ip - r_b * dw_out);
-            let share = (0.9 * t_red_max / peak).clamp(0.0, 1.0);
-            assert!((s.spark_share - share).abs() < 1e-9, "{}", s.spark_share);
+        for t_drv_free in [150.0, 10.0] {
+            for (t_red_max, dw_out) in [(60.0, 0.0), (200.0, 0.0), (95.0, 8.0), (1e4, 0.0)] {
+                let mut c = ctx_in_first();
+                c.t_red_max = t_red_max;
+                c.t_red_max_free = t_red_max;
+                c.t_drv_free = t_drv_free;
+                c.dw_out = dw_out;
+                let (s, c) = in_inertia_phase(&p, &c);
+                let delta0 = c.w_e - r_b * c.w_out_f;
+                let dd = delta0 - p.lock_rate * p.t_lock_tail;
+                let peak_tip = p.driveline.j_e * (dd * k_peak / p.t_ip - r_b * dw_out);
+                let th = if peak_tip > 0.9 * t_red_max {
+                    UP_ON_TH_SHARE * t_drv_free
+                } else {
+                    0.0
+                };
+                assert!((s.t_th_auth - th).abs() < 1e-9, "{} vs {th}", s.t_th_auth);
+                let authority = 0.9 * t_red_max + th;
+                let t_cover = dd * k_peak / (authority / p.driveline.j_e + r_b * dw_out);
+                let expect = t_cover.clamp(p.t_ip, p.t_ip_stretch);
+                assert!(
+                    (s.t_ip - expect).abs() < 1e-9,
+                    "{t_red_max}: {} vs {expect}",
+                    s.t_ip
+                );
+                // the engine's share follows the plan: 1 where the authority covers the peak
+                let peak =
+                    p.driveline.j_e * ((delta0 - s.delta_end) * k_peak / s.t_ip - r_b * dw_out);
+                let share = (authority / peak).clamp(0.0, 1.0);
+                assert!((s.spark_share - share).abs() < 1e-9, "{}", s.spark_share);
+            }
         }
-        // the three regimes occur: held at t_ip, stretched inside the band, capped
-        let plan = |t_red_max: f64| {
+        // the three regimes occur (an engine with little torque for the throttle to take):
+        // held at t_ip, stretched inside the band, capped
+        let plan = |t_red_max: f64, t_drv_free: f64| {
             let mut c = ctx_in_first();
             c.t_red_max = t_red_max;
+            c.t_drv_free = t_drv_free;
             in_inertia_phase(&p, &c).0.t_ip
         };
-        assert_eq!(plan(1e4), p.t_ip);
-        assert_eq!(plan(60.0), p.t_ip_stretch);
-        let mid = plan(84.0);
+        assert_eq!(plan(1e4, 10.0), p.t_ip);
+        assert_eq!(plan(60.0, 10.0), p.t_ip_stretch);
+        let mid = plan(76.2, 10.0);
         assert!(mid > p.t_ip && mid < p.t_ip_stretch, "{mid}");
+        // with the driver's 150 N.m the throttle's authority holds t_ip
+        assert_eq!(plan(60.0, 150.0), p.t_ip);
+    }
+
+    #[test]
+    fn a_power_on_upshift_the_spark_cannot_cover_gets_the_throttle() {
+        // 60 N.m of retard authority against the 1-2's inertia torque at t_ip: the torque
+        // phase prepares the plate, the inertia phase asks the throttle for the engine's
+        // share of the inertia torque UP_ON_TH_LEAD ahead beyond UP_ON_SPARK_KEEP of the
+        // spark's authority (scaled for the authority the cut takes from the spark), within
+        // the throttle's authority; with ample spark authority none of it
+        let p = Params::default();
+        let th = p.theta_nom;
+        for (t_red_max, wanted) in [(60.0, true), (1e4, false)] {
+            let mut c = ctx_in_first();
+            c.t_red_max = t_red_max;
+            c.t_red_max_free = t_red_max;
+            let mut s = shifting_to_second(&p, &c);
+            c.p_meas[1] = k2_squeezed(&p);
+            let mut prepared = false;
+            for _ in 0..5000 {
+                if s.phase == Phase::Inertia {
+                    break;
+                }
+                let o = s.tick(&p, &c, &th);
+                prepared |= o.th_prepare;
+            }
+            assert_eq!(s.phase, Phase::Inertia);
+            assert_eq!(prepared, wanted, "{t_red_max}");
+            let k_sigma = 1.0 - p.engine.spark_efficiency(p.spark_retard_max);
+            let mut cut_max: f64 = 0.0;
+            for _ in 0..200 {
+                let t = s.t_phase;
+                let r_b = p.driveline.ratio(2);
+                let ahead = s.speed_reference(&p, t + p.h + UP_ON_TH_LEAD, r_b, &c);
+                let o = s.tick(&p, &c, &th);
+                if s.phase != Phase::Inertia {
+                    break;
+                }
+                let i_ahead = s.spark_share * (-p.driveline.j_e * ahead.dw_e).max(0.0);
+                let expect = if wanted {
+                    ((i_ahead - UP_ON_SPARK_KEEP * t_red_max) / (1.0 - UP_ON_SPARK_KEEP * k_sigma))
+                        .clamp(0.0, s.t_th_auth)
+                } else {
+                    0.0
+                };
+                assert!(
+                    (o.t_th_cut - expect).abs() < 1e-9,
+                    "{} vs {expect}",
+                    o.t_th_cut
+                );
+                cut_max = cut_max.max(o.t_th_cut);
+            }
+            assert_eq!(cut_max > 0.0, wanted, "{cut_max}");
+            assert!(cut_max <= UP_ON_TH_SHARE * c.t_drv_free + 1e-9);
+        }
     }
 
     #[test]
@@ -1915,6 +2058,7 @@ mod tests {
             p_meas: [5.0 * BAR, 0.0],
             t_e: 150.0,
             t_drv: 150.0,
+            t_drv_free: 150.0,
             pedal: 0.3,
             selector: 1,
             engaged: [1, 2],
@@ -1946,6 +2090,7 @@ mod tests {
             p_meas: [3.0 * BAR, 2.0 * BAR],
             t_e: 200.0,
             t_drv: 200.0,
+            t_drv_free: 200.0,
             pedal: 1.0,
             selector: 1,
             engaged: [3, 2],
@@ -1993,6 +2138,7 @@ mod tests {
                 p_meas: [p_meas, 8.0 * BAR],
                 t_e: 250.0,
                 t_drv: 250.0,
+                t_drv_free: 250.0,
                 pedal: 1.0,
                 selector: 1,
                 engaged: [3, 4],
@@ -2030,6 +2176,7 @@ mod tests {
             p_meas: [6.5 * BAR, 0.0],
             t_e: -20.0,
             t_drv: -20.0,
+            t_drv_free: -20.0,
             selector: 1,
             engaged: [3, 2],
             ..Ctx::default()
@@ -2059,7 +2206,9 @@ mod tests {
             p_meas: [0.0, 6.0 * BAR],
             t_e: -35.0,
             t_drv: -35.0,
+            t_drv_free: -35.0,
             t_red_max: 0.0,
+            t_red_max_free: 0.0,
             engaged: [5, 4],
             selector: 1,
             ..Ctx::default()
