@@ -25,21 +25,9 @@ RPM = np.pi / 30.0
 PEDAL_STEP = 1.0  # s, LAUNCH_30: brake released at 0.9-1.0 s, pedal 0.3 from 1.0 s
 
 
-# measured, not in band: the physical level's 1-2 after the launch rework
-PHYSICAL_1_2 = ("physical level: the 1-2's t_shift 0.801 s (> 0.8; 0.800 before the launch "
-                "rework: its K2 fills from drained, 0.18 s, and its torque and inertia phases "
-                "take 0.22 and 0.42 s)")
-
 # the plant's hydraulic levels every launch test runs on: 1 (physical, the plant's default)
 # and 0 (reduced), with the same controller defaults
 LEVEL_IDS = {1: "physical", 0: "reduced"}
-
-
-# measured, not yet in band: the physical level's 2-3 at 30 % pedal (strict xfails below)
-PHYSICAL_2_3 = ("physical level: the 1-2's overshoot O 0.152 > 0.15 (its t_shift 0.800 s at the "
-                "limit; the 2-3's j_peak 9.97 m/s3, once 10.5, now in band): the spark's torque "
-                "reduction saturates while the inertia phase asks more, and the clutch takes the "
-                "rest")
 
 
 @pytest.fixture(scope="module", params=sorted(LEVELS, reverse=True), ids=LEVEL_IDS.get)
@@ -146,11 +134,9 @@ def test_target_gear_is_never_neutral_while_driving(launch):
     assert np.all(launch["ctl_gear_tgt"][k] >= 1), np.unique(launch["ctl_gear_tgt"][k])
 
 
-def test_nominal_upshift_band(launch, request):
+def test_nominal_upshift_band(launch):
     """§6.4 nominal band for the power-on upshifts: command to lock ≤ 0.8 s, flare ≤ 30 rpm,
     torque phase 0.10–0.25 s, inertia phase 0.25–0.50 s, no interlock fault."""
-    if launch["_level"] == 1:
-        request.applymarker(pytest.mark.xfail(strict=True, reason=PHYSICAL_1_2))
     for s in shift_metrics(launch)[:2]:
         assert s["t_shift"] <= 0.8, s
         assert s["flare_rpm"] <= 30.0, s
@@ -168,13 +154,11 @@ def _band(s):
             "slip_rate_lock": (s["slip_rate_lock"], 100.0)}
 
 
-def test_nominal_upshift_quality_e1(launch, request):
+def test_nominal_upshift_quality_e1(launch):
     """E1 (1-2) and E10's 2-3 at 30 % pedal, §6.4 nominal band: jerk peak <= 10 m/s³ over the
     whole window [t_cmd, t_lock + 0.5 s], torque dip beyond the ratio change D_excess <= 0.10,
     overshoot O <= 0.15, slip tracking e_rms <= 0.05 Δω_0, post-lock T_ax peak-to-peak
     <= 0.2 T_ax,post, lock-up slip rate <= 100 rad/s²."""
-    if launch["_level"] == 1:
-        request.applymarker(pytest.mark.xfail(strict=True, reason=PHYSICAL_2_3))
     m = shift_metrics(launch)[:2]
     for s in m:
         bad = {k: v for k, v in _band(s).items() if not v[0] <= v[1]}
@@ -353,7 +337,7 @@ def test_blocked_fork_confirmation_retries_then_inhibits_e13d(plant_fmu_path,
 
 
 @pytest.mark.parametrize("level", [
-    pytest.param(1, id="physical", marks=pytest.mark.xfail(strict=True, reason=PHYSICAL_2_3)),
+    pytest.param(1, id="physical"),
     pytest.param(0, id="reduced")])
 def test_upshifts_1_to_6_at_30_percent_pedal_e10(plant_fmu_path, controller_fmu_path, level):
     """E10 at 30 % pedal (and E12's upshift thresholds), on both hydraulic levels: from rest,

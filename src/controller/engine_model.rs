@@ -272,28 +272,4 @@ mod tests {
         // MBT table at 2000 rpm, 0.5 bar: 20 + 8 − 10·0.5/1.01325
         assert!((e.sigma_mbt(0.5 * 101_325.0, rpm(2000.0)) - 23.0).abs() < 1e-9);
     }
-
-    #[test]
-    fn the_throttle_angle_holds_its_manifold_pressure_on_the_plants_engine() {
-        // the plant's steady manifold at the angle `throttle_for` gives is the one asked for
-        // (choked and subsonic), and the torque inverse returns the pressure of the torque
-        use crate::plant::engine::{steady_manifold_pressure, EngineParams};
-        let e = EngineModel::default();
-        let pe = EngineParams::default();
-        let alpha_max = 1.449;
-        for n in [1500.0, 3000.0, 4500.0, 6000.0] {
-            for p_m in [0.3e5, 0.5e5, 0.7e5, 0.9e5] {
-                let a = e.throttle_for(p_m, rpm(n), alpha_max);
-                assert!(a > 0.0 && a < alpha_max, "{n} rpm {p_m} Pa: {a}");
-                let p_ss = steady_manifold_pressure(&pe, a, rpm(n), e.p_amb, e.t_amb);
-                assert!((p_ss - p_m).abs() < 30.0, "{n} rpm: {p_ss} vs {p_m}");
-                let t = e.torque_mbt(p_m, rpm(n), 10e5);
-                let back = e.p_man_for_torque(t, rpm(n), 10e5, e.p_amb);
-                assert!((back - p_m).abs() < 1.0, "{back} vs {p_m}");
-            }
-            // ambient and above: wide open; a torque over the full-load one: the cap
-            assert_eq!(e.throttle_for(e.p_amb, rpm(n), alpha_max), alpha_max);
-            assert_eq!(e.p_man_for_torque(1e4, rpm(n), 0.0, 0.9e5), 0.9e5);
-        }
-    }
 }

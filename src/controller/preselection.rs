@@ -560,7 +560,7 @@ pub fn upshift_pending(p: &Params, g: Gear, v: f64, pedal: f64) -> bool {
     (1..=5).contains(&g) && v > v_up(p, g, pedal)
 }
 
-/// In gear `g` the upshift is pending ([`upshift_pending`]) or, accelerating at `dv`
+/// In gear `g` with the pedal pressed the upshift is pending ([`upshift_pending`]) or, accelerating at `dv`
 /// [m/s²], its line at this pedal is less than [`T_UPSHIFT_SOON`] ahead: its preselection is
 /// no §4.7 guess and skips the 300 ms persistence (after a full-pedal 6-3 kickdown at
 /// 5900 rpm 4th waited 0.3 s for it, and the 3-4 then 0.27 s for 4th). (Not every
@@ -568,8 +568,9 @@ pub fn upshift_pending(p: &Params, g: Gear, v: f64, pedal: f64) -> bool {
 /// fell into the window the 1-2's post-shift torque is measured in.)
 #[must_use]
 pub fn upshift_soon(p: &Params, g: Gear, v: f64, dv: f64, pedal: f64) -> bool {
-    upshift_pending(p, g, v, pedal)
-        || (1..=5).contains(&g) && dv > 0.1 && v_up(p, g, pedal) - v < T_UPSHIFT_SOON * dv
+    pedal >= 0.05
+        && (upshift_pending(p, g, v, pedal)
+            || (1..=5).contains(&g) && dv > 0.1 && v_up(p, g, pedal) - v < T_UPSHIFT_SOON * dv)
 }
 
 /// The horizon of [`upshift_soon`] [s] [R].
@@ -934,6 +935,7 @@ mod tests {
             "not accelerating"
         );
         assert!(upshift_soon(&p, 3, v34 + 0.1, -1.0, 1.0), "pending");
+        assert!(!upshift_soon(&p, 3, v34 + 0.1, -1.0, 0.0), "pedal released");
         assert!(
             !upshift_soon(&p, 6, 250.0 / 3.6, dv, 1.0),
             "no upshift from 6th"

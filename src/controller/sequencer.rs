@@ -356,6 +356,7 @@ const UP_OFF_ALPHA_MAX: f64 = 0.5;
 /// to the spark (which closes the speed loop).
 const UP_ON_TH_SHARE: f64 = 0.7;
 const UP_ON_TH_LEAD: f64 = 0.08;
+const UP_ON_TH_REOPEN: f64 = 0.11;
 const UP_ON_SPARK_KEEP: f64 = 0.7;
 
 /// A coast downshift's fill hold lies this much over the landing confirmation [Pa] [R]; its
@@ -448,7 +449,10 @@ impl Sequencer {
     /// 190 rad/s on J_e 0.195 kg.m² in 0.36 s asks 130 N.m at the peak, the spark has 77:
     /// the clutch took the rest, an overshoot O of 0.4, or the phase 0.55 s).
     fn throttle_authority(&self, p: &Params, c: &Ctx, dd: f64) -> f64 {
-        if !(self.power_on_upshift() && p.ip_axle_law) {
+        // (closed loop only: the spark's speed loop closes what the plate and the manifold
+        // lag; in the open-loop experiments (E2, `fb_enable` off) the nominal 1-2's jerk
+        // doubled with it)
+        if !(self.power_on_upshift() && p.ip_axle_law && p.fb_enable) {
             return 0.0;
         }
         let r_b = p.driveline.ratio(self.to);
@@ -1538,10 +1542,15 @@ impl Sequencer {
                         // ahead (plate, manifold); the spark's feedforward above sees the
                         // torque it took in T̂_e at MBT and its speed loop closes the rest
                         if self.t_th_auth > 0.0 {
-                            let ahead =
-                                self.speed_reference(p, self.t_phase + UP_ON_TH_LEAD, r_b, c);
-                            let i_ahead =
-                                self.spark_share * (-p.driveline.j_e * ahead.dw_e).max(0.0);
+                            // (closing UP_ON_TH_LEAD ahead, reopening UP_ON_TH_REOPEN ahead: the
+                            // manifold refills slower than it empties, and an engine whose
+                            // torque came back late at the profile's end was pulled through the
+                            // lock at 100-300 rad/s²)
+                            let i_at = |t: f64| {
+                                let r = self.speed_reference(p, self.t_phase + t, r_b, c);
+                                self.spark_share * (-p.driveline.j_e * r.dw_e).max(0.0)
+                            };
+                            let i_ahead = i_at(UP_ON_TH_LEAD).min(i_at(UP_ON_TH_REOPEN));
                             // (the spark's authority falls with the indicated torque the
                             // throttle takes: cut + k (T_red,max,free − k_σ cut) = share·I)
                             let k_sigma = 1.0 - p.engine.spark_efficiency(p.spark_retard_max);
@@ -1922,12 +1931,16 @@ mod tests {
             for _ in 0..200 {
                 let t = s.t_phase;
                 let r_b = p.driveline.ratio(2);
-                let ahead = s.speed_reference(&p, t + p.h + UP_ON_TH_LEAD, r_b, &c);
+                let i_at = |dt: f64| {
+                    let r = s.speed_reference(&p, t + p.h + dt, r_b, &c);
+                    (-p.driveline.j_e * r.dw_e).max(0.0)
+                };
+                let i_ahead = i_at(UP_ON_TH_LEAD).min(i_at(UP_ON_TH_REOPEN));
                 let o = s.tick(&p, &c, &th);
                 if s.phase != Phase::Inertia {
                     break;
                 }
-                let i_ahead = s.spark_share * (-p.driveline.j_e * ahead.dw_e).max(0.0);
+                let i_ahead = s.spark_share * i_ahead;
                 let expect = if wanted {
                     ((i_ahead - UP_ON_SPARK_KEEP * t_red_max) / (1.0 - UP_ON_SPARK_KEEP * k_sigma))
                         .clamp(0.0, s.t_th_auth)
