@@ -374,12 +374,13 @@ def test_reference_drive_one_command_per_shift(reference_drive):
 # (j_peak m/s³, F rpm, t_shift s), are strict xfails: they fail today, and pass when fixed
 SHIFT_TYPES = ("power-on up", "power-on down", "coast up", "coast down")
 NOT_IN_BAND: dict[tuple[int, str], str] = {
-    (1, "power-on up"): "the 3-4 at full pedal after the kickdown: lock-up slip rate 310 "
-                        "rad/s2 over the 100 (the engine, pulled down by the throttle and the "
-                        "spark, runs ahead of its reference at the profile's end and crosses the "
-                        "new gear's speed 2 rad/s before the lock-up tail); t_shift 0.65 s, O 0.09",
-    (0, "power-on up"): "the 3-4 at full pedal after the kickdown: lock-up slip rate 275 "
-                        "rad/s2 over the 100 (as the physical level's); t_shift 0.62 s, O 0.07",
+    (1, "power-on up"): "the 3-4 at full pedal after the kickdown: O 0.20 (0.41 before the "
+                        "throttle intervention) and a lock-up slip rate of 294 rad/s2: the "
+                        "engine's torque, cut by the throttle, comes back late at the profile's "
+                        "end and the engine crosses the new gear's speed ahead of its "
+                        "reference; t_shift 0.66 s in band",
+    (0, "power-on up"): "the 3-4 at full pedal after the kickdown: O 0.19 (0.38 before), "
+                        "lock-up slip rate 269 rad/s2 (as the physical level's); t_shift 0.63 s",
     (1, "coast down"): "5-4 / 4-3 j_peak 10.1 / 13.3: the on-coming film closes at the "
                        "landing with the chamber 0.3-0.5 bar over the true kiss point (the "
                        "valve's overshoot at the piston's stop) and takes 20-27 N.m at once, "
