@@ -285,9 +285,11 @@ def test_e12_kickdown_within_1_s_and_the_next_upshift_preselected(e12):
 
 
 @pytest.mark.xfail(strict=True, reason=(
-    "since the power-on upshift's throttle intervention (issue 16, 6th session): the lift-off "
-    "3-4 (a coast upshift) is requested while 4th's preselection is still moving "
-    "(ctl_gear_presel 0 at the request; the shift waits for it); not analysed"))
+    "since the power-on upshift's throttle intervention (issue 16, 6th session) the full-pedal "
+    "2-3 at 6200 rpm locks at 15.65 s; 4th's preselection (2-N-4 after the settle and the "
+    "300 ms persistence) is in at 16.19 s, and the lift-off 3-4 (pedal 0 from 16.0 s) is "
+    "requested at 16.175 s, 15 ms before it (ctl_gear_presel 0 at the request); the shift "
+    "starts at 16.40 s, after the tip-out dashpot, with 4th in"))
 def test_e12_whole_run_coast_down_and_zero_faults(e12):
     """E12 as a whole: after the kickdown every shift uses a preselected gear, the coast-down
     at pedal 0 downshifts at the table's pedal-0 speeds within 1 km/h down to 20 km/h and
@@ -374,13 +376,6 @@ def test_reference_drive_one_command_per_shift(reference_drive):
 # (j_peak m/s³, F rpm, t_shift s), are strict xfails: they fail today, and pass when fixed
 SHIFT_TYPES = ("power-on up", "power-on down", "coast up", "coast down")
 NOT_IN_BAND: dict[tuple[int, str], str] = {
-    (1, "power-on up"): "the 3-4 at full pedal after the kickdown: O 0.20 (0.41 before the "
-                        "throttle intervention) and a lock-up slip rate of 294 rad/s2: the "
-                        "engine's torque, cut by the throttle, comes back late at the profile's "
-                        "end and the engine crosses the new gear's speed ahead of its "
-                        "reference; t_shift 0.66 s in band",
-    (0, "power-on up"): "the 3-4 at full pedal after the kickdown: O 0.19 (0.38 before), "
-                        "lock-up slip rate 269 rad/s2 (as the physical level's); t_shift 0.63 s",
     (1, "coast down"): "5-4 / 4-3 j_peak 10.1 / 13.3: the on-coming film closes at the "
                        "landing with the chamber 0.3-0.5 bar over the true kiss point (the "
                        "valve's overshoot at the piston's stop) and takes 20-27 N.m at once, "

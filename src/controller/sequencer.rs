@@ -192,6 +192,9 @@ pub struct Sequencer {
     /// The throttle's authority in this power-on upshift's inertia phase [N·m] (0 where the
     /// spark alone covers the profile at `Params::t_ip`).
     pub t_th_auth: f64,
+    /// The throttle takes a large part of the inertia torque in this inertia phase: the
+    /// slip loop's integrator holds (the engine's speed error there is the manifold's lag).
+    pub th_major: bool,
     /// planned inertia-phase duration of the current shift [s]: `Params::t_ip`, stretched on
     /// a power-on upshift up to `Params::t_ip_stretch`
     pub t_ip: f64,
@@ -264,6 +267,7 @@ persist_fields!(Sequencer {
     t_on0,
     spark_share,
     t_th_auth,
+    th_major,
     t_ip,
     delta0,
     delta_end,
@@ -357,7 +361,15 @@ const UP_OFF_ALPHA_MAX: f64 = 0.5;
 const UP_ON_TH_SHARE: f64 = 0.7;
 const UP_ON_TH_LEAD: f64 = 0.08;
 const UP_ON_TH_REOPEN: f64 = 0.11;
+/// ... and for a major cut ([`TH_MAJOR`]) [s] (the full-pedal 3-4: 90 ms gave O 0.10 and a
+/// lock-up slip rate of 106 rad/s² on the reduced level, 100 ms O 0.14 and 7 / 19 rad/s²,
+/// 110 ms O 0.18).
+const UP_ON_TH_REOPEN_MAJOR: f64 = 0.10;
 const UP_ON_SPARK_KEEP: f64 = 0.7;
+/// The spark's shortfall, as a share of the peak inertia torque, over which the throttle's
+/// part is large (`Sequencer::th_major`) [R] (the full-pedal 3-4 at 5800 rpm: 0.51; the
+/// part-pedal 1-2: 0.23, whose slip loop needs its integrator on the physical level).
+const TH_MAJOR: f64 = 0.35;
 
 /// A coast downshift's fill hold lies this much over the landing confirmation [Pa] [R]; its
 /// fill may take COAST_FILL_EXTRA [s] longer than `t_fill_max` (no shift time is at stake).
@@ -643,6 +655,11 @@ impl Sequencer {
         } else {
             1.0
         };
+        // the throttle takes a large part of the inertia torque (the spark's authority short
+        // of the peak by more than TH_MAJOR of it): see `th_major`
+        self.th_major = self.t_th_auth > 0.0
+            && peak > 1e-6
+            && (peak - 0.9 * c.t_red_max.max(0.0)) > TH_MAJOR * peak;
         self.pi_slip.reset();
         self.enter(Phase::Inertia);
     }
@@ -1477,8 +1494,13 @@ impl Sequencer {
                     // clutch carries (the drum torque), not from the feedforward alone
                     self.pi_slip.integ = t_in - t_ff;
                 }
+                // (where the throttle takes a large part of the inertia torque, the engine's
+                // speed error is the manifold's lag behind the plate, not a friction error:
+                // integrated, it pulled the engine through a full-pedal 3-4's lock 2 rad/s
+                // ahead of its reference at 280 rad/s²)
                 let sat = self.p_prev[ctl] >= p.p_max - 1.0
-                    || dir * t_ff <= 0.0 && dir * (c.w_e - r.w_e) < 0.0;
+                    || dir * t_ff <= 0.0 && dir * (c.w_e - r.w_e) < 0.0
+                    || self.th_major;
                 let fb =
                     self.pi_slip
                         .update(p.kp_slip, p.ki_slip, c.w_e - r.w_e, -300.0, 300.0, h, sat);
@@ -1550,7 +1572,15 @@ impl Sequencer {
                                 let r = self.speed_reference(p, self.t_phase + t, r_b, c);
                                 self.spark_share * (-p.driveline.j_e * r.dw_e).max(0.0)
                             };
-                            let i_ahead = i_at(UP_ON_TH_LEAD).min(i_at(UP_ON_TH_REOPEN));
+                            // (a major cut, its slip loop's integrator held, reopens later:
+                            // reopened 110 ms ahead, the spark saturated while the manifold
+                            // refilled early, and the clutch took the rest, O 0.18)
+                            let reopen = if self.th_major {
+                                UP_ON_TH_REOPEN_MAJOR
+                            } else {
+                                UP_ON_TH_REOPEN
+                            };
+                            let i_ahead = i_at(UP_ON_TH_LEAD).min(i_at(reopen));
                             // (the spark's authority falls with the indicated torque the
                             // throttle takes: cut + k (T_red,max,free − k_σ cut) = share·I)
                             let k_sigma = 1.0 - p.engine.spark_efficiency(p.spark_retard_max);
@@ -1883,6 +1913,10 @@ mod tests {
                     p.driveline.j_e * ((delta0 - s.delta_end) * k_peak / s.t_ip - r_b * dw_out);
                 let share = (authority / peak).clamp(0.0, 1.0);
                 assert!((s.spark_share - share).abs() < 1e-9, "{}", s.spark_share);
+                // a major cut (the slip loop's integrator held) where the spark's shortfall
+                // exceeds TH_MAJOR of the peak
+                let major = th > 0.0 && peak - 0.9 * t_red_max > TH_MAJOR * peak;
+                assert_eq!(s.th_major, major, "{t_red_max} {t_drv_free}");
             }
         }
         // the three regimes occur (an engine with little torque for the throttle to take):
@@ -1935,7 +1969,12 @@ mod tests {
                     let r = s.speed_reference(&p, t + p.h + dt, r_b, &c);
                     (-p.driveline.j_e * r.dw_e).max(0.0)
                 };
-                let i_ahead = i_at(UP_ON_TH_LEAD).min(i_at(UP_ON_TH_REOPEN));
+                let reopen = if s.th_major {
+                    UP_ON_TH_REOPEN_MAJOR
+                } else {
+                    UP_ON_TH_REOPEN
+                };
+                let i_ahead = i_at(UP_ON_TH_LEAD).min(i_at(reopen));
                 let o = s.tick(&p, &c, &th);
                 if s.phase != Phase::Inertia {
                     break;
