@@ -407,6 +407,40 @@ def test_reference_drive_shift_type_in_band(reference_drive_by_level, level, kin
     assert not bad, bad
 
 
+# the hill start (scenarios/hill_start.csv: a launch on the grade, the 1-2 and the 2-3) with
+# default parameters: every shift in its type's band at its first command; the levels not in
+# band, with their measured figures, are strict xfails
+HILL_NOT_IN_BAND = {
+    1: "physical: the 1-2's t_shift 0.802 s (> 0.8): K2 fills from drained (0.18 s; the free "
+       "clutch drains after every shift, at standby its squeezed film drags), its torque phase "
+       "takes 0.23 s at the design jerk and its inertia phase 0.39 s",
+}
+
+
+@pytest.mark.parametrize("level", [
+    pytest.param(lv, id=LEVEL_IDS[lv],
+                 marks=([pytest.mark.xfail(strict=True, reason=HILL_NOT_IN_BAND[lv])]
+                        if lv in HILL_NOT_IN_BAND else []))
+    for lv in sorted(LEVELS, reverse=True)])
+def test_hill_start_every_shift_in_band_at_its_first_command(plant_fmu_path,
+                                                             controller_fmu_path, level):
+    """§6.4 on the hill start, both levels: the 1-2 and the 2-3 in the power-on upshift band,
+    one command each, no fault."""
+    sc = scenario_from_file(ROOT / "scenarios" / "hill_start.csv")
+    log = run_closed_loop(plant_fmu_path, controller_fmu_path,
+                          {**sc, "plant_start": LEVELS[level]})
+    assert log["_error"] is None, log["_error"]
+    shifts = detect_shifts(_arrays(log))
+    assert [(s.gear_from, s.gear_to) for s in shifts] == [(1, 2), (2, 3)]
+    commands = np.rint(log["ctl_shift_id"]).astype(int)
+    assert commands.max() - commands.min() == len(shifts)
+    bad = {f"{s.gear_from}-{s.gear_to}": {k: round(float(getattr(s, k, np.nan)), 3)
+                                          if k not in ("tieup", "faults") else k
+                                          for k, ok in band_check(s).items() if not ok}
+           for s in shifts if not all(band_check(s).values())}
+    assert not bad, bad
+
+
 def test_reference_drive_every_shift_completes_without_fault(reference_drive):
     """The main job's reference drive (88 s: launch, upshifts to 6th, cruise, the 6-3
     kickdown, tip-out and coast upshifts, braking downshifts): every shift locks, ctl_fault

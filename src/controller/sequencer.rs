@@ -1207,7 +1207,11 @@ impl Sequencer {
                 self.t_kiss += h;
             }
             let done = if coast_down {
-                touched
+                // (or landed with the driver tipping in: the engine runs up to the new gear's
+                // speed on its own torque, the drum torque the touch waits for never falls,
+                // and the inertia phase's tip-in rule locks at that speed; waiting, a 2-1
+                // with the tip-in 0.2 s into its fill timed out, E9)
+                touched || self.t_kiss >= 0.0 && c.t_e > 3.0 * p.t_pwr_on
             } else {
                 self.t_kiss >= t_squeeze - 1e-9 && squeezed
             };
