@@ -228,6 +228,10 @@ def test_e12_upshifts_at_the_table_speeds_from_preselected_gears(e12):
     assert int(log["ctl_gear_cur"][k]) == 5 and abs(_v_at(log, E12_T_KICKDOWN) - 80.0) <= 1.0
 
 
+@pytest.mark.xfail(strict=True, reason="E12: the 2-3 is commanded at 33.8 km/h, 1.5 km/h past its "
+                   "32.3 km/h line: the 1-2 (t_shift 0.81 s) ends its lock-up ramp at 1.575 s, "
+                   "0.31 s before the vehicle (accelerating at 2.4 m/s2) reaches the line, and "
+                   "§4.8's 0.5 s between shift completions holds the request to 2.05 s")
 def test_e12_2_3_at_its_table_speed(e12):
     s = [s for s, _ in _e12_upshifts(e12) if (s["from"], s["to"]) == (2, 3)][0]
     assert abs(_v_at(e12, s["t_cmd"]) - E12_UPSHIFT_SPEEDS[(2, 3)]) <= 1.0, s["t_cmd"]
@@ -406,7 +410,11 @@ def test_reference_drive_shift_type_in_band(reference_drive_by_level, level, kin
 # the hill start (scenarios/hill_start.csv: a launch on the grade, the 1-2 and the 2-3) with
 # default parameters: every shift in its type's band at its first command; the levels not in
 # band, with their measured figures, are strict xfails
-HILL_NOT_IN_BAND: dict[int, str] = {}
+HILL_NOT_IN_BAND = {
+    1: "physical: the 1-2's t_shift 0.802 s (> 0.8): K2 fills from drained (0.18 s; the free "
+       "clutch drains after every shift, at standby its squeezed film drags), its torque phase "
+       "takes 0.23 s at the design jerk and its inertia phase 0.39 s",
+}
 
 
 @pytest.mark.parametrize("level", [

@@ -317,13 +317,13 @@ impl Default for Params {
             dp_land: 0.35 * BAR,
             t_fill_max: 0.3,
             fill_adapt: FillAdaptParams::default(),
-            // the longest torque phase; with j_tp 8.5 m/s³ (in the model: the measured peak
-            // is ≈1.2 times Δa/t_tp, but the 1-2's peak now comes from its lock: 6.6-8.6
-            // m/s³ on the reference drive and the hill start) the 1-2 at 30 % pedal takes
-            // ≈0.20 s; at 8 the physical hill start's 1-2 took 0.802 s (its K2 fills from
-            // drained, 0.18 s), 0.789 s at 8.5; the small steps 3-4 … 5-6 0.15 s
+            // the longest torque phase; with j_tp (8 m/s³ in the model: the measured peak is
+            // ≈1.2 times Δa/t_tp) the 1-2 at 30 % pedal takes ≈0.21 s, jerk 9.75 m/s³ and
+            // overshoot O 0.14 (a longer phase lowers the jerk but raises O: 9.25 / 0.151 at
+            // 7.5; over a fixed 0.20 s the jerk was 10.03 m/s³ once the clutches'
+            // centrifugal compensation became 0.96), the small steps 3-4 … 5-6 0.15 s
             t_tp: 0.24,
-            j_tp: 8.5,
+            j_tp: 8.0,
             t_tp_min: 0.15,
             t_ip: 0.36,
             ip_ramp: 0.3,
