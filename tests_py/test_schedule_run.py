@@ -284,12 +284,6 @@ def test_e12_kickdown_within_1_s_and_the_next_upshift_preselected(e12):
     assert int(log["ctl_gear_presel"][k]) == kd[1]["to"], kd[1]
 
 
-@pytest.mark.xfail(strict=True, reason=(
-    "since the power-on upshift's throttle intervention (issue 16, 6th session) the full-pedal "
-    "2-3 at 6200 rpm locks at 15.65 s; 4th's preselection (2-N-4 after the settle and the "
-    "300 ms persistence) is in at 16.19 s, and the lift-off 3-4 (pedal 0 from 16.0 s) is "
-    "requested at 16.175 s, 15 ms before it (ctl_gear_presel 0 at the request); the shift "
-    "starts at 16.40 s, after the tip-out dashpot, with 4th in"))
 def test_e12_whole_run_coast_down_and_zero_faults(e12):
     """E12 as a whole: after the kickdown every shift uses a preselected gear, the coast-down
     at pedal 0 downshifts at the table's pedal-0 speeds within 1 km/h down to 20 km/h and

@@ -601,7 +601,8 @@ impl Controller {
                 let v = p.driveline.vehicle_speed(s.w_out);
                 if self.t_settle >= 0.1 - 1e-9 {
                     // a pending upshift (e.g. after a tip-out) preselects without the
-                    // persistence: its request comes before 300 ms are over
+                    // persistence: its request comes before 300 ms are over; so does one
+                    // whose line is near with the pedal pressed (upshift_soon)
                     let dv = p.driveline.r_w * self.svf[3].dx;
                     pending = upshift_pending(p, driving, v, pedal);
                     certain = upshift_soon(p, driving, v, dv, pedal);
@@ -644,6 +645,7 @@ impl Controller {
                     want,
                     engaged[sb],
                     urgent.is_some()
+                        || pending
                         || certain
                         || !matches!(self.seq.phase, Phase::Drive | Phase::Lock),
                 ) {
