@@ -24,7 +24,7 @@ fn the_throttle_angle_holds_its_manifold_pressure_on_the_plants_engine() {
             assert!(a > 0.0 && a < alpha_max, "{n} rpm {p_m} Pa: {a}");
             let p_ss = steady_manifold_pressure(&pe, a, rpm(n), e.p_amb, e.t_amb);
             assert!((p_ss - p_m).abs() < 30.0, "{n} rpm: {p_ss} vs {p_m}");
-            let t = e.torque_mbt(p_m, rpm(n), 10e5);
+            let t = e.torque(p_m, rpm(n), 0.0, 10e5);
             let back = e.p_man_for_torque(t, rpm(n), 10e5, e.p_amb);
             assert!((back - p_m).abs() < 1.0, "{back} vs {p_m}");
         }

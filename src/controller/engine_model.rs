@@ -163,26 +163,20 @@ impl EngineModel {
         (loss / self.c_sigma).sqrt().min(max_deg)
     }
 
-    /// T̂_e at MBT in steady state at the manifold pressure `p_m` [N·m].
-    #[must_use]
-    pub fn torque_mbt(&self, p_m: f64, w: f64, p_line: f64) -> f64 {
-        self.torque(p_m, w, 0.0, p_line)
-    }
-
     /// The manifold pressure [Pa] at which T̂_e at MBT is `t` at ω_e = `w` (bisection on
-    /// [`Self::torque_mbt`], which rises with p_m), within [0.1 bar, `p_max`].
+    /// [`Self::torque`] without retard, which rises with p_m), within [0.1 bar, `p_max`].
     #[must_use]
     pub fn p_man_for_torque(&self, t: f64, w: f64, p_line: f64, p_max: f64) -> f64 {
         let (mut lo, mut hi) = (0.1e5_f64.min(p_max), p_max);
-        if self.torque_mbt(hi, w, p_line) <= t {
+        if self.torque(hi, w, 0.0, p_line) <= t {
             return hi;
         }
-        if self.torque_mbt(lo, w, p_line) >= t {
+        if self.torque(lo, w, 0.0, p_line) >= t {
             return lo;
         }
         for _ in 0..40 {
             let mid = 0.5 * (lo + hi);
-            if self.torque_mbt(mid, w, p_line) < t {
+            if self.torque(mid, w, 0.0, p_line) < t {
                 lo = mid;
             } else {
                 hi = mid;

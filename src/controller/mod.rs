@@ -248,11 +248,6 @@ const TH_PREPARE: f64 = 0.97;
 const TH_REFILL: f64 = 0.25;
 const TH_PEDAL_MOVE: f64 = 0.1;
 
-/// The driver's pedal as the controller reads it [-].
-fn pedal_raw(d: &Driver) -> f64 {
-    d.pedal.clamp(0.0, 1.0)
-}
-
 /// Bandwidth of the output-speed observer [rad/s]: well below the driveline shuffle mode
 /// (≈ 12–20 Hz), so that the speed references do not feed it back.
 const OBSERVER_W: f64 = 5.0;
@@ -405,29 +400,29 @@ impl Controller {
         let t_drv = p
             .engine
             .torque_from(self.t_ig_lag, s.p_man, s.w_e, 0.0, s.p_line);
+        let pedal = d.pedal.clamp(0.0, 1.0);
         // the driver's torque under a throttle intervention: at the manifold pressure held
         // from before it (released where the driver moved the pedal meanwhile)
-        if self.th_hold > 0.0 && (pedal_raw(d) - self.pedal_free).abs() > TH_PEDAL_MOVE {
+        if self.th_hold > 0.0 && (pedal - self.pedal_free).abs() > TH_PEDAL_MOVE {
             self.th_hold = 0.0;
         }
         if self.th_hold <= 0.0 {
             self.p_man_free = s.p_man;
-            self.pedal_free = pedal_raw(d);
+            self.pedal_free = pedal;
         }
         let t_drv_free = if self.th_hold > 0.0 {
-            p.engine.torque_mbt(self.p_man_free, s.w_e, s.p_line)
+            p.engine.torque(self.p_man_free, s.w_e, 0.0, s.p_line)
         } else {
             t_drv
         };
         let t_ig = p.engine.indicated_mbt(s.p_man, s.w_e);
-        let t_red_max = t_ig * (1.0 - p.engine.spark_efficiency(p.spark_retard_max));
+        let k_red = 1.0 - p.engine.spark_efficiency(p.spark_retard_max);
+        let t_red_max = t_ig * k_red;
         let t_red_max_free = if self.th_hold > 0.0 {
-            p.engine.indicated_mbt(self.p_man_free, s.w_e)
-                * (1.0 - p.engine.spark_efficiency(p.spark_retard_max))
+            p.engine.indicated_mbt(self.p_man_free, s.w_e) * k_red
         } else {
             t_red_max
         };
-        let pedal = d.pedal.clamp(0.0, 1.0);
         // the friction set of the feedforward (θ̂ once adapted), also the observer's below
         let theta = [
             self.theta_adapt[0].unwrap_or(p.theta_nom[0]),
