@@ -418,9 +418,13 @@ def check_one_status_line(log: list[LogRecord], status: int, must_contain=()):
     return r
 
 
-def rss_bytes() -> int:
+def anon_bytes() -> int:
+    """This process's anonymous resident memory (heap and anonymous mappings): the resident
+    set less its file-backed and shared pages, which vary with the page cache's fault-around
+    while other processes (the parallel test workers) read files; a leak is anonymous."""
     import psutil
-    return psutil.Process(os.getpid()).memory_info().rss
+    m = psutil.Process(os.getpid()).memory_info()
+    return m.rss - m.shared
 
 
 def component_calls(lib, c, int_vr=0):

@@ -7,10 +7,11 @@ fmi2FreeInstance, and the library really leaves the process at dlclose.
   dlclose per FMU, with 0 errors and 0 bytes definitely or indirectly lost. Before the fix the
   panic hook (16 bytes) and the emptied registries' B-tree roots (104 + 192 bytes) were
   orphaned at every unload.
-- the same host natively, 400 cycles: resident memory after cycle 200 and at the end agree to
-  two pages (measured: equal; the first ~150 cycles raise malloc's high-water mark);
-- fmpy, 1000 cycles of simulate_fmu (which dlcloses after every run) in one fresh process: RSS
-  grows by less than 1 MB after a warm-up (the little that remains is the interpreter's).
+- the same host natively, 1000 cycles: malloc's bytes in use after cycle 500 and at the end
+  agree to 4 kB (8 bytes a cycle), the anonymous resident memory to one high-water step;
+- fmpy, 1000 cycles of simulate_fmu (which dlcloses after every run) in one fresh process: the
+  anonymous resident memory grows by less than 1 MB after a warm-up (the little that remains
+  is the interpreter's).
 """
 
 from __future__ import annotations
@@ -67,24 +68,34 @@ def test_valgrind_three_load_unload_cycles(host, fmu_loaded):
         assert re.search(r"indirectly lost: 0 bytes in 0 blocks", report), report[-3000:]
 
 
-def test_native_load_unload_cycles_flat_rss(host, fmu_loaded):
-    """400 load/run/unload cycles of the C host (no interpreter in between): the resident
-    set after cycle 200 and after cycle 400 differ by at most two pages (a leak of 100 bytes a
-    cycle would show 20 kB). Malloc's high-water mark may still step once in the first half:
-    measured on the plant, 52 kB once between cycles 100 and 150, then equal to cycle 600."""
-    p = subprocess.run([str(host)] + host_args(fmu_loaded, 400), capture_output=True,
+def test_native_load_unload_cycles_flat_memory(host, fmu_loaded):
+    """1000 load/run/unload cycles of the C host (no interpreter in between): the bytes malloc
+    has handed out and not had back (mallinfo2 in-use + mmapped) grow by at most 4 kB from
+    cycle 500 to 1000, where a leak of 8 bytes a cycle would show 4 kB, and the anonymous
+    resident memory by at most one malloc high-water step (64 kB). Measured on the plant: the
+    bytes in use rise in steps that level off (85.9 kB at cycle 100, 95.1 kB at 500, 97.0 kB
+    at 1200, then flat to 1500; with a shorter path to the library 91.2 kB from cycle 300 on:
+    the steps move with the path, that is with glibc's loader bookkeeping, and valgrind above
+    finds none of the library's blocks lost after dlclose); the anonymous memory steps by
+    48-52 kB once, at a cycle that moves with the process's environment (cycle 375 in a
+    pytest-xdist worker)."""
+    p = subprocess.run([str(host)] + host_args(fmu_loaded, 1000), capture_output=True,
                        text=True, timeout=600)
     assert p.returncode == 0 and p.stdout.rstrip().endswith("OK"), p.stdout[-3000:]
-    rss = {int(c): int(kb) for c, kb in re.findall(r"cycle (\d+) done, rss (-?\d+) kB",
-                                                    p.stdout)}
-    assert len(rss) == 400 and rss[200] > 0, p.stdout[-2000:]
-    assert rss[400] - rss[200] <= 8, f"RSS {rss[200]} kB after cycle 200, {rss[400]} after 400"
+    rows = re.findall(r"cycle (\d+) done, anon (-?\d+) kB, heap (\d+) B", p.stdout)
+    anon = {int(c): int(kb) for c, kb, _ in rows}
+    heap = {int(c): int(b) for c, _, b in rows}
+    assert len(rows) == 1000 and anon[500] > 0 and heap[500] > 0, p.stdout[-2000:]
+    assert heap[1000] - heap[500] <= 4096, (f"heap in use {heap[500]} B after cycle 500, "
+                                            f"{heap[1000]} after 1000")
+    assert anon[1000] - anon[500] <= 64, (f"anonymous memory {anon[500]} kB after cycle 500, "
+                                          f"{anon[1000]} after 1000")
 
 
 _FMPY_CYCLES = r"""
 import gc, sys
 import fmpy
-from fmi2capi import rss_bytes
+from fmi2capi import anon_bytes
 d, warm, n = sys.argv[1], int(sys.argv[2]), int(sys.argv[3])
 md = fmpy.read_model_description(d, validate=False)
 kw = dict(stop_time=0.002, output_interval=1e-3, timeout=120, model_description=md,
@@ -92,11 +103,11 @@ kw = dict(stop_time=0.002, output_interval=1e-3, timeout=120, model_description=
 first = fmpy.simulate_fmu(d, **kw).tobytes()
 for k in range(warm + n):
     if k == warm:
-        rss0 = rss_bytes()
+        mem0 = anon_bytes()
     assert fmpy.simulate_fmu(d, **kw).tobytes() == first, f"cycle {k} differs"
     if k % 10 == 9:
         gc.collect()   # fmpy's FMU objects are cyclic garbage: collect them at a steady pace
-print("grown", rss_bytes() - rss0)
+print("grown", anon_bytes() - mem0)
 """
 
 
@@ -104,11 +115,12 @@ print("grown", rss_bytes() - rss0)
 def test_fmpy_1000_load_unload_cycles_flat_memory(dut_session):
     """MI-03: in a fresh interpreter, 1000 x (dlopen -> instantiate -> simulate -> free ->
     dlclose) through fmpy.simulate_fmu after 200 warm-up cycles: every run equals the first
-    and RSS grows by less than 1 MB (measured: 0.30 MB for either FMU). gc.collect() runs every
-    10 cycles: fmpy's objects are cyclic garbage, and without it the interpreter's heap grows
-    by about 1 MB over the first 600 cycles before the collector keeps pace (the C host above
-    shows the FMU's own part is zero)."""
+    and the anonymous resident memory grows by less than 1 MB (measured: 0.30 MB for either
+    FMU). gc.collect() runs every 10 cycles: fmpy's objects are cyclic garbage, and without
+    it the interpreter's heap grows by about 1 MB over the first 600 cycles before the
+    collector keeps pace (the C host above shows the FMU's own part is zero)."""
     p = run_python(_FMPY_CYCLES, dut_session.dir, 200, 1000, timeout=1200)
     assert p.returncode == 0, p.stdout + p.stderr[-4000:]
     grown = int(re.search(r"grown (-?\d+)", p.stdout).group(1))
-    assert grown < 2**20, f"RSS grew by {grown / 2**20:.2f} MB over 1000 load/unload cycles"
+    assert grown < 2**20, (f"anonymous resident memory grew by {grown / 2**20:.2f} MB over "
+                           "1000 load/unload cycles")

@@ -21,7 +21,7 @@ import psutil
 import pytest
 
 import fmpy
-from fmi2capi import ERROR, OK, Fmi2Library, Instance, rss_bytes
+from fmi2capi import ERROR, OK, Fmi2Library, Instance, anon_bytes
 from mdinfo import in_range_value
 from smmodel import H, SC, build
 from support import assert_bit_identical, forked, load_fmu
@@ -88,15 +88,16 @@ def test_reset_loop_identical_and_flat_memory(dut):
     inst = dut.new("loop")
     first = _run(dut, inst=inst, n=60)
     assert_bit_identical(ref, first, "first run")
-    rss0 = None
+    mem0 = None
     for k in range(100):
         assert inst.reset() == OK
         got = _run(dut, inst=inst, n=60)
         assert_bit_identical(ref, got, f"run after reset no. {k + 1}")
         if k == 9:
-            rss0 = rss_bytes()
-    grown = rss_bytes() - rss0
-    assert grown < 2 * 2**20, f"RSS grew by {grown / 2**20:.2f} MB over 90 reset cycles"
+            mem0 = anon_bytes()
+    grown = anon_bytes() - mem0
+    assert grown < 2 * 2**20, (f"anonymous resident memory grew by {grown / 2**20:.2f} MB "
+                              "over 90 reset cycles")
 
 
 @forked()
@@ -306,8 +307,9 @@ def test_instantiate_free_cycles_flat_memory(dut):
 
     for _ in range(100):
         cycle()
-    rss0 = rss_bytes()
+    mem0 = anon_bytes()
     for _ in range(1000):
         cycle()
-    grown = rss_bytes() - rss0
-    assert grown < 2 * 2**20, f"RSS grew by {grown / 2**20:.2f} MB over 1000 instances"
+    grown = anon_bytes() - mem0
+    assert grown < 2 * 2**20, (f"anonymous resident memory grew by {grown / 2**20:.2f} MB "
+                              "over 1000 instances")

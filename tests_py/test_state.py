@@ -17,7 +17,7 @@ import numpy as np
 import pytest
 
 import fmpy
-from fmi2capi import ERROR, OK, check_one_status_line, fmi2Byte, rss_bytes, status_lines
+from fmi2capi import ERROR, OK, anon_bytes, check_one_status_line, fmi2Byte, status_lines
 from mdinfo import in_range_value
 from smmodel import H, I, IM, SC, T, build
 from support import assert_bit_identical, forked, run_python
@@ -325,7 +325,7 @@ def test_hostile_buffers_refused_without_crash(dut):
     inst = build(dut, SC)
     s, st = inst.get_state()
     _, data = inst.serialize(st)
-    rss0 = rss_bytes()
+    mem0 = anon_bytes()
     count = 0
     for label, buf in _variants(data, rng):
         if buf == data:
@@ -341,7 +341,7 @@ def test_hostile_buffers_refused_without_crash(dut):
         assert s == ERROR and out.value is None, f"{label}: *s == NULL changed"
         count += 2
     assert count >= 600
-    assert rss_bytes() - rss0 < 64 * 2**20, "memory grew by > 64 MB while refusing buffers"
+    assert anon_bytes() - mem0 < 64 * 2**20, "memory grew by > 64 MB while refusing buffers"
     # the untouched original still works afterwards (from the Error state, SM-05)
     s, good = inst.deserialize(data)
     assert s == OK and inst.set_state(good) == OK
@@ -365,11 +365,12 @@ def test_no_leak_over_state_cycles(dut):
 
     for _ in range(1000):
         cycle()
-    rss0 = rss_bytes()
+    mem0 = anon_bytes()
     for _ in range(10_000):
         cycle()
-    grown = rss_bytes() - rss0
-    assert grown < 2 * 2**20, f"RSS grew by {grown / 2**20:.2f} MB over 10^4 state cycles"
+    grown = anon_bytes() - mem0
+    assert grown < 2 * 2**20, (f"anonymous resident memory grew by {grown / 2**20:.2f} MB "
+                              "over 10^4 state cycles")
 
 
 # ---- cross-process (fmpy), STATE-08 portability -------------------------------------------

@@ -12,6 +12,7 @@
  * fmi2FreeInstance to free; an illegal call (logged); reset; init again; 5 steps; terminate;
  * free; dlclose. Exit 0 and "OK" only if every call returned what it must. */
 #include <dlfcn.h>
+#include <malloc.h>
 #include <math.h>
 #include <stdarg.h>
 #include <stdio.h>
@@ -121,14 +122,24 @@ static int run_cycle(int cycle, const char *lib, const char *guid, const char *r
     return 0;
 }
 
-/* resident set size from /proc/self/statm (pages -> kB), -1 if unavailable */
-static long rss_kb(void) {
-    long pages = -1, resident = -1;
+/* anonymous resident memory (heap, anonymous mappings) from /proc/self/statm: resident
+ * less the file-backed and shared pages, in kB; -1 if unavailable. (The file-backed part,
+ * the library's own pages mapped at each dlopen, varies with the page cache's fault-around
+ * when other processes read files; a leak is anonymous memory.) */
+static long anon_kb(void) {
+    long pages = -1, resident = -1, shared = -1;
     FILE *f = fopen("/proc/self/statm", "r");
     if (!f) return -1;
-    if (fscanf(f, "%ld %ld", &pages, &resident) != 2) resident = -1;
+    if (fscanf(f, "%ld %ld %ld", &pages, &resident, &shared) != 3) resident = -1;
     fclose(f);
-    return resident < 0 ? -1 : resident * 4;
+    return resident < 0 ? -1 : (resident - shared) * 4;
+}
+
+/* bytes malloc has handed out and not had back (arena chunks in use + mmapped chunks):
+ * what a leak raises, independent of the heap's fragmentation and high-water mark */
+static size_t heap_in_use(void) {
+    struct mallinfo2 m = mallinfo2();
+    return m.uordblks + m.hblkhd;
 }
 
 int main(int argc, char **argv) {
@@ -142,7 +153,7 @@ int main(int argc, char **argv) {
     for (int cycle = 1; cycle <= cycles; cycle++) {
         int rc = run_cycle(cycle, argv[1], argv[2], argv[3], vr_out, vr_in);
         if (rc != 0) return rc;
-        printf("cycle %d done, rss %ld kB\n", cycle, rss_kb());
+        printf("cycle %d done, anon %ld kB, heap %zu B\n", cycle, anon_kb(), heap_in_use());
     }
     /* per cycle: the wrong GUID, the truncated and the bit-flipped state, the illegal DoStep */
     if (n_errors_logged != 4 * cycles) {
