@@ -27,21 +27,13 @@ import pytest
 
 sys.path.insert(0, str(Path(__file__).resolve().parent.parent / "tools"))
 from closed_loop import LAUNCH_30, LEVELS, ab_scenario, run_closed_loop, shift_metrics  # noqa: E402,E501
+# the perturbations of issue 16 item 4 and the plant's return-spring preloads, as the main
+# job's robustness table runs them
+from robustness import F_RS0, PERTURBATIONS  # noqa: E402
 
 BAR = 1e5
 NOMINAL_KP = {1: 1.53 * BAR, 2: 0.95 * BAR}  # ctl_P_kp_K1/K2 defaults
-# the plant's return springs (plant-model §4.6): preload F_rs0 and the force at the kiss point
-F_RS0 = {1: 800.0, 2: 500.0}
-A_P = 6.0e-3
-PERTURBATIONS = {
-    "preload+15%": {"clu1_F_rs0": 1.15 * F_RS0[1], "clu2_F_rs0": 1.15 * F_RS0[2]},
-    "preload-15%": {"clu1_F_rs0": 0.85 * F_RS0[1], "clu2_F_rs0": 0.85 * F_RS0[2]},
-    "valve_gain+10%": {"hyd_K_F": 11.0},
-    "valve_gain-10%": {"hyd_K_F": 9.0},
-    "oil_20C": {"init_T_oil": 293.15},
-    "oil_110C": {"init_T_oil": 383.15},
-    "aged_friction": {"clutch_friction_set": 1},
-}
+A_P = 6.0e-3  # piston area of both clutches (plant-model §4.6) [m²]
 
 
 def learned(log, k):

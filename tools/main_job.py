@@ -31,7 +31,11 @@ Scenarios (no controller yet: scripted inputs, as a test rig would drive the pla
      through the native runner (out/sweep.parquet, heat maps out/sweep_12.png, out/sweep_23.png);
  11. the sensor-fault campaign (issue 18 item 6, tools/sensor_faults.py): 13 sensors x 5 faults
      x 4 manoeuvres injected by the native runner's master, one row per case
-     (out/sensor_faults.md).
+     (out/sensor_faults.md);
+ 12. the robustness table (issue 16 item 4, tools/robustness.py): return-spring preload
+     +-15 %, valve gain +-10 %, oil at 20 and 110 degC, aged friction, on both hydraulic
+     levels, every shift type of the last cycle against its §6.4 band after four
+     engagements of each clutch (out/robustness.md).
 """
 
 from __future__ import annotations
@@ -649,6 +653,22 @@ def sensor_fault_report() -> list[str]:
             f"{s['fails']} failed -> {OUT / 'sensor_faults.md'}"]
 
 
+def robustness_report() -> list[str]:
+    """The robustness table (tools/robustness.py) into out/robustness.md."""
+    import robustness
+    results = robustness.run_all()
+    (OUT / "robustness.md").write_text(robustness.report(results))
+    lines = ["robustness (out/robustness.md): the last cycle's shifts by type, after four "
+             "engagements of each clutch:"]
+    for r in results:
+        bad = sorted({f"{x['shift']} {b}" for x in r["shifts"] for b in x["bad"]})
+        state = (f"run failed: {r['error']}" if r["error"] else
+                 "every shift in band" if not bad else "out of band: " + ", ".join(bad))
+        lines.append(f"  {robustness.LEVEL_NAMES[r['level']]:8s} {r['name']:15s} "
+                     f"{r['n_shifts']} gear changes for {r['commands']} commands, {state}")
+    return lines
+
+
 def main() -> int:
     OUT.mkdir(exist_ok=True)
     runup = engine_runup()
@@ -688,6 +708,8 @@ def main() -> int:
     for line in sweep_report():
         print(line)
     for line in sensor_fault_report():
+        print(line)
+    for line in robustness_report():
         print(line)
     print(f"SSP written: {ssp.write_ssp()}")
     print(f"results written to {OUT}")

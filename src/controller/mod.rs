@@ -527,6 +527,13 @@ impl Controller {
 
         // shift start or preselection demand
         let mut urgent = None;
+        // a power-off downshift that waits for its gear synchronises on the comfort pressure
+        // (its band has no time limit, and its car feels the cone: the cone's torque reacts on
+        // the output through the gear, and at p_sync a coast 5-4's 4th took 32 N.m at the
+        // idler for 10 ms and its dog chamfer 13 N.m, a jerk of 10 m/s3 in the shift; a 4-3
+        // whose request came in the free flight of a comfort synchronisation had its chamfer
+        // struck at p_sync, 13 m/s3)
+        let mut coast_wait = false;
         if self.seq.phase == Phase::Drive && self.target != self.seq.gear && self.target != 0 {
             let g = self.seq.gear;
             let mut tgt = self.target;
@@ -576,6 +583,10 @@ impl Controller {
                     }
                     if (!start || self.forks.busy()) && worthwhile {
                         urgent = Some(tgt);
+                        coast_wait = p.driveline.ratio(tgt).abs() > p.driveline.ratio(g).abs()
+                            && ctx.t_e <= p.t_pwr_on
+                            && d.shift_force == 0
+                            && d.tip == 0;
                     }
                 }
             }
@@ -627,7 +638,7 @@ impl Controller {
         // has p_sync (its position servo is tuned on it: on the comfort pressure a fork
         // leaving 3rd ran 1.2 mm past neutral)
         let rolling = p.driveline.vehicle_speed(s.w_out).abs() >= 2.0;
-        let sync_urgent = urgent.is_some()
+        let sync_urgent = urgent.is_some() && !coast_wait
             || pending
             || self.forks.neutralising
             || !matches!(self.seq.phase, Phase::Drive | Phase::Lock) && (!rolling || pedal >= 0.05);
