@@ -370,11 +370,13 @@ def test_reference_drive_one_command_per_shift(reference_drive):
 # (j_peak m/s³, F rpm, t_shift s), are strict xfails: they fail today, and pass when fixed
 SHIFT_TYPES = ("power-on up", "power-on down", "coast up", "coast down")
 NOT_IN_BAND: dict[tuple[int, str], str] = {
-    (1, "coast down"): "5-4 / 4-3 j_peak 10.1 / 13.3: the on-coming film closes at the "
-                       "landing with the chamber 0.3-0.5 bar over the true kiss point (the "
-                       "valve's overshoot at the piston's stop) and takes 20-27 N.m at once, "
-                       "the inertia phase then asks less; these move by several m/s3 with any "
-                       "change upstream in the drive",
+    (1, "coast down"): "4-3 j_peak 13.5 (5-4 9.7, 6-5 6.2): the shift is requested while "
+                       "its preselection synchronises 3rd, and the window from the request "
+                       "holds the cone's end: 20 N.m at 3rd's idler for 40 ms (shaft 1 from "
+                       "84 to 145 rad/s at 7.7 bar of line, the locked K2's hold plus 1.5 bar, "
+                       "so the comfort pressure cannot lower it), about half a period of the "
+                       "driveline's shuffle mode, and the car rebounds with 13 m/s3 as the cone "
+                       "lets go; these move by several m/s3 with any change upstream",
 }
 
 
