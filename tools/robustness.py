@@ -4,9 +4,11 @@ most five engagements of each clutch every shift type checked against its §6.4 
 
 Each case runs ``closed_loop.ab_scenario(4)`` (five launches at 30 % pedal, each with its 1-2
 and 2-3, the pedal lifted and the brake applied to a stop after each of the first four, with
-the 3-2 / 2-1 downshifts), so each clutch fills from released at least five times; the shifts
-judged are the last of each gear pair (the fifth launch's 1-2 and 2-3, the fourth braking's
-3-2 and 2-1), by type (``shift_metrics.shift_type``, ``band_check``).
+the downshift to 1st: 3-1 in the log, the 2nd passed through), so each clutch fills from
+released at least five times; the shifts judged are the last of each gear pair (the fifth
+launch's 1-2 and 2-3, the fourth braking's downshift), by type (``shift_metrics.shift_type``,
+``band_check``). (The first cycles' 1-2 windows hold the driver's brake application and their
+2-3 comes while braking; the last cycle has neither.)
 
     .venv/bin/python tools/robustness.py [--out out/robustness.md] [--workers N]
 """
@@ -113,11 +115,12 @@ def report(results: list[dict]) -> str:
                and all(not s["bad"] for s in r["shifts"]))
     return ("# Robustness of the default calibration (issue 16 item 4)\n\n"
             "Each case: `closed_loop.ab_scenario(4)`, five launches at 30 % pedal with their "
-            "1-2 and 2-3 and four brakings to a stop with their 3-2 and 2-1, both FMUs at their "
-            "defaults but for the plant's perturbation; judged: the last shift of each gear "
-            "pair (after four engagements of each clutch), the worst of a type's figures "
-            "(j_peak m/s³, t_shift, flare rpm) and the §6.4 thresholds it misses. "
-            "(No power-on downshift in this drive.)\n\n" + table(results) +
+            "1-2 and 2-3 and four brakings to a stop with their downshift to 1st, both FMUs at "
+            "their defaults but for the plant's perturbation; judged: the last shift of each "
+            "gear pair (after four engagements of each clutch), the worst of a type's figures "
+            "(j_peak m/s³, t_shift, flare rpm) and the §6.4 thresholds it misses. (The braking "
+            "downshift, 3-1 in the log, counts as a power-on downshift: the idle engine's creep "
+            "torque.)\n\n" + table(results) +
             f"\n\n{n_in} of {len(results)} cases with every judged shift in its band.\n")
 
 
