@@ -563,18 +563,15 @@ impl Controller {
                     // (skip downshifts only: their run-up outlasts the re-preselection; a 3-2
                     // kickdown's, 0.36 s, reached 2nd's speed before its 4-2 re-preselection
                     // and K2's fill were done, and its hand-over flared 115 rpm against 53)
-                    let down_on = p.driveline.ratio(tgt).abs() > p.driveline.ratio(g).abs()
-                        && ctx.t_e > p.t_pwr_on
-                        && g != 0
-                        && g - tgt >= 2;
+                    let down = p.driveline.ratio(tgt).abs() > p.driveline.ratio(g).abs();
+                    let down_on = down && ctx.t_e > p.t_pwr_on && g != 0 && g - tgt >= 2;
                     let on_its_way = self.forks.busy() && self.forks.target == tgt && down_on;
-                    // (a coast downshift of the schedule's braking to a stop that the new gear
-                    // would not drive; one the driver forces or taps is his)
-                    let worthwhile = ctx.t_e > p.t_pwr_on
-                        || d.shift_force != 0
-                        || d.tip != 0
-                        || p.driveline.ratio(tgt).abs() <= p.driveline.ratio(g).abs()
-                        || sequencer::coast_downshift_worthwhile(p, &ctx, tgt);
+                    // the schedule's power-off downshift (one the driver forces or taps is his)
+                    let coast_down =
+                        down && ctx.t_e <= p.t_pwr_on && d.shift_force == 0 && d.tip == 0;
+                    // (not one of braking to a stop that the new gear would not drive)
+                    let worthwhile =
+                        !coast_down || sequencer::coast_downshift_worthwhile(p, &ctx, tgt);
                     let start = (engaged[sb] == tgt && !self.forks.busy() || on_its_way)
                         && !self.dashpot
                         && worthwhile;
@@ -583,10 +580,7 @@ impl Controller {
                     }
                     if (!start || self.forks.busy()) && worthwhile {
                         urgent = Some(tgt);
-                        coast_wait = p.driveline.ratio(tgt).abs() > p.driveline.ratio(g).abs()
-                            && ctx.t_e <= p.t_pwr_on
-                            && d.shift_force == 0
-                            && d.tip == 0;
+                        coast_wait = coast_down;
                     }
                 }
             }

@@ -454,6 +454,12 @@ impl Sequencer {
         }
     }
 
+    /// The share of the spark's retard authority an inertia phase's plan counts on: 90 % of
+    /// it now (the clutch takes the rest, in proportion to the profile) [N·m].
+    fn spark_authority(c: &Ctx) -> f64 {
+        0.9 * c.t_red_max.max(0.0)
+    }
+
     /// The throttle's authority in a power-on upshift's inertia phase that runs the slip
     /// `dd` [rad/s] off [N·m]: none where 90 % of the spark's retard authority covers the
     /// profile's peak inertia torque at `Params::t_ip` (the spark alone is faster and
@@ -470,7 +476,7 @@ impl Sequencer {
         let r_b = p.driveline.ratio(self.to);
         let peak =
             p.driveline.j_e * (dd.abs() * self.k_peak(p) / p.t_ip.max(1e-3) - r_b * c.dw_out);
-        if peak <= 0.9 * c.t_red_max.max(0.0) {
+        if peak <= Self::spark_authority(c) {
             0.0
         } else {
             UP_ON_TH_SHARE * c.t_drv_free.max(0.0)
@@ -606,7 +612,7 @@ impl Sequencer {
         // throttle's, where the spark's falls short) covers the peak
         // J_e (Δ k_peak / t − R_b dω_w/dt), within [t_ip, t_ip_stretch]
         self.t_th_auth = self.throttle_authority(p, c, self.delta0 - self.delta_end);
-        let authority = 0.9 * c.t_red_max.max(0.0) + self.t_th_auth;
+        let authority = Self::spark_authority(c) + self.t_th_auth;
         let cover = authority / p.driveline.j_e + r_b * c.dw_out;
         let t_cover = if cover > 1e-9 {
             (self.delta0 - self.delta_end).abs() * k_peak / cover
@@ -659,7 +665,7 @@ impl Sequencer {
         // of the peak by more than TH_MAJOR of it): see `th_major`
         self.th_major = self.t_th_auth > 0.0
             && peak > 1e-6
-            && (peak - 0.9 * c.t_red_max.max(0.0)) > TH_MAJOR * peak;
+            && (peak - Self::spark_authority(c)) > TH_MAJOR * peak;
         self.pi_slip.reset();
         self.enter(Phase::Inertia);
     }
