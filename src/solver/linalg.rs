@@ -193,6 +193,10 @@ impl DenseLu {
             if p != k {
                 let (bk, bp) = (1u64 << k, 1u64 << p);
                 for (j, m) in nz.iter_mut().enumerate() {
+                    // a column with neither row in its set holds exact zeros in both
+                    if *m & (bk | bp) == 0 {
+                        continue;
+                    }
                     a.swap(k + j * n, p + j * n);
                     if (*m & bk == 0) != (*m & bp == 0) {
                         *m ^= bk | bp;
@@ -208,6 +212,10 @@ impl DenseLu {
                 a[i + k * n] *= inv;
             }
             for j in k + 1..n {
+                // row k of a column whose set lacks it is an exact zero
+                if nz[j] & (1u64 << k) == 0 {
+                    continue;
+                }
                 let akj = a[k + j * n];
                 if akj != 0.0 {
                     for i in bits(lk) {

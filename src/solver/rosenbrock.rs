@@ -67,6 +67,8 @@ pub(crate) struct RosWork {
     /// the active states and `u_q = hγ (f_q + Σ_a W_qa u_a)`.
     active: Vec<usize>,
     n_active: usize,
+    /// Position of each state in `active` (`usize::MAX`: eliminated).
+    active_pos: Vec<usize>,
     /// The other columns (`n − n_active` of them), ascending.
     eliminated: Vec<usize>,
     /// The non-zero entries `W_qa` of the eliminated rows q in the active columns, column
@@ -107,6 +109,7 @@ impl RosWork {
             lu_h: f64::NAN,
             active: (0..n).collect(),
             n_active: n,
+            active_pos: (0..n).collect(),
             eliminated: vec![0; n],
             elim_row: Vec::with_capacity(n * n),
             elim_w: Vec::with_capacity(n * n),
@@ -360,9 +363,11 @@ impl RosWork {
             self.is_active[j] = nonzero;
             if nonzero {
                 self.active[m] = j;
+                self.active_pos[j] = m;
                 m += 1;
             } else {
                 self.eliminated[e] = j;
+                self.active_pos[j] = usize::MAX;
                 e += 1;
             }
         }
@@ -409,13 +414,31 @@ impl RosWork {
             let n = self.n;
             let w = self.jac.as_slice();
             let a = self.lu.block_mut();
-            for (jj, &j) in self.active[..m].iter().enumerate() {
-                let col = &w[j * n..(j + 1) * n];
-                let out = &mut a[jj * m..(jj + 1) * m];
-                for (o, &i) in out.iter_mut().zip(&self.active[..m]) {
-                    *o = -col[i];
+            if self.grouped {
+                // W from grouped differences is zero outside the pattern: scatter the
+                // pattern's entries of the active rows into a zeroed block, the block of
+                // the gather below (`0 - w`: +0 wherever W is zero, in both)
+                a.fill(0.0);
+                let pattern = self.groups.pattern();
+                for (jj, &j) in self.active[..m].iter().enumerate() {
+                    let col = &w[j * n..(j + 1) * n];
+                    let out = &mut a[jj * m..(jj + 1) * m];
+                    for i in pattern.rows(j) {
+                        if let Some(o) = out.get_mut(self.active_pos[i]) {
+                            *o = 0.0 - col[i];
+                        }
+                    }
+                    out[jj] += diag;
                 }
-                out[jj] += diag;
+            } else {
+                for (jj, &j) in self.active[..m].iter().enumerate() {
+                    let col = &w[j * n..(j + 1) * n];
+                    let out = &mut a[jj * m..(jj + 1) * m];
+                    for (o, &i) in out.iter_mut().zip(&self.active[..m]) {
+                        *o = 0.0 - col[i];
+                    }
+                    out[jj] += diag;
+                }
             }
         }
         stats.lu_factorizations += 1;
