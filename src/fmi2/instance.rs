@@ -141,8 +141,34 @@ pub struct Instance {
     pub model: Box<dyn Model>,
     /// (value reference, position in `info.variables`), sorted by value reference.
     vr_map: Vec<(u32, usize)>,
+    /// Position in `info.variables` by value reference (`u32::MAX`: none), when the value
+    /// references are unique and below [`DENSE_VR_LIMIT`]; else empty (`vr_map` serves).
+    vr_dense: Vec<u32>,
     /// Index of the independent variable in `store.real`.
     time_index: Option<usize>,
+}
+
+/// Largest value reference a dense lookup table is built for (a table of 4 bytes each).
+const DENSE_VR_LIMIT: u32 = 1 << 16;
+
+/// The dense position table of `vr_map` (sorted by value reference): O(1) lookups for the
+/// get/set calls of every communication step. Empty if a value reference repeats or
+/// exceeds [`DENSE_VR_LIMIT`] (the binary search of `vr_map` then serves).
+fn dense_vr_table(vr_map: &[(u32, usize)]) -> Vec<u32> {
+    let Some(&(max, _)) = vr_map.last() else {
+        return Vec::new();
+    };
+    if max >= DENSE_VR_LIMIT || vr_map.windows(2).any(|w| w[0].0 == w[1].0) {
+        return Vec::new();
+    }
+    let mut table = vec![u32::MAX; max as usize + 1];
+    for &(vr, pos) in vr_map {
+        match u32::try_from(pos) {
+            Ok(p) if p != u32::MAX => table[vr as usize] = p,
+            _ => return Vec::new(),
+        }
+    }
+    table
 }
 
 impl Instance {
@@ -167,6 +193,7 @@ impl Instance {
             .map(|(pos, v)| (v.value_reference, pos))
             .collect();
         vr_map.sort_unstable();
+        let vr_dense = dense_vr_table(&vr_map);
         let time_index = info
             .variables
             .iter()
@@ -180,6 +207,7 @@ impl Instance {
             sim: Sim::fresh(info),
             model,
             vr_map,
+            vr_dense,
             time_index,
         })
     }
@@ -299,8 +327,16 @@ impl Instance {
 
     /// The variable with value reference `vr`, with its position in the table.
     pub fn lookup(&self, vr: u32) -> Option<(usize, &'static VarDef)> {
-        let k = self.vr_map.binary_search_by_key(&vr, |e| e.0).ok()?;
-        let pos = self.vr_map.get(k)?.1;
+        let pos = if self.vr_dense.is_empty() {
+            let k = self.vr_map.binary_search_by_key(&vr, |e| e.0).ok()?;
+            self.vr_map.get(k)?.1
+        } else {
+            let pos = *self.vr_dense.get(usize::try_from(vr).ok()?)?;
+            if pos == u32::MAX {
+                return None;
+            }
+            pos as usize
+        };
         let vars: &'static [VarDef] = self.info.variables;
         vars.get(pos).map(|v| (pos, v))
     }
@@ -702,5 +738,35 @@ impl Kind for BooleanKind {
     }
     fn slot_missing(store: &VarStore, v: &VarDef) -> bool {
         store.boolean.get(v.index).is_none()
+    }
+}
+
+#[cfg(test)]
+mod vr_table_tests {
+    use super::*;
+
+    #[test]
+    fn the_dense_table_finds_what_the_binary_search_finds() {
+        let map = vec![(0, 2), (3, 0), (7, 1), (1000, 3)];
+        let t = dense_vr_table(&map);
+        assert_eq!(t.len(), 1001);
+        for vr in 0..1100u32 {
+            let by_search = map
+                .binary_search_by_key(&vr, |e| e.0)
+                .ok()
+                .map(|k| map[k].1);
+            let by_table = t
+                .get(vr as usize)
+                .filter(|&&p| p != u32::MAX)
+                .map(|&p| p as usize);
+            assert_eq!(by_search, by_table, "vr {vr}");
+        }
+    }
+
+    #[test]
+    fn repeated_or_huge_value_references_keep_the_binary_search() {
+        assert!(dense_vr_table(&[(1, 0), (1, 1)]).is_empty());
+        assert!(dense_vr_table(&[(1, 0), (DENSE_VR_LIMIT, 1)]).is_empty());
+        assert!(dense_vr_table(&[]).is_empty());
     }
 }
