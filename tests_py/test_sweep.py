@@ -107,6 +107,27 @@ def test_two_workers_give_the_serial_rows(dct_run, cluster, tmp_path):
         plot_sweep(tmp_path / "dask", x="speed", y="v_kmh")
 
 
+def test_batched_tasks_give_the_serial_rows(dct_run, cluster, tmp_path, monkeypatch):
+    """Several cases a Dask task (sweep.batch_size: 2 here, up to MAX_BATCH on a big sweep)
+    give the rows of the same cases run serially, every case once, and the sweep's
+    sweep.parquet (composed from the rows as written) holds what its case files hold."""
+    from dct_tools import sweep
+    assert sweep.batch_size(1281, 2) == sweep.MAX_BATCH
+    assert sweep.batch_size(24, 2) == 1 and sweep.batch_size(0, 2) == 1
+    monkeypatch.setattr(sweep, "BATCHES_PER_WORKER", 1)
+    assert sweep.batch_size(4, 2) == 2
+    d = load_design(design_file(tmp_path, CASE + "[factors]\npedal = [0.2, 0.4]\n"
+                                "v_kmh = [16, 22]\n"))
+    serial = run_sweep(d, tmp_path / "serial", serial=True, progress=False)
+    c, _client = cluster
+    par = run_sweep(d, tmp_path / "dask", scheduler=c.scheduler_address, progress=False)
+    assert serial["ran"] == par["ran"] == 4 and par["failed"] == 0
+    assert rows_of(tmp_path / "serial") == rows_of(tmp_path / "dask")
+    import pyarrow.parquet as pq
+    assert pq.read_table(tmp_path / "dask" / "sweep.parquet").equals(
+        read_results(tmp_path / "dask"))
+
+
 def test_a_killed_worker_still_gives_every_case_once(dct_run, cluster, tmp_path):
     d = load_design(design_file(tmp_path, CASE + "[factors]\npedal = [0.2, 0.3, 0.4]\n"
                                 "v_kmh = [16, 22]\n"))

@@ -191,13 +191,14 @@ def _specs(design: Design) -> list[dict]:
              "timeout": design.timeout, "step": design.step} for c in design.cases()]
 
 
-def _write_case(out: Path, sch: pa.Schema, rows: list[dict]):
+def _write_case(out: Path, sch: pa.Schema, rows: list[dict]) -> pa.Table:
     cols = {f.name: [r.get(f.name) for r in rows] for f in sch}
     table = pa.Table.from_pydict(cols, schema=sch)
     final = out / "cases" / f"{rows[0]['case_id']}.parquet"
     tmp = final.with_suffix(".parquet.part")
     pq.write_table(table, tmp)
     os.replace(tmp, final)
+    return table
 
 
 def _prepare(design: Design, out: Path, specs: list[dict], resume: bool) -> list[dict]:
@@ -246,12 +247,13 @@ def run_sweep(design: Design, out, scheduler: str | None = None, workers: int | 
     bar = _progress(len(pending), progress)
     failed = 0
     first = []
+    tables: dict[str, pa.Table] = {}  # this run's cases, as written
 
     def written(rows, client=None):
         nonlocal failed
         if not first:
             first.append(time.perf_counter() - t0)
-        _write_case(out, sch, rows)
+        tables[rows[0]["case_id"]] = _write_case(out, sch, rows)
         failed += rows[0].get("error") is not None
         if bar is not None:
             bar.update(1)
@@ -270,14 +272,37 @@ def run_sweep(design: Design, out, scheduler: str | None = None, workers: int | 
     finally:
         if bar is not None:
             bar.close()
-    table = read_results(out)
+    table = read_results(out, tables)
     pq.write_table(table, out / "sweep.parquet")
     return {"cases": len(specs), "ran": len(pending), "failed": failed,
             "wall_s": time.perf_counter() - t0, "first_result_s": first[0] if first else None,
             "out": str(out)}
 
 
-MAX_SUBMITS = 3  # a case lost with its worker is run again, this often in all
+MAX_SUBMITS = 3  # a batch lost with its worker is run again, this often in all
+# Cases per Dask task: up to MAX_BATCH, so that each worker still gets BATCHES_PER_WORKER
+# tasks or more (a short sweep runs a case a task). A task costs the client ~10 ms of CPU
+# (serialising the specs and the rows, the scheduler's bookkeeping), against ~0.15 s of
+# worker CPU per single-upshift case: on a 2-core machine, where the client shares the cores
+# with the workers, one case a task gave that share to the client.
+MAX_BATCH = 8
+BATCHES_PER_WORKER = 8
+
+
+def run_cases(cases: list[dict], assets: dict) -> list[list[dict]]:
+    """`run_case` for each case of a batch (a Dask task); the rows of each, in order."""
+    return [run_case(c, assets) for c in cases]
+
+
+def batch_size(n_cases: int, n_workers: int) -> int:
+    """Cases per task for `n_cases` on `n_workers` (see MAX_BATCH)."""
+    return max(1, min(MAX_BATCH, n_cases // (BATCHES_PER_WORKER * max(1, n_workers))))
+
+
+def _lost_rows(s: dict, assets: dict, error: Exception) -> list[dict]:
+    return [{"case_id": s["case_id"], "case_index": s["case_index"], **s["values"],
+             "shift_index": -1, "n_shifts": 0, "git_commit": assets["git_commit"],
+             "error": f"{type(error).__name__} (submitted {MAX_SUBMITS} times): {error}"}]
 
 
 def _run_dask(pending, assets, scheduler, workers, written):
@@ -291,52 +316,58 @@ def _run_dask(pending, assets, scheduler, workers, written):
     client = Client(scheduler or cluster)
     try:
         shipped = client.scatter(assets, broadcast=True)
+        n_workers = len(client.scheduler_info().get("workers", {})) or workers or 1
+        size = batch_size(len(pending), n_workers)
+        batches = [pending[k:k + size] for k in range(0, len(pending), size)]
         # run_case never raises for a failing case, so an exception from a future is the
         # cluster's (a lost worker, KilledWorker, a future caught between event loops after
-        # a worker's death): the case is pure, so it is submitted again, MAX_SUBMITS in all,
-        # and only then becomes an error row
+        # a worker's death): the cases are pure, so the batch is submitted again,
+        # MAX_SUBMITS in all, and only then are its cases error rows
         tries: dict[str, int] = {}
+        by_key: dict = {}
 
-        def submit(s):
-            n = tries[s["case_id"]] = tries.get(s["case_id"], 0) + 1
-            fut = client.submit(run_case, s, shipped, key=f"dct-case-{s['case_id']}-{n}",
-                                pure=False)
-            by_key[fut.key] = s
+        def submit(batch):
+            first = batch[0]["case_id"]
+            n = tries[first] = tries.get(first, 0) + 1
+            fut = client.submit(run_cases, batch, shipped,
+                                key=f"dct-cases-{first}-{len(batch)}-{n}", pure=False)
+            by_key[fut.key] = batch
             return fut
 
-        by_key: dict = {}
-        done = as_completed([submit(s) for s in pending])
+        done = as_completed([submit(b) for b in batches])
         for fut in done:
-            s = by_key.pop(fut.key)
+            batch = by_key.pop(fut.key)
             error = None
             try:
-                rows = fut.result()
+                results = fut.result()
             except Exception as e:  # noqa: BLE001 - see above
                 error = e
             fut.release()
             if error is not None:
-                if tries[s["case_id"]] < MAX_SUBMITS:
-                    done.add(submit(s))
+                if tries[batch[0]["case_id"]] < MAX_SUBMITS:
+                    done.add(submit(batch))
                     continue
-                rows = [{"case_id": s["case_id"], "case_index": s["case_index"], **s["values"],
-                         "shift_index": -1, "n_shifts": 0, "git_commit": assets["git_commit"],
-                         "error": f"{type(error).__name__} (submitted {MAX_SUBMITS} times): "
-                                  f"{error}"}]
-            written(rows, client)
+                results = [_lost_rows(s, assets, error) for s in batch]
+            for rows in results:
+                written(rows, client)
     finally:
         client.close()
         if cluster is not None:
             cluster.close()
 
 
-def read_results(out) -> pa.Table:
-    """All rows of the sweep in `out` (its cases/ dataset), by case_index and shift_index."""
+def read_results(out, known: dict[str, pa.Table] | None = None) -> pa.Table:
+    """All rows of the sweep in `out` (its cases/ dataset), by case_index and shift_index.
+    `known`: tables of cases by case_id, the contents of their files (run_sweep's own, so
+    that it reads back only the cases of earlier runs)."""
     out = Path(out)
+    known = known or {}
     parts = sorted((out / "cases").glob("*.parquet"))
     if not parts:
         stored = out / "sweep.parquet"
         if stored.is_file():
             return pq.read_table(stored)
         raise FileNotFoundError(f"{out}: no results (cases/*.parquet)")
-    table = pa.concat_tables([pq.read_table(p) for p in parts])
+    table = pa.concat_tables([known[p.stem] if p.stem in known else pq.read_table(p)
+                              for p in parts])
     return table.sort_by([("case_index", "ascending"), ("shift_index", "ascending")])
