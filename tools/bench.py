@@ -252,7 +252,7 @@ def sweep_bench(grid_cases: int | None) -> int:
         tmp = Path(tmp)
         base = "t_first = 0.3\nduration = 1.6\n[factors]\n"
         (tmp / "s.toml").write_text(base + "pedal = {min = 0.1, max = 0.5, levels = 4}\n"
-                                    "v_kmh = {min = 14, max = 30, levels = 6}\n")
+                                    "v_kmh = {min = 14, max = 30, levels = 24}\n")
         rate = {}
         for n in (1, 2):
             res = run_sweep(load_design(tmp / "s.toml"), tmp / f"w{n}", workers=n,

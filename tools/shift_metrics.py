@@ -172,13 +172,11 @@ def _lfilter2(b: np.ndarray, a: np.ndarray, x: np.ndarray, x0: float) -> np.ndar
     y0 = x0 * b.sum() / a.sum()
     z1 = b[1] * x0 - a[1] * y0 + (b[2] * x0 - a[2] * y0)
     z2 = b[2] * x0 - a[2] * y0
-    y = np.empty_like(x)
-    for n, xn in enumerate(x):
-        yn = b[0] * xn + z1
-        z1 = b[1] * xn - a[1] * yn + z2
-        z2 = b[2] * xn - a[2] * yn
-        y[n] = yn
-    return y
+    # the recursion y_n = b0 x_n + z1, z1 = b1 x_n - a1 y_n + z2, z2 = b2 x_n - a2 y_n in C
+    # (scipy's lfilter: the same values to ~1e-14 of a Python loop over the samples, which
+    # took 3 ms for the 1.6 s of a sweep case, a third of its metrics' cost)
+    from scipy.signal import lfilter
+    return lfilter(b, a, np.asarray(x, dtype=float), zi=np.array([z1, z2]))[0]
 
 
 def filtfilt2(b: np.ndarray, a: np.ndarray, x: np.ndarray, padlen: int) -> np.ndarray:
