@@ -158,13 +158,17 @@ fn dense_vr_table(vr_map: &[(u32, usize)]) -> Vec<u32> {
     let Some(&(max, _)) = vr_map.last() else {
         return Vec::new();
     };
-    if max >= DENSE_VR_LIMIT || vr_map.windows(2).any(|w| w[0].0 == w[1].0) {
+    let repeated = vr_map
+        .iter()
+        .zip(vr_map.iter().skip(1))
+        .any(|(a, b)| a.0 == b.0);
+    if max >= DENSE_VR_LIMIT || repeated {
         return Vec::new();
     }
     let mut table = vec![u32::MAX; max as usize + 1];
     for &(vr, pos) in vr_map {
-        match u32::try_from(pos) {
-            Ok(p) if p != u32::MAX => table[vr as usize] = p,
+        match (u32::try_from(pos), table.get_mut(vr as usize)) {
+            (Ok(p), Some(slot)) if p != u32::MAX => *slot = p,
             _ => return Vec::new(),
         }
     }
@@ -754,7 +758,8 @@ mod vr_table_tests {
             let by_search = map
                 .binary_search_by_key(&vr, |e| e.0)
                 .ok()
-                .map(|k| map[k].1);
+                .and_then(|k| map.get(k))
+                .map(|e| e.1);
             let by_table = t
                 .get(vr as usize)
                 .filter(|&&p| p != u32::MAX)
