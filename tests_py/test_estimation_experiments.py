@@ -299,26 +299,19 @@ def test_e8_online_k2_detects_the_negative_slope(e8):
     check_e8_online(e8, 2)
 
 
-E8_K2_REASON = (
-    "K2 (the four 1->2 inertia phases): e_mu 2.28 % > 2 % (0.24 % before the comfort "
-    "synchronisation and the coast downshift's measured initial slip rate, 2.65 % after them, "
-    "in band with the first version of the throttle intervention and 2.28 % with the last: "
-    "the figure follows the drive's timing). Analysed on the 2.65 % drive: the fit is the data's (its mu-space "
-    "RMS against the samples below the plant's true curve's); the samples themselves are off "
-    "at high slip: over 80 rad/s the reconstructed mu is 1.6 % under the plant's clu2_mu_a, "
-    "per inertia phase 0.964 / 0.959 / 0.984 / 1.015 of it (1-5 rad/s: 1.002); probably the "
-    "viscous torque at the phase start, where the film is still closing, is not the "
-    "closed-film b_v kappa_v s the estimator subtracts (not verified). Estimator work: not done")
-
-
-@pytest.mark.parametrize("clutch", [
-    1, pytest.param(2, marks=pytest.mark.xfail(strict=True, reason=E8_K2_REASON))])
+# K2's e_mu moves with the drive's timing (0.24 %, 2.65 %, 2.28 %, 1.25 % with earlier
+# calibrations; 1.95 % since the coast hold): its samples are off at high slip, over 80 rad/s
+# the reconstructed mu 1.6 % under the plant's clu2_mu_a (per inertia phase 0.964 / 0.959 /
+# 0.984 / 1.015 of it, 1-5 rad/s: 1.002), probably the viscous torque at the phase start,
+# where the film is still closing, is not the closed-film b_v kappa_v s the estimator
+# subtracts (not verified; estimator work not done).
+@pytest.mark.parametrize("clutch", [1, 2])
 def test_e8_offline_detects_the_negative_slope(cli, e8, tmp_path, clutch):
     """Offline (dct-estimate on the closed-loop log; K1: launch + four 2->1 coast downshifts,
     K2: the four 1->2 inertia phases): 100 % slope-sign agreement and e_mu within the clean
-    tolerance (measured 0.51 % / 0.45 %, both the full model). (K2 was described as refused
-    here, w_st on its bound; the estimator before issue 16's reduced model already gave it the
-    full model.)"""
+    tolerance (measured K1 0.30 %, K2 1.95 %, both the full model; see above for K2). (K2 was
+    described as refused here, w_st on its bound; the estimator before issue 16's reduced
+    model already gave it the full model.)"""
     import json
     import subprocess
 

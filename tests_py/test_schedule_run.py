@@ -369,15 +369,7 @@ def test_reference_drive_one_command_per_shift(reference_drive):
 # §6.4 every shift type on both levels; the types not yet in band, with their measured figures
 # (j_peak m/s³, F rpm, t_shift s), are strict xfails: they fail today, and pass when fixed
 SHIFT_TYPES = ("power-on up", "power-on down", "coast up", "coast down")
-NOT_IN_BAND: dict[tuple[int, str], str] = {
-    (1, "coast down"): "4-3 j_peak 13.5 (5-4 9.7, 6-5 6.2): the shift is requested while "
-                       "its preselection synchronises 3rd, and the window from the request "
-                       "holds the cone's end: 20 N.m at 3rd's idler for 40 ms (shaft 1 from "
-                       "84 to 145 rad/s at 7.7 bar of line, the locked K2's hold plus 1.5 bar, "
-                       "so the comfort pressure cannot lower it), about half a period of the "
-                       "driveline's shuffle mode, and the car rebounds with 13 m/s3 as the cone "
-                       "lets go; these move by several m/s3 with any change upstream",
-}
+NOT_IN_BAND: dict[tuple[int, str], str] = {}
 
 
 @pytest.mark.parametrize("level,kind", [
@@ -401,6 +393,47 @@ def test_reference_drive_shift_type_in_band(reference_drive_by_level, level, kin
                                           if not ok}
            for s in shifts if not all(band_check(s).values())}
     assert not bad, bad
+
+
+def _coast_in_fourth(level, tip_at=None):
+    """Coasting in 4th (rolling start at 47 km/h, pedal 0, a light brake), the schedule's
+    preselection of 3rd running; `tip_at`: the pedal to 60 % there, the brake released."""
+    pedal, brake = [(0.0, 0.0)], [(0.0, 0.15)]
+    if tip_at is not None:
+        pedal += [(tip_at, 0.0), (tip_at + 0.001, 0.6)]
+        brake += [(tip_at, 0.15), (tip_at + 0.001, 0.0)]
+    return {"duration": 4.0, "drv_selector": [(0.0, 1)], "drv_brake": brake,
+            "drv_pedal": pedal, "brake_torque_max": 3000.0,
+            "plant_start": {**rolling_start(47.0, gear=5, preselect=4), **LEVELS[level]}}
+
+
+@pytest.mark.parametrize("level", sorted(LEVELS, reverse=True), ids=LEVEL_IDS.get)
+def test_coasting_preselection_lowers_the_line_and_a_tip_in_keeps_the_clutch_locked(
+        plant_fmu_path, controller_fmu_path, level):
+    """Coasting in 4th while 3rd synchronises, the locked K2 holds the coast torque (k_res x
+    60 N.m, sequencer::coast_hold_pressure) and the synchronisation the coast pressure, so the
+    line command falls to its 5 bar minimum (at the full hold it stayed at 7.6 bar and the
+    cone's torque ended in the coast 4-3's window, 13.5 m/s3 on the physical hydraulics). A
+    tip-in to 60 % pedal in that window: the hold rises at dp_rate ahead of the engine's
+    torque, so K2 stays stuck (no slip over 1 rpm) and no fault is set."""
+    coast = run_closed_loop(plant_fmu_path, controller_fmu_path, _coast_in_fourth(level))
+    assert coast["_error"] is None, coast["_error"]
+    t = coast["time"]
+    in_4th = (np.rint(coast["ctl_gear_cur"]) == 4) & (np.rint(coast["ctl_phase"]) == 10)
+    low = np.nonzero(in_4th & (coast["ctl_p_cmd_line"] <= 5.0e5 + 1.0))[0]
+    assert low.size > 20, "no coasting preselection at the line minimum"
+    t_tip = float(t[low[0]]) + 0.02
+    log = run_closed_loop(plant_fmu_path, controller_fmu_path,
+                          _coast_in_fourth(level, tip_at=t_tip))
+    assert log["_error"] is None, log["_error"]
+    t = log["time"]
+    w = (t > t_tip) & (t < t_tip + 0.3) & (np.rint(log["ctl_phase"]) % 10 == 0)
+    assert w.sum() > 100
+    assert np.all(np.rint(log["ctl_gear_cur"][w]) == 4)
+    slip = np.abs(log["eng_speed"][w] - log["dct_w_in2"][w])
+    assert slip.max() < 1.0 * RPM, slip.max() / RPM
+    assert log["ctl_T_e_est"][w].max() > 60.0  # the engine's torque came
+    assert int(log["ctl_fault"].max()) == 0
 
 
 # the hill start (scenarios/hill_start.csv: a launch on the grade, the 1-2 and the 2-3) with

@@ -72,6 +72,12 @@ pub fn sync_pressure(p: &Params, forks_busy: bool, in_shift: bool, urgent: bool)
 /// rad/s in 60 ms, ~800 N·m at the wheels) shook the car with ±22 m/s³.
 pub const P_SYNC_COMFORT: f64 = 6.0 * BAR;
 
+/// Synchronizer supply pressure of a preselection while coasting [Pa] [R]: the line falls
+/// to its minimum (the locked clutch holds the coast torque only, see
+/// `sequencer::coast_hold_pressure`); at the comfort pressure a coast 4-3 requested during
+/// 3rd's synchronisation had the cone's 20 N.m at 3rd's idler end inside its window, 13 m/s3.
+pub const P_SYNC_COAST: f64 = 3.5 * BAR;
+
 /// Synchronizer supply pressure of a preselection inside a shift [Pa] [R]: the cone's torque
 /// reacts on the output shaft (a 6-3 kickdown's 3rd-gear synchronisation at 16.5 bar of line
 /// pressure: -0.45 m/s² in 25 ms, a jerk of 20 m/s³); at 7.5 bar of line it takes about half
@@ -143,6 +149,11 @@ mod tests {
         assert_eq!(
             line_setpoint(&p, 3.0 * BAR, 0.0, sync_pressure(&p, true, false, false)),
             7.5 * BAR
+        );
+        // coasting (the locked clutch at its coast hold): the line at its minimum
+        assert_eq!(
+            line_setpoint(&p, 3.0 * BAR, 0.0, P_SYNC_COAST),
+            p.p_line_min
         );
     }
 

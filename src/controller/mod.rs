@@ -247,6 +247,11 @@ persist_fields!(Controller {
 const TH_PREPARE: f64 = 0.97;
 const TH_REFILL: f64 = 0.25;
 const TH_PEDAL_MOVE: f64 = 0.1;
+/// Fork travel toward its gear past which the synchronizer's ring has indexed [m] [R]
+/// (blocked at 3 mm, indexed at 4.5 mm).
+const X_RING_INDEXED: f64 = 4.0e-3;
+/// Pedal below which a drive with no engine torque counts as coasting (the coast hold).
+const COAST_PEDAL: f64 = 0.02;
 
 /// Bandwidth of the output-speed observer [rad/s]: well below the driveline shuffle mode
 /// (≈ 12–20 Hz), so that the speed references do not feed it back.
@@ -466,7 +471,7 @@ impl Controller {
                 / j
         };
         self.obs.update(a_model, s.w_out, OBSERVER_W, h);
-        let ctx = Ctx {
+        let mut ctx = Ctx {
             w_e: s.w_e,
             dw_e: self.svf[0].dx,
             w_sh: s.w_in,
@@ -484,6 +489,7 @@ impl Controller {
             brake: d.brake,
             selector: d.selector.signum(),
             engaged,
+            coast_hold: false,
         };
 
         // schedule (10 ms) and shift requests
@@ -665,6 +671,23 @@ impl Controller {
             self.fault |= interlocks::FORK_TIMEOUT;
         }
 
+        // coasting while a preselection synchronises: the locked clutch holds the coast
+        // torque and the synchronisation has the coast pressure, so the line falls
+        // (interlocks::P_SYNC_COAST)
+        // (while the ring blocks: past it the sleeve's free flight and the dogs want the
+        // comfort pressure; at the coast pressure 1st's sleeve crossed to its dogs so slowly
+        // that the shaft drifted 4-6 rad/s from the idler and the dogs clashed)
+        let blocked = usize::try_from(self.forks.fork)
+            .ok()
+            .and_then(|k| s.x_fork.get(k))
+            .is_some_and(|x| self.forks.dir * x < X_RING_INDEXED);
+        let coasting = self.seq.phase == Phase::Drive
+            && ctx.t_e <= p.t_pwr_on
+            && pedal < COAST_PEDAL
+            && self.forks.busy()
+            && !self.forks.neutralising
+            && blocked;
+        ctx.coast_hold = coasting;
         // sequencer
         let mut so = self.seq.tick(p, &ctx, &theta);
         if so.timeout {
@@ -763,7 +786,7 @@ impl Controller {
         }
         if self.seq.phase == Phase::Safe {
             self.safe_outputs(p);
-            let p_line = self.line_target(p, sync_urgent);
+            let p_line = self.line_target(p, sync_urgent, coasting);
             self.fill_diag(p, &so, engaged, t_e, s, double, p_line);
             return;
         }
@@ -780,7 +803,7 @@ impl Controller {
                 clutch_current(p, set.max(0.0))
             };
         }
-        let p_line = self.line_target(p, sync_urgent);
+        let p_line = self.line_target(p, sync_urgent, coasting);
         let line_corr = self.ploop[2].update(p, p_line, s.p_line, true);
         // engine: pedal map, idle PI floor, blip, spark
         let alpha_ped = p.alpha_idle + pedal * (p.alpha_wot - p.alpha_idle);
@@ -890,9 +913,12 @@ impl Controller {
     /// L1 line-pressure setpoint for the clutch commands and the forks now (a preselection
     /// inside a shift synchronises on `interlocks::P_SYNC_SHIFT`, one that nothing waits for
     /// (`urgent` false) on `interlocks::P_SYNC_COMFORT`).
-    fn line_target(&self, p: &Params, urgent: bool) -> f64 {
+    fn line_target(&self, p: &Params, urgent: bool, coasting: bool) -> f64 {
         let in_shift = self.seq.phase.shifting() && self.seq.from != 0;
-        let p_sync = interlocks::sync_pressure(p, self.forks.busy(), in_shift, urgent);
+        let mut p_sync = interlocks::sync_pressure(p, self.forks.busy(), in_shift, urgent);
+        if coasting && !urgent {
+            p_sync = p_sync.min(interlocks::P_SYNC_COAST);
+        }
         interlocks::line_setpoint(p, self.p_cmd[0], self.p_cmd[1], p_sync)
     }
 

@@ -23,7 +23,7 @@ use super::feedforward::{
 use super::filters::Debounce;
 use super::interlocks::STALL_SPEED;
 use super::launch::{self, LaunchMode};
-use super::model::{shaft_of, Gear, REVERSE};
+use super::model::{shaft_of, ClutchGeom, Gear, REVERSE};
 use super::params::{Params, BAR};
 use super::schedule::v_up;
 use crate::{persist_enum, persist_fields};
@@ -124,6 +124,9 @@ pub struct Ctx {
     pub selector: i32,
     /// Gears engaged per shaft (from the fork positions).
     pub engaged: [Gear; 2],
+    /// Coasting (no driver torque) while a preselection synchronises: the locked clutch
+    /// holds the coast torque ([`coast_hold_pressure`]), not the engine's full torque.
+    pub coast_hold: bool,
 }
 
 /// What the sequencer commands this tick.
@@ -785,7 +788,12 @@ impl Sequencer {
             }
             Phase::Drive => {
                 let s = shaft_of(self.gear).unwrap_or(0);
-                o.p_set[s] = (self.p_prev[s] + p.dp_rate * h).min(hold[s]);
+                let hold_s = if c.coast_hold {
+                    hold[s].min(coast_hold_pressure(p, &cl[s], &theta[s], t_in))
+                } else {
+                    hold[s]
+                };
+                o.p_set[s] = (self.p_prev[s] + p.dp_rate * h).min(hold_s);
                 // the other clutch drains ctl_t_standby (default 0) after the shift: at
                 // standby its film, still squeezed from its last lock, drags tens of N·m at
                 // a high slip
@@ -1681,6 +1689,24 @@ impl Sequencer {
     }
 }
 
+/// Torque a coasting locked clutch holds at least [N·m] [R]: the engine's drag at fuel cut
+/// is 20-40 N·m; the margin covers a tip-in until the hold has risen (150 bar/s).
+const T_COAST_HOLD: f64 = 60.0;
+
+/// Hold pressure of a locked clutch while coasting [Pa]: k_res times the drum torque, at
+/// least [`T_COAST_HOLD`], so the line pressure (and with it a preselection's cone force)
+/// can fall to the coast synchronisation's.
+#[must_use]
+pub fn coast_hold_pressure(
+    p: &Params,
+    c: &ClutchGeom,
+    th: &super::model::FrictionParams,
+    t_in: f64,
+) -> f64 {
+    c.pressure_for_locked(th, p.k_res * t_in.abs().max(T_COAST_HOLD))
+        .min(p.p_max)
+}
+
 /// Duration of a power-on upshift's torque phase [s]: the hand-over lowers the axle torque
 /// by T_in (R_from − R_to), the vehicle's acceleration by Δa = T_in (R_from − R_to)/(r_w m);
 /// the linear ramp's jerk Δa/t_tp is held at the design jerk `j_tp` within
@@ -2278,6 +2304,45 @@ mod tests {
     }
 
     const RPM_TEST: f64 = std::f64::consts::PI / 30.0;
+
+    #[test]
+    fn a_coasting_drive_holds_the_coast_torque_and_a_tip_in_restores_the_full_hold() {
+        let p = Params::default();
+        let th = p.theta_nom;
+        let full = hold_pressure(&p, &p.clutch[1], &th[1]);
+        let mut s = Sequencer {
+            phase: Phase::Drive,
+            gear: 4,
+            p_prev: [0.0, full],
+            ..Sequencer::default()
+        };
+        // coasting with a preselection running: K2 (4th) falls to k_res x 60 N.m at once
+        let mut c = Ctx {
+            coast_hold: true,
+            ..ctx_coasting_in_fourth(&p)
+        };
+        let o = s.tick(&p, &c, &th);
+        let coast = coast_hold_pressure(&p, &p.clutch[1], &th[1], -35.0);
+        let t_in = drum_torque(c.t_e, p.driveline.j_e, c.dw_e);
+        assert!((o.p_set[1] - coast_hold_pressure(&p, &p.clutch[1], &th[1], t_in)).abs() < 1.0);
+        assert!((coast - p.clutch[1].pressure_for_locked(&th[1], p.k_res * 60.0)).abs() < 1e-9);
+        assert!(
+            o.p_set[1] < full - 2.0 * BAR,
+            "{} against {full}",
+            o.p_set[1]
+        );
+        // its capacity still holds the drag with the margin
+        assert!(p.clutch[1].pressure_for_locked(&th[1], 35.0 * p.k_res) <= o.p_set[1]);
+        // the pedal pressed (the caller clears coast_hold): back to the full hold at dp_rate
+        c.coast_hold = false;
+        let mut last = o.p_set[1];
+        for _ in 0..200 {
+            let o = s.tick(&p, &c, &th);
+            assert!(o.p_set[1] - last <= p.dp_rate * p.h + 1e-6);
+            last = o.p_set[1];
+        }
+        assert!((last - full).abs() < 1.0, "{last} against {full}");
+    }
 
     #[test]
     fn a_coast_downshift_braking_to_a_stop_is_skipped_where_the_new_gear_would_not_drive() {
