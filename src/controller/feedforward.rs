@@ -25,6 +25,8 @@
 //!            that controls the engine speed; capacity C = max(sgn(Δω_c) T_c*, 0)
 //!            power-on upshift: ΔT_red,ff = max(−J_e dω_e*/dt, 0)
 //!   lock:    P_hold = min(P_max, P_of_lock(k_res T_e,max)), ramp over t_lock_ramp
+//!            (coasting while a preselection's ring blocks: P_of_lock(k_res max(|T_in|,
+//!            60 N·m)), `sequencer::coast_hold_pressure`, so the line can fall)
 
 use super::filters::{quintic_down, smoothstep};
 use super::model::{ClutchGeom, FrictionParams};
