@@ -20,7 +20,9 @@ sys.path.insert(0, str(ROOT / "tools"))
 from closed_loop import (  # noqa: E402
     LEVELS, rolling_start, run_closed_loop, scenario_from_file, shift_metrics,
 )
-from shift_metrics import RATIOS, band_check, detect_faults, detect_shifts, shift_type  # noqa: E402,E501
+from shift_metrics import (  # noqa: E402
+    RATIOS, SHIFT_TYPES, band_check, detect_faults, detect_shifts, shift_type,
+)
 
 RPM = np.pi / 30.0
 R_W = 0.31  # m, plant-model §5.4
@@ -368,7 +370,6 @@ def test_reference_drive_one_command_per_shift(reference_drive):
 
 # §6.4 every shift type on both levels; the types not yet in band, with their measured figures
 # (j_peak m/s³, F rpm, t_shift s), are strict xfails: they fail today, and pass when fixed
-SHIFT_TYPES = ("power-on up", "power-on down", "coast up", "coast down")
 NOT_IN_BAND: dict[tuple[int, str], str] = {}
 
 

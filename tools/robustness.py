@@ -41,7 +41,6 @@ PERTURBATIONS = {
     "aged_friction": {"clutch_friction_set": 1},
 }
 CASES = ("nominal", *PERTURBATIONS)
-SHIFT_TYPES = ("power-on up", "power-on down", "coast up", "coast down")
 LEVEL_NAMES = {1: "physical", 0: "reduced"}
 
 
@@ -86,14 +85,14 @@ def verdict(res: dict, kind: str) -> str:
 
 
 def table(results: list[dict]) -> str:
-    head = ("| level | case | " + " | ".join(SHIFT_TYPES) +
+    head = ("| level | case | " + " | ".join(sm.SHIFT_TYPES) +
             " | gear changes / commands | faults | fills learned K1 / K2 |")
-    lines = [head, "|" + "---|" * (len(SHIFT_TYPES) + 5)]
+    lines = [head, "|" + "---|" * (len(sm.SHIFT_TYPES) + 5)]
     for r in results:
         if r["error"]:
-            cells = [f"run failed: {r['error']}"] + [""] * (len(SHIFT_TYPES) - 1)
+            cells = [f"run failed: {r['error']}"] + [""] * (len(sm.SHIFT_TYPES) - 1)
         else:
-            cells = [verdict(r, k) for k in SHIFT_TYPES]
+            cells = [verdict(r, k) for k in sm.SHIFT_TYPES]
         lines.append(f"| {LEVEL_NAMES[r['level']]} | {r['name']} | " + " | ".join(cells) +
                      f" | {r['n_shifts']} / {r['commands']} | {r['faults']} (ctl_fault "
                      f"{r['ctl_fault']}) | {r['fills'][0]} / {r['fills'][1]} |")

@@ -455,6 +455,10 @@ COAST_BAND: dict[str, tuple[float | None, float | None]] = {
 }
 
 
+# the §6.4 shift types, as shift_type names them
+SHIFT_TYPES = ("power-on up", "power-on down", "coast up", "coast down")
+
+
 def shift_type(s: Shift) -> str:
     """"power-on up", "power-on down", "coast up" or "coast down" (§6.4 shift types; power
     on = traction before the shift, T_ax,pre > 0)."""

@@ -26,7 +26,7 @@
 //!            power-on upshift: ΔT_red,ff = max(−J_e dω_e*/dt, 0)
 //!   lock:    P_hold = min(P_max, P_of_lock(k_res T_e,max)), ramp over t_lock_ramp
 //!            (coasting while a preselection's ring blocks: P_of_lock(k_res max(|T_in|,
-//!            60 N·m)), `sequencer::coast_hold_pressure`, so the line can fall)
+//!            60 N·m)), [`coast_hold_pressure`], so the line can fall)
 
 use super::filters::{quintic_down, smoothstep};
 use super::model::{ClutchGeom, FrictionParams};
@@ -84,10 +84,28 @@ pub fn kiss_points_at(p: &Params, w_e: f64) -> [f64; 2] {
     ]
 }
 
+/// Pressure that holds a locked clutch against `k_res` times the torque `t` [Pa], at most
+/// `p_max`.
+fn hold_for(p: &Params, c: &ClutchGeom, th: &FrictionParams, t: f64) -> f64 {
+    c.pressure_for_locked(th, p.k_res * t).min(p.p_max)
+}
+
 /// Hold pressure of a locked clutch.
 #[must_use]
 pub fn hold_pressure(p: &Params, c: &ClutchGeom, th: &FrictionParams) -> f64 {
-    c.pressure_for_locked(th, p.k_res * p.t_e_max).min(p.p_max)
+    hold_for(p, c, th, p.t_e_max)
+}
+
+/// Torque a coasting locked clutch holds at least [N·m] [R]: the engine's drag at fuel cut
+/// is 20-40 N·m; the margin covers a tip-in until the hold has risen (150 bar/s).
+const T_COAST_HOLD: f64 = 60.0;
+
+/// Hold pressure of a locked clutch while coasting [Pa]: k_res times the drum torque `t_in`,
+/// at least [`T_COAST_HOLD`], so the line pressure (and with it a preselection's cone force)
+/// can fall to the coast synchronisation's.
+#[must_use]
+pub fn coast_hold_pressure(p: &Params, c: &ClutchGeom, th: &FrictionParams, t_in: f64) -> f64 {
+    hold_for(p, c, th, t_in.abs().max(T_COAST_HOLD))
 }
 
 /// Torque-phase commands: (P_on, P_off, T_on*, C_off*).

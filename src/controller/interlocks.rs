@@ -74,7 +74,7 @@ pub const P_SYNC_COMFORT: f64 = 6.0 * BAR;
 
 /// Synchronizer supply pressure of a preselection while coasting [Pa] [R]: the line falls
 /// to its minimum (the locked clutch holds the coast torque only, see
-/// `sequencer::coast_hold_pressure`); at the comfort pressure a coast 4-3 requested during
+/// `feedforward::coast_hold_pressure`); at the comfort pressure a coast 4-3 requested during
 /// 3rd's synchronisation had the cone's 20 N.m at 3rd's idler end inside its window, 13 m/s3.
 pub const P_SYNC_COAST: f64 = 3.5 * BAR;
 

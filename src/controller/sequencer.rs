@@ -17,13 +17,13 @@
 
 use super::feedback::{spark_reduction, Pi};
 use super::feedforward::{
-    controlling_torque, drum_torque, fill_done, fill_pressure, hold_pressure, speed_ref,
-    standby_at, torque_phase, torque_ramp, with_lock_tail, SpeedRef,
+    coast_hold_pressure, controlling_torque, drum_torque, fill_done, fill_pressure, hold_pressure,
+    speed_ref, standby_at, torque_phase, torque_ramp, with_lock_tail, SpeedRef,
 };
 use super::filters::Debounce;
 use super::interlocks::STALL_SPEED;
 use super::launch::{self, LaunchMode};
-use super::model::{shaft_of, ClutchGeom, Gear, REVERSE};
+use super::model::{shaft_of, Gear, REVERSE};
 use super::params::{Params, BAR};
 use super::schedule::v_up;
 use crate::{persist_enum, persist_fields};
@@ -1687,24 +1687,6 @@ impl Sequencer {
         self.filling = false;
         self.enter(Phase::Abort);
     }
-}
-
-/// Torque a coasting locked clutch holds at least [N·m] [R]: the engine's drag at fuel cut
-/// is 20-40 N·m; the margin covers a tip-in until the hold has risen (150 bar/s).
-const T_COAST_HOLD: f64 = 60.0;
-
-/// Hold pressure of a locked clutch while coasting [Pa]: k_res times the drum torque, at
-/// least [`T_COAST_HOLD`], so the line pressure (and with it a preselection's cone force)
-/// can fall to the coast synchronisation's.
-#[must_use]
-pub fn coast_hold_pressure(
-    p: &Params,
-    c: &ClutchGeom,
-    th: &super::model::FrictionParams,
-    t_in: f64,
-) -> f64 {
-    c.pressure_for_locked(th, p.k_res * t_in.abs().max(T_COAST_HOLD))
-        .min(p.p_max)
 }
 
 /// Duration of a power-on upshift's torque phase [s]: the hand-over lowers the axle torque
