@@ -26,7 +26,7 @@ import closed_loop
 from dct_tools import ROOT
 from dct_tools.design import DesignError, load_design
 from dct_tools.runner import run_native
-from dct_tools.sweep import VOLATILE, read_results, run_sweep
+from dct_tools.sweep import VOLATILE, done_cases, read_results, run_sweep
 
 CASE = 't_first = 0.3\nduration = 1.6\n'
 
@@ -126,6 +126,10 @@ def test_batched_tasks_give_the_serial_rows(dct_run, cluster, tmp_path, monkeypa
     import pyarrow.parquet as pq
     assert pq.read_table(tmp_path / "dask" / "sweep.parquet").equals(
         read_results(tmp_path / "dask"))
+    # a file per task: two files of two cases each hold the four cases
+    files = sorted((tmp_path / "dask" / "cases").glob("*.parquet"))
+    assert [pq.read_table(f).num_rows for f in files] == [2, 2]
+    assert done_cases(tmp_path / "dask") == {x["case_id"] for x in d.cases()}
 
 
 def test_a_killed_worker_still_gives_every_case_once(dct_run, cluster, tmp_path):
@@ -169,7 +173,7 @@ def test_resume_runs_only_the_missing_cases(dct_run, tmp_path):
     p.kill()  # interrupted after its first case
     p.wait()
     p.stderr.close()
-    done = {f.stem for f in (out / "cases").glob("*.parquet")}
+    done = done_cases(out)
     d = load_design(path)
     ids = [c["case_id"] for c in d.cases()]
     assert 1 <= len(done) < 4, "the sweep was not interrupted"

@@ -238,6 +238,9 @@ def native_runner_costs(sc: dict, python_floor: float) -> None:
     print()
 
 
+SCALING_REPEATS = 2
+
+
 def sweep_bench(grid_cases: int | None) -> int:
     """tools/bench.py --sweep: cases per minute of a sweep of single 1-2 upshifts (rolling
     start, 1.6 s simulated) with 1 and 2 LocalCluster workers, and the wall time of the
@@ -253,16 +256,22 @@ def sweep_bench(grid_cases: int | None) -> int:
         base = "t_first = 0.3\nduration = 1.6\n[factors]\n"
         (tmp / "s.toml").write_text(base + "pedal = {min = 0.1, max = 0.5, levels = 4}\n"
                                     "v_kmh = {min = 14, max = 30, levels = 24}\n")
-        rate = {}
-        for n in (1, 2):
-            res = run_sweep(load_design(tmp / "s.toml"), tmp / f"w{n}", workers=n,
-                            progress=False)
-            # steady state: from the first result to the last (no cluster start)
-            rate[n] = 60.0 * (res["ran"] - 1) / (res["wall_s"] - res["first_result_s"])
-            print(f"sweep, {n} worker(s): {res['ran']} cases in {res['wall_s']:.1f} s "
-                  f"({res['first_result_s']:.1f} s to the first result), {rate[n]:.1f} "
-                  f"cases/min after it, {res['failed']} failed")
-        print(f"scaling 2 workers / 1 worker: {rate[2] / rate[1]:.2f}x (target >= 1.8x)")
+        # this VM's speed drifts by up to +-15 % between runs of a few seconds: the two
+        # cluster sizes run interleaved, SCALING_REPEATS times, and each keeps its best rate
+        rate = {1: 0.0, 2: 0.0}
+        for k in range(SCALING_REPEATS):
+            for n in (1, 2):
+                res = run_sweep(load_design(tmp / "s.toml"), tmp / f"w{n}-{k}", workers=n,
+                                progress=False)
+                # steady state: from the first result to the last (no cluster start)
+                r = 60.0 * (res["ran"] - 1) / (res["wall_s"] - res["first_result_s"])
+                rate[n] = max(rate[n], r)
+                print(f"sweep, {n} worker(s): {res['ran']} cases in {res['wall_s']:.1f} s "
+                      f"({res['first_result_s']:.1f} s to the first result), {r:.1f} "
+                      f"cases/min after it, {res['failed']} failed")
+        print(f"scaling 2 workers / 1 worker (best of {SCALING_REPEATS} each): "
+              f"{rate[2]:.1f} / {rate[1]:.1f} cases/min = {rate[2] / rate[1]:.2f}x "
+              f"(target >= 1.8x)")
         (tmp / "g.toml").write_text(base + "pedal = {min = 0.1, max = 0.5, levels = 21}\n"
                                     "v_kmh = {min = 14, max = 38, levels = 61}\n")
         d = load_design(tmp / "g.toml")

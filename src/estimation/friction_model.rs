@@ -306,16 +306,28 @@ impl FilmModel {
         self.h = h;
     }
 
-    fn piston_velocity(&self, h: f64, p: f64, w_e: f64, mu_oil: f64, rho: f64) -> f64 {
-        let c = &self.nominal;
-        let y = c.applied_force(p, w_e, rho, h) - c.contact_force(h);
-        let dz = y.signum() * (y.abs() - c.f_seal).max(0.0);
-        let hh = h.max(0.0);
-        let big_h = hh / c.sigma;
-        let phi_x = 1.0 - 0.9 * (-0.56 * big_h.max(0.5)).exp();
-        let c_sq = 3.0 * PI * mu_oil * c.g_a()
-            / (2.0 * c.k_g * (phi_x * hh.powi(3) + 12.0 * c.perm * c.d_l));
-        dz / (c.b_p + c_sq / c.n_s)
+    /// The in-pack piston rate `ẋ_p(h)` [m/s] at pressure `p`, drum speed `w_e` and oil
+    /// `mu_oil`, `rho` held (force balance over the seal friction, divided by the piston's and
+    /// the film's squeeze damping). The terms that do not depend on `h` are formed once here,
+    /// in the same operations as `applied_force` and the squeeze term, so the rate's value is
+    /// the same to the bit; the bisection of `step` calls it ~60 times a step.
+    fn piston_rate(&self, p: f64, w_e: f64, mu_oil: f64, rho: f64) -> impl Fn(f64) -> f64 {
+        let c = self.nominal;
+        // applied_force = p A_p + F_cf − F_rs0 − k_rs x_p, left to right
+        let f_base = p * c.a_p + c.centrifugal_force(w_e, rho) - c.f_rs0;
+        let h_open = c.h_open();
+        let squeeze = 3.0 * PI * mu_oil * c.g_a();
+        let leak = 12.0 * c.perm * c.d_l;
+        move |h: f64| {
+            let x_p = (c.n_s * (h_open - h)).max(0.0);
+            let y = f_base - c.k_rs * x_p - c.contact_force(h);
+            let dz = y.signum() * (y.abs() - c.f_seal).max(0.0);
+            let hh = h.max(0.0);
+            let big_h = hh / c.sigma;
+            let phi_x = 1.0 - 0.9 * (-0.56 * big_h.max(0.5)).exp();
+            let c_sq = squeeze / (2.0 * c.k_g * (phi_x * hh.powi(3) + leak));
+            dz / (c.b_p + c_sq / c.n_s)
+        }
     }
 
     /// Open-pack piston rate ẋ_p [m/s] (flow-limited, module doc) at separation `h`.
@@ -342,7 +354,8 @@ impl FilmModel {
             return self.output(p, w_e, rho);
         }
         // residual r(h) = h − h_old + dt ẋ_p(h)/N_s; bracket on [h_min, h_open]
-        let r = |h: f64| h - h_old + dt * self.piston_velocity(h, p, w_e, mu_oil, rho) / n_s;
+        let rate = self.piston_rate(p, w_e, mu_oil, rho);
+        let r = |h: f64| h - h_old + dt * rate(h) / n_s;
         let (r_lo, r_hi) = (r(lo0), r(hi0));
         let h_new = if r_lo >= 0.0 {
             lo0

@@ -17,9 +17,10 @@ FMUs once. Cases are pure (the same case gives the same rows), so Dask's retry a
 worker is safe, and the task key is the case id, so a case never runs twice at once.
 
 The output directory holds ``design.json`` (the design and its cases), ``cases/<case_id>.parquet``
-(one file per finished case, written atomically as the results come) and, at the end,
-``sweep.parquet`` (all rows, by case and shift). ``resume=True`` runs only the cases without a
-file; without it a directory that already holds results is an error.
+(one file per finished Dask task, named by its first case: the rows of its cases, written
+atomically as the results come; a serial sweep writes a file per case) and, at the end,
+``sweep.parquet`` (all rows, by case and shift). ``resume=True`` runs only the cases that no
+file holds (``done_cases``); without it a directory that already holds results is an error.
 """
 
 from __future__ import annotations
@@ -191,14 +192,27 @@ def _specs(design: Design) -> list[dict]:
              "timeout": design.timeout, "step": design.step} for c in design.cases()]
 
 
-def _write_case(out: Path, sch: pa.Schema, rows: list[dict]) -> pa.Table:
+def _write_batch(out: Path, sch: pa.Schema, results: list[list[dict]]) -> tuple[str, pa.Table]:
+    """Writes the rows of a batch of finished cases (a Dask task's) as one Parquet file,
+    atomically, named by its first case id; returns (file stem, table)."""
+    rows = [r for case_rows in results for r in case_rows]
     cols = {f.name: [r.get(f.name) for r in rows] for f in sch}
     table = pa.Table.from_pydict(cols, schema=sch)
-    final = out / "cases" / f"{rows[0]['case_id']}.parquet"
+    stem = rows[0]["case_id"]
+    final = out / "cases" / f"{stem}.parquet"
     tmp = final.with_suffix(".parquet.part")
     pq.write_table(table, tmp)
     os.replace(tmp, final)
-    return table
+    return stem, table
+
+
+def done_cases(out) -> set[str]:
+    """The ids of the cases whose rows the sweep in `out` holds (its cases/ files)."""
+    cases_dir = Path(out) / "cases"
+    if not cases_dir.is_dir():
+        return set()
+    return {c for p in cases_dir.glob("*.parquet")
+            for c in pq.read_table(p, columns=["case_id"]).column("case_id").to_pylist()}
 
 
 def _prepare(design: Design, out: Path, specs: list[dict], resume: bool) -> list[dict]:
@@ -207,7 +221,7 @@ def _prepare(design: Design, out: Path, specs: list[dict], resume: bool) -> list
     stored = out / "design.json"
     record = {"design": design.raw, "source": design.source,
               "cases": [{"case_id": s["case_id"], "values": s["values"]} for s in specs]}
-    done = {p.stem for p in cases_dir.glob("*.parquet")} if cases_dir.is_dir() else set()
+    done = done_cases(out)
     if stored.is_file() or done:
         if not resume:
             raise DesignError(f"{out} already holds a sweep: --resume to run its missing "
@@ -235,9 +249,10 @@ def run_sweep(design: Design, out, scheduler: str | None = None, workers: int | 
               serial: bool = False, resume: bool = False, progress: bool = True,
               plant_fmu=PLANT_FMU, controller_fmu=CONTROLLER_FMU, on_result=None) -> dict:
     """Runs the design's missing cases; returns {"cases", "ran", "failed", "wall_s",
-    "first_result_s" (cluster start and the first case), "out"}. `serial` runs them in this process (no Dask); otherwise on the cluster at
-    `scheduler`, or on a LocalCluster of `workers` (default: one per core) single-threaded
-    worker processes. `on_result(case_id, rows, client)` is called as each case is written."""
+    "first_result_s" (cluster start and the first batch), "out"}. `serial` runs them in this
+    process (no Dask); otherwise on the cluster at `scheduler`, or on a LocalCluster of
+    `workers` (default: one per core) single-threaded worker processes.
+    `on_result(case_id, rows, client)` is called for each case once its batch is written."""
     out = Path(out)
     specs = _specs(design)
     pending = _prepare(design, out, specs, resume)
@@ -247,24 +262,27 @@ def run_sweep(design: Design, out, scheduler: str | None = None, workers: int | 
     bar = _progress(len(pending), progress)
     failed = 0
     first = []
-    tables: dict[str, pa.Table] = {}  # this run's cases, as written
+    tables: dict[str, pa.Table] = {}  # this run's files (by stem), as written
 
-    def written(rows, client=None):
+    def written(results, client=None):
+        """A finished batch: its cases' rows (one list per case)."""
         nonlocal failed
         if not first:
             first.append(time.perf_counter() - t0)
-        tables[rows[0]["case_id"]] = _write_case(out, sch, rows)
-        failed += rows[0].get("error") is not None
+        stem, table = _write_batch(out, sch, results)
+        tables[stem] = table
+        failed += sum(rows[0].get("error") is not None for rows in results)
         if bar is not None:
-            bar.update(1)
+            bar.update(len(results))
         if on_result is not None:
-            on_result(rows[0]["case_id"], rows, client)
+            for rows in results:
+                on_result(rows[0]["case_id"], rows, client)
 
     try:
         if serial:
             try:
                 for s in pending:
-                    written(run_case(s, assets))
+                    written([run_case(s, assets)])
             finally:
                 close_worker()
         elif pending:
@@ -348,8 +366,7 @@ def _run_dask(pending, assets, scheduler, workers, written):
                     done.add(submit(batch))
                     continue
                 results = [_lost_rows(s, assets, error) for s in batch]
-            for rows in results:
-                written(rows, client)
+            written(results, client)
     finally:
         client.close()
         if cluster is not None:
@@ -358,8 +375,8 @@ def _run_dask(pending, assets, scheduler, workers, written):
 
 def read_results(out, known: dict[str, pa.Table] | None = None) -> pa.Table:
     """All rows of the sweep in `out` (its cases/ dataset), by case_index and shift_index.
-    `known`: tables of cases by case_id, the contents of their files (run_sweep's own, so
-    that it reads back only the cases of earlier runs)."""
+    `known`: the contents of files by their stem (run_sweep's own, so that it reads back
+    only the files of earlier runs)."""
     out = Path(out)
     known = known or {}
     parts = sorted((out / "cases").glob("*.parquet"))
