@@ -74,6 +74,23 @@ pub fn import(path: &Path) -> Result<Fmi2Import, RunError> {
     fmi::import::from_path(path).map_err(|e| RunError(format!("{}: {e}", path.display())))
 }
 
+/// The FMU's shared library, loaded once more and held: the `fmi` crate loads the library
+/// with each instance and unloads it with the instance's end, so without a holder every run
+/// of a `--serve` process loads, relocates and initialises the library again and loses what
+/// the library keeps between its instances (the plant's asperity-table nodes). Drop it
+/// after the last instance.
+pub struct LoadedLibrary(#[allow(dead_code)] <Fmi2Import as FmiImport>::Binding);
+
+pub fn keep_loaded(imp: &Fmi2Import) -> Result<LoadedLibrary, RunError> {
+    let md = imp.model_description();
+    let Some(cs) = md.co_simulation.as_ref() else {
+        return err(format!("{}: no CoSimulation interface", md.model_name));
+    };
+    imp.binding(&cs.model_identifier)
+        .map(LoadedLibrary)
+        .map_err(|e| RunError(format!("{}: loading its library: {e}", md.model_name)))
+}
+
 #[derive(Clone, Copy, PartialEq, Debug)]
 pub enum Ty {
     Real,

@@ -34,7 +34,9 @@
 //! Defaults: --plant dist/DctPlant.fmu, --controller dist/DctController.fmu, --step 0.001.
 
 use dct_runner::soak::{soak, SoakOptions};
-use dct_runner::{import, npy, run_closed_loop, Options, RunError, Scenario};
+use dct_runner::{
+    import, keep_loaded, npy, run_closed_loop, LoadedLibrary, Options, RunError, Scenario,
+};
 use fmi::fmi2::import::Fmi2Import;
 use fmi::traits::FmiImport;
 use serde_json::{json, Value};
@@ -116,15 +118,19 @@ fn parse_args() -> Result<Args, RunError> {
 }
 
 struct Fmus {
+    // the libraries are held before the imports drop (field order): see LoadedLibrary
+    _loaded: [LoadedLibrary; 2],
     plant: Fmi2Import,
     controller: Fmi2Import,
 }
 
 impl Fmus {
     fn load(plant: &Path, controller: &Path) -> Result<Fmus, RunError> {
+        let (plant, controller) = (import(plant)?, import(controller)?);
         Ok(Fmus {
-            plant: import(plant)?,
-            controller: import(controller)?,
+            _loaded: [keep_loaded(&plant)?, keep_loaded(&controller)?],
+            plant,
+            controller,
         })
     }
 

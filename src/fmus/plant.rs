@@ -69,7 +69,7 @@ impl Running {
 
 pub struct Plant {
     run: Option<Running>,
-    /// Greenwood–Williamson tables, built once per instance (plant-model §8).
+    /// Greenwood–Williamson tables (plant-model §8), the process's shared node set.
     tables: AsperityTables,
     /// The parameters of the last step, read again only when one changed.
     params: ParamCache,
@@ -141,7 +141,7 @@ impl Plant {
     pub fn new() -> Self {
         Plant {
             run: None,
-            tables: AsperityTables::new(),
+            tables: AsperityTables::shared(),
             params: ParamCache::new(),
         }
     }

@@ -12,7 +12,9 @@
 //!   `U = sqrt(12 + max(−H, 0))` (the neglected tail is below e^(−72) relative). Accuracy
 //!   ≤ 1e-12 relative on [−3, 4] (checked in the tests against the independent power series
 //!   `F_n(H) = e^(−H²/2)/√(2π) · Σ_k (−H)^k/k! · 2^((n+k−1)/2) Γ((n+k+1)/2)`).
-//! * Tables ([`AsperityTables`]): one per FMU instance, shared between both clutches, each
+//! * Tables ([`AsperityTables`]): [`AsperityTables::shared`] for the FMU instances (the
+//!   default node set in two static arrays of the library, so every instance of a process
+//!   reads the nodes any instance has computed), shared between both clutches, each
 //!   node computed once on first use, `DEFAULT_POINTS` = 1401 equidistant nodes on
 //!   H ∈ [−3, 4] (ΔH = 0.005), linear interpolation (spec §4.6/§8). Interpolation error
 //!   ≤ 4e-6 absolute and ≤ 2e-4 relative for H < 3.9 (tested; ≈ 5e-6 relative at H = 0).
@@ -111,20 +113,45 @@ fn gw_pair(big_h: f64) -> (f64, f64) {
 const PENDING: u64 = u64::MAX;
 
 /// The tables `F_{3/2}(H)` and `F_1(H)` on equidistant nodes over [`H_MIN`, `H_MAX`].
-/// Build once with [`AsperityTables::new`] and pass by reference.
+/// Build once with [`AsperityTables::new`] and pass by reference, or take the process's
+/// [`AsperityTables::shared`] ones.
 ///
 /// A node's pair of values is computed by quadrature the first time an interpolation
 /// reads it (a pure function of the node index, so the same bits whenever and by whichever
 /// thread it is computed; stored in atomics, so the tables stay `Sync`): an instance pays
 /// only for the nodes its separations reach, instead of ≈ 0.7 M exponentials (≈ 55 M
-/// instructions) at every instantiation.
+/// instructions) at every instantiation, and with the shared tables only for the nodes no
+/// instance of the process has reached before (a sweep instantiates the plant per case).
 #[derive(Debug)]
 pub struct AsperityTables {
     h_min: f64,
     step: f64,
-    f_three_halves: Box<[AtomicU64]>,
-    f_one: Box<[AtomicU64]>,
+    f_three_halves: Nodes,
+    f_one: Nodes,
 }
+
+/// A table's node values: its own, or the library's static arrays of the default node set
+/// (statics without heap memory: nothing to leak at a dlclose of the library).
+#[derive(Debug)]
+enum Nodes {
+    Owned(Box<[AtomicU64]>),
+    Shared(&'static [AtomicU64; DEFAULT_POINTS]),
+}
+
+impl std::ops::Deref for Nodes {
+    type Target = [AtomicU64];
+    fn deref(&self) -> &[AtomicU64] {
+        match self {
+            Nodes::Owned(v) => v,
+            Nodes::Shared(v) => &v[..],
+        }
+    }
+}
+
+static SHARED_THREE_HALVES: [AtomicU64; DEFAULT_POINTS] =
+    [const { AtomicU64::new(PENDING) }; DEFAULT_POINTS];
+static SHARED_ONE: [AtomicU64; DEFAULT_POINTS] =
+    [const { AtomicU64::new(PENDING) }; DEFAULT_POINTS];
 
 impl Default for AsperityTables {
     fn default() -> Self {
@@ -132,18 +159,26 @@ impl Default for AsperityTables {
     }
 }
 
+impl Clone for Nodes {
+    fn clone(&self) -> Self {
+        match self {
+            Nodes::Owned(v) => Nodes::Owned(
+                v.iter()
+                    .map(|a| AtomicU64::new(a.load(Ordering::Relaxed)))
+                    .collect(),
+            ),
+            Nodes::Shared(v) => Nodes::Shared(v),
+        }
+    }
+}
+
 impl Clone for AsperityTables {
     fn clone(&self) -> Self {
-        let copy = |v: &[AtomicU64]| -> Box<[AtomicU64]> {
-            v.iter()
-                .map(|a| AtomicU64::new(a.load(Ordering::Relaxed)))
-                .collect()
-        };
         Self {
             h_min: self.h_min,
             step: self.step,
-            f_three_halves: copy(&self.f_three_halves),
-            f_one: copy(&self.f_one),
+            f_three_halves: self.f_three_halves.clone(),
+            f_one: self.f_one.clone(),
         }
     }
 }
@@ -176,12 +211,24 @@ impl AsperityTables {
     pub fn with_points(points: usize) -> Self {
         let n = points.max(2);
         let step = (H_MAX - H_MIN) / (n - 1) as f64;
-        let pending = || -> Box<[AtomicU64]> { (0..n).map(|_| AtomicU64::new(PENDING)).collect() };
+        let pending = || Nodes::Owned((0..n).map(|_| AtomicU64::new(PENDING)).collect());
         Self {
             h_min: H_MIN,
             step,
             f_three_halves: pending(),
             f_one: pending(),
+        }
+    }
+
+    /// The default tables ([`AsperityTables::new`]'s nodes and values) on the library's
+    /// static node arrays: what one instance has computed, the next one reads.
+    #[must_use]
+    pub fn shared() -> Self {
+        Self {
+            h_min: H_MIN,
+            step: (H_MAX - H_MIN) / (DEFAULT_POINTS - 1) as f64,
+            f_three_halves: Nodes::Shared(&SHARED_THREE_HALVES),
+            f_one: Nodes::Shared(&SHARED_ONE),
         }
     }
 
@@ -322,6 +369,27 @@ impl AsperityTables {
 mod tests {
     use super::*;
     use crate::plant::plant_support::test_util::rel;
+
+    #[test]
+    fn shared_tables_are_the_default_tables_and_one_store() {
+        let (a, b) = (AsperityTables::shared(), AsperityTables::shared());
+        // a node one instance computes is the other's (the library's static arrays)
+        let h = 0.123;
+        let _ = a.f_three_halves(h);
+        let i = ((h - H_MIN) / a.step()) as usize;
+        assert_ne!(b.f_three_halves[i].load(Ordering::Relaxed), PENDING);
+        assert_ne!(b.f_one[i + 1].load(Ordering::Relaxed), PENDING);
+        // the same grid and, node for node, the same bits as a table of its own
+        let own = AsperityTables::new();
+        assert_eq!(
+            (a.len(), a.step().to_bits()),
+            (own.len(), own.step().to_bits())
+        );
+        assert!(a == own && b.clone() == own);
+        for hh in [-3.5, -1.0, 0.0, 0.7, 3.99] {
+            assert_eq!(a.f_one(hh).to_bits(), own.f_one(hh).to_bits());
+        }
+    }
 
     /// Γ(1/4) and Γ(3/4) (independent constants for the series check).
     const GAMMA_1_4: f64 = 3.625_609_908_221_908;
