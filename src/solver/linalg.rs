@@ -168,15 +168,9 @@ impl DenseLu {
 
     fn factor_sparse(&mut self) -> Result<(), Singular> {
         let n = self.dim;
-        if n == 0 {
-            self.l.start[0] = 0;
-            self.u.start[0] = 0;
-            return Ok(());
-        }
-        let a = &mut self.a.as_mut_slice()[..n * n]; // column-major: a[i + j*n]
-        let nz = &mut self.nz[..n];
+        let a = &self.a.as_slice()[..n * n]; // column-major: a[i + j*n]
         let mut finite = true;
-        for (col, m) in a.chunks_exact(n).zip(nz.iter_mut()) {
+        for (col, m) in a.chunks_exact(n.max(1)).zip(self.nz[..n].iter_mut()) {
             let mut bitset = 0u64;
             for (i, v) in col.iter().enumerate() {
                 finite &= v.is_finite();
@@ -187,6 +181,45 @@ impl DenseLu {
         if !finite {
             return Err(Singular);
         }
+        self.eliminate_sparse()
+    }
+
+    /// [`DenseLu::factor`] of a block whose non-zero entries the caller knows: `nz[j]` (from
+    /// [`DenseLu::block_and_nz_mut`]) holds, for each column `j`, exactly the rows whose entry is
+    /// non-zero, and every entry is finite. The same factors as `factor` (which finds the
+    /// same sets by scanning all `dim²` entries) without the scan. `dim <= 64` only.
+    pub(crate) fn factor_known_nz(&mut self) -> Result<(), Singular> {
+        debug_assert!(self.dim <= 64);
+        debug_assert!({
+            let n = self.dim;
+            let a = &self.a.as_slice()[..n * n];
+            a.chunks_exact(n.max(1)).zip(&self.nz[..n]).all(|(col, m)| {
+                col.iter()
+                    .enumerate()
+                    .all(|(i, v)| v.is_finite() && (*v != 0.0) == (m >> i & 1 == 1))
+            })
+        });
+        self.sparse = true;
+        self.eliminate_sparse()
+    }
+
+    /// The block ([`DenseLu::block_mut`]) and the column bit sets of
+    /// [`DenseLu::factor_known_nz`] (`dim` of them).
+    pub(crate) fn block_and_nz_mut(&mut self) -> (&mut [f64], &mut [u64]) {
+        let m = self.dim;
+        (&mut self.a.as_mut_slice()[..m * m], &mut self.nz[..m])
+    }
+
+    /// The elimination of [`DenseLu::factor`] on the block, its bit sets `nz` set.
+    fn eliminate_sparse(&mut self) -> Result<(), Singular> {
+        let n = self.dim;
+        if n == 0 {
+            self.l.start[0] = 0;
+            self.u.start[0] = 0;
+            return Ok(());
+        }
+        let a = &mut self.a.as_mut_slice()[..n * n]; // column-major: a[i + j*n]
+        let nz = &mut self.nz[..n];
         for k in 0..n {
             let p = pivot(&a[k * n..(k + 1) * n], k, bits(nz[k] & above(k)))?;
             self.piv[k] = p;

@@ -410,6 +410,7 @@ impl RosWork {
         let m = self.n_active;
         let diag = 1.0 / (h * self.tab.gamma);
         self.lu.set_dim(m);
+        let mut known_nz = false;
         {
             let n = self.n;
             let w = self.jac.as_slice();
@@ -430,6 +431,25 @@ impl RosWork {
                     }
                     out[jj] += diag;
                 }
+                if m <= 64 {
+                    // the block's non-zero entries are among the pattern's and the
+                    // diagonal: their sets for the factorisation, without its scan of m²
+                    known_nz = true;
+                    let (a, nz) = self.lu.block_and_nz_mut();
+                    for (jj, &j) in self.active[..m].iter().enumerate() {
+                        let out = &a[jj * m..(jj + 1) * m];
+                        let mut set = u64::from(out[jj] != 0.0) << jj;
+                        let mut finite = out[jj].is_finite();
+                        for i in pattern.rows(j) {
+                            if let Some(&v) = out.get(self.active_pos[i]) {
+                                finite &= v.is_finite();
+                                set |= u64::from(v != 0.0) << self.active_pos[i];
+                            }
+                        }
+                        nz[jj] = set;
+                        known_nz &= finite;
+                    }
+                }
             } else {
                 for (jj, &j) in self.active[..m].iter().enumerate() {
                     let col = &w[j * n..(j + 1) * n];
@@ -442,7 +462,11 @@ impl RosWork {
             }
         }
         stats.lu_factorizations += 1;
-        self.lu.factor()?;
+        if known_nz {
+            self.lu.factor_known_nz()?;
+        } else {
+            self.lu.factor()?;
+        }
         self.lu_h = h;
         Ok(())
     }
