@@ -68,12 +68,15 @@ NOT_CONVERGED = {
                "interlock",
 }
 NOT_BACK_IN_BAND = {
-    "preload-15%": "the last 1-2's flare 31.8 rpm (> 30; j_peak in band): in band before the "
-                   "tip-out dashpot and the coast-shift rework, when K2's kiss point was learned "
-                   "only -0.070 of the plant's -0.125 bar (now >= 75 %); not analysed yet",
+    "preload-15%": "the last 1-2's flare 45.6 rpm (> 30) and j_peak 12.0 m/s3 (> 10; nominal "
+                   "1.9 rpm, 6.6 m/s3): in band before the tip-out dashpot and the coast-shift "
+                   "rework, when K2's kiss point was learned only -0.070 of the plant's -0.125 "
+                   "bar (now >= 75 %); not analysed yet",
     "oil_20C": "no 1-2 in the drive (the blocked preselection of NOT_CONVERGED)",
-    "oil_110C": "the last 1-2's j_peak 15.3 m/s3 (> 10; nominal 9.73)",
-    "aged_friction": "the last 1-2's t_shift 0.845 s (> 0.8; nominal 0.777)",
+    "oil_110C": "the last 1-2's j_peak 10.3 m/s3 (> 10) and flare 30.9 rpm (> 30; nominal 6.6 "
+                "and 1.9)",
+    "aged_friction": "the last 1-2's t_shift 0.810 s (> 0.8; nominal 0.756) and j_peak 20.3 "
+                     "m/s3",
 }
 
 
