@@ -57,9 +57,17 @@ def scenario_json(sc: dict) -> dict:
     return out
 
 
+# np.load reads the .npy header with ast.literal_eval, and CPython 3.11's AST constructor keeps
+# its recursion depth in state shared between threads: two threads parsing at once can raise
+# "SystemError: AST constructor recursion depth mismatch" (python/cpython#106905; seen in
+# tools/sensor_faults.py's thread pool on a fresh clone), so the loads take turns
+_LOAD_LOCK = threading.Lock()
+
+
 def load_log(path) -> dict[str, np.ndarray]:
     """A dct-run log (.npy of structured records) as {name: float array}."""
-    rec = np.load(path, allow_pickle=False)
+    with _LOAD_LOCK:
+        rec = np.load(path, allow_pickle=False)
     return {n: np.ascontiguousarray(rec[n]) for n in rec.dtype.names}
 
 
