@@ -7,9 +7,10 @@ fmi2FreeInstance, and the library really leaves the process at dlclose.
   dlclose per FMU, with 0 errors and 0 bytes definitely or indirectly lost. Before the fix the
   panic hook (16 bytes) and the emptied registries' B-tree roots (104 + 192 bytes) were
   orphaned at every unload.
-- the same host natively, 1500 cycles: malloc's bytes in use grow by at most 4 kB (8 bytes a
-  cycle) over cycles 500-1000 or over 1000-1500 (the loader's bookkeeping steps, which level
-  off, may fall in one of them), the anonymous resident memory by one high-water step;
+- the same host natively, 1500 cycles: malloc's bytes in use grow by at most 4 kB over cycles
+  500-1000 or over 1000-1500 (a block leaked per cycle shows 16 kB in each; the loader's
+  bookkeeping steps, which level off, may fall in one of them), the anonymous resident memory
+  by one high-water step;
 - fmpy, 1000 cycles of simulate_fmu (which dlcloses after every run) in one fresh process: the
   anonymous resident memory grows by less than 1 MB after a warm-up (the little that remains
   is the interpreter's).
@@ -70,19 +71,20 @@ def test_valgrind_three_load_unload_cycles(host, fmu_loaded):
 
 
 def test_native_load_unload_cycles_flat_memory(host, fmu_loaded):
-    """1500 load/run/unload cycles of the C host (no interpreter in between): the bytes malloc
-    has handed out and not had back (mallinfo2 in-use + mmapped) grow by at most 4 kB in one
-    of the windows of cycles 500-1000 and 1000-1500, where a leak of one block a cycle would
-    show 16 kB in each (malloc's smallest chunk is 32 bytes), and the anonymous resident memory by at most one malloc high-water
-    step (64 kB) from cycle 500 to 1500. The bytes in use rise in steps that level off, at
-    cycles that move with the path to the library and the process's environment, that is with
-    glibc's loader bookkeeping (valgrind above finds none of the library's blocks lost after
-    dlclose): measured on the plant run alone 85.9 kB at cycle 100, 95.1 kB at 500, 97.0 kB at
-    1200, then flat to 1500; in a pytest-xdist worker the controller's +4.0 / +11.2 / +1.0 kB
-    over cycles 100-500 / 500-1000 / 1000-1500 (steps of 0.3-2.9 kB from cycle 482 to 1007,
-    the same at every run), the plant's +4.5 / +2.9 / +0.7 kB, while run alone the
-    controller's stay flat from cycle 150 on. The anonymous memory steps by 48-52 kB once, at
-    a cycle that moves with the environment (cycle 375 in a pytest-xdist worker)."""
+    """1500 load/run/unload cycles of the C host (no interpreter in between): the bytes malloc has
+    handed out and not had back (mallinfo2 in-use + mmapped) grow by at most 4 kB in one of the
+    windows of cycles 500-1000 and 1000-1500, where a leak of one block a cycle would show 16 kB
+    in each (malloc's smallest chunk is 32 bytes), and the anonymous resident memory by at most
+    one malloc high-water step (64 kB) from cycle 500 to 1500. The bytes in use rise in steps
+    that level off, at cycles that move with the path to the library and the process's
+    environment, that is with glibc's loader bookkeeping (valgrind above finds none of the
+    library's blocks lost after dlclose): measured on the plant run alone 85.9 kB at cycle 100,
+    95.1 kB at 500, 97.0 kB at 1200, then flat to 1500; in a pytest-xdist worker the
+    controller's +4.0 / +11.2 / +1.0 kB over cycles 100-500 / 500-1000 / 1000-1500 (steps of
+    0.3-2.9 kB from cycle 482 to 1007, the same at every run), the plant's +4.5 / +2.9 / +0.7
+    kB, while run alone the controller's stay flat from cycle 150 on. The anonymous memory steps
+    by 48-52 kB once, at a cycle that moves with the environment (cycle 375 in a pytest-xdist
+    worker)."""
     p = subprocess.run([str(host)] + host_args(fmu_loaded, 1500), capture_output=True,
                        text=True, timeout=900)
     assert p.returncode == 0 and p.stdout.rstrip().endswith("OK"), p.stdout[-3000:]
