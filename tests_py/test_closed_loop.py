@@ -17,7 +17,7 @@ import pytest
 
 sys.path.insert(0, str(Path(__file__).resolve().parent.parent / "tools"))
 from closed_loop import (  # noqa: E402
-    DRIVE_CYCLE, LAUNCH_30, LEVELS, run_closed_loop, shift_metrics, time_to_speed,
+    DRIVE_CYCLE, LAUNCH_30, LEVEL_NAMES, LEVELS, run_closed_loop, shift_metrics, time_to_speed,
 )
 from shift_metrics import jerk as _jerk  # noqa: E402
 
@@ -27,10 +27,9 @@ PEDAL_STEP = 1.0  # s, LAUNCH_30: brake released at 0.9-1.0 s, pedal 0.3 from 1.
 
 # the plant's hydraulic levels every launch test runs on: 1 (physical, the plant's default)
 # and 0 (reduced), with the same controller defaults
-LEVEL_IDS = {1: "physical", 0: "reduced"}
 
 
-@pytest.fixture(scope="module", params=sorted(LEVELS, reverse=True), ids=LEVEL_IDS.get)
+@pytest.fixture(scope="module", params=sorted(LEVELS, reverse=True), ids=LEVEL_NAMES.get)
 def launch(request, plant_fmu_path, controller_fmu_path):
     log = run_closed_loop(plant_fmu_path, controller_fmu_path,
                           {**LAUNCH_30, "duration": 6.0, "plant_start": LEVELS[request.param]})
@@ -215,7 +214,7 @@ def test_drive_cycle_ends_at_rest_in_first_with_both_clutches_open(cycle):
     assert abs(n.mean() - 750.0) < 60.0 and n.min() > 650.0, (n.min(), n.mean(), n.max())
 
 
-@pytest.mark.parametrize("level", sorted(LEVELS, reverse=True), ids=LEVEL_IDS.get)
+@pytest.mark.parametrize("level", sorted(LEVELS, reverse=True), ids=LEVEL_NAMES.get)
 def test_hill_start_rolls_back_less_than_10_cm(plant_fmu_path, controller_fmu_path, level):
     """E15 hill start on a 10 % grade, on both hydraulic levels: brake released as the pedal
     is pressed; roll-back < 0.1 m, 20 km/h reached, no stall, no fault."""

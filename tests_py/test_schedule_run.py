@@ -18,7 +18,7 @@ import pytest
 ROOT = Path(__file__).resolve().parent.parent
 sys.path.insert(0, str(ROOT / "tools"))
 from closed_loop import (  # noqa: E402
-    LEVELS, rolling_start, run_closed_loop, scenario_from_file, shift_metrics,
+    LEVEL_NAMES, LEVELS, rolling_start, run_closed_loop, scenario_from_file, shift_metrics,
 )
 from shift_metrics import (  # noqa: E402
     RATIOS, SHIFT_TYPES, band_check, detect_faults, detect_shifts, shift_type,
@@ -318,7 +318,6 @@ def test_e12_no_fork_motion_on_a_loaded_shaft(e12):
 
 
 # ---- the reference drive of the main job ------------------------------------------------------
-LEVEL_IDS = {1: "physical", 0: "reduced"}
 
 
 @pytest.fixture(scope="module")
@@ -337,7 +336,7 @@ def reference_drive_by_level(plant_fmu_path, controller_fmu_path):
     return run
 
 
-@pytest.fixture(params=sorted(LEVELS, reverse=True), ids=LEVEL_IDS.get)
+@pytest.fixture(params=sorted(LEVELS, reverse=True), ids=LEVEL_NAMES.get)
 def reference_drive(request, reference_drive_by_level):
     return reference_drive_by_level(request.param)
 
@@ -374,7 +373,7 @@ NOT_IN_BAND: dict[tuple[int, str], str] = {}
 
 
 @pytest.mark.parametrize("level,kind", [
-    pytest.param(lv, kd, id=f"{LEVEL_IDS[lv]}-{kd.replace(' ', '_')}",
+    pytest.param(lv, kd, id=f"{LEVEL_NAMES[lv]}-{kd.replace(' ', '_')}",
                  marks=([pytest.mark.xfail(strict=True, reason=NOT_IN_BAND[(lv, kd)])]
                         if (lv, kd) in NOT_IN_BAND else []))
     for lv in sorted(LEVELS, reverse=True) for kd in SHIFT_TYPES])
@@ -408,7 +407,7 @@ def _coast_in_fourth(level, tip_at=None):
             "plant_start": {**rolling_start(47.0, gear=5, preselect=4), **LEVELS[level]}}
 
 
-@pytest.mark.parametrize("level", sorted(LEVELS, reverse=True), ids=LEVEL_IDS.get)
+@pytest.mark.parametrize("level", sorted(LEVELS, reverse=True), ids=LEVEL_NAMES.get)
 def test_coasting_preselection_lowers_the_line_and_a_tip_in_keeps_the_clutch_locked(
         plant_fmu_path, controller_fmu_path, level):
     """Coasting in 4th while 3rd synchronises, the locked K2 holds the coast torque (k_res x
@@ -448,7 +447,7 @@ HILL_NOT_IN_BAND = {
 
 
 @pytest.mark.parametrize("level", [
-    pytest.param(lv, id=LEVEL_IDS[lv],
+    pytest.param(lv, id=LEVEL_NAMES[lv],
                  marks=([pytest.mark.xfail(strict=True, reason=HILL_NOT_IN_BAND[lv])]
                         if lv in HILL_NOT_IN_BAND else []))
     for lv in sorted(LEVELS, reverse=True)])

@@ -74,6 +74,7 @@ def scenario_from_file(path) -> dict:
 # plant start values of the two hydraulic levels (plant-model §9.3): the physical valves,
 # chambers and spools (the plant's default) and the reduced static characteristics with lags
 LEVELS = {1: {"hyd_level": 1, "syn_level": 1}, 0: {"hyd_level": 0, "syn_level": 0}}
+LEVEL_NAMES = {1: "physical", 0: "reduced"}
 
 PLANT_TRUTH = (
     "veh_v", "veh_a", "veh_x", "dct_gear_1", "dct_gear_2", "clu1_stuck", "clu2_stuck",

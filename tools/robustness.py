@@ -25,7 +25,9 @@ import numpy as np
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 import shift_metrics as sm  # noqa: E402
-from closed_loop import CONTROLLER_FMU, LEVELS, PLANT_FMU, ab_scenario, run_closed_loop  # noqa: E402,E501
+from closed_loop import (  # noqa: E402
+    CONTROLLER_FMU, LEVEL_NAMES, LEVELS, PLANT_FMU, ab_scenario, run_closed_loop,
+)
 
 # the plant's return springs (plant-model §4.6): preload F_rs0 of K1 and K2 [N]
 F_RS0 = {1: 800.0, 2: 500.0}
@@ -41,7 +43,6 @@ PERTURBATIONS = {
     "aged_friction": {"clutch_friction_set": 1},
 }
 CASES = ("nominal", *PERTURBATIONS)
-LEVEL_NAMES = {1: "physical", 0: "reduced"}
 
 
 def run_case(name: str, level: int, plant_fmu=PLANT_FMU, controller_fmu=CONTROLLER_FMU) -> dict:
