@@ -27,8 +27,6 @@ PEDAL_STEP = 1.0  # s, LAUNCH_30: brake released at 0.9-1.0 s, pedal 0.3 from 1.
 
 # the plant's hydraulic levels every launch test runs on: 1 (physical, the plant's default)
 # and 0 (reduced), with the same controller defaults
-
-
 @pytest.fixture(scope="module", params=sorted(LEVELS, reverse=True), ids=LEVEL_NAMES.get)
 def launch(request, plant_fmu_path, controller_fmu_path):
     log = run_closed_loop(plant_fmu_path, controller_fmu_path,

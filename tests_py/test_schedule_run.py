@@ -318,8 +318,6 @@ def test_e12_no_fork_motion_on_a_loaded_shaft(e12):
 
 
 # ---- the reference drive of the main job ------------------------------------------------------
-
-
 @pytest.fixture(scope="module")
 def reference_drive_by_level(plant_fmu_path, controller_fmu_path):
     """The reference drive's log on a hydraulic level (one run per level and module)."""
