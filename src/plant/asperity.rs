@@ -153,6 +153,11 @@ static SHARED_THREE_HALVES: [AtomicU64; DEFAULT_POINTS] =
 static SHARED_ONE: [AtomicU64; DEFAULT_POINTS] =
     [const { AtomicU64::new(PENDING) }; DEFAULT_POINTS];
 
+/// The spacing of `n` equidistant nodes over [`H_MIN`, `H_MAX`].
+fn node_step(n: usize) -> f64 {
+    (H_MAX - H_MIN) / (n - 1) as f64
+}
+
 impl Default for AsperityTables {
     fn default() -> Self {
         Self::new()
@@ -210,7 +215,7 @@ impl AsperityTables {
     #[must_use]
     pub fn with_points(points: usize) -> Self {
         let n = points.max(2);
-        let step = (H_MAX - H_MIN) / (n - 1) as f64;
+        let step = node_step(n);
         let pending = || Nodes::Owned((0..n).map(|_| AtomicU64::new(PENDING)).collect());
         Self {
             h_min: H_MIN,
@@ -226,7 +231,7 @@ impl AsperityTables {
     pub fn shared() -> Self {
         Self {
             h_min: H_MIN,
-            step: (H_MAX - H_MIN) / (DEFAULT_POINTS - 1) as f64,
+            step: node_step(DEFAULT_POINTS),
             f_three_halves: Nodes::Shared(&SHARED_THREE_HALVES),
             f_one: Nodes::Shared(&SHARED_ONE),
         }
