@@ -414,43 +414,41 @@ impl RosWork {
         {
             let n = self.n;
             let w = self.jac.as_slice();
-            let a = self.lu.block_mut();
             if self.grouped {
                 // W from grouped differences is zero outside the pattern: scatter the
                 // pattern's entries of the active rows into a zeroed block, the block of
-                // the gather below (`0 - w`: +0 wherever W is zero, in both)
+                // the gather below (`0 - w`: +0 wherever W is zero, in both). Up to 64
+                // active states the same pass records each column's non-zero rows (among
+                // the pattern's and the diagonal) for the factorisation, which then skips
+                // its scan of m² entries.
+                let sets = m <= 64;
+                let mut finite = true;
+                let (a, nz) = self.lu.block_and_nz_mut();
                 a.fill(0.0);
                 let pattern = self.groups.pattern();
                 for (jj, &j) in self.active[..m].iter().enumerate() {
                     let col = &w[j * n..(j + 1) * n];
                     let out = &mut a[jj * m..(jj + 1) * m];
+                    let mut set = 0u64;
                     for i in pattern.rows(j) {
-                        if let Some(o) = out.get_mut(self.active_pos[i]) {
+                        let ii = self.active_pos[i];
+                        if let Some(o) = out.get_mut(ii) {
                             *o = 0.0 - col[i];
+                            if sets && ii != jj {
+                                finite &= o.is_finite();
+                                set |= u64::from(*o != 0.0) << ii;
+                            }
                         }
                     }
                     out[jj] += diag;
-                }
-                if m <= 64 {
-                    // the block's non-zero entries are among the pattern's and the
-                    // diagonal: their sets for the factorisation, without its scan of m²
-                    known_nz = true;
-                    let (a, nz) = self.lu.block_and_nz_mut();
-                    for (jj, &j) in self.active[..m].iter().enumerate() {
-                        let out = &a[jj * m..(jj + 1) * m];
-                        let mut set = u64::from(out[jj] != 0.0) << jj;
-                        let mut finite = out[jj].is_finite();
-                        for i in pattern.rows(j) {
-                            if let Some(&v) = out.get(self.active_pos[i]) {
-                                finite &= v.is_finite();
-                                set |= u64::from(v != 0.0) << self.active_pos[i];
-                            }
-                        }
-                        nz[jj] = set;
-                        known_nz &= finite;
+                    if sets {
+                        finite &= out[jj].is_finite();
+                        nz[jj] = set | u64::from(out[jj] != 0.0) << jj;
                     }
                 }
+                known_nz = sets && finite;
             } else {
+                let a = self.lu.block_mut();
                 for (jj, &j) in self.active[..m].iter().enumerate() {
                     let col = &w[j * n..(j + 1) * n];
                     let out = &mut a[jj * m..(jj + 1) * m];
