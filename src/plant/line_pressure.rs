@@ -33,7 +33,7 @@ use super::hydraulic_laws::{
     P_MIN_CAVITATION,
 };
 use super::plant_support::{
-    clamp, require_in_range, require_non_negative, require_positive, solve_bracketed, ParamError,
+    clamp, require_in_range, require_non_negative, require_positive, ParamError,
 };
 use std::f64::consts::PI;
 
@@ -420,44 +420,133 @@ pub struct LinePressureSolution {
 #[must_use]
 pub fn line_flow_residual(p: &LinePressureParams, u: &LinePressureInputs, p_line: f64) -> f64 {
     let x_r = regulator_spool_position(&p.regulator, p_line, u.p_pil);
+    residual_at(p, u, p_line, x_r)
+}
+
+/// [`line_flow_residual`] with the spool at `x_r` (its quasi-static position at `p_line`).
+fn residual_at(p: &LinePressureParams, u: &LinePressureInputs, p_line: f64, x_r: f64) -> f64 {
     dump_flow(&p.regulator, x_r, p_line, u.rho) + u.consumer_flow + p.regulator.k_leak_line * p_line
         - pump_flow(&p.pump, u.w_e, p_line)
 }
 
+/// [`line_flow_residual`] and its derivative ∂r/∂p_L at `p_line` (at a kink of the
+/// piecewise expressions, the derivative of the branch they take there): the dump edge's
+/// flow gain through the spool's opening and the pressure drop, the line leakage and the
+/// pump's leakage.
+fn line_flow_residual_and_slope(
+    p: &LinePressureParams,
+    u: &LinePressureInputs,
+    p_line: f64,
+) -> (f64, f64) {
+    let reg = &p.regulator;
+    let x_r = regulator_spool_position(reg, p_line, u.p_pil);
+    let residual = residual_at(p, u, p_line, x_r);
+    // ∂x_r/∂p_L where the dump edge is open between the stops, and its opening branch's at
+    // the edge itself (the cracking pressure, where the solve starts) (x_r from the force
+    // balance k_r·x + c·(x − x_lap)·Δp = net0: (A_fb − c·(x − x_lap)·[Δp > 0])/(k_r + c·Δp))
+    let dp = p_line - reg.p_lube;
+    let dx = if x_r >= reg.x_lap && x_r < reg.x_r_max {
+        let c = reg.flow_force_factor();
+        let (c_dp, dc_dp) = if dp > 0.0 { (c * dp, c) } else { (0.0, 0.0) };
+        (reg.a_fb - dc_dp * (x_r - reg.x_lap)) / (reg.k_r + c_dp)
+    } else {
+        0.0
+    };
+    // (H2) Q = C_d·A·√(2/ρ)·Δp·s^(-1/4), s = Δp² + Δp_tr²: ∂Q/∂p_L = C_d·√(2/ρ)·(w_r·ẋ·Δp·s^(-1/4)
+    // + A·(Δp²/2 + Δp_tr²)·s^(-5/4)) (s^(-1/4) by two square roots: no pow on this path)
+    let area = dump_area(reg, x_r);
+    let s = dp * dp + reg.dp_tr * reg.dp_tr;
+    let dump_gain = if u.rho > 0.0 && s > 0.0 && (area > 0.0 || dx > 0.0) {
+        let q4 = s.sqrt().sqrt();
+        reg.c_d
+            * (2.0 / u.rho).sqrt()
+            * (reg.w_r * dx * dp / q4 + area * (0.5 * dp * dp + reg.dp_tr * reg.dp_tr) / (s * q4))
+    } else {
+        0.0
+    };
+    let pump_gain = if pump_flow(&p.pump, u.w_e, p_line) > 0.0 {
+        p.pump.k_pl
+    } else {
+        0.0
+    };
+    (residual, dump_gain + reg.k_leak_line + pump_gain)
+}
+
 /// Quasi-static line pressure and spool position for the given pilot pressure, pump speed,
 /// consumer flow and oil density (see the module documentation for the regimes).
+///
+/// The root of the monotone flow residual by Newton's method from the cracking pressure,
+/// safeguarded by the bracket of the points seen on either side of the root (a step that
+/// leaves it takes the bracket's secant point, else bisects it, or doubles the pressure
+/// while no point above the root is known), until the residual is at its rounding floor
+/// (8 ε times the pump's geometric flow plus the consumers') or the step or the bracket is
+/// below `1e-9 Pa + 1e-13 p_L`.
 #[must_use]
 pub fn solve_line_pressure(p: &LinePressureParams, u: &LinePressureInputs) -> LinePressureSolution {
     let reg = &p.regulator;
-    let residual = |pl: f64| line_flow_residual(p, u, pl);
     let p_lo = reg.p_min;
-    let r_lo = residual(p_lo);
-    let (p_line, converged, deficit) = if r_lo >= 0.0 {
-        (p_lo, true, r_lo.max(0.0))
+    // the root lies a little above the cracking pressure (spring droop and flow force)
+    let mut x = cracking_pressure(reg, u.p_pil).max(p_lo + 1e5);
+    let (mut r, mut slope) = line_flow_residual_and_slope(p, u, x);
+    // the points below (residual ra < 0) and above (rb ≥ 0) the root seen so far
+    let mut supply_limited = None;
+    let (mut a, mut ra, mut b, mut rb) = if r >= 0.0 {
+        let r_lo = line_flow_residual(p, u, p_lo);
+        if r_lo >= 0.0 {
+            supply_limited = Some(r_lo);
+        }
+        (p_lo, r_lo, x, r)
     } else {
-        // Regulating, the root lies a little above the cracking pressure (spring droop and
-        // flow force): bracket it there first, expanding geometrically; the flow residual
-        // grows without bound in p_L (pump leakage, line leakage, dump flow).
-        let p_crack = cracking_pressure(reg, u.p_pil);
-        let (mut a, mut b) = (p_lo, p_crack.max(p_lo + 1e5));
-        if b > p_lo && residual(b) < 0.0 {
-            a = b;
-            b *= 1.02;
+        (x, r, f64::INFINITY, f64::NAN)
+    };
+    let (p_line, converged, deficit) = if let Some(r_lo) = supply_limited {
+        (p_lo, true, r_lo)
+    } else {
+        // the residual's rounding floor: a difference of flows of the pump's size
+        let floor =
+            8.0 * f64::EPSILON * ((p.pump.d_p * u.w_e / (2.0 * PI)).abs() + u.consumer_flow.abs());
+        let tol = |x: f64| 1e-9 + 1e-13 * x.abs();
+        let mut converged = false;
+        for _ in 0..200 {
+            let newton = x - r / slope;
+            // at the root: the residual at its rounding floor, the bracket or Newton's
+            // correction below the tolerance (a correction under half a unit in the last
+            // place would round back onto x)
+            if r.abs() <= floor || b - a <= tol(x) {
+                converged = true;
+                break;
+            }
+            if slope > 0.0 && (newton - x).abs() <= tol(x) {
+                // the last correction taken without another evaluation (its error is of the
+                // order of its square)
+                if newton >= a && newton <= b {
+                    x = newton;
+                }
+                converged = true;
+                break;
+            }
+            let secant = (a * rb - b * ra) / (rb - ra);
+            x = if slope > 0.0 && newton > a && newton < b {
+                newton
+            } else if secant > a && secant < b {
+                // Newton's point outside the bracket (across a kink of the residual): the
+                // bracket's secant point
+                secant
+            } else if b.is_finite() {
+                0.5 * (a + b)
+            } else {
+                // no point above the root yet: the residual grows without bound in p_L
+                // (pump leakage, line leakage, dump flow)
+                2.0 * a.max(1e5)
+            };
+            (r, slope) = line_flow_residual_and_slope(p, u, x);
+            if r < 0.0 {
+                (a, ra) = (x, r);
+            } else {
+                (b, rb) = (x, r);
+            }
         }
-        let mut r_hi = residual(b);
-        let mut expansions = 0;
-        while r_hi < 0.0 && expansions < 80 {
-            a = b;
-            b = if expansions < 4 { b * 1.1 } else { 2.0 * b };
-            r_hi = residual(b);
-            expansions += 1;
-        }
-        if r_hi < 0.0 {
-            (b, false, 0.0)
-        } else {
-            let root = solve_bracketed(residual, a, b, 1e-7 * (1.0 + b.abs() * 1e-6), 200);
-            (root.x, root.converged, 0.0)
-        }
+        (x, converged, 0.0)
     };
     let x_r = regulator_spool_position(reg, p_line, u.p_pil);
     let q_pump = pump_flow(&p.pump, u.w_e, p_line);
@@ -674,6 +763,80 @@ mod tests {
         assert!(bal.abs() < 1e-9 * s.q_pump);
         let s = solve_line_pressure(&p, &inputs(2000.0, 0.0, 0.0));
         assert_eq!(s.regime, RegulatorRegime::SpoolAtStop);
+    }
+
+    /// The root by plain bisection of the flow residual on a bracket found independently of
+    /// the solver (to the last representable bit).
+    fn bisected_root(p: &LinePressureParams, u: &LinePressureInputs) -> f64 {
+        let (mut a, mut b) = (p.regulator.p_min, 1e6);
+        while line_flow_residual(p, u, b) < 0.0 {
+            a = b;
+            b *= 2.0;
+        }
+        loop {
+            let m = 0.5 * (a + b);
+            if m <= a || m >= b {
+                return m;
+            }
+            if line_flow_residual(p, u, m) < 0.0 {
+                a = m;
+            } else {
+                b = m;
+            }
+        }
+    }
+
+    #[test]
+    fn newton_root_is_the_bisected_root_in_every_regime() {
+        let p = LinePressureParams::default();
+        let q_geo = |n: f64| p.pump.d_p * rpm(n) / (2.0 * PI);
+        let mut regimes = Vec::new();
+        for n in [600.0, 750.0, 2000.0, 4000.0, 6000.0] {
+            for p_pil in [0.0, 1.0 * BAR, 2.5 * BAR, 4.0 * BAR, 4.8 * BAR] {
+                for share in [0.0, 0.3, 0.9, 0.999_999] {
+                    let u = inputs(n, p_pil, share * q_geo(n));
+                    let s = solve_line_pressure(&p, &u);
+                    assert!(s.converged, "{n} rpm, {p_pil} Pa, {share}");
+                    let root = bisected_root(&p, &u);
+                    // the root is known to the residual's rounding (flows of q_geo) over
+                    // its slope: ill-conditioned where only the leakages set it
+                    let (_, slope) = line_flow_residual_and_slope(&p, &u, root);
+                    let conditioning = 8.0 * f64::EPSILON * q_geo(n) / slope;
+                    assert!(
+                        (s.p_line - root).abs() <= 1e-9 + 4e-15 * root + conditioning,
+                        "{n} rpm, {p_pil} Pa, {share}: {} vs {root}",
+                        s.p_line
+                    );
+                    regimes.push(s.regime);
+                }
+            }
+        }
+        for regime in [
+            RegulatorRegime::Regulating,
+            RegulatorRegime::SpoolClosed,
+            RegulatorRegime::SpoolAtStop,
+        ] {
+            assert!(regimes.contains(&regime), "{regime:?} not exercised");
+        }
+    }
+
+    #[test]
+    fn residual_slope_is_the_central_difference() {
+        let p = LinePressureParams::default();
+        for (n, p_pil) in [(750.0, 1.0 * BAR), (2000.0, 2.5 * BAR), (6000.0, 2.5 * BAR)] {
+            let u = inputs(n, p_pil, 0.0);
+            let root = solve_line_pressure(&p, &u).p_line;
+            for pl in [0.5 * root, 0.98 * root, root, 1.02 * root, 2.0 * root] {
+                let (_, slope) = line_flow_residual_and_slope(&p, &u, pl);
+                let h = 1e-4 * pl;
+                let fd = (line_flow_residual(&p, &u, pl + h) - line_flow_residual(&p, &u, pl - h))
+                    / (2.0 * h);
+                assert!(
+                    (slope - fd).abs() <= 1e-5 * fd.abs() + 1e-20,
+                    "{n} rpm at {pl} Pa: {slope} vs {fd}"
+                );
+            }
+        }
     }
 
     #[test]

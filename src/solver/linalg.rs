@@ -20,7 +20,7 @@ pub(crate) struct DenseLu {
     /// On input the matrix, after `factor` its L (unit, strictly lower) and U factors.
     /// Column-major; only the leading `dim × dim` block (stored contiguously with leading
     /// dimension `dim`, see [`DenseLu::set_dim`]) is used.
-    pub a: DMatrix<f64>,
+    a: DMatrix<f64>,
     piv: Vec<usize>,
     dim: usize,
     /// Per column (`dim <= 64`): a superset of the rows whose entry is non-zero (see
@@ -34,6 +34,10 @@ pub(crate) struct DenseLu {
     diag: Vec<f64>,
     /// Were they gathered by the last `factor`?
     sparse: bool,
+    /// `Some(m)` while the block's first m² entries are exact zeros outside the column sets
+    /// `nz[..m]` (after a sparse elimination of an m × m block): the next block is then
+    /// cleared by zeroing those sets' entries instead of all m².
+    clean: Option<usize>,
 }
 
 /// Column-compressed entries (capacity `n²`, so no allocation after construction).
@@ -128,6 +132,7 @@ impl DenseLu {
             u: Compressed::new(n),
             diag: vec![0.0; n],
             sparse: false,
+            clean: None,
         }
     }
 
@@ -145,6 +150,7 @@ impl DenseLu {
     /// The storage of the `dim × dim` matrix, column-major with leading dimension `dim`.
     pub(crate) fn block_mut(&mut self) -> &mut [f64] {
         let m = self.dim;
+        self.clean = None;
         &mut self.a.as_mut_slice()[..m * m]
     }
 
@@ -207,12 +213,37 @@ impl DenseLu {
     /// [`DenseLu::factor_known_nz`] (`dim` of them).
     pub(crate) fn block_and_nz_mut(&mut self) -> (&mut [f64], &mut [u64]) {
         let m = self.dim;
+        self.clean = None;
         (&mut self.a.as_mut_slice()[..m * m], &mut self.nz[..m])
+    }
+
+    /// [`DenseLu::block_and_nz_mut`] with the block set to zero (after a sparse elimination
+    /// of a block of this size only the entries of its column sets are written: the rest
+    /// are zeros already).
+    pub(crate) fn zeroed_block_and_nz_mut(&mut self) -> (&mut [f64], &mut [u64]) {
+        let m = self.dim;
+        let clean = self.clean == Some(m);
+        let (a, nz) = self.block_and_nz_mut();
+        if clean {
+            for (col, &set) in a.chunks_exact_mut(m.max(1)).zip(nz.iter()) {
+                for i in bits(set) {
+                    col[i] = 0.0;
+                }
+            }
+            debug_assert!(a.iter().all(|v| *v == 0.0));
+        } else {
+            a.fill(0.0);
+        }
+        (a, nz)
     }
 
     /// The elimination of [`DenseLu::factor`] on the block, its bit sets `nz` set.
     fn eliminate_sparse(&mut self) -> Result<(), Singular> {
         let n = self.dim;
+        // entries outside the column sets are exact zeros on entry (the sets were read from
+        // the block, or recorded by its writer) and stay so: a swap moves a set's bits with
+        // its values, an update adds the pivot column's set
+        self.clean = Some(n);
         if n == 0 {
             self.l.start[0] = 0;
             self.u.start[0] = 0;
@@ -281,6 +312,7 @@ impl DenseLu {
 
     fn factor_dense(&mut self) -> Result<(), Singular> {
         let n = self.dim;
+        self.clean = None;
         let a = &mut self.a.as_mut_slice()[..n * n]; // column-major: a[i + j*n]
         if a.iter().any(|v| !v.is_finite()) {
             return Err(Singular);

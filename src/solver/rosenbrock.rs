@@ -423,8 +423,7 @@ impl RosWork {
                 // its scan of m² entries.
                 let sets = m <= 64;
                 let mut finite = true;
-                let (a, nz) = self.lu.block_and_nz_mut();
-                a.fill(0.0);
+                let (a, nz) = self.lu.zeroed_block_and_nz_mut();
                 let pattern = self.groups.pattern();
                 for (jj, &j) in self.active[..m].iter().enumerate() {
                     let col = &w[j * n..(j + 1) * n];
