@@ -398,10 +398,9 @@ impl<const K: usize, V: Copy> Recent<K, V> {
                 }
             }
         }
-        let v = f();
         self.last = 1 - self.last;
-        self.slots[self.last] = Some((key, v));
-        v
+        // the result written into its slot (no temporary to copy from)
+        self.slots[self.last].insert((key, f())).1
     }
 }
 
