@@ -15,7 +15,9 @@ use crate::plant::engine::EngineModel;
 use crate::plant::initial::initial_state;
 use crate::plant::karnopp::Mode;
 use crate::plant::params::{PlantParams, SolverChoice};
-use crate::plant::system::{self, sx, ClutchMode, Eval, Modes, PlantInputs, PlantSystem};
+use crate::plant::system::{
+    self, sx, ClutchMode, Eval, Modes, PlantInputs, PlantSystem, StateMemos,
+};
 use crate::plant::valve_delay::ValveDelay;
 use crate::plant::{fork, gears, synchronizer, vehicle};
 use crate::solver::{Advance, Integrator, IntegratorState, Method, Settings, Stats};
@@ -46,6 +48,12 @@ struct Running {
     t_clutch_prev: [f64; 2],
     /// Pending dead-time changes of the on/off valves N88–N92 (syn_level = 1).
     valve_delay: ValveDelay,
+    /// The plant system's state-only sub-memos, handed from step to step (a cache of pure
+    /// functions of the states for the parameters of `memo_params`: not part of the FMU
+    /// state, the same results without it).
+    state_memos: StateMemos,
+    /// The parameter set (`ParamCache::generation`) the memos are for.
+    memo_params: u64,
 }
 
 impl Running {
@@ -103,6 +111,8 @@ struct ParamCache {
     slots: Vec<(VarType, usize)>,
     key: Vec<u64>,
     params: Option<PlantParams>,
+    /// Counts the parameter sets read (one more at each miss).
+    generation: u64,
 }
 
 impl ParamCache {
@@ -111,10 +121,12 @@ impl ParamCache {
             slots: parameter_slots(),
             key: Vec::new(),
             params: None,
+            generation: 0,
         }
     }
 
-    fn get(&mut self, v: &VarStore) -> Result<&PlantParams, String> {
+    /// The parameters in `v` and the generation of their set.
+    fn get(&mut self, v: &VarStore) -> Result<(&PlantParams, u64), String> {
         let slots = &self.slots;
         let hit = self.params.is_some()
             && self.key.len() == slots.len()
@@ -128,9 +140,11 @@ impl ParamCache {
             self.key.clear();
             self.key.extend(slots.iter().map(|s| slot_bits(v, *s)));
             self.params = Some(p);
+            self.generation += 1;
         }
         self.params
             .as_ref()
+            .map(|p| (p, self.generation))
             .ok_or_else(|| "parameters unavailable".to_string())
     }
 }
@@ -530,6 +544,9 @@ impl Model for Plant {
             status: 0,
             t_clutch_prev: [0.0; 2],
             valve_delay: ValveDelay::default(),
+            state_memos: StateMemos::default(),
+            // no parameter set of the cache yet: the first step starts with fresh memos
+            memo_params: u64::MAX,
         };
         let mut run = run;
         refresh_outputs(
@@ -556,7 +573,11 @@ impl Model for Plant {
             .run
             .as_mut()
             .ok_or_else(|| ModelError("doStep before initialisation".into()))?;
-        let p = self.params.get(vars).map_err(ModelError)?;
+        let (p, generation) = self.params.get(vars).map_err(ModelError)?;
+        if run.memo_params != generation {
+            run.state_memos = StateMemos::default();
+            run.memo_params = generation;
+        }
         let u = read_inputs(vars, run.t_clutch_prev);
         if p.prescribe_speeds {
             run.x[sx::W_E] = u.tst_w_e;
@@ -579,7 +600,13 @@ impl Model for Plant {
         let t_end = t + h;
         let mut tt = t;
         let tables = &self.tables;
-        let mut sys = PlantSystem::new(p, &u, tables, run.modes);
+        let mut sys = PlantSystem::with_state_memos(
+            p,
+            &u,
+            tables,
+            run.modes,
+            std::mem::take(&mut run.state_memos),
+        );
         // on/off valves: the commands read now act after their dead time (H7)
         let delay = &mut run.valve_delay;
         if p.syn_full {
@@ -657,6 +684,7 @@ impl Model for Plant {
         }
         run.modes = sys.modes;
         refresh_outputs(vars, &mut sys, run);
+        run.state_memos = sys.into_state_memos();
         Ok(StepEnd::Continue)
     }
 
@@ -767,6 +795,8 @@ impl Model for Plant {
             status,
             t_clutch_prev: [t_prev[0], t_prev[1]],
             valve_delay,
+            state_memos: StateMemos::default(),
+            memo_params: u64::MAX,
         });
         Ok(())
     }

@@ -363,14 +363,34 @@ pub struct PlantSystem<'a> {
     /// slipping and its band and break-away events are masked.
     pub chatter_guard: [bool; 2],
     memo: Memo,
-    /// The last two quasi-static line-pressure solutions (hyd_level = 0) by the bits of
-    /// their inputs (ω_e, p_pil, ρ): they depend on nothing else, so the Jacobian's probes of
-    /// the other states reuse the one at the unperturbed state.
-    line_memo: RefCell<Recent<3, LinePressureSolution>>,
-    /// The last two engine and clutch evaluations by the bits of their inputs (the same
-    /// reuse for the probes of the states they do not read).
+    /// The last two engine evaluations by the bits of their state inputs (the Jacobian's
+    /// probes of the states it does not read reuse the one at the unperturbed state; the
+    /// held inputs `u` are the system's).
     engine_memo: RefCell<Recent<7, (EngineDerivatives, EngineOutputs)>>,
-    clutch_memo: [RefCell<Recent<8, (ClutchDerivatives, ClutchOutputs)>>; 2],
+    /// The same for the line pressure and the clutches, which read no input: kept across
+    /// communication steps by the caller (see [`StateMemos`]).
+    state_memos: StateMemos,
+}
+
+/// The sub-memos of the results that depend on states and parameters only, not on the
+/// held inputs: the last two quasi-static line-pressure solutions (hyd_level = 0) by the
+/// bits of (ω_e, p_pil, ρ) and the last two evaluations of each clutch by the bits of its
+/// inputs. A communication step's first evaluation is at the previous step's end state, so
+/// a `do_step` that hands them on (`PlantSystem::with_state_memos`) finds these there. Valid
+/// for one parameter set: drop them when a parameter changes.
+#[derive(Clone)]
+pub struct StateMemos {
+    line: RefCell<Recent<3, LinePressureSolution>>,
+    clutch: [RefCell<Recent<8, (ClutchDerivatives, ClutchOutputs)>>; 2],
+}
+
+impl Default for StateMemos {
+    fn default() -> Self {
+        StateMemos {
+            line: RefCell::new(Recent::EMPTY),
+            clutch: [RefCell::new(Recent::EMPTY), RefCell::new(Recent::EMPTY)],
+        }
+    }
 }
 
 /// The last two results of a pure function by the bits of its `K` inputs (the least
@@ -502,6 +522,19 @@ impl<'a> PlantSystem<'a> {
         tables: &'a AsperityTables,
         modes: Modes,
     ) -> Self {
+        Self::with_state_memos(p, u, tables, modes, StateMemos::default())
+    }
+
+    /// [`PlantSystem::new`] with the state-only sub-memos of an earlier system for the same
+    /// parameters (their results are the same bits as fresh ones).
+    #[must_use]
+    pub fn with_state_memos(
+        p: &'a PlantParams,
+        u: &'a PlantInputs,
+        tables: &'a AsperityTables,
+        modes: Modes,
+        state_memos: StateMemos,
+    ) -> Self {
         PlantSystem {
             p,
             u,
@@ -509,10 +542,15 @@ impl<'a> PlantSystem<'a> {
             modes,
             chatter_guard: [false; 2],
             memo: Memo::EMPTY,
-            line_memo: RefCell::new(Recent::EMPTY),
             engine_memo: RefCell::new(Recent::EMPTY),
-            clutch_memo: [RefCell::new(Recent::EMPTY), RefCell::new(Recent::EMPTY)],
+            state_memos,
         }
+    }
+
+    /// The state-only sub-memos, for the next communication step's system.
+    #[must_use]
+    pub fn into_state_memos(self) -> StateMemos {
+        self.state_memos
     }
 
     /// [`engine::evaluate`] with the held inputs, through `engine_memo`.
@@ -553,7 +591,7 @@ impl<'a> PlantSystem<'a> {
         })
     }
 
-    /// [`clutch::evaluate_level`] of clutch `c` through `clutch_memo[c]` (its one caller
+    /// [`clutch::evaluate_level`] of clutch `c` through its state memo (its one caller
     /// always asks for the kinetic torque with the automatic piston stop).
     fn clutch_cached(
         &self,
@@ -572,15 +610,15 @@ impl<'a> PlantSystem<'a> {
             cin.q_cool.to_bits(),
         ];
         let p = self.p;
-        self.clutch_memo[c].borrow_mut().get_or(key, || {
+        self.state_memos.clutch[c].borrow_mut().get_or(key, || {
             clutch::evaluate_level(self.level(), &p.clutches[c], self.tables, &p.fluid, cs, cin)
         })
     }
 
-    /// [`line_pressure::solve_line_pressure`] without consumers, through `line_memo`.
+    /// [`line_pressure::solve_line_pressure`] without consumers, through its state memo.
     fn reduced_line_pressure(&self, w_e: f64, p_pil: f64, rho: f64) -> LinePressureSolution {
         let key = [w_e.to_bits(), p_pil.to_bits(), rho.to_bits()];
-        self.line_memo.borrow_mut().get_or(key, || {
+        self.state_memos.line.borrow_mut().get_or(key, || {
             line_pressure::solve_line_pressure(
                 &self.p.line,
                 &LinePressureInputs {

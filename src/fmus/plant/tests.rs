@@ -197,6 +197,41 @@ fn state_save_and_restore_continue_bit_identically() {
     assert_eq!(first, v2);
 }
 
+/// The line-pressure and clutch sub-memos kept from step to step are dropped when a
+/// parameter changes: a tunable clutch parameter set in the middle of a slipping launch
+/// gives the same bits as a fresh instance restored at that point (whose memos are empty).
+#[test]
+fn a_tunable_parameter_change_drops_the_kept_sub_memos() {
+    let launch = |v: &mut VarStore| {
+        let mut p = start(v);
+        let _ = ramp_k1(&mut p, v, 6e5, 0.3, 0.25);
+        p
+    };
+    let mut v = launch_store(&[]);
+    let mut p = launch(&mut v);
+    assert!(
+        !v.boolean[b::clu1_stuck] && v.real[r::clu1_slip].abs() > 1.0,
+        "K1 slipping: slip {}",
+        v.real[r::clu1_slip]
+    );
+    let mut w = StateWriter::default();
+    p.save_state(&mut w);
+    // the aged fluid's Stribeck set for both clutches
+    v.int[i::clutch_friction_set] = 1;
+    let saved_vars = v.clone();
+    run(&mut p, &mut v, 0.25, 0.1, 1e-3);
+    let mut q = Plant::new();
+    let mut v2 = saved_vars;
+    q.load_state(&mut StateReader::new(&w.buf)).expect("load");
+    run(&mut q, &mut v2, 0.25, 0.1, 1e-3);
+    assert_eq!(v, v2);
+    // and the change is seen at all (the clutch's torque differs from the unchanged run's)
+    let mut v3 = launch_store(&[]);
+    let mut p3 = launch(&mut v3);
+    run(&mut p3, &mut v3, 0.25, 0.1, 1e-3);
+    assert!(v3.real[r::clu1_T] != v.real[r::clu1_T]);
+}
+
 #[test]
 fn engine_stops_and_never_reverses_without_combustion() {
     // fuel cut at idle: the engine runs down, stalls and stays at rest (no reverse)
