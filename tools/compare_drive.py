@@ -19,11 +19,12 @@ level's 1-2 slip_rate_lock by up to 16 % and its 3-4 t_ip by 3 ms.
 ``--noise K`` measures that spread: it also runs the baseline K times (in parallel), with
 the initial oil temperature, the initial engine speed or the solver's relative tolerance in
 turn scaled by 1 + j 1e-12, 1e-13 or 1e-9 (NOISE_STEPS, j = 1, 2, ...), and widens each
-metric's tolerance to the largest change among those runs (printed as "noise") times NOISE_FACTOR (2): a candidate then passes where it moved no
-more than the baseline moves under round-off perturbations of itself. The largest change of
-K runs is a sample's extreme: another perturbation exceeds it with probability 1/(K + 1)
-per metric, hence the factor, and the count of metrics above 1 x the noise is printed.
-Take K >= 9: with 3 runs the physical 2-3 j_peak's spread read 0.014 m/s3, with 12 0.092.
+metric's tolerance to NOISE_FACTOR (2) times the largest change among those runs (printed
+as "noise"): a candidate then passes where it moved no more than the baseline moves under
+round-off perturbations of itself. The largest change of K runs is a sample's extreme:
+another perturbation exceeds it with probability 1/(K + 1) per metric, hence the factor;
+the count of metrics above 1 x the noise is printed. Take K >= 9: with 3 runs the physical
+2-3 j_peak's spread read 0.014 m/s3, with 12 0.092.
 
 Usage: .venv/bin/python tools/compare_drive.py --baseline DIR_OR_PLANT_FMU
            [--plant dist/DctPlant.fmu] [--controller FMU] [--levels 0 1] [--noise K]
@@ -87,9 +88,9 @@ def run(plant: Path, controller: Path, level: int, extra_start: dict | None = No
     return log, cl.shift_metrics(log), wall
 
 
-def change(a, b) -> float | None:
-    """|b - a| of two metric values; None where either is missing or NaN (a missing value on
-    both sides is no change, 0.0), inf where only one is."""
+def change(a, b) -> float:
+    """|b - a| of two metric values; 0 where both are missing (None or NaN), inf where only
+    one is."""
     if a is None or b is None:
         return 0.0 if a is None and b is None else math.inf
     a, b = float(a), float(b)
@@ -227,9 +228,9 @@ def main() -> int:
     lines = [f"Reference drive ({DRIVE.name}), controller {controller}: baseline plant {base} "
              f"against {args.plant}; a metric passes within {100 * REL:.1f} % relative or its "
              "absolute floor (tools/compare_drive.py TOLERANCE)"
-             + (f" or the largest change of {args.noise} round-off perturbations of the "
-                "baseline (init_T_oil, init_w_idle, solver_rtol in turn x (1 + k 1e-12, "
-                "1e-13, 1e-9))." if args.noise else ".")]
+             + (f" or {NOISE_FACTOR:g} x the largest change of {args.noise} round-off "
+                "perturbations of the baseline (init_T_oil, init_w_idle, solver_rtol in turn "
+                "x (1 + j 1e-12, 1e-13, 1e-9))." if args.noise else ".")]
     all_ok = True
     for level in args.levels:
         ok, _worst, _walls = compare_level(base, args.plant, controller, level, lines,
