@@ -44,28 +44,34 @@ def test_launch_reaches_20_kmh_within_4_s_without_stall(launch):
     assert launch["eng_speed"].min() > 650.0 * RPM, launch["eng_speed"].min() / RPM
 
 
-@pytest.mark.xfail(strict=True, reason="oil at 20 degC on the plant's defaults: the car does "
-                   "not move; SF13 stays at 6.0 mm (FORK_TIMEOUT at 1.24 s): the cone brings shaft "
-                   "1 to 0.5 rad/s of the 1st-gear idler, then in the 23 ms free flight from s1 to "
-                   "s3 (the flow-limited actuator, 0.13 m/s) the open K1's cold drag (12 N.m at 64 "
-                   "rad/s of slip; 1.2 at 80 degC) spins the shaft up at ~1000 rad/s2 and the dogs "
-                   "meet at 6-7 rad/s > dw_dog 3; held at s3 the dog chamfers' 12.6 N.m (3.5 N.m "
-                   "on the shaft) cannot beat the drag. Launches fail below ~27 degC on the "
-                   "physical level (25 degC fails, 30 passes) and the 2nd-gear preselection below "
-                   "~22 degC on the reduced one; 2nd preselected while rolling in 1st fails at 20 "
-                   "degC on both. Plant question, not controller: the drag reflected to the idler "
-                   "(43 N.m) exceeds the ring's index torque (12.6 N.m at 550 N), which a "
-                   "synchronizer must not (it could not even unblock physically); line pressure "
-                   "at its 20 bar limit does not help, dw_dog 10 rad/s lets the launch pass")
 def test_cold_oil_launch_reaches_20_kmh_without_fault(plant_fmu_path, controller_fmu_path):
     """LAUNCH_30 with the oil at 20 degC (plant init_T_oil), both FMUs otherwise on their
-    defaults: 20 km/h within 5 s of the pedal step, no controller fault."""
+    defaults: 20 km/h within 5 s of the pedal step, no controller fault. Before cooling on
+    demand (ctl_T_cool_on) and the flow-dependent wetting of an open pack (clu*_phi_0,
+    clu*_Q_flood) the car did not move: the open K1's flooded cold drag (12 N.m at idle slip,
+    42 N.m at the 1st-gear idler against an index torque of 13.6 N.m at the actuator's full
+    force) spun shaft 1 up between the ring and the dogs (6-14 rad/s at s3 against dw_dog 3),
+    FORK_TIMEOUT; now N218 is closed while no clutch slips in cold oil, and the unfed pack's
+    residual film drags a quarter of that."""
     log = run_closed_loop(plant_fmu_path, controller_fmu_path,
                           {**LAUNCH_30, "duration": 6.0, "plant_start": {"init_T_oil": 293.15}})
     assert log["_error"] is None, log["_error"]
     t20 = time_to_speed(log, 20.0, PEDAL_STEP)
     assert t20 is not None and t20 < 5.0, (t20, log["veh_v"].max() * 3.6)
     assert int(log["ctl_fault"].max()) == 0, int(log["ctl_fault"].max())
+
+
+def test_cold_oil_launch_fails_with_the_cooling_flow_on(plant_fmu_path, controller_fmu_path):
+    """The converse of the test above, the reason for cooling on demand: with N218 cooling at
+    its base current in 20 degC oil (ctl_T_cool_on below the oil temperature) the open packs
+    run flooded, the shaft of 1st spins up between the ring and the dogs, and the fork times
+    out (ctl_fault FORK_TIMEOUT, 128) with the car at rest."""
+    log = run_closed_loop(plant_fmu_path, controller_fmu_path,
+                          {**LAUNCH_30, "duration": 3.0, "plant_start": {"init_T_oil": 293.15},
+                           "controller_start": {"ctl_T_cool_on": 250.0}})
+    assert log["_error"] is None, log["_error"]
+    assert int(log["ctl_fault"].max()) & 128, int(log["ctl_fault"].max())
+    assert log["veh_v"].max() < 0.1, log["veh_v"].max()
 
 
 def test_launch_takes_up_the_drive_without_a_jerk_spike(launch):

@@ -123,6 +123,19 @@ def test_open_clutch_drag_check6(clutch, t_oil, drag):
     assert res[f"clu{clutch}_T"][1] == pytest.approx(drag, rel=0.02)
 
 
+@pytest.mark.parametrize("clutch,drag", [(1, 2.6), (2, 1.5)])
+def test_open_clutch_drag_falls_with_the_cooling_flow(clutch, drag):
+    """The open pack's wetted share (clu*_phi_0 0.25 without cooling flow, flooded from
+    clu*_Q_flood 2 L/min per pack on; an addition to the spec): with N218 closed (0.1 A) the
+    #6 drag at 80 degC and 100 rad/s is a quarter of the flooded one, with N218 at 0.3 A (5
+    L/min for both packs) it is the spec's, and at 0.2 A (1.25 L/min per pack) in between by
+    the share's linear law."""
+    share = {0.1: 0.25, 0.3: 1.0, 0.2: 0.25 + 0.75 * 1.25 / 2.0}
+    for i_n218, phi in share.items():
+        res = dyno(clutch, 150.0, 50.0, 0.0, seconds=0.002, hyd_i_N218=i_n218)
+        assert res[f"clu{clutch}_T"][1] == pytest.approx(phi * drag, rel=0.02), i_n218
+
+
 def test_launch_lock_up_check13():
     """#13 through the FMU: 1st engaged, at rest, K1 ramp 0 -> 6 bar in 0.3 s, rigid
     vehicle: the slip falls monotonically into the band once the clutch overtakes the

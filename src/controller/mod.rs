@@ -902,7 +902,7 @@ impl Controller {
             i_cool: if so.slipping {
                 cooling_current(cool).max(p.i_cool_slip.min(1.0))
             } else {
-                p.i_cool_base
+                cooling_command(p, s.oil_t, self.plaus.suspects(plausibility::OIL_T))
             },
             valves: self.forks.valves,
             mux: self.forks.mux,
@@ -986,6 +986,21 @@ impl Controller {
             fill_rejected: self.fill.clutch.map(|c| c.rejected),
             valve_gain: [self.ploop[0].gain, self.ploop[1].gain],
         };
+    }
+}
+
+/// N218's current while no clutch slips: `i_cool_base` from `t_cool_on` oil temperature up,
+/// below it 0.1 A (no flow: cooling on demand). Cold packs need no cooling, and an open pack's
+/// drag falls with its cooling flow (plant `clu*_phi_0`): with the flow on, the open K1 drags
+/// 42 N·m at the 1st-gear idler at 20 °C and idle slip, three times the synchronizer's index
+/// torque, and 1st could not be engaged at a standstill [R]. A suspect or non-finite oil
+/// temperature counts as warm (the base flow).
+#[must_use]
+pub fn cooling_command(p: &Params, oil_t: f64, oil_t_suspect: bool) -> f64 {
+    if oil_t.is_finite() && !oil_t_suspect && oil_t < p.t_cool_on {
+        cooling_current(0.0)
+    } else {
+        p.i_cool_base
     }
 }
 

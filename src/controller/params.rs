@@ -111,6 +111,9 @@ pub struct Params {
     pub dp_corr_max: f64,
     pub i_cool_base: f64,
     pub i_cool_slip: f64,
+    /// Oil temperature from which N218 cools with `i_cool_base` while no clutch slips; below
+    /// it N218 is closed then (cooling on demand, [`super::cooling_command`]) [K].
+    pub t_cool_on: f64,
     // forks (§4.7)
     pub x_engaged: f64,
     pub x_neutral: f64,
@@ -303,6 +306,7 @@ impl Default for Params {
             dp_corr_max: 1.0 * BAR,
             i_cool_base: 0.3,
             i_cool_slip: 0.9,
+            t_cool_on: 333.15,
             x_engaged: 7.0e-3,
             x_neutral: 1.0e-3,
             x_release: 5.0e-3,

@@ -78,6 +78,8 @@ const W_OUT: usize = 3;
 const P_C: usize = 4;
 const P_LINE: usize = 6;
 const P_MAN: usize = 7;
+/// The oil temperature's index in [`NAMES`].
+pub const OIL_T: usize = 12;
 
 /// The checked sensors as one array (order of [`NAMES`]).
 #[must_use]

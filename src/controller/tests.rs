@@ -153,3 +153,21 @@ fn tip_out_dashpot_holds_while_the_torque_falls_fast_and_follows_a_rising_pedal(
     let want = TIP_OUT_TAU * 10f64.ln();
     assert!((t - want).abs() <= 2.0 * h, "{t} vs {want}");
 }
+
+#[test]
+fn cooling_on_demand_closes_n218_for_cold_oil_unless_the_sensor_is_suspect() {
+    let p = Params::default();
+    let cold = p.t_cool_on - 40.0;
+    assert_eq!(super::cooling_command(&p, cold, false), 0.1);
+    assert_eq!(
+        super::cooling_command(&p, p.t_cool_on, false),
+        p.i_cool_base
+    );
+    assert_eq!(
+        super::cooling_command(&p, p.t_cool_on + 20.0, false),
+        p.i_cool_base
+    );
+    // an implausible or missing oil temperature cools as if warm
+    assert_eq!(super::cooling_command(&p, cold, true), p.i_cool_base);
+    assert_eq!(super::cooling_command(&p, f64::NAN, false), p.i_cool_base);
+}

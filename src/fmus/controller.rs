@@ -136,6 +136,7 @@ fn params_from_store(v: &VarStore) -> Result<Params, String> {
     p.ki_press = re(v, r::ctl_Ki_press);
     p.dp_corr_max = re(v, r::ctl_dp_corr_max);
     p.i_cool_base = re(v, r::ctl_i_cool_base);
+    p.t_cool_on = re(v, r::ctl_T_cool_on);
     p.p_sync = re(v, r::ctl_p_sync);
     p.x_engaged = re(v, r::ctl_x_engaged);
     p.x_neutral = re(v, r::ctl_x_neutral);

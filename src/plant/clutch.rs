@@ -25,7 +25,9 @@
 //! * massless piston `ẋ_p = dz(F_app − F_a, F_seal)/(b_p + c_sq/N_s)`,
 //!   `dz(y, F) = sgn(y)·max(|y| − F, 0)`, no motion into a stop;
 //! * viscous torque `T_v = N_s(1 − f_g)·φ_f·π·μ_f·R_4·ω_sl/(2(h + δ_sh))·f_ae`, aeration
-//!   `f_ae = 1 − w_o(1 − min[1, (ω_ae/|ω_sl|)^{n_ae}])`, `w_o = clamp((h − h_kiss)/(h_open − h_kiss), 0, 1)`;
+//!   `f_ae = 1 − w_o(1 − φ_o·min[1, (ω_ae/|ω_sl|)^{n_ae}])`, `w_o = clamp((h − h_kiss)/(h_open − h_kiss), 0, 1)`
+//!   with the open pack's wetted share φ(Q_cool,c) ([`wetted_share`], an addition to the spec:
+//!   φ = 1 with the gaps flooded at the base cooling flow, see [`PHI_DRY`]);
 //! * contact torque `T_a = N_s·μ_a(ω_sl, T_s)·r_eff·F_a·sgn(ω_sl)`; static capacity
 //!   `T_c,max = N_s·μ_a(0, T_s)·r_eff·F_a`;
 //! * Stribeck `μ_a = [μ_k + (μ_s − μ_k)e^{−(|ω|/ω_st)^{δ_st}} + c_v|ω|]·[1 + k_T(T − T_ref)] ≥ 0.01`;
@@ -276,6 +278,12 @@ pub struct ClutchParams {
     pub w_ae: f64,
     /// Aeration exponent n_ae [-].
     pub n_ae: f64,
+    /// Wetted share φ_0 of an open pack's shear gaps without cooling flow [-] (1 = always
+    /// flooded, the spec's open drag); see [`wetted_share`].
+    pub phi_0: f64,
+    /// Cooling flow to the pack Q_flood at and above which an open pack's gaps run full
+    /// [m³/s] (0 = always flooded).
+    pub q_flood: f64,
     /// Active Stribeck contact-friction parameters (build with [`FrictionSet::stribeck`]).
     pub stribeck: StribeckParams,
     /// Surface-layer heat capacity C_s [J/K].
@@ -293,6 +301,42 @@ pub struct ClutchParams {
     /// Smoothing speed of sgn(ω_sl) in the kinetic contact torque [rad/s]; 0 = exact sign
     /// (default; the kinetic torque is used only outside the Karnopp band).
     pub sgn_eps: f64,
+}
+
+/// Default wetted share φ_0 of an open pack's gaps without cooling flow (see
+/// [`wetted_share`]); not in the spec, whose open-drag figures (§4.6 table, §10 #6: K1 2.6 /
+/// 8.3 N·m at 100 rad/s, 80 / 40 °C) are the flooded Couette film at h_open, which the
+/// default pack has at the controller's base cooling flow.
+///
+/// Why a flow-dependent share: with the film flooded the open K1 drags 12 N·m at 20 °C and
+/// idle slip (64 rad/s; the viscosity is 7× that at 80 °C), 42 N·m reflected to the 1st-gear
+/// idler, against the synchronizer's index torque of 13.6 N·m at the gear actuator's full
+/// 600 N (20 bar): no synchronizer could unblock there (spec §4.4: the ring indexes only when
+/// T_idx exceeds what the cone must hold), and in this model the shaft spun up again between
+/// the ring and the dog (Δω 6–14 rad/s at s3 against Δω_dog 3), so no car launched below
+/// about 27 °C. Open-clutch drag rises with the supply flow until the gaps run full (the
+/// drag-versus-flow curves of open wet clutches; without flow the gaps drain by centrifugal
+/// pumping and only a residual film shears), and a TCU cuts the cooling flow where no heat has
+/// to go (cold oil, no slipping clutch). 0.25 (a residual film over the inner ~30 % of the
+/// radial band) gives K1 3.0 N·m at 20 °C and idle slip without flow (10.4 N·m at the 1st-gear
+/// idler, within the index torque: `open_drag_at_20_c_without_flow_lets_the_synchronizer_index`).
+pub const PHI_DRY: f64 = 0.25;
+
+/// Default per-pack cooling flow that floods an open pack's gaps, 2 L/min (see
+/// [`wetted_share`]): below the 2.5 L/min a pack gets at the controller's base N218 current
+/// (0.3 A: 5 L/min shared by the two packs), so with base cooling the drag is the spec's.
+pub const Q_FLOOD: f64 = 2.0e-3 / 60.0;
+
+/// Wetted share of an open pack's gaps at the pack's cooling flow `q_cool` [m³/s]:
+/// φ = φ_0 + (1 − φ_0)·clamp(Q_cool/Q_flood, 0, 1) (1 when Q_flood = 0). An assumption
+/// added to the spec's §4.6 drag (see [`PHI_DRY`]).
+#[must_use]
+pub fn wetted_share(p: &ClutchParams, q_cool: f64) -> f64 {
+    if q_cool >= p.q_flood {
+        1.0
+    } else {
+        p.phi_0 + (1.0 - p.phi_0) * clamp(q_cool / p.q_flood, 0.0, 1.0)
+    }
 }
 
 impl Default for ClutchParams {
@@ -334,6 +378,8 @@ impl ClutchParams {
             phi_f: 1.0,
             w_ae: 100.0,
             n_ae: 1.0,
+            phi_0: PHI_DRY,
+            q_flood: Q_FLOOD,
             stribeck: StribeckParams::healthy(),
             c_s: 100.0,
             r_s: 2.0e-3,
@@ -416,6 +462,8 @@ impl ClutchParams {
         require_non_negative("phi_f", self.phi_f)?;
         require_non_negative("w_ae", self.w_ae)?;
         require_non_negative("n_ae", self.n_ae)?;
+        require_in_range("phi_0", self.phi_0, 0.0, 1.0, "must be in [0, 1]")?;
+        require_non_negative("q_flood", self.q_flood)?;
         self.stribeck.validate()?;
         require_positive("c_s", self.c_s)?;
         require_positive("r_s", self.r_s)?;
@@ -794,10 +842,11 @@ pub fn piston_rate(
     apply_stop(r, x_p, 0.0, p.x_p_max(), stop)
 }
 
-/// Aeration factor f_ae = 1 − w_o·(1 − min[1, (ω_ae/|ω_sl|)^{n_ae}]),
-/// w_o = clamp((h − h_kiss)/(h_open − h_kiss), 0, 1).
+/// Aeration factor f_ae = 1 − w_o·(1 − φ·min[1, (ω_ae/|ω_sl|)^{n_ae}]),
+/// w_o = clamp((h − h_kiss)/(h_open − h_kiss), 0, 1), with the open pack's wetted share `wet`
+/// = φ ([`wetted_share`]; 1 = the spec's flooded film).
 #[must_use]
-pub fn aeration_factor(p: &ClutchParams, h: f64, slip: f64) -> f64 {
+pub fn aeration_factor(p: &ClutchParams, h: f64, slip: f64, wet: f64) -> f64 {
     let span = p.h_open() - p.h_kiss;
     let w_o = if is_positive(span) {
         clamp((h - p.h_kiss) / span, 0.0, 1.0)
@@ -813,16 +862,17 @@ pub fn aeration_factor(p: &ClutchParams, h: f64, slip: f64) -> f64 {
     } else {
         (w_ae / w).powf(p.n_ae).min(1.0)
     };
-    1.0 - w_o * (1.0 - ratio)
+    1.0 - w_o * (1.0 - wet * ratio)
 }
 
 /// Viscous (shear) torque T_v = N_s(1 − f_g)·φ_f·π·μ_f·R_4·ω_sl/(2(h + δ_sh))·f_ae [N·m]
-/// (shear gap `max(h, 0) + δ_sh`, floored at [`SHEAR_GAP_MIN`]).
+/// (shear gap `max(h, 0) + δ_sh`, floored at [`SHEAR_GAP_MIN`]; `wet` the open pack's wetted
+/// share, see [`aeration_factor`]).
 #[must_use]
-pub fn viscous_torque(p: &ClutchParams, h: f64, slip: f64, mu_f: f64) -> f64 {
+pub fn viscous_torque(p: &ClutchParams, h: f64, slip: f64, mu_f: f64, wet: f64) -> f64 {
     let gap = (h.max(0.0) + p.delta_sh).max(SHEAR_GAP_MIN);
     p.n_s_f64() * (1.0 - p.f_g) * p.phi_f * PI * mu_f * p.r4() * slip / (2.0 * gap)
-        * aeration_factor(p, h, slip)
+        * aeration_factor(p, h, slip, wet)
 }
 
 /// Stribeck contact friction μ_a(ω, T) ≥ [`MU_A_FLOOR`] [-].
@@ -895,10 +945,17 @@ pub fn thermal_rates(
     }
 }
 
-/// Open-clutch drag (p_c = 0, piston at 0, h = h_open) at slip `slip` and temperature `t` [N·m].
+/// Open-clutch drag (p_c = 0, piston at 0, h = h_open) at slip `slip`, temperature `t` and
+/// the pack's cooling flow `q_cool` [N·m] (`q_cool ≥ q_flood`: the spec's flooded drag).
 #[must_use]
-pub fn open_drag(p: &ClutchParams, fluid: &FluidParams, slip: f64, t: f64) -> f64 {
-    viscous_torque(p, p.h_open(), slip, dynamic_viscosity(fluid, t))
+pub fn open_drag(p: &ClutchParams, fluid: &FluidParams, slip: f64, t: f64, q_cool: f64) -> f64 {
+    viscous_torque(
+        p,
+        p.h_open(),
+        slip,
+        dynamic_viscosity(fluid, t),
+        wetted_share(p, q_cool),
+    )
 }
 
 /// Where the film equilibrium lies.
@@ -1004,7 +1061,7 @@ fn static_from_forces(
 }
 
 /// Static torque T_c,static(p_c, ω_sl, T) of the film model at drum speed `w_e` (centrifugal
-/// force with ρ(T)); surface and oil at temperature `t`.
+/// force with ρ(T)); surface and oil at temperature `t`, gaps flooded (cooling flow ≥ Q_flood).
 #[must_use]
 pub fn static_torque(
     p: &ClutchParams,
@@ -1017,12 +1074,12 @@ pub fn static_torque(
 ) -> StaticTorque {
     let f_cf = centrifugal_force(p, w_e, density(fluid, t));
     let eq = film_equilibrium(p, tables, p_c, f_cf);
-    let t_v = viscous_torque(p, eq.h, slip, dynamic_viscosity(fluid, t));
+    let t_v = viscous_torque(p, eq.h, slip, dynamic_viscosity(fluid, t), 1.0);
     static_from_forces(p, eq, slip, t, t_v)
 }
 
 /// Static torque of the simplified model (`clutch_level = 0`, piston filled to x_kiss):
-/// F_a = max(0, F_app(x_kiss)), T_v = open drag.
+/// F_a = max(0, F_app(x_kiss)), T_v = open drag (flooded).
 #[must_use]
 pub fn static_torque_simplified(
     p: &ClutchParams,
@@ -1043,7 +1100,7 @@ pub fn static_torque_simplified(
         f_a: f_app.max(0.0),
         kind: EquilibriumKind::Film,
     };
-    let t_v = open_drag(p, fluid, slip, t);
+    let t_v = open_drag(p, fluid, slip, t, p.q_flood);
     static_from_forces(p, eq, slip, t, t_v)
 }
 
@@ -1051,6 +1108,8 @@ pub fn static_torque_simplified(
 struct Common {
     slip: f64,
     mu_f: f64,
+    /// open-pack wetted share at the cooling flow ([`wetted_share`])
+    wet: f64,
     f_cf: f64,
     f_rs: f64,
     f_app: f64,
@@ -1061,6 +1120,7 @@ fn common(p: &ClutchParams, fluid: &FluidParams, s: &ClutchState, u: &ClutchInpu
     Common {
         slip: u.w_e - u.w_s,
         mu_f: dynamic_viscosity(fluid, s.t_s),
+        wet: wetted_share(p, u.q_cool),
         f_cf,
         f_rs: return_spring_force(p, s.x_p),
         f_app: applied_force(p, u.p_c, f_cf, s.x_p),
@@ -1174,7 +1234,7 @@ pub fn evaluate(
         h,
         f_a,
         c_sq,
-        t_v: viscous_torque(p, h, c.slip, c.mu_f),
+        t_v: viscous_torque(p, h, c.slip, c.mu_f, c.wet),
         raw_rate,
         d_x_p,
         upper_stop: x_max - s.x_p,
@@ -1218,7 +1278,7 @@ pub fn evaluate_simplified(
         h,
         f_a,
         c_sq: 0.0,
-        t_v: viscous_torque(p, h, c.slip, c.mu_f),
+        t_v: viscous_torque(p, h, c.slip, c.mu_f, c.wet),
         raw_rate,
         d_x_p,
         upper_stop: p.x_kiss - s.x_p,
@@ -1266,16 +1326,17 @@ pub fn evaluate_deps(
     w_e: Deps,
     w_s: Deps,
     t_oil: Deps,
+    q_cool: Deps,
 ) -> ClutchDeps {
     let [x_p, t_s] = s;
     let slip = w_e | w_s;
     // μ_f(T_s), F_cf(ω_e, ρ(T_oil)), F_app(p_c, F_cf, x_p)
     let f_app = p_c | w_e | t_oil | x_p;
     let (f_a, d_x_p, t_v) = match level {
-        // h(x_p), F_a(h), c_sq(h, μ_f), T_v(h, ω_sl, μ_f)
-        ClutchLevel::Film => (x_p, f_app | x_p | t_s, x_p | slip | t_s),
+        // h(x_p), F_a(h), c_sq(h, μ_f), T_v(h, ω_sl, μ_f, φ(Q_cool))
+        ClutchLevel::Film => (x_p, f_app | x_p | t_s, x_p | slip | t_s | q_cool),
         // F_a = max(0, F_app) past the kiss point; T_v at h_open
-        ClutchLevel::Simplified => (f_app, f_app, slip | t_s),
+        ClutchLevel::Simplified => (f_app, f_app, slip | t_s | q_cool),
     };
     // μ_a(ω_sl, T_s), T_a(μ_a, F_a, ω_sl), T_c,max(μ_a,static(T_s), F_a)
     ClutchDeps {
@@ -1523,16 +1584,75 @@ mod tests {
     }
 
     #[test]
+    fn open_drag_at_20_c_without_flow_lets_the_synchronizer_index() {
+        // Spec §4.4: a ring indexes (the sleeve passes it) only while the chamfers' index
+        // torque exceeds what the cone has to hold the synchronised idler against; at
+        // standstill that is the open clutch's drag on its input shaft reflected by i_j.
+        // At 20 °C oil and idle slip (64 rad/s), with the gear actuator's force at the
+        // line's 20 bar on A_g = 3.0e-4 m², every gear's drag without cooling flow stays
+        // below its index torque; flooded (the spec's drag, at the base cooling flow) 1st's
+        // is three times it.
+        use crate::plant::gears::{Gear, GearTable};
+        use crate::plant::synchronizer::{index_torque, SyncParams};
+        let (fluid, gears, sync) = (
+            FluidParams::default(),
+            GearTable::default(),
+            SyncParams::default(),
+        );
+        let f_ax = 20.0 * BAR * 3.0e-4;
+        for (gear, p) in [
+            (Gear::First, ClutchParams::k1()),
+            (Gear::Third, ClutchParams::k1()),
+            (Gear::Second, ClutchParams::k2()),
+            (Gear::Reverse, ClutchParams::k2()),
+        ] {
+            let drag = |q: f64| open_drag(&p, &fluid, 64.0, 20.0 + C, q) * gears.ratio(gear).abs();
+            let t_idx = index_torque(&sync, &gears.cone(gear), f_ax);
+            assert!(
+                drag(0.0) < 0.8 * t_idx,
+                "{gear:?}: drag {} N.m vs T_idx {t_idx}",
+                drag(0.0)
+            );
+            if gear == Gear::First {
+                assert!(
+                    drag(p.q_flood) > 3.0 * t_idx,
+                    "{} vs {t_idx}",
+                    drag(p.q_flood)
+                );
+            }
+        }
+    }
+
+    #[test]
+    fn wetted_share_rises_with_the_cooling_flow() {
+        let p = ClutchParams::k1();
+        assert_eq!(wetted_share(&p, 0.0), PHI_DRY);
+        assert_eq!(wetted_share(&p, -1e-5), PHI_DRY);
+        assert!((wetted_share(&p, 0.5 * Q_FLOOD) - 0.5 * (1.0 + PHI_DRY)).abs() < 1e-15);
+        assert_eq!(wetted_share(&p, Q_FLOOD), 1.0);
+        assert_eq!(wetted_share(&p, 10.0 * Q_FLOOD), 1.0);
+        // Q_flood = 0: always flooded
+        assert_eq!(wetted_share(&ClutchParams { q_flood: 0.0, ..p }, 0.0), 1.0);
+        // (below the base cooling flow per pack, 0.3 A on N218: the FMU-level
+        // test_open_clutch_drag_falls_with_the_cooling_flow)
+        let fluid = FluidParams::default();
+        let flooded = open_drag(&p, &fluid, 100.0, T80, Q_FLOOD);
+        assert!(rel(open_drag(&p, &fluid, 100.0, T80, 0.0), PHI_DRY * flooded) < 1e-12);
+    }
+
+    #[test]
     fn open_drag_check_6() {
-        // §10 #6: p_c = 0, slip 100 rad/s: K1 2.6 / 8.3 N·m, K2 1.5 / 4.7 N·m at 80 / 40 °C (±2 %).
+        // §10 #6: p_c = 0, slip 100 rad/s: K1 2.6 / 8.3 N·m, K2 1.5 / 4.7 N·m at 80 / 40 °C
+        // (±2 %), the flooded film ([D]): the pack at its cooling flow Q_flood or more.
         let fluid = FluidParams::default();
         let t = tables();
         for (p, d80, d40) in [
             (ClutchParams::k1(), 2.6, 8.3),
             (ClutchParams::k2(), 1.5, 4.7),
         ] {
-            let a = open_drag(&p, &fluid, 100.0, T80);
-            let b = open_drag(&p, &fluid, 100.0, T40);
+            let q = p.q_flood;
+            let a = open_drag(&p, &fluid, 100.0, T80, q);
+            let b = open_drag(&p, &fluid, 100.0, T40, q);
             assert!(rel(a, d80) < 0.02, "{a} vs {d80}");
             assert!(rel(b, d40) < 0.02, "{b} vs {d40}");
             // The full model at p_c = 0, piston at 0 gives the same drag, no contact.
@@ -1541,7 +1661,11 @@ mod tests {
                 t_s: T80,
                 t_pk: T80,
             };
-            let (d, o) = evaluate(&p, &t, &fluid, &s, &inputs(0.0, 100.0, 0.0, T80));
+            let u = ClutchInputs {
+                q_cool: q,
+                ..inputs(0.0, 100.0, 0.0, T80)
+            };
+            let (d, o) = evaluate(&p, &t, &fluid, &s, &u);
             assert!(rel(o.t_c, a) < 1e-12 && o.f_a == 0.0 && o.t_a == 0.0);
             assert_eq!(d.d_x_p, 0.0); // spring holds the piston on its stop
                                       // Static model agrees.
@@ -1549,7 +1673,7 @@ mod tests {
             assert_eq!(st.equilibrium.kind, EquilibriumKind::ReleasedStop);
             assert!(rel(st.t_c, a) < 1e-12);
             // Odd in slip.
-            assert!((open_drag(&p, &fluid, -100.0, T80) + a).abs() < 1e-12);
+            assert!((open_drag(&p, &fluid, -100.0, T80, q) + a).abs() < 1e-12);
         }
     }
 
@@ -1774,7 +1898,7 @@ mod tests {
                     assert!(rel(o.f_a, o.f_app) < 1e-3, "{} vs {}", o.f_a, o.f_app);
                     let mu = friction_coefficient(&p.stribeck, o.slip, T80);
                     let expect = p.n_s_f64() * mu * p.r_eff() * o.f_app * o.slip.signum()
-                        + viscous_torque(&p, o.h, o.slip, o.mu_f);
+                        + viscous_torque(&p, o.h, o.slip, o.mu_f, 1.0);
                     assert!(rel(o.t_c, expect) < 1e-3, "{} vs {expect}", o.t_c);
                     eprintln!(
                         "#5 n_s = {}, {bar} bar, slip {}: F_a/F_app − 1 = {:.1e}, T_c/expect − 1 = {:.1e}",
@@ -1982,7 +2106,11 @@ mod tests {
         let t = tables();
         let fluid = FluidParams::default();
         let p = ClutchParams::k2();
-        let u = inputs(6.0 * BAR, 0.0, -100.0, T80);
+        // the gaps flooded (cooling flow Q_flood), as the static model assumes
+        let u = ClutchInputs {
+            q_cool: p.q_flood,
+            ..inputs(6.0 * BAR, 0.0, -100.0, T80)
+        };
         // Before the kiss point: no contact, piston strokes against the spring at 1/b_p.
         let s = ClutchState {
             x_p: 0.5e-3,
@@ -2003,7 +2131,7 @@ mod tests {
         let f_app = 6.0 * BAR * p.a_p - (p.f_rs0 + p.k_rs * p.x_kiss);
         assert!((o.f_a - f_app).abs() < 1e-9 && o.f_a == o.f_app);
         assert_eq!(d.d_x_p, 0.0);
-        assert!((o.t_v - open_drag(&p, &fluid, 100.0, T80)).abs() < 1e-12);
+        assert!((o.t_v - open_drag(&p, &fluid, 100.0, T80, u.q_cool)).abs() < 1e-12);
         assert_eq!(o.h, p.h_open());
         let mu = friction_coefficient(&p.stribeck, 100.0, T80);
         assert!(rel(o.t_a, p.n_s_f64() * mu * p.r_eff() * f_app) < 1e-12);
@@ -2132,15 +2260,21 @@ mod tests {
     #[test]
     fn aeration_factor_limits() {
         let p = ClutchParams::k1();
-        // Open pack (w_o = 1): (ω_ae/|ω|)^n_ae above ω_ae, 1 below.
-        assert!((aeration_factor(&p, p.h_open(), 400.0) - 0.25).abs() < 1e-15);
-        assert_eq!(aeration_factor(&p, p.h_open(), 50.0), 1.0);
-        assert_eq!(aeration_factor(&p, p.h_open(), 0.0), 1.0);
-        // Engaged (h ≤ h_kiss): no aeration.
-        assert_eq!(aeration_factor(&p, p.h_kiss, 400.0), 1.0);
-        // Halfway.
+        let f = |h: f64, w: f64, wet: f64| aeration_factor(&p, h, w, wet);
+        // Open pack (w_o = 1), flooded: (ω_ae/|ω|)^n_ae above ω_ae, 1 below; wetted share φ
+        // times that.
+        assert!((f(p.h_open(), 400.0, 1.0) - 0.25).abs() < 1e-15);
+        assert_eq!(f(p.h_open(), 50.0, 1.0), 1.0);
+        assert_eq!(f(p.h_open(), 0.0, 1.0), 1.0);
+        assert!((f(p.h_open(), 400.0, PHI_DRY) - PHI_DRY * 0.25).abs() < 1e-15);
+        assert_eq!(f(p.h_open(), 50.0, PHI_DRY), PHI_DRY);
+        // Engaged (h ≤ h_kiss): no aeration, flooded.
+        assert_eq!(f(p.h_kiss, 400.0, 1.0), 1.0);
+        assert_eq!(f(p.h_kiss, 400.0, PHI_DRY), 1.0);
+        // Halfway: linear in w_o.
         let h = 0.5 * (p.h_kiss + p.h_open());
-        assert!((aeration_factor(&p, h, 400.0) - (1.0 - 0.5 * 0.75)).abs() < 1e-12);
+        assert!((f(h, 400.0, 1.0) - (1.0 - 0.5 * 0.75)).abs() < 1e-12);
+        assert!((f(h, 400.0, PHI_DRY) - (1.0 - 0.5 * (1.0 - PHI_DRY * 0.25))).abs() < 1e-12);
     }
 
     #[test]

@@ -123,6 +123,7 @@ pub fn initial_state(
     let mut p_pil = line_pressure::pilot_pressure_setpoint(&p.line.pilot, i_n217);
     let rho = fluid::density(&p.fluid, p.init_t_oil);
     let mut p_line = 0.0;
+    let mut q_dump = 0.0;
     for _ in 0..3 {
         let line = line_pressure::solve_line_pressure(
             &p.line,
@@ -134,9 +135,12 @@ pub fn initial_state(
             },
         );
         p_line = line.p_line;
+        q_dump = line.q_dump;
         p_pil = p_pil.min(line.p_line.max(0.0));
     }
     x[sx::P_PIL] = p_pil;
+    // N218's cooling flow at its lag's equilibrium (the open packs' drag depends on it)
+    x[sx::Q_COOL] = p.valves.cooling_flow_command(u.i_n218).min(q_dump.max(0.0));
     if p.hyd_full {
         // line node and regulator spool at the quasi-static solution (equal to the
         // physical circuit's steady state without consumers)

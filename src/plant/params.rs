@@ -64,6 +64,10 @@ pub struct ClutchValveParams {
 }
 
 impl ClutchValveParams {
+    /// N218's commanded cooling flow Q_max·clamp((i − 0.1)/0.8, 0, 1) [m³/s] (plant-model §6.1).
+    pub fn cooling_flow_command(&self, i_n218: f64) -> f64 {
+        self.q_cool_max * super::plant_support::clamp((i_n218 - 0.1) / 0.8, 0.0, 1.0)
+    }
     /// Static characteristic of N215/N216 (plant-model §6.2 [D]: 12.5 bar/A above 0.15 A).
     pub fn pressure_for_current(&self, i: f64) -> f64 {
         ((self.k_f * (i - self.i_0) - self.f_s0) / self.a_fb).max(0.0)

@@ -792,8 +792,7 @@ impl<'a> PlantSystem<'a> {
             )
         };
         let q_cool = x[sx::Q_COOL].max(0.0);
-        let q_cool_cmd =
-            p.valves.q_cool_max * plant_support::clamp((u.i_n218 - 0.1) / 0.8, 0.0, 1.0);
+        let q_cool_cmd = p.valves.cooling_flow_command(u.i_n218);
         dx[sx::Q_COOL] = (q_cool_cmd.min(q_dump.max(0.0)) - x[sx::Q_COOL]) / p.valves.tau_cool;
         let mut q_consumers = u.q_test;
 

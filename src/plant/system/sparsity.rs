@@ -75,8 +75,15 @@ impl PlantSystem<'_> {
                 )
             });
             let p_c = reduced.map_or(st(sx::PC[c]), |r| r.p_c);
-            let cd =
-                clutch::evaluate_deps(self.level(), [x_p, st(sx::TS[c])], p_c, w_e, w_s[c], t_oil);
+            let cd = clutch::evaluate_deps(
+                self.level(),
+                [x_p, st(sx::TS[c])],
+                p_c,
+                w_e,
+                w_s[c],
+                t_oil,
+                q_cool,
+            );
             if p.hyd_full {
                 let open = u.safety_open[c];
                 let (r, q_in) = hydraulics::clutch_valve_deps(
