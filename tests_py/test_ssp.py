@@ -224,6 +224,14 @@ def _tube_error(a: np.ndarray, b: np.ndarray, w: int = 1) -> np.ndarray:
     return e
 
 
+# round-off perturbations of the reference master's run that measure the model's own spread:
+# the initial oil temperature scaled by 1 + k NOISE_STEP (k = 1 .. NOISE_RUNS), as
+# tools/compare_drive.py --noise does; a master's difference passes within NOISE_FACTOR times
+# the largest spread (or the solver-tolerance floor)
+NOISE_RUNS, NOISE_STEP, NOISE_FACTOR = 3, 1e-12, 2.0
+INIT_T_OIL = 353.0  # the plant's init_T_oil start value (DctPlant.vars)
+
+
 @pytest.mark.slow
 def test_reference_drive_ssp_in_ecospy_matches_libcosim(tmp_path, plant_fmu_path,
                                                          controller_fmu_path):
@@ -232,39 +240,49 @@ def test_reference_drive_ssp_in_ecospy_matches_libcosim(tmp_path, plant_fmu_path
     as parameters) and agrees with libcosim. The two masters differ: Ecos accumulates t += h
     in a double (10 s end at 9.999999999999897), libcosim counts integer nanoseconds, and the
     controller inputs they record are a communication step apart (ctrl.oil_T from the first
-    step on). The closed
-    loop's discrete decisions (a phase change, the fill pulse, a gear) may therefore fall one
-    step apart, and a per-sample comparison of a signal with a step in it reads the step
-    (hyd_p_c1 1.16 bar, dct_w_in1 3.4 rad/s where a phase change of the 1-2 at 4.96 s falls
-    a step apart). Compared within a one-step tube: every recorded signal within 20 x the
-    plant solver's relative tolerance of its magnitude, the gears identical. Measured on
-    12 s: largest tube differences 5e-4 m/s (veh_v), 0.11 rad/s (dct_w_in1, 2.6e-4 of its
-    magnitude), 723 Pa (hyd_p_c2, 1.2e-3: at the 1-2's lock, 0.75 s after the launch, whose
-    rate-limited and spark-assisted take-up carries the step's offset in the pedal further
-    than before, 365 Pa); gears identical. (On the physical hydraulics, the
-    SSP as shipped, the stiff valve and piston modes carry the one-step input difference
-    into pressure transients up to 0.5 bar apart at 9.4 s; the SSP as shipped is run
-    through libcosim against the fmpy master by
-    test_closed_loop_ssp_in_libcosim_matches_the_fmpy_master.)"""
+    step on); the closed loop's discrete decisions (a phase change, the fill pulse, a gear)
+    may therefore fall a step apart, so signals are compared within a one-step tube.
+
+    The bound is the model's own spread, not a fixed share: the libcosim run repeated with the
+    initial oil temperature changed by 1e-12 relative (NOISE_RUNS times) moves the closed loop
+    more than the other master does. Measured at 4a75f86 on 12 s: dct_w_in1 by 22.2 rad/s and
+    clu2_T by 9.0 N.m (SF13's approach to neutral at 9.95 s leaves the controller's 1 mm band
+    or not, and the 5th's move starts 32 ms apart), against ecospy's 0.13 rad/s and 0.14 N.m;
+    with a fixed bound of 20 x the solver tolerance (0.76 rad/s, 0.35 N.m) a round-off change
+    of the reduced level passed or failed this test at random (cbe4dda failed on dct_w_in1
+    22.2; a build with another open-pack drag on clu2_T 0.355 > 0.351). So each signal passes
+    within NOISE_FACTOR x its largest spread among the perturbed runs, and at least 20 x the
+    plant solver's relative tolerance of its magnitude; the gears differ from libcosim's no
+    more than in a perturbed run. (On the physical hydraulics, the SSP as shipped, the stiff
+    valve and piston modes carry the one-step input difference into pressure transients up to
+    0.5 bar apart at 9.4 s; the SSP as shipped is run through libcosim against the fmpy master
+    by test_closed_loop_ssp_in_libcosim_matches_the_fmpy_master.)"""
     out = ssp.write_ssp(tmp_path / "DctDrive.ssp", plant_fmu_path, controller_fmu_path)
     scenario = ssp.ROOT / "scenarios" / "reference_drive.csv"
     rec = ("veh_v", "veh_x", "eng_speed", "dct_w_in1", "dct_w_in2", "hyd_p_c1", "hyd_p_c2",
            "clu1_T", "clu2_T", "ctrl.hyd_i_N215", "ctrl.hyd_i_N216", "ctrl.eng_throttle_cmd",
            "ctrl.ctl_gear_cur", "dct_gear_1", "dct_gear_2")
-    kw = dict(stop_time=REFERENCE_SECONDS, scenario=scenario, record=rec,
-              parameters={"plant.hyd_level": 0, "plant.syn_level": 0})
-    ref, _ = ssp.run_ssp_libcosim(out, **kw)
-    eco, _ = ssp.run_ssp_ecospy(out, **kw)
+    level = {"plant.hyd_level": 0, "plant.syn_level": 0}
+    kw = dict(stop_time=REFERENCE_SECONDS, scenario=scenario, record=rec)
+    ref, _ = ssp.run_ssp_libcosim(out, parameters=level, **kw)
+    eco, _ = ssp.run_ssp_ecospy(out, parameters=level, **kw)
+    noise = [ssp.run_ssp_libcosim(
+        out, parameters={**level, "plant.init_T_oil": INIT_T_OIL * (1.0 + k * NOISE_STEP)},
+        **kw)[0] for k in range(1, NOISE_RUNS + 1)]
     n = int(round(REFERENCE_SECONDS / 1e-3))
     assert len(eco["time"]) == len(ref["time"]) == n
     assert np.max(np.abs(eco["time"] - ref["time"])) < 1e-9 * REFERENCE_SECONDS
     for name in rec:
         a, b = eco[name], ref[name]
         assert np.all(np.isfinite(a)), name
-        tol = 20.0 * SOLVER_RTOL * max(1.0, float(np.max(np.abs(b))))
+        spread = max(float(np.max(_tube_error(r[name], b))) for r in noise)
+        floor = 20.0 * SOLVER_RTOL * max(1.0, float(np.max(np.abs(b))))
+        tol = max(floor, NOISE_FACTOR * spread)
         err = float(np.max(_tube_error(a, b)))
-        assert err <= tol, f"{name}: ecospy vs libcosim differ by {err:g} (> {tol:g})"
+        assert err <= tol, (f"{name}: ecospy vs libcosim differ by {err:g} (> {tol:g}; "
+                            f"round-off spread {spread:g})")
     for name in ("ctrl.ctl_gear_cur", "dct_gear_1", "dct_gear_2"):
-        assert np.max(_tube_error(eco[name], ref[name])) == 0.0, name
+        spread = max(float(np.max(_tube_error(r[name], ref[name]))) for r in noise)
+        assert np.max(_tube_error(eco[name], ref[name])) <= spread, name
     assert ref["ctrl.ctl_gear_cur"].max() >= 3, "the drive did not reach 3rd gear"
     assert ref["veh_v"][-1] > 5.0
