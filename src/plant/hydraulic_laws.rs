@@ -54,8 +54,9 @@ pub fn orifice_flow_pressure_gain(c_d: f64, area: f64, dp: f64, rho: f64, dp_tr:
     if s <= 0.0 {
         return 0.0;
     }
-    // d/ddp [dp · s^(-1/4)] = s^(-1/4) − dp²/2 · s^(-5/4) = s^(-5/4)·(dp²/2 + dp_tr²)
-    c_d * area * (2.0 / rho).sqrt() * (0.5 * dp * dp + dp_tr * dp_tr) / s.powf(1.25)
+    // d/ddp [dp · s^(-1/4)] = s^(-1/4) − dp²/2 · s^(-5/4) = s^(-5/4)·(dp²/2 + dp_tr²);
+    // s^(5/4) as s·√√s (no pow: the quasi-static line pressure's Newton slope calls this)
+    c_d * area * (2.0 / rho).sqrt() * (0.5 * dp * dp + dp_tr * dp_tr) / (s * s.sqrt().sqrt())
 }
 
 /// (H3) Open area of a supply edge [m²]: `w·max(0, x − x_lap)`.

@@ -29,8 +29,8 @@
 
 use super::deps::Deps;
 use super::hydraulic_laws::{
-    flow_force_coefficient, orifice_flow, solenoid_current_rate, C_V_JET, DP_TRANSITION, JET_ANGLE,
-    P_MIN_CAVITATION,
+    flow_force_coefficient, orifice_flow, orifice_flow_pressure_gain, solenoid_current_rate,
+    C_V_JET, DP_TRANSITION, JET_ANGLE, P_MIN_CAVITATION,
 };
 use super::plant_support::{
     clamp, require_in_range, require_non_negative, require_positive, ParamError,
@@ -452,18 +452,9 @@ fn line_flow_residual_and_slope(
     } else {
         0.0
     };
-    // (H2) Q = C_d·A·√(2/ρ)·Δp·s^(-1/4), s = Δp² + Δp_tr²: ∂Q/∂p_L = C_d·√(2/ρ)·(w_r·ẋ·Δp·s^(-1/4)
-    // + A·(Δp²/2 + Δp_tr²)·s^(-5/4)) (s^(-1/4) by two square roots: no pow on this path)
-    let area = dump_area(reg, x_r);
-    let s = dp * dp + reg.dp_tr * reg.dp_tr;
-    let dump_gain = if u.rho > 0.0 && s > 0.0 && (area > 0.0 || dx > 0.0) {
-        let q4 = s.sqrt().sqrt();
-        reg.c_d
-            * (2.0 / u.rho).sqrt()
-            * (reg.w_r * dx * dp / q4 + area * (0.5 * dp * dp + reg.dp_tr * reg.dp_tr) / (s * q4))
-    } else {
-        0.0
-    };
+    // (H2) through the opening's rate and through the pressure drop
+    let dump_gain = orifice_flow(reg.c_d, reg.w_r * dx, dp, u.rho, reg.dp_tr)
+        + orifice_flow_pressure_gain(reg.c_d, dump_area(reg, x_r), dp, u.rho, reg.dp_tr);
     let pump_gain = if pump_flow(&p.pump, u.w_e, p_line) > 0.0 {
         p.pump.k_pl
     } else {

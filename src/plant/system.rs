@@ -378,7 +378,6 @@ pub struct PlantSystem<'a> {
 /// inputs. A communication step's first evaluation is at the previous step's end state, so
 /// a `do_step` that hands them on (`PlantSystem::with_state_memos`) finds these there. Valid
 /// for one parameter set: drop them when a parameter changes.
-#[derive(Clone)]
 pub struct StateMemos {
     line: RefCell<Recent<3, LinePressureSolution>>,
     clutch: [RefCell<Recent<8, (ClutchDerivatives, ClutchOutputs)>>; 2],
