@@ -61,21 +61,14 @@ def runs(plant_fmu_path, controller_fmu_path):
 
 
 # measured on the reduced hydraulics, not met yet (strict xfails: they fail today)
-NOT_CONVERGED = {
-    "oil_20C": "the stall interlock (ctl_fault 16, STALL) at 6.53 s, braking the first cycle to a "
-               "stop: the wheels had pulled the engine above idle through the nearly kissing K1 "
-               "(1.47 bar), the idle loop's throttle sat on its 1.49 deg floor, and as the car "
-               "stopped the cold K1's film drag (6-7 N.m at 50 rad/s, against 1.6 at 80 degC) "
-               "took the engine from 833 to 650 rpm before the throttle recovered. Each clutch "
-               "learns 5 fills. (Before cooling on demand and the open pack's flow-dependent "
-               "wetting the first preselection blocked at the synchronizer: no shift at all)",
-}
+NOT_CONVERGED: dict[str, str] = {}
 NOT_BACK_IN_BAND = {
     "preload-15%": "the last 1-2's flare 45.6 rpm (> 30) and j_peak 12.0 m/s3 (> 10; nominal "
                    "1.9 rpm, 6.6 m/s3): in band before the tip-out dashpot and the coast-shift "
                    "rework, when K2's kiss point was learned only -0.070 of the plant's -0.125 "
                    "bar (now >= 75 %); not analysed yet",
-    "oil_20C": "the last 1-2's j_peak 17.5 m/s3 (> 10) after the stall of NOT_CONVERGED",
+    "oil_20C": "the last 1-2's j_peak 17.8 m/s3 (> 10): not analysed yet (the drive itself "
+               "runs: five fills a clutch, no fault; on the physical level 17.6 m/s3)",
     "oil_110C": "the last 1-2's j_peak 10.3 m/s3 (> 10) and flare 30.9 rpm (> 30; nominal 6.6 "
                 "and 1.9)",
     "aged_friction": "the last 1-2's t_shift 0.810 s (> 0.8; nominal 0.756) and j_peak 20.3 "

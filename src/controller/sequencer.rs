@@ -24,7 +24,7 @@ use super::filters::Debounce;
 use super::interlocks::STALL_SPEED;
 use super::launch::{self, LaunchMode};
 use super::model::{shaft_of, Gear, REVERSE};
-use super::params::{Params, BAR};
+use super::params::{Params, BAR, RPM};
 use super::schedule::v_up;
 use crate::{persist_enum, persist_fields};
 
@@ -311,6 +311,9 @@ persist_fields!(Sequencer {
 /// Slip below which the on-coming clutch counts as stuck in the lock-up tail [rad/s] [R]
 /// (the lock-up ramp may start at once: there is no slip left for it to close).
 const STUCK_SLIP: f64 = 0.2;
+/// A launch's fill starts once the engine runs this far above the stall interlock's speed
+/// (I5, 650 rpm) [rad/s] [R].
+const LAUNCH_FILL_MARGIN: f64 = 50.0 * RPM;
 
 /// Touch of a power-off downshift's on-coming clutch [R]: after the landing its pressure rises
 /// from P_kp + dp_squeeze_off at this rate [Pa/s] until the drum torque has fallen by
@@ -943,6 +946,15 @@ impl Sequencer {
         // the piston landed under 5 bar: 300 N.m at once, 250 m/s3)
         if next == LaunchMode::Hold {
             self.launch_landed = false;
+        } else if !self.launch_landed && c.w_e < STALL_SPEED + LAUNCH_FILL_MARGIN {
+            // the fill's hold 1 bar over the kiss point waits for an engine near the stall
+            // interlock's speed to recover (I5 trips on it): braking to a stop in 20 °C oil
+            // the cold pack's drag had taken the idling engine to 677 rpm when the driver
+            // tipped in, the hold tripped I5 at 649 rpm
+            o.p_set[s] = geom.p_kp - 0.1 * BAR;
+            self.t_launch = 0.0;
+            self.w_e0 = c.w_e;
+            return;
         } else if !self.launch_landed {
             if c.p_meas[s] >= geom.p_kp + p.dp_land {
                 self.launch_landed = true;
@@ -1646,6 +1658,12 @@ impl Sequencer {
                     // upshift: the lock-up tail runs to its end before the lock-up ramp
                     // (which would close the last rad/s open loop, at 40-60 rad/s²), unless
                     // the clutch has stuck already
+                    // a coast upshift whose new gear's shaft, decelerating with the braked
+                    // car, has reached idle ends here: the lock-up ramp's own idle check then
+                    // hands the drive to launch control (braking in 20 °C oil, a 2-3 at 29 km/h
+                    // never locked, its slip held at 4-6 rad/s while the spark retard ran the
+                    // engine down with 3rd's shaft to the 650 rpm stall interlock I5)
+                    _ if self.coast_upshift() && below_idle(p, c, self.to, on) => true,
                     _ if self.upshift() => {
                         let near = self.lock_db.update(slip_on.abs() < p.dw_lock, h, 0.02);
                         let stuck = self.stick_db.update(slip_on.abs() < STUCK_SLIP, h, 0.02);
@@ -2105,6 +2123,53 @@ mod tests {
     }
 
     #[test]
+    fn a_launch_fill_waits_for_an_engine_near_the_stall_speed() {
+        // a tip-in at a standstill with the idling engine sagged to 675 rpm (cold packs'
+        // drag): the launch clutch stays short of its kiss point, so the stall interlock
+        // I5 (650 rpm and a set pressure over P_kp + 0.2 bar) cannot trip on the fill's hold;
+        // once the engine runs 50 rpm over 650 the fill starts with that hold
+        let p = Params::default();
+        let th = p.theta_nom;
+        let kp = p.clutch[0].p_kp;
+        let c = Ctx {
+            w_e: STALL_SPEED + 0.5 * LAUNCH_FILL_MARGIN,
+            p_meas: [kp - 0.1 * BAR, 0.0],
+            t_e: 20.0,
+            t_drv: 20.0,
+            t_drv_free: 20.0,
+            pedal: 0.3,
+            selector: 1,
+            engaged: [1, 2],
+            ..Ctx::default()
+        };
+        let mut s = Sequencer {
+            phase: Phase::Launch,
+            gear: 1,
+            launch_mode: LaunchMode::Creep,
+            ..Sequencer::default()
+        };
+        for _ in 0..5 {
+            let o = s.tick(&p, &c, &th);
+            assert!(o.p_set[0] < kp, "{} vs P_kp {kp}", o.p_set[0]);
+            assert!(!crate::controller::interlocks::stall_risk(
+                c.w_e,
+                o.p_set,
+                [kp, p.clutch[1].p_kp]
+            ));
+        }
+        let warm = Ctx {
+            w_e: STALL_SPEED + 1.5 * LAUNCH_FILL_MARGIN,
+            ..c
+        };
+        let o = s.tick(&p, &warm, &th);
+        assert!(
+            (o.p_set[0] - (kp + p.dp_fill_hold)).abs() < 1e-9,
+            "{}",
+            o.p_set[0]
+        );
+    }
+
+    #[test]
     fn launch_lock_is_seen_on_the_measured_clutch_slip() {
         // closing the launch: the clutch has stuck (engine = input shaft) while the output
         // observer is 6 rad/s (at the engine) off the measured output speed
@@ -2362,6 +2427,42 @@ mod tests {
         // the same deceleration leaves 1st (a higher ratio) more time than 2nd
         let c = braking(0.9 * T_NEW_GEAR_MIN, 0.0);
         assert!(coast_downshift_worthwhile(&p, &c, 1));
+    }
+
+    #[test]
+    fn a_coast_upshift_ends_when_its_new_gear_reaches_idle() {
+        // coasting 4-5 in its inertia phase, braking: once 5th's shaft falls to idle with the
+        // pedal released the shift stops waiting for a lock (whose spark retard would run the
+        // engine down with that shaft to the stall interlock): lock-up ramp, then the drive
+        // in 5th at the next period, where the drive falls back to launch control
+        let p = Params::default();
+        let th = p.theta_nom;
+        let mut c = ctx_coasting_in_fourth(&p);
+        let mut s = Sequencer {
+            phase: Phase::Drive,
+            gear: 4,
+            ..Sequencer::default()
+        };
+        s.start_shift(&p, &c, 5);
+        c.p_meas[0] = p.clutch[0].p_kp + p.dp_land + 0.02 * BAR;
+        let mut n = 0;
+        while s.phase != Phase::Inertia && n < 2000 {
+            s.tick(&p, &c, &th);
+            n += 1;
+        }
+        assert_eq!(s.phase, Phase::Inertia);
+        // above idle, 5 rad/s of slip: the inertia phase goes on
+        c.w_sh[0] = p.w_idle + 20.0;
+        c.w_e = c.w_sh[0] + 5.0;
+        s.tick(&p, &c, &th);
+        assert_eq!(s.phase, Phase::Inertia);
+        // 5th's shaft at idle, the same slip
+        c.w_sh[0] = p.w_idle - 1.0;
+        c.w_e = c.w_sh[0] + 5.0;
+        s.tick(&p, &c, &th);
+        assert_eq!(s.phase, Phase::Lock);
+        s.tick(&p, &c, &th);
+        assert_eq!((s.phase, s.gear), (Phase::Drive, 5));
     }
 
     #[test]
