@@ -117,7 +117,8 @@ def test_static_clutch_torque_check5(clutch, a_p, f_rs0, k_rs, r_pi, r_po):
                                                 (2, 353.15, 1.5), (2, 313.15, 4.7)])
 def test_open_clutch_drag_check6(clutch, t_oil, drag):
     """#6: p_c = 0, slip 100 rad/s: K1 2.6 / 8.3 N.m and K2 1.5 / 4.7 N.m at 80 / 40 degC
-    (+-2 %), read right at the start (the drag heats the surface afterwards)."""
+    (+-2 %), read right at the start (the drag heats the surface afterwards); the pack flooded
+    at the N218 start current 0.3 A (test_open_clutch_drag_falls_with_the_cooling_flow)."""
     res = dyno(clutch, 150.0, 50.0, 0.0, t_oil=t_oil, seconds=0.002)
     assert res[f"clu{clutch}_x_p"][-1] == 0.0
     assert res[f"clu{clutch}_T"][1] == pytest.approx(drag, rel=0.02)

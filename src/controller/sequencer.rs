@@ -1655,15 +1655,15 @@ impl Sequencer {
                     // speed, where the on-coming clutch (acting to pull the engine up) would
                     // only let go: it closes instead (lock-up ramp), catching the engine
                     Kind::DownOff if self.from != 0 && slip_on > p.dw_flare => true,
-                    // upshift: the lock-up tail runs to its end before the lock-up ramp
-                    // (which would close the last rad/s open loop, at 40-60 rad/s²), unless
-                    // the clutch has stuck already
                     // a coast upshift whose new gear's shaft, decelerating with the braked
                     // car, has reached idle ends here: the lock-up ramp's own idle check then
                     // hands the drive to launch control (braking in 20 °C oil, a 2-3 at 29 km/h
                     // never locked, its slip held at 4-6 rad/s while the spark retard ran the
                     // engine down with 3rd's shaft to the 650 rpm stall interlock I5)
                     _ if self.coast_upshift() && below_idle(p, c, self.to, on) => true,
+                    // upshift: the lock-up tail runs to its end before the lock-up ramp
+                    // (which would close the last rad/s open loop, at 40-60 rad/s²), unless
+                    // the clutch has stuck already
                     _ if self.upshift() => {
                         let near = self.lock_db.update(slip_on.abs() < p.dw_lock, h, 0.02);
                         let stuck = self.stick_db.update(slip_on.abs() < STUCK_SLIP, h, 0.02);

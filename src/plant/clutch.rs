@@ -25,7 +25,7 @@
 //! * massless piston `ẋ_p = dz(F_app − F_a, F_seal)/(b_p + c_sq/N_s)`,
 //!   `dz(y, F) = sgn(y)·max(|y| − F, 0)`, no motion into a stop;
 //! * viscous torque `T_v = N_s(1 − f_g)·φ_f·π·μ_f·R_4·ω_sl/(2(h + δ_sh))·f_ae`, aeration
-//!   `f_ae = 1 − w_o(1 − φ_o·min[1, (ω_ae/|ω_sl|)^{n_ae}])`, `w_o = clamp((h − h_kiss)/(h_open − h_kiss), 0, 1)`
+//!   `f_ae = 1 − w_o(1 − φ·min[1, (ω_ae/|ω_sl|)^{n_ae}])`, `w_o = clamp((h − h_kiss)/(h_open − h_kiss), 0, 1)`
 //!   with the open pack's wetted share φ(Q_cool,c) ([`wetted_share`], an addition to the spec:
 //!   φ = 1 with the gaps flooded at the base cooling flow, see [`PHI_DRY`]);
 //! * contact torque `T_a = N_s·μ_a(ω_sl, T_s)·r_eff·F_a·sgn(ω_sl)`; static capacity
@@ -332,7 +332,7 @@ pub const Q_FLOOD: f64 = 2.0e-3 / 60.0;
 /// added to the spec's §4.6 drag (see [`PHI_DRY`]).
 #[must_use]
 pub fn wetted_share(p: &ClutchParams, q_cool: f64) -> f64 {
-    if q_cool >= p.q_flood {
+    if !is_positive(p.q_flood) || q_cool >= p.q_flood {
         1.0
     } else {
         p.phi_0 + (1.0 - p.phi_0) * clamp(q_cool / p.q_flood, 0.0, 1.0)
@@ -1631,8 +1631,10 @@ mod tests {
         assert!((wetted_share(&p, 0.5 * Q_FLOOD) - 0.5 * (1.0 + PHI_DRY)).abs() < 1e-15);
         assert_eq!(wetted_share(&p, Q_FLOOD), 1.0);
         assert_eq!(wetted_share(&p, 10.0 * Q_FLOOD), 1.0);
-        // Q_flood = 0: always flooded
-        assert_eq!(wetted_share(&ClutchParams { q_flood: 0.0, ..p }, 0.0), 1.0);
+        // Q_flood = 0: always flooded, whatever the flow
+        let always = ClutchParams { q_flood: 0.0, ..p };
+        assert_eq!(wetted_share(&always, 0.0), 1.0);
+        assert_eq!(wetted_share(&always, -1e-5), 1.0);
         // (below the base cooling flow per pack, 0.3 A on N218: the FMU-level
         // test_open_clutch_drag_falls_with_the_cooling_flow)
         let fluid = FluidParams::default();
