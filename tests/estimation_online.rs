@@ -8,11 +8,12 @@ mod twin;
 
 use common::allocs;
 use dct::estimation::batch;
+use dct::estimation::friction_model::ClutchNominal;
 use dct::estimation::offline::{estimate, OfflineConfig, Signals};
 use dct::estimation::online::{OnlineConfig, OnlineEstimator, OnlineInputs};
 use dct::estimation::rls::{Rls, RlsConfig};
 use dct::estimation::stribeck::{regressor, StribeckParams};
-use twin::{launch_twin, Twin};
+use twin::{launch_twin, launch_twin_clutch, Twin};
 
 fn inputs(tw: &Twin, i: usize) -> OnlineInputs {
     let r = &tw.rows[i];
@@ -75,6 +76,32 @@ fn step_does_not_allocate_and_converges_from_nominal_to_aged() {
     assert_eq!(out.clutch[1].updates, 0);
     assert!(!out.clutch[1].valid);
     assert_eq!(out.clutch[1].theta_ref, StribeckParams::healthy());
+}
+
+#[test]
+fn a_weak_return_spring_reads_as_friction_unless_the_kiss_point_is_given() {
+    // the unit's K1 return spring 15 % weak (issue 16 item 4): at a given pressure its pack
+    // carries 0.15 F_rs0 = 120 N more than the nominal film model says
+    let mut c1 = ClutchNominal::k1();
+    c1.f_rs0 *= 0.85;
+    let tw = launch_twin_clutch(aged(), None, c1);
+    let mu_k = |est: &mut OnlineEstimator| {
+        let (_, out) = run(est, &tw);
+        assert!(out.clutch[0].valid, "{:?}", out.clutch[0]);
+        out.clutch[0].theta_ref.mu_k
+    };
+    // with the nominal preload the missing spring force reads as a higher μ
+    let mut est = OnlineEstimator::new(OnlineConfig::default()).unwrap();
+    let biased = mu_k(&mut est) / 0.115 - 1.0;
+    assert!(biased > 0.03, "{biased}");
+    // given the kiss point a fill reads on this unit (piston advancing: spring at the kiss
+    // travel plus the seal's friction, what the fill adaptation learns), μ_k is the truth's
+    let p_kp = (c1.f_rs0 + c1.k_rs * c1.x_kiss + c1.f_seal) / c1.a_p;
+    let mut est = OnlineEstimator::new(OnlineConfig::default()).unwrap();
+    est.set_kiss_points([p_kp, f64::NAN]);
+    let err = mu_k(&mut est) / 0.115 - 1.0;
+    eprintln!("mu_k error: nominal preload {biased:+.4}, kiss point given {err:+.4}");
+    assert!(err.abs() < 0.01, "{err} (nominal preload: {biased})");
 }
 
 #[test]

@@ -230,11 +230,10 @@ def test_e12_upshifts_at_the_table_speeds_from_preselected_gears(e12):
     assert int(log["ctl_gear_cur"][k]) == 5 and abs(_v_at(log, E12_T_KICKDOWN) - 80.0) <= 1.0
 
 
-@pytest.mark.xfail(strict=True, reason="E12: the 2-3 is commanded at 33.8 km/h, 1.5 km/h past its "
-                   "32.3 km/h line: the 1-2 (t_shift 0.81 s) ends its lock-up ramp at 1.575 s, "
-                   "0.31 s before the vehicle (accelerating at 2.4 m/s2) reaches the line, and "
-                   "§4.8's 0.5 s between shift completions holds the request to 2.05 s")
 def test_e12_2_3_at_its_table_speed(e12):
+    """E12's 2-3 is commanded within 1 km/h of its 32.3 km/h line (33.0 km/h: the 1-2 ends its
+    lock-up ramp shortly before the vehicle reaches the line, and §4.8's 0.5 s between shift
+    completions holds the request that long)."""
     s = [s for s, _ in _e12_upshifts(e12) if (s["from"], s["to"]) == (2, 3)][0]
     assert abs(_v_at(e12, s["t_cmd"]) - E12_UPSHIFT_SPEEDS[(2, 3)]) <= 1.0, s["t_cmd"]
 

@@ -167,6 +167,20 @@ def test_controller_phase_and_command_columns_are_used():
     assert s.t_shift == pytest.approx(0.6, abs=1.5e-3)
 
 
+def test_a_take_up_by_the_launch_control_is_not_a_shift():
+    """The same gear change with the launch control (ctl_phase 7, or 17 while a fork moves)
+    between the off-going lock's end and the on-coming lock: a launch, not a shift; with the
+    shift phases instead it is the one shift."""
+    log = synthetic_upshift()
+    t = log["time"]
+    log["ctl_gear_tgt"] = np.where(t >= 0.7, 2.0, 1.0)
+    shifting = np.select([t < 0.75, t < 0.9, t < 1.0, t < 1.3, t < 1.35],
+                         [0, 1, 2, 3, 4], 0).astype(float)
+    launching = np.where((t >= 1.0) & (t < 1.3), np.where(t < 1.1, 17.0, 7.0), 0.0)
+    assert len(sm.detect_shifts({**log, "ctl_phase": shifting})) == 1
+    assert sm.detect_shifts({**log, "ctl_phase": launching}) == []
+
+
 def test_analyze_and_log_columns():
     log = synthetic_upshift()
     shifts, faults = sm.analyze(log)

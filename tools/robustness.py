@@ -3,11 +3,11 @@ a temperature or a wear state would perturb it, the controller at its defaults, 
 most five engagements of each clutch every shift type checked against its §6.4 band.
 
 Each case runs ``closed_loop.ab_scenario(4)`` (five launches at 30 % pedal, each with its 1-2
-and 2-3, the pedal lifted and the brake applied to a stop after each of the first four, with
-the downshift to 1st: 3-1 in the log, the 2nd passed through), so each clutch fills from
-released at least five times; the shifts judged are the last of each gear pair (the fifth
-launch's 1-2 and 2-3, the fourth braking's downshift), by type (``shift_metrics.shift_type``,
-``band_check``). (The first cycles' 1-2 windows hold the driver's brake application and their
+and 2-3, the pedal lifted and the brake applied to a stop after each of the first four: 3rd drives
+until its shaft reaches idle, then the launch control opens the clutch and engages 1st, a
+launch that ``shift_metrics`` does not count as a shift), so each clutch fills from released
+at least five times; the shifts judged are the last of each gear pair (the fifth launch's 1-2
+and 2-3), by type (``shift_metrics.shift_type``, ``band_check``). (The first cycles' 1-2 windows hold the driver's brake application and their
 2-3 comes while braking; the last cycle has neither.)
 
     .venv/bin/python tools/robustness.py [--out out/robustness.md] [--workers N]
@@ -118,9 +118,10 @@ def report(results: list[dict]) -> str:
             "1-2 and 2-3 and four brakings to a stop with their downshift to 1st, both FMUs at "
             "their defaults but for the plant's perturbation; judged: the last shift of each "
             "gear pair (after four engagements of each clutch), the worst of a type's figures "
-            "(j_peak m/s³, t_shift, flare rpm) and the §6.4 thresholds it misses. (The braking "
-            "downshift, 3-1 in the log, counts as a power-on downshift: the idle engine's creep "
-            "torque.)\n\n" + table(results) +
+            "(j_peak m/s³, t_shift, flare rpm) and the §6.4 thresholds it misses. (Braking to a "
+            "stop, 3rd drives until its shaft reaches idle, then the launch control opens the "
+            "clutch and engages 1st: that 3-1 is a launch, not a shift, and is not judged; "
+            "`shift_metrics.detect_shifts`.)\n\n" + table(results) +
             f"\n\n{n_in} of {len(results)} cases with every judged shift in its band.\n")
 
 

@@ -14,7 +14,11 @@ clutch is locked (``cluK_stuck``, or ``|ω_e − ω_inK| < 1 rad/s`` without tha
 Lock intervals shorter than ``MIN_LOCK`` = 50 ms are dropped (§6.1: ``t_lock`` is the first
 time after which the on-coming clutch stays stuck for ≥ 50 ms). A shift a → b is a lock
 interval of gear b that follows one of gear a ≠ b; ``t_lock`` is the start of the b interval.
-The launch from rest (no earlier lock) is not a shift. Same-shaft skip shifts (5 → 3) are
+The launch from rest (no earlier lock) is not a shift, and neither is a take-up by the launch
+control (with ``ctl_phase`` logged: phase 7 between the two lock intervals — the clutch opened
+when braking took the gear's shaft to idle, and the launch control engaged 1st and took the
+drive up again, at rest or rolling; measured as a shift, its launch speed read as a flare of
+hundreds of rpm against a command of the cycle before). Same-shaft skip shifts (5 → 3) are
 detected the same way.
 
 **Phases.** With ``ctl_phase`` logged (§4.2 enum, taken mod 10), the torque phase is the time
@@ -87,7 +91,7 @@ MIN_TIEUP = 0.020  # s
 TIEUP_RATIO = 0.3  # I2
 POST = 0.5  # s after t_lock: window end
 JERK_FC = 20.0  # Hz
-PHASE_FILL, PHASE_TORQUE, PHASE_INERTIA = 1, 2, 3
+PHASE_FILL, PHASE_TORQUE, PHASE_INERTIA, PHASE_LAUNCH = 1, 2, 3, 7
 
 
 class LogError(ValueError):
@@ -274,10 +278,13 @@ def detect_shifts(log: dict, t_thr: float = T_THR) -> list[Shift]:
                 k = m
     a_f, j_sig = jerk(t, np.asarray(log["veh_a"], dtype=float))
     faults = detect_faults(log, t_thr)
+    phase = np.rint(log["ctl_phase"]).astype(int) % 10 if "ctl_phase" in log else None
     shifts = []
     for (i0, j0, ga), (i1, j1, gb) in zip(lock_runs, lock_runs[1:]):
         if ga == gb:
             continue
+        if phase is not None and np.any(phase[j0:i1] == PHASE_LAUNCH):
+            continue  # a launch control's take-up, not a shift
         shifts.append(_measure(log, t, dt, ga, gb, j0, (i1, j1), a_f, j_sig, faults, t_thr))
     return shifts
 

@@ -93,15 +93,19 @@ impl Adaptation {
         })
     }
 
-    /// One control period: feeds the sensors and the last spark command to the estimator;
-    /// returns the friction set the feedforward uses per clutch (`None`: θ_nom).
+    /// One control period: feeds the sensors and the last spark command to the estimator,
+    /// whose film model takes the kiss points `kiss` the feedforward inverts with
+    /// ([`OnlineEstimator::set_kiss_points`]: the learned ones); returns the friction set the
+    /// feedforward uses per clutch (`None`: θ_nom).
     pub fn tick(
         &mut self,
         p: &Params,
         s: &Sensors,
         spark_adv: f64,
+        kiss: [f64; 2],
         enabled: bool,
     ) -> [Option<FrictionParams>; 2] {
+        self.est.set_kiss_points(kiss);
         let out = self.est.step(&OnlineInputs {
             eng_speed: s.w_e,
             dct_w_in1: s.w_in[0],
@@ -247,7 +251,10 @@ mod tests {
         };
         // no engagement: no excitation, the feedforward keeps θ_nom
         for _ in 0..200 {
-            assert_eq!(a.tick(&p, &s, 20.0, true), [None, None]);
+            assert_eq!(
+                a.tick(&p, &s, 20.0, [p.clutch[0].p_kp, p.clutch[1].p_kp], true),
+                [None, None]
+            );
         }
         let mut buf = Vec::new();
         a.save(&mut buf).expect("save");

@@ -293,6 +293,19 @@ impl FillAdapt {
         q
     }
 
+    /// The kiss points of both clutches that [`FillAdapt::apply`] gives at oil temperature `t`
+    /// [Pa].
+    #[must_use]
+    pub fn kiss_points(&self, p: &Params, t: f64) -> [f64; 2] {
+        std::array::from_fn(|k| {
+            if p.fill_adapt.enable {
+                self.kiss_point(p, k, t)
+            } else {
+                p.clutch[k].p_kp
+            }
+        })
+    }
+
     /// Observes clutch `k` in one tick (`p` the nominal parameters); returns the learning step
     /// taken when a fill ended in this tick.
     pub fn observe(&mut self, p: &Params, k: usize, u: &FillTick) -> Option<Learned> {

@@ -330,6 +330,28 @@ impl OnlineEstimator {
         })
     }
 
+    /// The kiss points the feedforward inverts with (`p_kp[k]` of clutch k+1 [Pa], static,
+    /// piston advancing: the fill adaptation's learned values, which read the knee of a
+    /// stroke, so they hold the seal friction): the film model's return-spring preload
+    /// becomes `P_kp A_p − k_rs x_kiss − F_seal`, so its normal force (applied force less the
+    /// seal's) is zero at the same pressure as the feedforward's. (With the nominal preload
+    /// a unit whose spring is 15 % weak read as a μ 4–5 % high: the estimator's force was
+    /// short by the learned kiss-point shift, and the feedforward, inverting with the learned
+    /// kiss point and the high μ, corrected the shift twice; the K2 of the last 1-2 then took
+    /// 7 N·m too little at the hand-over and the engine flared 40 rpm.) A non-finite or
+    /// non-positive value leaves that clutch's preload as it is.
+    pub fn set_kiss_points(&mut self, p_kp: [f64; 2]) {
+        for (k, pk) in p_kp.into_iter().enumerate() {
+            if !(pk.is_finite() && pk > 0.0) {
+                continue;
+            }
+            let n = &mut self.nominal[k];
+            n.f_rs0 = pk * n.a_p - n.k_rs * n.x_kiss - n.f_seal;
+            self.c[k].film.nominal.f_rs0 = n.f_rs0;
+            self.c[k].thermal.nominal.f_rs0 = n.f_rs0;
+        }
+    }
+
     fn theta_ref(&self, k: usize) -> StribeckParams {
         let th = self.c[k].rls.theta();
         StribeckParams {

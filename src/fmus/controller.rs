@@ -615,7 +615,8 @@ impl Model for ControllerFmu {
         let n = self.ctl.ticks_due(&p, self.t0, t + h);
         for _ in 0..n {
             if let Some(a) = self.adapt.as_mut() {
-                self.ctl.theta_adapt = a.tick(&p, &s, self.ctl.out.spark_adv, p.adapt_enable);
+                let kiss = self.ctl.fill.kiss_points(&p, s.oil_t);
+                self.ctl.theta_adapt = a.tick(&p, &s, self.ctl.out.spark_adv, kiss, p.adapt_enable);
                 if a.i8_rejected() {
                     self.ctl.fault |= crate::controller::interlocks::ESTIMATOR;
                 }

@@ -44,10 +44,18 @@ pub struct Twin {
 /// lock-up. The last column, `clu1_T_surf`, is the twin's surface temperature (truth only).
 /// `noise`: (speed σ rad/s, pressure σ Pa, seed).
 pub fn launch_twin(theta: StribeckParams, noise: Option<(f64, f64, u64)>) -> Twin {
+    launch_twin_clutch(theta, noise, ClutchNominal::k1())
+}
+
+/// [`launch_twin`] with the clutch `c1` in place of the nominal K1 (a unit's spring, seal, ...).
+pub fn launch_twin_clutch(
+    theta: StribeckParams,
+    noise: Option<(f64, f64, u64)>,
+    c1: ClutchNominal,
+) -> Twin {
     let h = 1e-3;
     let e = EngineNominal::default();
     let d = DrivelineNominal::default();
-    let c1 = ClutchNominal::k1();
     let r1 = d.ratios[0];
     let j_eq = d.j_1 + d.j_v / (r1 * r1);
     let (p_line, t_oil, spark, p_man) = (12e5, 353.15, 20.0, 0.75e5);
