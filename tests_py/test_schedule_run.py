@@ -436,11 +436,7 @@ def test_coasting_preselection_lowers_the_line_and_a_tip_in_keeps_the_clutch_loc
 # the hill start (scenarios/hill_start.csv: a launch on the grade, the 1-2 and the 2-3) with
 # default parameters: every shift in its type's band at its first command; the levels not in
 # band, with their measured figures, are strict xfails
-HILL_NOT_IN_BAND = {
-    1: "physical: the 1-2's t_shift 0.802 s (> 0.8): K2 fills from drained (0.18 s; the free "
-       "clutch drains after every shift, at standby its squeezed film drags), its torque phase "
-       "takes 0.23 s at the design jerk and its inertia phase 0.39 s",
-}
+HILL_NOT_IN_BAND: dict[int, str] = {}
 
 
 @pytest.mark.parametrize("level", [

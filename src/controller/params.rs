@@ -321,13 +321,15 @@ impl Default for Params {
             dp_land: 0.35 * BAR,
             t_fill_max: 0.3,
             fill_adapt: FillAdaptParams::default(),
-            // the longest torque phase; with j_tp (8 m/s³ in the model: the measured peak is
-            // ≈1.2 times Δa/t_tp) the 1-2 at 30 % pedal takes ≈0.21 s, jerk 9.75 m/s³ and
-            // overshoot O 0.14 (a longer phase lowers the jerk but raises O: 9.25 / 0.151 at
-            // 7.5; over a fixed 0.20 s the jerk was 10.03 m/s³ once the clutches'
-            // centrifugal compensation became 0.96), the small steps 3-4 … 5-6 0.15 s
+            // the longest torque phase; with j_tp the 1-2 at 30 % pedal takes ≈0.20 s, the
+            // small steps 3-4 … 5-6 0.15 s. j_tp 8.5 m/s³ (8 before): the hill start's 1-2,
+            // the heaviest power-on 1-2 of the scenarios, took 0.231 s of torque phase and
+            // 0.800-0.802 s in all on the physical hydraulics, whose fill lands 25 ms later
+            // than the reduced level's (§6.4: t_shift <= 0.8 s); at 8.5 it takes 0.217 s and
+            // 0.784 s, jerk 7.8 m/s³ (6.9; reduced 8.6, 7.5; the reference drive's 1-2 8.3 /
+            // 7.3 reduced / physical, 7.3 / 6.5); at 9 the reduced hill 1-2 reaches 9.6
             t_tp: 0.24,
-            j_tp: 8.0,
+            j_tp: 8.5,
             t_tp_min: 0.15,
             t_ip: 0.36,
             ip_ramp: 0.3,

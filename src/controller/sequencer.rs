@@ -1711,7 +1711,7 @@ impl Sequencer {
 /// by T_in (R_from − R_to), the vehicle's acceleration by Δa = T_in (R_from − R_to)/(r_w m);
 /// the linear ramp's jerk Δa/t_tp is held at the design jerk `j_tp` within
 /// [`t_tp_min`, `t_tp`] (a fixed `t_tp` when `j_tp` = 0). At 30 % pedal the 1-2 (Δa ≈ 1.7 m/s²)
-/// takes about 0.21 s, the 3-4 and above the minimum.
+/// takes about 0.20 s, the 3-4 and above the minimum.
 #[must_use]
 pub fn torque_phase_duration(p: &Params, from: Gear, to: Gear, t_in: f64) -> f64 {
     let d = &p.driveline;
