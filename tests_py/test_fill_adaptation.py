@@ -63,17 +63,16 @@ def runs(plant_fmu_path, controller_fmu_path):
 # measured on the reduced hydraulics, not met yet (strict xfails: they fail today)
 NOT_CONVERGED: dict[str, str] = {}
 NOT_BACK_IN_BAND = {
-    "oil_20C": "the last 1-2's j_peak 17.8 m/s3 (> 10): not analysed yet (the drive itself "
-               "runs: five fills a clutch, no fault; on the physical level 17.0 m/s3)",
-    "oil_110C": "the last 1-2's j_peak 10.3 m/s3 (> 10; flare 27.0 rpm, nominal 7.2 m/s3 and "
-                "0.2 rpm)",
-    "aged_friction": "the last 1-2's j_peak 21.0 m/s3 (> 10): with the aged set's negative slope "
-                     "(mu_s 0.135 > mu_k 0.115) the last rad/s of slip sticks and breaks loose "
-                     "again two or three times at about 20 Hz (slip 7 -> 0.6 -> 5.7 -> 0.4 -> 7 "
-                     "-> 0 rad/s over 0.1 s, K2 115-180 N.m) although the estimator has the "
-                     "slope (mu_s 0.131, mu_k 0.111); the slip loop's gain (ctl_Kp_slip 8), the "
-                     "tail's slip-rate feedback (ctl_k_lock_rate 0 / 0.5) and the shuffle "
-                     "damping (ctl_K_damp 0) leave j_peak at 19.5-21.2",
+    "oil_20C": "the last 1-2's j_peak 17.8 m/s3 (> 10): K2 carries ~15 N.m over its command at "
+               "the torque phase's end (K1 driven to -16 N.m): the feedforward's film shear "
+               "coefficient holds at 373 K, the cold film shears 2-4 times as much (README, "
+               "robustness); on the physical level 16.8 m/s3",
+    "oil_110C": "the last 1-2's j_peak 10.3 m/s3 (> 10; flare 27.1 rpm, nominal 7.2 m/s3 and "
+                "0.3 rpm): the hot film shears less than the feedforward's coefficient says",
+    "aged_friction": "the last 1-2's j_peak 12.3 m/s3 (> 10): with the aged set's negative slope "
+                     "(mu_s 0.135 > mu_k 0.115) the last rad/s of slip still sticks and breaks "
+                     "loose once at the lock (21.0 m/s3 and three times before the lock-up "
+                     "approach's on-shaft reference and spark share)",
 }
 
 

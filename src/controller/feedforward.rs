@@ -167,6 +167,27 @@ pub struct SpeedRef {
     pub dw_e: f64,
 }
 
+impl SpeedRef {
+    /// The reference with its speed taken on the measured on-coming shaft `w_sh` instead of
+    /// the output observer's R_b ω̂_w as the slip reference falls below `s_blend` (linearly,
+    /// fully at Δ* = 0) [R]: at the lock the slip loop tracks the clutch's own slip. (R_b ω̂_w
+    /// lags an accelerating vehicle: on the hill start's grade it sat 1.4 rad/s below the
+    /// shaft, the loop read the engine that far above its reference with the slip on it and
+    /// closed the last rad/s at 110 rad/s².)
+    #[must_use]
+    pub fn on_shaft(self, w_sh: f64, s_blend: f64) -> Self {
+        if s_blend.is_nan() || s_blend <= 0.0 || !w_sh.is_finite() {
+            return self;
+        }
+        let base = self.w_e - self.slip;
+        let beta = (1.0 - self.slip.abs() / s_blend).clamp(0.0, 1.0);
+        SpeedRef {
+            w_e: base + beta * (w_sh - base) + self.slip,
+            ..self
+        }
+    }
+}
+
 /// Speed-change profile 1 − q(τ) of the inertia phase, (F, dF/dτ). `ramp` = 0: the spec's
 /// quintic 10τ³ − 15τ⁴ + 6τ⁵ (peak slope 1.875). `ramp` r ∈ (0, 0.5): a plateau of the
 /// slope with smoothstep ramps of width r at both ends (peak slope 1/(1 − r), zero slope
@@ -280,6 +301,38 @@ pub fn controlling_torque(t_e: f64, j_e: f64, dw_ref: f64, fb: f64, dir: f64) ->
 
 #[cfg(test)]
 mod tests {
+
+    #[test]
+    fn near_the_lock_the_reference_moves_onto_the_measured_shaft() {
+        // R_b ω̂_w 1.4 rad/s below the shaft (an accelerating vehicle): far from the lock the
+        // reference stays on the observer, at Δ* = 0 it is on the shaft, linearly between;
+        // the slip reference and the rate are kept
+        let r = SpeedRef {
+            slip: 20.0,
+            w_e: 300.0 + 20.0,
+            dw_e: -150.0,
+        };
+        let w_sh = 301.4;
+        assert_eq!(r.on_shaft(w_sh, 5.0), r);
+        let near = SpeedRef {
+            slip: 2.5,
+            w_e: 302.5,
+            ..r
+        };
+        let m = near.on_shaft(w_sh, 5.0);
+        assert!((m.w_e - (300.0 + 0.5 * 1.4 + 2.5)).abs() < 1e-12, "{m:?}");
+        assert_eq!((m.slip, m.dw_e), (near.slip, near.dw_e));
+        let at = SpeedRef {
+            slip: 0.0,
+            w_e: 300.0,
+            ..r
+        };
+        assert!((at.on_shaft(w_sh, 5.0).w_e - w_sh).abs() < 1e-12);
+        // off: no blend width or no shaft speed
+        assert_eq!(near.on_shaft(w_sh, 0.0), near);
+        assert_eq!(near.on_shaft(f64::NAN, 5.0), near);
+    }
+
     use super::*;
 
     fn k1() -> (ClutchGeom, FrictionParams) {

@@ -202,6 +202,14 @@ pub struct Params {
     /// error there is a fraction of a rad/s, too small for the slip PI to correct a
     /// torque-model error of a few N·m, which closes the slip faster than the tail's rate.
     pub k_lock_rate: f64,
+    /// Spark share of the lock-up approach [R]: within [`super::sequencer::LOCK_SPARK_SLIP`]
+    /// of the lock a power-on upshift's spark retard gives back `k J_e` per rad/s² that the
+    /// engine decelerates faster than its reference, `ΔT_red = k J_e min(0, ω̇_e − ω̇_e*)`: an
+    /// engine lagging its reference (a full-pedal upshift whose spark and throttle cannot
+    /// take the inertia torque at the plan) otherwise caught up at the lock and stuck the
+    /// clutch at 130-145 rad/s² (§6.4: ≤ 100); the clutch, behind its valve, closes the
+    /// last rad/s too late, the spark acts at once.
+    pub k_lock_spark: f64,
     pub dw_m: f64,
     pub t_pwr_on: f64,
     pub t_e_max: f64,
@@ -350,13 +358,21 @@ impl Default for Params {
             t_squeeze: 0.04,
             dp_squeeze: 0.6 * BAR,
             dp_squeeze_dn: 0.7 * BAR,
-            dp_squeeze_off: 0.3 * BAR,
+            // (0.3 bar before: the physical coast 5-4's film closed under it at -29 N·m in
+            // 20 ms, 10.2-10.4 m/s³ against the coast band's 10; at 0.2 bar 9.4)
+            dp_squeeze_off: 0.2 * BAR,
             t_squeeze_off: 0.06,
             dw_lock: 2.0,
             t_lock_ramp: 0.15,
+            // the tail closes its last 0.5 rad/s at 15 rad/s² in 33 ms (1 rad/s over 67 ms
+            // before the approach's spark share and on-shaft reference, which make the tail
+            // real: with 1 rad/s the physical 1-2's t_shift passed 0.8 s; at 30 rad/s² the
+            // adaptive arm's 2-3 at μ × 0.8 locked at 29 rad/s² against the non-adaptive
+            // arm's creeping 23, a worsening the §6.4 A/B rule does not allow)
             lock_rate: 15.0,
-            t_lock_tail: 0.0667,
+            t_lock_tail: 1.0 / 30.0,
             k_lock_rate: 1.0,
+            k_lock_spark: 1.0,
             dw_m: 2.0,
             t_pwr_on: 10.0,
             t_e_max: 180.0,

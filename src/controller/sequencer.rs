@@ -311,6 +311,11 @@ persist_fields!(Sequencer {
 /// Slip below which the on-coming clutch counts as stuck in the lock-up tail [rad/s] [R]
 /// (the lock-up ramp may start at once: there is no slip left for it to close).
 const STUCK_SLIP: f64 = 0.2;
+
+/// Slip [rad/s] within which an upshift approaches its lock on the clutch's own slip: the
+/// speed reference moves onto the measured on-coming shaft ([`SpeedRef::on_shaft`]) and a
+/// power-on upshift's spark takes its share of the approach (`Params::k_lock_spark`).
+pub const LOCK_APPROACH_SLIP: f64 = 5.0;
 /// A launch's fill starts once the engine runs this far above the stall interlock's speed
 /// (I5, 650 rpm) [rad/s] [R].
 const LAUNCH_FILL_MARGIN: f64 = 50.0 * RPM;
@@ -1499,6 +1504,12 @@ impl Sequencer {
                 let th = &theta[ctl];
                 let slip_c = c.w_e - c.w_sh[ctl];
                 let r = self.speed_reference(p, self.t_phase, r_b, c);
+                // near the lock an upshift's slip loop tracks the clutch's own slip
+                let r = if self.upshift() {
+                    r.on_shaft(c.w_sh[on], LOCK_APPROACH_SLIP)
+                } else {
+                    r
+                };
                 o.w_e_ref = r.w_e;
                 o.slip_ref = r.slip;
                 // power-on upshift with the axle-torque law (§4.3): the on-coming torque
@@ -1588,6 +1599,13 @@ impl Sequencer {
                             (-p.driveline.j_e * r.dw_e).max(0.0)
                         };
                         let ff = if self.kind == Kind::UpOn { ff } else { 0.0 };
+                        // near the lock the spark gives back what the engine decelerates
+                        // faster than its reference (`Params::k_lock_spark`)
+                        let ff = if self.kind == Kind::UpOn && slip_on.abs() < LOCK_APPROACH_SLIP {
+                            ff + p.k_lock_spark * p.driveline.j_e * (c.dw_e - r.dw_e).min(0.0)
+                        } else {
+                            ff
+                        };
                         self.t_red = spark_reduction(p.kp_sp, c.w_e, r.w_e, ff, c.t_red_max);
                         // the throttle takes the engine's share of the inertia torque that
                         // exceeds UP_ON_SPARK_KEEP of the spark's authority, UP_ON_TH_LEAD
@@ -2084,6 +2102,61 @@ mod tests {
         assert!(expect > 1.0);
         assert!((t_a - t_b - expect).abs() < 1e-6, "{t_a} {t_b} {expect}");
         assert_eq!(oa.t_ff[1], ob.t_ff[1]);
+    }
+
+    #[test]
+    fn near_the_lock_the_spark_gives_back_what_the_engine_decelerates_too_fast() {
+        // a power-on upshift within LOCK_APPROACH_SLIP of the lock: an engine decelerating
+        // 50 rad/s² faster than its reference gets k_lock_spark J_e 50 N·m less spark
+        // retard; at the reference's rate, or slower, or farther from the lock, nothing
+        // changes. Two sequencers, the same history, differing only in the engine's rate.
+        let p = Params::default();
+        let th = p.theta_nom;
+        let (mut a, mut c) = in_inertia_phase(&p, &ctx_in_first());
+        let r_b = p.driveline.ratio(2);
+        let retard = |s: &Sequencer, c: &Ctx| {
+            let mut s = *s;
+            s.tick(&p, c, &th);
+            s.t_red
+        };
+        let with_rate = |c: &Ctx, dw: f64| Ctx { dw_e: dw, ..*c };
+        // the engine on its reference (speed and rate of the next tick's)
+        let on_reference = |a: &Sequencer, c: &mut Ctx| {
+            let r = a.speed_reference(&p, a.t_phase + p.h, r_b, c);
+            c.w_e = r.w_e;
+            r.dw_e
+        };
+        for _ in 0..50 {
+            on_reference(&a, &mut c);
+            a.tick(&p, &c, &th);
+        }
+        // far from the lock: no share
+        let dw_ref = on_reference(&a, &mut c);
+        assert!(c.w_e - c.w_sh[1] > 2.0 * LOCK_APPROACH_SLIP);
+        assert_eq!(
+            retard(&a, &with_rate(&c, dw_ref)),
+            retard(&a, &with_rate(&c, dw_ref - 50.0))
+        );
+        // near it
+        while c.w_e - c.w_sh[1] > 0.5 * LOCK_APPROACH_SLIP && a.phase == Phase::Inertia {
+            on_reference(&a, &mut c);
+            a.tick(&p, &c, &th);
+        }
+        assert_eq!(a.phase, Phase::Inertia);
+        let dw_ref = on_reference(&a, &mut c);
+        let on_ref = retard(&a, &with_rate(&c, dw_ref));
+        let fast = retard(&a, &with_rate(&c, dw_ref - 50.0));
+        let slow = retard(&a, &with_rate(&c, dw_ref + 50.0));
+        let expect = p.k_lock_spark * p.driveline.j_e * 50.0;
+        assert!(
+            expect > 1.0 && on_ref > expect && on_ref < c.t_red_max,
+            "{on_ref}"
+        );
+        assert!(
+            (on_ref - fast - expect).abs() < 1e-9,
+            "{on_ref} {fast} {expect}"
+        );
+        assert_eq!(slow, on_ref);
     }
 
     #[test]

@@ -164,6 +164,7 @@ fn params_from_store(v: &VarStore) -> Result<Params, String> {
     p.lock_rate = re(v, r::ctl_lock_rate);
     p.t_lock_tail = re(v, r::ctl_t_lock_tail);
     p.k_lock_rate = re(v, r::ctl_k_lock_rate);
+    p.k_lock_spark = re(v, r::ctl_k_lock_spark);
     p.tp_shape = int(v, i::ctl_tp_shape);
     p.test_p_inject = re(v, r::ctl_test_p_inject);
     p.test_est_nan = v.boolean.get(b::ctl_test_est_nan).copied().unwrap_or(false);
@@ -198,6 +199,7 @@ fn params_from_store(v: &VarStore) -> Result<Params, String> {
         p.ki_th = 0.0;
         p.k_damp = 0.0;
         p.k_lock_rate = 0.0;
+        p.k_lock_spark = 0.0;
     }
     p.alpha_idle = re(v, r::ctl_alpha_idle);
     p.spark_reserve_idle = re(v, r::ctl_spark_reserve);
