@@ -3,12 +3,13 @@ a temperature or a wear state would perturb it, the controller at its defaults, 
 most five engagements of each clutch every shift type checked against its §6.4 band.
 
 Each case runs ``closed_loop.ab_scenario(4)`` (five launches at 30 % pedal, each with its 1-2
-and 2-3, the pedal lifted and the brake applied to a stop after each of the first four: 3rd drives
-until its shaft reaches idle, then the launch control opens the clutch and engages 1st, a
-launch that ``shift_metrics`` does not count as a shift), so each clutch fills from released
+and 2-3, the pedal lifted and the brake applied to a stop after each of the first four: 3rd
+drives until its shaft reaches idle, then the launch control opens the clutch and engages 1st,
+a launch that ``shift_metrics`` does not count as a shift), so each clutch fills from released
 at least five times; the shifts judged are the last of each gear pair (the fifth launch's 1-2
-and 2-3), by type (``shift_metrics.shift_type``, ``band_check``). (The first cycles' 1-2 windows hold the driver's brake application and their
-2-3 comes while braking; the last cycle has neither.)
+and 2-3), by type (``shift_metrics.shift_type``, ``band_check``). (The first cycles' 1-2
+windows hold the driver's brake application and their 2-3 comes while braking; the last cycle
+has neither.)
 
     .venv/bin/python tools/robustness.py [--out out/robustness.md] [--workers N]
 """

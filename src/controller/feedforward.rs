@@ -301,6 +301,7 @@ pub fn controlling_torque(t_e: f64, j_e: f64, dw_ref: f64, fb: f64, dir: f64) ->
 
 #[cfg(test)]
 mod tests {
+    use super::*;
 
     #[test]
     fn near_the_lock_the_reference_moves_onto_the_measured_shaft() {
@@ -332,8 +333,6 @@ mod tests {
         assert_eq!(near.on_shaft(w_sh, 0.0), near);
         assert_eq!(near.on_shaft(f64::NAN, 5.0), near);
     }
-
-    use super::*;
 
     fn k1() -> (ClutchGeom, FrictionParams) {
         let p = Params::default();

@@ -202,7 +202,7 @@ pub struct Params {
     /// error there is a fraction of a rad/s, too small for the slip PI to correct a
     /// torque-model error of a few N·m, which closes the slip faster than the tail's rate.
     pub k_lock_rate: f64,
-    /// Spark share of the lock-up approach [R]: within [`super::sequencer::LOCK_SPARK_SLIP`]
+    /// Spark share of the lock-up approach [R]: within [`super::sequencer::LOCK_APPROACH_SLIP`]
     /// of the lock a power-on upshift's spark retard gives back `k J_e` per rad/s² that the
     /// engine decelerates faster than its reference, `ΔT_red = k J_e min(0, ω̇_e − ω̇_e*)`: an
     /// engine lagging its reference (a full-pedal upshift whose spark and throttle cannot
@@ -334,7 +334,7 @@ impl Default for Params {
             // the heaviest power-on 1-2 of the scenarios, took 0.231 s of torque phase and
             // 0.800-0.802 s in all on the physical hydraulics, whose fill lands 25 ms later
             // than the reduced level's (§6.4: t_shift <= 0.8 s); at 8.5 it takes 0.217 s and
-            // 0.784 s, jerk 7.8 m/s³ (6.9; reduced 8.6, 7.5; the reference drive's 1-2 8.3 /
+            // 0.784 s (0.791 with the lock-up approach's tail), jerk 7.8 m/s³ (6.9; reduced 8.6, 7.5; the reference drive's 1-2 8.3 /
             // 7.3 reduced / physical, 7.3 / 6.5); at 9 the reduced hill 1-2 reaches 9.6
             t_tp: 0.24,
             j_tp: 8.5,
@@ -359,7 +359,7 @@ impl Default for Params {
             dp_squeeze: 0.6 * BAR,
             dp_squeeze_dn: 0.7 * BAR,
             // (0.3 bar before: the physical coast 5-4's film closed under it at -29 N·m in
-            // 20 ms, 10.2-10.4 m/s³ against the coast band's 10; at 0.2 bar 9.4)
+            // 20 ms, 9.7-10.4 m/s³ against the coast band's 10; at 0.2 bar 8.8)
             dp_squeeze_off: 0.2 * BAR,
             t_squeeze_off: 0.06,
             dw_lock: 2.0,
