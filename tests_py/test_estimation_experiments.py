@@ -68,7 +68,8 @@ K1_COAST_REASON = (
 
 def test_e9_runs_ten_cycles_without_fault(e9):
     """10 cycles, every shift locks, no fault; K2 one window per 1->2 (10, 3 before the
-    step); K1 the launch's (the 2->1 windows: test_e9_k1_one_window_per_cycle)."""
+    step); K1 the launch's, closed before the first 1->2 is commanded (the 2->1 windows:
+    test_e9_k1_one_window_per_cycle)."""
     log, t_step, tables = e9
     shifts = shift_metrics(log)
     pairs = [(s["from"], s["to"]) for s in shifts]
@@ -77,7 +78,7 @@ def test_e9_runs_ten_cycles_without_fault(e9):
     assert int(log["ctl_fault"].max()) == 0
     assert len(tables[2]) == 10 and sum(not r["after_step"] for r in tables[2]) == 3
     k1 = tables[1]
-    assert k1 and k1[0]["t"] < 2.3, fmt(k1)
+    assert k1 and k1[0]["t"] < shifts[0]["t_cmd"], (fmt(k1), shifts[0]["t_cmd"])
 
 
 @pytest.mark.xfail(strict=True, reason="K1 has 1 window, not 11: " + K1_COAST_REASON)
