@@ -285,11 +285,13 @@ def detect_shifts(log: dict, t_thr: float = T_THR) -> list[Shift]:
             continue
         if phase is not None and np.any(phase[j0:i1] == PHASE_LAUNCH):
             continue  # a launch control's take-up, not a shift
-        shifts.append(_measure(log, t, dt, ga, gb, j0, (i1, j1), a_f, j_sig, faults, t_thr))
+        shifts.append(_measure(log, t, dt, ga, gb, j0, (i1, j1), a_f, j_sig, faults, t_thr,
+                               phase))
     return shifts
 
 
-def _measure(log, t, dt, ga, gb, j_off_end, lock_run, a_f, j_sig, faults, t_thr) -> Shift:
+def _measure(log, t, dt, ga, gb, j_off_end, lock_run, a_f, j_sig, faults, t_thr,
+             phase) -> Shift:
     i_lock, j_lock_end = lock_run
     c_off, c_on = SHAFT[ga], SHAFT[gb]
     if c_off == c_on:  # same-shaft shift: the clutch re-engages on the new gear
@@ -324,12 +326,11 @@ def _measure(log, t, dt, ga, gb, j_off_end, lock_run, a_f, j_sig, faults, t_thr)
     after = np.flatnonzero(neither & (t >= t_start - 1e-12) & (t <= t_lock))
     i_ip = int(after[0]) if len(after) else i_lock
     t_ip_start = float(t[i_ip])
-    if "ctl_phase" in log:
-        ph = np.rint(log["ctl_phase"]).astype(int) % 10
+    if phase is not None:  # ctl_phase logged (mod 10, from detect_shifts)
         phase_source = "ctl_phase"
-        t_tp = float(np.count_nonzero(in_shift & (ph == PHASE_TORQUE)) * dt)
-        t_ip = float(np.count_nonzero(in_shift & (ph == PHASE_INERTIA)) * dt)
-        fills = np.flatnonzero(in_shift & (ph == PHASE_FILL))
+        t_tp = float(np.count_nonzero(in_shift & (phase == PHASE_TORQUE)) * dt)
+        t_ip = float(np.count_nonzero(in_shift & (phase == PHASE_INERTIA)) * dt)
+        fills = np.flatnonzero(in_shift & (phase == PHASE_FILL))
         t_lat = float(t[fills[0]] - t_cmd) if (len(fills) and src == "ctl_gear_tgt") \
             else math.nan
     else:

@@ -1598,10 +1598,11 @@ impl Sequencer {
                         } else {
                             (-p.driveline.j_e * r.dw_e).max(0.0)
                         };
-                        let ff = if self.kind == Kind::UpOn { ff } else { 0.0 };
-                        // near the lock the spark gives back what the engine decelerates
-                        // faster than its reference (`Params::k_lock_spark`)
-                        let ff = if self.kind == Kind::UpOn && slip_on.abs() < LOCK_APPROACH_SLIP {
+                        // (power-on only; near the lock the spark gives back what the engine
+                        // decelerates faster than its reference, `Params::k_lock_spark`)
+                        let ff = if self.kind != Kind::UpOn {
+                            0.0
+                        } else if slip_on.abs() < LOCK_APPROACH_SLIP {
                             ff + p.k_lock_spark * p.driveline.j_e * (c.dw_e - r.dw_e).min(0.0)
                         } else {
                             ff
