@@ -439,7 +439,11 @@ def test_ordinary_drive_offline_k1_from_15_rad_s(cli, ordinary, tmp_path):
     synchronisation moved the launches' timing) or, the free w_st ending on its bound, the
     reduced one (w_st and delta held at the prior with that reason; now: e_curve 1.3 %, mu_k
     -0.6 %). Either is accepted, the curve within 5 % RMS over the observed slip range: 15-24
-    rad/s fix the Stribeck term's level there, not its decay."""
+    rad/s fix the Stribeck term's level there, not its decay. A free fit whose own decay lies
+    beyond the data is not the full model (with the feedforward's shear at the surface
+    temperature the free fit took w_st 76 rad/s, its decay (s/w_st)^delta >= 3 from 229 rad/s
+    with no sample there: mu_k -11.7 % extrapolated, the curve within 1.9 %); the reduced one
+    then reads e_curve 1.3 %, mu_k -0.5 %."""
     import json
     import subprocess
 

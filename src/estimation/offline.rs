@@ -272,6 +272,25 @@ pub struct OfflineResult {
 }
 
 /// Runs of consecutive `true` as `[start, end)` index pairs.
+/// Why a free fit's μ_k is not determined apart from its Stribeck term, if it is not: fewer
+/// than `min` samples where the fitted term has decayed to e⁻³ of its height,
+/// (s/ω̂_st)^δ̂ ≥ 3 — the data's own analogue of the prior's Stribeck-region check. (An
+/// ordinary drive above 15 rad/s, on a build with the feedforward's shear at the surface
+/// temperature: ω̂_st 76 rad/s, its decay from 229 rad/s with no sample there, μ_k −11.7 %
+/// extrapolated while the curve over the data was within 1.9 %.)
+fn undecayed_gap(samples: &[FrictionSample], p: &StribeckParams, min: usize) -> Option<String> {
+    let s_dec = p.w_st * 3f64.powf(1.0 / p.delta);
+    let n = samples.iter().filter(|x| x.s >= s_dec).count();
+    (n < min).then(|| {
+        format!(
+            "{n} samples where the free fit's Stribeck term has decayed, s >= {s_dec:.1} rad/s \
+             ((s/w_st)^delta >= 3 at w_st {:.1} rad/s, delta {:.2}), need {min}: mu_k not \
+             separable from it",
+            p.w_st, p.delta
+        )
+    })
+}
+
 fn runs(mask: &[bool]) -> Vec<(usize, usize)> {
     let mut out = Vec::new();
     let mut i = 0;
@@ -918,6 +937,16 @@ fn estimate_with(
                 "{} on the bounds of the free fit",
                 f.fit.at_bounds().join(", ")
             )),
+            // μ_k is the level the friction falls to once the Stribeck term has decayed: a free
+            // fit whose own decay lies beyond the observed slip has extrapolated it
+            // ([`undecayed_gap`])
+            Ok(f) if undecayed_gap(&samples, &f.fit.params, cfg.stribeck_min_samples).is_some() => {
+                gaps.extend(undecayed_gap(
+                    &samples,
+                    &f.fit.params,
+                    cfg.stribeck_min_samples,
+                ));
+            }
             Ok(f) => {
                 let f = stage.finish(f, &cfg.pe)?;
                 if f.pe.accepted() {
@@ -1085,6 +1114,37 @@ pub fn estimate_log(log: &Log, cfg: &OfflineConfig) -> Result<OfflineResult, Est
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn mu_k_needs_samples_where_the_fitted_stribeck_term_has_decayed() {
+        let sample = |s: f64| FrictionSample {
+            s,
+            f: 1.0,
+            g: 0.0,
+            y: 0.0,
+            a: 0.0,
+        };
+        // slip 15-100 rad/s
+        let samples: Vec<_> = (0..200)
+            .map(|k| sample(15.0 + 85.0 * k as f64 / 199.0))
+            .collect();
+        let fitted = |w_st: f64, delta: f64| StribeckParams {
+            w_st,
+            delta,
+            ..StribeckParams::healthy()
+        };
+        // ω̂_st 8, δ̂ 1: decayed from 24 rad/s, every sample beyond
+        assert_eq!(undecayed_gap(&samples, &fitted(8.0, 1.0), 20), None);
+        // ω̂_st 76: decayed only from 228 rad/s
+        let why = undecayed_gap(&samples, &fitted(76.0, 1.0), 20).expect("a gap");
+        assert!(
+            why.starts_with("0 samples") && why.contains("228.0 rad/s"),
+            "{why}"
+        );
+        // ω̂_st 30, δ̂ 2: from 52 rad/s, 113 samples (52-100 rad/s)
+        assert_eq!(undecayed_gap(&samples, &fitted(30.0, 2.0), 20), None);
+        assert!(undecayed_gap(&samples, &fitted(30.0, 2.0), 200).is_some());
+    }
 
     #[test]
     fn runs_of_true() {
