@@ -202,6 +202,12 @@ pub struct Controller {
     /// caller before each tick from [`adaptation::Adaptation::tick`]; not part of the saved
     /// state (the estimator's state is, and it recomputes this every tick).
     pub theta_adapt: [Option<model::FrictionParams>; 2],
+    /// Friction-surface temperature per clutch [K] at which the film's shear torque is taken
+    /// ([`model::FrictionParams::at_surface`]): set by the caller before each tick from the
+    /// estimator's thermal model (`est_T_surf_K*`); NaN or 0 (no estimator): the sump
+    /// temperature.
+    /// Not part of the saved state (recomputed every tick, as `theta_adapt`).
+    pub t_surf: [f64; 2],
     /// Model-based sensor plausibility and its limp home ([`plausibility`]).
     pub plaus: plausibility::Plausibility,
 }
@@ -237,7 +243,8 @@ persist_fields!(Controller {
     fill,
     plaus
 } skip {
-    theta_adapt
+    theta_adapt,
+    t_surf
 });
 
 /// A power-on upshift's throttle intervention [R]: the manifold pressure the plate prepares
@@ -291,6 +298,21 @@ impl Controller {
     #[must_use]
     pub fn new() -> Self {
         Controller::default()
+    }
+
+    /// The friction sets the feedforward and the observers use in this tick: θ̂ once adapted
+    /// (else θ_nom), its shear torque at the clutch's surface temperature (`t_surf`; the sump
+    /// temperature `oil_t` where that is not set). (At a fixed shear coefficient the 20 °C
+    /// oil's power-on 1-2 had K2 carry 15 N·m over its command at the torque phase's end, K1
+    /// driven to −16 N·m: the film at a 320-345 K surface shears 2-4 times as much as at the
+    /// 373 K the coefficient holds at.)
+    #[must_use]
+    pub fn theta_now(&self, p: &Params, oil_t: f64) -> [model::FrictionParams; 2] {
+        std::array::from_fn(|k| {
+            let t = self.t_surf[k];
+            let t = if t.is_finite() && t > 0.0 { t } else { oil_t };
+            self.theta_adapt[k].unwrap_or(p.theta_nom[k]).at_surface(t)
+        })
     }
 
     /// Serialized controller state (FMU state, bit-identical restore).
@@ -429,10 +451,7 @@ impl Controller {
             t_red_max
         };
         // the friction set of the feedforward (θ̂ once adapted), also the observer's below
-        let theta = [
-            self.theta_adapt[0].unwrap_or(p.theta_nom[0]),
-            self.theta_adapt[1].unwrap_or(p.theta_nom[1]),
-        ];
+        let theta = self.theta_now(p, s.oil_t);
         // output acceleration of the simplified model (2.2) from the estimated clutch
         // torques: static model on the measured pressures for a slipping clutch, with the
         // friction set the feedforward uses (with θ_nom under a friction change the

@@ -50,7 +50,43 @@ impl Default for FrictionParams {
     }
 }
 
+/// Friction-surface temperature at which a set's shear coefficient `b_v` holds [K].
+pub const B_V_T_REF: f64 = 373.15;
+
+/// The film's shear torque at surface temperature `t_s` [K] relative to [`B_V_T_REF`]: the
+/// oil's dynamic viscosity ratio μ_oil(t_s)/μ_oil(T_ref) (plant-model §4.6 oil, Walther). The
+/// plant's engaged-pack shear torque per rad/s of slip scales so: T_visc/|Δω| over the
+/// slipping engagements of `closed_loop.ab_scenario(4)`, divided by this ratio at the plant's
+/// surface temperature, is 0.182-0.184 N·m·s/rad on K1 and 0.108-0.109 on K2 at 20, 80 and
+/// 110 °C oil (surface 302-422 K: the raw T_visc/|Δω| 0.60 / 0.16 / 0.10 on K1), the film
+/// thickness barely moving (6-16 µm). A non-finite `t_s` gives 1.
+#[must_use]
+pub fn shear_factor(t_s: f64) -> f64 {
+    if !t_s.is_finite() {
+        return 1.0;
+    }
+    let (mu, _) = crate::estimation::friction_model::oil_viscosity(t_s);
+    let (mu_ref, _) = crate::estimation::friction_model::oil_viscosity(B_V_T_REF);
+    let f = mu / mu_ref;
+    if f.is_finite() && f > 0.0 {
+        f
+    } else {
+        1.0
+    }
+}
+
 impl FrictionParams {
+    /// The set at friction-surface temperature `t_s` [K]: the shear coefficient `b_v`
+    /// (given at [`B_V_T_REF`]) times [`shear_factor`]; the contact friction as it is (its
+    /// temperature factor is the estimator's, in the published set).
+    #[must_use]
+    pub fn at_surface(&self, t_s: f64) -> Self {
+        FrictionParams {
+            b_v: self.b_v * shear_factor(t_s),
+            ..*self
+        }
+    }
+
     /// μ(s), s = |Δω| (2.4); never below 0.01 (keeps the inverse finite).
     #[must_use]
     pub fn mu(&self, slip: f64) -> f64 {
@@ -222,6 +258,33 @@ impl Driveline {
 
 #[cfg(test)]
 mod tests {
+
+    #[test]
+    fn the_shear_torque_follows_the_oil_viscosity_at_the_surface() {
+        // 1 at the reference temperature, falls with temperature as the Walther viscosity:
+        // the plant's T_visc/|Δω| over ab_scenario(4) is 0.60 / 0.16 / 0.10 N·m·s/rad on K1 at
+        // 20 / 80 / 110 °C oil, 0.182-0.184 after this factor at its surface temperature
+        assert_eq!(shear_factor(B_V_T_REF), 1.0);
+        assert_eq!(shear_factor(f64::NAN), 1.0);
+        let (mu_330, _) = crate::estimation::friction_model::oil_viscosity(330.0);
+        let (mu_ref, _) = crate::estimation::friction_model::oil_viscosity(B_V_T_REF);
+        assert!((shear_factor(330.0) - mu_330 / mu_ref).abs() < 1e-15);
+        assert!(shear_factor(330.0) > 2.5 && shear_factor(410.0) < 0.6);
+        let mut t_prev = f64::INFINITY;
+        for t in (300..=430).step_by(10) {
+            let f = shear_factor(f64::from(t));
+            assert!(f < t_prev && f > 0.0, "{t}");
+            t_prev = f;
+        }
+        let th = FrictionParams {
+            b_v: 0.11,
+            ..FrictionParams::default()
+        };
+        let hot = th.at_surface(400.0);
+        assert!((hot.b_v - 0.11 * shear_factor(400.0)).abs() < 1e-15);
+        assert_eq!((hot.mu_s, hot.mu_k, hot.mu_v), (th.mu_s, th.mu_k, th.mu_v));
+    }
+
     use super::*;
 
     #[test]

@@ -449,10 +449,7 @@ impl Controller {
             } else {
                 -1
             };
-            let theta = [
-                self.theta_adapt[0].unwrap_or(p.theta_nom[0]),
-                self.theta_adapt[1].unwrap_or(p.theta_nom[1]),
-            ];
+            let theta = self.theta_now(p, s.oil_t);
             let cap = [0, 1].map(|k| p.clutch[k].capacity(&theta[k], s.p_c[k], s.w_e - s.w_in[k]));
             let ctx = CheckCtx {
                 cap,

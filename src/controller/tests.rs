@@ -171,3 +171,25 @@ fn cooling_on_demand_closes_n218_for_cold_oil_unless_the_sensor_is_suspect() {
     assert_eq!(super::cooling_command(&p, cold, true), p.i_cool_base);
     assert_eq!(super::cooling_command(&p, f64::NAN, false), p.i_cool_base);
 }
+
+#[test]
+fn the_feedforward_takes_the_shear_torque_at_the_estimated_surface_temperature() {
+    // t_surf set (the estimator's thermal model): b_v at that temperature; unset (0 or
+    // NaN, no estimator): at the sump temperature; the contact friction unchanged
+    let p = Params::default();
+    let mut c = Controller::new();
+    let sump = 353.0;
+    for unset in [0.0, f64::NAN] {
+        c.t_surf = [unset; 2];
+        let th = c.theta_now(&p, sump);
+        for (t, nom) in th.iter().zip(&p.theta_nom) {
+            assert_eq!(*t, nom.at_surface(sump));
+        }
+    }
+    c.t_surf = [330.0, 400.0];
+    let th = c.theta_now(&p, sump);
+    assert_eq!(th[0].b_v, p.theta_nom[0].b_v * model::shear_factor(330.0));
+    assert_eq!(th[1].b_v, p.theta_nom[1].b_v * model::shear_factor(400.0));
+    assert!(th[0].b_v > 2.5 * p.theta_nom[0].b_v && th[1].b_v < p.theta_nom[1].b_v);
+    assert_eq!(th[1].mu_k, p.theta_nom[1].mu_k);
+}

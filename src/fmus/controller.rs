@@ -619,6 +619,9 @@ impl Model for ControllerFmu {
             if let Some(a) = self.adapt.as_mut() {
                 let kiss = self.ctl.fill.kiss_points(&p, s.oil_t);
                 self.ctl.theta_adapt = a.tick(&p, &s, self.ctl.out.spark_adv, kiss, p.adapt_enable);
+                self.ctl.t_surf = a
+                    .outputs()
+                    .map_or([f64::NAN; 2], |o| [o.clutch[0].t_surf, o.clutch[1].t_surf]);
                 if a.i8_rejected() {
                     self.ctl.fault |= crate::controller::interlocks::ESTIMATOR;
                 }
