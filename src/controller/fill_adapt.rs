@@ -166,6 +166,10 @@ struct FillObs {
     kp_meas: f64,
     /// Time since the fill ended without a knee seen yet [s] (KNEE_TAIL).
     t_tail: f64,
+    /// The last tick on the plateau (the window's rate below half the knee's) before the
+    /// knee, and the pressure then [s, Pa]: where a rise that the pulse-end blanking hid began.
+    t_flat: f64,
+    p_flat: f64,
 }
 persist_fields!(FillObs {
     active,
@@ -177,7 +181,9 @@ persist_fields!(FillObs {
     hist,
     t_knee,
     kp_meas,
-    t_tail
+    t_tail,
+    t_flat,
+    p_flat
 });
 
 /// Learned state of one clutch.
@@ -339,6 +345,8 @@ impl FillAdapt {
                     t_knee: -1.0,
                     kp_meas: 0.0,
                     t_tail: 0.0,
+                    t_flat: 0.0,
+                    p_flat: u.p_meas,
                 };
             }
             return None;
@@ -354,8 +362,21 @@ impl FillAdapt {
             } else if rate > ap.r_knee && !(o.t_pulse..o.t_pulse + 0.01).contains(&o.t) {
                 // (not in the 10 ms after the pulse: the command's fall onto the hold moves
                 // the chamber pressure by itself)
-                o.t_knee = o.t - 0.5 * KNEE_WINDOW as f64 * p.h;
-                o.kp_meas = o.hist[KNEE_WINDOW] + dp_cf;
+                if o.t - o.t_flat > (KNEE_WINDOW as f64 + 0.5) * p.h {
+                    // the rise began more than a window ago, under the blanking: a landing at
+                    // the pulse's end (an over-fill by a few ms) is read where the plateau
+                    // ended, not on the rise toward the pulse pressure (read 10 ms late, the
+                    // 20 °C oil's K1 "kiss point" was 0.3 bar high and rejected, the next one
+                    // taken as a confirmed change of the unit)
+                    o.t_knee = o.t_flat;
+                    o.kp_meas = o.p_flat + dp_cf;
+                } else {
+                    o.t_knee = o.t - 0.5 * KNEE_WINDOW as f64 * p.h;
+                    o.kp_meas = o.hist[KNEE_WINDOW] + dp_cf;
+                }
+            } else if rate < 0.5 * ap.r_knee {
+                o.t_flat = o.t;
+                o.p_flat = o.hist[0];
             }
         }
         if u.filling && !u.failed {
@@ -524,6 +545,35 @@ mod tests {
             assert_eq!(a.kiss_point(&p, 1, t), p.clutch[1].p_kp);
             assert_eq!(a.pulse(&p, 0, 293.15), p.clutch[0].t_pulse);
         }
+    }
+
+    #[test]
+    fn a_landing_at_the_pulse_end_is_read_where_the_plateau_ends() {
+        // the piston lands 2 ms before the pulse ends: the rise toward the pulse pressure
+        // passes the knee's rate inside the pulse-end blanking; read at its end (10 ms late)
+        // the knee pressure was 0.27 bar over the kiss point
+        let p = Params::default();
+        let t = 353.15;
+        let mut a = FillAdapt::default();
+        let kp_true = p.clutch[0].p_kp;
+        let pulse = a.pulse(&p, 0, t);
+        let q = 8.5e-5;
+        let (l, t_land) = fill(&mut a, &p, 0, t, kp_true, (q * (pulse - 0.002), q, q));
+        assert_eq!(l, Some(Learned::Accepted));
+        let c = &a.clutch[0];
+        // (w_e = 0: no centrifugal correction)
+        assert!(
+            (c.kp_last - kp_true).abs() < 0.07 * BAR,
+            "knee {} bar",
+            c.kp_last / BAR
+        );
+        assert!(
+            (c.t_knee_last - t_land).abs() < 0.003,
+            "{} vs {t_land}",
+            c.t_knee_last
+        );
+        // an over-fill: the pulse shortens
+        assert!(a.pulse(&p, 0, t) < pulse);
     }
 
     #[test]
