@@ -338,7 +338,10 @@ impl Default for Params {
             // 7.3 reduced / physical, 7.3 / 6.5); at 9 the reduced hill 1-2 reaches 9.6
             t_tp: 0.24,
             j_tp: 8.5,
-            t_tp_min: 0.15,
+            // the shortest torque phase (the 2-3 and above): at 0.15 s the physical hill
+            // start's 2-3, once the fill adaptation read K1's kiss point 0.05 bar over the
+            // nominal, had j_peak 10.8-11.4 m/s³ (see `t_on_lead`); 0.16 s: 9.0
+            t_tp_min: 0.16,
             t_ip: 0.36,
             ip_ramp: 0.3,
             ip_axle_law: true,
@@ -352,7 +355,13 @@ impl Default for Params {
             test_p_inject: 0.0,
             test_est_nan: false,
             t_standby: 0.0,
-            t_on_lead: 0.01,
+            // (0.01 s tied the clutches up at the hand-over's end on the physical hydraulics:
+            // the on-coming clutch took more than the drum torque while the off-going one,
+            // its chamber draining 10-15 ms behind the command and its film squeezed, still
+            // held; it broke loose at -7.8 N·m in the inertia phase's first 8 ms, a jerk of
+            // +11 m/s³ through 2nd's ratio on the hill start's 2-3. 0.0025 s: the off-going
+            // clutch lets go first, flare 3-6 rpm)
+            t_on_lead: 0.005,
             t_off_shift: 0.0,
             fb_enable: true,
             t_squeeze: 0.04,
