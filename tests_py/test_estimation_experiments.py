@@ -300,17 +300,19 @@ def test_e8_online_k2_detects_the_negative_slope(e8):
     check_e8_online(e8, 2)
 
 
-# K2's e_mu moves with the drive's timing (0.24 %, 2.65 %, 2.28 %, 1.25 % with earlier
-# calibrations; 1.95 % since the coast hold): its samples are off at high slip, over 80 rad/s
-# the reconstructed mu 1.6 % under the plant's clu2_mu_a (per inertia phase 0.964 / 0.959 /
-# 0.984 / 1.015 of it, 1-5 rad/s: 1.002), probably the viscous torque at the phase start,
-# where the film is still closing, is not the closed-film b_v kappa_v s the estimator
-# subtracts (not verified; estimator work not done).
+# K2's e_mu moved with the drive's timing (0.24 %, 2.65 %, 2.28 %, 1.25 %, 1.95 % with earlier
+# calibrations, 3.4 % with the on-coming lead 0.005 s): each 1-2 window's first ~10 ms read mu
+# 20 % off. There the off-going K1, its chamber below P_kp + 0.3 bar (the "released" gate)
+# and its film still squeezed, was stuck: it carried whatever held it, not the slipping
+# capacity the estimator subtracts, and broke loose a few ms later. dct-estimate now leaves
+# out the samples where the other clutch is in contact without slipping, and half a
+# derivative window around them: K2 0.67 % (kappa_v 0.85, the hot surface's thinner oil;
+# 0.68 % with the lead at 0.01 s, kappa_v 0.84), K1 0.17 % (unchanged).
 @pytest.mark.parametrize("clutch", [1, 2])
 def test_e8_offline_detects_the_negative_slope(cli, e8, tmp_path, clutch):
     """Offline (dct-estimate on the closed-loop log; K1: launch + four 2->1 coast downshifts,
     K2: the four 1->2 inertia phases): 100 % slope-sign agreement and e_mu within the clean
-    tolerance (measured K1 0.30 %, K2 1.95 %, both the full model; see above for K2). (K2 was
+    tolerance (measured K1 0.17 %, K2 0.67 %, both the full model; see above for K2). (K2 was
     described as refused here, w_st on its bound; the estimator before issue 16's reduced
     model already gave it the full model.)"""
     import json

@@ -755,6 +755,17 @@ fn estimate_with(
         let mut gated = vec![false; b - a];
         let mut sq = vec![false; b - a];
         let mut smp = Vec::with_capacity(b - a);
+        // the other clutch in contact but not slipping is stuck: it carries whatever torque
+        // holds it, not the capacity `t_other` models. An upshift's off-going clutch at the
+        // inertia phase's start, its chamber drained below P_kp + dp_min while its squeezed
+        // film still holds, breaks loose a few ms later: E8's K2 read μ 20 % off in each 1-2
+        // window's first ~10 ms and the fit took κ_v 0.4 or 2.2 by the hand-over's timing
+        // (0.85 without them). (Half the derivative's window around them left out as well
+        // took the noisy E4 seeds' high-slip start of the 2-3 window, 9 samples, and with
+        // it μ_v's lever: median error 3.3e-5 -> 4.7e-5 s/rad.)
+        let stuck_j: Vec<bool> = (0..b - a)
+            .map(|q| fcj[q] > 0.0 && (we_s[q] - wj_s[q]).abs() <= cfg.segment_slip)
+            .collect();
         for q in 0..b - a {
             let i = a + q;
             let slip_k = we_s[q] - wk_s[q];
@@ -834,7 +845,7 @@ fn estimate_with(
             });
             let p_ok = pk[q] > pkp[ik] + cfg.dp_min;
             let s_ok = s > cfg.s_min;
-            let j_ok = pj[q] < pkp[ij] + cfg.dp_min;
+            let j_ok = pj[q] < pkp[ij] + cfg.dp_min && !stuck_j[q];
             let c_ok = regime[ik][i] == Regime::Contact;
             gate.pressure_ok += p_ok as usize;
             gate.slip_ok += s_ok as usize;
