@@ -63,12 +63,6 @@ def runs(plant_fmu_path, controller_fmu_path):
 # measured on the reduced hydraulics, not met yet (strict xfails: they fail today)
 NOT_CONVERGED: dict[str, str] = {}
 NOT_BACK_IN_BAND = {
-    "oil_20C": "the last 1-2's j_peak 17.8 m/s3 (> 10): K2 carries ~15 N.m over its command at "
-               "the torque phase's end (K1 driven to -16 N.m): the feedforward's film shear "
-               "coefficient holds at 373 K, the cold film shears 2-4 times as much (README, "
-               "robustness); on the physical level 16.8 m/s3",
-    "oil_110C": "the last 1-2's j_peak 10.3 m/s3 (> 10; flare 27.1 rpm, nominal 7.2 m/s3 and "
-                "0.3 rpm): the hot film shears less than the feedforward's coefficient says",
     "aged_friction": "the last 1-2's j_peak 12.3 m/s3 (> 10): with the aged set's negative slope "
                      "(mu_s 0.135 > mu_k 0.115) the last rad/s of slip still sticks and breaks "
                      "loose once at the lock (21.0 m/s3 and three times before the lock-up "
