@@ -363,11 +363,12 @@ impl FillAdapt {
                 // (not in the 10 ms after the pulse: the command's fall onto the hold moves
                 // the chamber pressure by itself)
                 if o.t - o.t_flat > (KNEE_WINDOW as f64 + 0.5) * p.h {
-                    // the rise began more than a window ago, under the blanking: a landing at
-                    // the pulse's end (an over-fill by a few ms) is read where the plateau
-                    // ended, not on the rise toward the pulse pressure (read 10 ms late, the
-                    // 20 °C oil's K1 "kiss point" was 0.3 bar high and rejected, the next one
-                    // taken as a confirmed change of the unit)
+                    // the rise began more than a window ago (under the blanking, or slower
+                    // than the knee's rate at first): a landing at the pulse's end (an
+                    // over-fill by a few ms) is read where the plateau ended, not on the rise
+                    // toward the pulse pressure (read 10 ms late, the 20 °C oil's K1 "kiss
+                    // point" was 0.27 bar high and rejected, the next one taken as a
+                    // confirmed change of the unit)
                     o.t_knee = o.t_flat;
                     o.kp_meas = o.p_flat + dp_cf;
                 } else {

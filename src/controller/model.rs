@@ -258,6 +258,7 @@ impl Driveline {
 
 #[cfg(test)]
 mod tests {
+    use super::*;
 
     #[test]
     fn the_shear_torque_follows_the_oil_viscosity_at_the_surface() {
@@ -284,8 +285,6 @@ mod tests {
         assert!((hot.b_v - 0.11 * shear_factor(400.0)).abs() < 1e-15);
         assert_eq!((hot.mu_s, hot.mu_k, hot.mu_v), (th.mu_s, th.mu_k, th.mu_v));
     }
-
-    use super::*;
 
     #[test]
     fn stribeck_limits_and_slope() {
