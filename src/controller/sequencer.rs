@@ -316,6 +316,10 @@ const STUCK_SLIP: f64 = 0.2;
 /// speed reference moves onto the measured on-coming shaft ([`SpeedRef::on_shaft`]) and a
 /// power-on upshift's spark takes its share of the approach (`Params::k_lock_spark`).
 pub const LOCK_APPROACH_SLIP: f64 = 5.0;
+
+/// How long after its lock-up tail an upshift's slip may stay within
+/// [`LOCK_APPROACH_SLIP`] of the lock before the lock-up ramp closes it [s].
+const LOCK_HANG: f64 = 0.05;
 /// A launch's fill starts once the engine runs this far above the stall interlock's speed
 /// (I5, 650 rpm) [rad/s] [R].
 const LAUNCH_FILL_MARGIN: f64 = 50.0 * RPM;
@@ -1517,13 +1521,19 @@ impl Sequencer {
                 // spark takes the engine's inertia torque; otherwise (2.7) with T̂_e
                 let axle_law = self.power_on_upshift() && p.ip_axle_law;
                 let tau_ip = (self.t_phase / self.t_ip).min(1.0);
-                let t_blend = self.t_on_end + (c.t_drv_free - self.t_on_end) * tau_ip;
+                // the driver's torque: at the manifold pressure held from before a throttle
+                // intervention, or what the engine makes at MBT now where that is more (the
+                // manifold refilled after the cut runs above the held pressure at 2nd's lower
+                // engine speed: a physical 1-2's clutch held 152 N·m at the lock against an
+                // engine at 168, and its slip opened again for 40 ms)
+                let t_drv = c.t_drv_free.max(c.t_drv);
+                let t_blend = self.t_on_end + (t_drv - self.t_on_end) * tau_ip;
                 let inertia = (-p.driveline.j_e * r.dw_e).max(0.0);
                 // the spark can only take torque away: where the reference has the engine
                 // accelerate (the phase start, the lock-up tail) by more than T_drv − T_on
                 // allows, the clutch gives way to (2.7) with the engine at MBT
                 let t_on_blend = (t_blend + (1.0 - self.spark_share) * inertia)
-                    .min(c.t_drv_free - p.driveline.j_e * r.dw_e);
+                    .min(t_drv - p.driveline.j_e * r.dw_e);
                 let (t_ff, _) = if axle_law {
                     (t_on_blend, t_on_blend.max(0.0))
                 } else {
@@ -1553,7 +1563,16 @@ impl Sequencer {
                 let tail = self.upshift() && self.t_phase > self.t_ip;
                 if tail && r.slip > 0.0 {
                     let slip_rate = c.dw_e - c.dw_sh[ctl];
-                    damp += p.k_lock_rate * p.driveline.j_e * (slip_rate + p.lock_rate);
+                    let rate_fb = p.k_lock_rate * p.driveline.j_e * (slip_rate + p.lock_rate);
+                    // (within the tail's last slip it may only add torque: where the clutch
+                    // sticks, its slip rate jumps to zero from the approach's -100..-850
+                    // rad/s², and the feedback cut the stuck clutch's pressure by 1.6 bar
+                    // within 5 ms: the aged-friction 1-2 broke loose again, j 40 m/s³)
+                    damp += if slip_c.abs() < 2.0 * p.lock_rate * p.t_lock_tail {
+                        rate_fb.max(0.0)
+                    } else {
+                        rate_fb
+                    };
                 }
                 let (t_cmd, cap) = if axle_law {
                     let t = t_on_blend + fb + damp;
@@ -1691,7 +1710,13 @@ impl Sequencer {
                         } else {
                             0.0
                         };
-                        stuck || near && self.t_phase >= self.t_ip + t_tail
+                        // (a slip that hangs short of the lock after the profile, the
+                        // feedforward's friction too high for the unit, is closed by the
+                        // lock-up ramp: E9's first 1-2 after its friction step hung at
+                        // 2.1-2.9 rad/s, just over dw_lock, for 0.44 s)
+                        let hanging = self.t_phase >= self.t_ip + t_tail + LOCK_HANG
+                            && slip_on.abs() < LOCK_APPROACH_SLIP;
+                        stuck || near && self.t_phase >= self.t_ip + t_tail || hanging
                     }
                     _ => self.lock_db.update(slip_on.abs() < p.dw_lock, h, 0.02),
                 };
@@ -2158,6 +2183,53 @@ mod tests {
             "{on_ref} {fast} {expect}"
         );
         assert_eq!(slow, on_ref);
+    }
+
+    #[test]
+    fn at_the_phase_end_the_on_coming_clutch_takes_the_engine_s_mbt_torque_if_it_is_more() {
+        // a power-on 1-2 whose throttle intervention held the driver's torque at 150 N·m
+        // (the manifold before the cut): where the engine makes more at MBT now (170, the
+        // manifold refilled at 2nd's lower speed), the on-coming clutch blends to that at
+        // the phase's end; where it makes less (the cut still running), to the held 150
+        let p = Params::default();
+        let th = p.theta_nom;
+        let (mut s, c) = in_inertia_phase(&p, &ctx_in_first());
+        while s.t_phase < p.t_ip {
+            s.tick(&p, &c, &th);
+        }
+        let t_ff = |t_drv: f64| {
+            let mut s = s;
+            s.tick(&p, &Ctx { t_drv, ..c }, &th).t_ff[1]
+        };
+        let (held, more, less) = (t_ff(150.0), t_ff(170.0), t_ff(130.0));
+        assert!((more - held - 20.0).abs() < 1e-9, "{held} {more}");
+        assert_eq!(less, held);
+    }
+
+    #[test]
+    fn the_lock_up_tail_s_rate_feedback_does_not_cut_a_clutch_that_sticks() {
+        // in the tail's last slip (below 2 v_c t_tail) a slip closing far faster than v_c
+        // (a clutch that sticks: its slip rate jumps from -850 rad/s² to 0) may not take
+        // pressure away; above it, it does (the approach is slowed)
+        let p = Params::default();
+        let th = p.theta_nom;
+        let (mut s, c) = in_inertia_phase(&p, &ctx_in_first());
+        while s.t_phase < p.t_ip + 0.5 * p.t_lock_tail {
+            s.tick(&p, &c, &th);
+        }
+        let p_set = |slip: f64, dw_e: f64| {
+            let mut s = s;
+            let c = Ctx {
+                w_e: c.w_sh[1] + slip,
+                dw_e,
+                ..c
+            };
+            s.tick(&p, &c, &th).p_set[1]
+        };
+        let small = 0.5 * p.lock_rate * p.t_lock_tail;
+        assert!(p_set(small, -850.0) >= p_set(small, -p.lock_rate) - 1e-9);
+        let large = 3.0;
+        assert!(p_set(large, -850.0) < p_set(large, -p.lock_rate) - 0.05 * BAR);
     }
 
     #[test]
