@@ -511,6 +511,14 @@ impl Controller {
             coast_hold: false,
         };
 
+        // a completed shift reaches the schedule before its next update (updated first, on
+        // the lock-up's first Drive tick, it asked for the next gear once before its
+        // anti-hunting hold began: E12's coast 5-6 "requested" while 4th was still
+        // preselected, 130 ms after the 4-5)
+        if self.seq.shift_id != self.last_shift_id && self.seq.phase == Phase::Drive {
+            self.last_shift_id = self.seq.shift_id;
+            self.sched.shift_completed();
+        }
         // schedule (10 ms) and shift requests
         let shifting = self.seq.phase.shifting();
         if self.ticks % 10 == 1 {
@@ -536,10 +544,6 @@ impl Controller {
                 self.target = gear + d.tip;
             }
             self.tip_prev = d.tip;
-        }
-        if self.seq.shift_id != self.last_shift_id && self.seq.phase == Phase::Drive {
-            self.last_shift_id = self.seq.shift_id;
-            self.sched.shift_completed();
         }
         self.t_settle = if matches!(
             self.seq.phase,
