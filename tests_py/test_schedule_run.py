@@ -28,7 +28,7 @@ RPM = np.pi / 30.0
 R_W = 0.31  # m, plant-model §5.4
 FORKS = ("SF13", "SF24", "SF5N", "SF6R")
 X_ENGAGED = 7.0e-3  # m, controller's engaged band (ctl_x_engaged)
-X_NEUTRAL = 1.0e-3  # m, controller's neutral band (ctl_x_neutral)
+X_NEUTRAL = 1.5e-3  # m, controller's neutral band (ctl_x_neutral)
 S1 = 3.0e-3  # m, blocking position of a synchronizer ring (plant-model §4.4)
 
 

@@ -272,17 +272,24 @@ def test_reference_drive_ssp_in_ecospy_matches_libcosim(tmp_path, plant_fmu_path
     n = int(round(REFERENCE_SECONDS / 1e-3))
     assert len(eco["time"]) == len(ref["time"]) == n
     assert np.max(np.abs(eco["time"] - ref["time"])) < 1e-9 * REFERENCE_SECONDS
+    gears = ("ctrl.ctl_gear_cur", "dct_gear_1", "dct_gear_2")
     for name in rec:
         a, b = eco[name], ref[name]
         assert np.all(np.isfinite(a)), name
+        if name in gears:
+            continue
         spread = max(float(np.max(_tube_error(r[name], b))) for r in noise)
         floor = 20.0 * SOLVER_RTOL * max(1.0, float(np.max(np.abs(b))))
         tol = max(floor, NOISE_FACTOR * spread)
         err = float(np.max(_tube_error(a, b)))
         assert err <= tol, (f"{name}: ecospy vs libcosim differ by {err:g} (> {tol:g}; "
                             f"round-off spread {spread:g})")
-    for name in ("ctrl.ctl_gear_cur", "dct_gear_1", "dct_gear_2"):
-        spread = max(float(np.max(_tube_error(r[name], ref[name]))) for r in noise)
-        assert np.max(_tube_error(eco[name], ref[name])) <= spread, name
+    # (the gears within two steps: a dog's release or engagement is the plant's own event at a
+    # fork travel, which a fork command a step late crosses in the step after the one the other
+    # master's did, or the one after that: 3rd out at 9.979 against 9.981 s on a build whose
+    # neutral band is 1.5 mm)
+    for name in gears:
+        spread = max(float(np.max(_tube_error(r[name], ref[name], 2))) for r in noise)
+        assert np.max(_tube_error(eco[name], ref[name], 2)) <= spread, name
     assert ref["ctrl.ctl_gear_cur"].max() >= 3, "the drive did not reach 3rd gear"
     assert ref["veh_v"][-1] > 5.0

@@ -316,7 +316,11 @@ impl Default for Params {
             i_cool_slip: 0.9,
             t_cool_on: 333.15,
             x_engaged: 7.0e-3,
-            x_neutral: 1.0e-3,
+            // neutral: half the travel to the cone's contact (s_1 = 3 mm). At 1 mm the fork
+            // servo's settling point decided the next preselection's start: SF13 settled at
+            // -0.70 mm under libcosim and at -1.34 mm (creeping in 30 ms later) under ecospy,
+            // whose inputs arrive a step later, and 5th's move started 30 ms apart
+            x_neutral: 1.5e-3,
             x_release: 5.0e-3,
             t_confirm: 0.02,
             t_fork_timeout: 0.5,
