@@ -2233,6 +2233,31 @@ mod tests {
     }
 
     #[test]
+    fn a_slip_hanging_short_of_the_lock_after_the_tail_goes_to_the_lock_up_ramp() {
+        // the engine held 3 rad/s over the on-coming shaft (above dw_lock, within
+        // LOCK_APPROACH_SLIP): LOCK_HANG after the tail the lock-up ramp takes over; held at
+        // 8 rad/s the inertia phase goes on
+        let p = Params::default();
+        let th = p.theta_nom;
+        let (s0, c0) = in_inertia_phase(&p, &ctx_in_first());
+        let run = |slip: f64| {
+            let mut s = s0;
+            let c = Ctx {
+                w_e: c0.w_sh[1] + slip,
+                ..c0
+            };
+            let end = p.t_ip + p.t_lock_tail + LOCK_HANG + 0.1;
+            while s.t_phase < end && s.phase == Phase::Inertia {
+                s.tick(&p, &c, &th);
+            }
+            s.phase
+        };
+        assert!(3.0 > p.dw_lock && 3.0 < LOCK_APPROACH_SLIP);
+        assert_eq!(run(3.0), Phase::Lock);
+        assert_eq!(run(8.0), Phase::Inertia);
+    }
+
+    #[test]
     fn inertia_phase_clutch_gives_way_where_the_spark_cannot_add_torque() {
         // 1-2 power-on upshift with the vehicle accelerating (R_2 dω_w/dt = 100 rad/s²):
         // near the phase end the reference has the engine accelerate, the spark has no
