@@ -388,9 +388,12 @@ impl Controller {
         let p = &p_eff;
         let h = p.h;
         self.ticks += 1;
+        // the friction set of the feedforward (θ̂ once adapted), also the observers' and the
+        // plausibility checks'
+        let theta = self.theta_now(p, s.oil_t);
         // model-based plausibility and its limp home, also for a sensor on its range limit
         let finite = finite_sensors(s);
-        if finite && self.plausibility_tick(p, s, d) {
+        if finite && self.plausibility_tick(p, s, d, &theta) {
             return;
         }
         let sensors_ok = finite && !s.range_fault;
@@ -450,8 +453,6 @@ impl Controller {
         } else {
             t_red_max
         };
-        // the friction set of the feedforward (θ̂ once adapted), also the observer's below
-        let theta = self.theta_now(p, s.oil_t);
         // output acceleration of the simplified model (2.2) from the estimated clutch
         // torques: static model on the measured pressures for a slipping clutch, with the
         // friction set the feedforward uses (with θ_nom under a friction change the

@@ -442,14 +442,19 @@ pub fn held_gear(phase: Phase, kind: Kind, gear: Gear, from: Gear, to: Gear) -> 
 impl Controller {
     /// The plausibility checks of this period and, once one fired, the limp reaction; true
     /// when the limp (or its SAFE) has set this period's outputs.
-    pub(super) fn plausibility_tick(&mut self, p: &Params, s: &Sensors, d: &Driver) -> bool {
+    pub(super) fn plausibility_tick(
+        &mut self,
+        p: &Params,
+        s: &Sensors,
+        d: &Driver,
+        theta: &[super::model::FrictionParams; 2],
+    ) -> bool {
         if !self.plaus.limp {
             let drive_shaft = if self.seq.phase == Phase::Drive && self.seq.t_phase > 0.05 {
                 shaft_of(self.seq.gear).map_or(-1, |k| k as i32)
             } else {
                 -1
             };
-            let theta = self.theta_now(p, s.oil_t);
             let cap = [0, 1].map(|k| p.clutch[k].capacity(&theta[k], s.p_c[k], s.w_e - s.w_in[k]));
             let ctx = CheckCtx {
                 cap,

@@ -1855,6 +1855,15 @@ mod tests {
         (s, c)
     }
 
+    /// [`in_inertia_phase`] from [`ctx_in_first`], ticked on until `t_phase` reaches `t`.
+    fn inertia_phase_at(p: &Params, t: f64) -> (Sequencer, Ctx) {
+        let (mut s, c) = in_inertia_phase(p, &ctx_in_first());
+        while s.t_phase < t {
+            s.tick(p, &c, &p.theta_nom);
+        }
+        (s, c)
+    }
+
     #[test]
     fn power_on_upshift_runs_fill_torque_inertia_lock() {
         let p = Params::default();
@@ -2193,10 +2202,7 @@ mod tests {
         // the phase's end; where it makes less (the cut still running), to the held 150
         let p = Params::default();
         let th = p.theta_nom;
-        let (mut s, c) = in_inertia_phase(&p, &ctx_in_first());
-        while s.t_phase < p.t_ip {
-            s.tick(&p, &c, &th);
-        }
+        let (s, c) = inertia_phase_at(&p, p.t_ip);
         let t_ff = |t_drv: f64| {
             let mut s = s;
             s.tick(&p, &Ctx { t_drv, ..c }, &th).t_ff[1]
@@ -2213,10 +2219,7 @@ mod tests {
         // pressure away; above it, it does (the approach is slowed)
         let p = Params::default();
         let th = p.theta_nom;
-        let (mut s, c) = in_inertia_phase(&p, &ctx_in_first());
-        while s.t_phase < p.t_ip + 0.5 * p.t_lock_tail {
-            s.tick(&p, &c, &th);
-        }
+        let (s, c) = inertia_phase_at(&p, p.t_ip + 0.5 * p.t_lock_tail);
         let p_set = |slip: f64, dw_e: f64| {
             let mut s = s;
             let c = Ctx {

@@ -271,7 +271,6 @@ pub struct OfflineResult {
     pub notes: Vec<String>,
 }
 
-/// Runs of consecutive `true` as `[start, end)` index pairs.
 /// Why a free fit's μ_k is not determined apart from its Stribeck term, if it is not: fewer
 /// than `min` samples where the fitted term has decayed to e⁻³ of its height,
 /// (s/ω̂_st)^δ̂ ≥ 3 — the data's own analogue of the prior's Stribeck-region check. (An
@@ -291,6 +290,7 @@ fn undecayed_gap(samples: &[FrictionSample], p: &StribeckParams, min: usize) -> 
     })
 }
 
+/// Runs of consecutive `true` as `[start, end)` index pairs.
 fn runs(mask: &[bool]) -> Vec<(usize, usize)> {
     let mut out = Vec::new();
     let mut i = 0;
@@ -948,22 +948,19 @@ fn estimate_with(
                 "{} on the bounds of the free fit",
                 f.fit.at_bounds().join(", ")
             )),
-            // μ_k is the level the friction falls to once the Stribeck term has decayed: a free
-            // fit whose own decay lies beyond the observed slip has extrapolated it
-            // ([`undecayed_gap`])
-            Ok(f) if undecayed_gap(&samples, &f.fit.params, cfg.stribeck_min_samples).is_some() => {
-                gaps.extend(undecayed_gap(
-                    &samples,
-                    &f.fit.params,
-                    cfg.stribeck_min_samples,
-                ));
-            }
             Ok(f) => {
-                let f = stage.finish(f, &cfg.pe)?;
-                if f.pe.accepted() {
-                    chosen = Some(f);
+                // μ_k is the level the friction falls to once the Stribeck term has decayed: a
+                // free fit whose own decay lies beyond the observed slip has extrapolated it
+                if let Some(why) = undecayed_gap(&samples, &f.fit.params, cfg.stribeck_min_samples)
+                {
+                    gaps.push(why);
                 } else {
-                    gaps.extend(f.pe.failures.iter().cloned());
+                    let f = stage.finish(f, &cfg.pe)?;
+                    if f.pe.accepted() {
+                        chosen = Some(f);
+                    } else {
+                        gaps.extend(f.pe.failures.iter().cloned());
+                    }
                 }
             }
             Err(e) => gaps.push(format!("free fit: {e}")),
