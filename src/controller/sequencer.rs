@@ -1358,7 +1358,12 @@ impl Sequencer {
                 if self.filled {
                     if self.kind == Kind::UpOn {
                         self.tau = 0.0;
-                        self.t_tp = torque_phase_duration(p, self.from, self.to, t_in);
+                        // (the drum torque with the engine's acceleration of the gear it is
+                        // locked in: the landing's bite pulls the engine itself down for a
+                        // few ms, and T_in of that moment said 15 % more at the hot oil's
+                        // physical 1-2, whose torque phase took 0.235 s instead of 0.204)
+                        let t_in_gear = drum_torque(c.t_e, p.driveline.j_e, r_a * c.dw_out);
+                        self.t_tp = torque_phase_duration(p, self.from, self.to, t_in_gear);
                         // what the on-coming clutch carries at the start: the shear torque of
                         // its film (the static model at the squeeze pressure would count the
                         // film's load as contact: on the physical hydraulics it said 45-60
@@ -1961,6 +1966,36 @@ mod tests {
             s.tick(&p, &c, &th);
         }
         assert_eq!((s.phase, s.gear), (Phase::Drive, 2));
+    }
+
+    #[test]
+    fn the_torque_phase_is_planned_on_the_drum_torque_of_the_locked_gear_not_a_landing_dip() {
+        // a hard landing's bite pulls the engine down for a few ms at the fill end (dω_e
+        // −78 rad/s² where the gear's own acceleration R_1 dω_out is +12): T_in of that moment
+        // (T_e − J_e dω_e) reads high; the plan takes T_e − J_e R_1 dω_out
+        let p = Params::default();
+        let r_1 = p.driveline.ratio(1);
+        let mut c = ctx_in_first();
+        c.t_e = 120.0;
+        c.dw_out = 12.0 / r_1;
+        c.dw_e = -78.0;
+        let mut s = shifting_to_second(&p, &c);
+        c.p_meas[1] = k2_squeezed(&p);
+        let mut n = 0;
+        while s.phase == Phase::Fill && n < 5000 {
+            s.tick(&p, &c, &p.theta_nom);
+            n += 1;
+        }
+        assert_eq!(s.phase, Phase::Torque);
+        let t_gear = drum_torque(c.t_e, p.driveline.j_e, r_1 * c.dw_out);
+        let planned = torque_phase_duration(&p, 1, 2, t_gear);
+        let dip = torque_phase_duration(&p, 1, 2, drum_torque(c.t_e, p.driveline.j_e, c.dw_e));
+        assert!((s.t_tp - planned).abs() < 1e-12, "{} vs {planned}", s.t_tp);
+        // the case is one where the two differ (neither on a clamp of the duration)
+        assert!(
+            planned > p.t_tp_min && dip < p.t_tp && dip > planned + 0.01,
+            "{planned} {dip}"
+        );
     }
 
     #[test]
