@@ -6,7 +6,7 @@ one parameter at a time (tools/sensitivity.py), metrics of tools/closed_loop.shi
 The plant runs its defaults (the physical hydraulics, hyd_level = syn_level = 1) from the
 §6.2 rolling start (sensitivity.ROLLING: K1 applied through its valve current). Signs that
 this plant and controller do not show are strict xfails with the measured numbers (nominal:
-inertia phase to lock 0.456 s, E 8.85 kJ, j_peak 24 m/s3, O 0.31, D_excess -0.076, F 10 rpm:
+inertia phase to lock 0.457 s, E 8.24 kJ, j_peak 27 m/s3, O 0.31, D_excess -0.10, F 36 rpm:
 the off-going K1 drains for the last 5 % of the hand-over while the on-coming K2 still
 trails the ramp). Every case must run without a controller fault: a case that trips an
 interlock measures the interlock, not the parameter.
@@ -204,13 +204,10 @@ def test_e2e_late_release_higher_off_going_energy(nom):
     assert m("release_late")["E_off"] > nom["E_off"], (m("release_late")["E_off"], nom["E_off"])
 
 
-@pytest.mark.xfail(strict=True, reason="valve/piston lag x 0.5 / 1 / 2: e_rms 8.34 / 8.19 / 8.21 "
-                   "rad/s, not ordered (the faster valve has the largest): in open loop e_rms is "
-                   "the feedforward's model error, which the pressure lag only smooths; the "
-                   "x 2 arm's +0.2 % is within what a calibration change moves (on the reduced "
-                   "level it was -0.7 %)")
 def test_e2f_slow_valve_larger_slip_tracking_error(nom):
-    """Slow valve -> larger e_rms, read over the pair the spec varies (x 0.5 and x 2)."""
+    """Slow valve -> larger e_rms, read over the pair the spec varies (x 0.5 and x 2): 8.02 /
+    8.13 / 8.45 rad/s (x 0.5 / 1 / 2; 8.34 / 8.19 / 8.21, not ordered, while the torque phase
+    was planned on the drum torque of the fill end's landing dip)."""
     fast, slow = m("valve_x0.5"), m("valve_x2")
     assert slow["e_rms"] > nom["e_rms"] > fast["e_rms"], (fast["e_rms"], nom["e_rms"], slow["e_rms"])
 
