@@ -96,6 +96,33 @@ pub const SIGMA_PULSE0: f64 = 0.3;
 /// Ticks over which the knee's rise rate is taken (and the plateau value read before it).
 pub const KNEE_WINDOW: usize = 4;
 
+/// The pulse-end blanking: the command's fall onto the hold moves the chamber pressure by
+/// itself for this long after the pulse [s].
+pub const PULSE_BLANK: f64 = 0.01;
+
+/// A knee that follows a creep: the chamber pressure rose by more than this from the pulse
+/// end's [Pa] ...
+pub const DP_CREEP: f64 = 0.1 * BAR;
+/// ... at more than this mean rate [Pa/s] (the stroke's spring rise is 1.2-1.8 bar/s).
+pub const R_CREEP: f64 = 3.0 * BAR;
+
+/// A film-damped landing: the knee came after the pulse end's blanking, and the pressure
+/// crept up to it from the pulse end, at more than the stroke's spring rise. The physical
+/// chamber shows this (plant-model §4.6, the open pack's squeeze film in the piston's force
+/// balance): past the kiss point's gap the piston runs on into the film, which resists it
+/// as h⁻³, and the pressure creeps at 5-9 bar/s toward the hold; the knee at the end (at
+/// 110 °C oil, 20-50 bar/s) is the asperity contact 35-60 ms later, its pressure the kiss
+/// point plus the squeeze film's force (K2 1.33-1.37 bar where its static kiss point is 0.99).
+/// Learned, that moved P̂_kp up by 0.05 bar and the pulse by +10 % per fill, and the longer
+/// pulse landed the piston harder (the chamber at 3 bar against a 1.7 bar hold). Such a fill
+/// teaches nothing: neither learned nor rejected.
+fn film_damped(o: &FillObs, dp_cf: f64) -> bool {
+    let t_end = o.t_pulse + PULSE_BLANK;
+    let dt = o.t_knee - t_end;
+    let rise = o.kp_meas - dp_cf - o.p_end;
+    o.p_end >= 0.0 && dt > 0.0 && rise > DP_CREEP && rise > R_CREEP * dt
+}
+
 /// How long the observation goes on after the sequencer confirmed the landing, for a knee
 /// not seen yet [s].
 pub const KNEE_TAIL: f64 = 0.02;
@@ -170,6 +197,9 @@ struct FillObs {
     /// knee, and the pressure then [s, Pa]: where a rise that the pulse-end blanking hid began.
     t_flat: f64,
     p_flat: f64,
+    /// The pressure at the end of the pulse-end blanking [Pa] (< 0 before): where a creep
+    /// toward a late knee starts from.
+    p_end: f64,
 }
 persist_fields!(FillObs {
     active,
@@ -183,7 +213,8 @@ persist_fields!(FillObs {
     kp_meas,
     t_tail,
     t_flat,
-    p_flat
+    p_flat,
+    p_end
 });
 
 /// Learned state of one clutch.
@@ -347,6 +378,7 @@ impl FillAdapt {
                     t_tail: 0.0,
                     t_flat: 0.0,
                     p_flat: u.p_meas,
+                    p_end: -1.0,
                 };
             }
             return None;
@@ -355,11 +387,14 @@ impl FillAdapt {
         o.hist.rotate_right(1);
         o.hist[0] = u.p_meas;
         let rate = (o.hist[0] - o.hist[KNEE_WINDOW]) / (KNEE_WINDOW as f64 * p.h);
+        if o.p_end < 0.0 && o.t >= o.t_pulse + PULSE_BLANK - 1e-9 {
+            o.p_end = u.p_meas;
+        }
         if o.t_knee < 0.0 {
             if !o.plateau {
                 // the chamber's dead volume fills first (a jump to the stroke pressure)
                 o.plateau = o.t > 0.005 && rate.abs() < 0.5 * ap.r_knee && u.p_meas > 0.1 * BAR;
-            } else if rate > ap.r_knee && !(o.t_pulse..o.t_pulse + 0.01).contains(&o.t) {
+            } else if rate > ap.r_knee && !(o.t_pulse..o.t_pulse + PULSE_BLANK).contains(&o.t) {
                 // (not in the 10 ms after the pulse: the command's fall onto the hold moves
                 // the chamber pressure by itself)
                 if o.t - o.t_flat > (KNEE_WINDOW as f64 + 0.5) * p.h {
@@ -404,6 +439,9 @@ impl FillAdapt {
         }
         c.t_knee_last = obs.t_knee;
         c.kp_last = obs.kp_meas;
+        if film_damped(&obs, dp_cf) {
+            return None;
+        }
         // innovations
         let e_kp = obs.kp_meas - obs.kp;
         let t_want = (obs.t_knee - ap.t_land).clamp(ap.t_pulse_min, ap.t_pulse_max);
@@ -575,6 +613,71 @@ mod tests {
         );
         // an over-fill: the pulse shortens
         assert!(a.pulse(&p, 0, t) < pulse);
+    }
+
+    /// A physical-chamber fill of K2: the stroke's plateau (1.5 bar/s) through the pulse,
+    /// then from the pulse end a rise at `creep` [Pa/s] for 55 ms (the squeeze film), then
+    /// the contact's knee at 40 bar/s to the hold; ends as the sequencer's confirmation does.
+    /// Returns what the adaptation did when the fill ended.
+    fn film_fill(a: &mut FillAdapt, p: &Params, oil_t: f64, creep: f64) -> Option<Learned> {
+        let pulse = a.pulse(p, 1, oil_t);
+        let kp_hat = a.kiss_point(p, 1, oil_t);
+        let p0 = kp_hat - 0.13 * BAR;
+        let t_knee = pulse + 0.055;
+        let p_knee = p0 + 1.5 * BAR * pulse + creep * (t_knee - pulse);
+        for n in 0..400 {
+            let t = n as f64 * p.h;
+            let p_c = if t < 0.003 {
+                0.0
+            } else if t < pulse {
+                p0 + 1.5 * BAR * t
+            } else if t < t_knee {
+                p0 + 1.5 * BAR * pulse + creep * (t - pulse)
+            } else {
+                (p_knee + 40.0 * BAR * (t - t_knee)).min(kp_hat + p.dp_fill_hold)
+            };
+            let u = FillTick {
+                pulse: t < pulse,
+                filling: !(t > t_knee && p_c >= p_knee + p.dp_land),
+                failed: false,
+                p_meas: p_c,
+                w_e: 0.0,
+                oil_t,
+            };
+            let l = a.observe(p, 1, &u);
+            if !a.clutch[1].obs.active && n > 10 {
+                return l;
+            }
+        }
+        panic!("the fill never ended");
+    }
+
+    #[test]
+    fn a_knee_after_the_squeeze_film_s_creep_is_not_learned() {
+        // the physical chamber at 110 °C: 0.37 bar of creep at 7 bar/s from the pulse end, then
+        // the contact's knee 55 ms after the pulse; its pressure is the kiss point plus the
+        // film's squeeze force, and the knee's lateness is the film's, not the pulse's
+        let p = Params::default();
+        let t = 383.15;
+        let mut a = FillAdapt::default();
+        for _ in 0..5 {
+            assert_eq!(film_fill(&mut a, &p, t, 7.0 * BAR), None);
+        }
+        assert_eq!(a.kiss_point(&p, 1, t), p.clutch[1].p_kp);
+        assert_eq!(a.pulse(&p, 1, t), p.clutch[1].t_pulse);
+        let c = &a.clutch[1];
+        assert_eq!((c.accepted, c.rejected), (0, 0));
+        // the knee itself was seen (the diagnostics keep it)
+        assert!(
+            c.kp_last > p.clutch[1].p_kp + 0.3 * BAR,
+            "{}",
+            c.kp_last / BAR
+        );
+        // the same knee after the stroke's own spring rise (no creep) is a late landing: an
+        // under-fill, learned (the pulse lengthens)
+        let mut b = FillAdapt::default();
+        assert!(film_fill(&mut b, &p, t, 1.5 * BAR).is_some());
+        assert!(b.pulse(&p, 1, t) > p.clutch[1].t_pulse);
     }
 
     #[test]
