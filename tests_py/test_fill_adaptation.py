@@ -63,10 +63,12 @@ def runs(plant_fmu_path, controller_fmu_path):
 # measured on the reduced hydraulics, not met yet (strict xfails: they fail today)
 NOT_CONVERGED: dict[str, str] = {}
 NOT_BACK_IN_BAND = {
-    "aged_friction": "the last 1-2's j_peak 12.7 m/s3 (> 10): with the aged set's negative slope "
-                     "(mu_s 0.135 > mu_k 0.115) the last rad/s of slip still sticks and breaks "
-                     "loose once at the lock (21.0 m/s3 and three times before the lock-up "
-                     "approach's on-shaft reference and spark share)",
+    "aged_friction": "the last 1-2's O 0.166 (> 0.15): with the aged set's negative slope "
+                     "(mu_s 0.135 > mu_k 0.115) the on-coming clutch closes its last 5 rad/s "
+                     "at mu(5 rad/s)'s pressure (ClutchGeom::pressure_for_closing) and sticks "
+                     "at once (j 9.0 m/s3, lock-up slip rate 1 rad/s2; following mu's rise it "
+                     "stuck and broke loose at the lock, 12.7 m/s3), the axle torque over its "
+                     "post-shift value by 17 % at the stick",
 }
 
 

@@ -158,6 +158,20 @@ impl ClutchGeom {
         self.p_kp + contact / (self.n_f * self.r_m * self.a_p * th.mu(s))
     }
 
+    /// [`ClutchGeom::pressure_for`] of a clutch closing its slip to the lock: within the last
+    /// `s_hold` of slip μ is taken no higher than μ(s_hold). Unchanged for a positive slope
+    /// (the healthy set, μ rising with slip); on a negative one (the aged set, μ_s > μ_k) the
+    /// inverse followed μ's rise toward μ_s and lowered the pressure as the slip closed, so
+    /// the clutch stuck with no margin for the engine's torque that the spark gives back at
+    /// the lock: on the physical 1-2 the feedforward fell 2 % at the stick, the chamber 6 %,
+    /// and the clutch stuck and broke loose four times in 100 ms (22 m/s³).
+    #[must_use]
+    pub fn pressure_for_closing(&self, th: &FrictionParams, t: f64, s: f64, s_hold: f64) -> f64 {
+        let contact = (t - th.b_v * s.abs()).max(0.0);
+        let mu = th.mu(s).min(th.mu(s.abs().max(s_hold)));
+        self.p_kp + contact / (self.n_f * self.r_m * self.a_p * mu)
+    }
+
     /// P_of_lock(T, θ): pressure at which the locked clutch holds `t`.
     #[must_use]
     pub fn pressure_for_locked(&self, th: &FrictionParams, t: f64) -> f64 {
@@ -320,6 +334,46 @@ mod tests {
         let gain: f64 = 8.0 * 0.12 * 0.0983 * 6.0e-3 * 1e5;
         assert!((gain - 56.6).abs() < 0.05, "{gain}");
         assert_eq!(c.pressure_for(&th, -5.0, 10.0), c.p_kp);
+    }
+
+    #[test]
+    fn a_clutch_closing_its_slip_counts_on_no_static_rise() {
+        let c = ClutchGeom {
+            n_f: 6.0,
+            r_m: 0.0835,
+            a_p: 6.0e-3,
+            p_kp: 0.95e5,
+            c_cf: 0.0,
+            t_pulse: 0.08,
+        };
+        // healthy set (μ rises with slip): the closing inverse is the slipping one
+        let healthy = FrictionParams {
+            b_v: 0.1,
+            ..FrictionParams::default()
+        };
+        for s in [0.0, 1.0, 4.9, 5.0, 20.0, 200.0] {
+            let a = c.pressure_for_closing(&healthy, 150.0, s, 5.0);
+            assert_eq!(a, c.pressure_for(&healthy, 150.0, s), "{s}");
+        }
+        // aged set (plant-model §5.3: μ_s 0.135 > μ_k 0.115): within the last 5 rad/s the
+        // pressure stays at μ(5)'s instead of falling along the rise toward μ_s
+        let aged = FrictionParams {
+            mu_s: 0.135,
+            mu_k: 0.115,
+            ..healthy
+        };
+        let mu5 = aged.mu(5.0);
+        for s in [0.0, 0.5, 2.0, 4.99] {
+            let a = c.pressure_for_closing(&aged, 150.0, s, 5.0);
+            let contact = 150.0 - aged.b_v * s;
+            let want = c.p_kp + contact / (c.n_f * c.r_m * c.a_p * mu5);
+            assert!((a - want).abs() < 1e-9 * want, "{s}: {a} vs {want}");
+            assert!(a > c.pressure_for(&aged, 150.0, s), "{s}");
+        }
+        for s in [5.0, 20.0, 200.0] {
+            let a = c.pressure_for_closing(&aged, 150.0, s, 5.0);
+            assert_eq!(a, c.pressure_for(&aged, 150.0, s), "{s}");
+        }
     }
 
     #[test]

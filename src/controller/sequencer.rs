@@ -1544,7 +1544,17 @@ impl Sequencer {
                 } else {
                     controlling_torque(c.t_e, p.driveline.j_e, r.dw_e, 0.0, dir)
                 };
-                let p_ff = geom.pressure_for(th, (dir * t_ff).max(0.0), slip_c);
+                // an upshift's on-coming clutch closes its last slip at μ(LOCK_APPROACH_SLIP)
+                // at most (a negative slope's rise toward μ_s is no margin to lock on)
+                let closing = self.upshift() && ctl == on;
+                let p_of = |t: f64| {
+                    if closing {
+                        geom.pressure_for_closing(th, t, slip_c, LOCK_APPROACH_SLIP)
+                    } else {
+                        geom.pressure_for(th, t, slip_c)
+                    }
+                };
+                let p_ff = p_of((dir * t_ff).max(0.0));
                 if self.kind == Kind::DownOff && self.from != 0 && self.t_phase <= h + 1e-12 {
                     // bumpless from the touch: the slip loop starts with the torque the
                     // clutch carries (the drum torque), not from the feedforward alone
@@ -1594,7 +1604,7 @@ impl Sequencer {
                 } else {
                     cap
                 };
-                o.p_set[ctl] = geom.pressure_for(th, cap, slip_c);
+                o.p_set[ctl] = p_of(cap);
                 o.t_ff[ctl] = t_ff;
                 o.p_ff[ctl] = p_ff;
                 o.p_fb[ctl] = o.p_set[ctl] - p_ff;
