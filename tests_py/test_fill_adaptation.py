@@ -108,16 +108,25 @@ def test_kiss_point_follows_the_return_spring(runs, sign):
         assert np.sign(d_hat) == sign and abs(d_hat) >= 0.75 * abs(d_true), (k, d_hat, d_true)
 
 
-@pytest.mark.xfail(strict=True, reason="physical hydraulics: the landing is film-damped (7-9 "
-                   "bar/s) and shows no knee, so the kiss point is not learned on that level")
-def test_kiss_point_follows_the_return_spring_on_the_physical_hydraulics(runs):
-    """As test_kiss_point_follows_the_return_spring (+15 %), on the physical hydraulics."""
-    nom, per = runs("nominal", 1), runs("preload+15%", 1)
+PHYSICAL_PRELOAD_XFAIL = pytest.mark.xfail(
+    strict=True, reason="preload +15 %: K1 learns from 3 of its fills (1 rejected), 1.58 -> "
+    "1.674 bar against the plant's 1.783 (the 0.05 bar step; K2 reaches 1.106 against 1.115 "
+    "bar in four)")
+
+
+@pytest.mark.parametrize("sign", [pytest.param(+1, marks=PHYSICAL_PRELOAD_XFAIL), -1])
+def test_kiss_point_follows_the_return_spring_on_the_physical_hydraulics(runs, sign):
+    """As test_kiss_point_follows_the_return_spring, on the physical hydraulics, whose
+    film-damped landing shows no knee at the kiss point: the kiss point is read on the stroke
+    plateau (fill_adapt::PLATEAU_WINDOW). Preload -15 %: K1 1.58 -> 1.389 bar (plant 1.383),
+    K2 0.99 -> 0.866 (plant 0.865) in five fills."""
+    nom = runs("nominal", 1)
+    per = runs("preload+15%" if sign > 0 else "preload-15%", 1)
     for k in (1, 2):
-        d_true = 0.15 * F_RS0[k] / A_P
-        assert len(learned(per, k)) >= 5, k
-        d_hat = learned(per, k)[4][0] - learned(nom, k)[4][0]
-        assert d_hat >= 0.75 * d_true, (k, d_hat, d_true)
+        d_true = sign * 0.15 * F_RS0[k] / A_P
+        assert len(learned(per, k)) >= 5, (k, learned(per, k))
+        d_hat = learned(per, k)[4][0] - learned(nom, k)[-1][0]
+        assert np.sign(d_hat) == sign and abs(d_hat) >= 0.75 * abs(d_true), (k, d_hat, d_true)
 
 
 @pytest.mark.parametrize("factor", [1.1, 0.9])

@@ -64,6 +64,14 @@ pub struct FillAdaptParams {
     pub sigma_fill_min: f64,
     /// Rejections in a row that reset the clutch to the nominal calibration.
     pub n_fallback: u32,
+    /// The nominal unit's kiss point over its stroke plateau [Pa] per clutch: the kiss point
+    /// minus the chamber pressure read early in the stroke ([`PLATEAU_WINDOW`]) plus the
+    /// centrifugal pressure c_cf ω_e²/A_p at that moment, i.e. the return spring's rise from
+    /// there to the pack, k_rs (x_kiss − x)/A_p (K1 100 kN/m over 1.2 mm, K2 50 kN/m over
+    /// 1.4 mm, 60 cm²: at most 0.20 / 0.117 bar; the moving piston's seal friction is in
+    /// both readings). Read on the nominal plant: the reduced level's knees (1.58 / 0.99 bar)
+    /// over the plateaus of the same fills, 0.165 / 0.091 bar, the same on the physical one.
+    pub dp_plateau: [f64; 2],
 }
 
 impl Default for FillAdaptParams {
@@ -83,6 +91,7 @@ impl Default for FillAdaptParams {
             sigma_kp_min: 0.05 * BAR,
             sigma_fill_min: 0.15,
             n_fallback: 5,
+            dp_plateau: [0.165 * BAR, 0.091 * BAR],
         }
     }
 }
@@ -122,6 +131,14 @@ fn film_damped(o: &FillObs, dp_cf: f64) -> bool {
     let rise = o.kp_meas - dp_cf - o.p_end;
     o.p_end >= 0.0 && dt > 0.0 && rise > DP_CREEP && rise > R_CREEP * dt
 }
+
+/// Where the stroke plateau is read [s after the pulse's start]: the chamber has filled its
+/// dead volume (8-16 ms) and the piston has moved less than 0.2 mm, so the pressure is the
+/// return spring's preload and the seal's friction over the piston area, less the
+/// centrifugal pressure (the plateau rises 1.2-1.8 bar/s with the spring after that).
+pub const PLATEAU_WINDOW: (f64, f64) = (0.012, 0.021);
+/// Samples of the plateau needed for a kiss point read from it.
+const PLATEAU_MIN: u32 = 5;
 
 /// How long the observation goes on after the sequencer confirmed the landing, for a knee
 /// not seen yet [s].
@@ -200,6 +217,10 @@ struct FillObs {
     /// The pressure at the end of the pulse-end blanking [Pa] (< 0 before): where a creep
     /// toward a late knee starts from.
     p_end: f64,
+    /// Sum and count of the stroke plateau's static pressures (measured plus centrifugal)
+    /// in [`PLATEAU_WINDOW`] [Pa].
+    p_plat_sum: f64,
+    n_plat: u32,
 }
 persist_fields!(FillObs {
     active,
@@ -214,7 +235,9 @@ persist_fields!(FillObs {
     t_tail,
     t_flat,
     p_flat,
-    p_end
+    p_end,
+    p_plat_sum,
+    n_plat
 });
 
 /// Learned state of one clutch.
@@ -379,6 +402,8 @@ impl FillAdapt {
                     t_flat: 0.0,
                     p_flat: u.p_meas,
                     p_end: -1.0,
+                    p_plat_sum: 0.0,
+                    n_plat: 0,
                 };
             }
             return None;
@@ -389,6 +414,14 @@ impl FillAdapt {
         let rate = (o.hist[0] - o.hist[KNEE_WINDOW]) / (KNEE_WINDOW as f64 * p.h);
         if o.p_end < 0.0 && o.t >= o.t_pulse + PULSE_BLANK - 1e-9 {
             o.p_end = u.p_meas;
+        }
+        if o.plateau
+            && u.pulse
+            && (PLATEAU_WINDOW.0 - 1e-9..PLATEAU_WINDOW.1).contains(&o.t)
+            && rate.abs() < 0.5 * ap.r_knee
+        {
+            o.p_plat_sum += u.p_meas + dp_cf;
+            o.n_plat += 1;
         }
         if o.t_knee < 0.0 {
             if !o.plateau {
@@ -429,26 +462,33 @@ impl FillAdapt {
         // the fill ended (kiss confirmed by the sequencer, or given up): learn
         o.active = false;
         let obs = *o;
-        if obs.t_knee < 0.0 {
-            if u.failed || obs.t - obs.t_tail > obs.t_pulse + 0.1 {
-                let f = table_at(&c.kpulse, obs.oil_t);
-                table_move(&mut c.kpulse, obs.oil_t, ap.fill_step * f);
-                return Some(Learned::UnderFill);
-            }
-            return None;
+        if obs.t_knee < 0.0 && (u.failed || obs.t - obs.t_tail > obs.t_pulse + 0.1) {
+            let f = table_at(&c.kpulse, obs.oil_t);
+            table_move(&mut c.kpulse, obs.oil_t, ap.fill_step * f);
+            return Some(Learned::UnderFill);
         }
-        c.t_knee_last = obs.t_knee;
-        c.kp_last = obs.kp_meas;
-        if film_damped(&obs, dp_cf) {
-            return None;
+        if obs.t_knee >= 0.0 {
+            c.t_knee_last = obs.t_knee;
+            c.kp_last = obs.kp_meas;
         }
+        // the kiss point and the pulse from the knee; where the landing shows none that is
+        // the kiss point (film-damped, or none at all), the kiss point from the stroke's
+        // plateau and the pulse kept
+        let (kp_meas, e_pulse) = if obs.t_knee >= 0.0 && !film_damped(&obs, dp_cf) {
+            let t_want = (obs.t_knee - ap.t_land).clamp(ap.t_pulse_min, ap.t_pulse_max);
+            (obs.kp_meas, (t_want - obs.t_pulse) / obs.t_pulse.max(1e-6))
+        } else if u.failed || obs.n_plat < PLATEAU_MIN {
+            return None;
+        } else {
+            let kp = obs.p_plat_sum / f64::from(obs.n_plat) + ap.dp_plateau[k];
+            c.kp_last = kp;
+            (kp, 0.0)
+        };
         // innovations
-        let e_kp = obs.kp_meas - obs.kp;
-        let t_want = (obs.t_knee - ap.t_land).clamp(ap.t_pulse_min, ap.t_pulse_max);
-        let e_pulse = (t_want - obs.t_pulse) / obs.t_pulse.max(1e-6);
+        let e_kp = kp_meas - obs.kp;
         let s_kp = c.var_kp.sqrt().max(ap.sigma_kp_min);
         let s_pulse = c.var_pulse.sqrt().max(ap.sigma_fill_min);
-        let outside = !(ap.kp_min..=ap.kp_max).contains(&obs.kp_meas);
+        let outside = !(ap.kp_min..=ap.kp_max).contains(&kp_meas);
         let side = if e_kp.abs() > ap.n_sigma * s_kp {
             e_kp.signum() as i32
         } else if e_pulse.abs() > ap.n_sigma * s_pulse {
@@ -615,14 +655,23 @@ mod tests {
         assert!(a.pulse(&p, 0, t) < pulse);
     }
 
-    /// A physical-chamber fill of K2: the stroke's plateau (1.5 bar/s) through the pulse,
-    /// then from the pulse end a rise at `creep` [Pa/s] for 55 ms (the squeeze film), then
-    /// the contact's knee at 40 bar/s to the hold; ends as the sequencer's confirmation does.
-    /// Returns what the adaptation did when the fill ended.
-    fn film_fill(a: &mut FillAdapt, p: &Params, oil_t: f64, creep: f64) -> Option<Learned> {
+    /// A physical-chamber fill of K2 whose static kiss point is `kp_true`: the stroke's
+    /// plateau (rising 1.5 bar/s, reading `kp_true` less the nominal unit's plateau offset in
+    /// the middle of [`PLATEAU_WINDOW`]) through the pulse, then from the pulse end a rise at
+    /// `creep` [Pa/s] for 55 ms (the squeeze film), then the contact's knee at 40 bar/s to
+    /// the hold; ends as the sequencer's confirmation does. Returns what the adaptation did
+    /// when the fill ended.
+    fn film_fill(
+        a: &mut FillAdapt,
+        p: &Params,
+        oil_t: f64,
+        kp_true: f64,
+        creep: f64,
+    ) -> Option<Learned> {
         let pulse = a.pulse(p, 1, oil_t);
         let kp_hat = a.kiss_point(p, 1, oil_t);
-        let p0 = kp_hat - 0.13 * BAR;
+        let t_mid = 0.5 * (PLATEAU_WINDOW.0 + PLATEAU_WINDOW.1 - 0.001);
+        let p0 = kp_true - p.fill_adapt.dp_plateau[1] - 1.5 * BAR * t_mid;
         let t_knee = pulse + 0.055;
         let p_knee = p0 + 1.5 * BAR * pulse + creep * (t_knee - pulse);
         for n in 0..400 {
@@ -653,30 +702,35 @@ mod tests {
     }
 
     #[test]
-    fn a_knee_after_the_squeeze_film_s_creep_is_not_learned() {
-        // the physical chamber at 110 °C: 0.37 bar of creep at 7 bar/s from the pulse end, then
-        // the contact's knee 55 ms after the pulse; its pressure is the kiss point plus the
-        // film's squeeze force, and the knee's lateness is the film's, not the pulse's
+    fn a_knee_after_the_squeeze_film_s_creep_gives_way_to_the_stroke_plateau() {
+        // the physical chamber at 110 °C with the return spring's preload +15 % (K2 +0.125
+        // bar): 0.37 bar of creep at 7 bar/s from the pulse end, then the contact's knee 55 ms
+        // after the pulse, its pressure the kiss point plus the film's squeeze force and its
+        // lateness the film's, not the pulse's; the kiss point is read on the stroke plateau
+        // and the pulse kept
         let p = Params::default();
         let t = 383.15;
+        let kp_true = p.clutch[1].p_kp + 0.125 * BAR;
         let mut a = FillAdapt::default();
         for _ in 0..5 {
-            assert_eq!(film_fill(&mut a, &p, t, 7.0 * BAR), None);
+            assert_eq!(
+                film_fill(&mut a, &p, t, kp_true, 7.0 * BAR),
+                Some(Learned::Accepted)
+            );
         }
-        assert_eq!(a.kiss_point(&p, 1, t), p.clutch[1].p_kp);
-        assert_eq!(a.pulse(&p, 1, t), p.clutch[1].t_pulse);
-        let c = &a.clutch[1];
-        assert_eq!((c.accepted, c.rejected), (0, 0));
-        // the knee itself was seen (the diagnostics keep it)
+        let err = a.kiss_point(&p, 1, t) - kp_true;
         assert!(
-            c.kp_last > p.clutch[1].p_kp + 0.3 * BAR,
-            "{}",
-            c.kp_last / BAR
+            err.abs() < 0.01 * BAR,
+            "kiss point off by {} bar",
+            err / BAR
         );
+        assert_eq!(a.pulse(&p, 1, t), p.clutch[1].t_pulse);
+        // (the knee was seen, 55 ms after the pulse)
+        assert!(a.clutch[1].t_knee_last > p.clutch[1].t_pulse + 0.05);
         // the same knee after the stroke's own spring rise (no creep) is a late landing: an
         // under-fill, learned (the pulse lengthens)
         let mut b = FillAdapt::default();
-        assert!(film_fill(&mut b, &p, t, 1.5 * BAR).is_some());
+        assert!(film_fill(&mut b, &p, t, p.clutch[1].p_kp, 1.5 * BAR).is_some());
         assert!(b.pulse(&p, 1, t) > p.clutch[1].t_pulse);
     }
 
