@@ -118,7 +118,7 @@ PHYSICAL_PRELOAD_XFAIL = pytest.mark.xfail(
 def test_kiss_point_follows_the_return_spring_on_the_physical_hydraulics(runs, sign):
     """As test_kiss_point_follows_the_return_spring, on the physical hydraulics, whose
     film-damped landing shows no knee at the kiss point: the kiss point is read on the stroke
-    plateau (fill_adapt::PLATEAU_WINDOW). Preload -15 %: K1 1.58 -> 1.389 bar (plant 1.383),
+    plateau (fill_adapt::PLATEAU_SPAN). Preload -15 %: K1 1.58 -> 1.389 bar (plant 1.383),
     K2 0.99 -> 0.866 (plant 0.865) in five fills."""
     nom = runs("nominal", 1)
     per = runs("preload+15%" if sign > 0 else "preload-15%", 1)

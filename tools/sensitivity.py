@@ -2,7 +2,10 @@
 profiles (estimation-and-control.md §6.3 E2): feedback off (ctl_fb_enable = false: slip and
 engine-speed loops, damping, flare reaction and tie-up guard off; the inertia-phase profile
 ends at t_ip and the lock-up ramp closes the clutch), feedforward fixed at the nominal friction
-(ctl_adapt_enable = false). Rolling start (§6.2, closed_loop.rolling_start): 1st, K1 applied
+(ctl_adapt_enable = false) and at the nominal kiss points and fill (ctl_fill_adapt = false: the
+fill adaptation reads the kiss point at the fill's end and the shift's own torque model takes
+it, which moved the nominal arm's flare 36 -> 18 rpm, an adaptation, not the parameter's
+effect). Rolling start (§6.2, closed_loop.rolling_start): 1st, K1 applied
 through its valve current and locked, 2nd preselected, 15 km/h, pedal 0.30 from t = 0; the
 controller takes it over in DRIVE(1) without an engagement; the shift is forced at T_FORCE
 (after >= 1 s of settled driving). (Without the valve current the plant started with K1 open
@@ -94,7 +97,8 @@ def run_case(name, duration=3.5):
     sc = {"duration": duration, "drv_selector": [(0.0, 1)], "drv_brake": [(0.0, 0.0)],
           "drv_pedal": [(0.0, 0.3)], "drv_shift_force": [(0.0, 1), (t_force, 2)],
           "plant_start": {**ROLLING, **plant},
-          "controller_start": {"ctl_adapt_enable": False, "ctl_fb_enable": False, **ctl}}
+          "controller_start": {"ctl_adapt_enable": False, "ctl_fb_enable": False,
+                               "ctl_fill_adapt": False, **ctl}}
     if t_force == 0.0:
         sc["drv_shift_force"] = [(0.0, 2)]
     log = run_closed_loop(scenario=sc, record=RECORD)

@@ -65,12 +65,14 @@ pub struct FillAdaptParams {
     /// Rejections in a row that reset the clutch to the nominal calibration.
     pub n_fallback: u32,
     /// The nominal unit's kiss point over its stroke plateau [Pa] per clutch: the kiss point
-    /// minus the chamber pressure read early in the stroke ([`PLATEAU_WINDOW`]) plus the
+    /// minus the chamber pressure read early in the stroke ([`PLATEAU_SPAN`]) plus the
     /// centrifugal pressure c_cf ω_e²/A_p at that moment, i.e. the return spring's rise from
     /// there to the pack, k_rs (x_kiss − x)/A_p (K1 100 kN/m over 1.2 mm, K2 50 kN/m over
     /// 1.4 mm, 60 cm²: at most 0.20 / 0.117 bar; the moving piston's seal friction is in
-    /// both readings). Read on the nominal plant: the reduced level's knees (1.58 / 0.99 bar)
-    /// over the plateaus of the same fills, 0.165 / 0.091 bar, the same on the physical one.
+    /// both readings). Read on the nominal plant: the kiss points the reduced level's knees
+    /// give (1.58 / 0.99 bar) over the physical level's plateau readings (1.418 / 0.899 bar,
+    /// where the plateau begins 12 ms into the pulse; on the reduced level, whose chamber fills
+    /// its dead volume by 6 ms, they read 0.011 bar lower).
     pub dp_plateau: [f64; 2],
 }
 
@@ -132,11 +134,13 @@ fn film_damped(o: &FillObs, dp_cf: f64) -> bool {
     o.p_end >= 0.0 && dt > 0.0 && rise > DP_CREEP && rise > R_CREEP * dt
 }
 
-/// Where the stroke plateau is read [s after the pulse's start]: the chamber has filled its
-/// dead volume (8-16 ms) and the piston has moved less than 0.2 mm, so the pressure is the
-/// return spring's preload and the seal's friction over the piston area, less the
-/// centrifugal pressure (the plateau rises 1.2-1.8 bar/s with the spring after that).
-pub const PLATEAU_WINDOW: (f64, f64) = (0.012, 0.021);
+/// How long the stroke plateau is read from its start [s]: the chamber has filled its dead
+/// volume (a jump 4-16 ms into the pulse, later with a slower valve) and the piston has
+/// just started to move, so the pressure is the return spring's preload and the seal's
+/// friction over the piston area, less the centrifugal pressure (the plateau rises 1.2-1.8
+/// bar/s with the spring after that). Read only within the pulse's first PLATEAU_LATEST.
+pub const PLATEAU_SPAN: f64 = 0.009;
+const PLATEAU_LATEST: f64 = 0.04;
 /// Samples of the plateau needed for a kiss point read from it.
 const PLATEAU_MIN: u32 = 5;
 
@@ -217,8 +221,9 @@ struct FillObs {
     /// The pressure at the end of the pulse-end blanking [Pa] (< 0 before): where a creep
     /// toward a late knee starts from.
     p_end: f64,
-    /// Sum and count of the stroke plateau's static pressures (measured plus centrifugal)
-    /// in [`PLATEAU_WINDOW`] [Pa].
+    /// Start of the plateau [s], and sum and count of its static pressures (measured plus
+    /// centrifugal) over its first [`PLATEAU_SPAN`] [Pa].
+    t_plat0: f64,
     p_plat_sum: f64,
     n_plat: u32,
 }
@@ -236,6 +241,7 @@ persist_fields!(FillObs {
     t_flat,
     p_flat,
     p_end,
+    t_plat0,
     p_plat_sum,
     n_plat
 });
@@ -402,6 +408,7 @@ impl FillAdapt {
                     t_flat: 0.0,
                     p_flat: u.p_meas,
                     p_end: -1.0,
+                    t_plat0: 0.0,
                     p_plat_sum: 0.0,
                     n_plat: 0,
                 };
@@ -417,7 +424,8 @@ impl FillAdapt {
         }
         if o.plateau
             && u.pulse
-            && (PLATEAU_WINDOW.0 - 1e-9..PLATEAU_WINDOW.1).contains(&o.t)
+            && o.t < PLATEAU_LATEST
+            && o.t - o.t_plat0 < PLATEAU_SPAN - 1e-9
             && rate.abs() < 0.5 * ap.r_knee
         {
             o.p_plat_sum += u.p_meas + dp_cf;
@@ -427,6 +435,7 @@ impl FillAdapt {
             if !o.plateau {
                 // the chamber's dead volume fills first (a jump to the stroke pressure)
                 o.plateau = o.t > 0.005 && rate.abs() < 0.5 * ap.r_knee && u.p_meas > 0.1 * BAR;
+                o.t_plat0 = o.t;
             } else if rate > ap.r_knee && !(o.t_pulse..o.t_pulse + PULSE_BLANK).contains(&o.t) {
                 // (not in the 10 ms after the pulse: the command's fall onto the hold moves
                 // the chamber pressure by itself)
@@ -657,7 +666,7 @@ mod tests {
 
     /// A physical-chamber fill of K2 whose static kiss point is `kp_true`: the stroke's
     /// plateau (rising 1.5 bar/s, reading `kp_true` less the nominal unit's plateau offset in
-    /// the middle of [`PLATEAU_WINDOW`]) through the pulse, then from the pulse end a rise at
+    /// the middle of [`PLATEAU_SPAN`]) through the pulse, then from the pulse end a rise at
     /// `creep` [Pa/s] for 55 ms (the squeeze film), then the contact's knee at 40 bar/s to
     /// the hold; ends as the sequencer's confirmation does. Returns what the adaptation did
     /// when the fill ended.
@@ -670,7 +679,8 @@ mod tests {
     ) -> Option<Learned> {
         let pulse = a.pulse(p, 1, oil_t);
         let kp_hat = a.kiss_point(p, 1, oil_t);
-        let t_mid = 0.5 * (PLATEAU_WINDOW.0 + PLATEAU_WINDOW.1 - 0.001);
+        // (the plateau starts 6 ms in: the jump at 3 ms, then the rate window's 4 ms)
+        let t_mid = 0.006 + 0.5 * (PLATEAU_SPAN - 0.001);
         let p0 = kp_true - p.fill_adapt.dp_plateau[1] - 1.5 * BAR * t_mid;
         let t_knee = pulse + 0.055;
         let p_knee = p0 + 1.5 * BAR * pulse + creep * (t_knee - pulse);
