@@ -388,7 +388,7 @@ const TH_MAJOR: f64 = 0.35;
 
 /// A coast downshift's fill hold lies this much over the landing confirmation [Pa] [R]; its
 /// fill may take COAST_FILL_EXTRA [s] longer than `t_fill_max` (no shift time is at stake).
-const COAST_HOLD_DP: f64 = 0.25 * BAR;
+const COAST_HOLD_DP: f64 = 0.2 * BAR;
 const COAST_FILL_EXTRA: f64 = 0.2;
 
 /// The engaged shaft `s` of `gear` would pull the engine below idle: at idle speed with the
