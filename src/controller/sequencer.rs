@@ -386,8 +386,11 @@ const UP_ON_SPARK_KEEP: f64 = 0.7;
 /// part-pedal 1-2: 0.23, whose slip loop needs its integrator on the physical level).
 const TH_MAJOR: f64 = 0.35;
 
-/// A coast downshift's fill hold lies this much over the landing confirmation [Pa] [R]; its
+/// A coast shift's fill hold lies this much over the landing confirmation [Pa] [R]; its
 /// fill may take COAST_FILL_EXTRA [s] longer than `t_fill_max` (no shift time is at stake).
+/// (0.35 bar until the physical level learned its kiss points from the stroke plateau: K2's
+/// at 0.99 bar instead of the nominal 0.95, the physical coast 5-4's landing overshot to 1.58
+/// bar and its film took −32 N·m for 20 ms, 11.9 m/s³; 9.9 at 0.25, 8.7 at 0.2.)
 const COAST_HOLD_DP: f64 = 0.2 * BAR;
 const COAST_FILL_EXTRA: f64 = 0.2;
 
