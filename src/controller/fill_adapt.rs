@@ -26,6 +26,13 @@
 //! an under-fill: the pulse lengthens by one step. `n_fallback` rejections in a row reset the
 //! clutch's tables to the nominal calibration.
 //!
+//! Where the landing shows no knee at the kiss point (the physical chamber: the piston runs
+//! on into the open pack's squeeze film and the pressure creeps toward the hold, [`film_damped`])
+//! the kiss point is read on the stroke's plateau instead: early in the stroke the chamber
+//! holds the return spring's preload and the seal's friction over the piston area, less the
+//! centrifugal pressure, and the kiss point lies the spring's rise over the stroke above it
+//! ([`FillAdaptParams::dp_plateau`]); the pulse is kept.
+//!
 //! The learned values replace the nominal ones everywhere the controller uses them (fill pulse,
 //! hold, kiss confirmation, standby, the torque model's P_kp): [`FillAdapt::apply`].
 
@@ -126,7 +133,7 @@ pub const R_CREEP: f64 = 3.0 * BAR;
 /// point plus the squeeze film's force (K2 1.33-1.37 bar where its static kiss point is 0.99).
 /// Learned, that moved P̂_kp up by 0.05 bar and the pulse by +10 % per fill, and the longer
 /// pulse landed the piston harder (the chamber at 3 bar against a 1.7 bar hold). Such a fill
-/// teaches nothing: neither learned nor rejected.
+/// reads its kiss point on the stroke plateau instead ([`PLATEAU_SPAN`]) and keeps the pulse.
 fn film_damped(o: &FillObs, dp_cf: f64) -> bool {
     let t_end = o.t_pulse + PULSE_BLANK;
     let dt = o.t_knee - t_end;

@@ -355,7 +355,7 @@ mod tests {
             let a = c.pressure_for_closing(&healthy, 150.0, s, 5.0);
             assert_eq!(a, c.pressure_for(&healthy, 150.0, s), "{s}");
         }
-        // aged set (plant-model §5.3: μ_s 0.135 > μ_k 0.115): within the last 5 rad/s the
+        // aged set (plant-model §4.6: μ_s 0.135 > μ_k 0.115): within the last 5 rad/s the
         // pressure stays at μ(5)'s instead of falling along the rise toward μ_s
         let aged = FrictionParams {
             mu_s: 0.135,
