@@ -27,7 +27,7 @@
 //! clutch's tables to the nominal calibration.
 //!
 //! Where the landing shows no knee at the kiss point (the physical chamber: the piston runs
-//! on into the open pack's squeeze film and the pressure creeps toward the hold, [`film_damped`])
+//! on into the open pack's squeeze film and the pressure creeps toward the hold, `film_damped`)
 //! the kiss point is read on the stroke's plateau instead: early in the stroke the chamber
 //! holds the return spring's preload and the seal's friction over the piston area, less the
 //! centrifugal pressure, and the kiss point lies the spring's rise over the stroke above it
