@@ -88,16 +88,17 @@ def test_e2a_mu_plus_20_more_jerk_and_overshoot(nom):
 def test_e2a_mu_plus_20_tie_up_tendency(nom):
     """μ +20 %: the tie-up tendency. The stronger on-coming clutch takes more than the drum
     torque before the off-going one lets go: the still locked K1 carries torque backwards
-    (−9.3 % of T_in at its smallest; nominal +2.9 %, never reversed) and the torque-phase dip
-    moves toward the ratio floor (D_excess −0.037 against −0.076)."""
+    (−6.0 % of T_in at its smallest; nominal +9.4 %, never reversed) and the torque-phase dip
+    moves toward the ratio floor (D_excess −0.054 against −0.101)."""
     high = m("mu_1.2")
     assert high["T_off_locked_min_rel"] < -0.05 and nom["T_off_locked_min_rel"] > 0.0, (high, nom)
     assert high["D_excess"] > nom["D_excess"] + 0.02, (high["D_excess"], nom["D_excess"])
 
 
-@pytest.mark.xfail(strict=True, reason="μ +20 %: D_excess −0.037 (nominal −0.076), not > 0. "
+@pytest.mark.xfail(strict=True, reason="μ +20 %: D_excess −0.054 (nominal −0.101), not > 0. "
                    "The axle torque does fall below the ratio floor of the drum torque at that "
-                   "instant (984 against r_b T_in = 1054 N.m at the torque-phase end), but the "
+                   "instant (measured on an earlier calibration: 984 against r_b T_in = 1054 "
+                   "N.m at the torque-phase end), but the "
                    "drum torque grows 14 % through the torque phase (119.9 -> 136.6 N.m: the "
                    "engine's acceleration in 1st falls with the axle torque), so the §6.1 floor "
                    "(R_b/R_a) T_ax,pre = 925 N.m lies below the dip")
@@ -167,12 +168,12 @@ def test_e2d_kiss_point_plus_20_delays_torque_and_flares(nom):
 
 
 def test_e2e_early_release_flares_late_release_ties_up(nom):
-    """Early release (−50 ms): flare (264 rpm against the nominal 39 rpm; the nominal's own
+    """Early release (−50 ms): flare (296 rpm against the nominal 36 rpm; the nominal's own
     band: test_e2_nominal_flare_within_the_band). Late
     release (+50 ms): the tie-up tendency and more clutch energy (the on-coming clutch slips
-    against the still-locked off-going one): the locked K1 carries torque backwards (−1.8 % of
-    T_in at its smallest; nominal never), D_excess −0.013 against −0.076 and E 9962 against
-    8848 J (+12.6 %)."""
+    against the still-locked off-going one): the locked K1 carries torque backwards (−0.9 % of
+    T_in at its smallest; nominal never), D_excess −0.017 against −0.101 and E 9328
+    against 8240 J (+13.2 %)."""
     early, late = m("release_early"), m("release_late")
     assert early["flare_rpm"] > nom["flare_rpm"] + 30.0, (early["flare_rpm"], nom["flare_rpm"])
     assert late["T_off_locked_min_rel"] < 0.0 < nom["T_off_locked_min_rel"], (late, nom)
@@ -181,7 +182,7 @@ def test_e2e_early_release_flares_late_release_ties_up(nom):
 
 
 @pytest.mark.xfail(strict=True, reason="the open-loop nominal 1-2 (E2: feedback and adaptation off) "
-                   "flares 39 rpm (> 30): at the torque phase's end K2 carries 121 of the 142 N.m "
+                   "flares 36 rpm (> 30): at the torque phase's end K2 carries 121 of the 142 N.m "
                    "its static model was asked for, and the engine runs up 4 rad/s once K1 "
                    "drains. On the calibration before the fill adaptation's 25 bar/s knee rate "
                    "it learned K2's kiss point +0.05 bar at this landing and flared 10 rpm; the "
@@ -190,8 +191,8 @@ def test_e2_nominal_flare_within_the_band(nom):
     assert nom["flare_rpm"] <= 30.0, nom["flare_rpm"]
 
 
-@pytest.mark.xfail(strict=True, reason="late release: D_excess −0.013 (nominal −0.076), not > 0: "
-                   "the dip (946 N.m) is under the ratio floor of the drum torque at the phase "
+@pytest.mark.xfail(strict=True, reason="late release: D_excess −0.017 (nominal −0.101), not > 0: "
+                   "the dip (946 N.m on an earlier calibration) is under the ratio floor of the drum torque at the phase "
                    "end (r_b T_in = 956) but above the §6.1 floor of T_ax,pre (925), as for "
                    "μ +20 % (test_e2a_mu_plus_20_d_excess_positive)")
 def test_e2e_late_release_d_excess_positive(nom):
