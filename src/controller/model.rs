@@ -154,8 +154,13 @@ impl ClutchGeom {
     /// P_of(T, s, θ): pressure for a slipping torque magnitude `t` (inverse of (2.3)).
     #[must_use]
     pub fn pressure_for(&self, th: &FrictionParams, t: f64, s: f64) -> f64 {
+        self.pressure_at_mu(th, t, s, th.mu(s))
+    }
+
+    /// The inverse of (2.3) at slip `s` with the contact friction coefficient `mu`.
+    fn pressure_at_mu(&self, th: &FrictionParams, t: f64, s: f64, mu: f64) -> f64 {
         let contact = (t - th.b_v * s.abs()).max(0.0);
-        self.p_kp + contact / (self.n_f * self.r_m * self.a_p * th.mu(s))
+        self.p_kp + contact / (self.n_f * self.r_m * self.a_p * mu)
     }
 
     /// [`ClutchGeom::pressure_for`] of a clutch closing its slip to the lock: within the last
@@ -167,9 +172,7 @@ impl ClutchGeom {
     /// and the clutch stuck and broke loose four times in 100 ms (22 m/s³).
     #[must_use]
     pub fn pressure_for_closing(&self, th: &FrictionParams, t: f64, s: f64, s_hold: f64) -> f64 {
-        let contact = (t - th.b_v * s.abs()).max(0.0);
-        let mu = th.mu(s).min(th.mu(s.abs().max(s_hold)));
-        self.p_kp + contact / (self.n_f * self.r_m * self.a_p * mu)
+        self.pressure_at_mu(th, t, s, th.mu(s).min(th.mu(s.abs().max(s_hold))))
     }
 
     /// P_of_lock(T, θ): pressure at which the locked clutch holds `t`.
