@@ -7,10 +7,10 @@ fmi2SerializeFMUstate into fresh instances bit for bit.
 The kiss point is read at the knee of a fill on the pressure sensor, where the chamber turns
 stiff on the pack. The reduced hydraulics land hard (the pressure leaves the stroke's plateau
 at 30-40 bar/s): the perturbation tests run there. On the physical hydraulics the open pack's
-squeeze film drags the piston over the last millimetre, the chamber pressure rises at 7-9
-bar/s to the landing and no knee is seen, so the kiss point is not learned on that level (its
-fill works through the full-opening hold and the landing confirmation on the sensor); the
-strict xfail below records it.
+squeeze film drags the piston over the last millimetre, the chamber pressure creeps to the
+landing and no knee is seen at the kiss point: the kiss point is read on the stroke's plateau
+(fill_adapt::PLATEAU_SPAN), also for an under-fill and for a knee inside the pulse; the
+convergence and return-spring tests run on both levels.
 
 The drive is closed_loop.ab_scenario(4): five launches at 30 % pedal, each with its 1-2
 upshift (a K2 fill from released), the coast 2-3 after the pedal lift (a K1 fill) and the
@@ -62,6 +62,13 @@ def runs(plant_fmu_path, controller_fmu_path):
 
 # measured on the reduced hydraulics, not met yet (strict xfails: they fail today)
 NOT_CONVERGED: dict[str, str] = {}
+NOT_CONVERGED_PHYSICAL = {
+    "oil_20C": "K1 learns 4 of 5 fills: the first four are under-fills (no knee, the landing "
+               "0.32 s after the command: the hold pushes the piston slowly through the cold "
+               "oil), their plateau reads 1.40 bar (kiss point 1.56) and each lengthens the pulse "
+               "by 10 % (0.080 -> 0.1085 s); the fifth lands 59 ms into that pulse and its pulse "
+               "innovation (-0.59 against a band of 0.45) is rejected",
+}
 NOT_BACK_IN_BAND = {
     "aged_friction": "the last 1-2's O 0.166 (> 0.15): with the aged set's negative slope "
                      "(mu_s 0.135 > mu_k 0.115) the on-coming clutch closes its last 5 rad/s "
@@ -76,14 +83,18 @@ def _xfail(table, name):
     return [pytest.mark.xfail(strict=True, reason=table[name])] if name in table else []
 
 
-@pytest.mark.parametrize("name", [pytest.param(n, marks=_xfail(NOT_CONVERGED, n))
-                                  for n in ["nominal", *PERTURBATIONS]])
-def test_adaptation_converges_within_five_fills(runs, name):
-    """Each clutch learns from at least five fills (reduced hydraulics), at most one is
-    rejected, and from the fifth on the learned kiss point moves by at most one bounded step
-    (0.05 bar) and the pulse by at most 10 % per fill; every shift completes at its first
-    command and no fault is raised."""
-    log = runs(name)
+@pytest.mark.parametrize("level", [0, 1], ids=["reduced", "physical"])
+@pytest.mark.parametrize("name", ["nominal", *PERTURBATIONS])
+def test_adaptation_converges_within_five_fills(runs, name, level, request):
+    """Each clutch learns from at least five fills, at most one is rejected, and from the
+    fifth on the learned kiss point moves by at most one bounded step (0.05 bar) and the pulse
+    by at most 10 % per fill; every shift completes at its first command and no fault is
+    raised. On both hydraulic levels (the physical one reads most kiss points on the stroke
+    plateau)."""
+    reason = (NOT_CONVERGED if level == 0 else NOT_CONVERGED_PHYSICAL).get(name)
+    if reason:
+        request.applymarker(pytest.mark.xfail(strict=True, reason=reason))
+    log = runs(name, level)
     for k in (1, 2):
         hist = learned(log, k)
         assert len(hist) >= 5, (k, hist)
@@ -108,18 +119,13 @@ def test_kiss_point_follows_the_return_spring(runs, sign):
         assert np.sign(d_hat) == sign and abs(d_hat) >= 0.75 * abs(d_true), (k, d_hat, d_true)
 
 
-PHYSICAL_PRELOAD_XFAIL = pytest.mark.xfail(
-    strict=True, reason="preload +15 %: K1 learns from 3 of its fills (1 rejected), 1.58 -> "
-    "1.674 bar against the plant's 1.783 (the 0.05 bar step; K2 reaches 1.106 against 1.115 "
-    "bar in four)")
-
-
-@pytest.mark.parametrize("sign", [pytest.param(+1, marks=PHYSICAL_PRELOAD_XFAIL), -1])
+@pytest.mark.parametrize("sign", [+1, -1])
 def test_kiss_point_follows_the_return_spring_on_the_physical_hydraulics(runs, sign):
     """As test_kiss_point_follows_the_return_spring, on the physical hydraulics, whose
     film-damped landing shows no knee at the kiss point: the kiss point is read on the stroke
-    plateau (fill_adapt::PLATEAU_SPAN). Preload -15 %: K1 1.58 -> 1.389 bar (plant 1.383),
-    K2 0.99 -> 0.866 (plant 0.865) in five fills."""
+    plateau (fill_adapt::PLATEAU_SPAN). Preload -15 %: K1 1.58 -> 1.388 bar (plant 1.383),
+    K2 0.99 -> 0.866 (plant 0.865) in five fills; +15 %: K1 -> 1.761 (1.783: the 0.05 bar
+    step), K2 -> 1.111 (1.115)."""
     nom = runs("nominal", 1)
     per = runs("preload+15%" if sign > 0 else "preload-15%", 1)
     for k in (1, 2):

@@ -31,7 +31,15 @@
 //! the kiss point is read on the stroke's plateau instead: early in the stroke the chamber
 //! holds the return spring's preload and the seal's friction over the piston area, less the
 //! centrifugal pressure, and the kiss point lies the spring's rise over the stroke above it
-//! ([`FillAdaptParams::dp_plateau`]); the pulse is kept.
+//! ([`FillAdaptParams::dp_plateau`]); the pulse is kept. The plateau also gives the kiss point
+//! of an under-fill (whose pulse lengthens) and of a knee inside the pulse (whose pulse
+//! shortens): the former has no knee to read, the latter's is on the way to the pulse
+//! pressure. (On the physical chamber with the preload +15 % the hold did not reach the pack
+//! and the first K1 fill taught nothing, the next two "knees" inside the pulse, the squeeze
+//! film's rise at the pulse's flow, read 1.93 bar for a kiss point of 1.78, were rejected as
+//! an outlier and then taken: K1 learned 3 of 5 fills and 1.67 bar; with valve gain −10 % the
+//! same in-pulse readings taught K1 1.67 bar for an unchanged 1.58. The plateau read 1.78 and
+//! 1.58.)
 //!
 //! The learned values replace the nominal ones everywhere the controller uses them (fill pulse,
 //! hold, kiss confirmation, standby, the torque model's P_kp): [`FillAdapt::apply`].
@@ -478,10 +486,15 @@ impl FillAdapt {
         // the fill ended (kiss confirmed by the sequencer, or given up): learn
         o.active = false;
         let obs = *o;
-        if obs.t_knee < 0.0 && (u.failed || obs.t - obs.t_tail > obs.t_pulse + 0.1) {
+        // (an under-fill with a stroke plateau lengthens the pulse and learns the kiss point)
+        let plateau = !u.failed && obs.n_plat >= PLATEAU_MIN;
+        let under = obs.t_knee < 0.0 && (u.failed || obs.t - obs.t_tail > obs.t_pulse + 0.1);
+        if under {
             let f = table_at(&c.kpulse, obs.oil_t);
             table_move(&mut c.kpulse, obs.oil_t, ap.fill_step * f);
-            return Some(Learned::UnderFill);
+            if !plateau {
+                return Some(Learned::UnderFill);
+            }
         }
         if obs.t_knee >= 0.0 {
             c.t_knee_last = obs.t_knee;
@@ -489,16 +502,23 @@ impl FillAdapt {
         }
         // the kiss point and the pulse from the knee; where the landing shows none that is
         // the kiss point (film-damped, or none at all), the kiss point from the stroke's
-        // plateau and the pulse kept
+        // plateau and the pulse kept; a knee inside the pulse gives the pulse, the plateau the
+        // kiss point
+        let plat_kp = obs.p_plat_sum / f64::from(obs.n_plat.max(1)) + ap.dp_plateau[k];
         let (kp_meas, e_pulse) = if obs.t_knee >= 0.0 && !film_damped(&obs, dp_cf) {
             let t_want = (obs.t_knee - ap.t_land).clamp(ap.t_pulse_min, ap.t_pulse_max);
-            (obs.kp_meas, (t_want - obs.t_pulse) / obs.t_pulse.max(1e-6))
-        } else if u.failed || obs.n_plat < PLATEAU_MIN {
+            let e_pulse = (t_want - obs.t_pulse) / obs.t_pulse.max(1e-6);
+            if obs.t_knee < obs.t_pulse && plateau {
+                c.kp_last = plat_kp;
+                (plat_kp, e_pulse)
+            } else {
+                (obs.kp_meas, e_pulse)
+            }
+        } else if !plateau {
             return None;
         } else {
-            let kp = obs.p_plat_sum / f64::from(obs.n_plat) + ap.dp_plateau[k];
-            c.kp_last = kp;
-            (kp, 0.0)
+            c.kp_last = plat_kp;
+            (plat_kp, 0.0)
         };
         // innovations
         let e_kp = kp_meas - obs.kp;
@@ -565,8 +585,9 @@ mod tests {
     }
 
     /// A fill on a synthetic clutch: the piston strokes `volume` at `q_pulse` during the pulse
-    /// and at `q_hold` after it, the chamber reading its spring balance (rising 1 bar/s to
-    /// `kp_true` at the landing); landed, the pressure rises at 30 bar/s to the command. The
+    /// and at `q_hold` after it, the chamber reading its spring balance (from the stroke's
+    /// start 3 ms in, the nominal unit's plateau offset `dp_plateau` under `kp_true`, rising
+    /// linearly to `kp_true` at the landing); landed, the pressure rises at 30 bar/s to the command. The
     /// fill ends (as the sequencer's landing confirmation) `dp_land` over the kiss point the
     /// controller assumes, 10 ms after the pulse at the earliest. Returns the knee time.
     fn fill(
@@ -592,7 +613,7 @@ mod tests {
             p_c = if t < 0.003 {
                 0.0
             } else if t < t_land {
-                kp_true - 1.0 * BAR * (t_land - t).min(0.1)
+                kp_true - p.fill_adapt.dp_plateau[k] * (t_land - t) / (t_land - 0.003)
             } else {
                 (p_c + 30.0 * BAR * p.h).min(cmd)
             };
@@ -646,7 +667,8 @@ mod tests {
     fn a_landing_at_the_pulse_end_is_read_where_the_plateau_ends() {
         // the piston lands 2 ms before the pulse ends: the rise toward the pulse pressure
         // passes the knee's rate inside the pulse-end blanking; read at its end (10 ms late)
-        // the knee pressure was 0.27 bar over the kiss point
+        // the knee was 0.27 bar over the kiss point; its time is where the plateau ended (the
+        // pulse shortens), and as a knee inside the pulse its kiss point is the plateau's
         let p = Params::default();
         let t = 353.15;
         let mut a = FillAdapt::default();
@@ -749,6 +771,86 @@ mod tests {
         let mut b = FillAdapt::default();
         assert!(film_fill(&mut b, &p, t, p.clutch[1].p_kp, 1.5 * BAR).is_some());
         assert!(b.pulse(&p, 1, t) > p.clutch[1].t_pulse);
+    }
+
+    /// A K2 fill whose chamber shows the stroke plateau (the spring's rise at `slope` [Pa/s]
+    /// from a plateau that reads `kp_true`) up to `t_knee`, then rises at `rate` [Pa/s]
+    /// toward the command; the sequencer confirms the landing `dp_land` over the knee.
+    fn plateau_fill(
+        a: &mut FillAdapt,
+        p: &Params,
+        oil_t: f64,
+        kp_true: f64,
+        (slope, t_knee, rate): (f64, f64, f64),
+    ) -> Option<Learned> {
+        let pulse = a.pulse(p, 1, oil_t);
+        let kp_hat = a.kiss_point(p, 1, oil_t);
+        let t_mid = 0.006 + 0.5 * (PLATEAU_SPAN - 0.001);
+        let p0 = kp_true - p.fill_adapt.dp_plateau[1] - slope * t_mid;
+        let p_knee = p0 + slope * t_knee;
+        for n in 0..600 {
+            let t = n as f64 * p.h;
+            let cmd = kp_hat + if t < pulse { p.dp_fill } else { p.dp_fill_hold };
+            let p_c = if t < 0.003 {
+                0.0
+            } else if t < t_knee {
+                p0 + slope * t
+            } else {
+                (p_knee + rate * (t - t_knee)).min(cmd.max(p_knee))
+            };
+            let u = FillTick {
+                pulse: t < pulse,
+                filling: !(t > t_knee && p_c >= p_knee + p.dp_land),
+                failed: false,
+                p_meas: p_c,
+                w_e: 0.0,
+                oil_t,
+            };
+            let l = a.observe(p, 1, &u);
+            if !a.clutch[1].obs.active && n > 10 {
+                return l;
+            }
+        }
+        panic!("the fill never ended");
+    }
+
+    #[test]
+    fn the_stroke_plateau_gives_the_kiss_point_of_an_under_fill_and_of_an_in_pulse_landing() {
+        // a kiss point 0.125 bar over P̂ (preload +15 %): the hold does not reach the pack, the
+        // chamber creeps at 5 bar/s with no knee and the landing comes late: an under-fill
+        // (the pulse lengthens) whose plateau still reads the kiss point (on the physical
+        // level's first fills the kiss point was not learned at all)
+        let p = Params::default();
+        let t = 353.15;
+        let kp_true = p.clutch[1].p_kp + 0.125 * BAR;
+        let mut a = FillAdapt::default();
+        let late = a.pulse(&p, 1, t) + 0.15;
+        assert_eq!(
+            plateau_fill(&mut a, &p, t, kp_true, (1.5 * BAR, late, 5.0 * BAR)),
+            Some(Learned::Accepted)
+        );
+        assert!(a.pulse(&p, 1, t) > p.clutch[1].t_pulse);
+        assert!((a.clutch[1].kp_last - kp_true).abs() < 0.01 * BAR);
+        assert!(a.kiss_point(&p, 1, t) > p.clutch[1].p_kp + 0.5 * p.fill_adapt.dp_kp_step);
+        // a landing inside the pulse (an over-fill): its knee is on the way to the pulse
+        // pressure, 0.3 bar over the pack here; the kiss point is the plateau's, the pulse
+        // the knee's (shorter)
+        let mut b = FillAdapt::default();
+        let early = b.pulse(&p, 1, t) - 0.02;
+        assert_eq!(
+            plateau_fill(&mut b, &p, t, kp_true, (8.0 * BAR, early, 40.0 * BAR)),
+            Some(Learned::Accepted)
+        );
+        assert!(b.clutch[1].t_knee_last < p.clutch[1].t_pulse);
+        // (the synthetic plateau's 8 bar/s read over its 9 ms: 0.012 bar over; the knee, 0.3)
+        assert!(
+            (b.clutch[1].kp_last - kp_true).abs() < 0.02 * BAR,
+            "{} vs {} bar, knee at {}",
+            b.clutch[1].kp_last / BAR,
+            kp_true / BAR,
+            b.clutch[1].t_knee_last
+        );
+        assert!(b.pulse(&p, 1, t) < p.clutch[1].t_pulse);
     }
 
     #[test]
