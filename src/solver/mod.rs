@@ -895,35 +895,66 @@ impl Integrator {
     /// unchecked redo across a non-smooth point of the right-hand side (a stage on the other
     /// side of the cavitation floor of a nearly empty clutch chamber) once put −1.8e10 Pa
     /// into the chamber and 1.8 m into its valve's spool at a located event, and the next
-    /// step failed at a step size of 1e-12 s.
+    /// step failed at a step size of 1e-12 s. A split whose sub-step overflows fails its check
+    /// like an inaccurate one; the redo is an error only where the finest split overflows with
+    /// a fresh W.
     fn redo_step<S: OdeSystem + ?Sized>(
         &mut self,
         sys: &mut S,
         t0: f64,
         tau: f64,
     ) -> Result<(), SolverError> {
-        self.redo_single(sys, t0, tau)?;
-        if matches!(self.settings.method, Method::Rk4 { .. }) {
-            return Ok(());
+        match self.redo_checked(sys, t0, tau) {
+            // with a W several steps old every split can overflow where the step itself passed
+            // (a K2 chamber at its piston's stop, its valve regulating the standby pressure:
+            // the W of three steps before, the located event's redo split 2 and 4 times
+            // inaccurate, 8 and 16 times overflowing, and the plant failed the fmi2DoStep);
+            // once more with the Jacobian at the step's start, with which that redo passes
+            Err(SolverError::NonFinite { .. }) if !self.ros.jac_fresh => {
+                let v = &self.v;
+                self.ros
+                    .compute_jacobian(sys, t0, &v.x0, &v.f0, &v.typ, &mut self.state.stats)?;
+                self.redo_checked(sys, t0, tau)
+            }
+            r => r,
         }
-        if self.norm_of(&self.v.x0, &self.v.xt, &self.v.err) <= 1.0 {
-            return Ok(());
+    }
+
+    /// [`Self::redo_step`] with the current W.
+    fn redo_checked<S: OdeSystem + ?Sized>(
+        &mut self,
+        sys: &mut S,
+        t0: f64,
+        tau: f64,
+    ) -> Result<(), SolverError> {
+        let single = self.redo_single(sys, t0, tau);
+        if matches!(self.settings.method, Method::Rk4 { .. }) {
+            return single;
+        }
+        match single {
+            Ok(()) if self.norm_of(&self.v.x0, &self.v.xt, &self.v.err) <= 1.0 => return Ok(()),
+            // (a non-finite redo is split like an inaccurate one)
+            Ok(()) | Err(SolverError::NonFinite { .. }) => {}
+            Err(e) => return Err(e),
         }
         let mut x = vec![0.0; self.n];
         let mut f = vec![0.0; self.n];
         let mut split = 2;
+        let mut finite = false;
         while split <= MAX_REDO_SPLIT {
             let hs = tau / f64::from(split);
             x.copy_from_slice(&self.v.x0);
             f.copy_from_slice(&self.v.f0);
             let mut ok = true;
+            finite = true;
             for k in 0..split {
                 let ts = t0 + f64::from(k) * hs;
                 if k > 0 {
                     sys.rhs(ts, &x, &mut f);
                     self.state.stats.rhs_evals += 1;
                     if f.iter().any(|v| !v.is_finite()) {
-                        return Err(SolverError::NonFinite { t: ts });
+                        finite = false;
+                        break;
                     }
                 }
                 let res = self.ros.step(
@@ -938,18 +969,27 @@ impl Integrator {
                 );
                 match res {
                     Ok(()) => {}
-                    Err(StepFail::NonFinite) => return Err(SolverError::NonFinite { t: ts }),
+                    // a sub-step that blew up (its W nearly singular at this step size, or a
+                    // stage across a non-smooth point): the next, finer split
+                    Err(StepFail::NonFinite) => {
+                        finite = false;
+                        break;
+                    }
                     Err(StepFail::Singular) => return Err(SolverError::SingularMatrix { t: ts }),
                 }
                 ok &= self.norm_of(&x, &self.v.xt, &self.v.err) <= 1.0;
                 x.copy_from_slice(&self.v.xt);
             }
-            if ok {
+            if ok && finite {
                 break;
             }
             split *= 2;
         }
-        Ok(())
+        if finite {
+            Ok(())
+        } else {
+            Err(SolverError::NonFinite { t: t0 })
+        }
     }
 
     /// The error norm of [`Self::err_norm`] for a step `x0 -> x1` with error estimate `err`.
