@@ -713,9 +713,8 @@ mod tests {
         let p0 = kp_true - p.fill_adapt.dp_plateau[1] - 1.5 * BAR * t_mid;
         let t_knee = pulse + 0.055;
         let p_knee = p0 + 1.5 * BAR * pulse + creep * (t_knee - pulse);
-        for n in 0..400 {
-            let t = n as f64 * p.h;
-            let p_c = if t < 0.003 {
+        let p_of = |t: f64| {
+            if t < 0.003 {
                 0.0
             } else if t < pulse {
                 p0 + 1.5 * BAR * t
@@ -723,7 +722,25 @@ mod tests {
                 p0 + 1.5 * BAR * pulse + creep * (t - pulse)
             } else {
                 (p_knee + 40.0 * BAR * (t - t_knee)).min(kp_hat + p.dp_fill_hold)
-            };
+            }
+        };
+        k2_fill(a, p, oil_t, p_of, (t_knee, p_knee))
+    }
+
+    /// Runs a K2 fill whose chamber reads `p_of(t)`, the pulse as the adaptation has it; the
+    /// sequencer confirms the landing `dp_land` over `p_knee` after `t_knee`. Returns what
+    /// the adaptation did when the fill ended.
+    fn k2_fill(
+        a: &mut FillAdapt,
+        p: &Params,
+        oil_t: f64,
+        p_of: impl Fn(f64) -> f64,
+        (t_knee, p_knee): (f64, f64),
+    ) -> Option<Learned> {
+        let pulse = a.pulse(p, 1, oil_t);
+        for n in 0..600 {
+            let t = n as f64 * p.h;
+            let p_c = p_of(t);
             let u = FillTick {
                 pulse: t < pulse,
                 filling: !(t > t_knee && p_c >= p_knee + p.dp_land),
@@ -788,30 +805,17 @@ mod tests {
         let t_mid = 0.006 + 0.5 * (PLATEAU_SPAN - 0.001);
         let p0 = kp_true - p.fill_adapt.dp_plateau[1] - slope * t_mid;
         let p_knee = p0 + slope * t_knee;
-        for n in 0..600 {
-            let t = n as f64 * p.h;
+        let p_of = |t: f64| {
             let cmd = kp_hat + if t < pulse { p.dp_fill } else { p.dp_fill_hold };
-            let p_c = if t < 0.003 {
+            if t < 0.003 {
                 0.0
             } else if t < t_knee {
                 p0 + slope * t
             } else {
                 (p_knee + rate * (t - t_knee)).min(cmd.max(p_knee))
-            };
-            let u = FillTick {
-                pulse: t < pulse,
-                filling: !(t > t_knee && p_c >= p_knee + p.dp_land),
-                failed: false,
-                p_meas: p_c,
-                w_e: 0.0,
-                oil_t,
-            };
-            let l = a.observe(p, 1, &u);
-            if !a.clutch[1].obs.active && n > 10 {
-                return l;
             }
-        }
-        panic!("the fill never ended");
+        };
+        k2_fill(a, p, oil_t, p_of, (t_knee, p_knee))
     }
 
     #[test]
