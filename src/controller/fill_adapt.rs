@@ -587,9 +587,10 @@ mod tests {
     /// A fill on a synthetic clutch: the piston strokes `volume` at `q_pulse` during the pulse
     /// and at `q_hold` after it, the chamber reading its spring balance (from the stroke's
     /// start 3 ms in, the nominal unit's plateau offset `dp_plateau` under `kp_true`, rising
-    /// linearly to `kp_true` at the landing); landed, the pressure rises at 30 bar/s to the command. The
-    /// fill ends (as the sequencer's landing confirmation) `dp_land` over the kiss point the
-    /// controller assumes, 10 ms after the pulse at the earliest. Returns the knee time.
+    /// linearly to `kp_true` at the landing); landed, the pressure rises at 30 bar/s to the
+    /// command. The fill ends (as the sequencer's landing confirmation) `dp_land` over the
+    /// kiss point the controller assumes, 10 ms after the pulse at the earliest. Returns the
+    /// knee time.
     fn fill(
         a: &mut FillAdapt,
         p: &Params,
