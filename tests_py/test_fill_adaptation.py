@@ -63,11 +63,14 @@ def runs(plant_fmu_path, controller_fmu_path):
 # measured on the reduced hydraulics, not met yet (strict xfails: they fail today)
 NOT_CONVERGED: dict[str, str] = {}
 NOT_CONVERGED_PHYSICAL = {
-    "oil_20C": "K1 learns 4 of 5 fills: the first four are under-fills (no knee, the landing "
-               "0.32 s after the command: the hold pushes the piston slowly through the cold "
-               "oil), their plateau reads 1.40 bar (kiss point 1.56) and each lengthens the pulse "
-               "by 10 % (0.080 -> 0.1085 s); the fifth lands 59 ms into that pulse and its pulse "
-               "innovation (-0.59 against a band of 0.45) is rejected",
+    "oil_20C": "K1 learns 4 of its 5 fills: the first four are under-fills (no knee, the "
+               "landing 0.32 s after the command: the hold pushes the piston slowly through the "
+               "cold oil), their plateau reads 1.40 bar (kiss point 1.56) and each lengthens the "
+               "pulse by 10 % (0.080 -> 0.108 s); in the fifth the pressure rises past the "
+               "knee's rate 59 ms into that pulse with the piston 0.7 of its 1.2 mm to the pack "
+               "(the cold open pack's squeeze film; contact at 112 ms), and that pulse "
+               "innovation (-0.59 against a band of 0.45) is rightly rejected: a fifth learned "
+               "fill needs a sixth engagement",
 }
 NOT_BACK_IN_BAND = {
     "aged_friction": "the last 1-2's O 0.166 (> 0.15): with the aged set's negative slope "
