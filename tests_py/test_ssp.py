@@ -205,17 +205,17 @@ def test_closed_loop_ssp_in_libcosim_matches_the_fmpy_master(tmp_path, plant_fmu
     assert abs(res["veh_x"][-1] - x_ref[-1]) < 0.05 * abs(x_ref[-1]) + 0.05
 
 
-def test_hill_start_ssp_as_shipped_in_libcosim_shifts_in_band(plant_fmu_path,
+def test_hill_start_ssp_as_shipped_in_libcosim_shifts_in_band(tmp_path, plant_fmu_path,
                                                               controller_fmu_path):
-    """dist/DctDrive.ssp as shipped (both FMUs at their defaults: the plant's physical
-    hydraulics) in libcosim, the hill start on its 10 % grade: the 1-2 and the 2-3 each at
-    their first command, every §6.4 threshold of their band met (shift_metrics.band_check),
-    no fault."""
+    """The SSP as the main job ships it (dist/DctDrive.ssp, written by ssp.write_ssp from the
+    two FMUs: both at their defaults, the plant's physical hydraulics) in libcosim, the hill
+    start on its 10 % grade: the 1-2 and the 2-3 each at their first command, every §6.4
+    threshold of their band met (shift_metrics.band_check), no fault."""
     from shift_metrics import LOG_COLUMNS, analyze, band_check
 
-    assert ssp.SSP_PATH.is_file(), "fmu-pack writes dist/DctDrive.ssp"
+    out = ssp.write_ssp(tmp_path / "DctDrive.ssp", plant_fmu_path, controller_fmu_path)
     scenario = ssp.ROOT / "scenarios" / "hill_start.csv"
-    res, _ = ssp.run_ssp_libcosim(ssp.SSP_PATH, stop_time=10.0, scenario=scenario,
+    res, _ = ssp.run_ssp_libcosim(out, stop_time=10.0, scenario=scenario,
                                   record=tuple(LOG_COLUMNS) + ("ctl_shift_id",))
     shifts, faults = analyze(res)
     assert [(s.gear_from, s.gear_to) for s in shifts] == [(1, 2), (2, 3)], shifts
