@@ -60,7 +60,7 @@ def runs(plant_fmu_path, controller_fmu_path):
     return run
 
 
-# measured on the reduced hydraulics, not met yet (strict xfails: they fail today)
+# not met yet, measured per hydraulic level (strict xfails: they fail today)
 NOT_CONVERGED: dict[str, str] = {}
 NOT_CONVERGED_PHYSICAL = {
     "oil_20C": "K1 learns 4 of its 5 fills: the first four are under-fills (no knee, the "
