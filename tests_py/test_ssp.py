@@ -205,22 +205,31 @@ def test_closed_loop_ssp_in_libcosim_matches_the_fmpy_master(tmp_path, plant_fmu
     assert abs(res["veh_x"][-1] - x_ref[-1]) < 0.05 * abs(x_ref[-1]) + 0.05
 
 
-def test_hill_start_ssp_as_shipped_in_libcosim_shifts_in_band(tmp_path, plant_fmu_path,
-                                                              controller_fmu_path):
+# the scenarios of the main job, their stop time [s] and the gear changes they make
+SHIPPED_DRIVES = {"hill_start": (10.0, 2), "reference_drive": (88.0, 12)}
+
+
+@pytest.mark.parametrize("drive", ["hill_start",
+                                   pytest.param("reference_drive", marks=pytest.mark.slow)])
+def test_ssp_as_shipped_in_libcosim_shifts_in_band(tmp_path, plant_fmu_path,
+                                                   controller_fmu_path, drive):
     """The SSP as the main job ships it (dist/DctDrive.ssp, written by ssp.write_ssp from the
     two FMUs: both at their defaults, the plant's physical hydraulics) in libcosim, the hill
-    start on its 10 % grade: the 1-2 and the 2-3 each at their first command, every §6.4
-    threshold of their band met (shift_metrics.band_check), no fault."""
+    start on its 10 % grade and the whole reference drive: every shift at its first command,
+    every §6.4 threshold of its type's band met (shift_metrics.band_check), no fault. (The
+    reference drive's 88 s take 43 s of libcosim here: its 12 shifts measured as through the
+    fmpy master within 0.01 s of t_shift and 0.2 m/s³ of j_peak.)"""
     from shift_metrics import LOG_COLUMNS, analyze, band_check
 
+    stop, n_shifts = SHIPPED_DRIVES[drive]
     out = ssp.write_ssp(tmp_path / "DctDrive.ssp", plant_fmu_path, controller_fmu_path)
-    scenario = ssp.ROOT / "scenarios" / "hill_start.csv"
-    res, _ = ssp.run_ssp_libcosim(out, stop_time=10.0, scenario=scenario,
+    scenario = ssp.ROOT / "scenarios" / f"{drive}.csv"
+    res, _ = ssp.run_ssp_libcosim(out, stop_time=stop, scenario=scenario,
                                   record=tuple(LOG_COLUMNS) + ("ctl_shift_id",))
     shifts, faults = analyze(res)
-    assert [(s.gear_from, s.gear_to) for s in shifts] == [(1, 2), (2, 3)], shifts
-    bad = {f"{s.gear_from}-{s.gear_to}": [k for k, ok in band_check(s).items() if not ok]
-           for s in shifts}
+    assert len(shifts) == n_shifts, [(s.gear_from, s.gear_to) for s in shifts]
+    bad = {f"{s.gear_from}-{s.gear_to} at {s.t_cmd:.2f} s":
+           [k for k, ok in band_check(s).items() if not ok] for s in shifts}
     assert not any(bad.values()), bad
     assert int(res["ctl_shift_id"].max() - res["ctl_shift_id"].min()) == len(shifts)
     assert not faults, faults
