@@ -508,18 +508,14 @@ impl FillAdapt {
         let (kp_meas, e_pulse) = if obs.t_knee >= 0.0 && !film_damped(&obs, dp_cf) {
             let t_want = (obs.t_knee - ap.t_land).clamp(ap.t_pulse_min, ap.t_pulse_max);
             let e_pulse = (t_want - obs.t_pulse) / obs.t_pulse.max(1e-6);
-            if obs.t_knee < obs.t_pulse && plateau {
-                c.kp_last = plat_kp;
-                (plat_kp, e_pulse)
-            } else {
-                (obs.kp_meas, e_pulse)
-            }
+            let in_pulse = obs.t_knee < obs.t_pulse && plateau;
+            (if in_pulse { plat_kp } else { obs.kp_meas }, e_pulse)
         } else if !plateau {
             return None;
         } else {
-            c.kp_last = plat_kp;
             (plat_kp, 0.0)
         };
+        c.kp_last = kp_meas;
         // innovations
         let e_kp = kp_meas - obs.kp;
         let s_kp = c.var_kp.sqrt().max(ap.sigma_kp_min);
@@ -709,9 +705,7 @@ mod tests {
     ) -> Option<Learned> {
         let pulse = a.pulse(p, 1, oil_t);
         let kp_hat = a.kiss_point(p, 1, oil_t);
-        // (the plateau starts 6 ms in: the jump at 3 ms, then the rate window's 4 ms)
-        let t_mid = 0.006 + 0.5 * (PLATEAU_SPAN - 0.001);
-        let p0 = kp_true - p.fill_adapt.dp_plateau[1] - 1.5 * BAR * t_mid;
+        let p0 = plateau_origin(p, kp_true, 1.5 * BAR);
         let t_knee = pulse + 0.055;
         let p_knee = p0 + 1.5 * BAR * pulse + creep * (t_knee - pulse);
         let p_of = |t: f64| {
@@ -726,6 +720,14 @@ mod tests {
             }
         };
         k2_fill(a, p, oil_t, p_of, (t_knee, p_knee))
+    }
+
+    /// The pressure at t = 0 of a synthetic K2 stroke rising at `slope` [Pa/s] whose plateau
+    /// reading (its mean over [`PLATEAU_SPAN`]) plus the nominal plateau offset is `kp_true`.
+    fn plateau_origin(p: &Params, kp_true: f64, slope: f64) -> f64 {
+        // (the plateau starts 6 ms in: the jump at 3 ms, then the rate window's 4 ms)
+        let t_mid = 0.006 + 0.5 * (PLATEAU_SPAN - 0.001);
+        kp_true - p.fill_adapt.dp_plateau[1] - slope * t_mid
     }
 
     /// Runs a K2 fill whose chamber reads `p_of(t)`, the pulse as the adaptation has it; the
@@ -803,8 +805,7 @@ mod tests {
     ) -> Option<Learned> {
         let pulse = a.pulse(p, 1, oil_t);
         let kp_hat = a.kiss_point(p, 1, oil_t);
-        let t_mid = 0.006 + 0.5 * (PLATEAU_SPAN - 0.001);
-        let p0 = kp_true - p.fill_adapt.dp_plateau[1] - slope * t_mid;
+        let p0 = plateau_origin(p, kp_true, slope);
         let p_knee = p0 + slope * t_knee;
         let p_of = |t: f64| {
             let cmd = kp_hat + if t < pulse { p.dp_fill } else { p.dp_fill_hold };
